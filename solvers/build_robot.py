@@ -1,0 +1,172 @@
+"""Generate a robot's files from its description: URDF (CAD), MJCF (true), meshes, sitting posture.
+
+``sts-studio build-robot`` calls ``build_robot``. The sitting posture is *measured*: the true robot
+is lowered onto a chair in MuJoCo under joint PD and left to settle; what it settles to is stored.
+"""
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pinocchio as pin
+
+from solvers.joint_map import JointMap
+from solvers.mj_scene import Chair, add_chair
+from solvers.model_writers import mjcf_string, urdf_string, write_meshes
+from solvers.quat import xyzw_to_wxyz
+from solvers.robot import RobotDescription, SittingPosture
+from solvers.robot_spec import RobotSpec
+
+# The commanded sitting posture before settling: thighs about 10 deg below horizontal, shanks
+# slightly behind vertical (feet a little behind the knees, as people sit before rising), trunk
+# leaning forward enough that the heavy backpack keeps the seated COM over the seat.
+SITTING_COMMAND_RAD: dict[str, float] = {
+    "l_hip_pitch": -1.48, "r_hip_pitch": -1.48,
+    "l_knee": 1.70, "r_knee": 1.70,
+    "l_ankle_pitch": -0.22, "r_ankle_pitch": -0.22,
+    "waist_pitch": 0.22,
+    "l_shoulder_pitch": -0.35, "r_shoulder_pitch": -0.35,
+    "l_shoulder_roll": 0.12, "r_shoulder_roll": -0.12,
+    "l_elbow": -0.9, "r_elbow": -0.9,
+}
+SETTLE_TIME_S = 2.0
+SEAT_FRONT_AHEAD_OF_BUTTOCKS_M = 0.16
+
+
+@dataclass(frozen=True)
+class BuiltFiles:
+    urdf: Path
+    mjcf: Path
+    sitting: Path
+    meshes: list[Path]
+
+
+def pin_model_from_urdf_string(urdf: str) -> pin.Model:
+    return pin.buildModelFromXML(urdf, pin.JointModelFreeFlyer())
+
+
+def write_model_files(spec: RobotSpec, desc: RobotDescription, out_dir: Path) -> tuple[Path, Path, list[Path]]:
+    out_dir.mkdir(parents=True, exist_ok=True)
+    mesh_files = write_meshes(spec, out_dir / "meshes")
+    urdf_path = out_dir / desc.urdf_file
+    urdf_path.write_text(urdf_string(spec, "cad", mesh_files))
+    mjcf_path = out_dir / desc.mjcf_file
+    mjcf_path.write_text(mjcf_string(spec, "true"))
+    return urdf_path, mjcf_path, [out_dir / "meshes" / f for f in mesh_files.values()]
+
+
+def initial_sitting_q(pin_model: pin.Model, desc: RobotDescription) -> np.ndarray:
+    """Joint command with the root placed so the ankles' midpoint is over the world origin and the
+    soles are on the floor."""
+    q = pin.neutral(pin_model)
+    for name, value in SITTING_COMMAND_RAD.items():
+        q[pin_model.joints[pin_model.getJointId(name)].idx_q] = value
+    data = pin_model.createData()
+    pin.framesForwardKinematics(pin_model, data, q)
+    soles = np.array([data.oMf[pin_model.getFrameId(f)].translation for f in desc.sole_frames])
+    ankles = np.array([data.oMi[pin_model.getJointId(f"{s}_ankle_pitch")].translation for s in "lr"])
+    q[0] = -ankles[:, 0].mean()
+    q[1] = -ankles[:, 1].mean()
+    q[2] = -soles[:, 2].mean()
+    return q
+
+
+def lowest_seat_point(pin_model: pin.Model, q: np.ndarray, desc: RobotDescription) -> np.ndarray:
+    """World position of the lowest buttock contact point (the chair's top goes there)."""
+    data = pin_model.createData()
+    pin.framesForwardKinematics(pin_model, data, q)
+    root = data.oMi[1]
+    pts = np.array([root.act(np.asarray(p)) for p in desc.seat_points])
+    return pts[np.argmin(pts[:, 2])]
+
+
+def _thigh_bottom_over(pin_model: pin.Model, q: np.ndarray, front_x: float,
+                      radius: float = 0.062) -> float:
+    """Highest underside point of the thighs at x <= front_x (the part above the seat)."""
+    data = pin_model.createData()
+    pin.forwardKinematics(pin_model, data, q)
+    best = -np.inf
+    for side in "lr":
+        hip = data.oMi[pin_model.getJointId(f"{side}_hip_pitch")]
+        knee = data.oMi[pin_model.getJointId(f"{side}_knee")].translation
+        for t in np.linspace(0.0, 1.0, 41):
+            p = (1 - t) * hip.translation + t * knee
+            if p[0] <= front_x:
+                best = max(best, float(p[2]) - radius)
+    return best
+
+
+def settle_sitting(desc: RobotDescription, mjcf_path: Path, urdf: str) -> SittingPosture:
+    """Lower the true robot onto a chair under PD hold and record where it comes to rest."""
+    pin_model = pin_model_from_urdf_string(urdf)
+    q0 = initial_sitting_q(pin_model, desc)
+    seat_pt = lowest_seat_point(pin_model, q0, desc)
+    front_x = float(seat_pt[0]) + SEAT_FRONT_AHEAD_OF_BUTTOCKS_M
+    # The seat top goes at the highest body point over the seat, so nothing starts inside it.
+    height = max(float(seat_pt[2]), _thigh_bottom_over(pin_model, q0, front_x))
+    chair = Chair(seat_height_m=round(height, 3), front_x_m=round(front_x, 3))
+    spec = mujoco.MjSpec.from_file(str(mjcf_path))
+    add_chair(spec, chair)
+    model = spec.compile()
+    data = mujoco.MjData(model)
+    jmap = JointMap.build(pin_model, model)
+    data.qpos[:] = jmap.pin_to_mj_qpos(q0, nq_mj=model.nq)
+    data.qpos[jmap.mj_root_qpos + 2] += 0.003  # drop from 3 mm so nothing starts interpenetrating
+    ctrl = _ctrl_for(model, jmap, q0)
+    data.ctrl[:] = ctrl
+    mujoco.mj_forward(model, data)
+    for _ in range(int(SETTLE_TIME_S / model.opt.timestep)):
+        mujoco.mj_step(model, data)
+    qpos = data.qpos.copy()
+    q = jmap.mj_to_pin_q(qpos, pin_model.nq)
+    joints = {name: float(q[i]) for name, i in zip(jmap.names, jmap.pin_q_idx)}
+    r = jmap.mj_root_qpos
+    return SittingPosture(
+        joints_rad=joints,
+        base_pos_m=tuple(float(x) for x in qpos[r:r + 3]),  # type: ignore[arg-type]
+        base_quat_wxyz=tuple(float(x) for x in qpos[r + 3:r + 7]),  # type: ignore[arg-type]
+        seat_height_m=chair.seat_height_m,
+        seat_front_x_m=chair.front_x_m,
+        seat_depth_m=chair.depth_m,
+        seat_width_m=chair.width_m,
+    )
+
+
+def _ctrl_for(model: mujoco.MjModel, jmap: JointMap, q: np.ndarray) -> np.ndarray:
+    """Position-actuator targets equal to the joint angles of q (actuators are named after joints)."""
+    ctrl = np.zeros(model.nu)
+    for name, iq in zip(jmap.names, jmap.pin_q_idx):
+        a = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, name)
+        if a >= 0:
+            ctrl[a] = q[iq]
+    return ctrl
+
+
+def build_robot(desc: RobotDescription, out_dir: Path | None = None) -> BuiltFiles:
+    """Rewrite every generated file of the robot (deterministically)."""
+    if desc.spec_factory is None:
+        raise ValueError(f"robot {desc.robot_id} ships its files; there is nothing to generate")
+    out_dir = desc.directory if out_dir is None else out_dir
+    spec = desc.spec_factory()
+    urdf_path, mjcf_path, meshes = write_model_files(spec, desc, out_dir)
+    posture = settle_sitting(desc, mjcf_path, urdf_path.read_text())
+    sitting_path = out_dir / desc.sitting_file
+    sitting_path.write_text(json.dumps(_rounded(posture.to_json()), indent=2) + "\n")
+    return BuiltFiles(urdf_path, mjcf_path, sitting_path, meshes)
+
+
+def _rounded(d):
+    # 1e-9 rad is far below anything physical and keeps the file stable across BLAS builds.
+    if isinstance(d, dict):
+        return {k: _rounded(v) for k, v in d.items()}
+    if isinstance(d, list):
+        return [_rounded(v) for v in d]
+    if isinstance(d, float):
+        return round(d, 9)
+    return d
+
+
+__all__ = ["build_robot", "settle_sitting", "pin_model_from_urdf_string", "xyzw_to_wxyz"]

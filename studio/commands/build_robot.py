@@ -1,0 +1,46 @@
+"""`sts-studio build-robot`: regenerate a robot's URDF, MJCF, meshes and sitting posture."""
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+from solvers.build_robot import build_robot
+from solvers.robot import DEFAULT_ROBOT, load_robot
+from studio.cli import add_json_flag
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "build-robot",
+        help="regenerate the robot's URDF (CAD), MJCF (true), meshes and measured sitting posture",
+        description="Writes assets/robots/<id>/ from the robot's Python description, then settles the "
+        "true robot onto a chair in MuJoCo to measure its sitting posture.",
+        epilog="examples:\n  sts-studio build-robot\n  sts-studio build-robot --out /tmp/cb --json",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("--robot", default=DEFAULT_ROBOT, help="robot id (default: %(default)s)")
+    p.add_argument("--out", type=Path, default=None, help="output folder (default: the robot's assets folder)")
+    add_json_flag(p)
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> dict[str, Any]:
+    desc = load_robot(args.robot)
+    built = build_robot(desc, args.out)
+    spec = desc.spec_factory()
+    sitting = built.sitting.read_text()
+    import json
+
+    posture = json.loads(sitting)
+    return {
+        "robot": desc.robot_id,
+        "urdf": str(built.urdf),
+        "mjcf": str(built.mjcf),
+        "sitting": str(built.sitting),
+        "meshes": len(built.meshes),
+        "actuated_joints": len(spec.joints),
+        "mass_cad_kg": spec.total_mass("cad"),
+        "mass_true_kg": spec.total_mass("true"),
+        "seat_height_m": posture["seat_height_m"],
+    }
