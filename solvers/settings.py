@@ -1,0 +1,89 @@
+"""User-editable settings of each pipeline step: plain data that a session file saves.
+
+Each dataclass has ``to_json()`` / ``from_json()``; validation of ranges lives in ``solvers.session``.
+"""
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+from typing import Literal
+
+from solvers.landmarks import GROUPS
+
+ComMode = Literal["3d", "sagittal", "off"]
+COM_MODES: tuple[str, ...] = ("3d", "sagittal", "off")
+MassModelName = Literal["identified", "cad"]
+
+DEFAULT_GROUP_WEIGHTS: dict[str, float] = {
+    "head": 1.0, "trunk": 2.0, "pelvis": 2.0, "arms": 0.5, "legs": 1.0, "feet": 1.0,
+}
+
+
+@dataclass
+class AlignmentSettings:
+    """How the human frame is put over the robot's sitting posture.
+
+    ``sitting_frame`` None means automatic (the last quiet seated frame before onset); ``scale``
+    None means the ratio of robot to human leg length. ``marker_links`` overrides the marker set's
+    landmark-to-link table, by marker label.
+    """
+
+    sitting_frame: int | None = None
+    scale: float | None = None
+    heading_rad: float = 0.0
+    marker_links: dict[str, str] = field(default_factory=dict)
+
+    def to_json(self) -> dict:
+        return asdict(self)
+
+    @staticmethod
+    def from_json(d: dict) -> AlignmentSettings:
+        return AlignmentSettings(**d)
+
+
+@dataclass
+class IKSettings:
+    """placo IK settings. Weights are dimensionless task weights of the SOFT marker tasks."""
+
+    com_mode: ComMode = "3d"
+    mass_model: MassModelName = "identified"
+    group_weights: dict[str, float] = field(default_factory=lambda: dict(DEFAULT_GROUP_WEIGHTS))
+    marker_weights: dict[str, float] = field(default_factory=dict)  # per-marker overrides, by label
+    iterations: int = 3
+    regularization: float = 1e-3
+    velocity_limit_scale: float = 1.0  # multiplies the URDF joint velocity limits
+    seat_release_s: float = 0.15  # seat contact released smoothly over this time at seat-off
+    com_error_tolerance_m: float = 1e-3  # a frame whose hard COM error exceeds this is retried/flagged
+
+    def weight_of(self, label: str, group: str) -> float:
+        if label in self.marker_weights:
+            return float(self.marker_weights[label])
+        return float(self.group_weights.get(group, 1.0))
+
+    def to_json(self) -> dict:
+        return asdict(self)
+
+    @staticmethod
+    def from_json(d: dict) -> IKSettings:
+        return IKSettings(**d)
+
+
+@dataclass
+class SimSettings:
+    """MuJoCo PD playback settings. ``kp_scale`` multiplies the MJCF's default kp (and kv) per
+    joint name; ``time_scale`` > 1 slows playback; ``hold_s`` is the standing hold after the clip."""
+
+    kp_scale: dict[str, float] = field(default_factory=dict)
+    gain_scale: float = 1.0
+    time_scale: float = 1.0
+    hold_s: float = 1.0
+    chair_fixed: bool = True
+
+    def to_json(self) -> dict:
+        return asdict(self)
+
+    @staticmethod
+    def from_json(d: dict) -> SimSettings:
+        return SimSettings(**d)
+
+
+assert set(DEFAULT_GROUP_WEIGHTS) == set(GROUPS)
