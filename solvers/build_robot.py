@@ -16,7 +16,6 @@ import pinocchio as pin
 from solvers.joint_map import JointMap
 from solvers.mj_scene import Chair, add_chair
 from solvers.model_writers import mjcf_string, urdf_string, write_meshes
-from solvers.quat import xyzw_to_wxyz
 from solvers.robot import RobotDescription, SittingPosture
 from solvers.robot_spec import RobotSpec
 
@@ -145,6 +144,70 @@ def _ctrl_for(model: mujoco.MjModel, jmap: JointMap, q: np.ndarray) -> np.ndarra
     return ctrl
 
 
+@dataclass(frozen=True)
+class SittingDrift:
+    """How far the seated robot moved while held by PD (m, rad, rad/s, N)."""
+
+    base_translation_m: float
+    base_tilt_rad: float
+    max_joint_speed_rad_s: float
+    chair_force_n: float
+
+
+def sitting_scene(desc: RobotDescription, posture: SittingPosture | None = None
+                  ) -> tuple[mujoco.MjModel, mujoco.MjData, JointMap]:
+    """The true robot seated on its chair in the stored posture, PD targets set to hold it."""
+    posture = desc.sitting_posture() if posture is None else posture
+    chair = Chair(seat_height_m=posture.seat_height_m, front_x_m=posture.seat_front_x_m,
+                  depth_m=posture.seat_depth_m, width_m=posture.seat_width_m)
+    spec = mujoco.MjSpec.from_file(str(desc.mjcf_path))
+    add_chair(spec, chair)
+    model = spec.compile()
+    data = mujoco.MjData(model)
+    pin_model = pin.buildModelFromUrdf(str(desc.urdf_path), pin.JointModelFreeFlyer())
+    jmap = JointMap.build(pin_model, model)
+    r = jmap.mj_root_qpos
+    data.qpos[r:r + 3] = posture.base_pos_m
+    data.qpos[r + 3:r + 7] = posture.base_quat_wxyz
+    for name, adr in zip(jmap.names, jmap.mj_qpos_idx):
+        data.qpos[adr] = posture.joints_rad[name]
+    q = jmap.mj_to_pin_q(data.qpos, pin_model.nq)
+    data.ctrl[:] = _ctrl_for(model, jmap, q)
+    mujoco.mj_forward(model, data)
+    return model, data, jmap
+
+
+def hold_sitting(desc: RobotDescription, seconds: float = 2.0) -> SittingDrift:
+    """Simulate the seated robot under PD hold and measure how much it drifts."""
+    model, data, jmap = sitting_scene(desc)
+    r = jmap.mj_root_qpos
+    pos0 = data.qpos[r:r + 3].copy()
+    z0 = _up_axis(data.qpos[r + 3:r + 7])
+    for _ in range(int(seconds / model.opt.timestep)):
+        mujoco.mj_step(model, data)
+    seat = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "chair")
+    force = np.zeros(6)
+    chair_n = 0.0
+    for i in range(data.ncon):
+        c = data.contact[i]
+        if seat in (model.geom_bodyid[c.geom1], model.geom_bodyid[c.geom2]):
+            mujoco.mj_contactForce(model, data, i, force)
+            chair_n += force[0]
+    tilt = float(np.arccos(np.clip(_up_axis(data.qpos[r + 3:r + 7]) @ z0, -1.0, 1.0)))
+    return SittingDrift(
+        base_translation_m=float(np.linalg.norm(data.qpos[r:r + 3] - pos0)),
+        base_tilt_rad=tilt,
+        max_joint_speed_rad_s=float(np.max(np.abs(data.qvel[jmap.mj_dof_idx]))),
+        chair_force_n=float(chair_n),
+    )
+
+
+def _up_axis(quat_wxyz: np.ndarray) -> np.ndarray:
+    from solvers.quat import quat_wxyz_to_matrix
+
+    return quat_wxyz_to_matrix(quat_wxyz)[:, 2]
+
+
 def build_robot(desc: RobotDescription, out_dir: Path | None = None) -> BuiltFiles:
     """Rewrite every generated file of the robot (deterministically)."""
     if desc.spec_factory is None:
@@ -169,4 +232,4 @@ def _rounded(d):
     return d
 
 
-__all__ = ["build_robot", "settle_sitting", "pin_model_from_urdf_string", "xyzw_to_wxyz"]
+__all__ = ["build_robot", "settle_sitting", "sitting_scene", "hold_sitting", "pin_model_from_urdf_string"]

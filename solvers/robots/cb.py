@@ -1,7 +1,7 @@
 """A CB-like humanoid: the project's stand-in for the Carnegie Mellon / Sarcos CB of the paper.
 
 About 1.58 m tall, 31 actuated joints (legs 2x6, waist 3, arms 2x7, neck 2), a 6-axis force/torque
-site at each sole. The CAD model weighs about 61 kg. The true robot adds about 31 kg that CAD misses
+site at each sole. The CAD model weighs about 61 kg. The true robot adds about 33 kg (55 %) that CAD misses
 (hydraulic hoses and valves on the legs, a pump/electronics box behind the pelvis, on-board computers
 and a heavy backpack on the torso). Those extras sit low and behind, so the true COM is lower and
 further back than the CAD COM: the paper's reason for identifying it.
@@ -70,7 +70,7 @@ def _leg(side: str) -> list[LinkSpec]:
             cad=Inertial.cylinder(5.0, (0.0, 0.0, -0.16), 0.06, THIGH),
             joint=JointSpec(f"{p}hip_pitch", f"{p}hip_roll_link", (0.0, 0.0, 0.0), _Y, -2.3, 0.5,
                             250.0, 7.0, 3000.0),
-            extras=(Inertial.cylinder(2.5, (-0.05, 0.0, -0.17), 0.03, 0.3),),  # hoses, actuators
+            extras=(Inertial.cylinder(3.0, (-0.05, 0.0, -0.17), 0.03, 0.3),),  # hoses, actuators
             geoms=(Geom("capsule", (0.062,), (0.0, 0.0, -0.02), (0.0, 0.0, -THIGH + 0.03),
                         contact="floor_chair", rgba=_METAL),),
         ),
@@ -79,7 +79,7 @@ def _leg(side: str) -> list[LinkSpec]:
             cad=Inertial.cylinder(3.0, (0.0, 0.0, -0.15), 0.045, SHANK),
             joint=JointSpec(f"{p}knee", f"{p}thigh", (0.0, 0.0, -THIGH), _Y, 0.0, 2.4, 250.0, 8.0,
                             3000.0),
-            extras=(Inertial.cylinder(1.8, (-0.04, 0.0, -0.15), 0.03, 0.25),),
+            extras=(Inertial.cylinder(2.5, (-0.04, 0.0, -0.20), 0.03, 0.25),),  # valves, hoses
             geoms=(Geom("capsule", (0.05,), (0.0, 0.0, -0.02), (0.0, 0.0, -SHANK + 0.04),
                         contact="floor_chair", rgba=_METAL),),
         ),
@@ -158,7 +158,7 @@ def cb_spec() -> RobotSpec:
     pelvis = LinkSpec(
         name="pelvis",
         cad=Inertial.box(7.0, (0.0, 0.0, 0.0), (0.18, 0.28, 0.14)),
-        extras=(Inertial.box(6.0, (-0.11, 0.0, -0.02), (0.12, 0.24, 0.14)),),  # pump + electronics
+        extras=(Inertial.box(7.0, (-0.11, 0.0, -0.05), (0.12, 0.24, 0.14)),),  # pump + electronics
         geoms=(
             Geom("box", (0.18, 0.28, 0.12), (0.0, 0.0, 0.0), rgba=_METAL),
             # Buttocks: the seat contact of the seated phase.
@@ -179,12 +179,12 @@ def cb_spec() -> RobotSpec:
             joint=JointSpec("waist_pitch", "waist_roll_link", (0.0, 0.0, 0.0), _Y, -0.5, 1.3, 250.0,
                             5.0, 3000.0),
             extras=(
-                Inertial.box(11.0, (-0.17, 0.0, 0.16), (0.12, 0.30, 0.30)),  # backpack
+                Inertial.box(10.0, (-0.17, 0.0, 0.07), (0.12, 0.30, 0.30)),  # backpack, low on the back
                 Inertial.box(2.5, (-0.06, 0.0, 0.06), (0.10, 0.20, 0.10)),  # computers
             ),
             geoms=(
                 Geom("box", (0.20, 0.30, 0.36), (0.01, 0.0, 0.20), contact="floor", rgba=_METAL),
-                Geom("box", (0.12, 0.28, 0.28), (-0.16, 0.0, 0.17), contact="floor", rgba=_ACCENT),
+                Geom("box", (0.12, 0.28, 0.28), (-0.16, 0.0, 0.08), contact="floor", rgba=_ACCENT),
             ),
         ),
     ]

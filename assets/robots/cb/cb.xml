@@ -11,7 +11,7 @@
     <light name="sun" pos="0 0 4" dir="0 0 -1" directional="true"/>
     <body name="pelvis" pos="0.0 0.0 0.0">
       <freejoint name="root"/>
-      <inertial pos="-0.050769230769230775 0.0 -0.00923076923076923" mass="13.0" fullinertia="0.09705897435897437 0.08771794871794872 0.13972564102564103 0.0 -0.007107692307692308 0.0"/>
+      <inertial pos="-0.055 0.0 -0.025" mass="14.0" fullinertia="0.11095000000000002 0.10126666666666667 0.14898333333333336 0.0 -0.019250000000000003 0.0"/>
       <geom type="box" size="0.09 0.14 0.06" pos="0.0 0.0 0.0" name="pelvis_g0" contype="0" conaffinity="0" group="1" rgba="0.62 0.64 0.68 1.0"/>
       <geom type="capsule" size="0.06" fromto="-0.02 -0.09 -0.06 -0.02 0.09 -0.06" name="pelvis_g1" contype="0" conaffinity="3" group="0" rgba="0.25 0.27 0.3 1.0"/>
       <body name="waist_yaw_link" pos="0.0 0.0 0.06">
@@ -24,9 +24,9 @@
           <geom type="sphere" size="0.045" pos="0.0 0.0 0.0" name="waist_roll_link_g0" contype="0" conaffinity="0" group="1" rgba="0.25 0.27 0.3 1.0"/>
           <body name="torso" pos="0.0 0.0 0.0">
             <joint name="waist_pitch" axis="0.0 1.0 0.0" range="-0.5 1.3" armature="0.05" damping="0.5"/>
-            <inertial pos="-0.06305084745762712 0.0 0.17322033898305086" mass="29.5" fullinertia="0.5333940677966101 0.6024028248587571 0.49067542372881356 0.0 -0.045989830508474584 0.0"/>
+            <inertial pos="-0.05929824561403509 0.0 0.14210526315789476" mass="28.5" fullinertia="0.5954236842105263 0.6588929824561404 0.4701359649122807 0.0 -0.1441578947368421 0.0"/>
             <geom type="box" size="0.1 0.15 0.18" pos="0.01 0.0 0.2" name="torso_g0" contype="0" conaffinity="1" group="0" rgba="0.62 0.64 0.68 1.0"/>
-            <geom type="box" size="0.06 0.14 0.14" pos="-0.16 0.0 0.17" name="torso_g1" contype="0" conaffinity="1" group="0" rgba="0.93 0.55 0.14 1.0"/>
+            <geom type="box" size="0.06 0.14 0.14" pos="-0.16 0.0 0.08" name="torso_g1" contype="0" conaffinity="1" group="0" rgba="0.93 0.55 0.14 1.0"/>
             <body name="neck_yaw_link" pos="0.0 0.0 0.42">
               <joint name="neck_yaw" axis="0.0 0.0 1.0" range="-1.2 1.2" armature="0.05" damping="0.5"/>
               <inertial pos="0.0 0.0 0.0" mass="0.3" fullinertia="0.000245 0.000245 0.000245 0.0 0.0 0.0"/>
@@ -121,11 +121,11 @@
           <geom type="sphere" size="0.045" pos="0.0 0.0 0.0" name="l_hip_roll_link_g0" contype="0" conaffinity="0" group="1" rgba="0.25 0.27 0.3 1.0"/>
           <body name="l_thigh" pos="0.0 0.0 0.0">
             <joint name="l_hip_pitch" axis="0.0 1.0 0.0" range="-2.3 0.5" armature="0.05" damping="0.5"/>
-            <inertial pos="-0.016666666666666666 0.0 -0.16333333333333336" mass="7.5" fullinertia="0.08414583333333334 0.08831249999999999 0.014291666666666668 0.0 -0.0008333333333333341 0.0"/>
+            <inertial pos="-0.018750000000000003 0.0 -0.16375" mass="8.0" fullinertia="0.08802916666666666 0.09271666666666667 0.0150375 0.0 -0.0009375000000000008 0.0"/>
             <geom type="capsule" size="0.062" fromto="0.0 0.0 -0.02 0.0 0.0 -0.35" name="l_thigh_g0" contype="0" conaffinity="3" group="0" rgba="0.62 0.64 0.68 1.0"/>
             <body name="l_shank" pos="0.0 0.0 -0.38">
               <joint name="l_knee" axis="0.0 1.0 0.0" range="0.0 2.4" armature="0.05" damping="0.5"/>
-              <inertial pos="-0.015000000000000003 0.0 -0.15" mass="4.8" fullinertia="0.047398749999999996 0.04919875 0.0056475 0.0 0.0 0.0"/>
+              <inertial pos="-0.018181818181818184 0.0 -0.17272727272727273" mass="5.5" fullinertia="0.054611174242424246 0.056792992424242426 0.006344318181818182 0.0 -0.0027272727272727284 0.0"/>
               <geom type="capsule" size="0.05" fromto="0.0 0.0 -0.02 0.0 0.0 -0.34" name="l_shank_g0" contype="0" conaffinity="3" group="0" rgba="0.62 0.64 0.68 1.0"/>
               <body name="l_ankle_pitch_link" pos="0.0 0.0 -0.38">
                 <joint name="l_ankle_pitch" axis="0.0 1.0 0.0" range="-0.75 0.75" armature="0.05" damping="0.5"/>
@@ -156,11 +156,11 @@
           <geom type="sphere" size="0.045" pos="0.0 0.0 0.0" name="r_hip_roll_link_g0" contype="0" conaffinity="0" group="1" rgba="0.25 0.27 0.3 1.0"/>
           <body name="r_thigh" pos="0.0 0.0 0.0">
             <joint name="r_hip_pitch" axis="0.0 1.0 0.0" range="-2.3 0.5" armature="0.05" damping="0.5"/>
-            <inertial pos="-0.016666666666666666 0.0 -0.16333333333333336" mass="7.5" fullinertia="0.08414583333333334 0.08831249999999999 0.014291666666666668 0.0 -0.0008333333333333341 0.0"/>
+            <inertial pos="-0.018750000000000003 0.0 -0.16375" mass="8.0" fullinertia="0.08802916666666666 0.09271666666666667 0.0150375 0.0 -0.0009375000000000008 0.0"/>
             <geom type="capsule" size="0.062" fromto="0.0 0.0 -0.02 0.0 0.0 -0.35" name="r_thigh_g0" contype="0" conaffinity="3" group="0" rgba="0.62 0.64 0.68 1.0"/>
             <body name="r_shank" pos="0.0 0.0 -0.38">
               <joint name="r_knee" axis="0.0 1.0 0.0" range="0.0 2.4" armature="0.05" damping="0.5"/>
-              <inertial pos="-0.015000000000000003 0.0 -0.15" mass="4.8" fullinertia="0.047398749999999996 0.04919875 0.0056475 0.0 0.0 0.0"/>
+              <inertial pos="-0.018181818181818184 0.0 -0.17272727272727273" mass="5.5" fullinertia="0.054611174242424246 0.056792992424242426 0.006344318181818182 0.0 -0.0027272727272727284 0.0"/>
               <geom type="capsule" size="0.05" fromto="0.0 0.0 -0.02 0.0 0.0 -0.34" name="r_shank_g0" contype="0" conaffinity="3" group="0" rgba="0.62 0.64 0.68 1.0"/>
               <body name="r_ankle_pitch_link" pos="0.0 0.0 -0.38">
                 <joint name="r_ankle_pitch" axis="0.0 1.0 0.0" range="-0.75 0.75" armature="0.05" damping="0.5"/>

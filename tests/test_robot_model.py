@@ -1,0 +1,94 @@
+"""The default robot: files load everywhere, both formats agree, the mass models differ as designed."""
+from __future__ import annotations
+
+import filecmp
+
+import mujoco
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from solvers.build_robot import build_robot, hold_sitting, pin_model_from_urdf_string
+from solvers.joint_map import JointMap
+from solvers.model_writers import mjcf_string, urdf_string
+
+
+def test_urdf_loads_in_pinocchio_placo_and_yourdfpy(cb):
+    import placo
+    import yourdfpy
+
+    model = pin.buildModelFromUrdf(str(cb.urdf_path), pin.JointModelFreeFlyer())
+    assert model.nq == 7 + 31 and model.nv == 6 + 31
+    robot = placo.RobotWrapper(str(cb.urdf_path), placo.Flags.ignore_collisions)
+    assert len(robot.joint_names()) == 31
+    urdf = yourdfpy.URDF.load(str(cb.urdf_path))
+    assert len(urdf.actuated_joint_names) == 31
+    assert len(urdf.scene.geometry) > 20  # the trimesh visual meshes resolved
+
+
+def test_mjcf_compiles_with_sole_sensors(cb):
+    model = mujoco.MjModel.from_xml_path(str(cb.mjcf_path))
+    assert model.nu == 31
+    names = {model.sensor(i).name for i in range(model.nsensor)}
+    assert {"l_sole_ft_force", "l_sole_ft_torque", "r_sole_ft_force", "r_sole_ft_torque"} <= names
+
+
+def _pin_com(model, q):
+    return pin.centerOfMass(model, model.createData(), q)
+
+
+@pytest.mark.parametrize("mass_model", ["cad", "true"])
+def test_pinocchio_and_mujoco_com_agree_on_the_same_mass_model(cb, mass_model):
+    spec = cb.spec_factory()
+    pin_model = pin_model_from_urdf_string(urdf_string(spec, mass_model))
+    mj_model = mujoco.MjModel.from_xml_string(mjcf_string(spec, mass_model))
+    mj_data = mujoco.MjData(mj_model)
+    jmap = JointMap.build(pin_model, mj_model)
+    rng = np.random.default_rng(0)
+    for _ in range(50):
+        q = pin.randomConfiguration(pin_model, -np.ones(pin_model.nq), np.ones(pin_model.nq))
+        q[:3] = rng.uniform(-1, 1, 3)
+        mj_data.qpos[:] = jmap.pin_to_mj_qpos(q, nq_mj=mj_model.nq)
+        mujoco.mj_kinematics(mj_model, mj_data)
+        mujoco.mj_comPos(mj_model, mj_data)
+        mj_com = mj_data.subtree_com[1]
+        np.testing.assert_allclose(mj_com, _pin_com(pin_model, q), atol=1e-9, rtol=0)
+        assert abs(mj_model.body_subtreemass[1] - pin.computeTotalMass(pin_model)) < 1e-9
+
+
+def test_true_mass_is_half_again_cad_and_its_com_lower_and_behind(cb):
+    spec = cb.spec_factory()
+    cad, true = spec.total_mass("cad"), spec.total_mass("true")
+    assert 1.4 <= true / cad <= 1.6
+    models = {m: pin_model_from_urdf_string(urdf_string(spec, m)) for m in ("cad", "true")}
+    q0 = pin.neutral(models["cad"])
+    com_cad, com_true = _pin_com(models["cad"], q0), _pin_com(models["true"], q0)
+    assert com_true[2] < com_cad[2] - 0.02
+    assert com_true[0] < com_cad[0] - 0.01
+
+
+def test_urdf_carries_cad_and_mjcf_carries_true_mass(cb):
+    spec = cb.spec_factory()
+    pin_model = pin.buildModelFromUrdf(str(cb.urdf_path), pin.JointModelFreeFlyer())
+    assert pin.computeTotalMass(pin_model) == pytest.approx(spec.total_mass("cad"), abs=1e-9)
+    mj_model = mujoco.MjModel.from_xml_path(str(cb.mjcf_path))
+    assert mj_model.body_subtreemass[1] == pytest.approx(spec.total_mass("true"), abs=1e-9)
+
+
+def test_committed_files_equal_a_fresh_generation(cb, tmp_path):
+    build_robot(cb, tmp_path)
+    for name in (cb.urdf_file, cb.mjcf_file, cb.sitting_file):
+        assert (tmp_path / name).read_text() == (cb.directory / name).read_text(), name
+    fresh = sorted(p.name for p in (tmp_path / "meshes").iterdir())
+    committed = sorted(p.name for p in (cb.directory / "meshes").iterdir())
+    assert fresh == committed
+    match, mismatch, errors = filecmp.cmpfiles(tmp_path / "meshes", cb.directory / "meshes", fresh, shallow=False)
+    assert not mismatch and not errors
+
+
+def test_sitting_posture_is_statically_stable_on_the_chair(cb):
+    drift = hold_sitting(cb, seconds=2.0)
+    assert drift.base_translation_m < 0.005
+    assert drift.base_tilt_rad < 0.02
+    assert drift.max_joint_speed_rad_s < 0.05
+    assert drift.chair_force_n > 0.5 * 9.81 * 40  # the seat carries the body
