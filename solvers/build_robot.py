@@ -77,9 +77,8 @@ def lowest_seat_point(pin_model: pin.Model, q: np.ndarray, desc: RobotDescriptio
     """World position of the lowest buttock contact point (the chair's top goes there)."""
     data = pin_model.createData()
     pin.framesForwardKinematics(pin_model, data, q)
-    root = data.oMi[1]
-    pts = np.array([root.act(np.asarray(p)) for p in desc.seat_points])
-    return pts[np.argmin(pts[:, 2])]
+    centre = data.oMi[1].act(np.asarray(desc.seat_contact_centre))
+    return centre - np.array([0.0, 0.0, desc.seat_contact_radius_m])
 
 
 def _thigh_bottom_over(pin_model: pin.Model, q: np.ndarray, front_x: float,

@@ -80,7 +80,8 @@ class RobotDescription:
     landmark_to_link: dict[str, str]
     five_link_groups: dict[str, tuple[str, ...]]
     five_link_joints: dict[str, tuple[str, ...]]
-    seat_points: tuple[tuple[float, float, float], ...]  # in the root link frame
+    seat_contact_centre: tuple[float, float, float]  # buttock contact centre, root link frame (m)
+    seat_contact_radius_m: float
     spec_factory: Callable[[], RobotSpec] | None = None
     identified_urdf_file: str = "cb_identified.urdf"
     sitting_file: str = "sitting.json"
@@ -150,7 +151,8 @@ def _cb() -> RobotDescription:
         landmark_to_link=dict(cb.LANDMARK_TO_LINK),
         five_link_groups=dict(cb.FIVE_LINK_GROUPS),
         five_link_joints=dict(cb.FIVE_LINK_JOINTS),
-        seat_points=cb.SEAT_POINTS_PELVIS,
+        seat_contact_centre=cb.SEAT_CONTACT_CENTRE,
+        seat_contact_radius_m=cb.SEAT_CONTACT_RADIUS,
         spec_factory=cb.cb_spec,
     )
 

@@ -242,5 +242,8 @@ FIVE_LINK_JOINTS: dict[str, tuple[str, ...]] = {
     "torso": ("waist_pitch",),
 }
 
-# Where the IK's seat contact acts: the buttock capsule's lowest line, in the pelvis frame.
-SEAT_POINTS_PELVIS: tuple[tuple[float, float, float], ...] = ((-0.02, 0.09, -0.12), (-0.02, -0.09, -0.12))
+# The seat contact: the buttock capsule's axis centre in the pelvis frame and its radius. On a flat
+# seat the centre stays one radius above the seat whatever the pelvis tilt, and rolls forward by
+# radius x tilt.
+SEAT_CONTACT_CENTRE: tuple[float, float, float] = (-0.02, 0.0, -0.06)
+SEAT_CONTACT_RADIUS = 0.06
