@@ -68,7 +68,7 @@ def _leg(side: str) -> list[LinkSpec]:
         LinkSpec(
             name=f"{p}thigh",
             cad=Inertial.cylinder(5.0, (0.0, 0.0, -0.16), 0.06, THIGH),
-            joint=JointSpec(f"{p}hip_pitch", f"{p}hip_roll_link", (0.0, 0.0, 0.0), _Y, -2.3, 0.5,
+            joint=JointSpec(f"{p}hip_pitch", f"{p}hip_roll_link", (0.0, 0.0, 0.0), _Y, -2.6, 0.5,
                             250.0, 7.0, 3000.0),
             extras=(Inertial.cylinder(3.0, (-0.05, 0.0, -0.17), 0.03, 0.3),),  # hoses, actuators
             geoms=(Geom("capsule", (0.062,), (0.0, 0.0, -0.02), (0.0, 0.0, -THIGH + 0.03),

@@ -526,7 +526,7 @@
     <child link="l_thigh"/>
     <origin xyz="0.0 0.0 0.0" rpy="0 0 0"/>
     <axis xyz="0.0 1.0 0.0"/>
-    <limit lower="-2.3" upper="0.5" effort="250.0" velocity="7.0"/>
+    <limit lower="-2.6" upper="0.5" effort="250.0" velocity="7.0"/>
   </joint>
   <joint name="l_knee" type="revolute">
     <parent link="l_thigh"/>
@@ -573,7 +573,7 @@
     <child link="r_thigh"/>
     <origin xyz="0.0 0.0 0.0" rpy="0 0 0"/>
     <axis xyz="0.0 1.0 0.0"/>
-    <limit lower="-2.3" upper="0.5" effort="250.0" velocity="7.0"/>
+    <limit lower="-2.6" upper="0.5" effort="250.0" velocity="7.0"/>
   </joint>
   <joint name="r_knee" type="revolute">
     <parent link="r_thigh"/>

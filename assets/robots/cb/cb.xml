@@ -120,7 +120,7 @@
           <inertial pos="-0.02 0.0 0.0" mass="1.7999999999999998" fullinertia="0.00134 0.0027799999999999995 0.0027799999999999995 0.0 0.0 0.0"/>
           <geom type="sphere" size="0.045" pos="0.0 0.0 0.0" name="l_hip_roll_link_g0" contype="0" conaffinity="0" group="1" rgba="0.25 0.27 0.3 1.0"/>
           <body name="l_thigh" pos="0.0 0.0 0.0">
-            <joint name="l_hip_pitch" axis="0.0 1.0 0.0" range="-2.3 0.5" armature="0.05" damping="0.5"/>
+            <joint name="l_hip_pitch" axis="0.0 1.0 0.0" range="-2.6 0.5" armature="0.05" damping="0.5"/>
             <inertial pos="-0.018750000000000003 0.0 -0.16375" mass="8.0" fullinertia="0.08802916666666666 0.09271666666666667 0.0150375 0.0 -0.0009375000000000008 0.0"/>
             <geom type="capsule" size="0.062" fromto="0.0 0.0 -0.02 0.0 0.0 -0.35" name="l_thigh_g0" contype="0" conaffinity="3" group="0" rgba="0.62 0.64 0.68 1.0"/>
             <body name="l_shank" pos="0.0 0.0 -0.38">
@@ -155,7 +155,7 @@
           <inertial pos="-0.02 0.0 0.0" mass="1.7999999999999998" fullinertia="0.00134 0.0027799999999999995 0.0027799999999999995 0.0 0.0 0.0"/>
           <geom type="sphere" size="0.045" pos="0.0 0.0 0.0" name="r_hip_roll_link_g0" contype="0" conaffinity="0" group="1" rgba="0.25 0.27 0.3 1.0"/>
           <body name="r_thigh" pos="0.0 0.0 0.0">
-            <joint name="r_hip_pitch" axis="0.0 1.0 0.0" range="-2.3 0.5" armature="0.05" damping="0.5"/>
+            <joint name="r_hip_pitch" axis="0.0 1.0 0.0" range="-2.6 0.5" armature="0.05" damping="0.5"/>
             <inertial pos="-0.018750000000000003 0.0 -0.16375" mass="8.0" fullinertia="0.08802916666666666 0.09271666666666667 0.0150375 0.0 -0.0009375000000000008 0.0"/>
             <geom type="capsule" size="0.062" fromto="0.0 0.0 -0.02 0.0 0.0 -0.35" name="r_thigh_g0" contype="0" conaffinity="3" group="0" rgba="0.62 0.64 0.68 1.0"/>
             <body name="r_shank" pos="0.0 0.0 -0.38">
@@ -205,13 +205,13 @@
     <position name="r_wrist_roll" joint="r_wrist_roll" kp="150.0" kv="4.5" forcerange="-15.0 15.0" ctrlrange="-0.8 0.8"/>
     <position name="l_hip_yaw" joint="l_hip_yaw" kp="1500.0" kv="45.0" forcerange="-80.0 80.0" ctrlrange="-0.6 0.8"/>
     <position name="l_hip_roll" joint="l_hip_roll" kp="3000.0" kv="90.0" forcerange="-180.0 180.0" ctrlrange="-0.4 0.6"/>
-    <position name="l_hip_pitch" joint="l_hip_pitch" kp="3000.0" kv="90.0" forcerange="-250.0 250.0" ctrlrange="-2.3 0.5"/>
+    <position name="l_hip_pitch" joint="l_hip_pitch" kp="3000.0" kv="90.0" forcerange="-250.0 250.0" ctrlrange="-2.6 0.5"/>
     <position name="l_knee" joint="l_knee" kp="3000.0" kv="90.0" forcerange="-250.0 250.0" ctrlrange="0.0 2.4"/>
     <position name="l_ankle_pitch" joint="l_ankle_pitch" kp="3000.0" kv="90.0" forcerange="-160.0 160.0" ctrlrange="-0.75 0.75"/>
     <position name="l_ankle_roll" joint="l_ankle_roll" kp="3000.0" kv="90.0" forcerange="-120.0 120.0" ctrlrange="-0.4 0.4"/>
     <position name="r_hip_yaw" joint="r_hip_yaw" kp="1500.0" kv="45.0" forcerange="-80.0 80.0" ctrlrange="-0.8 0.6"/>
     <position name="r_hip_roll" joint="r_hip_roll" kp="3000.0" kv="90.0" forcerange="-180.0 180.0" ctrlrange="-0.6 0.4"/>
-    <position name="r_hip_pitch" joint="r_hip_pitch" kp="3000.0" kv="90.0" forcerange="-250.0 250.0" ctrlrange="-2.3 0.5"/>
+    <position name="r_hip_pitch" joint="r_hip_pitch" kp="3000.0" kv="90.0" forcerange="-250.0 250.0" ctrlrange="-2.6 0.5"/>
     <position name="r_knee" joint="r_knee" kp="3000.0" kv="90.0" forcerange="-250.0 250.0" ctrlrange="0.0 2.4"/>
     <position name="r_ankle_pitch" joint="r_ankle_pitch" kp="3000.0" kv="90.0" forcerange="-160.0 160.0" ctrlrange="-0.75 0.75"/>
     <position name="r_ankle_roll" joint="r_ankle_roll" kp="3000.0" kv="90.0" forcerange="-120.0 120.0" ctrlrange="-0.4 0.4"/>

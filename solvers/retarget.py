@@ -1,0 +1,696 @@
+"""placo IK retargeting (paper section III, step 4): the human COM is HARD, the markers are SOFT.
+
+Tasks on a floating-base ``placo.KinematicsSolver`` of the IK mass model (identified by default):
+- both soles: HARD 6-D frame tasks where the robot's feet stand;
+- the COM: HARD (mode ``3d``), x and z HARD with y soft (``sagittal``), or off;
+- the seat contact: HARD until seat-off, then released smoothly (a soft task whose weight ramps to
+  zero), with the buttock rolling forward by radius x pelvis tilt;
+- each marker: a SOFT position task on its link point, with its own weight;
+- joint limits, velocity limits from the clip rate, and regularisation toward the previous frame.
+
+The COM target is built in two passes (DESIGN.md): a human-like COM dip during trunk flexion is not
+consistent with the pelvis staying on the seat, so a first pass with the seat hard (COM x soft, z
+free) fixes the seated-phase COM; the target then follows that pass until seat-off and blends into
+the scaled human COM afterwards, anchored at mid-foot when standing. The target is smoothed to the
+second derivative before it becomes hard.
+"""
+from __future__ import annotations
+
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+import pinocchio as pin
+import placo
+from scipy.ndimage import gaussian_filter1d
+from scipy.signal import savgol_filter
+
+from solvers.alignment import Alignment, align, sitting_q
+from solvers.errors import InputError, SolverError
+from solvers.landmarks import GROUPS, LANDMARK_GROUP
+from solvers.quat import xyzw_to_wxyz
+from solvers.robot import RobotDescription, load_robot
+from solvers.settings import COM_MODES, AlignmentSettings, IKSettings
+from solvers.trajectory import RobotTrajectory
+
+G = 9.81
+SEAT_FRAME = "seat_contact"
+PASS1_COM_X_WEIGHT = 1e4
+SEAT_SOFT_WEIGHT = 1e4
+RETRY_COM_WEIGHT = 1e4
+COM_TARGET_SMOOTHING_S = 0.04
+BLEND_AFTER_SEAT_OFF_S = 0.35
+# At seat-off the planned COM must be on or ahead of the ankle (DESIGN.md): a person carries
+# forward momentum through seat-off, a PD-tracking robot cannot rely on it.
+SEAT_OFF_COM_AHEAD_OF_ANKLE_M = 0.02
+MARKER_LOWPASS_HZ = 6.0  # the usual cut-off for sit-to-stand kinematics
+STAND_COM_BELOW_MAX_M = 0.015
+LIMIT_TOLERANCE_RAD = 1e-3
+DISTAL_JOINT_KEYS = ("shoulder", "elbow", "wrist", "neck")
+DISTAL_REGULARIZATION_GAIN = 1.0
+
+Progress = Callable[[int, int], None]
+
+
+@dataclass
+class FrameReport:
+    """What one frame's solve achieved (m). ``before`` holds the same figures before a step."""
+
+    frame: int
+    com_error_m: float
+    marker_rms_m: float
+    marker_max_m: float
+    flagged: bool = False
+    retried: bool = False
+    active_limits: list[str] = field(default_factory=list)
+    message: str = ""
+    before: dict[str, float] | None = None
+
+    def figures(self) -> dict[str, float]:
+        return {"com_error_m": self.com_error_m, "marker_rms_m": self.marker_rms_m,
+                "marker_max_m": self.marker_max_m}
+
+
+@dataclass
+class RetargetResult:
+    """A solved clip: trajectory, per-frame diagnostics and the stability preview."""
+
+    trajectory: RobotTrajectory
+    reports: list[FrameReport]
+    zmp_margin_m: np.ndarray  # (T,) signed distance of the planned ZMP inside the feet (NaN before release)
+    support_polygon: np.ndarray  # (K,2)
+    seat_off_frame: int
+    fps: float
+    cancelled: bool = False
+
+    @property
+    def flagged_frames(self) -> list[int]:
+        return [r.frame for r in self.reports if r.flagged]
+
+    def diagnostics(self) -> dict[str, np.ndarray]:
+        return {
+            "com_error_m": np.array([r.com_error_m for r in self.reports]),
+            "marker_rms_m": np.array([r.marker_rms_m for r in self.reports]),
+            "marker_max_m": np.array([r.marker_max_m for r in self.reports]),
+            "flagged": np.array([r.flagged for r in self.reports]),
+            "zmp_margin_m": self.zmp_margin_m,
+            "support_polygon": self.support_polygon,
+        }
+
+    def summary(self) -> dict:
+        com = np.array([r.com_error_m for r in self.reports])
+        rms = np.array([r.marker_rms_m for r in self.reports])
+        after = self.zmp_margin_m[np.isfinite(self.zmp_margin_m)]
+        return {
+            "frames": len(self.reports),
+            "fps": float(self.fps),
+            "com_error_max_m": float(np.max(com)) if com.size else float("nan"),
+            "com_error_rms_m": float(np.sqrt(np.mean(com**2))) if com.size else float("nan"),
+            "marker_rms_m": float(np.sqrt(np.mean(rms**2))) if rms.size else float("nan"),
+            "flagged_frames": self.flagged_frames,
+            "zmp_margin_min_m": float(np.min(after)) if after.size else float("nan"),
+            "cancelled": self.cancelled,
+        }
+
+
+def augmented_urdf(urdf: str, alignment: Alignment, desc: RobotDescription) -> tuple[str, dict[str, str]]:
+    """The IK model's URDF plus one massless frame per marker and one at the seat contact.
+
+    Returns the URDF text and the frame name of each marker label.
+    """
+    frames: dict[str, str] = {}
+    extra = []
+    for k, (label, offset) in enumerate(sorted(alignment.marker_offsets.items())):
+        name = f"marker_{k:03d}"
+        frames[label] = name
+        extra.append(_fixed_frame(name, alignment.marker_links[label], offset))
+    extra.append(_fixed_frame(SEAT_FRAME, desc.root_link, np.asarray(desc.seat_contact_centre)))
+    head, tail = urdf.rsplit("</robot>", 1)
+    return head + "".join(extra) + "</robot>" + tail, frames
+
+
+def _fixed_frame(name: str, parent: str, xyz: np.ndarray) -> str:
+    x, y, z = (repr(float(v)) for v in xyz)
+    return (f'  <link name="{name}"/>\n  <joint name="{name}_fixed" type="fixed">'
+            f'<parent link="{parent}"/><child link="{name}"/><origin xyz="{x} {y} {z}" rpy="0 0 0"/>'
+            f"</joint>\n")
+
+
+class Retargeter:
+    """Frame-by-frame IK of one clip. The studio drives it live; ``solve_clip`` runs it headless."""
+
+    def __init__(self, clip, human, desc: RobotDescription, alignment: Alignment,
+                 settings: IKSettings | None = None):
+        self.clip, self.human, self.desc, self.alignment = clip, human, desc, alignment
+        self.settings = IKSettings() if settings is None else settings
+        if self.settings.com_mode not in COM_MODES:
+            raise InputError(f"unknown COM mode {self.settings.com_mode!r}; expected one of {COM_MODES}")
+        self.rate_hz = float(clip.rate_hz)
+        self.n_frames = int(clip.n_frames)
+        self._lock = threading.RLock()
+        self.posture = desc.sitting_posture()
+        self._build_solver()
+        self._map_targets()
+        self.seat_off_frame = self._seat_off_frame()
+        self.com_target = self._plan_com_target()
+        self.q_frames = np.tile(self.q_sit, (self.n_frames, 1))
+        self.solved = np.zeros(self.n_frames, dtype=bool)
+        self.reports: list[FrameReport | None] = [None] * self.n_frames
+        self.current_frame = 0
+
+    # ------------------------------------------------------------------ model and tasks
+    def _build_solver(self) -> None:
+        urdf_path = self.desc.urdf_for(self.settings.mass_model)
+        text, self.marker_frames = augmented_urdf(urdf_path.read_text(), self.alignment, self.desc)
+        self.robot = placo.RobotWrapper(str(urdf_path.parent), placo.Flags.ignore_collisions, text)
+        model = self.robot.model
+        self.q_sit = sitting_q(model, self.posture)
+        self.robot.state.q = self.q_sit.copy()
+        self.robot.update_kinematics()
+        self.joint_names = list(self.robot.joint_names())
+        scale = self.settings.velocity_limit_scale
+        for name in self.joint_names:
+            jid = model.getJointId(name)
+            self.robot.set_velocity_limit(name, float(model.velocityLimit[model.joints[jid].idx_v]) * scale)
+        solver = placo.KinematicsSolver(self.robot)
+        solver.mask_fbase(False)
+        solver.enable_joint_limits(True)
+        solver.enable_velocity_limits(True)
+        solver.dt = 1.0 / self.rate_hz
+        self.solver = solver
+        self.feet = []
+        for frame in self.desc.sole_frames:
+            task = solver.add_frame_task(frame, self.robot.get_T_world_frame(frame))
+            task.configure(frame, "hard", 1.0)
+            self.feet.append(task)
+        com0 = self.robot.com_world().copy()
+        self.com_tasks = {}
+        for axis in "xyz":
+            task = solver.add_com_task(com0)
+            task.mask.set_axises(axis)
+            self.com_tasks[axis] = task
+        seat0 = self.robot.get_T_world_frame(SEAT_FRAME)[:3, 3].copy()
+        self.seat_centre0 = seat0
+        self.pelvis_pitch0 = self._pelvis_pitch()
+        self.seat_task = solver.add_position_task(SEAT_FRAME, seat0)
+        self.seat_task.configure("seat", "hard", 1.0)
+        self.marker_tasks: dict[str, placo.PositionTask] = {}
+        for label, frame in self.marker_frames.items():
+            task = solver.add_position_task(frame, self.robot.get_T_world_frame(frame)[:3, 3])
+            self.marker_tasks[label] = task
+        self.reg_task = solver.add_regularization_task(self.settings.regularization)
+        # Light distal joints (arms, wrists, neck) are the cheapest way to nudge the hard COM by a
+        # millimetre, and with a uniform regularisation they thrash at their velocity limits.
+        # Weight their motion by how little mass they carry, so the trunk and legs move the COM.
+        for name in self.joint_names:
+            if any(k in name for k in DISTAL_JOINT_KEYS):
+                self.reg_task.set_joint_weight(name, DISTAL_REGULARIZATION_GAIN)
+        self._apply_marker_weights()
+        self._apply_com_mode(self.settings.com_mode)
+        self.total_mass_kg = float(self.robot.total_mass())
+
+    def _pelvis_pitch(self) -> float:
+        rot = self.robot.get_T_world_frame(self.desc.root_link)[:3, :3]
+        return float(np.arctan2(rot[0, 2], rot[2, 2]))
+
+    def _group_of(self, label: str) -> str:
+        column = self.clip.labels.index(label)
+        for landmark, c in self.clip.landmarks.items():
+            if c == column:
+                return LANDMARK_GROUP.get(landmark, "trunk")
+        return "trunk"
+
+    def _apply_marker_weights(self) -> None:
+        self.marker_weights = {}
+        for label, task in self.marker_tasks.items():
+            w = self.settings.weight_of(label, self._group_of(label))
+            self.marker_weights[label] = w
+            task.configure(label, "soft", w)
+
+    def _apply_com_mode(self, mode: str, retry: bool = False) -> None:
+        for axis, task in self.com_tasks.items():
+            if retry:
+                task.configure(f"com_{axis}", "soft", RETRY_COM_WEIGHT if mode != "off" else 0.0)
+            elif mode == "3d" or (mode == "sagittal" and axis != "y"):
+                task.configure(f"com_{axis}", "hard", 1.0)
+            elif mode == "sagittal":
+                task.configure(f"com_{axis}", "soft", 1.0)
+            else:
+                task.configure(f"com_{axis}", "soft", 0.0)
+
+    def hard_com_axes(self) -> list[int]:
+        mode = self.settings.com_mode
+        return [0, 1, 2] if mode == "3d" else [0, 2] if mode == "sagittal" else []
+
+    # ------------------------------------------------------------------ targets
+    def _map_targets(self) -> None:
+        labels = list(self.marker_tasks)
+        cols = [self.clip.labels.index(lb) for lb in labels]
+        self.marker_labels = labels
+        self.marker_valid = np.asarray(self.clip.valid[:, cols], bool) & np.all(
+            np.isfinite(self.clip.markers[:, cols, :]), axis=2)
+        raw = self.alignment.human_to_robot(self.clip.markers[:, cols, :])
+        self.marker_targets = lowpass_markers(raw, self.marker_valid, self.rate_hz)
+        self.com_human_robot = self.alignment.human_to_robot(self.human.com_m)
+
+    def _seat_off_frame(self) -> int:
+        t = self.clip.events.get("seat_off")
+        if t is None:
+            raise InputError("the clip has no seat-off event; cannot plan the seated phase")
+        return int(np.clip(round(t * self.rate_hz), 1, self.n_frames - 1))
+
+    def _release_frames(self) -> int:
+        return max(1, int(round(self.settings.seat_release_s * self.rate_hz)))
+
+    def seat_weight(self, frame: int) -> float | None:
+        """None while the seat is HARD; then the soft weight of the smooth release."""
+        if frame < self.seat_off_frame:
+            return None
+        u = (frame - self.seat_off_frame) / self._release_frames()
+        if u >= 1.0:
+            return 0.0
+        return SEAT_SOFT_WEIGHT * (1.0 - _quintic(u))
+
+    def _seat_target(self) -> np.ndarray:
+        # Rolling without slipping: the contact centre moves forward by radius x tilt change.
+        tilt = self._pelvis_pitch() - self.pelvis_pitch0
+        target = self.seat_centre0.copy()
+        target[0] += self.desc.seat_contact_radius_m * tilt
+        return target
+
+    def _robot_max_com_z(self) -> float:
+        """COM height of the IK model standing straight with the feet where they are."""
+        model = self.robot.model
+        data = model.createData()
+        q = pin.neutral(model)
+        pin.framesForwardKinematics(model, data, q)
+        soles = [data.oMf[model.getFrameId(f)].translation for f in self.desc.sole_frames]
+        return float(pin.centerOfMass(model, data, q)[2] - np.mean([s[2] for s in soles]))
+
+    def _plan_com_target(self) -> np.ndarray:
+        """Pass 1 (seat hard, COM x soft, z free) up to seat-off, then blend into the human COM."""
+        t_so = self.seat_off_frame
+        pass1_target = self._seated_com_x_target()
+        pass1 = self._seated_pass(pass1_target, track_z=False)
+        human = self.com_human_robot
+        end = self._end_of_rise_frame()
+        soles = np.array([self.robot.get_T_world_frame(f)[:3, 3] for f in self.desc.sole_frames])
+        anchor_end = np.array([
+            soles[:, 0].mean(),  # mid-foot: the margin that lets even weak gains stand (DESIGN.md)
+            soles[:, 1].mean(),
+            min(human[end, 2], self._robot_max_com_z() - STAND_COM_BELOW_MAX_M),
+        ])
+        off_so = pass1[t_so] - human[t_so]
+        off_end = anchor_end - human[end]
+        target = human.copy()
+        target[: t_so + 1] = pass1
+        blend_end = max(end, t_so + int(BLEND_AFTER_SEAT_OFF_S * self.rate_hz))
+        for f in range(t_so + 1, self.n_frames):
+            u = min(1.0, (f - t_so) / max(1, blend_end - t_so))
+            target[f] = human[f] + (1 - _quintic(u)) * off_so + _quintic(u) * off_end
+        sigma = COM_TARGET_SMOOTHING_S * self.rate_hz
+        smoothed = gaussian_filter1d(target, sigma, axis=0, mode="nearest")
+        # Smoothing can push the seated-phase target a little past what the seated robot reaches;
+        # project it back by tracking it once more with the seat hard, and keep what was reached.
+        smoothed[: t_so + 1] = self._seated_pass(smoothed)
+        self.robot.state.q = self.q_sit.copy()
+        self.robot.update_kinematics()
+        self._apply_com_mode(self.settings.com_mode)
+        return smoothed
+
+    def _seated_pass(self, com_target: np.ndarray, track_z: bool = True) -> np.ndarray:
+        """Solve frames up to seat-off with the seat HARD and the COM SOFT toward ``com_target``
+        (z free unless ``track_z``); returns the COM reached, (t_so+1, 3)."""
+        t_so = self.seat_off_frame
+        reached = np.zeros((t_so + 1, 3))
+        self.q_seated = np.zeros((t_so + 1, self.robot.model.nq))
+        for axis, task in self.com_tasks.items():
+            weight = PASS1_COM_X_WEIGHT if (axis != "z" or track_z) else 0.0
+            task.configure(f"com_{axis}", "soft", weight)
+        self.robot.state.q = self.q_sit.copy()
+        self.robot.update_kinematics()
+        for f in range(t_so + 1):
+            self._set_frame_targets(f, com_target[f], seat_hard=True)
+            self._iterate(self.settings.iterations)
+            reached[f] = self.robot.com_world()
+            self.q_seated[f] = self.robot.state.q
+        return reached
+
+    def _seated_com_x_target(self) -> np.ndarray:
+        """The scaled human COM, shifted forward between onset and seat-off if needed so that at
+        seat-off it is ``SEAT_OFF_COM_AHEAD_OF_ANKLE_M`` ahead of the ankles."""
+        target = self.com_human_robot.copy()
+        t_so = self.seat_off_frame
+        onset = self.clip.events.get("onset", 0.0)
+        f_on = int(np.clip(round(onset * self.rate_hz), 0, t_so - 1))
+        ankle_x = self.alignment.robot_origin_m[0]
+        shift = max(0.0, ankle_x + SEAT_OFF_COM_AHEAD_OF_ANKLE_M - target[t_so, 0])
+        for f in range(self.n_frames):
+            u = (f - f_on) / max(1, t_so - f_on)
+            target[f, 0] += shift * _quintic(u)
+        return target
+
+    def _end_of_rise_frame(self) -> int:
+        t = self.clip.events.get("end_of_rise")
+        if t is None:
+            return self.n_frames - 1
+        return int(np.clip(round(t * self.rate_hz), self.seat_off_frame + 1, self.n_frames - 1))
+
+    def _set_frame_targets(self, frame: int, com: np.ndarray, seat_hard: bool | None = None) -> None:
+        for task in self.com_tasks.values():
+            task.target_world = com
+        for k, label in enumerate(self.marker_labels):
+            task = self.marker_tasks[label]
+            if self.marker_valid[frame, k]:
+                task.target_world = self.marker_targets[frame, k]
+                task.configure(label, "soft", self.marker_weights[label])
+            else:
+                task.configure(label, "soft", 0.0)  # a missing marker pulls nowhere
+        weight = None if seat_hard else self.seat_weight(frame)
+        self.seat_task.target_world = self._seat_target()
+        if weight is None:
+            self.seat_task.configure("seat", "hard", 1.0)
+        else:
+            self.seat_task.configure("seat", "soft", weight)
+
+    def _solve_once(self, velocity_limits: bool = True) -> None:
+        self.solver.enable_velocity_limits(velocity_limits)
+        self.solver.solve(True)
+        self.robot.update_kinematics()
+
+    def _iterate(self, n: int) -> None:
+        for _ in range(n):
+            self._solve_once()
+
+    # ------------------------------------------------------------------ measures
+    def _measure(self, frame: int) -> FrameReport:
+        com = self.robot.com_world()
+        axes = self.hard_com_axes()
+        err = float(np.linalg.norm((com - self.com_target[frame])[axes])) if axes else 0.0
+        d = []
+        for k, label in enumerate(self.marker_labels):
+            if self.marker_valid[frame, k]:
+                p = self.robot.get_T_world_frame(self.marker_frames[label])[:3, 3]
+                d.append(np.linalg.norm(p - self.marker_targets[frame, k]))
+        d = np.asarray(d) if d else np.zeros(1)
+        return FrameReport(frame=frame, com_error_m=err, marker_rms_m=float(np.sqrt(np.mean(d**2))),
+                           marker_max_m=float(d.max()), active_limits=self._active_limits())
+
+    def _active_limits(self) -> list[str]:
+        model = self.robot.model
+        q = self.robot.state.q
+        out = []
+        for name in self.joint_names:
+            i = model.joints[model.getJointId(name)].idx_q
+            if q[i] <= model.lowerPositionLimit[i] + LIMIT_TOLERANCE_RAD or \
+               q[i] >= model.upperPositionLimit[i] - LIMIT_TOLERANCE_RAD:
+                out.append(name)
+        return out
+
+    # ------------------------------------------------------------------ live API
+    def set_weight(self, marker_or_group: str, weight: float) -> None:
+        """Set a group's weight (head, trunk, ...) or one marker's override. No rebuild."""
+        if not np.isfinite(weight) or weight < 0:
+            raise InputError(f"weight must be a finite number >= 0, got {weight!r}")
+        with self._lock:
+            if marker_or_group in GROUPS:
+                self.settings.group_weights[marker_or_group] = float(weight)
+            elif marker_or_group in self.marker_tasks:
+                self.settings.marker_weights[marker_or_group] = float(weight)
+            else:
+                raise InputError(f"{marker_or_group!r} is neither a marker group {GROUPS} nor a marker")
+            self._apply_marker_weights()
+
+    def set_com_mode(self, mode: str) -> None:
+        if mode not in COM_MODES:
+            raise InputError(f"unknown COM mode {mode!r}; expected one of {COM_MODES}")
+        with self._lock:
+            self.settings.com_mode = mode  # type: ignore[assignment]
+            self._apply_com_mode(mode)
+
+    def _warm_start(self, frame: int) -> None:
+        if frame <= self.seat_off_frame:
+            # The seated pass already holds a configuration that meets every hard task at this
+            # frame (seat, feet and the COM it defined); start there so the QP stays feasible.
+            self.robot.state.q = self.q_seated[frame].copy()
+        elif frame > 0 and self.solved[frame - 1]:
+            self.robot.state.q = self.q_frames[frame - 1].copy()
+        elif self.solved[frame]:
+            self.robot.state.q = self.q_frames[frame].copy()
+        elif frame == 0:
+            self.robot.state.q = self.q_sit.copy()
+        self.robot.update_kinematics()
+
+    def step(self, frame: int) -> FrameReport:
+        """One solver iteration at ``frame`` from the current configuration."""
+        with self._lock:
+            self._check_frame(frame)
+            if frame != self.current_frame:
+                self._warm_start(frame)
+                self.current_frame = frame
+            before = self._measure(frame).figures()
+            self._set_frame_targets(frame, self.com_target[frame])
+            try:
+                self._solve_once()
+            except RuntimeError as exc:
+                report = self._measure(frame)
+                report.flagged, report.message, report.before = True, f"solver failed: {exc}", before
+                return report
+            report = self._measure(frame)
+            report.before = before
+            self.q_frames[frame] = self.robot.state.q.copy()
+            return report
+
+    def solve_frame(self, frame: int) -> FrameReport:
+        """Solve one frame (warm-started from the previous one) with the set iteration count."""
+        with self._lock:
+            self._check_frame(frame)
+            self._warm_start(frame)
+            q_start = self.robot.state.q.copy()
+            report = self._solve_frame_from(frame, q_start)
+            self.q_frames[frame] = self.robot.state.q.copy()
+            self.solved[frame] = True
+            self.reports[frame] = report
+            self.current_frame = frame
+            return report
+
+    def _solve_frame_from(self, frame: int, q_start: np.ndarray) -> FrameReport:
+        self._set_frame_targets(frame, self.com_target[frame])
+        message = ""
+        try:
+            self._iterate(self.settings.iterations)
+            report = self._measure(frame)
+            if report.com_error_m <= self.settings.com_error_tolerance_m:
+                return report
+            message = f"hard COM error {report.com_error_m * 1000:.1f} mm after {self.settings.iterations} iterations"
+        except RuntimeError as exc:
+            message = f"solver failed ({exc})"
+        # Infeasible: retry from the warm start with the COM soft at a high weight, and flag it.
+        self.robot.state.q = q_start.copy()
+        self.robot.update_kinematics()
+        self._apply_com_mode(self.settings.com_mode, retry=True)
+        try:
+            self._iterate(self.settings.iterations)
+        except RuntimeError as exc:
+            self.robot.state.q = q_start.copy()
+            self.robot.update_kinematics()
+            message += f"; retry failed ({exc}), kept the previous pose"
+        finally:
+            self._apply_com_mode(self.settings.com_mode)
+        report = self._measure(frame)
+        report.flagged, report.retried = True, True
+        report.message = message + "; retried with the COM soft"
+        return report
+
+    def solve_clip(self, progress: Progress | None = None, cancel: threading.Event | None = None
+                   ) -> RetargetResult:
+        """Solve every frame in order. ``cancel`` stops early; solved frames are kept."""
+        t0 = time.perf_counter()
+        cancelled = False
+        with self._lock:
+            self.solved[:] = False
+            self.robot.state.q = self.q_sit.copy()
+            self.robot.update_kinematics()
+            done = 0
+            for f in range(self.n_frames):
+                if cancel is not None and cancel.is_set():
+                    cancelled = True
+                    break
+                self.solve_frame(f)
+                done += 1
+                if progress is not None and (f % 10 == 0 or f == self.n_frames - 1):
+                    progress(f + 1, self.n_frames)
+            elapsed = time.perf_counter() - t0
+        return self.result(fps=done / max(elapsed, 1e-9), cancelled=cancelled)
+
+    def result(self, fps: float = float("nan"), cancelled: bool = False) -> RetargetResult:
+        n = int(np.argmin(self.solved)) if not self.solved.all() else self.n_frames
+        reports = [r for r in self.reports[:n] if r is not None]
+        traj = self.trajectory(n)
+        margin, polygon = self.zmp_preview(traj)
+        return RetargetResult(trajectory=traj, reports=reports, zmp_margin_m=margin,
+                              support_polygon=polygon, seat_off_frame=self.seat_off_frame, fps=fps,
+                              cancelled=cancelled)
+
+    # ------------------------------------------------------------------ outputs
+    def trajectory(self, n: int | None = None) -> RobotTrajectory:
+        n = self.n_frames if n is None else n
+        q = self.q_frames[:n]
+        model = self.robot.model
+        idx = [model.joints[model.getJointId(j)].idx_q for j in self.joint_names]
+        data = model.createData()
+        com_ik = np.array([pin.centerOfMass(model, data, qi) for qi in q]) if n else np.zeros((0, 3))
+        return RobotTrajectory(
+            time_s=np.arange(n) / self.rate_hz, joint_names=list(self.joint_names),
+            joints_rad=q[:, idx].copy(), base_pos_m=q[:, :3].copy(),
+            base_quat_wxyz=xyzw_to_wxyz(q[:, 3:7]), com_planned_m=self.com_target[:n].copy(),
+            com_ik_m=com_ik, seat_off_s=self.seat_off_frame / self.rate_hz,
+            flagged=np.array([bool(r and r.flagged) for r in self.reports[:n]]),
+            com_human_m=np.asarray(self.human.com_m[:n], float),
+        )
+
+    def zmp_preview(self, traj: RobotTrajectory) -> tuple[np.ndarray, np.ndarray]:
+        """Planned multibody ZMP on the IK mass model and its signed margin inside the feet."""
+        soles = np.array([self.robot.get_T_world_frame(f)[:3, 3] for f in self.desc.sole_frames])
+        polygon = self.desc.support_polygon(soles)
+        n = traj.n_frames
+        margin = np.full(n, np.nan)
+        if n < 7:
+            traj.zmp_m = np.full((n, 3), np.nan)
+            return margin, polygon
+        zmp = planned_zmp(self.robot.model, self.q_frames[:n], self.rate_hz)
+        traj.zmp_m = zmp
+        start = self.seat_off_frame + self._release_frames()
+        for f in range(min(start, n), n):
+            margin[f] = signed_distance_inside(polygon, zmp[f, :2])
+        return margin, polygon
+
+    def robot_pose(self, frame: int) -> tuple[np.ndarray, np.ndarray, dict[str, float]]:
+        q = self.q_frames[frame]
+        model = self.robot.model
+        joints = {j: float(q[model.joints[model.getJointId(j)].idx_q]) for j in self.joint_names}
+        return q[:3].copy(), xyzw_to_wxyz(q[3:7]), joints
+
+    def marker_points(self, frame: int) -> tuple[np.ndarray, np.ndarray, list[str]]:
+        """Virtual robot markers and their targets (M,3) at ``frame`` (world, m)."""
+        with self._lock:
+            model = self.robot.model
+            data = model.createData()
+            pin.framesForwardKinematics(model, data, self.q_frames[frame])
+            virtual = np.array([data.oMf[model.getFrameId(self.marker_frames[lb])].translation
+                                for lb in self.marker_labels])
+        return virtual, self.marker_targets[frame].copy(), list(self.marker_labels)
+
+    def com_target_at(self, frame: int) -> np.ndarray:
+        return self.com_target[frame].copy()
+
+    def _check_frame(self, frame: int) -> None:
+        if not 0 <= frame < self.n_frames:
+            raise InputError(f"frame {frame} is outside the clip (0..{self.n_frames - 1})")
+
+
+def lowpass_markers(points: np.ndarray, valid: np.ndarray, rate_hz: float,
+                    cutoff_hz: float = MARKER_LOWPASS_HZ) -> np.ndarray:
+    """Zero-lag 4th-order Butterworth on each marker (T,M,3); invalid samples are bridged by linear
+    interpolation for the filter only and stay flagged invalid."""
+    from scipy.signal import butter, filtfilt
+
+    out = points.copy()
+    if points.shape[0] < 16 or cutoff_hz >= 0.45 * rate_hz:
+        return out
+    b, a = butter(4, cutoff_hz / (0.5 * rate_hz))
+    t = np.arange(points.shape[0])
+    for m in range(points.shape[1]):
+        ok = valid[:, m]
+        if ok.sum() < 2:
+            continue
+        filled = np.stack([np.interp(t, t[ok], points[ok, m, k]) for k in range(3)], axis=1)
+        out[:, m] = filtfilt(b, a, filled, axis=0)
+    return out
+
+
+def _quintic(u: float) -> float:
+    u = min(max(u, 0.0), 1.0)
+    return u**3 * (10 - 15 * u + 6 * u * u)
+
+
+def planned_zmp(model: pin.Model, q: np.ndarray, rate_hz: float) -> np.ndarray:
+    """(T,3) multibody ZMP on the floor (z=0) from COM acceleration and centroidal angular momentum.
+
+    p_x = c_x - (c_z m c''_x + L'_y) / (m (c''_z + g)),  p_y = c_y - (c_z m c''_y - L'_x) / (m (c''_z + g)),
+    with L the angular momentum about the COM. Derivatives by Savitzky-Golay over ~100 ms.
+    """
+    data = model.createData()
+    dt = 1.0 / rate_hz
+    n = q.shape[0]
+    v = np.zeros((n, model.nv))
+    for f in range(n):
+        a, b = max(f - 1, 0), min(f + 1, n - 1)
+        v[f] = pin.difference(model, q[a], q[b]) / ((b - a) * dt)
+    com = np.zeros((n, 3))
+    ang = np.zeros((n, 3))
+    for f in range(n):
+        pin.computeCentroidalMomentum(model, data, q[f], v[f])
+        com[f] = data.com[0]
+        ang[f] = data.hg.angular
+    mass = float(pin.computeTotalMass(model))
+    window = max(5, int(round(0.10 * rate_hz)) | 1)
+    cdd = savgol_filter(com, window, 3, deriv=2, delta=dt, axis=0, mode="interp")
+    ldot = savgol_filter(ang, window, 3, deriv=1, delta=dt, axis=0, mode="interp")
+    fz = mass * (cdd[:, 2] + G)
+    px = com[:, 0] - (com[:, 2] * mass * cdd[:, 0] + ldot[:, 1]) / fz
+    py = com[:, 1] - (com[:, 2] * mass * cdd[:, 1] - ldot[:, 0]) / fz
+    return np.stack([px, py, np.zeros(n)], axis=1)
+
+
+def signed_distance_inside(polygon: np.ndarray, point: np.ndarray) -> float:
+    """Distance (m) from a point to a convex polygon's boundary (CCW vertices): > 0 inside."""
+    best = np.inf
+    inside = True
+    k = len(polygon)
+    for i in range(k):
+        a, b = polygon[i], polygon[(i + 1) % k]
+        edge = b - a
+        normal = np.array([edge[1], -edge[0]]) / np.linalg.norm(edge)  # outward for CCW
+        d = float((point - a) @ normal)
+        if d > 0:
+            inside = False
+        t = np.clip((point - a) @ edge / (edge @ edge), 0.0, 1.0)
+        best = min(best, float(np.linalg.norm(point - (a + t * edge))))
+    return best if inside else -best
+
+
+@dataclass
+class RetargetOutput:
+    clip: object
+    human: object
+    alignment: Alignment
+    result: RetargetResult
+    retargeter: Retargeter
+
+
+def retarget_clip(clip_or_path, robot_id: str = "cb", alignment_settings: AlignmentSettings | None = None,
+                  ik_settings: IKSettings | None = None, rise_index: int | None = None,
+                  progress: Progress | None = None, cancel: threading.Event | None = None,
+                  alignment: Alignment | None = None) -> RetargetOutput:
+    """Headless pipeline: read the clip, estimate the human COM, align, and solve every frame."""
+    from solvers.clip import load_clip
+    from solvers.human_model import estimate_human
+
+    clip = load_clip(clip_or_path) if isinstance(clip_or_path, (str, Path)) else clip_or_path
+    if rise_index is not None:
+        clip = clip.select_rise(rise_index)
+    human = estimate_human(clip)
+    desc = load_robot(robot_id)
+    if alignment is None:
+        alignment = align(clip, human, desc, alignment_settings)
+    retargeter = Retargeter(clip, human, desc, alignment, ik_settings)
+    result = retargeter.solve_clip(progress=progress, cancel=cancel)
+    return RetargetOutput(clip, human, alignment, result, retargeter)
+
+
+__all__ = ["Retargeter", "RetargetResult", "FrameReport", "RetargetOutput", "retarget_clip",
+           "planned_zmp", "signed_distance_inside", "augmented_urdf", "SolverError"]
