@@ -24,8 +24,8 @@ from solvers.robot_spec import RobotSpec
 # leaning forward enough that the heavy backpack keeps the seated COM over the seat.
 SITTING_COMMAND_RAD: dict[str, float] = {
     "l_hip_pitch": -1.48, "r_hip_pitch": -1.48,
-    "l_knee": 1.70, "r_knee": 1.70,
-    "l_ankle_pitch": -0.22, "r_ankle_pitch": -0.22,
+    "l_knee": 1.88, "r_knee": 1.88,
+    "l_ankle_pitch": -0.40, "r_ankle_pitch": -0.40,
     "waist_pitch": 0.22,
     "l_shoulder_pitch": -0.35, "r_shoulder_pitch": -0.35,
     "l_shoulder_roll": 0.12, "r_shoulder_roll": -0.12,

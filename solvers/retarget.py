@@ -316,6 +316,7 @@ class Retargeter:
         # Smoothing can push the seated-phase target a little past what the seated robot reaches;
         # project it back by tracking it once more with the seat hard, and keep what was reached.
         smoothed[: t_so + 1] = self._seated_pass(smoothed)
+        smoothed = gaussian_filter1d(smoothed, sigma, axis=0, mode="nearest")
         self.robot.state.q = self.q_sit.copy()
         self.robot.update_kinematics()
         self._apply_com_mode(self.settings.com_mode)
@@ -432,16 +433,13 @@ class Retargeter:
             self._apply_com_mode(mode)
 
     def _warm_start(self, frame: int) -> None:
-        if frame <= self.seat_off_frame:
-            # The seated pass already holds a configuration that meets every hard task at this
-            # frame (seat, feet and the COM it defined); start there so the QP stays feasible.
-            self.robot.state.q = self.q_seated[frame].copy()
-        elif frame > 0 and self.solved[frame - 1]:
+        if frame > 0 and self.solved[frame - 1]:
             self.robot.state.q = self.q_frames[frame - 1].copy()
         elif self.solved[frame]:
             self.robot.state.q = self.q_frames[frame].copy()
         elif frame == 0:
-            self.robot.state.q = self.q_sit.copy()
+            # The seated pass's first frame already meets the hard tasks at frame 0.
+            self.robot.state.q = self.q_seated[0].copy()
         self.robot.update_kinematics()
 
     def step(self, frame: int) -> FrameReport:
@@ -512,8 +510,6 @@ class Retargeter:
         cancelled = False
         with self._lock:
             self.solved[:] = False
-            self.robot.state.q = self.q_sit.copy()
-            self.robot.update_kinematics()
             done = 0
             for f in range(self.n_frames):
                 if cancel is not None and cancel.is_set():
