@@ -1,18 +1,123 @@
-"""`sts-studio human`: not implemented yet."""
+"""`sts-studio human CLIP`: human COM and simulated COP from a demonstration clip.
+
+Prints frames, rates, body mass, events, the COP fit (simulated vs measured COP, before and after the
+automatic mass scaling) and, when a ``<clip stem>_truth.npz`` lies beside the clip, the COM error
+against that truth.
+"""
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from solvers.errors import InputError
 from studio.cli import add_json_flag
 
 
+EPILOG = """\
+Reads the clip (C3D, or TRC with an optional OpenSim GRF .mot), fits a 15-segment de Leva model to the
+markers, computes the COM and the simulated COP (multibody ZMP), and scales segment masses (within
++-30 %, total fixed) until the simulated COP matches the measured combined COP. With a feet plate
+only, the fit uses frames after seat-off. A <clip stem>_truth.npz beside the clip adds the COM error.
+
+examples:
+  sts-studio human assets/clips/sts_natural.c3d --json
+  sts-studio human assets/clips/sts_elderly.c3d --plot /tmp/elderly_com.png
+  sts-studio human ../shared/data/real/labval_sts_5cycles.trc --rise 2 --mass-kg 72 --json
+"""
+
+
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("human", help="(not implemented yet)")
+    p = sub.add_parser(
+        "human", help="estimate the human COM and simulated COP from a clip (C3D or TRC)",
+        description="Human COM and simulated COP from a demonstration clip (paper III).",
+        epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("clip", help="a .c3d file, or a .trc file (with --mot for force plates)")
+    p.add_argument("--mot", help="OpenSim GRF .mot file to go with a .trc")
+    p.add_argument("--mass-kg", type=float, help="body mass (default: from the plates while standing still)")
+    p.add_argument("--marker-set", help="marker-set name (default: best match among assets/markersets)")
+    p.add_argument("--rise", type=int, help="analyse only the i-th rise of a multi-cycle recording (0-based)")
+    p.add_argument("--no-scale", action="store_true", help="keep de Leva masses (no COP fit)")
+    p.add_argument("--plot", metavar="FILE.png", help="write COM and COP plots to this PNG")
     add_json_flag(p)
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
-    raise InputError("'human' is not implemented yet")
+    from solvers.clip import load_clip
+    from solvers.events import split_rises
+    from solvers.human_model import com_error_rms, estimate_human
+
+    if args.mass_kg is not None and not 5.0 <= args.mass_kg <= 300.0:
+        raise InputError(f"--mass-kg must be between 5 and 300, got {args.mass_kg}")
+    clip = load_clip(args.clip, mot_path=args.mot, marker_set=args.marker_set)
+    rises = split_rises(clip)
+    if args.rise is not None:
+        clip = clip.select_rise(args.rise)
+    est = estimate_human(clip, mass_kg=args.mass_kg, scale=not args.no_scale)
+    out: dict[str, Any] = {
+        "clip": str(args.clip),
+        "marker_set": clip.marker_set,
+        "frames": clip.n_frames,
+        "rate_hz": clip.rate_hz,
+        "duration_s": clip.duration_s,
+        "plates": {p.name: p.role for p in clip.plates},
+        "rises": len(rises),
+        "mass_kg": est.mass_kg,
+        "mass_source": est.mass_source,
+        "onset_s": clip.events.get("onset"),
+        "seat_off_s": clip.events.get("seat_off"),
+        "end_of_rise_s": clip.events.get("end_of_rise"),
+        "cop_fit_frames": est.cop_fit_frames,
+        "cop_valid_frames": int(est.valid_cop_mask.sum()),
+        "cop_rms_m": est.cop_rms_m,
+        "cop_rms_before_scaling_m": est.cop_rms_before_scaling_m,
+        "com_rise_m": float(np.nanmax(est.com_m[:, 2]) - np.nanmin(est.com_m[:, 2])),
+        "mass_scale": est.mass_scale,
+    }
+    truth = Path(args.clip).with_name(Path(args.clip).stem + "_truth.npz")
+    if truth.exists() and args.rise is None:
+        with np.load(truth) as t:
+            com_true = t["com_m"]
+        if len(com_true) == clip.n_frames:
+            out["com_error_rms_m"] = com_error_rms(est.com_m, com_true)
+            out["com_error_rms_before_scaling_m"] = com_error_rms(est.com_before_scaling_m, com_true)
+    if args.plot:
+        out["plot"] = str(_plot(est, clip, Path(args.plot)))
+    return out
+
+
+def _plot(est, clip, path: Path) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    t = est.time_s
+    fig, axes = plt.subplots(3, 1, figsize=(8, 9), sharex=True)
+    axes[0].plot(t, est.com_m[:, 0], label="COM x")
+    axes[0].plot(t, est.cop_sim_m[:, 0], label="simulated COP x", alpha=0.8)
+    axes[0].plot(t, est.cop_measured_m[:, 0], label="measured COP x", alpha=0.8)
+    axes[0].set_ylabel("x (m)")
+    axes[1].plot(t, est.com_m[:, 2], label="COM z")
+    axes[1].set_ylabel("z (m)")
+    err = np.linalg.norm(est.cop_sim_m[:, :2] - est.cop_measured_m[:, :2], axis=1)
+    axes[2].plot(t, np.where(est.valid_cop_mask, err, np.nan), label="|COP sim - measured|")
+    axes[2].set_ylabel("COP error (m)")
+    axes[2].set_xlabel("time (s)")
+    for name, ts in clip.events.items():
+        for ax in axes:
+            ax.axvline(ts, color="grey", lw=0.8, ls="--")
+        axes[0].text(ts, axes[0].get_ylim()[1], name, fontsize=7, va="top")
+    for ax in axes:
+        ax.legend(fontsize=8)
+        ax.grid(alpha=0.3)
+    fig.suptitle(f"{Path(clip.source).name}: COM and COP")
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

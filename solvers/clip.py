@@ -1,0 +1,263 @@
+"""One recorded (or generated) human demonstration: markers, force plates and sit-to-stand events.
+
+Frames and units (after :func:`load_clip`):
+- World frame: Z up, X forward (the direction the person rises toward), Y to the person's left,
+  origin on the floor midway between the ankles at the first frame.
+- Positions in metres, forces in newtons, moments in newton-metres, times in seconds from the first
+  frame of the clip.
+- ``ForcePlate.force_n`` is the force the plate exerts on the person (the ground reaction, +Z when
+  loaded). ``ForcePlate.moment_nm`` is the free moment about the plate's COP, in the world frame
+  (only its Z component is non-zero for an ideal plate), so that the moment about the world origin is
+  ``cop x force + moment``.
+"""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from solvers.errors import InputError
+
+# Below this vertical load (N) a plate's COP is meaningless and is reported as NaN.
+COP_MIN_FORCE_N = 20.0
+
+
+@dataclass
+class ForcePlate:
+    """One force plate, sampled at its own rate, in the world frame.
+
+    ``corners_m`` (4,3) are the plate's surface corners. ``role`` is 'chair' (under the chair),
+    'feet' (under the feet) or 'unknown'.
+    """
+
+    name: str
+    rate_hz: float
+    force_n: np.ndarray
+    moment_nm: np.ndarray
+    cop_m: np.ndarray
+    corners_m: np.ndarray
+    role: str = "unknown"
+
+    @property
+    def n_samples(self) -> int:
+        return int(self.force_n.shape[0])
+
+    @property
+    def time_s(self) -> np.ndarray:
+        return np.arange(self.n_samples) / self.rate_hz
+
+    def moment_about_origin_nm(self) -> np.ndarray:
+        """(N,3) moment of the plate wrench about the world origin (N m); zero where the COP is NaN."""
+        cop = np.nan_to_num(self.cop_m)
+        return np.cross(cop, self.force_n) + self.moment_nm
+
+    def transformed(self, rotation: np.ndarray, translation: np.ndarray) -> "ForcePlate":
+        """The same plate in a new frame, ``x_new = R x_old + t``."""
+        r = np.asarray(rotation)
+        return dataclasses.replace(
+            self,
+            force_n=self.force_n @ r.T,
+            moment_nm=self.moment_nm @ r.T,
+            cop_m=self.cop_m @ r.T + translation,
+            corners_m=self.corners_m @ r.T + translation,
+        )
+
+    def trimmed(self, t0_s: float, t1_s: float) -> "ForcePlate":
+        i0 = int(round(t0_s * self.rate_hz))
+        i1 = int(round(t1_s * self.rate_hz))
+        sl = slice(max(i0, 0), max(min(i1, self.n_samples), 0))
+        return dataclasses.replace(
+            self, force_n=self.force_n[sl], moment_nm=self.moment_nm[sl], cop_m=self.cop_m[sl]
+        )
+
+
+def cop_from_wrench(force_n: np.ndarray, moment_origin_nm: np.ndarray, height_m: float = 0.0,
+                    min_force_n: float = COP_MIN_FORCE_N) -> np.ndarray:
+    """(N,3) COP on the horizontal plane z=height_m of a wrench given about the world origin.
+
+    NaN where the vertical force is below ``min_force_n``.
+    """
+    f = np.asarray(force_n, float)
+    m = np.asarray(moment_origin_nm, float)
+    fz = f[:, 2]
+    ok = fz > min_force_n
+    safe = np.where(ok, fz, 1.0)
+    cop = np.stack(
+        [(height_m * f[:, 0] - m[:, 1]) / safe, (m[:, 0] + height_m * f[:, 1]) / safe,
+         np.full_like(fz, height_m)], axis=1)
+    cop[~ok] = np.nan
+    return cop
+
+
+@dataclass
+class Clip:
+    """Markers (T,M,3, m, world frame), force plates and events of one demonstration."""
+
+    markers: np.ndarray
+    labels: list[str]
+    valid: np.ndarray
+    rate_hz: float
+    plates: list[ForcePlate] = field(default_factory=list)
+    events: dict[str, float] = field(default_factory=dict)
+    source: str = ""
+    landmarks: dict[str, int] = field(default_factory=dict)
+    marker_set: str = ""
+    # Seconds of the original recording at this clip's first frame (non-zero after select_rise).
+    time_offset_s: float = 0.0
+    # Marker columns whose gaps were too long to fill (label -> list of (start_s, end_s)).
+    long_gaps: dict[str, list[tuple[float, float]]] = field(default_factory=dict)
+
+    @property
+    def n_frames(self) -> int:
+        return int(self.markers.shape[0])
+
+    @property
+    def time_s(self) -> np.ndarray:
+        return np.arange(self.n_frames) / self.rate_hz
+
+    @property
+    def duration_s(self) -> float:
+        return (self.n_frames - 1) / self.rate_hz if self.n_frames else 0.0
+
+    def has(self, landmark: str) -> bool:
+        return landmark in self.landmarks
+
+    def marker(self, landmark: str) -> np.ndarray:
+        """(T,3) trajectory of a landmark (m, world). Raises InputError if the set lacks it."""
+        if landmark not in self.landmarks:
+            raise InputError(f"clip {Path(self.source).name!r} has no marker for landmark {landmark!r}")
+        return self.markers[:, self.landmarks[landmark], :]
+
+    def plate(self, role: str) -> ForcePlate | None:
+        for p in self.plates:
+            if p.role == role:
+                return p
+        return None
+
+    def combined_wrench(self) -> tuple[np.ndarray, np.ndarray, float]:
+        """Sum of all plate wrenches: force (N,3) N, moment about the world origin (N,3) N m, rate."""
+        if not self.plates:
+            raise InputError(f"clip {Path(self.source).name!r} has no force plates")
+        rate = self.plates[0].rate_hz
+        n = min(p.n_samples for p in self.plates)
+        force = np.zeros((n, 3))
+        moment = np.zeros((n, 3))
+        for p in self.plates:
+            if abs(p.rate_hz - rate) > 1e-6:
+                raise InputError("force plates with different rates cannot be combined")
+            force += p.force_n[:n]
+            moment += p.moment_about_origin_nm()[:n]
+        return force, moment, rate
+
+    def combined_cop(self) -> tuple[np.ndarray, np.ndarray]:
+        """Combined COP of all plates on the floor (N,3, m; NaN where unloaded) and total force (N,3, N)."""
+        force, moment, _ = self.combined_wrench()
+        return cop_from_wrench(force, moment), force
+
+    def select_rise(self, i: int) -> "Clip":
+        """A trimmed copy holding the i-th rise (see :func:`solvers.events.split_rises`).
+
+        Times restart at 0; ``time_offset_s`` keeps where the piece started in the recording.
+        """
+        from solvers.events import detect_events, split_rises
+
+        rises = split_rises(self)
+        if not 0 <= i < len(rises):
+            raise InputError(f"rise {i} does not exist: the clip has {len(rises)} rise(s)")
+        f0, f1 = rises[i]
+        return self.trimmed(f0, f1, detect=detect_events)
+
+    def trimmed(self, f0: int, f1: int, detect=None) -> "Clip":
+        """Frames [f0, f1) as a new clip, plates cut to the same time span."""
+        t0, t1 = f0 / self.rate_hz, f1 / self.rate_hz
+        out = dataclasses.replace(
+            self,
+            markers=self.markers[f0:f1].copy(),
+            valid=self.valid[f0:f1].copy(),
+            plates=[p.trimmed(t0, t1) for p in self.plates],
+            events={},
+            time_offset_s=self.time_offset_s + t0,
+        )
+        if detect is not None:
+            out.events = detect(out)
+        return out
+
+
+def load_clip(path: str | Path, mot_path: str | Path | None = None, marker_set: str | None = None,
+              fill_gaps: bool = True) -> Clip:
+    """Read a C3D or TRC (+ optional OpenSim GRF .mot) file into a normalised :class:`Clip`.
+
+    Steps: read (SI units), resolve the marker set (best match unless ``marker_set`` names one),
+    normalise to the world frame, fill short gaps, assign plate roles, detect events.
+    """
+    from solvers import c3d_io, events, frames, markerset, trc_io
+
+    p = Path(path)
+    if not p.exists():
+        raise InputError(f"file not found: {p}")
+    suffix = p.suffix.lower()
+    if suffix == ".c3d":
+        raw = c3d_io.read_c3d(p)
+    elif suffix == ".trc":
+        raw = trc_io.read_trc(p, mot_path=mot_path)
+    else:
+        raise InputError(f"unsupported file type {p.suffix!r} for {p.name}: expected .c3d or .trc")
+    mset = markerset.resolve(raw.labels, marker_set)
+    clip = Clip(
+        markers=raw.markers_m,
+        labels=list(raw.labels),
+        valid=raw.valid,
+        rate_hz=raw.rate_hz,
+        plates=raw.plates,
+        events={},
+        source=str(p),
+        landmarks=mset.landmark_columns,
+        marker_set=mset.name,
+    )
+    if fill_gaps:
+        fill_marker_gaps(clip)
+    clip = frames.normalise(clip)
+    events.assign_plate_roles(clip)
+    clip.events = events.detect_events(clip)
+    return clip
+
+
+# Gaps up to this long are filled by cubic interpolation; longer ones are flagged and left NaN.
+MAX_FILL_GAP_S = 0.2
+
+
+def fill_marker_gaps(clip: Clip, max_gap_s: float = MAX_FILL_GAP_S, context: int = 15) -> Clip:
+    """Fill short interior gaps of each marker in place.
+
+    Each gap gets a cubic least-squares fit through up to ``context`` valid samples on either side
+    (a fit, not an interpolating spline, so marker noise at the gap edges does not make it swing).
+    Longer gaps and gaps at the ends stay NaN, stay invalid, and are listed in ``clip.long_gaps``.
+    """
+    t = clip.time_s
+    max_len = int(round(max_gap_s * clip.rate_hz))
+    for j, label in enumerate(clip.labels):
+        ok = clip.valid[:, j]
+        if ok.all():
+            continue
+        if not ok.any():
+            clip.long_gaps[label] = [(0.0, clip.duration_s)]
+            continue
+        edges = np.diff(np.concatenate([[0], (~ok).astype(int), [0]]))
+        starts, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
+        good = np.flatnonzero(ok)
+        for s, e in zip(starts, ends):
+            before = good[good < s][-context:]
+            after = good[good >= e][:context]
+            if s > 0 and e < clip.n_frames and e - s <= max_len and len(before) >= 2 and len(after) >= 2:
+                idx = np.concatenate([before, after])
+                tc = t[idx].mean()
+                deg = min(3, len(idx) - 1)
+                coef = np.polyfit(t[idx] - tc, clip.markers[idx, j, :], deg)
+                tt = t[s:e] - tc
+                clip.markers[s:e, j, :] = np.stack([np.polyval(coef[:, k], tt) for k in range(3)], axis=1)
+                clip.valid[s:e, j] = True
+            else:
+                clip.long_gaps.setdefault(label, []).append((float(t[s]), float(t[e - 1])))
+    return clip

@@ -1,0 +1,472 @@
+"""Human skeletal model: joint centres from markers, de Leva (1996) segment inertias, whole-body COM,
+simulated COP (multibody ZMP) and automatic mass scaling against the measured COP.
+
+All positions in metres in the clip's world frame (Z up, X forward, Y left; floor at z=0).
+
+Segments (15): head, thorax (de Leva upper + middle trunk), pelvis (lower trunk), and per side upper
+arm, forearm, hand, thigh, shank, foot. Each runs from a proximal to a distal point; its COM lies at
+``com_fraction`` of the way, and its transverse inertia is ``m (r L)^2`` with ``r`` the mean of de
+Leva's sagittal and transverse radii of gyration (spin about the long axis is ignored).
+
+The simulated COP is where the ground reaction that the model's motion needs crosses the floor:
+    F = sum m_i (a_i + g z),  M_O = sum [c_i x m_i (a_i + g z) + dH_i/dt],
+    cop_x = -M_y / F_z,  cop_y = M_x / F_z,
+with dH_i/dt = I_i (u_i x u_i'') for a segment of unit axis u_i. Derivatives use Savitzky-Golay
+filters; the measured COP is smoothed by the same filter so both see the same bandwidth.
+"""
+from __future__ import annotations
+
+import logging
+import warnings
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.optimize import least_squares
+from scipy.signal import savgol_filter
+
+from solvers.clip import Clip, cop_from_wrench
+from solvers.errors import InputError
+
+log = logging.getLogger(__name__)
+
+GRAVITY = 9.81
+# Bounds of the automatic scaling, per segment mass fraction (symmetric segments share a factor).
+MASS_SCALE_BOUNDS = (0.7, 1.3)
+DEFAULT_MASS_KG = 70.0
+SG_WINDOW_S = 0.21
+SG_ORDER = 3
+
+# Half widths from a lateral marker to the joint centre (m), used when no medial marker exists
+# (Plug-in-Gait style: half the joint width plus a marker radius).
+KNEE_HALF_WIDTH_M = 0.05
+ANKLE_HALF_WIDTH_M = 0.035
+ELBOW_HALF_WIDTH_M = 0.035
+SHOULDER_OFFSET_M = 0.05
+# de Leva lower-trunk length as a fraction of the neck-to-mid-hip distance (145.7 / 603.3 mm).
+LUMBAR_FRACTION = 0.2415
+# Head markers sit at this fraction of the neck-to-vertex length.
+HEAD_MARKER_FRACTION = 0.625
+
+
+@dataclass(frozen=True)
+class Segment:
+    name: str
+    proximal: str
+    distal: str
+    mass_fraction: float
+    com_fraction: float  # from proximal to distal
+    gyration: float  # transverse radius of gyration / length
+    group: str  # scaling group: symmetric segments share one factor
+
+
+def _seg(name, prox, dist, mf, cf, r_sag, r_tr, group=None) -> Segment:
+    return Segment(name, prox, dist, mf, cf, 0.5 * (r_sag + r_tr), group or name)
+
+
+# de Leva (1996), male table. Thorax = upper + middle trunk combined (CERV -> OMPH).
+DE_LEVA: tuple[Segment, ...] = (
+    _seg("head", "head_top", "neck", 0.0694, 0.5976, 0.362, 0.376),
+    _seg("thorax", "neck", "lumbar", 0.3229, 0.507, 0.391, 0.33),
+    _seg("pelvis", "lumbar", "mid_hip", 0.1117, 0.6115, 0.615, 0.551),
+    *(s for side in "lr" for s in (
+        _seg(f"upper_arm_{side}", f"shoulder_{side}", f"elbow_{side}", 0.0271, 0.5772, 0.285, 0.269, "upper_arm"),
+        _seg(f"forearm_{side}", f"elbow_{side}", f"wrist_{side}", 0.0162, 0.4574, 0.276, 0.265, "forearm"),
+        _seg(f"hand_{side}", f"wrist_{side}", f"hand_{side}", 0.0061, 0.7900, 0.628, 0.513, "hand"),
+        _seg(f"thigh_{side}", f"hip_{side}", f"knee_{side}", 0.1416, 0.4095, 0.329, 0.329, "thigh"),
+        _seg(f"shank_{side}", f"knee_{side}", f"ankle_{side}", 0.0433, 0.4459, 0.255, 0.249, "shank"),
+        _seg(f"foot_{side}", f"heel_{side}", f"toe_{side}", 0.0137, 0.4415, 0.257, 0.245, "foot"),
+    )),
+)
+
+SKELETON_EDGES: list[tuple[str, str]] = [
+    ("head_top", "neck"), ("neck", "lumbar"), ("lumbar", "mid_hip"), ("hip_l", "hip_r"),
+    *(e for s in "lr" for e in (
+        ("neck", f"shoulder_{s}"), (f"shoulder_{s}", f"elbow_{s}"), (f"elbow_{s}", f"wrist_{s}"),
+        (f"wrist_{s}", f"hand_{s}"), (f"hip_{s}", f"knee_{s}"), (f"knee_{s}", f"ankle_{s}"),
+        (f"ankle_{s}", f"heel_{s}"), (f"heel_{s}", f"toe_{s}"), (f"ankle_{s}", f"toe_{s}"),
+    )),
+]
+
+
+@dataclass
+class HumanEstimate:
+    """Result of :func:`estimate_human`, at the clip's marker rate."""
+
+    time_s: np.ndarray
+    com_m: np.ndarray  # (T,3)
+    cop_sim_m: np.ndarray  # (T,3), z = 0
+    cop_measured_m: np.ndarray  # (T,3), NaN where no valid measurement
+    valid_cop_mask: np.ndarray  # (T,) frames used for the COP fit and RMS
+    joint_centres: dict[str, np.ndarray]
+    skeleton_edges: list[tuple[str, str]]
+    mass_kg: float
+    mass_source: str  # 'argument' | 'plates' | 'default'
+    segment_masses_kg: dict[str, float]
+    mass_scale: dict[str, float]  # per scaling group
+    cop_rms_m: float
+    cop_rms_before_scaling_m: float
+    com_before_scaling_m: np.ndarray
+    cop_fit_frames: str  # 'all' (chair + feet plates) | 'after_seat_off' | 'none'
+    segments: tuple[Segment, ...] = field(default=DE_LEVA)
+
+
+# ---------------------------------------------------------------- joint centres
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    n = np.linalg.norm(v, axis=-1, keepdims=True)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return v / n
+
+
+def _fill(x: np.ndarray) -> np.ndarray:
+    """Interpolate NaN rows of a (T,3) track over time (joint centres must be continuous)."""
+    ok = np.all(np.isfinite(x), axis=1)
+    if ok.all() or ok.sum() < 2:
+        return x
+    t = np.arange(len(x))
+    return np.stack([np.interp(t, t[ok], x[ok, k]) for k in range(3)], axis=1)
+
+
+def _m(clip: Clip, name: str) -> np.ndarray | None:
+    return _fill(clip.marker(name)) if clip.has(name) else None
+
+
+def _mean(*xs: np.ndarray | None) -> np.ndarray | None:
+    xs = [x for x in xs if x is not None]
+    return None if not xs else sum(xs) / len(xs)
+
+
+def pelvis_frame(clip: Clip) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float, float]:
+    """ISB pelvis frame per frame: origin (mid-ASIS), anterior, up, left axes (T,3), width, depth (m)."""
+    asis_l, asis_r = _m(clip, "asis_l"), _m(clip, "asis_r")
+    back = _mean(_m(clip, "psis_l"), _m(clip, "psis_r"))
+    if back is None:
+        back = _m(clip, "sacrum")
+    if asis_l is None or asis_r is None or back is None:
+        raise InputError("the pelvis needs both ASIS markers and PSIS (or SACR) markers")
+    origin = 0.5 * (asis_l + asis_r)
+    left = _unit(asis_l - asis_r)
+    fwd = origin - back
+    fwd = _unit(fwd - np.sum(fwd * left, axis=1, keepdims=True) * left)
+    up = np.cross(fwd, left)
+    width = float(np.nanmedian(np.linalg.norm(asis_l - asis_r, axis=1)))
+    depth = float(np.nanmedian(np.linalg.norm(origin - back, axis=1)))
+    return origin, fwd, up, left, width, depth
+
+
+def harrington_hip_centres(origin, fwd, up, left, width_m: float, depth_m: float):
+    """Hip joint centres (Harrington et al. 2007, J Biomech 40:595), left and right (T,3) m.
+
+    In mm, in the ISB pelvis frame: x = -0.24 PD - 9.9, y = -0.30 PW - 10.9, z = +-(0.33 PW + 7.3).
+    """
+    pw, pd = width_m * 1000.0, depth_m * 1000.0
+    x = (-0.24 * pd - 9.9) / 1000.0
+    y = (-0.30 * pw - 10.9) / 1000.0
+    z = (0.33 * pw + 7.3) / 1000.0
+    base = origin + x * fwd + y * up
+    return base + z * left, base - z * left
+
+
+def joint_centres(clip: Clip) -> dict[str, np.ndarray]:
+    """Joint centres and segment end points (T,3) m from the clip's landmarks.
+
+    Missing arm or head markers are replaced by a neutral posture (arms hanging along the trunk),
+    so every segment of :data:`DE_LEVA` gets end points.
+    """
+    origin, fwd, up, left, width, depth = pelvis_frame(clip)
+    jc: dict[str, np.ndarray] = {}
+    hip_l, hip_r = harrington_hip_centres(origin, fwd, up, left, width, depth)
+    jc["hip_l"] = _m(clip, "hip_center_l") if clip.has("hip_center_l") else hip_l
+    jc["hip_r"] = _m(clip, "hip_center_r") if clip.has("hip_center_r") else hip_r
+    jc["mid_hip"] = 0.5 * (jc["hip_l"] + jc["hip_r"])
+    jc["neck"] = _neck(clip)
+    trunk_len = float(np.nanmedian(np.linalg.norm(jc["neck"] - jc["mid_hip"], axis=1)))
+    jc["lumbar"] = jc["mid_hip"] + up * (LUMBAR_FRACTION * trunk_len)
+    trunk_up = _unit(jc["neck"] - jc["lumbar"])
+    heads = [m for m in (_m(clip, n) for n in ("head_front_l", "head_front_r", "head_back_l", "head_back_r"))
+             if m is not None]
+    if heads:
+        centre = sum(heads) / len(heads)
+        jc["head_top"] = jc["neck"] + (centre - jc["neck"]) / HEAD_MARKER_FRACTION
+    else:
+        jc["head_top"] = jc["neck"] + trunk_up * (0.45 * trunk_len)
+    for s, sign in (("l", 1.0), ("r", -1.0)):
+        lateral = sign * left
+        sho = _m(clip, f"shoulder_{s}")
+        jc[f"shoulder_{s}"] = (sho - SHOULDER_OFFSET_M * trunk_up if sho is not None
+                               else jc["neck"] + lateral * 0.33 * trunk_len - trunk_up * 0.08 * trunk_len)
+        elb = _pair(clip, f"elbow_lat_{s}", f"elbow_med_{s}", lateral, ELBOW_HALF_WIDTH_M)
+        jc[f"elbow_{s}"] = elb if elb is not None else jc[f"shoulder_{s}"] - trunk_up * 0.55 * trunk_len
+        wr = _mean(_m(clip, f"wrist_radial_{s}"), _m(clip, f"wrist_ulnar_{s}"))
+        jc[f"wrist_{s}"] = wr if wr is not None else jc[f"elbow_{s}"] - trunk_up * 0.48 * trunk_len
+        fin = _m(clip, f"finger_{s}")
+        jc[f"hand_{s}"] = (fin if fin is not None
+                           else jc[f"wrist_{s}"] + _unit(jc[f"wrist_{s}"] - jc[f"elbow_{s}"]) * 0.15 * trunk_len)
+        knee = _pair(clip, f"knee_lat_{s}", f"knee_med_{s}", lateral, KNEE_HALF_WIDTH_M)
+        ankle = _pair(clip, f"ankle_lat_{s}", f"ankle_med_{s}", lateral, ANKLE_HALF_WIDTH_M)
+        if knee is None or ankle is None:
+            raise InputError(f"the {'left' if s == 'l' else 'right'} leg needs knee and ankle markers")
+        jc[f"knee_{s}"], jc[f"ankle_{s}"] = knee, ankle
+        heel = _m(clip, f"heel_{s}")
+        toe = _m(clip, f"toe_{s}")
+        if toe is None:
+            toe = _m(clip, f"metatarsal_5_{s}")
+            if toe is not None:
+                toe = toe - lateral * 0.03
+        if heel is None:
+            heel = ankle - fwd * 0.06 - np.array([0.0, 0.0, 0.04])
+        if toe is None:
+            toe = ankle + fwd * 0.15 - np.array([0.0, 0.0, 0.04])
+        jc[f"heel_{s}"], jc[f"toe_{s}"] = heel, toe
+    return jc
+
+
+def _pair(clip: Clip, lat: str, med: str, lateral: np.ndarray, half_width: float) -> np.ndarray | None:
+    a, b = _m(clip, lat), _m(clip, med)
+    if a is not None and b is not None:
+        return 0.5 * (a + b)
+    if a is not None:
+        return a - lateral * half_width
+    if b is not None:
+        return b + lateral * half_width
+    return None
+
+
+def _neck(clip: Clip) -> np.ndarray:
+    c7 = _m(clip, "c7")
+    front = _m(clip, "clavicle")
+    if front is None:
+        front = _m(clip, "sternum")
+    if c7 is not None and front is not None:
+        return 0.5 * (c7 + front)
+    sho = _mean(_m(clip, "shoulder_l"), _m(clip, "shoulder_r"))
+    if c7 is not None and sho is not None:
+        return 0.5 * (c7 + sho)
+    if c7 is not None:
+        return c7
+    raise InputError("the trunk needs a C7 marker")
+
+
+# ---------------------------------------------------------------- dynamics
+
+
+def _sg(x: np.ndarray, rate_hz: float, deriv: int = 0, window_s: float = SG_WINDOW_S) -> np.ndarray:
+    w = int(round(window_s * rate_hz)) | 1
+    w = min(w, (len(x) - 1) | 1 if len(x) % 2 == 0 else len(x))
+    if w <= SG_ORDER + 1:
+        raise InputError(f"clip too short ({len(x)} frames) for the derivative filter")
+    return savgol_filter(x, w, SG_ORDER, deriv=deriv, delta=1.0 / rate_hz, axis=0)
+
+
+@dataclass
+class SegmentTerms:
+    """Per-segment trajectories and the mass-linear terms of the ground wrench."""
+
+    com: np.ndarray  # (S,T,3) segment COMs
+    force: np.ndarray  # (S,T,3) ground force per unit mass: a + g z
+    moment: np.ndarray  # (S,T,3) moment about the origin per unit mass
+    names: list[str]
+
+
+def segment_terms(jc: dict[str, np.ndarray], rate_hz: float,
+                  segments: tuple[Segment, ...] = DE_LEVA) -> SegmentTerms:
+    """COM, acceleration and angular-momentum-rate terms of each segment (per kg of segment)."""
+    coms, forces, moments = [], [], []
+    g = np.array([0.0, 0.0, GRAVITY])
+    for s in segments:
+        p, d = jc[s.proximal], jc[s.distal]
+        c = p + s.com_fraction * (d - p)
+        c_s = _sg(c, rate_hz)
+        a = _sg(c, rate_hz, deriv=2)
+        axis = d - p
+        length = float(np.nanmedian(np.linalg.norm(axis, axis=1)))
+        u = _unit(_sg(axis, rate_hz))
+        u_dd = _sg(_unit(axis), rate_hz, deriv=2)
+        hdot = (s.gyration * length) ** 2 * np.cross(u, u_dd)
+        f = a + g
+        coms.append(c_s)
+        forces.append(f)
+        moments.append(np.cross(c_s, f) + hdot)
+    return SegmentTerms(np.stack(coms), np.stack(forces), np.stack(moments), [s.name for s in segments])
+
+
+def com_and_cop(terms: SegmentTerms, masses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Whole-body COM (T,3) and simulated COP on the floor (T,3) for segment masses (S,) kg."""
+    m = masses[:, None, None]
+    com = (m * terms.com).sum(0) / masses.sum()
+    f = (m * terms.force).sum(0)
+    mo = (m * terms.moment).sum(0)
+    return com, cop_from_wrench(f, mo, min_force_n=-np.inf)
+
+
+def measured_cop(clip: Clip) -> tuple[np.ndarray, np.ndarray]:
+    """Combined plate COP (T,3) and vertical force (T,) at the marker frames, smoothed like the model."""
+    force, moment, rate = clip.combined_wrench()
+    t_plate = np.arange(len(force)) / rate
+    t = clip.time_s
+    # Box-average over each marker frame, then the same Savitzky-Golay smoothing as the model terms.
+    half = 0.5 / clip.rate_hz
+    cs_f = np.vstack([np.zeros((1, 3)), np.cumsum(force, axis=0)])
+    cs_m = np.vstack([np.zeros((1, 3)), np.cumsum(moment, axis=0)])
+    i0 = np.clip(np.searchsorted(t_plate, t - half), 0, len(force) - 1)
+    i1 = np.clip(np.searchsorted(t_plate, t + half), 1, len(force))
+    i1 = np.maximum(i1, i0 + 1)
+    n = (i1 - i0)[:, None]
+    f = (cs_f[i1] - cs_f[i0]) / n
+    mo = (cs_m[i1] - cs_m[i0]) / n
+    f = _sg(f, clip.rate_hz)
+    mo = _sg(mo, clip.rate_hz)
+    beyond = t > t_plate[-1] + 1e-9
+    cop = cop_from_wrench(f, mo, min_force_n=50.0)
+    cop[beyond] = np.nan
+    return cop, f[:, 2]
+
+
+def body_mass_from_plates(clip: Clip) -> float | None:
+    """Body mass (kg) from the total vertical plate force in the stillest 0.5 s window.
+
+    Without a chair plate only frames after seat-off count (seated, the chair carries part of the
+    weight).
+    """
+    if not clip.plates:
+        return None
+    force, _, rate = clip.combined_wrench()
+    fz = force[:, 2]
+    start = 0
+    if clip.plate("chair") is None:
+        t0 = clip.events.get("end_of_rise", clip.events.get("seat_off"))
+        if t0 is None:
+            return None
+        start = int(t0 * rate)
+    w = int(0.5 * rate)
+    if len(fz) - start < w // 2:
+        return None
+    w = min(w, len(fz) - start)
+    seg = fz[start:]
+    csum = np.cumsum(np.concatenate([[0.0], seg]))
+    csq = np.cumsum(np.concatenate([[0.0], seg ** 2]))
+    means = (csum[w:] - csum[:-w]) / w
+    var = (csq[w:] - csq[:-w]) / w - means ** 2
+    k = int(np.argmin(var))
+    mass = float(means[k] / GRAVITY)
+    return mass if mass > 5.0 else None
+
+
+# ---------------------------------------------------------------- scaling
+
+
+def _group_index(segments: tuple[Segment, ...]) -> tuple[list[str], np.ndarray]:
+    groups: list[str] = []
+    for s in segments:
+        if s.group not in groups:
+            groups.append(s.group)
+    return groups, np.array([groups.index(s.group) for s in segments])
+
+
+def segment_masses(mass_kg: float, scale: np.ndarray, segments: tuple[Segment, ...] = DE_LEVA) -> np.ndarray:
+    """Segment masses (S,) kg: fractions times per-group scale, renormalised to the body mass."""
+    _, gi = _group_index(segments)
+    f = np.array([s.mass_fraction for s in segments]) * scale[gi]
+    return mass_kg * f / f.sum()
+
+
+def _cop_rms(cop_sim: np.ndarray, cop_meas: np.ndarray, mask: np.ndarray) -> float:
+    if not mask.any():
+        return float("nan")
+    d = cop_sim[mask, :2] - cop_meas[mask, :2]
+    return float(np.sqrt(np.mean(np.sum(d ** 2, axis=1))))
+
+
+def fit_mass_scale(terms: SegmentTerms, mass_kg: float, cop_meas: np.ndarray, mask: np.ndarray,
+                   segments: tuple[Segment, ...] = DE_LEVA, regularisation: float = 0.01) -> np.ndarray:
+    """Per-group mass scale factors minimising the simulated-vs-measured COP error (least squares).
+
+    Factors stay within :data:`MASS_SCALE_BOUNDS`; the total mass stays fixed. A small pull towards
+    1 keeps groups the COP cannot see at their de Leva values.
+    """
+    groups, _ = _group_index(segments)
+    n = int(mask.sum())
+    sub = SegmentTerms(terms.com[:, mask], terms.force[:, mask], terms.moment[:, mask], terms.names)
+    target = cop_meas[mask, :2]
+    lam = regularisation * np.sqrt(n)
+
+    def residual(x: np.ndarray) -> np.ndarray:
+        _, cop = com_and_cop(sub, segment_masses(mass_kg, x, segments))
+        return np.concatenate([(cop[:, :2] - target).ravel(), lam * (x - 1.0)])
+
+    x0 = np.ones(len(groups))
+    res = least_squares(residual, x0, bounds=MASS_SCALE_BOUNDS, x_scale=0.1, method="trf")
+    return res.x
+
+
+# ---------------------------------------------------------------- entry point
+
+
+def estimate_human(clip: Clip, mass_kg: float | None = None, scale: bool = True,
+                   segments: tuple[Segment, ...] = DE_LEVA) -> HumanEstimate:
+    """COM, simulated COP and (optionally) COP-fitted segment masses for a clip.
+
+    COP frames: with a chair plate and a feet plate, the combined COP of both on every loaded frame;
+    with feet plates only, frames from seat-off + 0.05 s on (before that the chair carries load
+    nobody measures).
+    """
+    jc = joint_centres(clip)
+    terms = segment_terms(jc, clip.rate_hz, segments)
+    source = "argument"
+    if mass_kg is None:
+        mass_kg = body_mass_from_plates(clip)
+        source = "plates"
+        if mass_kg is None:
+            mass_kg, source = DEFAULT_MASS_KG, "default"
+            log.warning("no body mass given and none measurable from plates; using %.0f kg", mass_kg)
+    if mass_kg <= 0:
+        raise InputError(f"body mass must be positive, got {mass_kg}")
+    t = clip.time_s
+    cop_meas = np.full((clip.n_frames, 3), np.nan)
+    mask = np.zeros(clip.n_frames, dtype=bool)
+    fit_frames = "none"
+    if clip.plates:
+        cop_meas, fz = measured_cop(clip)
+        mask = np.all(np.isfinite(cop_meas[:, :2]), axis=1) & (fz > 0.2 * mass_kg * GRAVITY)
+        if clip.plate("chair") is not None:
+            fit_frames = "all"
+        else:
+            fit_frames = "after_seat_off"
+            so = clip.events.get("seat_off")
+            if so is None:
+                # Without a seat-off time the feet plate alone is trusted only if the person never sat.
+                so = 0.0 if not clip.events else clip.duration_s
+            mask &= t >= so + 0.05
+        edge = int(round(0.5 * SG_WINDOW_S * clip.rate_hz))
+        mask[:edge] = False
+        if edge:
+            mask[-edge:] = False
+    groups, _ = _group_index(segments)
+    x = np.ones(len(groups))
+    masses0 = segment_masses(mass_kg, x, segments)
+    com0, cop0 = com_and_cop(terms, masses0)
+    rms0 = _cop_rms(cop0, cop_meas, mask)
+    if scale and mask.sum() > 10:
+        x = fit_mass_scale(terms, mass_kg, cop_meas, mask, segments)
+    masses = segment_masses(mass_kg, x, segments)
+    com, cop = com_and_cop(terms, masses)
+    rms = _cop_rms(cop, cop_meas, mask)
+    return HumanEstimate(
+        time_s=t, com_m=com, cop_sim_m=cop, cop_measured_m=cop_meas, valid_cop_mask=mask,
+        joint_centres=jc, skeleton_edges=list(SKELETON_EDGES), mass_kg=float(mass_kg), mass_source=source,
+        segment_masses_kg={s.name: float(m) for s, m in zip(segments, masses)},
+        mass_scale={g: float(v) for g, v in zip(groups, x)},
+        cop_rms_m=rms, cop_rms_before_scaling_m=rms0, com_before_scaling_m=com0,
+        cop_fit_frames=fit_frames, segments=segments,
+    )
+
+
+def com_error_rms(com_m: np.ndarray, truth_m: np.ndarray) -> float:
+    """RMS of the 3-D distance between two COM tracks (m), over frames where both are finite."""
+    n = min(len(com_m), len(truth_m))
+    d = com_m[:n] - truth_m[:n]
+    ok = np.all(np.isfinite(d), axis=1)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return float(np.sqrt(np.mean(np.sum(d[ok] ** 2, axis=1))))

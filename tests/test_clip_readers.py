@@ -1,0 +1,241 @@
+"""Clip readers: C3D (markers, TYPE-2 plates), TRC + GRF .mot, marker sets, frames, gaps, events."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import ezc3d
+import numpy as np
+import pytest
+
+from solvers import markerset
+from solvers.c3d_io import PlateSpec, read_c3d, read_plates_file_frame, write_c3d
+from solvers.clip import Clip, fill_marker_gaps, load_clip
+from solvers.demonstrator import ELDERLY_CLIP, NATURAL_CLIP
+from solvers.errors import InputError
+from solvers.landmarks import LANDMARKS
+from solvers.trc_io import read_trc
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def natural() -> Clip:
+    return load_clip(ROOT / NATURAL_CLIP)
+
+
+def _one_plate_file(tmp_path: Path, origin=(0.0, 0.0, -0.04)) -> tuple[Path, np.ndarray, np.ndarray]:
+    t = 20
+    markers = np.random.default_rng(0).normal(0, 0.1, (t, 2, 3)) + [0, 0, 1.0]
+    n = t * 10
+    force = np.tile([5.0, -3.0, -600.0], (n, 1))  # action on a z-down plate... any values will do
+    moment = np.tile([12.0, -30.0, 1.5], (n, 1))
+    corners = np.array([[0.25, -0.25, 0], [-0.25, -0.25, 0], [-0.25, 0.25, 0], [0.25, 0.25, 0]])
+    spec = PlateSpec(corners_m=corners, origin_m=np.array(origin), force_n=force, moment_nm=moment)
+    path = write_c3d(tmp_path / "one.c3d", ["A", "B"], markers, 100.0, [spec], analog_rate_hz=1000.0)
+    return path, markers, corners
+
+
+def test_c3d_writer_round_trips_markers_in_metres(tmp_path):
+    path, markers, _ = _one_plate_file(tmp_path)
+    raw = read_c3d(path)
+    assert raw.labels == ["A", "B"]
+    assert raw.rate_hz == 100.0
+    np.testing.assert_allclose(raw.markers_m, markers, atol=1e-6)
+
+
+def test_plate_wrench_matches_ezc3d_force_platform_output(tmp_path):
+    path, _, _ = _one_plate_file(tmp_path)
+    c = ezc3d.c3d(str(path), extract_forceplat_data=True)
+    ref = c["data"]["platform"][0]
+    mine = read_plates_file_frame(ezc3d.c3d(str(path)))[0]
+    np.testing.assert_allclose(mine.force, ref["force"].T, atol=1e-6)
+    np.testing.assert_allclose(mine.cop, ref["center_of_pressure"].T, atol=1e-6)
+    np.testing.assert_allclose(mine.moment, ref["moment"].T, atol=1e-6)
+
+
+def test_plate_force_is_ground_reaction_pointing_up(tmp_path):
+    path, _, _ = _one_plate_file(tmp_path)
+    plate = read_c3d(path).plates[0]
+    # Plate axes are z-down, the channel Fz=-600 N is the action: the reaction is +600 N up.
+    assert np.allclose(plate.force_n[:, 2], 600.0)
+    # COP = surface centre + (-My/Fz, Mx/Fz) in plate axes, with the ORIGIN moment transfer.
+    assert np.all(np.abs(plate.cop_m[:, :2]) < 0.25)
+
+
+def test_demo_clip_normalised_to_world_frame(natural):
+    ankles = 0.5 * (natural.marker("ankle_lat_l") + natural.marker("ankle_lat_r"))
+    np.testing.assert_allclose(ankles[0, :2], 0.0, atol=3e-3)
+    # Floor at z=0: the plate surfaces.
+    for p in natural.plates:
+        np.testing.assert_allclose(p.corners_m[:, 2], 0.0, atol=1e-9)
+    pelvis = natural.marker("asis_l")
+    assert pelvis[-1, 0] - pelvis[0, 0] > 0.2  # rises toward +X
+    assert pelvis[-1, 2] - pelvis[0, 2] > 0.3  # Z up
+    assert natural.marker("asis_l")[0, 1] > natural.marker("asis_r")[0, 1]  # Y left
+
+
+def test_demo_clip_plate_roles_and_combined_cop(natural):
+    assert natural.plate("chair") is not None and natural.plate("feet") is not None
+    cop, force = natural.combined_cop()
+    assert cop.shape == force.shape == (natural.plate("feet").n_samples, 3)
+    total_weight = np.mean(force[-200:, 2])
+    assert 660 < total_weight < 675  # 68 kg
+    assert np.all(np.isfinite(cop[:, :2]))
+
+
+def test_events_on_demo_clip(natural):
+    ev = natural.events
+    assert set(ev) == {"onset", "seat_off", "end_of_rise"}
+    assert ev["onset"] < ev["seat_off"] < ev["end_of_rise"]
+    assert abs(ev["seat_off"] - 1.0) < 0.06
+
+
+def test_y_up_metre_c3d_reads_like_z_up_mm(tmp_path, natural):
+    raw = read_c3d(ROOT / NATURAL_CLIP)
+    # Z-up file axes -> Y-up: (x, y, z) -> (x, z, -y)
+    r = np.array([[1.0, 0, 0], [0, 0, 1.0], [0, -1.0, 0]])
+    xyz = raw.markers_m @ r.T
+    path = write_c3d(tmp_path / "yup.c3d", raw.labels, xyz, raw.rate_hz)
+    clip = load_clip(path)
+    lab = natural.landmarks
+    for name in ("asis_l", "c7", "ankle_lat_r"):
+        a = clip.marker(name)
+        b = natural.markers[:, lab[name], :]
+        np.testing.assert_allclose(a[:, 2] - a[0, 2], b[:, 2] - b[0, 2], atol=1e-3)
+        np.testing.assert_allclose(a[:, 0], b[:, 0], atol=5e-3)
+
+
+def _write_trc(path: Path, labels: list[str], xyz_mm: np.ndarray, rate: float = 100.0, drop_cell=False) -> None:
+    t, m, _ = xyz_mm.shape
+    lines = ["PathFileType\t4\t(X/Y/Z)\ttest.trc",
+             "DataRate\tCameraRate\tNumFrames\tNumMarkers\tUnits\tOrigDataRate\tOrigDataStartFrame\tOrigNumFrames",
+             f"{rate}\t{rate}\t{t}\t{m}\tmm\t{rate}\t1\t{t}",
+             "Frame#\tTime\t" + "\t\t\t".join(labels) + "\t\t\t",
+             "\t\t" + "\t".join(f"X{i + 1}\tY{i + 1}\tZ{i + 1}" for i in range(m)), ""]
+    for k in range(t):
+        cells = [str(k + 1), f"{k / rate:.5f}"] + [f"{v:.5f}" for v in xyz_mm[k].ravel()]
+        if drop_cell and k == 3:
+            cells = cells[:-1]
+        lines.append("\t".join(cells))
+    path.write_text("\n".join(lines) + "\n")
+
+
+def _demo_as_trc(tmp_path: Path, natural: Clip, drop_cell=False) -> Path:
+    # Y-up OpenSim axes: (x, y, z)_world -> (x, z, -y)
+    xyz = natural.markers @ np.array([[1.0, 0, 0], [0, 0, 1.0], [0, -1.0, 0]]).T * 1000.0
+    path = tmp_path / "demo.trc"
+    _write_trc(path, natural.labels, xyz, drop_cell=drop_cell)
+    return path
+
+
+def test_trc_y_up_becomes_z_up(tmp_path, natural):
+    clip = load_clip(_demo_as_trc(tmp_path, natural))
+    assert clip.marker_set == "plug_in_gait_full"
+    z = clip.marker("c7")[:, 2]
+    assert z[-1] > 1.3 and z[0] > 0.9
+    np.testing.assert_allclose(clip.marker("c7")[:, 0], natural.marker("c7")[:, 0], atol=5e-3)
+
+
+def test_trc_wrong_column_count_raises_input_error(tmp_path, natural):
+    with pytest.raises(InputError, match="columns"):
+        read_trc(_demo_as_trc(tmp_path, natural, drop_cell=True))
+
+
+def test_trc_with_grf_mot_gives_plates(tmp_path, natural):
+    trc = _demo_as_trc(tmp_path, natural)
+    feet = natural.plate("feet")
+    chair = natural.plate("chair")
+    to_yup = np.array([[1.0, 0, 0], [0, 0, 1.0], [0, -1.0, 0]])
+    cols, data = ["time"], [feet.time_s]
+    for pre, p in (("1_ground_", chair), ("ground_", feet)):
+        f = p.force_n @ to_yup.T
+        c = np.nan_to_num(p.cop_m) @ to_yup.T
+        m = p.moment_nm @ to_yup.T
+        for name, arr in (("force_v", f), ("force_p", c)):
+            for k, a in enumerate("xyz"):
+                cols.append(f"{pre}{name}{a}")
+                data.append(arr[:, k])
+        for k, a in enumerate("xyz"):
+            cols.append(f"{pre}torque_{a}")
+            data.append(m[:, k])
+    mot = tmp_path / "grf.mot"
+    body = "\n".join("\t".join(f"{v:.6f}" for v in row) for row in np.stack(data, axis=1))
+    mot.write_text(f"grf.mot\nversion=1\nnRows={len(data[0])}\nnColumns={len(cols)}\ninDegrees=yes\nendheader\n"
+                   + "\t".join(cols) + "\n" + body + "\n")
+    clip = load_clip(trc, mot_path=mot)
+    assert {p.role for p in clip.plates} == {"chair", "feet"}
+    cop, _ = clip.combined_cop()
+    ref, _ = natural.combined_cop()
+    ok = np.all(np.isfinite(ref[:, :2]), axis=1)
+    assert np.nanmax(np.abs(cop[ok, :2] - ref[ok, :2])) < 0.01
+
+
+def test_truncated_and_corrupt_c3d_raise_input_error(tmp_path):
+    data = (ROOT / NATURAL_CLIP).read_bytes()
+    cases = {"half.c3d": data[: len(data) // 2], "head.c3d": data[:700], "empty.c3d": b"",
+             "noise.c3d": bytes(np.random.default_rng(1).integers(0, 256, 5000, dtype=np.uint8))}
+    for name, blob in cases.items():
+        p = tmp_path / name
+        p.write_bytes(blob)
+        with pytest.raises(InputError) as err:
+            load_clip(p)
+        assert name in str(err.value)
+
+
+def test_unknown_marker_set_names_missing_landmarks(tmp_path):
+    markers = np.zeros((5, 3, 3)) + 1.0
+    path = write_c3d(tmp_path / "odd.c3d", ["FOO", "BAR", "LASI"], markers, 100.0)
+    with pytest.raises(InputError, match="missing landmarks: .*asis_r"):
+        load_clip(path)
+
+
+def test_named_marker_set_must_exist():
+    with pytest.raises(InputError, match="unknown marker set"):
+        markerset.resolve(["LASI"], "no_such_set")
+
+
+def test_marker_set_files_use_shared_landmarks():
+    for f in (ROOT / "assets" / "markersets").glob("*.json"):
+        d = json.loads(f.read_text())
+        assert set(d["markers"].values()) <= set(LANDMARKS), f.name
+        assert set(d["required"]) <= set(d["markers"].values()), f.name
+
+
+def test_lower_body_subset_is_chosen_without_arm_markers():
+    full = markerset.known_marker_sets()["plug_in_gait_full"]
+    labels = [lab for lab, lm in full.markers.items() if not lm.startswith(("upper_arm", "elbow", "forearm",
+                                                                             "wrist", "finger"))]
+    assert markerset.resolve(labels).name == "plug_in_gait_lower_trunk_head"
+    assert markerset.resolve(list(full.markers)).name == "plug_in_gait_full"
+
+
+def test_short_gaps_filled_long_gaps_flagged(natural):
+    clip = load_clip(ROOT / NATURAL_CLIP, fill_gaps=False)
+    j = clip.landmarks["c7"]
+    truth = clip.markers[:, j].copy()
+    clip.valid[100:110, j] = False
+    clip.markers[100:110, j] = np.nan
+    k = clip.landmarks["toe_l"]
+    clip.valid[20:120, k] = False
+    clip.markers[20:120, k] = np.nan
+    fill_marker_gaps(clip)
+    assert clip.valid[100:110, j].all()
+    assert np.nanmax(np.abs(clip.markers[100:110, j] - truth[100:110])) < 0.005
+    assert not clip.valid[20:120, k].any()
+    assert clip.labels[k] in clip.long_gaps
+
+
+def test_select_rise_restarts_time(natural):
+    piece = natural.select_rise(0)
+    assert piece.n_frames <= natural.n_frames
+    assert "seat_off" in piece.events
+    assert abs(piece.events["seat_off"] + piece.time_offset_s - natural.events["seat_off"]) < 0.02
+    with pytest.raises(InputError):
+        natural.select_rise(3)
+
+
+def test_elderly_clip_reads_back():
+    clip = load_clip(ROOT / ELDERLY_CLIP)
+    assert clip.n_frames == 450 and clip.rate_hz == 100.0
+    assert abs(clip.events["seat_off"] - 1.75) < 0.06
