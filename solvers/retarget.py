@@ -43,9 +43,11 @@ SEAT_SOFT_WEIGHT = 1e4
 RETRY_COM_WEIGHT = 1e4
 COM_TARGET_SMOOTHING_S = 0.04
 BLEND_AFTER_SEAT_OFF_S = 0.35
+SEAT_PHASE_MARGIN_S = 0.15
+SEAT_PUSH_DEPTH_M = 0.003
 # At seat-off the planned COM must be on or ahead of the ankle (DESIGN.md): a person carries
 # forward momentum through seat-off, a PD-tracking robot cannot rely on it.
-SEAT_OFF_COM_AHEAD_OF_ANKLE_M = 0.02
+SEAT_OFF_COM_AHEAD_OF_ANKLE_M = 0.0
 MARKER_LOWPASS_HZ = 6.0  # the usual cut-off for sit-to-stand kinematics
 STAND_COM_BELOW_MAX_M = 0.015
 LIMIT_TOLERANCE_RAD = 1e-3
@@ -291,50 +293,61 @@ class Retargeter:
         return float(pin.centerOfMass(model, data, q)[2] - np.mean([s[2] for s in soles]))
 
     def _plan_com_target(self) -> np.ndarray:
-        """Pass 1 (seat hard, COM x soft, z free) up to seat-off, then blend into the human COM."""
+        """Pass 1 (seat hard, COM x soft, z free) through seat-off and the release, then a blend
+        into the scaled human COM, anchored at mid-foot when standing."""
         t_so = self.seat_off_frame
-        pass1_target = self._seated_com_x_target()
-        pass1 = self._seated_pass(pass1_target, track_z=False)
+        t_ext = self._seat_phase_end()
+        pass1 = self._seated_pass(self._seated_com_x_target(), track_z=False)
         human = self.com_human_robot
-        end = self._end_of_rise_frame()
+        end = max(self._end_of_rise_frame(), t_ext + 1)
         soles = np.array([self.robot.get_T_world_frame(f)[:3, 3] for f in self.desc.sole_frames])
         anchor_end = np.array([
             soles[:, 0].mean(),  # mid-foot: the margin that lets even weak gains stand (DESIGN.md)
             soles[:, 1].mean(),
-            min(human[end, 2], self._robot_max_com_z() - STAND_COM_BELOW_MAX_M),
+            min(human[min(end, self.n_frames - 1), 2], self._robot_max_com_z() - STAND_COM_BELOW_MAX_M),
         ])
-        off_so = pass1[t_so] - human[t_so]
-        off_end = anchor_end - human[end]
         target = human.copy()
-        target[: t_so + 1] = pass1
-        blend_end = max(end, t_so + int(BLEND_AFTER_SEAT_OFF_S * self.rate_hz))
-        for f in range(t_so + 1, self.n_frames):
-            u = min(1.0, (f - t_so) / max(1, blend_end - t_so))
-            target[f] = human[f] + (1 - _quintic(u)) * off_so + _quintic(u) * off_end
+        target[: t_ext + 1] = pass1
+        if t_ext + 1 < self.n_frames:
+            off_ext = pass1[t_ext] - human[t_ext]
+            off_end = anchor_end - human[min(end, self.n_frames - 1)]
+            blend_end = max(end, t_ext + int(BLEND_AFTER_SEAT_OFF_S * self.rate_hz))
+            for f in range(t_ext + 1, self.n_frames):
+                u = _quintic((f - t_ext) / max(1, blend_end - t_ext))
+                target[f] = human[f] + (1 - u) * off_ext + u * off_end
+        # Off the seat the robot only rises: a human-like dip after seat-off would lower the pelvis
+        # back into the chair the robot just left.
+        target[t_so:, 2] = np.maximum.accumulate(target[t_so:, 2])
         sigma = COM_TARGET_SMOOTHING_S * self.rate_hz
         smoothed = gaussian_filter1d(target, sigma, axis=0, mode="nearest")
         # Smoothing can push the seated-phase target a little past what the seated robot reaches;
-        # project it back by tracking it once more with the seat hard, and keep what was reached.
-        smoothed[: t_so + 1] = self._seated_pass(smoothed)
-        smoothed = gaussian_filter1d(smoothed, sigma, axis=0, mode="nearest")
+        # project it back by tracking it once more with the seat, and keep what was reached.
+        smoothed[: t_ext + 1] = self._seated_pass(smoothed)
+        smoothed = gaussian_filter1d(smoothed, 0.5 * sigma, axis=0, mode="nearest")
         self.robot.state.q = self.q_sit.copy()
         self.robot.update_kinematics()
         self._apply_com_mode(self.settings.com_mode)
         return smoothed
 
+    def _seat_phase_end(self) -> int:
+        """Last frame planned by the seat-aware pass: seat-off, the release, and a short margin."""
+        extra = int(round(SEAT_PHASE_MARGIN_S * self.rate_hz))
+        return min(self.n_frames - 1, self.seat_off_frame + self._release_frames() + extra)
+
     def _seated_pass(self, com_target: np.ndarray, track_z: bool = True) -> np.ndarray:
-        """Solve frames up to seat-off with the seat HARD and the COM SOFT toward ``com_target``
-        (z free unless ``track_z``); returns the COM reached, (t_so+1, 3)."""
-        t_so = self.seat_off_frame
-        reached = np.zeros((t_so + 1, 3))
-        self.q_seated = np.zeros((t_so + 1, self.robot.model.nq))
+        """Solve the seat phase (frames up to ``_seat_phase_end``) with the seat as it is planned
+        (HARD, then released, then one-sided) and the COM SOFT toward ``com_target`` (z free
+        unless ``track_z``). Returns the COM reached."""
+        last = self._seat_phase_end()
+        reached = np.zeros((last + 1, 3))
+        self.q_seated = np.zeros((last + 1, self.robot.model.nq))
         for axis, task in self.com_tasks.items():
             weight = PASS1_COM_X_WEIGHT if (axis != "z" or track_z) else 0.0
             task.configure(f"com_{axis}", "soft", weight)
         self.robot.state.q = self.q_sit.copy()
         self.robot.update_kinematics()
-        for f in range(t_so + 1):
-            self._set_frame_targets(f, com_target[f], seat_hard=True)
+        for f in range(last + 1):
+            self._set_frame_targets(f, com_target[f])
             self._iterate(self.settings.iterations)
             reached[f] = self.robot.com_world()
             self.q_seated[f] = self.robot.state.q
@@ -371,10 +384,21 @@ class Retargeter:
             else:
                 task.configure(label, "soft", 0.0)  # a missing marker pulls nowhere
         weight = None if seat_hard else self.seat_weight(frame)
-        self.seat_task.target_world = self._seat_target()
         if weight is None:
+            self.seat_task.target_world = self._seat_target()
             self.seat_task.configure("seat", "hard", 1.0)
+            return
+        # Released (or being released): the seat becomes one-sided. It pushes the buttock back up
+        # whenever it dips below the seat surface; otherwise it fades out along the release ramp.
+        here = self.robot.get_T_world_frame(SEAT_FRAME)[:3, 3]
+        depth = self.seat_centre0[2] - here[2]
+        if depth > 0.0:
+            # The push grows smoothly with depth: an on/off push makes the hips chatter.
+            push = SEAT_SOFT_WEIGHT * min(1.0, depth / SEAT_PUSH_DEPTH_M) ** 2
+            self.seat_task.target_world = np.array([here[0], here[1], self.seat_centre0[2]])
+            self.seat_task.configure("seat", "soft", max(push, weight))
         else:
+            self.seat_task.target_world = self._seat_target()
             self.seat_task.configure("seat", "soft", weight)
 
     def _solve_once(self, velocity_limits: bool = True) -> None:
@@ -579,6 +603,18 @@ class Retargeter:
             virtual = np.array([data.oMf[model.getFrameId(self.marker_frames[lb])].translation
                                 for lb in self.marker_labels])
         return virtual, self.marker_targets[frame].copy(), list(self.marker_labels)
+
+    def seat_penetration_max_m(self) -> float:
+        """Deepest the buttock contact goes below the seat surface over the solved frames (m)."""
+        model = self.robot.model
+        data = model.createData()
+        fid = model.getFrameId(SEAT_FRAME)
+        seat_z = self.posture.seat_height_m + self.desc.seat_contact_radius_m
+        depth = 0.0
+        for f in np.flatnonzero(self.solved):
+            pin.framesForwardKinematics(model, data, self.q_frames[f])
+            depth = max(depth, seat_z - float(data.oMf[fid].translation[2]))
+        return depth
 
     def com_target_at(self, frame: int) -> np.ndarray:
         return self.com_target[frame].copy()

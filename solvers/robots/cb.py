@@ -84,7 +84,7 @@ def _leg(side: str) -> list[LinkSpec]:
                         contact="floor_chair", rgba=_METAL),),
         ),
         _small(f"{p}ankle_pitch_link", 0.4,
-               JointSpec(f"{p}ankle_pitch", f"{p}shank", (0.0, 0.0, -SHANK), _Y, -0.75, 0.75, 160.0,
+               JointSpec(f"{p}ankle_pitch", f"{p}shank", (0.0, 0.0, -SHANK), _Y, -0.95, 0.75, 160.0,
                          8.0, 3000.0)),
         LinkSpec(
             name=f"{p}foot",

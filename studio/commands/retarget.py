@@ -1,18 +1,63 @@
-"""`sts-studio retarget`: not implemented yet."""
+"""`sts-studio retarget`: align a clip to the robot and solve the IK headless."""
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 from typing import Any
 
-from solvers.errors import InputError
+from solvers.settings import COM_MODES, AlignmentSettings, IKSettings
 from studio.cli import add_json_flag
+from studio.commands._common import Progress, resolve_input_path
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("retarget", help="(not implemented yet)")
+    p = sub.add_parser(
+        "retarget",
+        help="align a clip to the robot's sitting posture and solve the IK (COM hard, markers soft)",
+        description="Reads a clip, estimates the human COM, aligns the sitting frame onto the robot and "
+        "solves placo IK frame by frame. Prints frames, fps, COM error, marker RMS, flagged frames "
+        "and the planned ZMP margin after seat-off.",
+        epilog="examples:\n"
+        "  sts-studio retarget assets/clips/sts_natural.c3d --json\n"
+        "  sts-studio retarget assets/clips/sts_natural.c3d --session sessions/tmp.json --json\n"
+        "  sts-studio retarget ../shared/data/real/labval_sts_5cycles.trc --rise 0 --com-mode sagittal",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("clip", help="C3D or TRC clip")
+    p.add_argument("--mot", default=None, help="OpenSim GRF .mot file for a TRC clip")
+    p.add_argument("--rise", type=int, default=None, help="which rise of a multi-rise recording (0-based)")
+    p.add_argument("--robot", default="cb", help="robot id (default: %(default)s)")
+    p.add_argument("--mass-model", choices=("identified", "cad"), default="identified",
+                   help="mass model of the IK (default: %(default)s)")
+    p.add_argument("--com-mode", choices=COM_MODES, default="3d", help="COM task mode (default: %(default)s)")
+    p.add_argument("--iterations", type=int, default=3, help="solver iterations per frame (default: 3)")
+    p.add_argument("--sitting-frame", type=int, default=None, help="alignment frame (default: automatic)")
+    p.add_argument("--scale", type=float, default=None, help="alignment scale (default: leg-length ratio)")
+    p.add_argument("--session", type=Path, default=None, help="write the session (JSON + .npz) here")
     add_json_flag(p)
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
-    raise InputError("'retarget' is not implemented yet")
+    from solvers.retarget import retarget_clip
+    from solvers.session import save_session, session_from_retarget
+
+    clip_path = resolve_input_path(args.clip, "clip")
+    mot = None if args.mot is None else resolve_input_path(args.mot, "force file")
+    align_settings = AlignmentSettings(sitting_frame=args.sitting_frame, scale=args.scale)
+    ik_settings = IKSettings(com_mode=args.com_mode, mass_model=args.mass_model, iterations=args.iterations)
+    from solvers.clip import load_clip
+
+    clip = load_clip(clip_path, mot_path=mot)
+    with Progress("retarget") as progress:
+        out = retarget_clip(clip, robot_id=args.robot, alignment_settings=align_settings,
+                            ik_settings=ik_settings, rise_index=args.rise, progress=progress)
+    summary = out.result.summary()
+    summary["seat_penetration_max_m"] = out.retargeter.seat_penetration_max_m()
+    summary["session"] = None
+    if args.session is not None:
+        session = session_from_retarget(out, clip_path, robot_id=args.robot,
+                                        alignment_settings=align_settings, ik_settings=ik_settings,
+                                        rise_index=args.rise, mot_path=mot, name=args.session.stem)
+        summary["session"] = str(save_session(session, args.session))
+    return summary

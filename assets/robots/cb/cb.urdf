@@ -540,7 +540,7 @@
     <child link="l_ankle_pitch_link"/>
     <origin xyz="0.0 0.0 -0.38" rpy="0 0 0"/>
     <axis xyz="0.0 1.0 0.0"/>
-    <limit lower="-0.75" upper="0.75" effort="160.0" velocity="8.0"/>
+    <limit lower="-0.95" upper="0.75" effort="160.0" velocity="8.0"/>
   </joint>
   <joint name="l_ankle_roll" type="revolute">
     <parent link="l_ankle_pitch_link"/>
@@ -587,7 +587,7 @@
     <child link="r_ankle_pitch_link"/>
     <origin xyz="0.0 0.0 -0.38" rpy="0 0 0"/>
     <axis xyz="0.0 1.0 0.0"/>
-    <limit lower="-0.75" upper="0.75" effort="160.0" velocity="8.0"/>
+    <limit lower="-0.95" upper="0.75" effort="160.0" velocity="8.0"/>
   </joint>
   <joint name="r_ankle_roll" type="revolute">
     <parent link="r_ankle_pitch_link"/>

@@ -128,7 +128,7 @@
               <inertial pos="-0.018181818181818184 0.0 -0.17272727272727273" mass="5.5" fullinertia="0.054611174242424246 0.056792992424242426 0.006344318181818182 0.0 -0.0027272727272727284 0.0"/>
               <geom type="capsule" size="0.05" fromto="0.0 0.0 -0.02 0.0 0.0 -0.34" name="l_shank_g0" contype="0" conaffinity="3" group="0" rgba="0.62 0.64 0.68 1.0"/>
               <body name="l_ankle_pitch_link" pos="0.0 0.0 -0.38">
-                <joint name="l_ankle_pitch" axis="0.0 1.0 0.0" range="-0.75 0.75" armature="0.05" damping="0.5"/>
+                <joint name="l_ankle_pitch" axis="0.0 1.0 0.0" range="-0.95 0.75" armature="0.05" damping="0.5"/>
                 <inertial pos="0.0 0.0 0.0" mass="0.4" fullinertia="0.00032666666666666673 0.00032666666666666673 0.00032666666666666673 0.0 0.0 0.0"/>
                 <geom type="sphere" size="0.045" pos="0.0 0.0 0.0" name="l_ankle_pitch_link_g0" contype="0" conaffinity="0" group="1" rgba="0.25 0.27 0.3 1.0"/>
                 <body name="l_foot" pos="0.0 0.0 0.0">
@@ -163,7 +163,7 @@
               <inertial pos="-0.018181818181818184 0.0 -0.17272727272727273" mass="5.5" fullinertia="0.054611174242424246 0.056792992424242426 0.006344318181818182 0.0 -0.0027272727272727284 0.0"/>
               <geom type="capsule" size="0.05" fromto="0.0 0.0 -0.02 0.0 0.0 -0.34" name="r_shank_g0" contype="0" conaffinity="3" group="0" rgba="0.62 0.64 0.68 1.0"/>
               <body name="r_ankle_pitch_link" pos="0.0 0.0 -0.38">
-                <joint name="r_ankle_pitch" axis="0.0 1.0 0.0" range="-0.75 0.75" armature="0.05" damping="0.5"/>
+                <joint name="r_ankle_pitch" axis="0.0 1.0 0.0" range="-0.95 0.75" armature="0.05" damping="0.5"/>
                 <inertial pos="0.0 0.0 0.0" mass="0.4" fullinertia="0.00032666666666666673 0.00032666666666666673 0.00032666666666666673 0.0 0.0 0.0"/>
                 <geom type="sphere" size="0.045" pos="0.0 0.0 0.0" name="r_ankle_pitch_link_g0" contype="0" conaffinity="0" group="1" rgba="0.25 0.27 0.3 1.0"/>
                 <body name="r_foot" pos="0.0 0.0 0.0">
@@ -207,13 +207,13 @@
     <position name="l_hip_roll" joint="l_hip_roll" kp="3000.0" kv="90.0" forcerange="-180.0 180.0" ctrlrange="-0.4 0.6"/>
     <position name="l_hip_pitch" joint="l_hip_pitch" kp="3000.0" kv="90.0" forcerange="-250.0 250.0" ctrlrange="-2.6 0.5"/>
     <position name="l_knee" joint="l_knee" kp="3000.0" kv="90.0" forcerange="-250.0 250.0" ctrlrange="0.0 2.4"/>
-    <position name="l_ankle_pitch" joint="l_ankle_pitch" kp="3000.0" kv="90.0" forcerange="-160.0 160.0" ctrlrange="-0.75 0.75"/>
+    <position name="l_ankle_pitch" joint="l_ankle_pitch" kp="3000.0" kv="90.0" forcerange="-160.0 160.0" ctrlrange="-0.95 0.75"/>
     <position name="l_ankle_roll" joint="l_ankle_roll" kp="3000.0" kv="90.0" forcerange="-120.0 120.0" ctrlrange="-0.4 0.4"/>
     <position name="r_hip_yaw" joint="r_hip_yaw" kp="1500.0" kv="45.0" forcerange="-80.0 80.0" ctrlrange="-0.8 0.6"/>
     <position name="r_hip_roll" joint="r_hip_roll" kp="3000.0" kv="90.0" forcerange="-180.0 180.0" ctrlrange="-0.6 0.4"/>
     <position name="r_hip_pitch" joint="r_hip_pitch" kp="3000.0" kv="90.0" forcerange="-250.0 250.0" ctrlrange="-2.6 0.5"/>
     <position name="r_knee" joint="r_knee" kp="3000.0" kv="90.0" forcerange="-250.0 250.0" ctrlrange="0.0 2.4"/>
-    <position name="r_ankle_pitch" joint="r_ankle_pitch" kp="3000.0" kv="90.0" forcerange="-160.0 160.0" ctrlrange="-0.75 0.75"/>
+    <position name="r_ankle_pitch" joint="r_ankle_pitch" kp="3000.0" kv="90.0" forcerange="-160.0 160.0" ctrlrange="-0.95 0.75"/>
     <position name="r_ankle_roll" joint="r_ankle_roll" kp="3000.0" kv="90.0" forcerange="-120.0 120.0" ctrlrange="-0.4 0.4"/>
   </actuator>
   <sensor>
