@@ -6,7 +6,7 @@ is lowered onto a chair in MuJoCo under joint PD and left to settle; what it set
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import mujoco
@@ -33,6 +33,8 @@ SITTING_COMMAND_RAD: dict[str, float] = {
 }
 SETTLE_TIME_S = 2.0
 SEAT_FRONT_AHEAD_OF_BUTTOCKS_M = 0.16
+SEAT_FIT_ROUNDS = 5
+SOLE_GAP_TOLERANCE_M = 0.001
 
 
 @dataclass(frozen=True)
@@ -106,18 +108,14 @@ def settle_sitting(desc: RobotDescription, mjcf_path: Path, urdf: str) -> Sittin
     # The seat top goes at the highest body point over the seat, so nothing starts inside it.
     height = max(float(seat_pt[2]), _thigh_bottom_over(pin_model, q0, front_x))
     chair = Chair(seat_height_m=round(height, 3), front_x_m=round(front_x, 3))
-    spec = mujoco.MjSpec.from_file(str(mjcf_path))
-    add_chair(spec, chair)
-    model = spec.compile()
-    data = mujoco.MjData(model)
-    jmap = JointMap.build(pin_model, model)
-    data.qpos[:] = jmap.pin_to_mj_qpos(q0, nq_mj=model.nq)
-    data.qpos[jmap.mj_root_qpos + 2] += 0.003  # drop from 3 mm so nothing starts interpenetrating
-    ctrl = _ctrl_for(model, jmap, q0)
-    data.ctrl[:] = ctrl
-    mujoco.mj_forward(model, data)
-    for _ in range(int(SETTLE_TIME_S / model.opt.timestep)):
-        mujoco.mj_step(model, data)
+    # The thighs may land on the seat before the feet reach the floor; lower the seat by the gap
+    # and settle again until the soles rest on the floor.
+    for _ in range(SEAT_FIT_ROUNDS):
+        model, data, jmap = _settle_on(mjcf_path, chair, pin_model, q0)
+        gap = _sole_gap_m(model, data, desc)
+        if gap < SOLE_GAP_TOLERANCE_M:
+            break
+        chair = replace(chair, seat_height_m=round(chair.seat_height_m - gap, 3))
     qpos = data.qpos.copy()
     q = jmap.mj_to_pin_q(qpos, pin_model.nq)
     joints = {name: float(q[i]) for name, i in zip(jmap.names, jmap.pin_q_idx)}
@@ -131,6 +129,27 @@ def settle_sitting(desc: RobotDescription, mjcf_path: Path, urdf: str) -> Sittin
         seat_depth_m=chair.depth_m,
         seat_width_m=chair.width_m,
     )
+
+
+def _settle_on(mjcf_path: Path, chair: Chair, pin_model: pin.Model, q0: np.ndarray
+               ) -> tuple[mujoco.MjModel, mujoco.MjData, JointMap]:
+    spec = mujoco.MjSpec.from_file(str(mjcf_path))
+    add_chair(spec, chair)
+    model = spec.compile()
+    data = mujoco.MjData(model)
+    jmap = JointMap.build(pin_model, model)
+    data.qpos[:] = jmap.pin_to_mj_qpos(q0, nq_mj=model.nq)
+    data.qpos[jmap.mj_root_qpos + 2] += 0.003  # drop from 3 mm so nothing starts interpenetrating
+    data.ctrl[:] = _ctrl_for(model, jmap, q0)
+    mujoco.mj_forward(model, data)
+    for _ in range(int(SETTLE_TIME_S / model.opt.timestep)):
+        mujoco.mj_step(model, data)
+    return model, data, jmap
+
+
+def _sole_gap_m(model: mujoco.MjModel, data: mujoco.MjData, desc: RobotDescription) -> float:
+    """Mean height of the sole sites above the floor (m)."""
+    return float(np.mean([data.site(s).xpos[2] for s in desc.sole_sites]))
 
 
 def _ctrl_for(model: mujoco.MjModel, jmap: JointMap, q: np.ndarray) -> np.ndarray:

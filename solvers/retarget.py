@@ -45,6 +45,8 @@ COM_TARGET_SMOOTHING_S = 0.04
 BLEND_AFTER_SEAT_OFF_S = 0.35
 SEAT_PHASE_MARGIN_S = 0.15
 SEAT_PUSH_DEPTH_M = 0.003
+PASS1_TRACK_Z = True  # the seat pass follows the human height changes too
+PELVIS_TILT_WEIGHT = 30.0
 # At seat-off the planned COM must be on or ahead of the ankle (DESIGN.md): a person carries
 # forward momentum through seat-off, a PD-tracking robot cannot rely on it.
 SEAT_OFF_COM_AHEAD_OF_ANKLE_M = 0.0
@@ -203,6 +205,12 @@ class Retargeter:
         for label, frame in self.marker_frames.items():
             task = solver.add_position_task(frame, self.robot.get_T_world_frame(frame)[:3, 3])
             self.marker_tasks[label] = task
+        # The pelvis is the cheapest lever for the seated COM: without a pull toward its sitting
+        # tilt it rolls far forward on the seat and snaps back upright right after the release,
+        # a motion joint PD cannot follow. Keep it near the sitting tilt; the waist flexes instead.
+        self.pelvis_task = solver.add_orientation_task(
+            self.desc.root_link, self.robot.get_T_world_frame(self.desc.root_link)[:3, :3].copy())
+        self.pelvis_task.configure("pelvis_tilt", "soft", PELVIS_TILT_WEIGHT)
         self.reg_task = solver.add_regularization_task(self.settings.regularization)
         # Light distal joints (arms, wrists, neck) are the cheapest way to nudge the hard COM by a
         # millimetre, and with a uniform regularisation they thrash at their velocity limits.
@@ -297,7 +305,7 @@ class Retargeter:
         into the scaled human COM, anchored at mid-foot when standing."""
         t_so = self.seat_off_frame
         t_ext = self._seat_phase_end()
-        pass1 = self._seated_pass(self._seated_com_x_target(), track_z=False)
+        pass1 = self._seated_pass(self._seated_com_x_target(), track_z=PASS1_TRACK_Z)
         human = self.com_human_robot
         end = max(self._end_of_rise_frame(), t_ext + 1)
         soles = np.array([self.robot.get_T_world_frame(f)[:3, 3] for f in self.desc.sole_frames])
@@ -365,6 +373,13 @@ class Retargeter:
         for f in range(self.n_frames):
             u = (f - f_on) / max(1, t_so - f_on)
             target[f, 0] += shift * _quintic(u)
+        # Height: the human's changes, from the robot's own seated COM height; never down once off
+        # the seat.
+        self.robot.state.q = self.q_sit.copy()
+        self.robot.update_kinematics()
+        f_sit = self.alignment.sitting_frame
+        target[:, 2] += self.robot.com_world()[2] - target[f_sit, 2]
+        target[t_so:, 2] = np.maximum.accumulate(target[t_so:, 2])
         return target
 
     def _end_of_rise_frame(self) -> int:

@@ -92,3 +92,13 @@ def test_sitting_posture_is_statically_stable_on_the_chair(cb):
     assert drift.base_tilt_rad < 0.02
     assert drift.max_joint_speed_rad_s < 0.05
     assert drift.chair_force_n > 0.5 * 9.81 * 40  # the seat carries the body
+
+
+def test_seated_robot_has_both_feet_on_the_floor(cb):
+    from solvers.build_robot import sitting_scene
+
+    model, data, _ = sitting_scene(cb)
+    for _ in range(500):
+        mujoco.mj_step(model, data)
+    for site in cb.sole_sites:
+        assert abs(data.site(site).xpos[2]) < 0.002, site
