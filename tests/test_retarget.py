@@ -1,0 +1,109 @@
+"""Retargeting: the COM is hard, markers are soft, the seat holds, infeasible frames are flagged."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from solvers.alignment import Alignment, align
+from solvers.clip import load_clip
+from solvers.human_model import estimate_human
+from solvers.retarget import Retargeter, signed_distance_inside
+from solvers.settings import IKSettings
+
+NATURAL = "assets/clips/sts_natural.c3d"
+
+
+@pytest.fixture(scope="module")
+def natural(cb):
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    clip = load_clip(root / NATURAL)
+    human = estimate_human(clip)
+    return clip, human, align(clip, human, cb)
+
+
+def _retargeter(cb, natural, **settings) -> Retargeter:
+    clip, human, alignment = natural
+    return Retargeter(clip, human, cb, alignment, IKSettings(**settings))
+
+
+def _solve_until(r: Retargeter, last: int) -> None:
+    for f in range(last + 1):
+        r.solve_frame(f)
+
+
+def test_alignment_is_plain_data_that_round_trips(natural):
+    _, _, alignment = natural
+    back = Alignment.from_json(alignment.to_json())
+    assert back.sitting_frame == alignment.sitting_frame
+    assert set(back.marker_offsets) == set(alignment.marker_offsets)
+    p = np.array([[0.1, 0.2, 0.3]])
+    np.testing.assert_allclose(back.human_to_robot(p), alignment.human_to_robot(p))
+    assert 0.8 < alignment.scale < 1.0  # 1.58 m robot vs a 1.70 m demonstrator
+
+
+def test_hard_com_holds_within_a_millimetre_while_markers_pull_elsewhere(cb, natural):
+    r = _retargeter(cb, natural)
+    r.set_weight("arms", 50.0)  # markers pull hard; the COM must not give
+    r.set_weight("trunk", 50.0)
+    _solve_until(r, 140)
+    errors = [r.reports[f].com_error_m for f in range(141)]
+    rms = [r.reports[f].marker_rms_m for f in range(141)]
+    assert max(errors) < 1e-3
+    assert max(rms) > 0.01  # the markers really are not all met
+
+
+@pytest.mark.parametrize("group", ["head", "legs"])
+def test_raising_a_group_weight_lowers_that_groups_error(cb, natural, group):
+    frame = 130
+
+    def group_error(weight: float) -> float:
+        r = _retargeter(cb, natural)
+        r.set_weight(group, weight)
+        _solve_until(r, frame)
+        virtual, target, labels = r.marker_points(frame)
+        members = [i for i, lb in enumerate(labels) if r._group_of(lb) == group]
+        return float(np.sqrt(np.mean(np.sum((virtual[members] - target[members]) ** 2, axis=1))))
+
+    assert group_error(20.0) < 0.8 * group_error(0.1)
+
+
+def test_off_mode_lets_the_com_drift_from_the_target(cb, natural):
+    r = _retargeter(cb, natural, com_mode="off")
+    _solve_until(r, 200)
+    com = r.trajectory(201).com_ik_m
+    assert np.max(np.linalg.norm(com - r.com_target[:201], axis=1)) > 0.01
+
+
+def test_an_infeasible_com_target_is_flagged_not_raised(cb, natural):
+    r = _retargeter(cb, natural)
+    _solve_until(r, 199)
+    r.com_target[200] = r.com_target[199] + np.array([1.0, 0.0, 0.0])  # 1 m in front of the feet
+    report = r.solve_frame(200)
+    assert report.flagged and report.retried
+    assert report.message
+    assert np.all(np.isfinite(r.q_frames[200]))
+
+
+def test_step_reports_before_and_after(cb, natural):
+    r = _retargeter(cb, natural)
+    report = r.step(0)
+    assert report.before is not None and set(report.before) == {"com_error_m", "marker_rms_m", "marker_max_m"}
+
+
+@pytest.mark.slow
+def test_built_in_clip_solves_without_flags_and_keeps_the_pelvis_out_of_the_seat(cb, natural):
+    r = _retargeter(cb, natural)
+    result = r.solve_clip()
+    summary = result.summary()
+    assert summary["com_error_max_m"] <= 1e-3
+    assert summary["flagged_frames"] == []
+    assert r.seat_penetration_max_m() <= 0.005
+    assert result.trajectory.n_frames == natural[0].n_frames
+
+
+def test_signed_distance_inside_a_square():
+    square = np.array([[0, 0], [1, 0], [1, 1], [0, 1]], float)
+    assert signed_distance_inside(square, np.array([0.5, 0.5])) == pytest.approx(0.5)
+    assert signed_distance_inside(square, np.array([1.5, 0.5])) == pytest.approx(-0.5)
