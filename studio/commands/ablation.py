@@ -1,18 +1,126 @@
-"""`sts-studio ablation`: not implemented yet."""
+"""`sts-studio ablation`: the paper's thesis as a table.
+
+Each built-in clip is retargeted and simulated under three IK settings: identified (identified COM,
+COM hard), cad (CAD COM, COM hard) and markers-only (COM task off). A harder variant (the same
+plans played faster, i.e. a quicker rise) is added so that a difference shows even where all three
+stand up at the clip's own speed.
+"""
 from __future__ import annotations
 
 import argparse
+import sys
+from dataclasses import replace
+from pathlib import Path
 from typing import Any
 
 from solvers.errors import InputError
+from solvers.robot import DEFAULT_ROBOT, PROJECT_ROOT, load_robot
+from solvers.settings import IKSettings, SimSettings
 from studio.cli import add_json_flag
+
+BUILTIN_CLIPS: tuple[Path, ...] = (PROJECT_ROOT / "assets" / "clips" / "sts_natural.c3d",
+                                   PROJECT_ROOT / "assets" / "clips" / "sts_elderly.c3d")
+SETTINGS: tuple[tuple[str, IKSettings], ...] = (
+    ("identified", IKSettings(mass_model="identified", com_mode="3d")),
+    ("cad", IKSettings(mass_model="cad", com_mode="3d")),
+    ("markers-only", IKSettings(mass_model="identified", com_mode="off")),
+)
+FIGURES = ("stood_up", "fell", "seat_off_s", "com_track_rms_m", "cop_com_rms_m", "min_margin_m",
+           "realtime_factor", "duration_s")
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("ablation", help="(not implemented yet)")
+    p = sub.add_parser(
+        "ablation",
+        help="identified vs CAD COM vs markers-only on the built-in clips (stood up / fell table)",
+        description="Retargets each clip under three IK settings and simulates each plan on the true "
+        "robot: identified (identified COM, COM hard), cad (CAD COM, COM hard) and markers-only "
+        "(COM task off). Adds a harder variant, the same plans played faster. Prints a table on "
+        "stderr and, with --json, {\"rows\": [...]} as the last stdout line.",
+        epilog="examples:\n  sts-studio ablation --json\n"
+        "  sts-studio ablation --fast-time-scale 0.7 --json\n"
+        "  sts-studio ablation --clip assets/clips/sts_natural.c3d --no-harder\n"
+        "  sts-studio ablation --plot /tmp/ablation   # figs. 6 and 7 for every row",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("--clip", type=Path, action="append", default=None,
+                   help="clip to use instead of the built-in ones (repeatable)")
+    p.add_argument("--robot", default=DEFAULT_ROBOT, help="robot id (default: %(default)s)")
+    p.add_argument("--fast-time-scale", type=float, default=0.8,
+                   help="time scale of the harder variant (< 1 is a faster rise; default %(default)s)")
+    p.add_argument("--no-harder", action="store_true", help="skip the harder (faster) variant")
+    p.add_argument("--chair-free", action="store_true", help="free-standing chair")
+    p.add_argument("--plot", type=Path, default=None, metavar="PREFIX",
+                   help="save figs. 6 and 7 per row as PREFIX_<clip>_<setting>_<variant>_fig6/7.png")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars on stderr")
     add_json_flag(p)
     p.set_defaults(func=run)
 
 
+def _format_table(rows: list[dict[str, Any]]) -> str:
+    head = f"{'clip':<14}{'setting':<14}{'variant':<10}{'stood':>6}{'fell':>6}{'seat-off':>9}" \
+           f"{'COM rms':>9}{'COP-COM':>9}{'margin':>8}{'ZMPplan':>8}{'RTF':>6}  why not standing"
+    lines = [head, "-" * len(head)]
+
+    def f(v, fmt):
+        return "-" if v is None else format(v, fmt)
+
+    for r in rows:
+        lines.append(f"{r['clip']:<14}{r['setting']:<14}{r['variant']:<10}"
+                     f"{'yes' if r['stood_up'] else 'no':>6}{'yes' if r['fell'] else 'no':>6}"
+                     f"{f(r['seat_off_s'], '.2f'):>9}{f(r['com_track_rms_m'], '.3f'):>9}"
+                     f"{f(r['cop_com_rms_m'], '.3f'):>9}{f(r['min_margin_m'], '.3f'):>8}"
+                     f"{f(r.get('planned_zmp_margin_min_m'), '.3f'):>8}"
+                     f"{f(r['realtime_factor'], '.0f'):>6}  "
+                     f"{r.get('fall_reason') or r.get('not_standing_reason', '')}")
+    return "\n".join(lines)
+
+
 def run(args: argparse.Namespace) -> dict[str, Any]:
-    raise InputError("'ablation' is not implemented yet")
+    from solvers.simulation import simulate  # noqa: PLC0415
+    from studio.commands.simulate import _retarget, tqdm_progress  # noqa: PLC0415
+
+    clips = list(args.clip) if args.clip else list(BUILTIN_CLIPS)
+    missing = [str(c) for c in clips if not c.exists()]
+    if missing:
+        raise InputError(f"clip(s) not found: {', '.join(missing)}")
+    if args.fast_time_scale <= 0:
+        raise InputError(f"--fast-time-scale must be positive, got {args.fast_time_scale}")
+    desc = load_robot(args.robot)
+    base = SimSettings(chair_fixed=not args.chair_free)
+    variants = [("clip", base)]
+    if not args.no_harder:
+        variants.append((f"fast{args.fast_time_scale:g}", replace(base, time_scale=args.fast_time_scale)))
+    rows: list[dict[str, Any]] = []
+    for clip in clips:
+        for setting_name, ik in SETTINGS:
+            out = _retarget(clip, args.robot, None, replace(ik), not args.no_progress)
+            traj = out.result.trajectory
+            try:
+                planned_zmp_margin = out.result.summary().get("zmp_margin_min_m")
+            except Exception:  # noqa: BLE001 - informative only
+                planned_zmp_margin = None
+            for variant, sim_settings in variants:
+                update, close = tqdm_progress(f"{clip.stem} {setting_name} {variant}", not args.no_progress)
+                try:
+                    result = simulate(desc, traj, sim_settings, progress=update)
+                finally:
+                    close()
+                row = {"clip": clip.stem, "setting": setting_name, "variant": variant,
+                       "mass_model": ik.mass_model, "com_mode": ik.com_mode,
+                       "time_scale": sim_settings.time_scale}
+                row.update(result.summary())
+                row["not_standing_reason"] = result.extra.get("not_standing_reason", "")
+                # The IK's multibody ZMP margin of the plan (clip timing), the outcome's predictor.
+                row["planned_zmp_margin_min_m"] = planned_zmp_margin
+                if args.plot is not None:
+                    from solvers.sim_plots import save_figures  # noqa: PLC0415
+
+                    prefix = args.plot.with_name(f"{args.plot.name}_{clip.stem}_{setting_name}_{variant}")
+                    row["plots"] = [str(p) for p in save_figures(
+                        result, prefix, title=f"{clip.stem}, {setting_name}, {variant}")]
+                rows.append(row)
+                print(f"{clip.stem} {setting_name} {variant}: stood_up={row['stood_up']} "
+                      f"fell={row['fell']} {row['fall_reason']}", file=sys.stderr)
+    print(_format_table(rows), file=sys.stderr)
+    return {"rows": rows}

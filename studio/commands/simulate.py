@@ -1,18 +1,195 @@
-"""`sts-studio simulate`: not implemented yet."""
+"""`sts-studio simulate`: play a retargeted trajectory on the true robot in MuJoCo."""
 from __future__ import annotations
 
 import argparse
+import sys
+import threading
+from dataclasses import replace
+from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from solvers.errors import InputError
+from solvers.robot import DEFAULT_ROBOT, load_robot
+from solvers.settings import COM_MODES, IKSettings, SimSettings
+from solvers.trajectory import RobotTrajectory
 from studio.cli import add_json_flag
+
+CLIP_SUFFIXES = (".c3d", ".trc")
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("simulate", help="(not implemented yet)")
+    p = sub.add_parser(
+        "simulate",
+        help="play a retargeted sit-to-stand on the true robot in MuJoCo (joint PD, no balance control)",
+        description="Retargets a clip (or loads a session) and plays the trajectory on the true robot "
+        "under joint PD at the clip's own timing, starting seated on a chair. Reports whether it stood "
+        "up or fell, seat-off time, COM tracking, COP-COM distance, the minimum stability margin and "
+        "the simulation speed.",
+        epilog="examples:\n"
+        "  sts-studio simulate assets/clips/sts_natural.c3d --json\n"
+        "  sts-studio simulate assets/clips/sts_elderly.c3d --plot /tmp/elderly.png\n"
+        "  sts-studio simulate assets/clips/sts_natural.c3d --mass-model cad --json\n"
+        "  sts-studio simulate sessions/example.json --time-scale 2 --chair-free --json\n"
+        "  sts-studio simulate /tmp/trajectory.npz --json   # a saved RobotTrajectory (traj_* arrays)",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("path", type=Path, help="clip (.c3d/.trc), session (.json) or trajectory (.npz)")
+    p.add_argument("--robot", default=None, help=f"robot id (default: the session's, else {DEFAULT_ROBOT})")
+    p.add_argument("--mass-model", choices=("identified", "cad"), default=None,
+                   help="mass model the IK plans the COM with (default: identified)")
+    p.add_argument("--com-mode", choices=COM_MODES, default=None,
+                   help="COM task of the IK: 3d/sagittal hard, or off (markers only)")
+    p.add_argument("--time-scale", type=float, default=None,
+                   help="playback slow-down factor (> 1 slower, < 1 faster; default 1 = clip timing)")
+    p.add_argument("--hold", type=float, default=None, help="standing hold after the clip, s (default 1)")
+    p.add_argument("--gain-scale", type=float, default=None, help="multiplies every joint's kp and kv")
+    p.add_argument("--chair-free", action="store_true", help="free-standing chair instead of a fixed one")
+    p.add_argument("--plot", type=Path, default=None, metavar="FILE",
+                   help="save figs. 6 and 7 as FILE_fig6.png and FILE_fig7.png")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     add_json_flag(p)
     p.set_defaults(func=run)
 
 
+def _session_module():
+    try:
+        from solvers import session  # noqa: PLC0415 - being written by another engineer
+    except ImportError:
+        return None
+    return session
+
+
+def load_trajectory(path: Path, ik_settings: IKSettings | None, robot_id: str | None,
+                    progress: bool = True) -> tuple[RobotTrajectory, str, SimSettings | None, dict]:
+    """Trajectory to simulate from a clip (retargeted now), a session or a saved trajectory .npz.
+
+    Returns (trajectory, robot id, the session's sim settings or None, retarget summary).
+    """
+    if not path.exists():
+        raise InputError(f"no such file: {path}")
+    suffix = path.suffix.lower()
+    if suffix == ".npz":
+        try:
+            arrays = dict(np.load(path, allow_pickle=False))
+            return RobotTrajectory.from_arrays(arrays), robot_id or DEFAULT_ROBOT, None, {}
+        except (KeyError, ValueError) as exc:
+            raise InputError(f"{path} is not a saved trajectory (traj_* arrays): {exc}") from exc
+    if suffix == ".json":
+        session_mod = _session_module()
+        if session_mod is None:
+            raise InputError("session files are not supported yet; pass a clip (.c3d or .trc)")
+        sess = session_mod.load_session(path)
+        ik = ik_settings if ik_settings is not None else sess.ik_settings
+        rid = robot_id or sess.robot_id
+        traj = getattr(sess, "trajectory", None)
+        if traj is not None and ik_settings is None and not getattr(sess, "needs_recompute", False):
+            return traj, rid, sess.sim_settings, {}
+        clip = session_mod.load_session_clip(sess)
+        out = _retarget(clip, rid, sess.alignment_settings, ik, progress,
+                        rise_index=getattr(sess, "rise_index", None))
+        return out.result.trajectory, rid, sess.sim_settings, _summary(out)
+    if suffix in CLIP_SUFFIXES:
+        rid = robot_id or DEFAULT_ROBOT
+        out = _retarget(path, rid, None, ik_settings or IKSettings(), progress)
+        return out.result.trajectory, rid, None, _summary(out)
+    raise InputError(f"cannot simulate {path}: expected a clip (.c3d/.trc), a session (.json) or .npz")
+
+
+def _summary(out) -> dict:
+    try:
+        return dict(out.result.summary())
+    except Exception:  # noqa: BLE001 - a summary is informative only
+        return {}
+
+
+def _retarget(clip, robot_id: str, alignment_settings, ik_settings: IKSettings, progress: bool,
+              rise_index: int | None = None):
+    try:
+        from solvers.retarget import retarget_clip  # noqa: PLC0415 - heavy import, only when needed
+    except ImportError as exc:
+        raise InputError(f"retargeting is not available yet ({exc}); pass a trajectory .npz") from exc
+    name = clip if isinstance(clip, (str, Path)) else getattr(clip, "name", "clip")
+    print(f"retargeting {name} (mass model {ik_settings.mass_model}, COM {ik_settings.com_mode})",
+          file=sys.stderr)
+    bar = None
+    update = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=1, desc="retarget", unit="frame", file=sys.stderr, leave=False)
+
+        def update(done: int, total: int) -> None:
+            bar.total = total
+            bar.n = done
+            bar.refresh()
+    try:
+        return retarget_clip(clip, robot_id=robot_id, alignment_settings=alignment_settings,
+                             ik_settings=ik_settings, rise_index=rise_index, progress=update)
+    finally:
+        if bar is not None:
+            bar.close()
+
+
+def tqdm_progress(desc: str, enabled: bool = True):
+    """A progress(done_s, total_s) callback drawing a tqdm bar on stderr, and a closer."""
+    if not enabled:
+        return None, lambda: None
+    from tqdm import tqdm
+
+    bar = tqdm(total=1.0, desc=desc, unit="sim s", file=sys.stderr, leave=False,
+               bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.2f}/{total:.2f} sim s")
+
+    def update(done_s: float, total_s: float) -> None:
+        bar.total = round(total_s, 3)
+        bar.n = round(done_s, 3)
+        bar.refresh()
+
+    return update, bar.close
+
+
+def sim_settings_from_args(args: argparse.Namespace, base: SimSettings | None) -> SimSettings:
+    s = base if base is not None else SimSettings()
+    if args.time_scale is not None:
+        if args.time_scale <= 0:
+            raise InputError(f"--time-scale must be positive, got {args.time_scale}")
+        s = replace(s, time_scale=args.time_scale)
+    if getattr(args, "hold", None) is not None:
+        if args.hold < 0:
+            raise InputError(f"--hold must be >= 0, got {args.hold}")
+        s = replace(s, hold_s=args.hold)
+    if getattr(args, "gain_scale", None) is not None:
+        if args.gain_scale <= 0:
+            raise InputError(f"--gain-scale must be positive, got {args.gain_scale}")
+        s = replace(s, gain_scale=args.gain_scale)
+    if args.chair_free:
+        s = replace(s, chair_fixed=False)
+    return s
+
+
 def run(args: argparse.Namespace) -> dict[str, Any]:
-    raise InputError("'simulate' is not implemented yet")
+    from solvers.simulation import simulate  # noqa: PLC0415
+
+    ik = None
+    if args.mass_model is not None or args.com_mode is not None:
+        ik = IKSettings()
+        if args.mass_model is not None:
+            ik.mass_model = args.mass_model
+        if args.com_mode is not None:
+            ik.com_mode = args.com_mode
+    traj, robot_id, session_sim, _ = load_trajectory(args.path, ik, args.robot, not args.no_progress)
+    settings = sim_settings_from_args(args, session_sim)
+    desc = load_robot(robot_id)
+    update, close = tqdm_progress("simulate", not args.no_progress)
+    try:
+        result = simulate(desc, traj, settings, progress=update, cancel=threading.Event())
+    finally:
+        close()
+    out: dict[str, Any] = result.summary()
+    out["not_standing_reason"] = result.extra.get("not_standing_reason", "")
+    if args.plot is not None:
+        from solvers.sim_plots import save_figures  # noqa: PLC0415
+
+        out["plots"] = [str(p) for p in save_figures(result, args.plot, title=args.path.name)]
+    return out

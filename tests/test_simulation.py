@@ -1,0 +1,286 @@
+"""MuJoCo playback: standing up, falls reported (not raised), the COP inside the feet, CLI output."""
+from __future__ import annotations
+
+import json
+import threading
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from solvers.mj_scene import Chair
+from solvers.quat import matrix_to_quat_wxyz
+from solvers.robot import PROJECT_ROOT, load_robot
+from solvers.settings import SimSettings
+from solvers.simulation import SimResult, chair_from_posture, simulate, support_margins
+from solvers.trajectory import RobotTrajectory
+
+NATURAL_CLIP = PROJECT_ROOT / "assets" / "clips" / "sts_natural.c3d"
+RATE_HZ = 100.0
+# A chair well behind and below a standing robot: present in the scene, never touched.
+OUT_OF_THE_WAY_CHAIR = Chair(seat_height_m=0.25, front_x_m=-0.45)
+
+
+@pytest.fixture(scope="module")
+def desc():
+    return load_robot("cb")
+
+
+def _ik_urdf(desc) -> Path:
+    return desc.identified_urdf_path if desc.identified_urdf_path.exists() else desc.urdf_path
+
+
+def _quintic(u: np.ndarray) -> np.ndarray:
+    u = np.clip(u, 0.0, 1.0)
+    return 10 * u ** 3 - 15 * u ** 4 + 6 * u ** 5
+
+
+def rise_from_squat(desc, com_x_offset_m: float = 0.0, squat_depth_m: float = 0.12,
+                    rise_s: float = 1.2, hold_s: float = 0.3) -> RobotTrajectory:
+    """placo IK: feet hard, COM hard; the COM rises from a squat to standing over mid-foot, with its
+    x moved by ``com_x_offset_m`` (negative: behind the heels) during the rise."""
+    import placo
+
+    robot = placo.RobotWrapper(str(_ik_urdf(desc)), placo.Flags.ignore_collisions)
+    knee = {"l_knee": 0.3, "r_knee": 0.3, "l_hip_pitch": -0.15, "r_hip_pitch": -0.15,
+            "l_ankle_pitch": -0.15, "r_ankle_pitch": -0.15, "l_elbow": -0.3, "r_elbow": -0.3}
+    for name, value in knee.items():
+        robot.set_joint(name, value)
+    robot.update_kinematics()
+    # Put the soles on the floor, ankles' midpoint over the origin.
+    soles = np.array([robot.get_T_world_frame(f)[:3, 3] for f in desc.sole_frames])
+    T = robot.get_T_world_fbase()
+    T[:3, 3] -= np.array([soles[:, 0].mean() - 0.05, soles[:, 1].mean(), soles[:, 2].mean()])
+    robot.set_T_world_fbase(T)
+    robot.update_kinematics()
+    solver = placo.KinematicsSolver(robot)
+    solver.mask_fbase(False)
+    for f in desc.sole_frames:
+        solver.add_frame_task(f, robot.get_T_world_frame(f)).configure(f, "hard", 1.0, 1.0)
+    sole_x = float(np.mean([robot.get_T_world_frame(f)[0, 3] for f in desc.sole_frames]))
+    stand_com = robot.com_world().copy()
+    stand_com[0] = sole_x - 0.01
+    com = solver.add_com_task(stand_com.copy())
+    # A deliberately bad target may be unreachable: then the COM is soft so the plan still exists.
+    com.configure("com", "hard" if com_x_offset_m == 0.0 else "soft", 1.0 if com_x_offset_m == 0.0 else 1e3)
+    trunk = solver.add_orientation_task("torso", np.eye(3))
+    trunk.configure("torso", "soft", 0.1)
+    posture = solver.add_joints_task()
+    posture.set_joints({n: robot.get_joint(n) for n in robot.joint_names()})
+    posture.configure("posture", "soft", 0.1)
+    solver.add_regularization_task(1e-3)
+    squat = stand_com + np.array([0.0, 0.0, -squat_depth_m])
+    for k in range(80):
+        # Ramp into the squat: a large COM jump in one solve leaves the QP infeasible.
+        com.target_world = stand_com + min(1.0, (k + 1) / 60) * (squat - stand_com)
+        solver.solve(True)
+        robot.update_kinematics()
+    solver.dt = 1.0 / RATE_HZ
+    solver.enable_velocity_limits(True)
+    times = np.arange(0.0, rise_s + hold_s, 1.0 / RATE_HZ)
+    names = list(robot.joint_names())
+    rows_q, rows_p, rows_r, rows_c, rows_ik = [], [], [], [], []
+    for t in times:
+        u = _quintic(np.array(t / rise_s))
+        target = squat + u * np.array([com_x_offset_m, 0.0, squat_depth_m])
+        com.target_world = target
+        for _ in range(3):
+            solver.solve(True)
+            robot.update_kinematics()
+        Tb = robot.get_T_world_fbase()
+        rows_q.append([robot.get_joint(n) for n in names])
+        rows_p.append(Tb[:3, 3].copy())
+        rows_r.append(matrix_to_quat_wxyz(Tb[:3, :3]))
+        rows_c.append(target.copy())
+        rows_ik.append(robot.com_world().copy())
+    return RobotTrajectory(time_s=times, joint_names=names, joints_rad=np.array(rows_q),
+                           base_pos_m=np.array(rows_p), base_quat_wxyz=np.array(rows_r),
+                           com_planned_m=np.array(rows_c), com_ik_m=np.array(rows_ik), seat_off_s=0.0,
+                           flagged=np.zeros(times.size, bool))
+
+
+@pytest.fixture(scope="module")
+def squat_rise(desc) -> RobotTrajectory:
+    return rise_from_squat(desc)
+
+
+@pytest.fixture(scope="module")
+def squat_rise_result(desc, squat_rise) -> SimResult:
+    return simulate(desc, squat_rise, SimSettings(hold_s=1.0), chair=OUT_OF_THE_WAY_CHAIR)
+
+
+@pytest.fixture(scope="session")
+def natural_trajectory():
+    """The natural built-in clip retargeted once per session (identified model, COM hard)."""
+    retarget = pytest.importorskip("solvers.retarget")
+    if not NATURAL_CLIP.exists():
+        pytest.skip(f"built-in clip {NATURAL_CLIP} not generated yet")
+    if not load_robot("cb").identified_urdf_path.exists():
+        pytest.skip("identified mass model not generated yet")
+    return retarget.retarget_clip(NATURAL_CLIP).result.trajectory
+
+
+def sitting_hold(desc, seconds: float = 0.6) -> RobotTrajectory:
+    """The measured sitting posture, held (a short run that needs no IK)."""
+    sit = desc.sitting_posture()
+    names = list(sit.joints_rad)
+    times = np.arange(0.0, seconds, 1.0 / RATE_HZ)
+    n = times.size
+    q = np.tile([sit.joints_rad[k] for k in names], (n, 1))
+    com = np.tile([-0.19, 0.0, 0.58], (n, 1))
+    return RobotTrajectory(time_s=times, joint_names=names, joints_rad=q,
+                           base_pos_m=np.tile(sit.base_pos_m, (n, 1)),
+                           base_quat_wxyz=np.tile(sit.base_quat_wxyz, (n, 1)), com_planned_m=com,
+                           com_ik_m=com, seat_off_s=float("nan"))
+
+
+# ------------------------------------------------------------------------------------------------
+
+
+def test_robot_rises_from_a_squat_and_stands(squat_rise_result):
+    r = squat_rise_result
+    assert r.stood_up, r.summary()
+    assert not r.fell
+    # Until the identified model exists the IK plans on CAD masses, about 5 cm off the true COM.
+    assert r.com_track_rms_m < (0.03 if desc_has_identified() else 0.08)
+    assert r.min_margin_m is not None and r.min_margin_m > 0.0
+    assert r.duration_s == pytest.approx(1.5 + 1.0, abs=0.01)
+
+
+def test_runs_are_deterministic(desc, squat_rise, squat_rise_result):
+    again = simulate(desc, squat_rise, SimSettings(hold_s=1.0), chair=OUT_OF_THE_WAY_CHAIR)
+    np.testing.assert_array_equal(again.com_true_m, squat_rise_result.com_true_m)
+
+
+@pytest.mark.slow
+def test_natural_clip_stands_up_with_identified_model_and_hard_com(desc, natural_trajectory):
+    r = simulate(desc, natural_trajectory)
+    assert r.stood_up and not r.fell, r.summary()
+    assert r.seat_off_s is not None
+
+
+def test_com_pushed_behind_the_heels_is_reported_as_a_fall(desc):
+    bad = rise_from_squat(desc, com_x_offset_m=-0.20)  # COM ends ~12 cm behind the heels
+    r = simulate(desc, bad, SimSettings(hold_s=1.0), chair=OUT_OF_THE_WAY_CHAIR)
+    assert r.fell and not r.stood_up
+    assert r.fall_reason
+    assert r.fall_s is not None and r.fall_s <= r.duration_s
+    s = r.summary()
+    assert s["fell"] is True and s["stood_up"] is False
+    json.dumps(s)
+
+
+def test_cop_stays_inside_both_feet_while_standing_still(desc, squat_rise_result):
+    r = squat_rise_result
+    t_still = r.time_s > r.duration_s - 0.8
+    both = np.all(r.foot_force_n > 0.1 * 93.6 * 9.81 / 2, axis=1)
+    sel = np.flatnonzero(t_still & both)
+    assert sel.size > 100
+    # Sole poses at standing: the feet do not move, so the polygon is the final frames' one.
+    margins = support_margins(desc, r.cop_m[sel, :2], _sole_positions(desc, r, sel),
+                              np.tile([1.0, 0, 0, 0], (sel.size, 2, 1)), np.ones((sel.size, 2), bool))
+    assert np.all(margins > 0.0), margins.min()
+    # Standing, the COP stays near the COM; the PD's low damping in stance (kv from qpos0 inertia)
+    # leaves a ~1 Hz sway of a few cm, so this is loose on purpose.
+    d = np.linalg.norm(r.cop_m[sel, :2] - r.com_true_m[sel, :2], axis=1)
+    assert np.median(d) < 0.04
+
+
+def _sole_positions(desc, r: SimResult, sel: np.ndarray) -> np.ndarray:
+    """Sole centres from the last replay frame's FK (feet stay put while standing)."""
+    import mujoco
+
+    from solvers.simulation import build_sim_scene
+
+    scene = build_sim_scene(desc, OUT_OF_THE_WAY_CHAIR)
+    m = scene.model
+    d = mujoco.MjData(m)
+    d.qpos[:] = m.qpos0
+    i = scene.root_qpos
+    d.qpos[i:i + 3] = r.replay_base_pos_m[-1]
+    d.qpos[i + 3:i + 7] = r.replay_base_quat_wxyz[-1]
+    for k, name in enumerate(r.joint_names):
+        d.qpos[m.jnt_qposadr[m.joint(name).id]] = r.replay_joints_rad[-1, k]
+    mujoco.mj_kinematics(m, d)
+    pos = np.array([d.site(s).xpos.copy() for s in desc.sole_sites])
+    return np.tile(pos, (sel.size, 1, 1))
+
+
+def test_sitting_hold_stays_seated_on_the_chair(desc):
+    r = simulate(desc, sitting_hold(desc), SimSettings(hold_s=0.2))
+    assert not r.fell and not r.stood_up
+    weight = 93.6 * 9.81
+    assert np.all(r.chair_force_n[-50:] > 0.5 * weight)
+    assert r.seat_off_s is None
+    assert np.isnan(r.cop_m[-1]).all() or r.foot_force_n[-1].sum() < 0.3 * weight
+
+
+def test_traces_have_consistent_shapes(desc, squat_rise_result):
+    r = squat_rise_result
+    n = r.time_s.size
+    for a in (r.com_true_m, r.com_fk_identified_m, r.com_fk_cad_m, r.cop_m, r.com_planned_m):
+        assert a.shape == (n, 3)
+    assert r.chair_force_n.shape == (n,)
+    assert r.joint_error_rad.shape == (n, len(r.joint_names))
+    k = r.replay_time_s.size
+    assert k == pytest.approx(r.duration_s * RATE_HZ, abs=1)
+    assert r.replay_joints_rad.shape == (k, len(r.joint_names))
+    assert r.replay_base_quat_wxyz.shape == (k, 4)
+    assert set(r.summary()) == {"stood_up", "fell", "fall_reason", "seat_off_s", "com_track_rms_m",
+                                "cop_com_rms_m", "min_margin_m", "realtime_factor", "duration_s"}
+    # The FK estimate with the true geometry is close to MuJoCo's COM up to the mass model error.
+    assert np.max(np.abs(r.com_fk_cad_m[:, 2] - r.com_true_m[:, 2])) < 0.1
+
+
+def test_cancel_stops_early_and_progress_is_reported(desc, squat_rise):
+    cancel = threading.Event()
+    seen: list[tuple[float, float]] = []
+
+    def progress(done: float, total: float) -> None:
+        seen.append((done, total))
+        if done >= 0.5:
+            cancel.set()
+
+    r = simulate(desc, squat_rise, SimSettings(), chair=OUT_OF_THE_WAY_CHAIR, progress=progress,
+                 cancel=cancel)
+    assert r.cancelled and not r.stood_up
+    assert r.duration_s < 1.0
+    assert seen and seen[-1][1] == pytest.approx(squat_rise.time_s[-1] + 1.0, abs=0.01)
+
+
+def test_time_scale_slows_playback(desc, squat_rise):
+    r = simulate(desc, squat_rise, SimSettings(time_scale=2.0, hold_s=0.5), chair=OUT_OF_THE_WAY_CHAIR)
+    assert r.duration_s == pytest.approx(2 * squat_rise.time_s[-1] + 0.5, abs=0.01)
+    assert r.stood_up
+
+
+def test_chair_from_posture_matches_the_seat(desc):
+    sit = desc.sitting_posture()
+    c = chair_from_posture(sit, fixed=False)
+    assert c.seat_height_m == sit.seat_height_m and c.front_x_m == sit.seat_front_x_m and not c.fixed
+
+
+def test_cli_simulate_prints_json_and_plots(tmp_path, desc, squat_rise, capsys):
+    from studio.cli import main
+
+    npz = tmp_path / "traj.npz"
+    np.savez(npz, **sitting_hold(desc, 0.3).arrays())
+    rc = main(["simulate", str(npz), "--json", "--no-progress", "--plot", str(tmp_path / "p.png")])
+    out = capsys.readouterr().out.strip().splitlines()[-1]
+    d = json.loads(out)
+    assert rc == 0
+    for key in ("stood_up", "fell", "seat_off_s", "com_track_rms_m", "cop_com_rms_m", "min_margin_m",
+                "realtime_factor", "duration_s"):
+        assert key in d
+    assert (tmp_path / "p_fig6.png").stat().st_size > 1000
+    assert (tmp_path / "p_fig7.png").stat().st_size > 1000
+
+
+def test_cli_simulate_missing_file_is_input_error(capsys):
+    from studio.cli import main
+
+    assert main(["simulate", "/nonexistent/clip.c3d", "--json"]) == 2
+
+
+def desc_has_identified() -> bool:
+    return load_robot("cb").identified_urdf_path.exists()
