@@ -1,0 +1,195 @@
+"""The ``sts-studio`` command line: help texts, --json stdout discipline, exit codes, export."""
+from __future__ import annotations
+
+import csv
+import json
+import subprocess
+import sys
+import uuid
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from solvers import session as S
+from solvers.robot import PROJECT_ROOT
+from studio.cli import COMMANDS, main
+
+from test_session import fake_trajectory, make_session, round_trip_clip  # tests/ is on sys.path under pytest
+
+SUBCOMMANDS = [c.replace("_", "-") for c in COMMANDS]
+
+
+def run_cli(*args: str, timeout: float = 120) -> subprocess.CompletedProcess:
+    """The CLI in a fresh interpreter, as a user runs it (so C-level prints would show up too)."""
+    return subprocess.run([sys.executable, "-m", "studio", *args], cwd=PROJECT_ROOT, capture_output=True,
+                          text=True, timeout=timeout)
+
+
+def only_json_line(stdout: str) -> dict:
+    lines = stdout.splitlines()
+    assert len(lines) == 1, f"stdout must be exactly one JSON line, got {len(lines)}: {stdout[:500]!r}"
+    return json.loads(lines[0])
+
+
+@pytest.mark.parametrize("command", SUBCOMMANDS)
+def test_every_subcommand_help_exits_0_and_shows_an_example(command: str, capsys: pytest.CaptureFixture) -> None:
+    with pytest.raises(SystemExit) as exit_:
+        main([command, "--help"])
+    assert exit_.value.code == 0
+    out = capsys.readouterr().out
+    assert "example" in out.lower(), f"'sts-studio {command} --help' shows no example"
+    assert "--json" in out
+
+
+def test_top_level_help_lists_every_subcommand(capsys: pytest.CaptureFixture) -> None:
+    with pytest.raises(SystemExit):
+        main(["--help"])
+    out = capsys.readouterr().out
+    for command in SUBCOMMANDS:
+        assert command in out
+
+
+def test_build_robot_json_keeps_stdout_to_one_line(tmp_path: Path) -> None:
+    proc = run_cli("build-robot", "--out", str(tmp_path / "cb"), "--json")
+    assert proc.returncode == 0, proc.stderr
+    result = only_json_line(proc.stdout)
+    assert Path(result["urdf"]).exists()
+
+
+@pytest.fixture()
+def saved_session(tmp_path: Path) -> Path:
+    clip = tmp_path / "clip.c3d"
+    clip.write_bytes(b"a clip" * 100)
+    return S.save_session(make_session(clip), tmp_path / "s.json")
+
+
+def test_export_csv_has_named_columns_at_clip_rate(saved_session: Path, tmp_path: Path) -> None:
+    out = tmp_path / "traj.csv"
+    proc = run_cli("export", str(saved_session), "--format", "csv", "--out", str(out), "--json")
+    assert proc.returncode == 0, proc.stderr
+    result = only_json_line(proc.stdout)
+    traj = fake_trajectory()
+    assert result["frames"] == traj.n_frames and result["rate_hz"] == pytest.approx(100.0)
+    with out.open() as f:
+        rows = list(csv.reader(f))
+    assert rows[0] == ["time_s", "base_x_m", "base_y_m", "base_z_m", "base_qw", "base_qx", "base_qy", "base_qz",
+                       *traj.joint_names]
+    table = np.array(rows[1:], float)
+    assert table.shape == (traj.n_frames, 8 + len(traj.joint_names))
+    # %.17g: the export is exact, not rounded.
+    np.testing.assert_array_equal(table[:, 0], traj.time_s)
+    np.testing.assert_array_equal(table[:, 4:8], traj.base_quat_wxyz)
+    np.testing.assert_array_equal(table[:, 8:], traj.joints_rad)
+
+
+def test_export_npz_has_named_columns(saved_session: Path, tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    out = tmp_path / "traj.npz"
+    assert main(["export", str(saved_session), "--out", str(out), "--json"]) == 0  # format from the suffix
+    assert only_json_line(capsys.readouterr().out)["format"] == "npz"
+    traj = fake_trajectory()
+    with np.load(out) as npz:
+        np.testing.assert_array_equal(npz["base_qw"], traj.base_quat_wxyz[:, 0])
+        np.testing.assert_array_equal(npz["l_knee"], traj.joint("l_knee"))
+        assert list(npz["columns"])[:2] == ["time_s", "base_x_m"]
+
+
+def test_bad_input_exits_2_with_an_error_line() -> None:
+    proc = run_cli("human", "/nonexistent.c3d")
+    assert proc.returncode == 2, (proc.stdout, proc.stderr)
+    assert proc.stdout == ""
+    assert "Traceback" not in proc.stderr
+    last = proc.stderr.strip().splitlines()[-1]
+    assert "error" in last.lower()
+
+
+def test_export_bad_input_is_exactly_one_line(tmp_path: Path) -> None:
+    proc = run_cli("export", str(tmp_path / "missing.json"), "--out", str(tmp_path / "x.csv"), "--json")
+    assert proc.returncode == 2
+    assert len(proc.stderr.strip().splitlines()) == 1, proc.stderr
+    assert "missing.json" in proc.stderr
+
+
+def test_invalid_session_exits_2_naming_the_field(saved_session: Path, tmp_path: Path,
+                                                  capsys: pytest.CaptureFixture) -> None:
+    doc = json.loads(saved_session.read_text())
+    doc["ik_settings"]["iterations"] = 500
+    saved_session.write_text(json.dumps(doc))
+    assert main(["export", str(saved_session), "--out", str(tmp_path / "x.csv"), "--json"]) == 2
+    captured = capsys.readouterr()
+    assert captured.out == ""
+    assert "ik_settings.iterations" in captured.err
+    assert len(captured.err.strip().splitlines()) == 1, captured.err
+
+
+def test_export_refuses_unknown_format(saved_session: Path, tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    assert main(["export", str(saved_session), "--out", str(tmp_path / "x.xlsx")]) == 2
+    assert "--format" in capsys.readouterr().err
+
+
+def test_export_in_process_returns_dict(saved_session: Path, tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    assert main(["export", str(saved_session), "--out", str(tmp_path / "x.csv"), "--json"]) == 0
+    out = capsys.readouterr().out
+    assert only_json_line(out)["columns"] == 8 + 3
+
+
+# ---------------------------------------------------------------------------------------------
+# The issue's end-to-end check: retarget to a session, then simulate it, both with --json.
+
+
+def _pipeline_ready() -> str | None:
+    try:
+        import solvers.retarget  # noqa: F401
+        import solvers.simulation  # noqa: F401
+    except Exception as exc:  # noqa: BLE001
+        return f"retarget/simulation not importable yet ({type(exc).__name__}: {exc})"
+    if not (PROJECT_ROOT / "assets" / "clips" / "sts_natural.c3d").exists():
+        return "assets/clips/sts_natural.c3d not generated yet"
+    return None
+
+
+@pytest.mark.slow
+def test_retarget_then_simulate_session_json() -> None:
+    reason = _pipeline_ready()
+    if reason:
+        pytest.skip(reason)
+    name = f"sessions/tmp_test_{uuid.uuid4().hex[:8]}.json"
+    try:
+        proc = run_cli("retarget", "assets/clips/sts_natural.c3d", "--session", name, "--json", timeout=600)
+        assert proc.returncode == 0, proc.stderr[-3000:]
+        only_json_line(proc.stdout)
+        loaded = S.load_session(PROJECT_ROOT / name)
+        assert loaded.trajectory is not None and not loaded.needs_recompute, loaded.warnings
+        proc = run_cli("simulate", name, "--json", timeout=600)
+        assert proc.returncode == 0, proc.stderr[-3000:]
+        only_json_line(proc.stdout)
+        out = Path(PROJECT_ROOT / name).with_suffix(".csv")
+        proc = run_cli("export", name, "--format", "csv", "--out", str(out), "--json")
+        assert proc.returncode == 0, proc.stderr[-3000:]
+        assert only_json_line(proc.stdout)["frames"] == loaded.trajectory.n_frames
+    finally:
+        for suffix in (".json", ".npz", ".bak", ".csv"):
+            (PROJECT_ROOT / name).with_suffix(suffix).unlink(missing_ok=True)
+
+
+@pytest.mark.slow
+def test_export_recomputes_when_the_sidecar_is_missing(tmp_path: Path) -> None:
+    reason = _pipeline_ready()
+    clip = round_trip_clip()
+    if reason or clip is None:
+        pytest.skip(reason or "no clip to retarget")
+    from solvers.retarget import retarget_clip
+    from solvers.settings import AlignmentSettings, IKSettings, SimSettings
+
+    # CAD: 'sts-studio identify' may rewrite the identified URDF between the two retargets.
+    align, ik = AlignmentSettings(), IKSettings(mass_model="cad")
+    out = retarget_clip(clip, alignment_settings=align, ik_settings=ik)
+    path = S.save_session(S.session_from_retarget(out, clip, "cb", align, ik, SimSettings()), tmp_path / "r.json")
+    path.with_suffix(".npz").unlink()
+    csv_out = tmp_path / "r.csv"
+    proc = run_cli("export", str(path), "--format", "csv", "--out", str(csv_out), "--json")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    result = only_json_line(proc.stdout)
+    assert result["recomputed"] is True
+    table = np.loadtxt(csv_out, delimiter=",", skiprows=1)
+    np.testing.assert_allclose(table[:, 8:], out.result.trajectory.joints_rad, atol=1e-9, rtol=0)

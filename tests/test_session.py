@@ -1,0 +1,531 @@
+"""Session files: exact round trip, validation messages, fuzzed loader, atomic saves, sidecar checks."""
+from __future__ import annotations
+
+import json
+import math
+import os
+import shutil
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from solvers.errors import SessionError
+from solvers.robot import PROJECT_ROOT
+from solvers.settings import AlignmentSettings, IKSettings, SimSettings
+from solvers.trajectory import RobotTrajectory
+from solvers import session as S
+
+NATURAL = PROJECT_ROOT / "assets" / "clips" / "sts_natural.c3d"
+# A real recording of one rise, used for the round trip when the built-in clip is not generated.
+REAL_RISE = PROJECT_ROOT.parent / "shared" / "data" / "real" / "vaila_sts_rise.c3d"
+
+
+def round_trip_clip() -> Path | None:
+    return next((p for p in (NATURAL, REAL_RISE) if p.exists()), None)
+
+
+# ---------------------------------------------------------------------------------------------
+# Fixtures: a synthetic session that needs no retarget, so these tests run on their own.
+
+
+def fake_trajectory(n: int = 50, joints: tuple[str, ...] = ("l_knee", "r_knee", "waist_pitch")) -> RobotTrajectory:
+    rng = np.random.default_rng(0)
+    q = rng.normal(size=(n, 4))
+    return RobotTrajectory(
+        time_s=np.arange(n) / 100.0,
+        joint_names=list(joints),
+        joints_rad=rng.normal(size=(n, len(joints))),
+        base_pos_m=rng.normal(size=(n, 3)),
+        base_quat_wxyz=q / np.linalg.norm(q, axis=1, keepdims=True),
+        com_planned_m=rng.normal(size=(n, 3)),
+        com_ik_m=rng.normal(size=(n, 3)),
+        seat_off_s=0.2 + 1.0 / 3.0,
+        flagged=np.zeros(n, bool),
+        zmp_m=rng.normal(size=(n, 3)),
+    )
+
+
+@pytest.fixture()
+def clip_file(tmp_path: Path) -> Path:
+    # Any bytes do: loading a session checks the clip's existence and hash, not its contents.
+    p = tmp_path / "clip.c3d"
+    p.write_bytes(b"not really a c3d, but hashable" * 10)
+    return p
+
+
+def make_session(clip: Path, with_arrays: bool = True) -> S.Session:
+    s = S.Session(
+        clip_path=str(clip),
+        clip_sha256=S.sha256_file(clip),
+        rise_index=0,
+        robot_id="cb",
+        alignment_settings=AlignmentSettings(sitting_frame=12, scale=0.93, heading_rad=0.1,
+                                             marker_links={"LKNE": "l_shank"}),
+        alignment={"sitting_frame": 12, "scale": 0.93, "heading_rad": 0.1,
+                   "human_origin_m": [0.0, 0.1, 0.0], "robot_origin_m": [0.01, 0.0, 0.0],
+                   "marker_links": {"LKNE": "l_shank"}, "marker_offsets": {"LKNE": [0.01, 0.05, -0.2]}},
+        ik_settings=IKSettings(com_mode="sagittal", mass_model="cad", iterations=5, regularization=2e-3,
+                               marker_weights={"LKNE": 3.5}),
+        sim_settings=SimSettings(kp_scale={"l_knee": 1.2}, gain_scale=1.1, time_scale=2.0),
+        name="synthetic",
+    )
+    if with_arrays:
+        s.trajectory = fake_trajectory()
+        s.diagnostics = {"com_error_m": np.linspace(0, 1e-4, 50), "marker_rms_m": np.full(50, 0.02)}
+        s.sim_traces = {"com_true_m": np.ones((80, 3)) * 0.5}
+        s.retarget_summary = {"frames": 50, "fps": 1234.5, "worst": float("nan")}
+        s.sim_summary = {"stood": True}
+    return s
+
+
+def assert_same_trajectory(a: RobotTrajectory, b: RobotTrajectory, tol: float = 0.0) -> float:
+    assert a.joint_names == b.joint_names
+    worst = 0.0
+    for key in ("time_s", "joints_rad", "base_pos_m", "base_quat_wxyz", "com_planned_m", "com_ik_m"):
+        x, y = getattr(a, key), getattr(b, key)
+        assert x.shape == y.shape, key
+        worst = max(worst, float(np.max(np.abs(x - y))) if x.size else 0.0)
+    assert abs(a.seat_off_s - b.seat_off_s) <= tol
+    assert worst <= tol, worst
+    return worst
+
+
+# ---------------------------------------------------------------------------------------------
+# Round trips
+
+
+def test_save_load_round_trip_is_bit_exact(tmp_path: Path, clip_file: Path) -> None:
+    s = make_session(clip_file)
+    path = S.save_session(s, tmp_path / "a.json")
+    loaded = S.load_session(path)
+    assert loaded.warnings == []
+    assert not loaded.needs_recompute
+    assert_same_trajectory(s.trajectory, loaded.trajectory, tol=0.0)
+    np.testing.assert_array_equal(loaded.diagnostics["com_error_m"], s.diagnostics["com_error_m"])
+    np.testing.assert_array_equal(loaded.sim_traces["com_true_m"], s.sim_traces["com_true_m"])
+    assert loaded.ik_settings == s.ik_settings
+    assert loaded.alignment_settings == s.alignment_settings
+    assert loaded.sim_settings == s.sim_settings
+    assert loaded.alignment == s.alignment
+    assert loaded.retarget_summary == {"frames": 50, "fps": 1234.5, "worst": None}
+    assert (loaded.clip_path, loaded.rise_index, loaded.mass_model) == (s.clip_path, 0, "cad")
+
+
+def test_session_json_is_human_readable(tmp_path: Path, clip_file: Path) -> None:
+    path = S.save_session(make_session(clip_file), tmp_path / "a.json")
+    text = path.read_text()
+    assert text.count("\n") > 20  # indented, one field a line
+    doc = json.loads(text)
+    assert doc["schema_version"] == S.SCHEMA_VERSION
+    assert doc["ik_settings"]["iterations"] == 5
+    assert doc["results"]["sidecar_sha256"] == S.sha256_file(tmp_path / "a.npz")
+
+
+def test_clip_inside_project_is_stored_relative() -> None:
+    assert S.clip_ref(PROJECT_ROOT / "assets" / "clips" / "x.c3d") == "assets/clips/x.c3d"
+    assert S.clip_ref("/tmp/x.c3d").startswith("/")
+
+
+def _retarget_available() -> str | None:
+    try:
+        from solvers.retarget import retarget_clip  # noqa: F401
+    except Exception as exc:  # noqa: BLE001 - anything means "not landed yet"
+        return f"solvers.retarget not importable yet ({type(exc).__name__}: {exc})"
+    if round_trip_clip() is None:
+        return f"neither {NATURAL} nor {REAL_RISE} exists"
+    return None
+
+
+@pytest.mark.slow
+def test_retarget_save_load_rerun_matches_within_1e9(tmp_path: Path) -> None:
+    reason = _retarget_available()
+    if reason:
+        pytest.skip(reason)
+    from solvers.retarget import retarget_clip
+
+    # The round trip is about the file, not the mass model. CAD, because 'sts-studio identify' may
+    # rewrite the identified URDF while this runs (the session would then rightly ask to recompute).
+    align, ik = AlignmentSettings(), IKSettings(mass_model="cad")
+    clip = round_trip_clip()
+    out = retarget_clip(clip, robot_id="cb", alignment_settings=align, ik_settings=ik)
+    session = S.session_from_retarget(out, clip, "cb", align, ik, SimSettings(), name="rt")
+    path = S.save_session(session, tmp_path / "rt.json")
+    loaded = S.load_session(path)
+    assert not loaded.needs_recompute, loaded.warnings
+    assert_same_trajectory(session.trajectory, loaded.trajectory, tol=0.0)
+    rerun = S.recompute(S.load_session(path))  # headless, from the JSON (saved alignment reused)
+    worst = assert_same_trajectory(session.trajectory, rerun.trajectory, tol=1e-9)
+    fresh = S.load_session(path)
+    fresh.alignment = None  # and from the settings alone, the alignment recomputed too
+    worst = max(worst, assert_same_trajectory(session.trajectory, S.recompute(fresh).trajectory, tol=1e-9))
+    print(f"round-trip max |difference| = {worst:.3g}")
+
+
+# ---------------------------------------------------------------------------------------------
+# Validation messages name the field
+
+
+def _doc(clip: Path) -> dict:
+    return make_session(clip, with_arrays=False).to_json()
+
+
+@pytest.mark.parametrize(
+    "mutate, field",
+    [
+        (lambda d: d["ik_settings"].__setitem__("iterations", "x"), "ik_settings.iterations"),
+        (lambda d: d["ik_settings"].__setitem__("iterations", 0), "ik_settings.iterations"),
+        (lambda d: d["ik_settings"].__setitem__("iterations", True), "ik_settings.iterations"),
+        (lambda d: d["ik_settings"].__setitem__("regularization", 10.0), "ik_settings.regularization"),
+        (lambda d: d["ik_settings"].__setitem__("com_mode", "4d"), "ik_settings.com_mode"),
+        (lambda d: d["ik_settings"].__setitem__("mass_model", "true"), "ik_settings.mass_model"),
+        (lambda d: d["ik_settings"]["group_weights"].__setitem__("legs", 1e5), "ik_settings.group_weights.legs"),
+        (lambda d: d["ik_settings"]["group_weights"].__setitem__("tail", 1.0), "ik_settings.group_weights.tail"),
+        (lambda d: d["ik_settings"]["marker_weights"].__setitem__("LKNE", -1), "ik_settings.marker_weights.LKNE"),
+        (lambda d: d["sim_settings"].__setitem__("time_scale", 20), "sim_settings.time_scale"),
+        (lambda d: d["sim_settings"].__setitem__("gain_scale", 0), "sim_settings.gain_scale"),
+        (lambda d: d["sim_settings"]["kp_scale"].__setitem__("l_knee", float("inf")), "sim_settings.kp_scale.l_knee"),
+        (lambda d: d["alignment_settings"].__setitem__("scale", 9.0), "alignment_settings.scale"),
+        (lambda d: d["alignment_settings"].__setitem__("sitting_frame", -1), "alignment_settings.sitting_frame"),
+        (lambda d: d["alignment"]["marker_offsets"].__setitem__("LKNE", [0, 1]), "alignment.marker_offsets.LKNE"),
+        (lambda d: d["robot"].__setitem__("id", "atlas"), "robot.id"),
+        (lambda d: d.__setitem__("colour", "red"), "colour"),
+        (lambda d: d["clip"].pop("path"), "clip.path"),
+        (lambda d: d["clip"].__setitem__("sha256", "abc"), "clip.sha256"),
+        (lambda d: d.__setitem__("schema_version", "1"), "schema_version"),
+    ],
+)
+def test_bad_field_is_named_in_the_error(clip_file: Path, mutate, field: str) -> None:
+    doc = _doc(clip_file)
+    mutate(doc)
+    with pytest.raises(SessionError) as err:
+        S.session_from_json(doc)
+    assert str(err.value).startswith(field + ":"), str(err.value)
+
+
+def test_newer_schema_version_says_so(clip_file: Path) -> None:
+    doc = _doc(clip_file)
+    doc["schema_version"] = S.SCHEMA_VERSION + 1
+    with pytest.raises(SessionError, match="newer sts-studio"):
+        S.session_from_json(doc)
+
+
+def test_missing_clip_gives_the_path_looked_for(tmp_path: Path, clip_file: Path) -> None:
+    doc = _doc(clip_file)
+    doc["clip"]["path"] = str(tmp_path / "gone.c3d")
+    with pytest.raises(SessionError, match="looked for .*gone.c3d"):
+        S.session_from_json(doc)
+
+
+@pytest.mark.parametrize("ref", ["../../etc/passwd", "../../../../../../etc/shadow.c3d", "/etc/passwd",
+                                 "assets/../../outside.c3d", "sessions/\x00.c3d", ""])
+def test_clip_path_tricks_are_refused(clip_file: Path, ref: str) -> None:
+    doc = _doc(clip_file)
+    doc["clip"]["path"] = ref
+    with pytest.raises(SessionError, match="clip.path"):
+        S.session_from_json(doc)
+
+
+def test_is_allowed_path_resolves_dots_and_symlinks(tmp_path: Path) -> None:
+    assert S.is_allowed_path(PROJECT_ROOT / "sessions" / "x.json")
+    assert S.is_allowed_path("sessions/x.json")
+    assert not S.is_allowed_path("sessions/../../etc/passwd")
+    assert not S.is_allowed_path("/etc/passwd")
+    link = tmp_path / "link"
+    link.symlink_to("/etc")
+    assert not S.is_allowed_path(link / "passwd", roots=[tmp_path])
+    assert S.is_allowed_path(tmp_path / "a.json", roots=[tmp_path])
+
+
+def test_load_refuses_session_outside_allowed_roots(tmp_path: Path, clip_file: Path) -> None:
+    path = S.save_session(make_session(clip_file), tmp_path / "a.json")
+    with pytest.raises(SessionError, match="outside the allowed folders"):
+        S.load_session(path, allowed_roots=[PROJECT_ROOT / "sessions"])
+    assert S.load_session(path, allowed_roots=[tmp_path]).trajectory is not None
+
+
+def test_missing_settings_fields_take_defaults_with_a_warning(clip_file: Path) -> None:
+    doc = _doc(clip_file)
+    del doc["ik_settings"]["iterations"]
+    s, _ = S.session_from_json(doc)
+    assert s.ik_settings.iterations == IKSettings().iterations
+    assert any("ik_settings" in w and "iterations" in w for w in s.warnings)
+
+
+# ---------------------------------------------------------------------------------------------
+# Clip hash and sidecar problems are warnings with a recompute, not errors
+
+
+def test_changed_clip_is_a_warning_not_an_error(tmp_path: Path, clip_file: Path) -> None:
+    path = S.save_session(make_session(clip_file), tmp_path / "a.json")
+    clip_file.write_bytes(b"edited")
+    s = S.load_session(path)
+    assert any("clip.sha256" in w for w in s.warnings)
+    assert s.needs_recompute
+    assert s.trajectory is not None  # still showable
+
+
+def test_missing_sidecar_sets_needs_recompute(tmp_path: Path, clip_file: Path) -> None:
+    path = S.save_session(make_session(clip_file), tmp_path / "a.json")
+    (tmp_path / "a.npz").unlink()
+    s = S.load_session(path)
+    assert s.needs_recompute and s.trajectory is None
+    assert any("missing" in w for w in s.warnings)
+
+
+@pytest.mark.parametrize("payload", [b"garbage", b""])
+def test_foreign_or_corrupt_sidecar_sets_needs_recompute(tmp_path: Path, clip_file: Path, payload: bytes) -> None:
+    path = S.save_session(make_session(clip_file), tmp_path / "a.json")
+    (tmp_path / "a.npz").write_bytes(payload)
+    s = S.load_session(path)
+    assert s.needs_recompute and s.trajectory is None
+
+
+def test_inconsistent_sidecar_with_matching_hash_sets_needs_recompute(tmp_path: Path, clip_file: Path) -> None:
+    s = make_session(clip_file)
+    s.trajectory.joints_rad = s.trajectory.joints_rad[:, :2]  # fewer columns than joint names
+    path = S.save_session(s, tmp_path / "a.json")
+    loaded = S.load_session(path)
+    assert loaded.needs_recompute and loaded.trajectory is None
+    assert any("inconsistent" in w for w in loaded.warnings)
+
+
+def test_session_without_results_needs_recompute(tmp_path: Path, clip_file: Path) -> None:
+    path = S.save_session(make_session(clip_file, with_arrays=False), tmp_path / "a.json")
+    assert not (tmp_path / "a.npz").exists()
+    assert S.load_session(path).needs_recompute
+
+
+# ---------------------------------------------------------------------------------------------
+# Atomic saves and the .bak
+
+
+def test_second_save_keeps_previous_as_bak(tmp_path: Path, clip_file: Path) -> None:
+    s = make_session(clip_file)
+    path = S.save_session(s, tmp_path / "a.json")
+    first = path.read_text()
+    s.ik_settings.iterations = 7
+    S.save_session(s, path)
+    assert (tmp_path / "a.bak").read_text() == first
+    assert S.load_session(path).ik_settings.iterations == 7
+    assert json.loads((tmp_path / "a.bak").read_text())["ik_settings"]["iterations"] == 5
+
+
+@pytest.mark.parametrize("fail_on_call", [1, 2, 3])
+def test_save_killed_halfway_leaves_previous_file_loadable(tmp_path: Path, clip_file: Path,
+                                                           monkeypatch: pytest.MonkeyPatch, fail_on_call: int) -> None:
+    s = make_session(clip_file)
+    path = S.save_session(s, tmp_path / "a.json")
+    before = path.read_bytes()
+    s.ik_settings.iterations = 9
+    s.trajectory.joints_rad = s.trajectory.joints_rad + 1.0
+    real_replace = os.replace
+    calls = {"n": 0}
+
+    def dying_replace(src, dst):
+        calls["n"] += 1
+        if calls["n"] == fail_on_call:  # 1: sidecar, 2: .bak, 3: the JSON itself
+            raise OSError("simulated power cut")
+        return real_replace(src, dst)
+
+    monkeypatch.setattr(S.os, "replace", dying_replace)
+    with pytest.raises(OSError, match="power cut"):
+        S.save_session(s, path)
+    monkeypatch.setattr(S.os, "replace", real_replace)
+    assert path.read_bytes() == before
+    loaded = S.load_session(path)
+    assert loaded.ik_settings.iterations == 5
+    assert not [p for p in tmp_path.iterdir() if p.name.endswith(".tmp")], "temporary files left behind"
+    if loaded.trajectory is not None:  # when the old sidecar survived, it is the old one
+        assert_same_trajectory(make_session(clip_file).trajectory, loaded.trajectory)
+
+
+def test_save_killed_during_write_leaves_previous_file_intact(tmp_path: Path, clip_file: Path,
+                                                              monkeypatch: pytest.MonkeyPatch) -> None:
+    s = make_session(clip_file)
+    path = S.save_session(s, tmp_path / "a.json")
+    before = path.read_bytes()
+    real_dumps = json.dumps
+
+    def half_written(*a, **k):  # the JSON text fails while being produced
+        raise RuntimeError("killed")
+
+    monkeypatch.setattr(S.json, "dumps", half_written)
+    with pytest.raises(RuntimeError):
+        S.save_session(s, path)
+    monkeypatch.setattr(S.json, "dumps", real_dumps)
+    assert path.read_bytes() == before
+    assert S.load_session(path).name == "synthetic"
+
+
+def test_write_error_in_the_middle_of_the_file(tmp_path: Path, clip_file: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    s = make_session(clip_file)
+    path = S.save_session(s, tmp_path / "a.json")
+    before = path.read_bytes()
+    real_fdopen = os.fdopen
+
+    class HalfFile:
+        def __init__(self, f):
+            self.f = f
+
+        def write(self, data):
+            self.f.write(data[: len(data) // 2])
+            raise OSError("disk full")
+
+        def __getattr__(self, name):
+            return getattr(self.f, name)
+
+        def __enter__(self):
+            return self
+
+        def __exit__(self, *exc):
+            self.f.close()
+
+    monkeypatch.setattr(S.os, "fdopen", lambda fd, mode: HalfFile(real_fdopen(fd, mode)))
+    s.name = "second"
+    with pytest.raises(OSError, match="disk full"):
+        S.save_session(s, path)
+    monkeypatch.setattr(S.os, "fdopen", real_fdopen)
+    assert path.read_bytes() == before
+    assert S.load_session(path).trajectory is not None
+
+
+# ---------------------------------------------------------------------------------------------
+# Fuzzing the loader: only SessionError, always with a message
+
+json_scalars = st.one_of(
+    st.none(), st.booleans(), st.integers(), st.integers(min_value=-10**30, max_value=10**30),
+    st.floats(allow_nan=True, allow_infinity=True), st.sampled_from([1e308, -1e308, 5e-324, 2**63, 10**40]),
+    st.text(max_size=20),
+    st.sampled_from(["../../etc/passwd", "/etc/passwd", "..", "~/.ssh/id_rsa.c3d", "\x00", "sessions/../../x.c3d",
+                     "assets/clips/sts_natural.c3d", "C:\\Windows\\x.c3d", "a" * 5000 + ".c3d"]),
+)
+json_values = st.recursive(
+    json_scalars,
+    lambda children: st.one_of(st.lists(children, max_size=4),
+                               st.dictionaries(st.text(max_size=12), children, max_size=4)),
+    max_leaves=12,
+)
+
+
+def _paths(d, prefix=()):
+    yield prefix
+    if isinstance(d, dict):
+        for k, v in d.items():
+            yield from _paths(v, prefix + (k,))
+    elif isinstance(d, list):
+        for i, v in enumerate(d):
+            yield from _paths(v, prefix + (i,))
+
+
+def _check_only_session_error(doc) -> None:
+    try:
+        s, _ = S.session_from_json(doc)
+    except SessionError as exc:
+        assert str(exc).strip(), "SessionError without a message"
+        assert "\n" not in str(exc)
+    else:
+        assert isinstance(s, S.Session)
+
+
+FUZZ = settings(max_examples=int(os.environ.get("STS_FUZZ_EXAMPLES", "200")), deadline=None, suppress_health_check=[HealthCheck.too_slow,
+                                                                          HealthCheck.function_scoped_fixture])
+
+
+@FUZZ
+@given(doc=json_values)
+def test_fuzz_random_json_raises_only_session_error(doc) -> None:
+    _check_only_session_error(doc)
+
+
+_BASE_DIR = Path(tempfile.mkdtemp(prefix="sts_session_fuzz_"))
+_BASE_CLIP = _BASE_DIR / "clip.c3d"
+_BASE_CLIP.write_bytes(b"fuzz clip")
+_BASE_DOC = make_session(_BASE_CLIP, with_arrays=False).to_json()
+
+
+@FUZZ
+@given(data=st.data())
+def test_fuzz_mutated_valid_session_raises_only_session_error(data) -> None:
+    doc = json.loads(json.dumps(_BASE_DOC))
+    for _ in range(data.draw(st.integers(1, 3))):
+        paths = [p for p in _paths(doc) if p]
+        if not paths:
+            break
+        where = data.draw(st.sampled_from(paths))
+        parent = doc
+        for k in where[:-1]:
+            parent = parent[k]
+        if data.draw(st.booleans()) and isinstance(parent, dict):
+            del parent[where[-1]]  # a missing field
+        else:
+            parent[where[-1]] = data.draw(json_values)  # a wrong type, huge number or path trick
+    _check_only_session_error(doc)
+
+
+@FUZZ
+@given(text=st.one_of(
+    st.binary(max_size=200),
+    st.text(max_size=200),
+    st.sampled_from(['{"schema_version": 1e999}', '{"schema_version": NaN}', "[" * 100000,
+                     '{"schema_version": ' + "9" * 5000 + "}", '{"schema_version": 1, "clip": {"path": Infinity}}',
+                     "\ufeff{}", '{"schema_version": 1, "clip": {"path": "../../etc/passwd"}}']),
+))
+def test_fuzz_session_file_bytes_raise_only_session_error(text) -> None:
+    path = _BASE_DIR / "fuzz.json"
+    path.write_bytes(text if isinstance(text, bytes) else text.encode("utf-8", "surrogatepass"))
+    try:
+        S.load_session(path)
+    except SessionError as exc:
+        assert str(exc).strip()
+
+
+@FUZZ
+@given(ref=json_scalars)
+def test_fuzz_clip_path_tricks(ref) -> None:
+    doc = json.loads(json.dumps(_BASE_DOC))
+    doc["clip"]["path"] = ref
+    _check_only_session_error(doc)
+
+
+def test_fuzz_loader_session_path_tricks() -> None:
+    for bad in ["../../etc/passwd", "/etc/passwd", "", "\x00", "/nonexistent/x.json", 3, None]:
+        with pytest.raises(SessionError):
+            S.load_session(bad, allowed_roots=[PROJECT_ROOT / "sessions"])
+
+
+def teardown_module() -> None:
+    shutil.rmtree(_BASE_DIR, ignore_errors=True)
+
+
+def test_saved_files_are_not_private(tmp_path: Path, clip_file: Path) -> None:
+    path = S.save_session(make_session(clip_file), tmp_path / "a.json")
+    assert path.stat().st_mode & 0o044 == 0o044 & ~S._umask()
+
+
+finite_json = st.recursive(
+    st.one_of(st.none(), st.booleans(), st.integers(), st.floats(allow_nan=False, allow_infinity=False),
+              st.text(max_size=10)),
+    lambda c: st.one_of(st.lists(c, max_size=4), st.dictionaries(st.text(max_size=8), c, max_size=4)),
+    max_leaves=15,
+)
+
+
+@settings(max_examples=200, deadline=None)
+@given(doc=finite_json)
+def test_readable_json_writer_round_trips_exactly(doc) -> None:
+    assert json.loads(S.dumps_readable(doc)) == doc
+
+
+def test_changed_robot_model_is_a_warning_with_recompute(tmp_path: Path, clip_file: Path) -> None:
+    s = make_session(clip_file)  # mass model 'cad'
+    s.robot_model_sha256 = S.robot_model_sha256("cb", "cad")
+    path = S.save_session(s, tmp_path / "a.json")
+    assert S.load_session(path).warnings == []
+    s.robot_model_sha256 = "0" * 64
+    S.save_session(s, path)
+    loaded = S.load_session(path)
+    assert loaded.needs_recompute and any("robot.model_sha256" in w for w in loaded.warnings)
