@@ -5,7 +5,7 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from solvers.build_robot import build_robot
+
 from solvers.robot import DEFAULT_ROBOT, load_robot
 from studio.cli import add_json_flag
 
@@ -26,6 +26,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
+    from solvers.build_robot import build_robot
+
     desc = load_robot(args.robot)
     built = build_robot(desc, args.out)
     spec = desc.spec_factory()

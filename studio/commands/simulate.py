@@ -86,6 +86,10 @@ def load_trajectory(path: Path, ik_settings: IKSettings | None, robot_id: str | 
         traj = getattr(sess, "trajectory", None)
         if traj is not None and ik_settings is None and not getattr(sess, "needs_recompute", False):
             return traj, rid, sess.sim_settings, {}
+        if ik_settings is None:
+            # Recompute with the session's own saved alignment, as the studio would.
+            session_mod.ensure_computed(sess, progress=progress)
+            return sess.trajectory, rid, sess.sim_settings, dict(sess.retarget_summary or {})
         clip = session_mod.load_session_clip(sess)
         out = _retarget(clip, rid, sess.alignment_settings, ik, progress,
                         rise_index=getattr(sess, "rise_index", None))
