@@ -44,7 +44,9 @@ RETRY_COM_WEIGHT = 1e4
 COM_TARGET_SMOOTHING_S = 0.04
 BLEND_AFTER_SEAT_OFF_S = 0.35
 SEAT_PHASE_MARGIN_S = 0.15
-SEAT_PUSH_DEPTH_M = 0.003
+SEAT_PUSH_BAND_M = 0.002
+SEAT_PUSH_MEMORY = 0.8  # per update
+SEAT_RELEASE_FLOOR = 1e-4  # the release ramp ends at SEAT_SOFT_WEIGHT * this
 PASS1_TRACK_Z = True  # the seat pass follows the human height changes too
 PELVIS_TILT_WEIGHT = 30.0
 # At seat-off the planned COM must be on or ahead of the ankle (DESIGN.md): a person carries
@@ -54,7 +56,7 @@ MARKER_LOWPASS_HZ = 6.0  # the usual cut-off for sit-to-stand kinematics
 STAND_COM_BELOW_MAX_M = 0.015
 LIMIT_TOLERANCE_RAD = 1e-3
 DISTAL_JOINT_KEYS = ("shoulder", "elbow", "wrist", "neck")
-DISTAL_REGULARIZATION_GAIN = 1.0
+DISTAL_REGULARIZATION_GAIN = 10.0
 
 Progress = Callable[[int, int], None]
 
@@ -156,6 +158,8 @@ class Retargeter:
         self.n_frames = int(clip.n_frames)
         self._lock = threading.RLock()
         self.posture = desc.sitting_posture()
+        self._release_weight: float | None = None
+        self._push = 0.0
         self._build_solver()
         self._map_targets()
         self.seat_off_frame = self._seat_off_frame()
@@ -208,8 +212,9 @@ class Retargeter:
         # The pelvis is the cheapest lever for the seated COM: without a pull toward its sitting
         # tilt it rolls far forward on the seat and snaps back upright right after the release,
         # a motion joint PD cannot follow. Keep it near the sitting tilt; the waist flexes instead.
-        self.pelvis_task = solver.add_orientation_task(
-            self.desc.root_link, self.robot.get_T_world_frame(self.desc.root_link)[:3, :3].copy())
+        self.pelvis_R_sit = self.robot.get_T_world_frame(self.desc.root_link)[:3, :3].copy()
+        self.pelvis_R_seat_off: np.ndarray | None = None
+        self.pelvis_task = solver.add_orientation_task(self.desc.root_link, self.pelvis_R_sit)
         self.pelvis_task.configure("pelvis_tilt", "soft", PELVIS_TILT_WEIGHT)
         self.reg_task = solver.add_regularization_task(self.settings.regularization)
         # Light distal joints (arms, wrists, neck) are the cheapest way to nudge the hard COM by a
@@ -282,7 +287,9 @@ class Retargeter:
         u = (frame - self.seat_off_frame) / self._release_frames()
         if u >= 1.0:
             return 0.0
-        return SEAT_SOFT_WEIGHT * (1.0 - _quintic(u))
+        # Geometric ramp: the seat loses authority over the other tasks evenly across the window
+        # rather than in the last frame or two, where a linear ramp crosses their weights.
+        return SEAT_SOFT_WEIGHT * SEAT_RELEASE_FLOOR ** _quintic(u)
 
     def _seat_target(self) -> np.ndarray:
         # Rolling without slipping: the contact centre moves forward by radius x tilt change.
@@ -330,8 +337,13 @@ class Retargeter:
         smoothed = gaussian_filter1d(target, sigma, axis=0, mode="nearest")
         # Smoothing can push the seated-phase target a little past what the seated robot reaches;
         # project it back by tracking it once more with the seat, and keep what was reached.
-        smoothed[: t_ext + 1] = self._seated_pass(smoothed)
-        smoothed = gaussian_filter1d(smoothed, 0.5 * sigma, axis=0, mode="nearest")
+        reached = self._seated_pass(smoothed)
+        # Blend the step between what was reached and the smooth target away after the seat phase.
+        step = reached[t_ext] - smoothed[t_ext]
+        smoothed[: t_ext + 1] = reached
+        n_blend = int(round(BLEND_AFTER_SEAT_OFF_S * self.rate_hz))
+        for k in range(1, min(n_blend, self.n_frames - 1 - t_ext) + 1):
+            smoothed[t_ext + k] += step * (1.0 - _quintic(k / n_blend))
         self.robot.state.q = self.q_sit.copy()
         self.robot.update_kinematics()
         self._apply_com_mode(self.settings.com_mode)
@@ -359,6 +371,8 @@ class Retargeter:
             self._iterate(self.settings.iterations)
             reached[f] = self.robot.com_world()
             self.q_seated[f] = self.robot.state.q
+            if f == self.seat_off_frame:
+                self.pelvis_R_seat_off = self.robot.get_T_world_frame(self.desc.root_link)[:3, :3].copy()
         return reached
 
     def _seated_com_x_target(self) -> np.ndarray:
@@ -388,7 +402,20 @@ class Retargeter:
             return self.n_frames - 1
         return int(np.clip(round(t * self.rate_hz), self.seat_off_frame + 1, self.n_frames - 1))
 
+    def _pelvis_target(self, frame: int) -> np.ndarray:
+        """Sitting tilt while seated; after seat-off, from the tilt reached at seat-off back to the
+        sitting tilt over the rise, so releasing the seat does not snap the pelvis upright."""
+        if frame <= self.seat_off_frame or self.pelvis_R_seat_off is None:
+            return self.pelvis_R_sit
+        from scipy.spatial.transform import Rotation, Slerp
+
+        end = max(self._end_of_rise_frame(), self.seat_off_frame + 1)
+        u = _quintic((frame - self.seat_off_frame) / (end - self.seat_off_frame))
+        keys = Rotation.from_matrix(np.stack([self.pelvis_R_seat_off, self.pelvis_R_sit]))
+        return Slerp([0.0, 1.0], keys)(u).as_matrix()
+
     def _set_frame_targets(self, frame: int, com: np.ndarray, seat_hard: bool | None = None) -> None:
+        self.pelvis_task.R_world_frame = self._pelvis_target(frame)
         for task in self.com_tasks.values():
             task.target_world = com
         for k, label in enumerate(self.marker_labels):
@@ -399,19 +426,31 @@ class Retargeter:
             else:
                 task.configure(label, "soft", 0.0)  # a missing marker pulls nowhere
         weight = None if seat_hard else self.seat_weight(frame)
+        self._release_weight = weight
         if weight is None:
             self.seat_task.target_world = self._seat_target()
             self.seat_task.configure("seat", "hard", 1.0)
             return
-        # Released (or being released): the seat becomes one-sided. It pushes the buttock back up
-        # whenever it dips below the seat surface; otherwise it fades out along the release ramp.
+        self._release_weight = weight
+        self._update_one_sided_seat()
+
+    def _update_one_sided_seat(self) -> None:
+        """Released (or being released), the seat is one-sided: it pushes the buttock back up when
+        it comes within ``SEAT_PUSH_BAND_M`` of the seat surface, with a weight that grows smoothly
+        with depth, and otherwise fades out along the release ramp. Re-evaluated every solver
+        iteration (an active set), since a once-per-frame switch makes the hips chatter."""
+        weight = self._release_weight
         here = self.robot.get_T_world_frame(SEAT_FRAME)[:3, 3]
-        depth = self.seat_centre0[2] - here[2]
-        if depth > 0.0:
-            # The push grows smoothly with depth: an on/off push makes the hips chatter.
-            push = SEAT_SOFT_WEIGHT * min(1.0, depth / SEAT_PUSH_DEPTH_M) ** 2
-            self.seat_task.target_world = np.array([here[0], here[1], self.seat_centre0[2]])
-            self.seat_task.configure("seat", "soft", max(push, weight))
+        floor_z = self.seat_centre0[2] + SEAT_PUSH_BAND_M
+        depth = floor_z - here[2]
+        push = SEAT_SOFT_WEIGHT * _quintic(depth / (2.0 * SEAT_PUSH_BAND_M)) if depth > 0.0 else 0.0
+        # The push decays over a few frames instead of vanishing as soon as the buttock is clear:
+        # on/off pushing from frame to frame is a period-2 oscillation of the pelvis.
+        push = max(push, SEAT_PUSH_MEMORY * self._push)
+        self._push = push
+        if push > weight:
+            self.seat_task.target_world = np.array([here[0], here[1], max(floor_z, here[2])])
+            self.seat_task.configure("seat", "soft", push)
         else:
             self.seat_task.target_world = self._seat_target()
             self.seat_task.configure("seat", "soft", weight)
@@ -422,7 +461,9 @@ class Retargeter:
         self.robot.update_kinematics()
 
     def _iterate(self, n: int) -> None:
-        for _ in range(n):
+        for k in range(n):
+            if k > 0 and self._release_weight is not None:
+                self._update_one_sided_seat()
             self._solve_once()
 
     # ------------------------------------------------------------------ measures
@@ -472,7 +513,12 @@ class Retargeter:
             self._apply_com_mode(mode)
 
     def _warm_start(self, frame: int) -> None:
-        if frame > 0 and self.solved[frame - 1]:
+        if frame < len(self.q_seated):
+            # The seat pass holds a configuration that meets every hard task of this frame (its
+            # COM *is* the target there); starting from it keeps the QP feasible and the seated
+            # motion as smooth as that pass.
+            self.robot.state.q = self.q_seated[frame].copy()
+        elif frame > 0 and self.solved[frame - 1]:
             self.robot.state.q = self.q_frames[frame - 1].copy()
         elif self.solved[frame]:
             self.robot.state.q = self.q_frames[frame].copy()
