@@ -384,15 +384,18 @@ class Retargeter:
         f_on = int(np.clip(round(onset * self.rate_hz), 0, t_so - 1))
         ankle_x = self.alignment.robot_origin_m[0]
         shift = max(0.0, ankle_x + SEAT_OFF_COM_AHEAD_OF_ANKLE_M - target[t_so, 0])
-        for f in range(self.n_frames):
-            u = (f - f_on) / max(1, t_so - f_on)
-            target[f, 0] += shift * _quintic(u)
-        # Height: the human's changes, from the robot's own seated COM height; never down once off
-        # the seat.
+        # Start from the robot's own seated COM: the human's sits elsewhere over the same seat.
         self.robot.state.q = self.q_sit.copy()
         self.robot.update_kinematics()
+        com_sit = self.robot.com_world().copy()
         f_sit = self.alignment.sitting_frame
-        target[:, 2] += self.robot.com_world()[2] - target[f_sit, 2]
+        start_x = com_sit[0] - target[f_sit, 0]
+        for f in range(self.n_frames):
+            u = _quintic((f - f_on) / max(1, t_so - f_on))
+            target[f, 0] += (1.0 - u) * start_x + u * shift
+        # Height: the human's changes, from the robot's own seated COM height; never down once off
+        # the seat.
+        target[:, 2] += com_sit[2] - target[f_sit, 2]
         target[t_so:, 2] = np.maximum.accumulate(target[t_so:, 2])
         return target
 
