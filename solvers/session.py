@@ -30,6 +30,7 @@ from typing import Any, Callable, Iterable
 
 import numpy as np
 
+from solvers.jsonable import to_jsonable
 from solvers.errors import InputError, SessionError
 from solvers.robot import PROJECT_ROOT, ROBOTS
 from solvers.settings import COM_MODES, AlignmentSettings, IKSettings, SimSettings
@@ -115,8 +116,8 @@ class Session:
             "sim_settings": self.sim_settings.to_json(),
             "results": {
                 "sidecar_sha256": sidecar_sha256,
-                "retarget_summary": _plain(self.retarget_summary),
-                "sim_summary": _plain(self.sim_summary),
+                "retarget_summary": to_jsonable(self.retarget_summary),
+                "sim_summary": to_jsonable(self.sim_summary),
             },
         }
 
@@ -128,23 +129,6 @@ class Session:
         out.update({DIAG_PREFIX + k: np.asarray(v) for k, v in self.diagnostics.items()})
         out.update({SIM_PREFIX + k: np.asarray(v) for k, v in self.sim_traces.items()})
         return out
-
-
-def _plain(value: Any) -> Any:
-    """numpy scalars/arrays and tuples to JSON types; NaN/inf to None (JSON has neither)."""
-    if isinstance(value, dict):
-        return {str(k): _plain(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_plain(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return _plain(value.tolist())
-    if isinstance(value, np.generic):
-        return _plain(value.item())
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if isinstance(value, Path):
-        return str(value)
-    return value
 
 
 # ----------------------------------------------------------------------------------------------
@@ -833,10 +817,10 @@ def _fill_from_output(session: Session, output: Any) -> None:
     session.trajectory = result.trajectory
     session.diagnostics = {k: np.asarray(v) for k, v in (result.diagnostics() or {}).items()
                            if isinstance(v, (np.ndarray, list, tuple, float, int))}
-    session.retarget_summary = _plain(result.summary()) if hasattr(result, "summary") else None
+    session.retarget_summary = to_jsonable(result.summary()) if hasattr(result, "summary") else None
     session.robot_model_sha256 = robot_model_sha256(session.robot_id, session.mass_model)
     alignment = getattr(output, "alignment", None)
-    session.alignment = _plain(alignment.to_json()) if alignment is not None else None
+    session.alignment = to_jsonable(alignment.to_json()) if alignment is not None else None
     # A new trajectory makes any earlier simulation stale.
     session.sim_traces, session.sim_summary = {}, None
     session.needs_recompute = False
@@ -858,7 +842,7 @@ def attach_sim_result(session: Session, sim_result: Any) -> Session:
     session.sim_traces = {k[len(SIM_PREFIX):] if k.startswith(SIM_PREFIX) else k: np.asarray(v)
                           for k, v in traces.items()}
     summary = sim_result.summary() if hasattr(sim_result, "summary") else None
-    session.sim_summary = _plain(summary) if summary is not None else None
+    session.sim_summary = to_jsonable(summary) if summary is not None else None
     return session
 
 

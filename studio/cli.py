@@ -16,6 +16,7 @@ import traceback
 from typing import Any, Callable
 
 from solvers.errors import InputError
+from solvers.jsonable import to_jsonable
 
 COMMANDS: tuple[str, ...] = (
     "serve",
@@ -54,26 +55,10 @@ def add_json_flag(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def _to_jsonable(value: Any) -> Any:
-    import numpy as np
-
-    if isinstance(value, dict):
-        return {str(k): _to_jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_to_jsonable(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return _to_jsonable(value.tolist())
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, float) and (value != value or value in (float("inf"), float("-inf"))):
-        return None
-    return value
-
-
 def emit(result: dict[str, Any], as_json: bool) -> None:
     """Print a command's result: JSON on the last stdout line, or a readable listing."""
     if as_json:
-        sys.stdout.write(json.dumps(_to_jsonable(result), sort_keys=False) + "\n")
+        sys.stdout.write(json.dumps(to_jsonable(result), sort_keys=False) + "\n")
         return
     for key, value in result.items():
         if isinstance(value, float):
