@@ -69,9 +69,13 @@ def emit(result: dict[str, Any], as_json: bool) -> None:
 def main(argv: list[str] | None = None) -> int:
     logging.basicConfig(level=logging.INFO, format="%(message)s", stream=sys.stderr)
     parser = build_parser()
+    argv = list(sys.argv[1:] if argv is None else argv)
+    # `sts-studio --port 8081` means `sts-studio serve --port 8081`: serve is the default command.
+    if argv and argv[0].startswith("-") and argv[0] not in ("-h", "--help"):
+        argv = ["serve", *argv]
     args = parser.parse_args(argv)
     if args.command is None:
-        args = parser.parse_args(["serve", *(argv or sys.argv[1:])])
+        args = parser.parse_args(["serve"])
     as_json = bool(getattr(args, "json", False))
     real_stdout = sys.stdout
     try:

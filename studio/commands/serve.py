@@ -1,18 +1,61 @@
-"""`sts-studio serve`: not implemented yet."""
+"""`sts-studio serve`: the studio in the browser (also what `sts-studio` with no arguments runs)."""
 from __future__ import annotations
 
 import argparse
+import ipaddress
+import logging
+import sys
+from pathlib import Path
 from typing import Any
 
 from solvers.errors import InputError
 from studio.cli import add_json_flag
 
+log = logging.getLogger(__name__)
+
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("serve", help="(not implemented yet)")
+    p = sub.add_parser(
+        "serve",
+        help="serve the studio in the browser (the default command)",
+        description="Serves the retargeting studio on http://HOST:PORT with the built-in natural clip, "
+        "the default robot and the identified mass model, or with SESSION if given.",
+        epilog="examples:\n  sts-studio\n  sts-studio serve sessions/example_natural.json --port 8081\n"
+        "  sts-studio serve --host 0.0.0.0      # reachable from other machines (prints a warning)",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("session", nargs="?", type=Path, default=None, help="a session .json to open")
+    p.add_argument("--clip", type=Path, default=None, help="a .c3d/.trc to open instead of the natural clip")
+    p.add_argument("--host", default="127.0.0.1", help="address to bind (default: %(default)s, loopback only)")
+    p.add_argument("--port", type=int, default=8080, help="port (default: %(default)s)")
     add_json_flag(p)
     p.set_defaults(func=run)
 
 
-def run(args: argparse.Namespace) -> dict[str, Any]:
-    raise InputError("'serve' is not implemented yet")
+def is_loopback(host: str) -> bool:
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
+
+
+def run(args: argparse.Namespace) -> dict[str, Any] | None:
+    if not 0 < args.port < 65536:
+        raise InputError(f"--port {args.port}: expected 1..65535")
+    if args.session is not None and not args.session.is_file():
+        raise InputError(f"session file not found: {args.session}")
+    if args.clip is not None and not args.clip.is_file():
+        raise InputError(f"clip not found: {args.clip}")
+    if not is_loopback(args.host):
+        print(f"WARNING: serving on {args.host}: anyone who can reach this machine on port {args.port} "
+              "can drive the studio and read and write its sessions/ folder.", file=sys.stderr)
+    from studio.app import Studio
+
+    studio = Studio(host=args.host, port=args.port, session_path=args.session, clip_path=args.clip)
+    url_host = "127.0.0.1" if args.host in ("0.0.0.0", "::") else args.host
+    print(f"sts-studio: serving on http://{url_host}:{studio.server.get_port()} "
+          f"(up in {studio.startup_s:.2f} s; Ctrl-C to stop)", file=sys.stderr, flush=True)
+    studio.serve_forever()
+    return None

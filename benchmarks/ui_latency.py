@@ -1,0 +1,210 @@
+"""Studio latency, measured in Debian's Chromium (Playwright) against a real ``sts-studio serve``.
+
+Prints:
+- ``server_listening_s``: process start to the port answering HTTP;
+- ``page_open_to_robot_meshes_s``: page navigation to the websocket message carrying the robot's
+  meshes, and ``page_open_to_first_robot_frame_s``: to the first animation frame drawn after it;
+- ``process_start_to_ready_page_s``: ``sts-studio serve`` started to the page showing "ready"
+  (clip loaded, human fitted, aligned, IK built) in a browser opened as soon as the port answered;
+- ``weight_to_pose_ms``: a weight slider step (one key press) leaving the page, to the first
+  websocket message moving the robot's joints arriving back (median, p90, max over N steps);
+- ``server_weight_to_pose_ms``: the same path inside the server only (set_weight + redraw), no
+  network, for the breakdown.
+
+Target (issue 8): weight change to updated robot pose <= 50 ms.
+
+    python benchmarks/ui_latency.py [--steps 30] [--json]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import socket
+import statistics
+import subprocess
+import sys
+import threading
+import time
+import urllib.request
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+CHROMIUM_ARGS = ["--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--no-sandbox"]
+ROBOT_NODE = b"/robot/base/"
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def wait_http(port: int, timeout_s: float = 30.0) -> None:
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout_s:
+        try:
+            with urllib.request.urlopen(f"http://127.0.0.1:{port}/", timeout=1.0):
+                return
+        except OSError:
+            time.sleep(0.02)
+    raise TimeoutError("studio did not answer")
+
+
+def _decoded(payload) -> bytes:
+    """The msgpack part of a viser server message (16-byte header, then zstd; see viser.infra)."""
+    import zstandard
+
+    data = payload if isinstance(payload, bytes) else str(payload).encode()
+    if len(data) < 16:
+        return data
+    n_in, n_c = int.from_bytes(data[:8], "little"), int.from_bytes(data[8:16], "little")
+    try:
+        return zstandard.ZstdDecompressor().decompress(data[16:16 + n_c], max_output_size=n_in)
+    except zstandard.ZstdError:
+        return data
+
+
+def percentile(xs: list[float], q: float) -> float:
+    s = sorted(xs)
+    return s[min(len(s) - 1, int(round(q * (len(s) - 1))))]
+
+
+def browser_figures(steps: int) -> dict:
+    from playwright.sync_api import sync_playwright
+
+    chromium = shutil.which("chromium")
+    if chromium is None:
+        raise SystemExit("chromium not found (apt-get install chromium)")
+    out: dict = {}
+    with sync_playwright() as p:
+        # The browser is up first, so the start-up figure is the studio's, not Chromium's launch.
+        browser = p.chromium.launch(executable_path=chromium, args=CHROMIUM_ARGS)
+        page = browser.new_page(viewport={"width": 1400, "height": 900})
+        port = free_port()
+        t_process_start = time.perf_counter()
+        proc = subprocess.Popen([sys.executable, "-m", "studio", "serve", "--port", str(port)], cwd=ROOT,
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                                env={**os.environ, "PYTHONUNBUFFERED": "1"})
+        try:
+            wait_http(port)
+            out["server_listening_s"] = time.perf_counter() - t_process_start
+            out.update(_drive(page, port, steps, t_process_start))
+        finally:
+            proc.terminate()
+            proc.wait(10)
+        browser.close()
+    return out
+
+
+def _drive(page, port: int, steps: int, t_process_start: float) -> dict:
+    out: dict = {}
+    if True:
+        lock = threading.Lock()
+        sent: list[float] = []
+        robot_msgs: list[float] = []
+
+        def on_ws(ws) -> None:
+            ws.on("framesent", lambda payload: _log(sent, payload, None))
+            ws.on("framereceived", lambda payload: _log(robot_msgs, payload, ROBOT_NODE))
+
+        def _log(store: list[float], payload, needle: bytes | None) -> None:
+            t = time.perf_counter()
+            if needle is None or needle in _decoded(payload):
+                with lock:
+                    store.append(t)
+
+        page.on("websocket", on_ws)
+        t0 = time.perf_counter()
+        page.goto(f"http://127.0.0.1:{port}")
+        while not robot_msgs:
+            page.wait_for_timeout(5)
+            if time.perf_counter() - t0 > 30:
+                raise TimeoutError("no robot mesh message arrived")
+        out["page_open_to_robot_meshes_s"] = robot_msgs[0] - t0
+        # Two animation frames after the meshes arrived: the renderer has drawn them.
+        page.evaluate("() => new Promise(r => requestAnimationFrame(() => requestAnimationFrame(r)))")
+        out["page_open_to_first_robot_frame_s"] = time.perf_counter() - t0
+
+        page.locator("p", has_text="ready").first.wait_for(timeout=30_000)
+        out["page_open_to_ready_status_s"] = time.perf_counter() - t0
+        out["process_start_to_ready_page_s"] = time.perf_counter() - t_process_start
+        page.get_by_role("tab", name="IK").click()
+        page.wait_for_timeout(300)
+        thumb = page.locator("xpath=//label[normalize-space(text())='Arms']/ancestor::div"
+                             "[contains(@class,'mantine-Flex-root')][1]//*[@role='slider']").first
+        thumb.focus()
+        latencies: list[float] = []
+        for i in range(steps):
+            with lock:
+                sent.clear()
+                robot_msgs.clear()
+            thumb.press("ArrowRight" if i % 2 == 0 else "ArrowLeft")
+            t_wait = time.perf_counter()
+            while True:
+                with lock:
+                    ready = bool(sent) and any(t > sent[0] for t in robot_msgs)
+                    if ready:
+                        first_sent = sent[0]
+                        first_pose = next(t for t in robot_msgs if t > first_sent)
+                if ready:
+                    break
+                if time.perf_counter() - t_wait > 5:
+                    raise TimeoutError("no robot pose update after a weight change")
+                page.wait_for_timeout(1)
+            latencies.append(1000 * (first_pose - first_sent))
+            page.wait_for_timeout(120)  # let the status message settle before the next step
+        out["weight_to_pose_ms"] = {"median": statistics.median(latencies),
+                                    "p90": percentile(latencies, 0.9), "max": max(latencies),
+                                    "n": len(latencies)}
+    return out
+
+
+def server_figures(steps: int) -> dict:
+    """set_weight + redraw inside the server (no browser attached), for the breakdown."""
+    from studio.app import Studio
+
+    app = Studio(port=free_port())
+    app.ready.wait(60)
+    app.jobs.wait(60)
+    app.state.set_frame(60)
+    times = []
+    for i in range(steps):
+        t = time.perf_counter()
+        app.state.set_weight("arms", 0.5 + 0.1 * (i % 5))
+        app.redraw()
+        times.append(1000 * (time.perf_counter() - t))
+    out = {"server_weight_to_pose_ms": {"median": statistics.median(times), "p90": percentile(times, 0.9),
+                                        "max": max(times), "n": steps},
+           "server_startup_s": app.startup_s}
+    app.stop()
+    return out
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--steps", type=int, default=30)
+    ap.add_argument("--json", action="store_true")
+    args = ap.parse_args()
+
+    figures = browser_figures(args.steps)
+    figures.update(server_figures(args.steps))
+    figures["target_weight_to_pose_ms"] = 50.0
+    figures["meets_target"] = figures["weight_to_pose_ms"]["median"] <= 50.0
+
+    if args.json:
+        print(json.dumps(figures))
+    else:
+        for k, v in figures.items():
+            if isinstance(v, dict):
+                v = ", ".join(f"{kk} {vv:.1f}" if isinstance(vv, float) else f"{kk} {vv}" for kk, vv in v.items())
+            elif isinstance(v, float):
+                v = f"{v:.3f}"
+            print(f"{k}: {v}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

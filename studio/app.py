@@ -1,0 +1,329 @@
+"""The studio: one viser server, one shared session, panels that edit it and a scene that shows it.
+
+Threads:
+- viser's event loop serves the page; GUI callbacks run on viser's thread pool, never on the loop.
+- one job thread (``JobRunner``) runs long work: loading a clip, solving the clip, simulating,
+  identifying. It reports progress to the page and can be cancelled.
+- one save thread writes session files, so saving never blocks a callback.
+- one playback thread advances the timeline while "Play" is on.
+
+All tabs share the same GUI and scene (viser's server-level API broadcasts them), and the state
+behind them serialises on one lock, so two tabs see one session and cannot corrupt it.
+"""
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+from typing import Any, Callable
+
+import viser
+
+from solvers.errors import InputError, StudioError
+from studio.jobs import Job, JobRunner
+from studio.scene import SceneView
+from studio.state import DEFAULT_CLIP, StudioState
+
+log = logging.getLogger(__name__)
+
+BRAND = (30, 64, 175)
+
+
+class Studio:
+    """The running application. ``Studio(...).serve_forever()`` or use it from a test."""
+
+    def __init__(self, host: str = "127.0.0.1", port: int = 8080, session_path: Path | None = None,
+                 clip_path: Path | None = None) -> None:
+        t0 = self._t0 = time.monotonic()
+        self.server = viser.ViserServer(host=host, port=port, label="Sit-to-stand studio", verbose=False)
+        self.server.gui.configure_theme(control_width="large", brand_color=BRAND, show_share_button=False)
+        self.server.gui.main_panel.dock_right()
+        # Front-left, slightly above: the robot and the human beside it are both in view.
+        cam = self.server.initial_camera
+        cam.position, cam.look_at, cam.up = (2.1, -1.5, 1.25), (-0.1, 0.4, 0.55), (0.0, 0.0, 1.0)
+        self.state = StudioState()
+        self.jobs = JobRunner(self._on_job_progress, self._on_job_finish)
+        self._saver = ThreadPoolExecutor(1, thread_name_prefix="save")
+        self._draw_lock = threading.Lock()
+        self._finish_hooks: dict[str, Callable[[Any, BaseException | None], None]] = {}
+        self.ready = threading.Event()
+
+        self.scene = SceneView(self.server, self._robot_urdf(), self.state.posture, self.state.desc)
+        self._build_gui()
+        self.server.on_client_connect(self._on_client_connect)
+        self.startup_s = time.monotonic() - t0
+        log.info("studio up in %.2f s on http://%s:%d", self.startup_s, host, self.server.get_port())
+
+        self.playback = threading.Thread(target=self._playback_loop, name="playback", daemon=True)
+        self.playback.start()
+        self._initial_load(session_path, clip_path)
+
+    # ------------------------------------------------------------------------------------------
+    # GUI
+
+    def _build_gui(self) -> None:
+        from studio.panels import alignment, clip, ik, robot_model, session, simulation, timeline
+
+        gui = self.server.gui
+        self.status = gui.add_markdown("**Status:** starting…")
+        self.job_label = gui.add_markdown("", visible=False)
+        self.job_progress = gui.add_progress_bar(0.0, visible=False, animated=True)
+        self.cancel_button = gui.add_button("Cancel", color="red", icon=viser.Icon.PLAYER_STOP,
+                                            visible=False)
+        self.cancel_button.on_click(lambda e: self._cancel_job(e.client))
+        self.timeline = timeline.TimelinePanel(self)
+        tabs = gui.add_tab_group()
+        with tabs.add_tab("Clip", viser.Icon.FILE_IMPORT):
+            self.clip_panel = clip.ClipPanel(self)
+        with tabs.add_tab("Align", viser.Icon.ARROWS_MOVE):
+            self.alignment_panel = alignment.AlignmentPanel(self)
+        with tabs.add_tab("IK", viser.Icon.ADJUSTMENTS):
+            self.ik_panel = ik.IKPanel(self)
+        with tabs.add_tab("Sim", viser.Icon.PLAYER_PLAY):
+            self.sim_panel = simulation.SimulationPanel(self)
+        with tabs.add_tab("Robot", viser.Icon.ROBOT):
+            self.robot_panel = robot_model.RobotModelPanel(self)
+        with tabs.add_tab("Session", viser.Icon.DEVICE_FLOPPY):
+            self.session_panel = session.SessionPanel(self)
+        self.panels = [self.timeline, self.clip_panel, self.alignment_panel, self.ik_panel,
+                       self.sim_panel, self.robot_panel, self.session_panel]
+
+    def _on_client_connect(self, client: viser.ClientHandle) -> None:
+        self.drain_warnings()
+
+    # ------------------------------------------------------------------------------------------
+    # Feedback
+
+    def set_status(self, text: str) -> None:
+        dirty = " · ● unsaved changes" if self.state.dirty else ""
+        self.status.content = f"**Status:** {text}{dirty}"
+        self._status_text = text
+
+    def refresh_status(self) -> None:
+        self.set_status(getattr(self, "_status_text", "ready"))
+
+    def notify(self, client: viser.ClientHandle | None, title: str, body: str, kind: str = "info") -> None:
+        """A notification in the tab that acted, or in every tab for background results."""
+        color = {"info": "blue", "ok": "green", "warn": "yellow", "error": "red"}.get(kind, "blue")
+        targets = [client] if client is not None else list(self.server.get_clients().values())
+        for c in targets:
+            try:
+                c.add_notification(title, body, auto_close_seconds=8.0 if kind != "error" else 15.0,
+                                   color=color)
+            except Exception:  # noqa: BLE001 - a tab that just closed
+                log.debug("notification to a closed client dropped")
+
+    def guarded(self, action: str, fn: Callable[[], Any], client: viser.ClientHandle | None = None) -> Any:
+        """Run a user action; turn any error into a notification instead of a dead callback."""
+        try:
+            return fn()
+        except StudioError as exc:
+            self.notify(client, f"{action} failed", str(exc), "error")
+            self.set_status(f"{action} failed: {exc}")
+        except Exception as exc:  # noqa: BLE001 - the server must survive any user input
+            log.exception("%s failed", action)
+            self.notify(client, f"{action} failed", f"internal error: {type(exc).__name__}: {exc}", "error")
+            self.set_status(f"{action} failed (internal error, see the server log)")
+        return None
+
+    # ------------------------------------------------------------------------------------------
+    # Jobs
+
+    def run_job(self, name: str, fn: Callable[..., Any], client: viser.ClientHandle | None = None,
+                on_done: Callable[[Any, BaseException | None], None] | None = None) -> Job | None:
+        job = self.jobs.start(name, fn)
+        if job is None:
+            running = self.jobs.current.name if self.jobs.current else "another job"
+            self.notify(client, "Busy", f"{running} is running; wait for it or cancel it", "warn")
+            return None
+        if on_done is not None:
+            self._finish_hooks[name] = on_done
+        return job
+
+    def _on_job_progress(self, job: Job) -> None:
+        self.job_label.content = f"**{job.name}…** {100 * job.fraction:.0f} %"
+        self.job_progress.value = 100.0 * job.fraction
+        for h in (self.job_label, self.job_progress, self.cancel_button):
+            h.visible = True
+        self.set_status(f"{job.name}…")
+
+    def _on_job_finish(self, job: Job, result: Any, error: BaseException | None) -> None:
+        for h in (self.job_label, self.job_progress, self.cancel_button):
+            h.visible = False
+        hook = self._finish_hooks.pop(job.name, None)
+        # A solver may stop by raising on cancel (e.g. IdentificationCancelled); that is a cancel.
+        if job.cancel.is_set():
+            self.set_status(f"{job.name} cancelled")
+            self.notify(None, f"{job.name} cancelled", f"after {job.elapsed_s:.1f} s", "warn")
+        elif error is not None:
+            msg = str(error) if isinstance(error, StudioError) else f"{type(error).__name__}: {error}"
+            self.set_status(f"{job.name} failed: {msg}")
+            self.notify(None, f"{job.name} failed", msg, "error")
+        if hook is not None:
+            self.guarded(job.name, lambda: hook(None if job.cancel.is_set() else result, error))
+        self.refresh_all()
+
+    def _cancel_job(self, client: viser.ClientHandle | None) -> None:
+        if not self.jobs.cancel():
+            self.notify(client, "Nothing to cancel", "no job is running")
+
+    # ------------------------------------------------------------------------------------------
+    # Saving off the callback threads
+
+    def save_in_background(self, path: Path, client: viser.ClientHandle | None) -> None:
+        def work() -> None:
+            try:
+                out = self.state.save(path)
+            except StudioError as exc:
+                self.notify(client, "Save failed", str(exc), "error")
+                self.set_status(f"save failed: {exc}")
+                return
+            except Exception as exc:  # noqa: BLE001
+                log.exception("save failed")
+                self.notify(client, "Save failed", f"{type(exc).__name__}: {exc}", "error")
+                return
+            self.set_status(f"saved {_short(out)}")
+            self.notify(None, "Session saved", _short(out), "ok")
+            self.session_panel.refresh()
+
+        self.set_status(f"saving {_short(path)}…")
+        self._saver.submit(work)
+
+    # ------------------------------------------------------------------------------------------
+    # Drawing
+
+    def redraw(self) -> None:
+        """Draw the current frame. Concurrent calls coalesce: drawing is idempotent."""
+        if not self._draw_lock.acquire(timeout=1.0):
+            return
+        try:
+            view = self.state.frame_view()
+            self.scene.draw(view)
+        except Exception:  # noqa: BLE001 - a drawing glitch must not kill a callback
+            log.exception("redraw failed")
+        finally:
+            self._draw_lock.release()
+
+    def refresh_all(self) -> None:
+        """After a pipeline change: every panel re-reads the state, then the scene redraws."""
+        for p in self.panels:
+            try:
+                p.refresh()
+            except Exception:  # noqa: BLE001
+                log.exception("refreshing %s failed", type(p).__name__)
+        self.redraw()
+        self.refresh_status()
+        self.drain_warnings()
+
+    def drain_warnings(self) -> None:
+        with self.state.lock:
+            warnings, self.state.warnings = self.state.warnings, []
+        for w in dict.fromkeys(warnings):
+            self.notify(None, "Note", w, "warn")
+
+    def _playback_loop(self) -> None:
+        fps = 30.0
+        carry = 0.0
+        while True:
+            time.sleep(1.0 / fps)
+            if not self.timeline.playing or self.state.clip is None:
+                carry = 0.0
+                continue
+            carry += self.timeline.speed * self.state.rate_hz / fps
+            step = int(carry)
+            if step == 0:
+                continue
+            carry -= step
+            nxt = self.state.frame + step
+            if nxt >= self.state.n_frames:
+                nxt = 0  # loop: a rise is short, and watching it again is what people do
+            self.timeline.goto(nxt)
+
+    # ------------------------------------------------------------------------------------------
+    # Start-up
+
+    def _robot_urdf(self) -> Path:
+        # The drawn robot is the CAD URDF: the visual meshes are identical across mass models.
+        return self.state.desc.urdf_path
+
+    def _initial_load(self, session_path: Path | None, clip_path: Path | None) -> None:
+        """The heavy start-up (clip, human fit, alignment, solver) runs as a job after serving."""
+        if session_path is not None:
+            self.open_session(Path(session_path), None)
+        else:
+            self.open_clip(Path(clip_path) if clip_path else DEFAULT_CLIP, None)
+
+    def open_clip(self, path: Path, client: viser.ClientHandle | None, mot_path: Path | None = None,
+                  rise_index: int | None = None) -> None:
+        name = path.name
+
+        def work(progress, cancel) -> None:
+            self.state.load_clip(path, mot_path, rise_index, progress=progress)
+
+        def done(_: Any, error: BaseException | None) -> None:
+            if error is None:
+                self._after_pipeline_change(f"ready · {name}")
+                if not self.ready.is_set():
+                    log.info("ready: %s loaded, aligned and IK built %.2f s after start", name,
+                             time.monotonic() - self._t0)
+                self.ready.set()
+            elif not self.ready.is_set() and self.state.clip is None:
+                self.set_status(f"no clip loaded ({error}); pick one in the Clip tab")
+                self.ready.set()
+
+        self.set_status(f"loading {name}…")
+        self.run_job(f"Loading {name}", work, client, done)
+
+    def open_session(self, path: Path, client: viser.ClientHandle | None) -> None:
+        def work(progress, cancel) -> list[str]:
+            return self.state.load(path, progress=progress)
+
+        def done(warnings: Any, error: BaseException | None) -> None:
+            self.ready.set()
+            if error is not None:
+                return
+            for w in warnings or []:
+                self.notify(client, "Session loaded with a warning", w, "warn")
+            self._after_pipeline_change(f"loaded session {path.name}")
+            self.notify(client, "Session loaded", path.name, "ok")
+
+        self.set_status(f"loading session {path.name}…")
+        self.run_job(f"Loading session {path.name}", work, client, done)
+
+    def _after_pipeline_change(self, status: str) -> None:
+        self.timeline.reset_range()
+        self.set_status(status)
+        self.refresh_all()
+
+    # ------------------------------------------------------------------------------------------
+
+    def serve_forever(self) -> None:
+        try:
+            while True:
+                time.sleep(3600)
+        except KeyboardInterrupt:
+            pass
+        finally:
+            self.stop()
+
+    def stop(self) -> None:
+        self.jobs.cancel()
+        self._saver.shutdown(wait=True)
+        self.server.stop()
+
+
+def _short(path: Path) -> str:
+    from solvers.robot import PROJECT_ROOT
+
+    try:
+        return Path(path).resolve().relative_to(PROJECT_ROOT.resolve()).as_posix()
+    except ValueError:
+        return str(path)
+
+
+def serve(host: str = "127.0.0.1", port: int = 8080, session_path: Path | None = None,
+          clip_path: Path | None = None) -> Studio:
+    """Start the studio and return it (the server runs on its own threads)."""
+    return Studio(host=host, port=port, session_path=session_path, clip_path=clip_path)

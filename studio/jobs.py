@@ -1,0 +1,117 @@
+"""Long work (load a clip, solve the clip, simulate, identify) off viser's event loop.
+
+One job runs at a time: the pipeline steps share one solver, and a second click while one runs is
+far more often a mistake than a wish to queue. Each job gets a progress callback and a cancel event,
+which the solvers/ functions accept as ``progress=`` and ``cancel=``.
+"""
+from __future__ import annotations
+
+import logging
+import threading
+import time
+import traceback
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+log = logging.getLogger(__name__)
+
+ProgressFn = Callable[[float, float], None]  # (done, total), any units
+JobFn = Callable[[ProgressFn, threading.Event], Any]
+
+
+@dataclass
+class Job:
+    name: str
+    cancel: threading.Event = field(default_factory=threading.Event)
+    fraction: float = 0.0
+    started_s: float = field(default_factory=time.monotonic)
+    thread: threading.Thread | None = None
+
+    @property
+    def elapsed_s(self) -> float:
+        return time.monotonic() - self.started_s
+
+
+class JobRunner:
+    """Runs one job at a time on a daemon thread and reports progress at a bounded rate."""
+
+    # The page needs no more than ~10 progress updates a second; more just floods the websocket.
+    PROGRESS_INTERVAL_S = 0.1
+
+    def __init__(
+        self,
+        on_progress: Callable[[Job], None],
+        on_finish: Callable[[Job, Any, BaseException | None], None],
+    ) -> None:
+        self._on_progress = on_progress
+        self._on_finish = on_finish
+        self._lock = threading.Lock()
+        self.current: Job | None = None
+
+    @property
+    def busy(self) -> bool:
+        return self.current is not None
+
+    def start(self, name: str, fn: JobFn, on_success: Callable[[Any], None] | None = None) -> Job | None:
+        """Start ``fn(progress, cancel)``; returns None (and starts nothing) if a job is running."""
+        with self._lock:
+            if self.current is not None:
+                return None
+            job = Job(name)
+            self.current = job
+        job.thread = threading.Thread(target=self._run, args=(job, fn, on_success), name=f"job:{name}",
+                                      daemon=True)
+        job.thread.start()
+        return job
+
+    def cancel(self) -> bool:
+        job = self.current
+        if job is None:
+            return False
+        job.cancel.set()
+        return True
+
+    def wait(self, timeout_s: float | None = None) -> None:
+        job = self.current
+        if job is not None and job.thread is not None:
+            job.thread.join(timeout_s)
+
+    def _run(self, job: Job, fn: JobFn, on_success: Callable[[Any], None] | None) -> None:
+        last_report = [0.0]
+
+        def progress(done: float, total: float) -> None:
+            job.fraction = float(done) / float(total) if total else 0.0
+            now = time.monotonic()
+            if now - last_report[0] >= self.PROGRESS_INTERVAL_S:
+                last_report[0] = now
+                try:
+                    self._on_progress(job)
+                except Exception:  # noqa: BLE001 - a drawing error must not kill the job
+                    log.exception("progress report failed")
+
+        result: Any = None
+        error: BaseException | None = None
+        try:
+            self._on_progress(job)
+            result = fn(progress, job.cancel)
+            if on_success is not None and not job.cancel.is_set():
+                on_success(result)
+        except BaseException as exc:  # noqa: BLE001 - reported to the page, never raised
+            error = exc
+            if not _is_user_error(exc):
+                log.error("job %s failed:\n%s", job.name, traceback.format_exc())
+        finally:
+            # The job counts as running until its results are on screen, so a caller that waits
+            # for ``busy`` to drop sees the finished state, notifications included.
+            try:
+                self._on_finish(job, result, error)
+            except Exception:  # noqa: BLE001
+                log.exception("job finish handler failed")
+            with self._lock:
+                self.current = None
+
+
+def _is_user_error(exc: BaseException) -> bool:
+    from solvers.errors import StudioError
+
+    return isinstance(exc, StudioError)

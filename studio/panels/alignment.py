@@ -1,0 +1,105 @@
+"""Alignment: the sitting frame, scale, heading, the layout of human and robot, and which robot
+link each marker rides on. Every change rebuilds the alignment and the solver, nothing upstream."""
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING
+
+import viser
+
+if TYPE_CHECKING:
+    from studio.app import Studio
+
+
+class AlignmentPanel:
+    def __init__(self, app: Studio) -> None:
+        self.app = app
+        self._syncing = False
+        gui = app.server.gui
+        self.use_frame = gui.add_button("Use current frame as sitting frame", icon=viser.Icon.ARMCHAIR)
+        self.auto_frame = gui.add_button("Automatic sitting frame", color="gray")
+        self.info = gui.add_markdown("_not aligned yet_")
+        self.auto_scale = gui.add_checkbox("Auto scale", True, hint="robot-to-human leg length ratio")
+        self.scale = gui.add_number("Scale", 1.0, min=0.2, max=5.0, step=0.01, disabled=True)
+        self.heading = gui.add_slider("Heading (deg)", min=-180.0, max=180.0, step=1.0, initial_value=0.0)
+        self.overlay = gui.add_checkbox("Overlay robot on human", False,
+                                        hint="off: side by side (the default); on: for checking the alignment")
+        self.gap = gui.add_slider("Side-by-side gap (m)", min=0.3, max=2.0, step=0.05, initial_value=0.8)
+        self.links_folder = gui.add_folder("Marker → link", expand_by_default=False)
+        self.link_dropdowns: dict[str, viser.GuiDropdownHandle] = {}
+
+        self.use_frame.on_click(lambda e: self._apply(e.client, "Set sitting frame",
+                                                      lambda: app.state.set_sitting_frame(app.state.frame)))
+        self.auto_frame.on_click(lambda e: self._apply(e.client, "Automatic sitting frame",
+                                                       lambda: app.state.set_sitting_frame(None)))
+        self.auto_scale.on_update(lambda e: self._on_scale(e.client))
+        self.scale.on_update(lambda e: self._on_scale(e.client))
+        self.heading.on_update(lambda e: self._syncing or self._apply(
+            e.client, "Set heading", lambda: app.state.set_heading(math.radians(self.heading.value))))
+        self.overlay.on_update(lambda e: self._layout())
+        self.gap.on_update(lambda e: self._layout())
+
+    def _layout(self) -> None:
+        self.app.scene.set_layout("overlay" if self.overlay.value else "side", self.gap.value)
+        self.gap.disabled = bool(self.overlay.value)
+
+    def _on_scale(self, client: viser.ClientHandle | None) -> None:
+        if self._syncing:
+            return
+        self.scale.disabled = bool(self.auto_scale.value)
+        value = None if self.auto_scale.value else float(self.scale.value)
+        self._apply(client, "Set scale", lambda: self.app.state.set_scale(value))
+
+    def _apply(self, client: viser.ClientHandle | None, action: str, change) -> None:
+        def run() -> None:
+            change()
+            self.app.set_status(f"{action.lower()}: alignment rebuilt")
+            self.app.refresh_all()
+
+        self.app.guarded(action, run, client)
+
+    def _on_link(self, label: str, dropdown: viser.GuiDropdownHandle, client) -> None:
+        if self._syncing:
+            return
+        self._apply(client, f"Link {label}", lambda: self.app.state.set_marker_link(label, dropdown.value))
+
+    def _build_link_table(self) -> None:
+        links = self.app.state.marker_links()
+        options = tuple(self.app.state.robot_links())
+        if set(links) == set(self.link_dropdowns):
+            return
+        for d in self.link_dropdowns.values():
+            d.remove()
+        self.link_dropdowns = {}
+        with self.links_folder:
+            for label in sorted(links):
+                d = self.app.server.gui.add_dropdown(label, options, initial_value=links[label]
+                                                     if links[label] in options else options[0])
+                d.on_update(lambda e, label=label, d=d: self._on_link(label, d, e.client))
+                self.link_dropdowns[label] = d
+
+    def refresh(self) -> None:
+        state = self.app.state
+        self._syncing = True
+        try:
+            a, s = state.alignment, state.alignment_settings
+            if a is None:
+                self.info.content = "_not aligned yet_"
+            else:
+                frame = getattr(a, "sitting_frame", s.sitting_frame)
+                how = "automatic" if s.sitting_frame is None else "chosen"
+                scale = float(getattr(a, "scale", s.scale or 1.0))
+                self.info.content = (f"Sitting frame **{frame}** ({how}) · scale **{scale:.3f}** · "
+                                     f"heading **{math.degrees(getattr(a, 'heading_rad', s.heading_rad)):.0f}°**")
+                if s.scale is None:
+                    self.scale.value = round(scale, 3)
+            self.auto_scale.value = s.scale is None
+            self.scale.disabled = s.scale is None
+            self.heading.value = round(math.degrees(s.heading_rad))
+            self._build_link_table()
+            links = state.marker_links()
+            for label, d in self.link_dropdowns.items():
+                if label in links and links[label] in d.options:
+                    d.value = links[label]
+        finally:
+            self._syncing = False

@@ -1,0 +1,101 @@
+"""Clip: pick a built-in clip or a saved session, upload a C3D/TRC (+ .mot), see what was read,
+and choose one rise of a multi-rise recording."""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import viser
+
+from solvers.errors import InputError
+from studio.state import MAX_UPLOAD_BYTES, builtin_clips, saved_sessions
+
+if TYPE_CHECKING:
+    from studio.app import Studio
+
+SESSION_PREFIX = "sessions/"
+
+
+class ClipPanel:
+    def __init__(self, app: Studio) -> None:
+        self.app = app
+        self.pending_mot: Path | None = None
+        gui = app.server.gui
+        self.source = gui.add_dropdown("Open", self._sources(), hint="built-in clips and saved sessions")
+        self.open = gui.add_button("Open", icon=viser.Icon.FOLDER_OPEN)
+        self.upload = gui.add_upload_button(
+            "Upload C3D / TRC / .mot", icon=viser.Icon.UPLOAD,
+            hint=f"a .c3d, or a .trc with its OpenSim GRF .mot (upload the .mot first); "
+                 f"at most {MAX_UPLOAD_BYTES // 2**20} MB")
+        self.info = gui.add_markdown("_no clip loaded_")
+        self.rise = gui.add_dropdown("Rise", ("1",), visible=False,
+                                     hint="this recording holds several rises; retarget one of them")
+
+        self.open.on_click(lambda e: self.app.guarded("Open", lambda: self._open(e.client), e.client))
+        self.upload.on_upload(lambda e: self.app.guarded("Upload", lambda: self._uploaded(e.client), e.client))
+        self.rise.on_update(lambda e: self.app.guarded("Select rise", lambda: self._select_rise(e.client),
+                                                       e.client))
+
+    def _sources(self) -> tuple[str, ...]:
+        clips = list(builtin_clips())
+        sessions = [SESSION_PREFIX + n for n in saved_sessions()]
+        return tuple(clips + sessions) or ("(no clips found)",)
+
+    def _open(self, client: viser.ClientHandle | None) -> None:
+        choice = self.source.value
+        if choice.startswith(SESSION_PREFIX):
+            path = self.app.state.check_path(Path("sessions") / choice[len(SESSION_PREFIX):])
+            self.app.open_session(path, client)
+            return
+        clips = builtin_clips()
+        if choice not in clips:
+            raise InputError(f"{choice!r} is not a built-in clip")
+        self.app.open_clip(self.app.state.check_path(clips[choice]), client)
+
+    def _uploaded(self, client: viser.ClientHandle | None) -> None:
+        f = self.upload.value
+        path = self.app.state.accept_upload(f.name, f.content)
+        if path.suffix.lower() == ".mot":
+            self.pending_mot = path
+            current = self.app.state.clip_path
+            if current is not None and current.suffix.lower() == ".trc":
+                self.app.open_clip(current, client, mot_path=path)
+            else:
+                self.app.notify(client, "Ground reactions stored", f"{path.name} will be used with the next TRC")
+            return
+        mot = self.pending_mot if path.suffix.lower() == ".trc" else None
+        self.app.open_clip(path, client, mot_path=mot)
+
+    def _select_rise(self, client: viser.ClientHandle | None) -> None:
+        state = self.app.state
+        index = int(self.rise.value) - 1
+        if state.n_rises <= 1 or index == state.rise_index:
+            return
+
+        def work(progress, cancel) -> None:
+            state.select_rise(index)
+
+        self.app.run_job(f"Selecting rise {index + 1}", work, client,
+                         lambda _, err: err is None and self.app._after_pipeline_change(f"rise {index + 1}"))
+
+    def refresh(self) -> None:
+        self.source.options = self._sources()
+        current = self.app.state.clip_path
+        if current is not None and current.name in self.source.options:
+            self.source.value = current.name
+        s = self.app.state.clip_summary()
+        if s is None:
+            self.info.content = "_no clip loaded_"
+            self.rise.visible = False
+            return
+        events = ", ".join(f"{k.replace('_', '-')} {v:.2f} s" for k, v in s.events.items()) or "none detected"
+        self.info.content = (
+            f"**{s.name}**  \n{s.rate_hz:.0f} Hz · {s.duration_s:.2f} s · {s.n_markers} markers · "
+            f"{s.n_plates} plates  \nEvents: {events}")
+        if s.n_rises > 1:
+            options = tuple(str(i + 1) for i in range(s.n_rises))
+            self.rise.options = options
+            self.rise.value = str((s.rise_index or 0) + 1)
+            self.rise.visible = True
+        else:
+            self.rise.visible = False

@@ -1,0 +1,206 @@
+"""IK: COM mode, marker weights (per group, with per-marker overrides), iterations, Step / Solve
+frame / Solve clip, and the stability preview (planned ZMP against the support polygon)."""
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import viser
+from viser import uplot
+
+from solvers.landmarks import GROUPS
+from solvers.settings import COM_MODES
+
+if TYPE_CHECKING:
+    from studio.app import Studio
+
+
+def _cm(x: Any) -> str:
+    return "–" if x is None or not np.isfinite(x) else f"{100 * float(x):.2f} cm"
+
+
+def _mm(x: Any) -> str:
+    return "–" if x is None or not np.isfinite(x) else f"{1000 * float(x):.2f} mm"
+
+
+class IKPanel:
+    def __init__(self, app: Studio) -> None:
+        self.app = app
+        self._syncing = False
+        gui = app.server.gui
+        s = app.state.ik_settings
+        self.com_mode = gui.add_dropdown("COM mode", COM_MODES, initial_value=s.com_mode,
+                                         hint="3d: track the human COM; sagittal: x and z only; off: markers only")
+        self.iterations = gui.add_slider("Iterations / frame", min=1, max=20, step=1, initial_value=s.iterations)
+        with gui.add_folder("Marker weights"):
+            self.weights = {g: gui.add_slider(g.capitalize(), min=0.0, max=10.0, step=0.1,
+                                              initial_value=float(s.group_weights.get(g, 1.0)))
+                            for g in GROUPS}
+        with gui.add_folder("Per-marker override", expand_by_default=False):
+            self.override_marker = gui.add_dropdown("Marker", ("—",))
+            self.override_weight = gui.add_slider("Weight", min=0.0, max=10.0, step=0.1, initial_value=1.0)
+            self.override_apply = gui.add_button("Set override")
+            self.override_clear = gui.add_button("Clear override", color="gray")
+            self.override_list = gui.add_markdown("_no overrides_")
+        self.step = gui.add_button("Step", icon=viser.Icon.PLAYER_TRACK_NEXT,
+                                   hint="one solver iteration at the current frame")
+        self.solve_frame = gui.add_button("Solve frame", icon=viser.Icon.CHECK)
+        self.solve_clip = gui.add_button("Solve clip", icon=viser.Icon.PLAYER_SKIP_FORWARD, color="blue")
+        self.report = gui.add_markdown("_IK not run yet_")
+        with gui.add_folder("Stability preview"):
+            self.stability = gui.add_markdown("_solve the clip to preview the planned ZMP_")
+            self.zmp_plot = gui.add_uplot(
+                data=(np.zeros(2), np.zeros(2), np.zeros(2), np.zeros(2), np.zeros(2)),
+                series=(uplot.Series(label="t (s)"),
+                        uplot.Series(label="ZMP x", stroke="#dc2626", width=2),
+                        uplot.Series(label="planned COM x", stroke="#16a34a", width=2),
+                        uplot.Series(label="heel", stroke="#1e40af", dash=(6.0, 4.0), width=1),
+                        uplot.Series(label="toe", stroke="#1e40af", dash=(2.0, 3.0), width=1)),
+                title="Planned ZMP vs support polygon (x, m)",
+                scales={"x": uplot.Scale(time=False, auto=True), "y": uplot.Scale(auto=True)},
+                legend=uplot.Legend(show=True), aspect=1.5)
+
+        self.com_mode.on_update(lambda e: self._live(e.client, "COM mode",
+                                                     lambda: app.state.set_com_mode(self.com_mode.value)))
+        self.iterations.on_update(lambda e: self._syncing or app.guarded(
+            "Iterations", lambda: app.state.set_iterations(int(self.iterations.value)), e.client))
+        for group, slider in self.weights.items():
+            slider.on_update(lambda e, g=group, sl=slider: self._live(
+                e.client, f"{g} weight", lambda: app.state.set_weight(g, float(sl.value))))
+        self.override_apply.on_click(lambda e: self._live(
+            e.client, "Override", lambda: app.state.set_weight(self.override_marker.value,
+                                                               float(self.override_weight.value))))
+        self.override_clear.on_click(lambda e: self._live(
+            e.client, "Clear override", lambda: app.state.clear_marker_weight(self.override_marker.value)))
+        self.step.on_click(lambda e: self._live(e.client, "Step", app.state.step))
+        self.solve_frame.on_click(lambda e: self._live(e.client, "Solve frame", app.state.solve_frame))
+        self.solve_clip.on_click(lambda e: self._solve_clip(e.client))
+
+    # ------------------------------------------------------------------------------------------
+
+    def _live(self, client: viser.ClientHandle | None, action: str, solve) -> None:
+        """Run one interactive solve and show its report; the robot redraws at once."""
+        if self._syncing:
+            return
+
+        def run() -> None:
+            report = solve()
+            self.app.redraw()
+            self._show_report(action, report)
+            if getattr(report, "flagged", False):
+                self.app.notify(client, f"Frame {report.frame} flagged",
+                                getattr(report, "message", "") or "the IK could not meet its hard tasks", "warn")
+
+        self.app.guarded(action, run, client)
+        self._refresh_overrides()
+
+    def _show_report(self, action: str, report: Any) -> None:
+        if report is None:
+            return
+        lines = [f"**{action}** at frame {getattr(report, 'frame', self.app.state.frame)}"]
+        before = getattr(report, "before", None)
+        after = report.figures() if hasattr(report, "figures") else getattr(report, "after", None)
+        if before is not None and after is not None:
+            lines.append(f"COM error {_mm(_get(before, 'com_error_m'))} → **{_mm(_get(after, 'com_error_m'))}**  ")
+            lines.append(f"marker RMS {_cm(_get(before, 'marker_rms_m'))} → **{_cm(_get(after, 'marker_rms_m'))}**")
+        else:
+            lines.append(f"COM error **{_mm(getattr(report, 'com_error_m', None))}** · marker RMS "
+                         f"**{_cm(getattr(report, 'marker_rms_m', None))}** · max "
+                         f"{_cm(getattr(report, 'marker_max_m', None))}")
+        if getattr(report, "flagged", False):
+            lines.append(f"  \n⚑ flagged: {getattr(report, 'message', '') or 'not trustworthy'}")
+        text = "\n".join(lines)
+        self.report.content = text
+        status = text.replace("**", "").replace("\n", " ").replace("  ", " ")
+        self.app.set_status(status)
+
+    def _solve_clip(self, client: viser.ClientHandle | None) -> None:
+        state = self.app.state
+
+        def done(result: Any, error: BaseException | None) -> None:
+            if result is None or error is not None:
+                return
+            summary = state.retarget_summary or {}
+            n = state.n_frames
+            flagged = len(state.flagged_frames())
+            rate = summary.get("fps", summary.get("frames_per_s"))
+            speed = f" at {rate:.0f} frames/s" if isinstance(rate, (int, float)) else ""
+            self.app.set_status(f"solved clip: {n} frames{speed}, {flagged} flagged")
+            kind = "warn" if flagged else "ok"
+            self.app.notify(None, "Clip solved", f"{n} frames, {flagged} flagged", kind)
+
+        self.app.run_job("Solving clip", state.solve_clip, client, done)
+
+    def on_frame_changed(self) -> None:
+        # The ZMP marker turns red on frames where it is outside the support polygon.
+        inside = self._zmp_inside()
+        if inside is not None and inside != getattr(self, "_last_inside", None):
+            self._last_inside = inside
+            self.app.scene.set_zmp_inside(inside)
+
+    # ------------------------------------------------------------------------------------------
+
+    def _refresh_overrides(self) -> None:
+        o = self.app.state.ik_settings.marker_weights
+        self.override_list.content = (", ".join(f"{k} = {v:g}" for k, v in sorted(o.items()))
+                                      if o else "_no overrides_")
+
+    def refresh(self) -> None:
+        state = self.app.state
+        s = state.ik_settings
+        self._syncing = True
+        try:
+            self.com_mode.value = s.com_mode
+            self.iterations.value = int(s.iterations)
+            for g, slider in self.weights.items():
+                slider.value = float(s.group_weights.get(g, 1.0))
+            labels = tuple(state.clip.labels) if state.clip is not None else ("—",)
+            if tuple(self.override_marker.options) != labels:
+                self.override_marker.options = labels
+        finally:
+            self._syncing = False
+        self._refresh_overrides()
+        self._refresh_stability()
+
+    def _refresh_stability(self) -> None:
+        state = self.app.state
+        t = state.trajectory
+        poly = state.support_polygon
+        zmp = t.zmp_m if t is not None else None
+        self.app.scene.draw_stability(poly, zmp, inside=self._zmp_inside())
+        if t is None:
+            self.app.scene.hide_ik() if state.retargeter is None else None
+            self.stability.content = "_solve the clip to preview the planned ZMP_"
+            return
+        x = np.asarray(t.time_s, float)
+        zx = zmp[:, 0] if zmp is not None else np.full_like(x, np.nan)
+        heel = np.full_like(x, np.nan if poly is None else float(np.min(poly[:, 0])))
+        toe = np.full_like(x, np.nan if poly is None else float(np.max(poly[:, 0])))
+        from studio.panels.simulation import y_range
+
+        data = (x, zx, np.asarray(t.com_planned_m[:, 0], float), heel, toe)
+        self.zmp_plot.scales = y_range(data[1:])
+        self.zmp_plot.data = data
+        margin = state.diagnostics.get("zmp_margin_m")
+        if margin is not None and len(margin):
+            m = np.asarray(margin, float)
+            seat = state.seat_off_frame() or 0
+            after = m[seat:] if seat < len(m) else m
+            worst = float(np.nanmin(after)) if np.isfinite(after).any() else float("nan")
+            verdict = ("likely to stand" if worst > 0.01 else
+                       "marginal: the ZMP nears the polygon's edge" if worst > 0 else
+                       "likely to fall: the ZMP leaves the support polygon")
+            self.stability.content = f"Minimum ZMP margin after seat-off **{_cm(worst)}**: {verdict}"
+        else:
+            self.stability.content = "Planned ZMP (red) against heel and toe (blue)"
+
+    def _zmp_inside(self) -> bool | None:
+        m = self.app.state.diagnostics.get("zmp_margin_m")
+        f = self.app.state.frame
+        if m is None or f >= len(m) or not np.isfinite(m[f]):
+            return None
+        return bool(m[f] >= 0)
+
+
+def _get(obj: Any, key: str) -> Any:
+    return obj.get(key) if isinstance(obj, dict) else getattr(obj, key, None)

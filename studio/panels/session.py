@@ -1,0 +1,66 @@
+"""Session: save, save-as and load under sessions/, with a dirty marker. Saving runs on its own
+thread, so the page never waits on the disk."""
+from __future__ import annotations
+
+import re
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import viser
+
+from solvers.errors import InputError
+from studio.state import SESSIONS_DIR, saved_sessions
+
+if TYPE_CHECKING:
+    from studio.app import Studio
+
+NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,80}$")
+
+
+class SessionPanel:
+    def __init__(self, app: Studio) -> None:
+        self.app = app
+        gui = app.server.gui
+        self.marker = gui.add_markdown("_no session file_")
+        self.name = gui.add_text("Name", "my_session", hint="letters, digits, '_', '-' and '.'")
+        self.save = gui.add_button("Save", icon=viser.Icon.DEVICE_FLOPPY, color="blue")
+        self.save_as = gui.add_button("Save as", icon=viser.Icon.FILE_PLUS)
+        self.pick = gui.add_dropdown("Saved sessions", self._sessions())
+        self.load = gui.add_button("Load session", icon=viser.Icon.FOLDER_OPEN)
+
+        self.save.on_click(lambda e: app.guarded("Save", lambda: self._save(e.client, as_new=False), e.client))
+        self.save_as.on_click(lambda e: app.guarded("Save as", lambda: self._save(e.client, as_new=True), e.client))
+        self.load.on_click(lambda e: app.guarded("Load", lambda: self._load(e.client), e.client))
+
+    def _sessions(self) -> tuple[str, ...]:
+        return tuple(saved_sessions()) or ("(none saved)",)
+
+    def _target(self) -> Path:
+        name = self.name.value.strip()
+        if name.endswith(".json"):
+            name = name[:-5]
+        if not NAME_RE.match(name):
+            raise InputError(f"session name {name!r}: use letters, digits, '_', '-' and '.'")
+        return SESSIONS_DIR / f"{name}.json"
+
+    def _save(self, client: viser.ClientHandle | None, as_new: bool) -> None:
+        current = self.app.state.session_path
+        path = self._target() if (as_new or current is None) else current
+        self.app.save_in_background(path, client)
+
+    def _load(self, client: viser.ClientHandle | None) -> None:
+        choice = self.pick.value
+        sessions = saved_sessions()
+        if choice not in sessions:
+            raise InputError("pick a saved session first")
+        self.app.open_session(self.app.state.check_path(sessions[choice]), client)
+
+    def refresh(self) -> None:
+        state = self.app.state
+        self.pick.options = self._sessions()
+        where = f"`sessions/{state.session_path.name}`" if state.session_path else "not saved yet"
+        self.marker.content = ("● **unsaved changes** · " if state.dirty else "✓ saved · ") + where
+        if state.session_path is not None:
+            self.name.value = state.session_path.stem
+            if state.session_path.name in self.pick.options:
+                self.pick.value = state.session_path.name

@@ -1,0 +1,254 @@
+"""Drawing: the human, the robot, its virtual markers, COM, chair, floor, ZMP and the MuJoCo ghost.
+
+Everything here takes arrays (a :class:`studio.state.FrameView`) and sets viser handles. Nodes are
+created once and updated in place: a frame change only moves points, it never re-sends meshes.
+
+Scene tree::
+
+    /floor, /chair                 static
+    /human                         moved by the layout (side by side or overlaid)
+        /markers /skeleton /com /cop
+    /robot/base                    the floating base; ViserUrdf hangs under it
+    /ik/virtual /ik/targets /ik/residuals /ik/com_planned
+    /stability/support /stability/zmp /stability/zmp_path
+    /ghost/base                    translucent MuJoCo replay
+"""
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+import numpy as np
+import trimesh
+import viser
+from viser.extras import ViserUrdf
+
+from studio.state import FrameView
+
+log = logging.getLogger(__name__)
+
+# Segment colours of the markers, by weight group (RGB 0-255).
+GROUP_COLOURS: dict[str, tuple[int, int, int]] = {
+    "head": (236, 72, 153), "trunk": (249, 115, 22), "pelvis": (234, 179, 8),
+    "arms": (34, 197, 94), "legs": (59, 130, 246), "feet": (139, 92, 246), "": (148, 163, 184),
+}
+HUMAN_COM = (220, 38, 38)
+PLANNED_COM = (22, 163, 74)
+COP_COLOUR = (15, 23, 42)
+FORCE_COLOUR = (239, 68, 68)
+VIRTUAL_COLOUR = (249, 115, 22)
+TARGET_COLOUR = (14, 165, 233)
+RESIDUAL_COLOUR = (220, 38, 38)
+ZMP_INSIDE = (22, 163, 74)
+ZMP_OUTSIDE = (220, 38, 38)
+SUPPORT_COLOUR = (30, 64, 175)
+# Force arrows: 1 m of arrow per 1000 N keeps body-weight arrows about knee high.
+FORCE_SCALE_M_PER_N = 1e-3
+MARKER_RADIUS_M = 0.014
+
+
+class SceneView:
+    """The 3D scene, built once and updated per frame."""
+
+    def __init__(self, server: viser.ViserServer, urdf_path: Path, posture, desc) -> None:
+        self.server = server
+        self.scene = server.scene
+        self.desc = desc
+        self.layout = "side"
+        self.gap_m = 0.8
+        self._n_markers = -1
+        self._build_static(posture)
+        self.robot_base = self.scene.add_frame("/robot/base", show_axes=False)
+        self.robot = ViserUrdf(server, urdf_path, root_node_name="/robot/base")
+        self._joint_names = list(self.robot.get_actuated_joint_names())
+        self.ghost_base = self.scene.add_frame("/ghost/base", show_axes=False, visible=False)
+        self.ghost: ViserUrdf | None = None
+        self._urdf_path = urdf_path
+        self.human_root = self.scene.add_frame("/human", show_axes=False)
+        self._build_dynamic()
+        self.set_layout("side", self.gap_m)
+
+    # ------------------------------------------------------------------------------------------
+    # Construction
+
+    def _build_static(self, posture) -> None:
+        s = self.scene
+        s.set_up_direction("+z")
+        s.add_grid("/floor", width=6.0, height=6.0, cell_size=0.1, section_size=0.5,
+                   plane="xy", position=(0.0, 0.0, 0.0))
+        # The chair as the IK and MuJoCo see it: a seat of the measured height, depth and width.
+        h, d, w = posture.seat_height_m, posture.seat_depth_m, posture.seat_width_m
+        front = posture.seat_front_x_m
+        self.chair = s.add_box("/chair/seat", color=(161, 98, 7), dimensions=(d, w, 0.04),
+                               position=(front - d / 2, 0.0, h - 0.02), opacity=0.85)
+        for i, (dx, dy) in enumerate(((0.02, 1), (0.02, -1), (d - 0.02, 1), (d - 0.02, -1))):
+            s.add_box(f"/chair/leg{i}", color=(120, 72, 6), dimensions=(0.03, 0.03, h - 0.04),
+                      position=(front - dx, dy * (w / 2 - 0.02), (h - 0.04) / 2))
+        # Where the two layouts put the human, seen from the scene: a label on the floor.
+        self.cam_target = (0.0, 0.0, 0.6)
+
+    def _build_dynamic(self) -> None:
+        s = self.scene
+        sphere = trimesh.creation.icosphere(subdivisions=1, radius=MARKER_RADIUS_M)
+        self._sphere = sphere
+        self.markers: viser.BatchedMeshHandle | None = None
+        self.skeleton = s.add_line_segments("/human/skeleton", np.zeros((1, 2, 3)), (71, 85, 105),
+                                            thickness=4.0, thickness_units="screen", visible=False)
+        self.human_com = s.add_icosphere("/human/com", radius=0.035, color=HUMAN_COM, visible=False)
+        self.cop = s.add_point_cloud("/human/cop", np.zeros((1, 3)), COP_COLOUR, point_size=0.04,
+                                     point_shape="circle", visible=False)
+        self.forces = s.add_line_segments("/human/forces", np.zeros((1, 2, 3)), FORCE_COLOUR,
+                                          thickness=5.0, thickness_units="screen", visible=False)
+        self.virtual = s.add_point_cloud("/ik/virtual", np.zeros((1, 3)), VIRTUAL_COLOUR,
+                                         point_size=0.025, point_shape="circle", visible=False)
+        self.targets = s.add_point_cloud("/ik/targets", np.zeros((1, 3)), TARGET_COLOUR,
+                                         point_size=0.025, point_shape="diamond", visible=False)
+        self.residuals = s.add_line_segments("/ik/residuals", np.zeros((1, 2, 3)), RESIDUAL_COLOUR,
+                                             thickness=2.0, thickness_units="screen", visible=False)
+        self.com_planned = s.add_icosphere("/ik/com_planned", radius=0.035, color=PLANNED_COM,
+                                           visible=False)
+        self.com_planned_floor = s.add_point_cloud("/ik/com_planned_floor", np.zeros((1, 3)),
+                                                   PLANNED_COM, point_size=0.03, point_shape="circle",
+                                                   visible=False)
+        self.support = s.add_line_segments("/stability/support", np.zeros((1, 2, 3)), SUPPORT_COLOUR,
+                                           thickness=3.0, thickness_units="screen", visible=False)
+        self.zmp = s.add_icosphere("/stability/zmp", radius=0.02, color=ZMP_INSIDE, visible=False)
+        self.zmp_path = s.add_line_segments("/stability/zmp_path", np.zeros((1, 2, 3)), (100, 116, 139),
+                                            thickness=2.0, thickness_units="screen", visible=False)
+
+    # ------------------------------------------------------------------------------------------
+    # Layout and the robot model
+
+    def set_layout(self, layout: str, gap_m: float) -> None:
+        """'side': the human stands ``gap_m`` to the robot's left; 'overlay': on top of it."""
+        self.layout, self.gap_m = layout, float(gap_m)
+        self.human_root.position = (0.0, self.gap_m, 0.0) if layout == "side" else (0.0, 0.0, 0.0)
+
+    def set_robot_urdf(self, urdf_path: Path) -> None:
+        """Swap the drawn model (e.g. the identified URDF after an identification run)."""
+        if urdf_path == self._urdf_path:
+            return
+        self.robot.remove()
+        self.robot = ViserUrdf(self.server, urdf_path, root_node_name="/robot/base")
+        self._joint_names = list(self.robot.get_actuated_joint_names())
+        self._urdf_path = urdf_path
+
+    def _cfg(self, joints: dict[str, float]) -> np.ndarray:
+        # ViserUrdf wants its own joint order; everything else names joints, so map by name.
+        return np.array([float(joints.get(n, 0.0)) for n in self._joint_names])
+
+    # ------------------------------------------------------------------------------------------
+    # Per-frame drawing
+
+    def draw(self, view: FrameView) -> None:
+        with self.server.atomic():
+            self._draw_human(view)
+            self._draw_robot(view)
+            self._draw_ik(view)
+            self._draw_ghost(view)
+
+    def _draw_human(self, v: FrameView) -> None:
+        if v.markers is None:
+            return
+        ok = np.all(np.isfinite(v.markers), axis=1)
+        pts = np.where(ok[:, None], v.markers, 0.0)
+        if self.markers is None or self._n_markers != len(pts):
+            if self.markers is not None:
+                self.markers.remove()
+            colours = np.array([GROUP_COLOURS.get(g, GROUP_COLOURS[""]) for g in v.marker_groups]
+                               or [GROUP_COLOURS[""]] * len(pts), dtype=np.uint8)
+            self.markers = self.scene.add_batched_meshes_simple(
+                "/human/markers", self._sphere.vertices, self._sphere.faces,
+                batched_wxyzs=np.tile([1.0, 0, 0, 0], (len(pts), 1)), batched_positions=pts,
+                batched_colors=colours, lod="off", cast_shadow=False)
+            self._n_markers = len(pts)
+        self.markers.batched_positions = pts.astype(np.float32)
+        # A missing marker shrinks to nothing rather than sitting at the origin.
+        self.markers.batched_scales = ok.astype(np.float32)
+        if v.skeleton is not None and len(v.skeleton):
+            seg = v.skeleton[np.all(np.isfinite(v.skeleton), axis=(1, 2))]
+            if len(seg):
+                self.skeleton.points = seg.astype(np.float32)
+                self.skeleton.visible = True
+        if v.human_com is not None and np.all(np.isfinite(v.human_com)):
+            self.human_com.position = tuple(v.human_com)
+            self.human_com.visible = True
+        if v.cops:
+            cops = np.array([c for c, _ in v.cops])
+            cops[:, 2] = 0.003
+            arrows = np.array([[c, c + f * FORCE_SCALE_M_PER_N] for c, f in v.cops])
+            self.cop.points = cops.astype(np.float32)
+            self.forces.points = arrows.astype(np.float32)
+            self.cop.visible = self.forces.visible = True
+        else:
+            self.cop.visible = self.forces.visible = False
+
+    def _draw_robot(self, v: FrameView) -> None:
+        if v.base_pos is None:
+            return
+        self.robot_base.position = tuple(np.asarray(v.base_pos, float))
+        self.robot_base.wxyz = tuple(np.asarray(v.base_quat_wxyz, float))
+        self.robot.update_cfg(self._cfg(v.joints_rad))
+
+    def _draw_ik(self, v: FrameView) -> None:
+        if v.virtual_markers is not None and v.marker_targets is not None and len(v.virtual_markers):
+            ok = np.all(np.isfinite(v.virtual_markers), axis=1) & np.all(np.isfinite(v.marker_targets), axis=1)
+            virtual, targets = v.virtual_markers[ok], v.marker_targets[ok]
+            if len(virtual):
+                self.virtual.points = virtual.astype(np.float32)
+                self.targets.points = targets.astype(np.float32)
+                self.residuals.points = np.stack([virtual, targets], axis=1).astype(np.float32)
+                self.virtual.visible = self.targets.visible = self.residuals.visible = True
+        if v.com_planned is not None and np.all(np.isfinite(v.com_planned)):
+            self.com_planned.position = tuple(v.com_planned)
+            self.com_planned_floor.points = np.array([[v.com_planned[0], v.com_planned[1], 0.003]],
+                                                     np.float32)
+            self.com_planned.visible = self.com_planned_floor.visible = True
+        if v.zmp is not None and np.all(np.isfinite(v.zmp)):
+            self.zmp.position = (float(v.zmp[0]), float(v.zmp[1]), 0.004)
+            self.zmp.visible = True
+        else:
+            self.zmp.visible = False
+
+    def draw_stability(self, support_polygon: np.ndarray | None, zmp_path: np.ndarray | None,
+                       inside: bool | None = None) -> None:
+        """The support polygon (K,2) and the planned ZMP path (T,3) on the floor."""
+        if support_polygon is not None and len(support_polygon) >= 3:
+            poly = np.column_stack([support_polygon, np.full(len(support_polygon), 0.002)])
+            self.support.points = np.stack([poly, np.roll(poly, -1, axis=0)], axis=1).astype(np.float32)
+            self.support.visible = True
+        else:
+            self.support.visible = False
+        if zmp_path is not None and len(zmp_path) > 1:
+            p = np.asarray(zmp_path, float)
+            p = p[np.all(np.isfinite(p), axis=1)]
+            if len(p) > 1:
+                p[:, 2] = 0.003
+                self.zmp_path.points = np.stack([p[:-1], p[1:]], axis=1).astype(np.float32)
+                self.zmp_path.visible = True
+        else:
+            self.zmp_path.visible = False
+        if inside is not None:
+            self.zmp.color = ZMP_INSIDE if inside else ZMP_OUTSIDE
+
+    def set_zmp_inside(self, inside: bool) -> None:
+        self.zmp.color = ZMP_INSIDE if inside else ZMP_OUTSIDE
+
+    def _draw_ghost(self, v: FrameView) -> None:
+        if v.ghost is None:
+            self.ghost_base.visible = False
+            return
+        if self.ghost is None:
+            # Built on first use: most sessions never simulate, and it doubles the mesh traffic.
+            self.ghost = ViserUrdf(self.server, self._urdf_path, root_node_name="/ghost/base",
+                                   mesh_color_override=(0.55, 0.75, 1.0, 0.35))
+        pos, quat, joints = v.ghost
+        self.ghost_base.position = tuple(np.asarray(pos, float))
+        self.ghost_base.wxyz = tuple(np.asarray(quat, float))
+        self.ghost.update_cfg(np.array([float(joints.get(n, 0.0)) for n in self._joint_names]))
+        self.ghost_base.visible = True
+
+    def hide_ik(self) -> None:
+        for h in (self.virtual, self.targets, self.residuals, self.com_planned, self.com_planned_floor,
+                  self.zmp, self.zmp_path, self.support):
+            h.visible = False

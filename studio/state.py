@@ -1,0 +1,737 @@
+"""The one session every browser tab shares, and what must be recomputed when a setting changes.
+
+Data flows one way: clip -> human -> alignment -> IK (retargeter, trajectory) -> simulation. Each
+setter here changes one setting and clears only what lies downstream of it, so changing the scale
+rebuilds the alignment and the retargeter but never reloads the clip or re-fits the human.
+
+Every mutation happens under ``lock``. Long work (``solve_clip``, ``simulate``, ``identify``) does
+not hold the lock while it computes: it works on the objects it was given and commits its result
+only if nothing upstream changed meanwhile (``generation``). While the retargeter is busy solving
+the clip, interactive IK calls refuse with a message instead of racing it.
+
+No numerics live here: every computation is a call into ``solvers/``.
+"""
+from __future__ import annotations
+
+import logging
+import shutil
+import tempfile
+import threading
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from solvers.errors import InputError, SolverError
+from solvers.robot import PROJECT_ROOT, RobotDescription, load_robot
+from solvers.settings import AlignmentSettings, IKSettings, SimSettings
+
+log = logging.getLogger(__name__)
+
+ASSETS_DIR = PROJECT_ROOT / "assets"
+SESSIONS_DIR = PROJECT_ROOT / "sessions"
+CLIPS_DIR = ASSETS_DIR / "clips"
+DEFAULT_CLIP = CLIPS_DIR / "sts_natural.c3d"
+# A motion-capture file of a single rise is a few MB; 50 MB leaves room for long multi-rise sessions.
+MAX_UPLOAD_BYTES = 50 * 1024 * 1024
+UPLOAD_SUFFIXES = (".c3d", ".trc", ".mot")
+MASS_MODELS = ("identified", "cad", "true")
+
+Progress = Callable[[float, float], None]
+
+
+@dataclass
+class FrameView:
+    """Everything the scene draws at one frame, already in the robot's world frame (m).
+
+    Human arrays are mapped through the alignment (the overlay layout); the side-by-side layout only
+    shifts the human's parent node.
+    """
+
+    frame: int
+    time_s: float
+    markers: np.ndarray | None = None  # (M,3)
+    marker_groups: list[str] = field(default_factory=list)
+    skeleton: np.ndarray | None = None  # (E,2,3)
+    human_com: np.ndarray | None = None  # (3,)
+    cops: list[tuple[np.ndarray, np.ndarray]] = field(default_factory=list)  # (cop (3,), force_n (3,))
+    base_pos: np.ndarray | None = None
+    base_quat_wxyz: np.ndarray | None = None
+    joints_rad: dict[str, float] = field(default_factory=dict)
+    virtual_markers: np.ndarray | None = None
+    marker_targets: np.ndarray | None = None
+    com_planned: np.ndarray | None = None
+    zmp: np.ndarray | None = None
+    ghost: tuple[np.ndarray, np.ndarray, dict[str, float]] | None = None
+
+
+@dataclass
+class ClipSummary:
+    name: str
+    rate_hz: float
+    duration_s: float
+    n_markers: int
+    n_plates: int
+    events: dict[str, float]
+    n_rises: int
+    rise_index: int | None
+
+
+class StudioState:
+    """Shared session state. Call the setters from any thread; they serialise on ``lock``."""
+
+    def __init__(self, robot_id: str = "cb", upload_dir: Path | None = None) -> None:
+        self.lock = threading.RLock()
+        self.desc: RobotDescription = load_robot(robot_id)
+        self.posture = self.desc.sitting_posture()
+        self.upload_dir = upload_dir or Path(tempfile.mkdtemp(prefix="sts-studio-uploads-"))
+        self.uploaded: set[Path] = set()
+
+        # Settings: what a session file saves.
+        self.clip_path: Path | None = None
+        self.mot_path: Path | None = None
+        self.rise_index: int | None = None
+        self.alignment_settings = AlignmentSettings()
+        self.ik_settings = IKSettings()
+        self.sim_settings = SimSettings()
+
+        # Computed from the settings, in pipeline order.
+        self.full_clip: Any = None  # the recording as loaded
+        self.n_rises = 0
+        self.clip: Any = None  # the rise being retargeted
+        self.human: Any = None
+        self.alignment: Any = None
+        self.retargeter: Any = None
+        self.trajectory: Any = None  # RobotTrajectory
+        self.diagnostics: dict[str, np.ndarray] = {}
+        self.retarget_summary: dict | None = None
+        self.support_polygon: np.ndarray | None = None
+        self.sim_result: Any = None
+        self.sim_traces: dict[str, np.ndarray] = {}
+        self.sim_summary: dict | None = None
+        self.identification: Any = None
+        self.last_report: Any = None  # FrameReport of the last interactive solve
+        self.warnings: list[str] = []  # things the user should know, drained by the app
+
+        self.frame = 0
+        self.dirty = False
+        self.session_path: Path | None = None
+        # Bumped whenever the clip/human/alignment/retargeter change, so a long job that started
+        # on an older pipeline does not commit a result that no longer matches the settings.
+        self.generation = 0
+        self.retargeter_busy = False
+
+    # ------------------------------------------------------------------------------------------
+    # Queries
+
+    @property
+    def n_frames(self) -> int:
+        return int(self.clip.n_frames) if self.clip is not None else 1
+
+    @property
+    def rate_hz(self) -> float:
+        return float(self.clip.rate_hz) if self.clip is not None else 100.0
+
+    def seat_off_frame(self) -> int | None:
+        if self.clip is None or "seat_off" not in self.clip.events:
+            return None
+        return int(np.clip(round(self.clip.events["seat_off"] * self.clip.rate_hz), 0, self.n_frames - 1))
+
+    def clip_summary(self) -> ClipSummary | None:
+        if self.clip is None:
+            return None
+        c = self.clip
+        return ClipSummary(
+            name=Path(c.source).name if c.source else "?", rate_hz=float(c.rate_hz),
+            duration_s=float(c.duration_s), n_markers=len(c.labels), n_plates=len(c.plates),
+            events={k: float(v) for k, v in c.events.items()}, n_rises=self.n_rises,
+            rise_index=self.rise_index)
+
+    def marker_groups(self) -> list[str]:
+        """The weight group of each marker column ('' for markers no landmark names)."""
+        from solvers.landmarks import LANDMARK_GROUP
+
+        if self.clip is None:
+            return []
+        by_col = {col: LANDMARK_GROUP.get(lm, "") for lm, col in self.clip.landmarks.items()}
+        return [by_col.get(i, "") for i in range(len(self.clip.labels))]
+
+    def marker_links(self) -> dict[str, str]:
+        """Marker label -> robot link, as the alignment uses it (defaults plus user overrides)."""
+        if self.alignment is not None and getattr(self.alignment, "marker_links", None):
+            return dict(self.alignment.marker_links)
+        if self.clip is None:
+            return {}
+        out = {}
+        for lm, col in self.clip.landmarks.items():
+            link = self.desc.landmark_to_link.get(lm)
+            if link:
+                out[self.clip.labels[col]] = link
+        out.update(self.alignment_settings.marker_links)
+        return out
+
+    def robot_links(self) -> list[str]:
+        return sorted(set(self.desc.landmark_to_link.values()) | {self.desc.root_link})
+
+    # ------------------------------------------------------------------------------------------
+    # Clip
+
+    def check_path(self, path: str | Path) -> Path:
+        """A path the browser named, refused unless inside sessions/, assets/ or an upload."""
+        from solvers.session import is_allowed_path
+
+        p = Path(path)
+        if not p.is_absolute():
+            p = PROJECT_ROOT / p
+        if p.resolve() in {u.resolve() for u in self.uploaded}:
+            return p
+        if not is_allowed_path(p, (SESSIONS_DIR, ASSETS_DIR, self.upload_dir)):
+            raise InputError(f"{path}: outside sessions/ and assets/; refused")
+        return p
+
+    def accept_upload(self, name: str, content: bytes) -> Path:
+        """Store an uploaded file in the upload folder and return its path (validates name and size)."""
+        safe = Path(name).name  # drop any folders the browser sent
+        if not safe or safe.startswith("."):
+            raise InputError(f"upload {name!r}: not a usable file name")
+        if Path(safe).suffix.lower() not in UPLOAD_SUFFIXES:
+            raise InputError(f"upload {safe}: expected a .c3d, .trc or .mot file")
+        if len(content) > MAX_UPLOAD_BYTES:
+            raise InputError(f"upload {safe}: {len(content) / 1e6:.1f} MB is over the "
+                             f"{MAX_UPLOAD_BYTES / 1e6:.0f} MB limit")
+        if not content:
+            raise InputError(f"upload {safe}: the file is empty")
+        target = self.upload_dir / safe
+        target.write_bytes(content)
+        self.uploaded.add(target)
+        return target
+
+    def load_clip(self, path: Path, mot_path: Path | None = None, rise_index: int | None = None,
+                  progress: Progress | None = None) -> None:
+        """Load a recording, pick a rise, fit the human, align and build the retargeter.
+
+        Everything is computed into locals first and committed at the end, so a bad file leaves
+        the current session as it was.
+        """
+        from solvers.clip import load_clip
+
+        report = progress or (lambda d, t: None)
+        report(0, 4)
+        full = load_clip(path, mot_path=mot_path)
+        n_rises = _count_rises(full)
+        clip = full
+        if n_rises > 1:
+            rise_index = 0 if rise_index is None else rise_index
+            clip = full.select_rise(rise_index)
+        else:
+            rise_index = None
+        report(1, 4)
+        human = _estimate_human(clip)
+        report(2, 4)
+        with self.lock:
+            self.full_clip, self.n_rises, self.clip = full, n_rises, clip
+            self.clip_path, self.mot_path, self.rise_index = Path(path), mot_path, rise_index
+            self.human = human
+            self.alignment_settings = AlignmentSettings()
+            self.frame = min(self.frame, clip.n_frames - 1)
+            self._invalidate_alignment()
+        self.rebuild_alignment()
+        with self.lock:
+            # A freshly opened clip is a new, untouched session: nothing to save yet.
+            self.session_path, self.dirty = None, False
+        report(4, 4)
+
+    def select_rise(self, rise_index: int) -> None:
+        if self.full_clip is None or self.n_rises <= 1:
+            raise InputError("this recording holds a single rise")
+        clip = self.full_clip.select_rise(rise_index)
+        human = _estimate_human(clip)
+        with self.lock:
+            self.clip, self.rise_index, self.human = clip, rise_index, human
+            self.frame = 0
+            self.alignment_settings = AlignmentSettings()
+            self._invalidate_alignment()
+        self.rebuild_alignment()
+
+    # ------------------------------------------------------------------------------------------
+    # Alignment
+
+    def _invalidate_alignment(self) -> None:
+        self.generation += 1
+        self.alignment = None
+        self.retargeter = None
+        self._invalidate_trajectory()
+
+    def _invalidate_trajectory(self) -> None:
+        self.trajectory, self.diagnostics, self.retarget_summary = None, {}, None
+        self.support_polygon = None
+        self._invalidate_sim()
+
+    def _invalidate_sim(self) -> None:
+        self.sim_result, self.sim_traces, self.sim_summary = None, {}, None
+
+    def rebuild_alignment(self) -> None:
+        """Align the human to the robot's sitting posture and rebuild the retargeter on it."""
+        with self.lock:
+            if self.clip is None or self.human is None:
+                return
+            if self.retargeter_busy:
+                raise InputError("the clip is being solved; cancel it before changing the alignment")
+            self._invalidate_alignment()
+            try:
+                from solvers.alignment import align
+            except ImportError:
+                log.warning("solvers.alignment is not available yet; showing the unaligned clip")
+                return
+            self.alignment = align(self.clip, self.human, self.desc, self.alignment_settings)
+            self.retargeter = self._make_retargeter()
+            self.dirty = True
+
+    def _make_retargeter(self) -> Any:
+        """Build the IK on the current alignment; a failure leaves the studio usable without it."""
+        try:
+            return self._new_retargeter()
+        except InputError:
+            raise
+        except Exception as exc:  # noqa: BLE001 - e.g. placo's QPError on an impossible alignment
+            log.exception("building the IK failed")
+            self.warnings.append(f"the IK could not be set up on this alignment "
+                                 f"({type(exc).__name__}: {exc}); try another sitting frame or scale")
+            return None
+
+    def _new_retargeter(self) -> Any:
+        try:
+            from solvers.retarget import Retargeter
+        except ImportError:
+            log.warning("solvers.retarget is not available yet")
+            return None
+        if self.ik_settings.mass_model == "identified" and not self.desc.identified_urdf_path.exists():
+            # The studio must open on a fresh checkout; plan with CAD until an identification runs.
+            self.warnings.append("no identified mass model yet: the IK plans with the CAD model; "
+                                 "run the identification in the Robot tab")
+            self.ik_settings.mass_model = "cad"
+        return Retargeter(self.clip, self.human, self.desc, self.alignment, self.ik_settings)
+
+    def set_sitting_frame(self, frame: int | None) -> None:
+        with self.lock:
+            self.alignment_settings.sitting_frame = None if frame is None else int(frame)
+        self.rebuild_alignment()
+
+    def set_scale(self, scale: float | None) -> None:
+        with self.lock:
+            self.alignment_settings.scale = None if scale is None else float(scale)
+        self.rebuild_alignment()
+
+    def set_heading(self, heading_rad: float) -> None:
+        with self.lock:
+            self.alignment_settings.heading_rad = float(heading_rad)
+        self.rebuild_alignment()
+
+    def set_marker_link(self, label: str, link: str) -> None:
+        if link not in self.robot_links():
+            raise InputError(f"{link!r} is not a link of robot {self.desc.robot_id}")
+        with self.lock:
+            self.alignment_settings.marker_links[label] = link
+        self.rebuild_alignment()
+
+    # ------------------------------------------------------------------------------------------
+    # IK
+
+    def _ready_retargeter(self) -> Any:
+        if self.retargeter_busy:
+            raise InputError("the clip is being solved; the setting applies when it finishes")
+        if self.retargeter is None:
+            raise InputError("the IK is not ready yet (no clip, or the solver is still loading)")
+        return self.retargeter
+
+    def set_weight(self, key: str, weight: float) -> Any:
+        """Set a group's (or one marker's) weight and re-solve the current frame.
+
+        The weight is stored even while the clip is being solved, and applied after.
+        """
+        from solvers.landmarks import GROUPS
+
+        with self.lock:
+            if key in GROUPS:
+                self.ik_settings.group_weights[key] = float(weight)
+            else:
+                self.ik_settings.marker_weights[key] = float(weight)
+            self.dirty = True
+            self._mark_trajectory_stale()
+            r = self._ready_retargeter()
+            r.set_weight(key, float(weight))
+            self.last_report = r.solve_frame(self.frame)
+            return self.last_report
+
+    def clear_marker_weight(self, label: str) -> Any:
+        with self.lock:
+            self.ik_settings.marker_weights.pop(label, None)
+            group = self.ik_settings.group_weights
+            # The retargeter has no "unset": give the marker its group's weight back.
+            from solvers.landmarks import LANDMARK_GROUP
+
+            lm = {self.clip.labels[c]: l for l, c in self.clip.landmarks.items()}.get(label) if self.clip else None
+            w = group.get(LANDMARK_GROUP.get(lm, ""), 1.0) if lm else 1.0
+            r = self._ready_retargeter()
+            r.set_weight(label, float(w))
+            self.dirty = True
+            self.last_report = r.solve_frame(self.frame)
+            return self.last_report
+
+    def set_com_mode(self, mode: str) -> Any:
+        with self.lock:
+            self.ik_settings.com_mode = mode  # type: ignore[assignment]
+            self.dirty = True
+            self._mark_trajectory_stale()
+            r = self._ready_retargeter()
+            r.set_com_mode(mode)
+            self.last_report = r.solve_frame(self.frame)
+            return self.last_report
+
+    def set_iterations(self, n: int) -> None:
+        with self.lock:
+            self.ik_settings.iterations = int(n)
+            self.dirty = True
+            if self.retargeter is not None:
+                self.retargeter.settings.iterations = int(n)
+
+    def set_mass_model(self, model: str) -> None:
+        """The mass model the IK plans with. 'true' is for display only: the IK never knows it."""
+        if model not in ("identified", "cad"):
+            raise InputError("the IK plans with the 'identified' or the 'cad' mass model")
+        with self.lock:
+            if self.retargeter_busy:
+                raise InputError("the clip is being solved; cancel it before changing the mass model")
+            self.ik_settings.mass_model = model  # type: ignore[assignment]
+            self.dirty = True
+            if self.alignment is not None:
+                self.generation += 1
+                self._invalidate_trajectory()
+                self.retargeter = self._make_retargeter()
+
+    def _mark_trajectory_stale(self) -> None:
+        # A solved clip stays on screen after a weight change but is no longer what the settings
+        # say; the summary says so until the next Solve clip.
+        if self.retarget_summary is not None:
+            self.retarget_summary = {**self.retarget_summary, "stale": True}
+
+    def step(self) -> Any:
+        with self.lock:
+            self.last_report = self._ready_retargeter().step(self.frame)
+            return self.last_report
+
+    def solve_frame(self) -> Any:
+        with self.lock:
+            self.last_report = self._ready_retargeter().solve_frame(self.frame)
+            return self.last_report
+
+    def solve_clip(self, progress: Progress, cancel: threading.Event) -> Any:
+        """Solve every frame (runs in a job thread, without the lock)."""
+        with self.lock:
+            r = self._ready_retargeter()
+            self.retargeter_busy = True
+            generation = self.generation
+        try:
+            result = r.solve_clip(progress=progress, cancel=cancel)
+        finally:
+            with self.lock:
+                self.retargeter_busy = False
+                # Weights set while solving were stored but not sent to the busy solver.
+                self._apply_settings_to(r)
+        if cancel.is_set() or getattr(result, "cancelled", False):
+            return None
+        with self.lock:
+            if generation != self.generation:
+                raise InputError("the alignment changed while solving; solve the clip again")
+            self.trajectory = result.trajectory
+            self.diagnostics = {k: np.asarray(v) for k, v in (result.diagnostics() or {}).items()}
+            self.retarget_summary = dict(result.summary())
+            self.support_polygon = getattr(result, "support_polygon", None)
+            self._invalidate_sim()
+            self.dirty = True
+        return result
+
+    def _apply_settings_to(self, r: Any) -> None:
+        for group, w in self.ik_settings.group_weights.items():
+            r.set_weight(group, float(w))
+        for label, w in self.ik_settings.marker_weights.items():
+            r.set_weight(label, float(w))
+        r.set_com_mode(self.ik_settings.com_mode)
+
+    def flagged_frames(self) -> np.ndarray:
+        if self.trajectory is None or self.trajectory.flagged is None:
+            return np.zeros(0, dtype=int)
+        return np.flatnonzero(np.asarray(self.trajectory.flagged, bool))
+
+    # ------------------------------------------------------------------------------------------
+    # Simulation and identification
+
+    def simulate(self, progress: Progress, cancel: threading.Event) -> Any:
+        from solvers.simulation import chair_from_posture, simulate
+
+        with self.lock:
+            if self.trajectory is None:
+                raise InputError("solve the clip first: there is no trajectory to send to MuJoCo")
+            trajectory, settings, generation = self.trajectory, self.sim_settings, self.generation
+        result = simulate(self.desc, trajectory, settings, chair=chair_from_posture(self.posture),
+                          progress=progress, cancel=cancel)
+        if cancel.is_set():
+            return None
+        from solvers.session import Session, attach_sim_result
+
+        holder = attach_sim_result(Session(clip_path=""), result)
+        with self.lock:
+            if generation != self.generation or trajectory is not self.trajectory:
+                raise InputError("the trajectory changed while simulating; send it again")
+            self.sim_result = result
+            self.sim_traces, self.sim_summary = holder.sim_traces, holder.sim_summary
+            self.dirty = True
+        return result
+
+    def identify(self, progress: Progress, cancel: threading.Event) -> Any:
+        from solvers.identification import run_identification, write_identified_urdf
+
+        result = run_identification(self.desc, progress=progress, cancel=cancel)
+        if cancel.is_set():
+            return None
+        write_identified_urdf(self.desc, result)
+        with self.lock:
+            self.identification = result
+            if self.ik_settings.mass_model == "identified" and self.alignment is not None:
+                self.generation += 1
+                self._invalidate_trajectory()
+                self.retargeter = self._make_retargeter()
+        return result
+
+    def identification_summary(self) -> dict | None:
+        """The last run's figures, or the shipped identification's report."""
+        if self.identification is not None:
+            return dict(self.identification.summary())
+        shipped = self.desc.directory / "identification.json"
+        if shipped.is_file():
+            import json
+
+            try:
+                return dict(json.loads(shipped.read_text()).get("report") or {}) or None
+            except (OSError, ValueError):
+                return None
+        return None
+
+    # ------------------------------------------------------------------------------------------
+    # Sessions
+
+    def to_session(self, name: str = "") -> Any:
+        from solvers.session import Session, clip_ref, sha256_file
+
+        with self.lock:
+            if self.clip_path is None:
+                raise InputError("there is nothing to save: no clip is loaded")
+            clip_file = self._persistent_clip_path(self.clip_path)
+            mot = self._persistent_clip_path(self.mot_path) if self.mot_path else None
+            return Session(
+                clip_path=clip_ref(clip_file), clip_sha256=sha256_file(clip_file),
+                rise_index=self.rise_index, mot_path=clip_ref(mot) if mot else None,
+                robot_id=self.desc.robot_id,
+                alignment_settings=AlignmentSettings.from_json(self.alignment_settings.to_json()),
+                alignment=_plain_alignment(self.alignment),
+                ik_settings=IKSettings.from_json(self.ik_settings.to_json()),
+                sim_settings=SimSettings.from_json(self.sim_settings.to_json()),
+                name=name, trajectory=self.trajectory, diagnostics=dict(self.diagnostics),
+                sim_traces=dict(self.sim_traces), sim_summary=self.sim_summary,
+                retarget_summary=self.retarget_summary)
+
+    def _persistent_clip_path(self, path: Path) -> Path:
+        # An upload lives in a temp folder that dies with the server; a saved session must keep
+        # pointing at its clip, so uploads are copied next to the sessions first.
+        if path.resolve() in {u.resolve() for u in self.uploaded}:
+            keep = SESSIONS_DIR / "clips" / path.name
+            keep.parent.mkdir(parents=True, exist_ok=True)
+            if not keep.exists() or keep.read_bytes() != path.read_bytes():
+                shutil.copyfile(path, keep)
+            return keep
+        return path
+
+    def save(self, path: Path) -> Path:
+        from solvers.session import save_session
+
+        path = self.check_path(path)
+        session = self.to_session(name=path.stem)
+        with self.lock:
+            revision_saved = (self.generation, id(self.trajectory), id(self.sim_result))
+        out = save_session(session, path)
+        with self.lock:
+            self.session_path = out
+            # Only clear the dirty marker if nothing changed while the file was being written.
+            if revision_saved == (self.generation, id(self.trajectory), id(self.sim_result)):
+                self.dirty = False
+        return out
+
+    def load(self, path: Path, progress: Progress | None = None) -> list[str]:
+        """Load a session file: settings first, then the clip, then the saved arrays if valid."""
+        from solvers.session import load_session, resolve_clip_path
+
+        path = self.check_path(path)
+        session = load_session(path, allowed_roots=(SESSIONS_DIR, ASSETS_DIR))
+        clip_file = resolve_clip_path(session.clip_path)
+        mot = resolve_clip_path(session.mot_path, "clip.mot_path") if session.mot_path else None
+        self.load_clip(clip_file, mot, session.rise_index, progress=progress)
+        with self.lock:
+            self.alignment_settings = session.alignment_settings
+            self.ik_settings = session.ik_settings
+            self.sim_settings = session.sim_settings
+        self.rebuild_alignment()
+        warnings = list(session.warnings)
+        with self.lock:
+            if self.retargeter is not None:
+                self._apply_settings_to(self.retargeter)
+            if session.trajectory is not None and not session.needs_recompute:
+                self.trajectory = session.trajectory
+                self.diagnostics = dict(session.diagnostics)
+                self.retarget_summary = session.retarget_summary
+                poly = self.diagnostics.get("support_polygon")
+                self.support_polygon = np.asarray(poly, float) if poly is not None else None
+                self.sim_traces, self.sim_summary = dict(session.sim_traces), session.sim_summary
+            elif session.needs_recompute:
+                warnings.append("saved results are stale or missing: press Solve clip to recompute")
+            self.session_path = path
+            self.dirty = False
+        return warnings
+
+    # ------------------------------------------------------------------------------------------
+    # Drawing data
+
+    def frame_view(self, frame: int | None = None) -> FrameView:
+        """What to draw at ``frame`` (default: the current frame)."""
+        with self.lock:
+            f = self.frame if frame is None else int(frame)
+            view = FrameView(frame=f, time_s=f / self.rate_hz)
+            self._human_view(view)
+            self._robot_view(view)
+            self._ghost_view(view)
+            return view
+
+    def _to_robot(self, points: np.ndarray) -> np.ndarray:
+        if self.alignment is None:
+            return points
+        return np.asarray(self.alignment.human_to_robot(points), float)
+
+    def _human_view(self, view: FrameView) -> None:
+        clip, f = self.clip, view.frame
+        if clip is None:
+            return
+        f = min(f, clip.n_frames - 1)
+        view.markers = self._to_robot(clip.markers[f])
+        view.marker_groups = self.marker_groups()
+        human = self.human
+        if human is not None:
+            view.human_com = self._to_robot(human.com_m[f][None])[0]
+            centres = human.joint_centres
+            edges = [(a, b) for a, b in human.skeleton_edges if a in centres and b in centres]
+            if edges:
+                pts = np.array([[centres[a][f], centres[b][f]] for a, b in edges]).reshape(-1, 3)
+                view.skeleton = self._to_robot(pts).reshape(-1, 2, 3)
+        for plate in clip.plates:
+            i = int(round(view.time_s * plate.rate_hz))
+            if 0 <= i < plate.n_samples and np.all(np.isfinite(plate.cop_m[i])):
+                cop = self._to_robot(plate.cop_m[i][None])[0]
+                force = plate.force_n[i]
+                if self.alignment is not None and hasattr(self.alignment, "human_to_robot"):
+                    # Map the force as a direction: the difference of two mapped points.
+                    tip = self._to_robot((plate.cop_m[i] + force * 1e-3)[None])[0]
+                    force = (tip - cop) * 1e3
+                view.cops.append((cop, force))
+
+    def _robot_view(self, view: FrameView) -> None:
+        f = view.frame
+        r = None if self.retargeter_busy else self.retargeter
+        t = self.trajectory
+        # The live solver's pose wins where it has solved this frame (a weight change, a Step);
+        # otherwise the solved trajectory (e.g. loaded from a session); otherwise the sitting pose.
+        live = r is not None and self._solver_has(r, f)
+        if not live and t is not None and f < t.n_frames:
+            view.base_pos, view.base_quat_wxyz = t.base_pos_m[f], t.base_quat_wxyz[f]
+            view.joints_rad = dict(zip(t.joint_names, t.joints_rad[f]))
+            view.com_planned = t.com_planned_m[f]
+        elif r is not None:
+            try:
+                view.base_pos, view.base_quat_wxyz, view.joints_rad = r.robot_pose(f)
+            except (InputError, SolverError, IndexError) as exc:
+                log.debug("no robot pose at frame %d: %s", f, exc)
+        if r is not None:
+            try:
+                view.com_planned = np.asarray(r.com_target_at(f))
+                virtual, targets, _ = r.marker_points(f)
+                view.virtual_markers, view.marker_targets = np.asarray(virtual), np.asarray(targets)
+            except (InputError, SolverError, IndexError) as exc:
+                log.debug("no marker points at frame %d: %s", f, exc)
+        if t is not None and t.zmp_m is not None and f < len(t.zmp_m):
+            view.zmp = t.zmp_m[f]
+        if view.base_pos is None:
+            p = self.posture
+            view.base_pos, view.base_quat_wxyz = np.asarray(p.base_pos_m), np.asarray(p.base_quat_wxyz)
+            view.joints_rad = dict(p.joints_rad)
+
+    def _solver_has(self, r: Any, f: int) -> bool:
+        if self.last_report is not None and getattr(self.last_report, "frame", None) == f:
+            return True
+        solved = getattr(r, "solved", None)
+        return solved is not None and 0 <= f < len(solved) and bool(solved[f])
+
+    def _ghost_view(self, view: FrameView) -> None:
+        tr = self.sim_traces
+        if not tr or "replay_time_s" not in tr or "replay_joints_rad" not in tr:
+            return
+        names = [str(n) for n in tr.get("replay_joint_names", tr.get("joint_names", []))]
+        if not names and self.trajectory is not None:
+            names = list(self.trajectory.joint_names)
+        times = tr["replay_time_s"]
+        i = int(np.clip(np.searchsorted(times, view.time_s), 0, len(times) - 1))
+        view.ghost = (tr["replay_base_pos_m"][i], tr["replay_base_quat_wxyz"][i],
+                      dict(zip(names, tr["replay_joints_rad"][i])))
+
+    def set_frame(self, frame: int) -> int:
+        with self.lock:
+            self.frame = int(np.clip(frame, 0, self.n_frames - 1))
+            return self.frame
+
+
+def _count_rises(clip: Any) -> int:
+    try:
+        from solvers.events import split_rises
+    except ImportError:
+        return 1
+    try:
+        return max(1, len(split_rises(clip)))
+    except InputError:
+        return 1
+
+
+def _estimate_human(clip: Any) -> Any:
+    try:
+        from solvers.human_model import estimate_human
+    except ImportError:
+        log.warning("solvers.human_model is not available yet; drawing markers only")
+        return None
+    return estimate_human(clip)
+
+
+def _plain_alignment(alignment: Any) -> dict | None:
+    if alignment is None or not hasattr(alignment, "to_json"):
+        return None
+    from solvers.jsonable import to_jsonable
+
+    return to_jsonable(alignment.to_json())
+
+
+def builtin_clips() -> dict[str, Path]:
+    """The clips that ship under assets/clips, by display name."""
+    if not CLIPS_DIR.is_dir():
+        return {}
+    return {p.name: p for p in sorted(CLIPS_DIR.iterdir()) if p.suffix.lower() in (".c3d", ".trc")}
+
+
+def saved_sessions() -> dict[str, Path]:
+    if not SESSIONS_DIR.is_dir():
+        return {}
+    return {p.name: p for p in sorted(SESSIONS_DIR.glob("*.json"))}
