@@ -160,6 +160,7 @@ class Retargeter:
         self.posture = desc.sitting_posture()
         self._release_weight: float | None = None
         self._push = 0.0
+        self._pelvis_cache: dict[tuple[int, bytes], np.ndarray] = {}
         self._build_solver()
         self._map_targets()
         self.seat_off_frame = self._seat_off_frame()
@@ -179,6 +180,9 @@ class Retargeter:
         self.robot.state.q = self.q_sit.copy()
         self.robot.update_kinematics()
         self.joint_names = list(self.robot.joint_names())
+        self._joint_q_idx = np.array([model.joints[model.getJointId(j)].idx_q for j in self.joint_names])
+        self._q_lower = model.lowerPositionLimit[self._joint_q_idx]
+        self._q_upper = model.upperPositionLimit[self._joint_q_idx]
         scale = self.settings.velocity_limit_scale
         for name in self.joint_names:
             jid = model.getJointId(name)
@@ -240,10 +244,12 @@ class Retargeter:
 
     def _apply_marker_weights(self) -> None:
         self.marker_weights = {}
+        self._configured_weight: dict[str, float] = {}
         for label, task in self.marker_tasks.items():
             w = self.settings.weight_of(label, self._group_of(label))
             self.marker_weights[label] = w
             task.configure(label, "soft", w)
+            self._configured_weight[label] = w
 
     def _apply_com_mode(self, mode: str, retry: bool = False) -> None:
         for axis, task in self.com_tasks.items():
@@ -410,12 +416,15 @@ class Retargeter:
         sitting tilt over the rise, so releasing the seat does not snap the pelvis upright."""
         if frame <= self.seat_off_frame or self.pelvis_R_seat_off is None:
             return self.pelvis_R_sit
-        from scipy.spatial.transform import Rotation, Slerp
+        key = (frame, self.pelvis_R_seat_off.tobytes())
+        if key not in self._pelvis_cache:
+            from scipy.spatial.transform import Rotation, Slerp
 
-        end = max(self._end_of_rise_frame(), self.seat_off_frame + 1)
-        u = _quintic((frame - self.seat_off_frame) / (end - self.seat_off_frame))
-        keys = Rotation.from_matrix(np.stack([self.pelvis_R_seat_off, self.pelvis_R_sit]))
-        return Slerp([0.0, 1.0], keys)(u).as_matrix()
+            end = max(self._end_of_rise_frame(), self.seat_off_frame + 1)
+            u = _quintic((frame - self.seat_off_frame) / (end - self.seat_off_frame))
+            keys = Rotation.from_matrix(np.stack([self.pelvis_R_seat_off, self.pelvis_R_sit]))
+            self._pelvis_cache[key] = Slerp([0.0, 1.0], keys)(u).as_matrix()
+        return self._pelvis_cache[key]
 
     def _set_frame_targets(self, frame: int, com: np.ndarray, seat_hard: bool | None = None) -> None:
         self.pelvis_task.R_world_frame = self._pelvis_target(frame)
@@ -423,11 +432,13 @@ class Retargeter:
             task.target_world = com
         for k, label in enumerate(self.marker_labels):
             task = self.marker_tasks[label]
-            if self.marker_valid[frame, k]:
+            # A missing marker pulls nowhere.
+            weight = self.marker_weights[label] if self.marker_valid[frame, k] else 0.0
+            if weight:
                 task.target_world = self.marker_targets[frame, k]
-                task.configure(label, "soft", self.marker_weights[label])
-            else:
-                task.configure(label, "soft", 0.0)  # a missing marker pulls nowhere
+            if self._configured_weight.get(label) != weight:
+                task.configure(label, "soft", weight)
+                self._configured_weight[label] = weight
         weight = None if seat_hard else self.seat_weight(frame)
         self._release_weight = weight
         if weight is None:
@@ -474,25 +485,20 @@ class Retargeter:
         com = self.robot.com_world()
         axes = self.hard_com_axes()
         err = float(np.linalg.norm((com - self.com_target[frame])[axes])) if axes else 0.0
-        d = []
-        for k, label in enumerate(self.marker_labels):
-            if self.marker_valid[frame, k]:
-                p = self.robot.get_T_world_frame(self.marker_frames[label])[:3, 3]
-                d.append(np.linalg.norm(p - self.marker_targets[frame, k]))
-        d = np.asarray(d) if d else np.zeros(1)
+        valid = self.marker_valid[frame]
+        if valid.any():
+            points = np.array([self.robot.get_T_world_frame(self.marker_frames[lb])[:3, 3]
+                               for lb, ok in zip(self.marker_labels, valid) if ok])
+            d = np.linalg.norm(points - self.marker_targets[frame, valid], axis=1)
+        else:
+            d = np.zeros(1)
         return FrameReport(frame=frame, com_error_m=err, marker_rms_m=float(np.sqrt(np.mean(d**2))),
                            marker_max_m=float(d.max()), active_limits=self._active_limits())
 
     def _active_limits(self) -> list[str]:
-        model = self.robot.model
-        q = self.robot.state.q
-        out = []
-        for name in self.joint_names:
-            i = model.joints[model.getJointId(name)].idx_q
-            if q[i] <= model.lowerPositionLimit[i] + LIMIT_TOLERANCE_RAD or \
-               q[i] >= model.upperPositionLimit[i] - LIMIT_TOLERANCE_RAD:
-                out.append(name)
-        return out
+        q = self.robot.state.q[self._joint_q_idx]
+        near = (q <= self._q_lower + LIMIT_TOLERANCE_RAD) | (q >= self._q_upper - LIMIT_TOLERANCE_RAD)
+        return [self.joint_names[i] for i in np.flatnonzero(near)]
 
     # ------------------------------------------------------------------ live API
     def set_weight(self, marker_or_group: str, weight: float) -> None:
