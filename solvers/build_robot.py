@@ -26,13 +26,13 @@ SITTING_COMMAND_RAD: dict[str, float] = {
     "l_hip_pitch": -1.48, "r_hip_pitch": -1.48,
     "l_knee": 1.88, "r_knee": 1.88,
     "l_ankle_pitch": -0.40, "r_ankle_pitch": -0.40,
-    "waist_pitch": 0.22,
+    "waist_pitch": 0.30,
     "l_shoulder_pitch": -0.35, "r_shoulder_pitch": -0.35,
     "l_shoulder_roll": 0.12, "r_shoulder_roll": -0.12,
     "l_elbow": -0.9, "r_elbow": -0.9,
 }
 SETTLE_TIME_S = 2.0
-SEAT_FRONT_AHEAD_OF_BUTTOCKS_M = 0.16
+SEAT_FRONT_AHEAD_OF_BUTTOCKS_M = 0.06  # ahead of the seat pad front edge
 SEAT_FIT_ROUNDS = 5
 SOLE_GAP_TOLERANCE_M = 0.001
 
@@ -83,30 +83,14 @@ def lowest_seat_point(pin_model: pin.Model, q: np.ndarray, desc: RobotDescriptio
     return centre - np.array([0.0, 0.0, desc.seat_contact_radius_m])
 
 
-def _thigh_bottom_over(pin_model: pin.Model, q: np.ndarray, front_x: float,
-                      radius: float = 0.062) -> float:
-    """Highest underside point of the thighs at x <= front_x (the part above the seat)."""
-    data = pin_model.createData()
-    pin.forwardKinematics(pin_model, data, q)
-    best = -np.inf
-    for side in "lr":
-        hip = data.oMi[pin_model.getJointId(f"{side}_hip_pitch")]
-        knee = data.oMi[pin_model.getJointId(f"{side}_knee")].translation
-        for t in np.linspace(0.0, 1.0, 41):
-            p = (1 - t) * hip.translation + t * knee
-            if p[0] <= front_x:
-                best = max(best, float(p[2]) - radius)
-    return best
-
-
 def settle_sitting(desc: RobotDescription, mjcf_path: Path, urdf: str) -> SittingPosture:
     """Lower the true robot onto a chair under PD hold and record where it comes to rest."""
     pin_model = pin_model_from_urdf_string(urdf)
     q0 = initial_sitting_q(pin_model, desc)
     seat_pt = lowest_seat_point(pin_model, q0, desc)
     front_x = float(seat_pt[0]) + SEAT_FRONT_AHEAD_OF_BUTTOCKS_M
-    # The seat top goes at the highest body point over the seat, so nothing starts inside it.
-    height = max(float(seat_pt[2]), _thigh_bottom_over(pin_model, q0, front_x))
+    # The seat top goes under the seat pad (the thighs do not touch the chair).
+    height = float(seat_pt[2])
     chair = Chair(seat_height_m=round(height, 3), front_x_m=round(front_x, 3))
     # The thighs may land on the seat before the feet reach the floor; lower the seat by the gap
     # and settle again until the soles rest on the floor.
@@ -116,6 +100,11 @@ def settle_sitting(desc: RobotDescription, mjcf_path: Path, urdf: str) -> Sittin
         if gap < SOLE_GAP_TOLERANCE_M:
             break
         chair = replace(chair, seat_height_m=round(chair.seat_height_m - gap, 3))
+    # Settle once more commanding the posture it settled to: that is what a trajectory starting
+    # from the stored posture will command, so the stored contacts are the ones a replay sees.
+    settled = jmap.mj_to_pin_q(data.qpos, pin_model.nq)
+    settled[:7] = q0[:7]
+    model, data, jmap = _settle_on(mjcf_path, chair, pin_model, settled)
     qpos = data.qpos.copy()
     q = jmap.mj_to_pin_q(qpos, pin_model.nq)
     joints = {name: float(q[i]) for name, i in zip(jmap.names, jmap.pin_q_idx)}
@@ -150,6 +139,12 @@ def _settle_on(mjcf_path: Path, chair: Chair, pin_model: pin.Model, q0: np.ndarr
 def _sole_gap_m(model: mujoco.MjModel, data: mujoco.MjData, desc: RobotDescription) -> float:
     """Mean height of the sole sites above the floor (m)."""
     return float(np.mean([data.site(s).xpos[2] for s in desc.sole_sites]))
+
+
+def feet_load_share(model: mujoco.MjModel, data: mujoco.MjData, desc: RobotDescription) -> float:
+    """Fraction of the robot's weight the sole force sensors carry."""
+    load = sum(abs(float(data.sensor(f"{s}_force").data[2])) for s in desc.sole_sites)
+    return load / (float(model.body_subtreemass[1]) * 9.81)
 
 
 def _ctrl_for(model: mujoco.MjModel, jmap: JointMap, q: np.ndarray) -> np.ndarray:

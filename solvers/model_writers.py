@@ -139,7 +139,7 @@ def _urdf_joint(link: LinkSpec) -> list[str]:
 
 # ---------------------------------------------------------------- MJCF
 def mjcf_string(spec: RobotSpec, mass_model: MassModel, timestep: float = 0.002,
-                damping_ratio_time: float = 0.03) -> str:
+                damping_ratio_time: float = 0.08) -> str:
     """MJCF of the robot on a floor, with a free base, position actuators and sole F/T sensors.
 
     Actuator ``kv`` = ``damping_ratio_time * kp`` (N m s/rad): an explicit damping, because MuJoCo's

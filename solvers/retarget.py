@@ -48,7 +48,7 @@ SEAT_PUSH_BAND_M = 0.002
 SEAT_PUSH_MEMORY = 0.99  # per solver iteration: the push fades over about 0.3 s
 SEAT_RELEASE_FLOOR = 1e-4  # the release ramp ends at SEAT_SOFT_WEIGHT * this
 PASS1_TRACK_Z = True  # the seat pass follows the human height changes too
-PELVIS_TILT_WEIGHT = 30.0
+PELVIS_TILT_WEIGHT = 10.0
 # At seat-off the planned COM must be on or ahead of the ankle (DESIGN.md): a person carries
 # forward momentum through seat-off, a PD-tracking robot cannot rely on it.
 SEAT_OFF_COM_AHEAD_OF_ANKLE_M = 0.0

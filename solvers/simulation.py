@@ -2,7 +2,7 @@
 
 The scene holds the true robot (MJCF), a chair at the alignment's seat and the floor. The robot
 starts seated in the trajectory's first frame, is settled with its contacts at rest, and then joint
-PD (the MJCF's position actuators, kp per joint, kv = 0.03 kp) tracks the trajectory at the clip's
+PD (the MJCF's position actuators, kp per joint, kv = 0.08 kp) tracks the trajectory at the clip's
 own timing. There is no balance controller, no weld and no force on the base: the claim under test
 is that kinematic planning with the COM as a hard constraint is enough.
 
@@ -176,6 +176,10 @@ def build_sim_scene(desc: RobotDescription, chair: Chair) -> SimScene:
         spec.add_sensor(name=f"floor_touch_{body}", type=mujoco.mjtSensor.mjSENS_CONTACT,
                         objtype=mujoco.mjtObj.mjOBJ_GEOM, objname="floor",
                         reftype=mujoco.mjtObj.mjOBJ_BODY, refname=body, intprm=[1, 0, 1])
+    # Any touch between the robot and the chair (seat top, front edge, legs): a robot that ends up
+    # leaning on the chair has not stood up, whatever the seat-top force says.
+    spec.add_sensor(name="chair_touch_any", type=mujoco.mjtSensor.mjSENS_CONTACT,
+                    objtype=mujoco.mjtObj.mjOBJ_BODY, objname="chair", intprm=[1, 0, 1])
     model = spec.compile()
     sensors = {}
     for s in range(model.nsensor):
@@ -583,7 +587,8 @@ def _analyse(desc: RobotDescription, traj: RobotTrajectory, settings: SimSetting
         cop_com_rms = float(np.sqrt(np.mean(np.sum(d ** 2, 1)))) if d.size else None
 
     not_standing = "fell" if fell else "cancelled" if cancelled else (
-        _standing_at_end(desc, scene, traj, time_s, qpos, com_true, chair_force, sole_pos, sole_quat,
+        _standing_at_end(desc, scene, traj, time_s, qpos, com_true, chair_force,
+                         sens[:, s["chair_touch_any"]][:, 0], sole_pos, sole_quat,
                          loaded, dt) if n == tg.ctrl.shape[0] else "run incomplete")
     stood = not_standing == ""
 
@@ -611,8 +616,8 @@ def _analyse(desc: RobotDescription, traj: RobotTrajectory, settings: SimSetting
 
 
 def _standing_at_end(desc: RobotDescription, scene: SimScene, traj: RobotTrajectory, time_s: np.ndarray,
-                     qpos: np.ndarray, com: np.ndarray, chair_force: np.ndarray, sole_pos: list,
-                     sole_quat: list, loaded: np.ndarray, dt: float) -> str:
+                     qpos: np.ndarray, com: np.ndarray, chair_force: np.ndarray, chair_touch: np.ndarray,
+                     sole_pos: list, sole_quat: list, loaded: np.ndarray, dt: float) -> str:
     """Which standing checks fail over the last STAND_WINDOW_S ("" = standing and balanced): off the
     seat, upright, COM high and still, both feet loaded, the COM's ground projection inside the feet."""
     w = max(2, int(round(STAND_WINDOW_S / dt)))
@@ -620,7 +625,7 @@ def _standing_at_end(desc: RobotDescription, scene: SimScene, traj: RobotTraject
         return "run too short"
     sl = slice(-w, None)
     r = scene.root_qpos
-    off_seat = bool(np.all(chair_force[sl] < SEAT_OFF_FORCE_N))
+    off_seat = bool(np.all(chair_force[sl] < SEAT_OFF_FORCE_N)) and not bool(np.any(chair_touch[sl] > 0.5))
     plan_tilt = float(_tilt_rad(traj.base_quat_wxyz[-1:])[0])
     upright = bool(np.all(np.abs(_tilt_rad(qpos[sl, r + 3:r + 7]) - plan_tilt) < STAND_TILT_TOL_RAD))
     high = bool(abs(com[-1, 2] - traj.com_planned_m[-1, 2]) < STAND_COM_HEIGHT_TOL_M)
@@ -630,7 +635,7 @@ def _standing_at_end(desc: RobotDescription, scene: SimScene, traj: RobotTraject
     m = support_margins(desc, com[-1:, :2], np.stack(sole_pos, 1)[-1:], np.stack(sole_quat, 1)[-1:],
                         loaded[-1:])
     inside = bool(np.isfinite(m[0]) and m[0] > 0)
-    failed = [name for name, ok in (("still on the seat", off_seat), ("pelvis not upright", upright),
+    failed = [name for name, ok in (("still on or leaning on the chair", off_seat), ("pelvis not upright", upright),
                                     ("COM too low", high), ("COM still moving", still),
                                     ("a foot unloaded", feet), ("COM outside the feet", inside)) if not ok]
     return ", ".join(failed)

@@ -71,8 +71,10 @@ def _leg(side: str) -> list[LinkSpec]:
             joint=JointSpec(f"{p}hip_pitch", f"{p}hip_roll_link", (0.0, 0.0, 0.0), _Y, -2.6, 0.5,
                             250.0, 7.0, 3000.0),
             extras=(Inertial.cylinder(3.0, (-0.05, 0.0, -0.17), 0.03, 0.3),),  # hoses, actuators
+            # The thighs touch only the floor: the robot sits on its seat pad, and thighs that
+            # slope down to the seat's front edge would make it perch on that edge instead.
             geoms=(Geom("capsule", (0.062,), (0.0, 0.0, -0.02), (0.0, 0.0, -THIGH + 0.03),
-                        contact="floor_chair", rgba=_METAL),),
+                        contact="floor", rgba=_METAL),),
         ),
         LinkSpec(
             name=f"{p}shank",
@@ -161,9 +163,10 @@ def cb_spec() -> RobotSpec:
         extras=(Inertial.box(7.0, (-0.11, 0.0, -0.05), (0.12, 0.24, 0.14)),),  # pump + electronics
         geoms=(
             Geom("box", (0.18, 0.28, 0.12), (0.0, 0.0, 0.0), rgba=_METAL),
-            # Buttocks: the seat contact of the seated phase.
-            Geom("capsule", (0.06,), (-0.02, -0.09, -0.06), (-0.02, 0.09, -0.06),
-                 contact="floor_chair", rgba=_DARK),
+            # Buttocks: a flat seat pad, the contact of the seated phase. Flat, not round: a round
+            # buttock rolls back freely under the reaction of the trunk flexing forward and lifts
+            # the feet off the floor.
+            Geom("box", (0.16, 0.22, 0.05), (-0.06, 0.0, -0.095), contact="floor_chair", rgba=_DARK),
         ),
     )
     waist = [
@@ -242,8 +245,7 @@ FIVE_LINK_JOINTS: dict[str, tuple[str, ...]] = {
     "torso": ("waist_pitch",),
 }
 
-# The seat contact: the buttock capsule's axis centre in the pelvis frame and its radius. On a flat
-# seat the centre stays one radius above the seat whatever the pelvis tilt, and rolls forward by
-# radius x tilt.
-SEAT_CONTACT_CENTRE: tuple[float, float, float] = (-0.02, 0.0, -0.06)
-SEAT_CONTACT_RADIUS = 0.06
+# The seat contact, in the pelvis frame: the front bottom edge of the seat pad. As the pelvis tilts
+# forward on a flat seat it pivots about this edge, which stays put (radius 0: no rolling).
+SEAT_CONTACT_CENTRE: tuple[float, float, float] = (0.02, 0.0, -0.12)
+SEAT_CONTACT_RADIUS = 0.0

@@ -13,7 +13,7 @@
       <freejoint name="root"/>
       <inertial pos="-0.055 0.0 -0.025" mass="14.0" fullinertia="0.11095000000000002 0.10126666666666667 0.14898333333333336 0.0 -0.019250000000000003 0.0"/>
       <geom type="box" size="0.09 0.14 0.06" pos="0.0 0.0 0.0" name="pelvis_g0" contype="0" conaffinity="0" group="1" rgba="0.62 0.64 0.68 1.0"/>
-      <geom type="capsule" size="0.06" fromto="-0.02 -0.09 -0.06 -0.02 0.09 -0.06" name="pelvis_g1" contype="0" conaffinity="3" group="0" rgba="0.25 0.27 0.3 1.0"/>
+      <geom type="box" size="0.08 0.11 0.025" pos="-0.06 0.0 -0.095" name="pelvis_g1" contype="0" conaffinity="3" group="0" rgba="0.25 0.27 0.3 1.0"/>
       <body name="waist_yaw_link" pos="0.0 0.0 0.06">
         <joint name="waist_yaw" axis="0.0 0.0 1.0" range="-0.8 0.8" armature="0.05" damping="0.5"/>
         <inertial pos="0.0 0.0 0.0" mass="0.8" fullinertia="0.0006533333333333335 0.0006533333333333335 0.0006533333333333335 0.0 0.0 0.0"/>
@@ -122,7 +122,7 @@
           <body name="l_thigh" pos="0.0 0.0 0.0">
             <joint name="l_hip_pitch" axis="0.0 1.0 0.0" range="-2.6 0.5" armature="0.05" damping="0.5"/>
             <inertial pos="-0.018750000000000003 0.0 -0.16375" mass="8.0" fullinertia="0.08802916666666666 0.09271666666666667 0.0150375 0.0 -0.0009375000000000008 0.0"/>
-            <geom type="capsule" size="0.062" fromto="0.0 0.0 -0.02 0.0 0.0 -0.35" name="l_thigh_g0" contype="0" conaffinity="3" group="0" rgba="0.62 0.64 0.68 1.0"/>
+            <geom type="capsule" size="0.062" fromto="0.0 0.0 -0.02 0.0 0.0 -0.35" name="l_thigh_g0" contype="0" conaffinity="1" group="0" rgba="0.62 0.64 0.68 1.0"/>
             <body name="l_shank" pos="0.0 0.0 -0.38">
               <joint name="l_knee" axis="0.0 1.0 0.0" range="0.0 2.4" armature="0.05" damping="0.5"/>
               <inertial pos="-0.018181818181818184 0.0 -0.17272727272727273" mass="5.5" fullinertia="0.054611174242424246 0.056792992424242426 0.006344318181818182 0.0 -0.0027272727272727284 0.0"/>
@@ -157,7 +157,7 @@
           <body name="r_thigh" pos="0.0 0.0 0.0">
             <joint name="r_hip_pitch" axis="0.0 1.0 0.0" range="-2.6 0.5" armature="0.05" damping="0.5"/>
             <inertial pos="-0.018750000000000003 0.0 -0.16375" mass="8.0" fullinertia="0.08802916666666666 0.09271666666666667 0.0150375 0.0 -0.0009375000000000008 0.0"/>
-            <geom type="capsule" size="0.062" fromto="0.0 0.0 -0.02 0.0 0.0 -0.35" name="r_thigh_g0" contype="0" conaffinity="3" group="0" rgba="0.62 0.64 0.68 1.0"/>
+            <geom type="capsule" size="0.062" fromto="0.0 0.0 -0.02 0.0 0.0 -0.35" name="r_thigh_g0" contype="0" conaffinity="1" group="0" rgba="0.62 0.64 0.68 1.0"/>
             <body name="r_shank" pos="0.0 0.0 -0.38">
               <joint name="r_knee" axis="0.0 1.0 0.0" range="0.0 2.4" armature="0.05" damping="0.5"/>
               <inertial pos="-0.018181818181818184 0.0 -0.17272727272727273" mass="5.5" fullinertia="0.054611174242424246 0.056792992424242426 0.006344318181818182 0.0 -0.0027272727272727284 0.0"/>
@@ -184,37 +184,37 @@
     </body>
   </worldbody>
   <actuator>
-    <position name="waist_yaw" joint="waist_yaw" kp="3000.0" kv="90.0" forcerange="-120.0 120.0" ctrlrange="-0.8 0.8"/>
-    <position name="waist_roll" joint="waist_roll" kp="3000.0" kv="90.0" forcerange="-200.0 200.0" ctrlrange="-0.5 0.5"/>
-    <position name="waist_pitch" joint="waist_pitch" kp="3000.0" kv="90.0" forcerange="-250.0 250.0" ctrlrange="-0.5 1.3"/>
-    <position name="neck_yaw" joint="neck_yaw" kp="150.0" kv="4.5" forcerange="-20.0 20.0" ctrlrange="-1.2 1.2"/>
-    <position name="neck_pitch" joint="neck_pitch" kp="150.0" kv="4.5" forcerange="-20.0 20.0" ctrlrange="-0.6 0.8"/>
-    <position name="l_shoulder_pitch" joint="l_shoulder_pitch" kp="300.0" kv="9.0" forcerange="-60.0 60.0" ctrlrange="-3.0 1.0"/>
-    <position name="l_shoulder_roll" joint="l_shoulder_roll" kp="300.0" kv="9.0" forcerange="-60.0 60.0" ctrlrange="-0.2 2.6"/>
-    <position name="l_shoulder_yaw" joint="l_shoulder_yaw" kp="300.0" kv="9.0" forcerange="-40.0 40.0" ctrlrange="-1.5 1.5"/>
-    <position name="l_elbow" joint="l_elbow" kp="300.0" kv="9.0" forcerange="-40.0 40.0" ctrlrange="-2.4 0.0"/>
-    <position name="l_wrist_yaw" joint="l_wrist_yaw" kp="150.0" kv="4.5" forcerange="-15.0 15.0" ctrlrange="-1.6 1.6"/>
-    <position name="l_wrist_pitch" joint="l_wrist_pitch" kp="150.0" kv="4.5" forcerange="-15.0 15.0" ctrlrange="-1.0 1.0"/>
-    <position name="l_wrist_roll" joint="l_wrist_roll" kp="150.0" kv="4.5" forcerange="-15.0 15.0" ctrlrange="-0.8 0.8"/>
-    <position name="r_shoulder_pitch" joint="r_shoulder_pitch" kp="300.0" kv="9.0" forcerange="-60.0 60.0" ctrlrange="-3.0 1.0"/>
-    <position name="r_shoulder_roll" joint="r_shoulder_roll" kp="300.0" kv="9.0" forcerange="-60.0 60.0" ctrlrange="-2.6 0.2"/>
-    <position name="r_shoulder_yaw" joint="r_shoulder_yaw" kp="300.0" kv="9.0" forcerange="-40.0 40.0" ctrlrange="-1.5 1.5"/>
-    <position name="r_elbow" joint="r_elbow" kp="300.0" kv="9.0" forcerange="-40.0 40.0" ctrlrange="-2.4 0.0"/>
-    <position name="r_wrist_yaw" joint="r_wrist_yaw" kp="150.0" kv="4.5" forcerange="-15.0 15.0" ctrlrange="-1.6 1.6"/>
-    <position name="r_wrist_pitch" joint="r_wrist_pitch" kp="150.0" kv="4.5" forcerange="-15.0 15.0" ctrlrange="-1.0 1.0"/>
-    <position name="r_wrist_roll" joint="r_wrist_roll" kp="150.0" kv="4.5" forcerange="-15.0 15.0" ctrlrange="-0.8 0.8"/>
-    <position name="l_hip_yaw" joint="l_hip_yaw" kp="1500.0" kv="45.0" forcerange="-80.0 80.0" ctrlrange="-0.6 0.8"/>
-    <position name="l_hip_roll" joint="l_hip_roll" kp="3000.0" kv="90.0" forcerange="-180.0 180.0" ctrlrange="-0.4 0.6"/>
-    <position name="l_hip_pitch" joint="l_hip_pitch" kp="3000.0" kv="90.0" forcerange="-250.0 250.0" ctrlrange="-2.6 0.5"/>
-    <position name="l_knee" joint="l_knee" kp="3000.0" kv="90.0" forcerange="-250.0 250.0" ctrlrange="0.0 2.4"/>
-    <position name="l_ankle_pitch" joint="l_ankle_pitch" kp="3000.0" kv="90.0" forcerange="-160.0 160.0" ctrlrange="-0.95 0.75"/>
-    <position name="l_ankle_roll" joint="l_ankle_roll" kp="3000.0" kv="90.0" forcerange="-120.0 120.0" ctrlrange="-0.4 0.4"/>
-    <position name="r_hip_yaw" joint="r_hip_yaw" kp="1500.0" kv="45.0" forcerange="-80.0 80.0" ctrlrange="-0.8 0.6"/>
-    <position name="r_hip_roll" joint="r_hip_roll" kp="3000.0" kv="90.0" forcerange="-180.0 180.0" ctrlrange="-0.6 0.4"/>
-    <position name="r_hip_pitch" joint="r_hip_pitch" kp="3000.0" kv="90.0" forcerange="-250.0 250.0" ctrlrange="-2.6 0.5"/>
-    <position name="r_knee" joint="r_knee" kp="3000.0" kv="90.0" forcerange="-250.0 250.0" ctrlrange="0.0 2.4"/>
-    <position name="r_ankle_pitch" joint="r_ankle_pitch" kp="3000.0" kv="90.0" forcerange="-160.0 160.0" ctrlrange="-0.95 0.75"/>
-    <position name="r_ankle_roll" joint="r_ankle_roll" kp="3000.0" kv="90.0" forcerange="-120.0 120.0" ctrlrange="-0.4 0.4"/>
+    <position name="waist_yaw" joint="waist_yaw" kp="3000.0" kv="240.0" forcerange="-120.0 120.0" ctrlrange="-0.8 0.8"/>
+    <position name="waist_roll" joint="waist_roll" kp="3000.0" kv="240.0" forcerange="-200.0 200.0" ctrlrange="-0.5 0.5"/>
+    <position name="waist_pitch" joint="waist_pitch" kp="3000.0" kv="240.0" forcerange="-250.0 250.0" ctrlrange="-0.5 1.3"/>
+    <position name="neck_yaw" joint="neck_yaw" kp="150.0" kv="12.0" forcerange="-20.0 20.0" ctrlrange="-1.2 1.2"/>
+    <position name="neck_pitch" joint="neck_pitch" kp="150.0" kv="12.0" forcerange="-20.0 20.0" ctrlrange="-0.6 0.8"/>
+    <position name="l_shoulder_pitch" joint="l_shoulder_pitch" kp="300.0" kv="24.0" forcerange="-60.0 60.0" ctrlrange="-3.0 1.0"/>
+    <position name="l_shoulder_roll" joint="l_shoulder_roll" kp="300.0" kv="24.0" forcerange="-60.0 60.0" ctrlrange="-0.2 2.6"/>
+    <position name="l_shoulder_yaw" joint="l_shoulder_yaw" kp="300.0" kv="24.0" forcerange="-40.0 40.0" ctrlrange="-1.5 1.5"/>
+    <position name="l_elbow" joint="l_elbow" kp="300.0" kv="24.0" forcerange="-40.0 40.0" ctrlrange="-2.4 0.0"/>
+    <position name="l_wrist_yaw" joint="l_wrist_yaw" kp="150.0" kv="12.0" forcerange="-15.0 15.0" ctrlrange="-1.6 1.6"/>
+    <position name="l_wrist_pitch" joint="l_wrist_pitch" kp="150.0" kv="12.0" forcerange="-15.0 15.0" ctrlrange="-1.0 1.0"/>
+    <position name="l_wrist_roll" joint="l_wrist_roll" kp="150.0" kv="12.0" forcerange="-15.0 15.0" ctrlrange="-0.8 0.8"/>
+    <position name="r_shoulder_pitch" joint="r_shoulder_pitch" kp="300.0" kv="24.0" forcerange="-60.0 60.0" ctrlrange="-3.0 1.0"/>
+    <position name="r_shoulder_roll" joint="r_shoulder_roll" kp="300.0" kv="24.0" forcerange="-60.0 60.0" ctrlrange="-2.6 0.2"/>
+    <position name="r_shoulder_yaw" joint="r_shoulder_yaw" kp="300.0" kv="24.0" forcerange="-40.0 40.0" ctrlrange="-1.5 1.5"/>
+    <position name="r_elbow" joint="r_elbow" kp="300.0" kv="24.0" forcerange="-40.0 40.0" ctrlrange="-2.4 0.0"/>
+    <position name="r_wrist_yaw" joint="r_wrist_yaw" kp="150.0" kv="12.0" forcerange="-15.0 15.0" ctrlrange="-1.6 1.6"/>
+    <position name="r_wrist_pitch" joint="r_wrist_pitch" kp="150.0" kv="12.0" forcerange="-15.0 15.0" ctrlrange="-1.0 1.0"/>
+    <position name="r_wrist_roll" joint="r_wrist_roll" kp="150.0" kv="12.0" forcerange="-15.0 15.0" ctrlrange="-0.8 0.8"/>
+    <position name="l_hip_yaw" joint="l_hip_yaw" kp="1500.0" kv="120.0" forcerange="-80.0 80.0" ctrlrange="-0.6 0.8"/>
+    <position name="l_hip_roll" joint="l_hip_roll" kp="3000.0" kv="240.0" forcerange="-180.0 180.0" ctrlrange="-0.4 0.6"/>
+    <position name="l_hip_pitch" joint="l_hip_pitch" kp="3000.0" kv="240.0" forcerange="-250.0 250.0" ctrlrange="-2.6 0.5"/>
+    <position name="l_knee" joint="l_knee" kp="3000.0" kv="240.0" forcerange="-250.0 250.0" ctrlrange="0.0 2.4"/>
+    <position name="l_ankle_pitch" joint="l_ankle_pitch" kp="3000.0" kv="240.0" forcerange="-160.0 160.0" ctrlrange="-0.95 0.75"/>
+    <position name="l_ankle_roll" joint="l_ankle_roll" kp="3000.0" kv="240.0" forcerange="-120.0 120.0" ctrlrange="-0.4 0.4"/>
+    <position name="r_hip_yaw" joint="r_hip_yaw" kp="1500.0" kv="120.0" forcerange="-80.0 80.0" ctrlrange="-0.8 0.6"/>
+    <position name="r_hip_roll" joint="r_hip_roll" kp="3000.0" kv="240.0" forcerange="-180.0 180.0" ctrlrange="-0.6 0.4"/>
+    <position name="r_hip_pitch" joint="r_hip_pitch" kp="3000.0" kv="240.0" forcerange="-250.0 250.0" ctrlrange="-2.6 0.5"/>
+    <position name="r_knee" joint="r_knee" kp="3000.0" kv="240.0" forcerange="-250.0 250.0" ctrlrange="0.0 2.4"/>
+    <position name="r_ankle_pitch" joint="r_ankle_pitch" kp="3000.0" kv="240.0" forcerange="-160.0 160.0" ctrlrange="-0.95 0.75"/>
+    <position name="r_ankle_roll" joint="r_ankle_roll" kp="3000.0" kv="240.0" forcerange="-120.0 120.0" ctrlrange="-0.4 0.4"/>
   </actuator>
   <sensor>
     <force name="l_sole_ft_force" site="l_sole_ft"/>

@@ -2,9 +2,9 @@
 <robot name="cb">
   <link name="pelvis">
     <inertial>
-      <origin xyz="-0.060538881 0.0 0.002026329" rpy="0 0 0"/>
-      <mass value="15.366537445"/>
-      <inertia ixx="0.125493389137" ixy="0.0" ixz="0.0" iyy="0.06658832893" iyz="0.0" izz="0.141884362411"/>
+      <origin xyz="-0.060554885 0.0 0.002089832" rpy="0 0 0"/>
+      <mass value="15.3685468"/>
+      <inertia ixx="0.125509798867" ixy="0.0" ixz="0.0" iyy="0.066597036133" iyz="0.0" izz="0.141902915453"/>
     </inertial>
     <visual>
       <origin xyz="0 0 0" rpy="0 0 0"/>
@@ -35,9 +35,9 @@
   </link>
   <link name="torso">
     <inertial>
-      <origin xyz="-0.066189422 0.0 0.176615173" rpy="0 0 0"/>
-      <mass value="24.553363434"/>
-      <inertia ixx="0.479609032407" ixy="0.0" ixz="0.0" iyy="0.377303351433" iyz="0.0" izz="0.265994770533"/>
+      <origin xyz="-0.066218518 0.0 0.176577038" rpy="0 0 0"/>
+      <mass value="24.561252902"/>
+      <inertia ixx="0.479763140017" ixy="0.0" ixz="0.0" iyy="0.377424586259" iyz="0.0" izz="0.266080239771"/>
     </inertial>
     <visual>
       <origin xyz="0 0 0" rpy="0 0 0"/>
@@ -244,9 +244,9 @@
   </link>
   <link name="l_thigh">
     <inertial>
-      <origin xyz="-0.016254404 0.0 -0.084115059" rpy="0 0 0"/>
-      <mass value="9.105424561"/>
-      <inertia ixx="0.117763490986" ixy="0.0" ixz="0.0" iyy="0.117763490986" iyz="0.0" izz="0.016389764209"/>
+      <origin xyz="-0.016199294 0.0 -0.084116374" rpy="0 0 0"/>
+      <mass value="9.103979191"/>
+      <inertia ixx="0.117744797535" ixy="0.0" ixz="0.0" iyy="0.117744797535" iyz="0.0" izz="0.016387162544"/>
     </inertial>
     <visual>
       <origin xyz="0 0 0" rpy="0 0 0"/>
@@ -255,9 +255,9 @@
   </link>
   <link name="l_shank">
     <inertial>
-      <origin xyz="-0.023175264 0.0 -0.070097493" rpy="0 0 0"/>
-      <mass value="5.809751045"/>
-      <inertia ixx="0.07285185737" ixy="0.0" ixz="0.0" iyy="0.07285185737" iyz="0.0" izz="0.005882372933"/>
+      <origin xyz="-0.023096825 0.0 -0.070201838" rpy="0 0 0"/>
+      <mass value="5.804140448"/>
+      <inertia ixx="0.072781502824" ixy="0.0" ixz="0.0" iyy="0.072781502824" iyz="0.0" izz="0.005876692203"/>
     </inertial>
     <visual>
       <origin xyz="0 0 0" rpy="0 0 0"/>
@@ -266,9 +266,9 @@
   </link>
   <link name="l_ankle_pitch_link">
     <inertial>
-      <origin xyz="0.006522488 0.0 -0.0" rpy="0 0 0"/>
-      <mass value="1.585212355"/>
-      <inertia ixx="0.00129459009" ixy="0.0" ixz="0.0" iyy="0.00129459009" iyz="0.0" izz="0.00129459009"/>
+      <origin xyz="0.006521073 0.0 0.0" rpy="0 0 0"/>
+      <mass value="1.587670988"/>
+      <inertia ixx="0.001296597974" ixy="0.0" ixz="0.0" iyy="0.001296597974" iyz="0.0" izz="0.001296597974"/>
     </inertial>
     <visual>
       <origin xyz="0 0 0" rpy="0 0 0"/>
@@ -321,9 +321,9 @@
   </link>
   <link name="r_thigh">
     <inertial>
-      <origin xyz="-0.016254404 0.0 -0.084115059" rpy="0 0 0"/>
-      <mass value="9.105424561"/>
-      <inertia ixx="0.117763490986" ixy="0.0" ixz="0.0" iyy="0.117763490986" iyz="0.0" izz="0.016389764209"/>
+      <origin xyz="-0.016199294 0.0 -0.084116374" rpy="0 0 0"/>
+      <mass value="9.103979191"/>
+      <inertia ixx="0.117744797535" ixy="0.0" ixz="0.0" iyy="0.117744797535" iyz="0.0" izz="0.016387162544"/>
     </inertial>
     <visual>
       <origin xyz="0 0 0" rpy="0 0 0"/>
@@ -332,9 +332,9 @@
   </link>
   <link name="r_shank">
     <inertial>
-      <origin xyz="-0.023175264 0.0 -0.070097493" rpy="0 0 0"/>
-      <mass value="5.809751045"/>
-      <inertia ixx="0.07285185737" ixy="0.0" ixz="0.0" iyy="0.07285185737" iyz="0.0" izz="0.005882372933"/>
+      <origin xyz="-0.023096825 0.0 -0.070201838" rpy="0 0 0"/>
+      <mass value="5.804140448"/>
+      <inertia ixx="0.072781502824" ixy="0.0" ixz="0.0" iyy="0.072781502824" iyz="0.0" izz="0.005876692203"/>
     </inertial>
     <visual>
       <origin xyz="0 0 0" rpy="0 0 0"/>
@@ -343,9 +343,9 @@
   </link>
   <link name="r_ankle_pitch_link">
     <inertial>
-      <origin xyz="0.006522488 0.0 -0.0" rpy="0 0 0"/>
-      <mass value="1.585212355"/>
-      <inertia ixx="0.00129459009" ixy="0.0" ixz="0.0" iyy="0.00129459009" iyz="0.0" izz="0.00129459009"/>
+      <origin xyz="0.006521073 0.0 0.0" rpy="0 0 0"/>
+      <mass value="1.587670988"/>
+      <inertia ixx="0.001296597974" ixy="0.0" ixz="0.0" iyy="0.001296597974" iyz="0.0" izz="0.001296597974"/>
     </inertial>
     <visual>
       <origin xyz="0 0 0" rpy="0 0 0"/>
