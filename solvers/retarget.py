@@ -777,8 +777,11 @@ class RetargetOutput:
 def retarget_clip(clip_or_path, robot_id: str = "cb", alignment_settings: AlignmentSettings | None = None,
                   ik_settings: IKSettings | None = None, rise_index: int | None = None,
                   progress: Progress | None = None, cancel: threading.Event | None = None,
-                  alignment: Alignment | None = None) -> RetargetOutput:
-    """Headless pipeline: read the clip, estimate the human COM, align, and solve every frame."""
+                  alignment: Alignment | None = None, robot: RobotDescription | None = None
+                  ) -> RetargetOutput:
+    """Headless pipeline: read the clip, estimate the human COM, align, and solve every frame.
+
+    ``robot`` overrides ``robot_id`` with a description built elsewhere (e.g. a robot variant)."""
     from solvers.clip import load_clip
     from solvers.human_model import estimate_human
 
@@ -786,7 +789,7 @@ def retarget_clip(clip_or_path, robot_id: str = "cb", alignment_settings: Alignm
     if rise_index is not None:
         clip = clip.select_rise(rise_index)
     human = estimate_human(clip)
-    desc = load_robot(robot_id)
+    desc = load_robot(robot_id) if robot is None else robot
     if alignment is None:
         alignment = align(clip, human, desc, alignment_settings)
     retargeter = Retargeter(clip, human, desc, alignment, ik_settings)

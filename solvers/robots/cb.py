@@ -155,8 +155,12 @@ def _arm(side: str) -> list[LinkSpec]:
     ]
 
 
-def cb_spec() -> RobotSpec:
-    """The CB-like humanoid's full description (kinematics, CAD inertials, true extras, shapes)."""
+def cb_spec(extra_backpack_kg: float = 0.0) -> RobotSpec:
+    """The CB-like humanoid's full description (kinematics, CAD inertials, true extras, shapes).
+
+    ``extra_backpack_kg`` loads the backpack further (a harder robot for the ablation): it changes
+    only the true model, never the CAD one.
+    """
     pelvis = LinkSpec(
         name="pelvis",
         cad=Inertial.box(7.0, (0.0, 0.0, 0.0), (0.18, 0.28, 0.14)),
@@ -184,6 +188,8 @@ def cb_spec() -> RobotSpec:
             extras=(
                 Inertial.box(10.0, (-0.17, 0.0, 0.07), (0.12, 0.30, 0.30)),  # backpack, low on the back
                 Inertial.box(2.5, (-0.06, 0.0, 0.06), (0.10, 0.20, 0.10)),  # computers
+                *((Inertial.box(extra_backpack_kg, (-0.19, 0.0, 0.10), (0.10, 0.30, 0.30)),)
+                  if extra_backpack_kg > 0.0 else ()),
             ),
             geoms=(
                 Geom("box", (0.20, 0.30, 0.36), (0.01, 0.0, 0.20), contact="floor", rgba=_METAL),

@@ -2,8 +2,9 @@
 
 Each built-in clip is retargeted and simulated under three IK settings: identified (identified COM,
 COM hard), cad (CAD COM, COM hard) and markers-only (COM task off). A harder variant (the same
-plans played faster, i.e. a quicker rise) is added so that a difference shows even where all three
-stand up at the clip's own speed.
+plans played faster, i.e. a quicker rise) and a heavier robot (more backpack that the CAD model
+does not know, rebuilt and re-identified) are added so that a difference shows even where all three
+stand up on the default robot at the clip's own speed.
 """
 from __future__ import annotations
 
@@ -48,7 +49,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--robot", default=DEFAULT_ROBOT, help="robot id (default: %(default)s)")
     p.add_argument("--fast-time-scale", type=float, default=0.8,
                    help="time scale of the harder variant (< 1 is a faster rise; default %(default)s)")
-    p.add_argument("--no-harder", action="store_true", help="skip the harder (faster) variant")
+    p.add_argument("--no-harder", action="store_true", help="skip the harder variants")
+    p.add_argument("--backpack-kg", type=float, default=10.0,
+                   help="extra backpack mass of the heavier-robot variant, which CAD does not know; "
+                   "the variant is rebuilt and re-identified (default %(default)s; 0 skips it)")
     p.add_argument("--chair-free", action="store_true", help="free-standing chair")
     p.add_argument("--plot", type=Path, default=None, metavar="PREFIX",
                    help="save figs. 6 and 7 per row as PREFIX_<clip>_<setting>_<variant>_fig6/7.png")
@@ -58,7 +62,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _format_table(rows: list[dict[str, Any]]) -> str:
-    head = f"{'clip':<14}{'setting':<14}{'variant':<10}{'stood':>6}{'fell':>6}{'seat-off':>9}" \
+    head = f"{'clip':<14}{'setting':<14}{'variant':<13}{'stood':>6}{'fell':>6}{'seat-off':>9}" \
            f"{'COM rms':>9}{'COP-COM':>9}{'margin':>8}{'ZMPplan':>8}{'RTF':>6}  why not standing"
     lines = [head, "-" * len(head)]
 
@@ -66,7 +70,7 @@ def _format_table(rows: list[dict[str, Any]]) -> str:
         return "-" if v is None else format(v, fmt)
 
     for r in rows:
-        lines.append(f"{r['clip']:<14}{r['setting']:<14}{r['variant']:<10}"
+        lines.append(f"{r['clip']:<14}{r['setting']:<14}{r['variant']:<13}"
                      f"{'yes' if r['stood_up'] else 'no':>6}{'yes' if r['fell'] else 'no':>6}"
                      f"{f(r['seat_off_s'], '.2f'):>9}{f(r['com_track_rms_m'], '.3f'):>9}"
                      f"{f(r['cop_com_rms_m'], '.3f'):>9}{f(r['min_margin_m'], '.3f'):>8}"
@@ -77,8 +81,6 @@ def _format_table(rows: list[dict[str, Any]]) -> str:
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
-    from solvers.simulation import simulate  # noqa: PLC0415
-    from studio.commands.simulate import _retarget, tqdm_progress  # noqa: PLC0415
 
     clips = list(args.clip) if args.clip else list(BUILTIN_CLIPS)
     missing = [str(c) for c in clips if not c.exists()]
@@ -91,36 +93,62 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     variants = [("clip", base)]
     if not args.no_harder:
         variants.append((f"fast{args.fast_time_scale:g}", replace(base, time_scale=args.fast_time_scale)))
+    robots = [(desc, variants)]
+    if not args.no_harder and args.backpack_kg > 0:
+        import tempfile  # noqa: PLC0415
+
+        from solvers.robot_variants import with_heavier_backpack  # noqa: PLC0415
+
+        print(f"building and identifying the robot with {args.backpack_kg:g} kg more backpack",
+              file=sys.stderr)
+        heavy = with_heavier_backpack(desc, args.backpack_kg, Path(tempfile.mkdtemp(prefix="sts-backpack-")))
+        robots.append((heavy, [(f"pack+{args.backpack_kg:g}kg", base)]))
     rows: list[dict[str, Any]] = []
     for clip in clips:
-        for setting_name, ik in SETTINGS:
-            out = _retarget(clip, args.robot, None, replace(ik), not args.no_progress)
-            traj = out.result.trajectory
-            try:
-                planned_zmp_margin = out.result.summary().get("zmp_margin_min_m")
-            except Exception:  # noqa: BLE001 - informative only
-                planned_zmp_margin = None
-            for variant, sim_settings in variants:
-                update, close = tqdm_progress(f"{clip.stem} {setting_name} {variant}", not args.no_progress)
-                try:
-                    result = simulate(desc, traj, sim_settings, progress=update)
-                finally:
-                    close()
-                row = {"clip": clip.stem, "setting": setting_name, "variant": variant,
-                       "mass_model": ik.mass_model, "com_mode": ik.com_mode,
-                       "time_scale": sim_settings.time_scale}
-                row.update(result.summary())
-                row["not_standing_reason"] = result.extra.get("not_standing_reason", "")
-                # The IK's multibody ZMP margin of the plan (clip timing), the outcome's predictor.
-                row["planned_zmp_margin_min_m"] = planned_zmp_margin
-                if args.plot is not None:
-                    from solvers.sim_plots import save_figures  # noqa: PLC0415
-
-                    prefix = args.plot.with_name(f"{args.plot.name}_{clip.stem}_{setting_name}_{variant}")
-                    row["plots"] = [str(p) for p in save_figures(
-                        result, prefix, title=f"{clip.stem}, {setting_name}, {variant}")]
-                rows.append(row)
-                print(f"{clip.stem} {setting_name} {variant}: stood_up={row['stood_up']} "
-                      f"fell={row['fell']} {row['fall_reason']}", file=sys.stderr)
+        for robot, robot_variants in robots:
+            rows.extend(_run_settings(clip, robot, robot_variants, args))
     print(_format_table(rows), file=sys.stderr)
     return {"rows": rows}
+
+
+def _run_settings(clip: Path, desc, variants: list[tuple[str, SimSettings]],
+                  args: argparse.Namespace) -> list[dict[str, Any]]:
+    """Retarget ``clip`` for ``desc`` under each IK setting and simulate every variant."""
+    from solvers.retarget import retarget_clip  # noqa: PLC0415
+    from solvers.simulation import simulate  # noqa: PLC0415
+    from studio.commands._common import Progress  # noqa: PLC0415
+    from studio.commands.simulate import tqdm_progress  # noqa: PLC0415
+
+    rows: list[dict[str, Any]] = []
+    for setting_name, ik in SETTINGS:
+        with Progress(f"retarget {clip.stem} {setting_name}") as progress:
+            out = retarget_clip(clip, robot=desc, ik_settings=replace(ik),
+                                progress=None if args.no_progress else progress)
+        traj = out.result.trajectory
+        try:
+            planned_zmp_margin = out.result.summary().get("zmp_margin_min_m")
+        except Exception:  # noqa: BLE001 - informative only
+            planned_zmp_margin = None
+        for variant, sim_settings in variants:
+            update, close = tqdm_progress(f"{clip.stem} {setting_name} {variant}", not args.no_progress)
+            try:
+                result = simulate(desc, traj, sim_settings, progress=update)
+            finally:
+                close()
+            row = {"clip": clip.stem, "setting": setting_name, "variant": variant,
+                   "mass_model": ik.mass_model, "com_mode": ik.com_mode,
+                   "time_scale": sim_settings.time_scale}
+            row.update(result.summary())
+            row["not_standing_reason"] = result.extra.get("not_standing_reason", "")
+            # The IK's multibody ZMP margin of the plan (clip timing), the outcome's predictor.
+            row["planned_zmp_margin_min_m"] = planned_zmp_margin
+            if args.plot is not None:
+                from solvers.sim_plots import save_figures  # noqa: PLC0415
+
+                prefix = args.plot.with_name(f"{args.plot.name}_{clip.stem}_{setting_name}_{variant}")
+                row["plots"] = [str(p) for p in save_figures(
+                    result, prefix, title=f"{clip.stem}, {setting_name}, {variant}")]
+            rows.append(row)
+            print(f"{clip.stem} {setting_name} {variant}: stood_up={row['stood_up']} "
+                  f"fell={row['fell']} {row['fall_reason']}", file=sys.stderr)
+    return rows
