@@ -18,6 +18,8 @@ from solvers.robot_spec import Geom, Inertial, LinkSpec, MassModel, RobotSpec
 # it may touch; robot geoms have contype 0, so they never touch each other.
 FLOOR_BIT = 1
 CHAIR_BIT = 2
+# The command may lead the joint range by the velocity feed-forward (kv/kp x joint speed).
+CTRL_LEAD_MARGIN_RAD = 1.0
 _CONAFFINITY = {"floor": FLOOR_BIT, "floor_chair": FLOOR_BIT | CHAIR_BIT}
 
 
@@ -168,7 +170,7 @@ def mjcf_string(spec: RobotSpec, mass_model: MassModel, timestep: float = 0.002,
         lines.append(
             f'    <position name={quoteattr(j.name)} joint={quoteattr(j.name)} kp="{_f(j.kp)}" '
             f'kv="{_f(kv)}" forcerange="{_f(-j.effort)} {_f(j.effort)}" '
-            f'ctrlrange="{_f(j.lower)} {_f(j.upper)}"/>'
+            f'ctrlrange="{_f(j.lower - CTRL_LEAD_MARGIN_RAD)} {_f(j.upper + CTRL_LEAD_MARGIN_RAD)}"/>'
         )
     lines.append("  </actuator>")
     lines.append("  <sensor>")

@@ -213,7 +213,8 @@ def apply_gains(model: mujoco.MjModel, settings: SimSettings) -> None:
 
 @dataclass(frozen=True)
 class _Targets:
-    ctrl: np.ndarray  # (N, nu) actuator targets during each step
+    ctrl: np.ndarray  # (N, nu) actuator commands during each step (angle + velocity feed-forward)
+    qref: np.ndarray  # (N, nu) the interpolated joint angle targets themselves
     joint_qpos_idx: np.ndarray  # (J,) qpos address of each trajectory joint
     joint_act_idx: np.ndarray  # (J,) actuator of each trajectory joint (-1: unactuated)
     clip_s: float  # trajectory duration on the sim clock (time_scale applied)
@@ -243,11 +244,19 @@ def _targets(model: mujoco.MjModel, traj: RobotTrajectory, qpos0: np.ndarray, ti
     base = np.zeros(model.nu)
     for a in range(model.nu):
         base[a] = qpos0[model.jnt_qposadr[model.actuator_trnid[a, 0]]]
-    ctrl = np.tile(base, (n, 1))
+    qref = np.tile(base, (n, 1))
     for k, a in enumerate(aidx):
         if a >= 0:
-            ctrl[:, a] = np.interp(t_step, t_traj, traj.joints_rad[:, k])
-    return _Targets(ctrl, qidx, aidx, clip_s)
+            qref[:, a] = np.interp(t_step, t_traj, traj.joints_rad[:, k])
+    # A position actuator pushes kp (u - q) - kv q'. Commanding u = q_ref + (kv/kp) q_ref' makes
+    # that kp (q_ref - q) + kv (q_ref' - q'): PD on the velocity error too, so the damping does not
+    # brake the planned motion itself.
+    kp = -model.actuator_biasprm[:, 1]
+    kv = -model.actuator_biasprm[:, 2]
+    lead_s = np.divide(kv, kp, out=np.zeros_like(kp), where=kp > 0)
+    qref_dot = np.gradient(qref, dt, axis=0) if n > 1 else np.zeros_like(qref)
+    ctrl = qref + qref_dot * lead_s
+    return _Targets(ctrl, qref, qidx, aidx, clip_s)
 
 
 def _initial_qpos(model: mujoco.MjModel, scene: SimScene, traj: RobotTrajectory) -> np.ndarray:
@@ -438,7 +447,7 @@ def simulate(desc: RobotDescription, trajectory: RobotTrajectory, settings: SimS
 
     qpos0 = _initial_qpos(model, scene, trajectory)
     tg = _targets(model, trajectory, qpos0, float(settings.time_scale), float(settings.hold_s))
-    _settle(model, data, scene, qpos0, tg.ctrl[0])
+    _settle(model, data, scene, qpos0, tg.qref[0])
 
     n = tg.ctrl.shape[0]
     state_spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
@@ -550,7 +559,7 @@ def _analyse(desc: RobotDescription, traj: RobotTrajectory, settings: SimSetting
         com_human = np.stack([np.interp(time_s, t_traj, traj.com_human_m[:, i]) for i in range(3)], 1)
 
     joint_err = qpos[:, tg.joint_qpos_idx] - np.where(tg.joint_act_idx >= 0,
-                                                      tg.ctrl[:n][:, np.maximum(tg.joint_act_idx, 0)],
+                                                      tg.qref[:n][:, np.maximum(tg.joint_act_idx, 0)],
                                                       qpos[:, tg.joint_qpos_idx])
 
     # FK COM estimates after the run, from the recorded joint angles and base pose.

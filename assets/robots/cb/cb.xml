@@ -184,37 +184,37 @@
     </body>
   </worldbody>
   <actuator>
-    <position name="waist_yaw" joint="waist_yaw" kp="3000.0" kv="240.0" forcerange="-120.0 120.0" ctrlrange="-0.8 0.8"/>
-    <position name="waist_roll" joint="waist_roll" kp="3000.0" kv="240.0" forcerange="-200.0 200.0" ctrlrange="-0.5 0.5"/>
-    <position name="waist_pitch" joint="waist_pitch" kp="3000.0" kv="240.0" forcerange="-250.0 250.0" ctrlrange="-0.5 1.3"/>
-    <position name="neck_yaw" joint="neck_yaw" kp="150.0" kv="12.0" forcerange="-20.0 20.0" ctrlrange="-1.2 1.2"/>
-    <position name="neck_pitch" joint="neck_pitch" kp="150.0" kv="12.0" forcerange="-20.0 20.0" ctrlrange="-0.6 0.8"/>
-    <position name="l_shoulder_pitch" joint="l_shoulder_pitch" kp="300.0" kv="24.0" forcerange="-60.0 60.0" ctrlrange="-3.0 1.0"/>
-    <position name="l_shoulder_roll" joint="l_shoulder_roll" kp="300.0" kv="24.0" forcerange="-60.0 60.0" ctrlrange="-0.2 2.6"/>
-    <position name="l_shoulder_yaw" joint="l_shoulder_yaw" kp="300.0" kv="24.0" forcerange="-40.0 40.0" ctrlrange="-1.5 1.5"/>
-    <position name="l_elbow" joint="l_elbow" kp="300.0" kv="24.0" forcerange="-40.0 40.0" ctrlrange="-2.4 0.0"/>
-    <position name="l_wrist_yaw" joint="l_wrist_yaw" kp="150.0" kv="12.0" forcerange="-15.0 15.0" ctrlrange="-1.6 1.6"/>
-    <position name="l_wrist_pitch" joint="l_wrist_pitch" kp="150.0" kv="12.0" forcerange="-15.0 15.0" ctrlrange="-1.0 1.0"/>
-    <position name="l_wrist_roll" joint="l_wrist_roll" kp="150.0" kv="12.0" forcerange="-15.0 15.0" ctrlrange="-0.8 0.8"/>
-    <position name="r_shoulder_pitch" joint="r_shoulder_pitch" kp="300.0" kv="24.0" forcerange="-60.0 60.0" ctrlrange="-3.0 1.0"/>
-    <position name="r_shoulder_roll" joint="r_shoulder_roll" kp="300.0" kv="24.0" forcerange="-60.0 60.0" ctrlrange="-2.6 0.2"/>
-    <position name="r_shoulder_yaw" joint="r_shoulder_yaw" kp="300.0" kv="24.0" forcerange="-40.0 40.0" ctrlrange="-1.5 1.5"/>
-    <position name="r_elbow" joint="r_elbow" kp="300.0" kv="24.0" forcerange="-40.0 40.0" ctrlrange="-2.4 0.0"/>
-    <position name="r_wrist_yaw" joint="r_wrist_yaw" kp="150.0" kv="12.0" forcerange="-15.0 15.0" ctrlrange="-1.6 1.6"/>
-    <position name="r_wrist_pitch" joint="r_wrist_pitch" kp="150.0" kv="12.0" forcerange="-15.0 15.0" ctrlrange="-1.0 1.0"/>
-    <position name="r_wrist_roll" joint="r_wrist_roll" kp="150.0" kv="12.0" forcerange="-15.0 15.0" ctrlrange="-0.8 0.8"/>
-    <position name="l_hip_yaw" joint="l_hip_yaw" kp="1500.0" kv="120.0" forcerange="-80.0 80.0" ctrlrange="-0.6 0.8"/>
-    <position name="l_hip_roll" joint="l_hip_roll" kp="3000.0" kv="240.0" forcerange="-180.0 180.0" ctrlrange="-0.4 0.6"/>
-    <position name="l_hip_pitch" joint="l_hip_pitch" kp="3000.0" kv="240.0" forcerange="-250.0 250.0" ctrlrange="-2.6 0.5"/>
-    <position name="l_knee" joint="l_knee" kp="3000.0" kv="240.0" forcerange="-250.0 250.0" ctrlrange="0.0 2.4"/>
-    <position name="l_ankle_pitch" joint="l_ankle_pitch" kp="3000.0" kv="240.0" forcerange="-160.0 160.0" ctrlrange="-0.95 0.75"/>
-    <position name="l_ankle_roll" joint="l_ankle_roll" kp="3000.0" kv="240.0" forcerange="-120.0 120.0" ctrlrange="-0.4 0.4"/>
-    <position name="r_hip_yaw" joint="r_hip_yaw" kp="1500.0" kv="120.0" forcerange="-80.0 80.0" ctrlrange="-0.8 0.6"/>
-    <position name="r_hip_roll" joint="r_hip_roll" kp="3000.0" kv="240.0" forcerange="-180.0 180.0" ctrlrange="-0.6 0.4"/>
-    <position name="r_hip_pitch" joint="r_hip_pitch" kp="3000.0" kv="240.0" forcerange="-250.0 250.0" ctrlrange="-2.6 0.5"/>
-    <position name="r_knee" joint="r_knee" kp="3000.0" kv="240.0" forcerange="-250.0 250.0" ctrlrange="0.0 2.4"/>
-    <position name="r_ankle_pitch" joint="r_ankle_pitch" kp="3000.0" kv="240.0" forcerange="-160.0 160.0" ctrlrange="-0.95 0.75"/>
-    <position name="r_ankle_roll" joint="r_ankle_roll" kp="3000.0" kv="240.0" forcerange="-120.0 120.0" ctrlrange="-0.4 0.4"/>
+    <position name="waist_yaw" joint="waist_yaw" kp="3000.0" kv="240.0" forcerange="-120.0 120.0" ctrlrange="-1.8 1.8"/>
+    <position name="waist_roll" joint="waist_roll" kp="3000.0" kv="240.0" forcerange="-200.0 200.0" ctrlrange="-1.5 1.5"/>
+    <position name="waist_pitch" joint="waist_pitch" kp="3000.0" kv="240.0" forcerange="-250.0 250.0" ctrlrange="-1.5 2.3"/>
+    <position name="neck_yaw" joint="neck_yaw" kp="150.0" kv="12.0" forcerange="-20.0 20.0" ctrlrange="-2.2 2.2"/>
+    <position name="neck_pitch" joint="neck_pitch" kp="150.0" kv="12.0" forcerange="-20.0 20.0" ctrlrange="-1.6 1.8"/>
+    <position name="l_shoulder_pitch" joint="l_shoulder_pitch" kp="300.0" kv="24.0" forcerange="-60.0 60.0" ctrlrange="-4.0 2.0"/>
+    <position name="l_shoulder_roll" joint="l_shoulder_roll" kp="300.0" kv="24.0" forcerange="-60.0 60.0" ctrlrange="-1.2 3.6"/>
+    <position name="l_shoulder_yaw" joint="l_shoulder_yaw" kp="300.0" kv="24.0" forcerange="-40.0 40.0" ctrlrange="-2.5 2.5"/>
+    <position name="l_elbow" joint="l_elbow" kp="300.0" kv="24.0" forcerange="-40.0 40.0" ctrlrange="-3.4 1.0"/>
+    <position name="l_wrist_yaw" joint="l_wrist_yaw" kp="150.0" kv="12.0" forcerange="-15.0 15.0" ctrlrange="-2.6 2.6"/>
+    <position name="l_wrist_pitch" joint="l_wrist_pitch" kp="150.0" kv="12.0" forcerange="-15.0 15.0" ctrlrange="-2.0 2.0"/>
+    <position name="l_wrist_roll" joint="l_wrist_roll" kp="150.0" kv="12.0" forcerange="-15.0 15.0" ctrlrange="-1.8 1.8"/>
+    <position name="r_shoulder_pitch" joint="r_shoulder_pitch" kp="300.0" kv="24.0" forcerange="-60.0 60.0" ctrlrange="-4.0 2.0"/>
+    <position name="r_shoulder_roll" joint="r_shoulder_roll" kp="300.0" kv="24.0" forcerange="-60.0 60.0" ctrlrange="-3.6 1.2"/>
+    <position name="r_shoulder_yaw" joint="r_shoulder_yaw" kp="300.0" kv="24.0" forcerange="-40.0 40.0" ctrlrange="-2.5 2.5"/>
+    <position name="r_elbow" joint="r_elbow" kp="300.0" kv="24.0" forcerange="-40.0 40.0" ctrlrange="-3.4 1.0"/>
+    <position name="r_wrist_yaw" joint="r_wrist_yaw" kp="150.0" kv="12.0" forcerange="-15.0 15.0" ctrlrange="-2.6 2.6"/>
+    <position name="r_wrist_pitch" joint="r_wrist_pitch" kp="150.0" kv="12.0" forcerange="-15.0 15.0" ctrlrange="-2.0 2.0"/>
+    <position name="r_wrist_roll" joint="r_wrist_roll" kp="150.0" kv="12.0" forcerange="-15.0 15.0" ctrlrange="-1.8 1.8"/>
+    <position name="l_hip_yaw" joint="l_hip_yaw" kp="1500.0" kv="120.0" forcerange="-80.0 80.0" ctrlrange="-1.6 1.8"/>
+    <position name="l_hip_roll" joint="l_hip_roll" kp="3000.0" kv="240.0" forcerange="-180.0 180.0" ctrlrange="-1.4 1.6"/>
+    <position name="l_hip_pitch" joint="l_hip_pitch" kp="3000.0" kv="240.0" forcerange="-250.0 250.0" ctrlrange="-3.6 1.5"/>
+    <position name="l_knee" joint="l_knee" kp="3000.0" kv="240.0" forcerange="-250.0 250.0" ctrlrange="-1.0 3.4"/>
+    <position name="l_ankle_pitch" joint="l_ankle_pitch" kp="3000.0" kv="240.0" forcerange="-160.0 160.0" ctrlrange="-1.95 1.75"/>
+    <position name="l_ankle_roll" joint="l_ankle_roll" kp="3000.0" kv="240.0" forcerange="-120.0 120.0" ctrlrange="-1.4 1.4"/>
+    <position name="r_hip_yaw" joint="r_hip_yaw" kp="1500.0" kv="120.0" forcerange="-80.0 80.0" ctrlrange="-1.8 1.6"/>
+    <position name="r_hip_roll" joint="r_hip_roll" kp="3000.0" kv="240.0" forcerange="-180.0 180.0" ctrlrange="-1.6 1.4"/>
+    <position name="r_hip_pitch" joint="r_hip_pitch" kp="3000.0" kv="240.0" forcerange="-250.0 250.0" ctrlrange="-3.6 1.5"/>
+    <position name="r_knee" joint="r_knee" kp="3000.0" kv="240.0" forcerange="-250.0 250.0" ctrlrange="-1.0 3.4"/>
+    <position name="r_ankle_pitch" joint="r_ankle_pitch" kp="3000.0" kv="240.0" forcerange="-160.0 160.0" ctrlrange="-1.95 1.75"/>
+    <position name="r_ankle_roll" joint="r_ankle_roll" kp="3000.0" kv="240.0" forcerange="-120.0 120.0" ctrlrange="-1.4 1.4"/>
   </actuator>
   <sensor>
     <force name="l_sole_ft_force" site="l_sole_ft"/>
