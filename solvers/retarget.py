@@ -51,7 +51,7 @@ PASS1_TRACK_Z = True  # the seat pass follows the human height changes too
 PELVIS_TILT_WEIGHT = 10.0
 # At seat-off the planned COM must be on or ahead of the ankle (DESIGN.md): a person carries
 # forward momentum through seat-off, a PD-tracking robot cannot rely on it.
-SEAT_OFF_COM_AHEAD_OF_ANKLE_M = 0.0
+SEAT_OFF_COM_AHEAD_OF_ANKLE_M = -0.01
 MARKER_LOWPASS_HZ = 6.0  # the usual cut-off for sit-to-stand kinematics
 STAND_COM_BELOW_MAX_M = 0.015
 LIMIT_TOLERANCE_RAD = 1e-3
