@@ -56,7 +56,7 @@ def test_hard_com_holds_within_a_millimetre_while_markers_pull_elsewhere(cb, nat
 
 @pytest.mark.parametrize("group", ["head", "legs"])
 def test_raising_a_group_weight_lowers_that_groups_error(cb, natural, group):
-    frame = 130
+    frame = 200  # standing: the COM and the feet leave the markers room to move
 
     def group_error(weight: float) -> float:
         r = _retargeter(cb, natural)
@@ -66,7 +66,9 @@ def test_raising_a_group_weight_lowers_that_groups_error(cb, natural, group):
         members = [i for i, lb in enumerate(labels) if r._group_of(lb) == group]
         return float(np.sqrt(np.mean(np.sum((virtual[members] - target[members]) ** 2, axis=1))))
 
-    assert group_error(20.0) < 0.8 * group_error(0.1)
+    errors = [group_error(w) for w in (0.1, 1.0, 10.0, 50.0)]
+    assert all(later < earlier for earlier, later in zip(errors, errors[1:])), errors
+    assert errors[-1] < 0.7 * errors[0], errors
 
 
 def test_off_mode_lets_the_com_drift_from_the_target(cb, natural):
