@@ -41,14 +41,7 @@ def plot_com_cop_x(result: SimResult, path: Path | str, title: str = "") -> Path
     ax.set_xlabel("time (s)")
     ax.set_ylabel("x (m)")
     ax.set_title(title or "COM and COP, forward direction (paper fig. 6)")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8, loc="best")
-    fig.tight_layout()
-    out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out)
-    plt.close(fig)
-    return out
+    return _finish(fig, ax, path)
 
 
 def plot_sagittal_com(result: SimResult, path: Path | str, title: str = "") -> Path:
@@ -70,6 +63,11 @@ def plot_sagittal_com(result: SimResult, path: Path | str, title: str = "") -> P
     ax.set_ylabel("z (m)")
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_title(title or "COM path in the sagittal plane (paper fig. 7); dot: seat-off")
+    return _finish(fig, ax, path)
+
+
+def _finish(fig, ax, path: Path | str) -> Path:
+    """Grid, legend and layout shared by both figures; writes the PNG and closes the figure."""
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8, loc="best")
     fig.tight_layout()
