@@ -103,7 +103,7 @@ class SimResult:
     extra: dict = field(default_factory=dict)
 
     def summary(self) -> dict:
-        """The CLI's figures: exactly these keys."""
+        """The CLI's figures, plus why it fell or why it is not counted as standing."""
         return {
             "stood_up": bool(self.stood_up),
             "fell": bool(self.fell),
@@ -114,6 +114,7 @@ class SimResult:
             "min_margin_m": _opt(self.min_margin_m),
             "realtime_factor": float(self.realtime_factor),
             "duration_s": float(self.duration_s),
+            "not_standing_reason": str(self.extra.get("not_standing_reason", "")),
         }
 
 

@@ -139,7 +139,6 @@ def _run_settings(clip: Path, desc, variants: list[tuple[str, SimSettings]],
                    "mass_model": ik.mass_model, "com_mode": ik.com_mode,
                    "time_scale": sim_settings.time_scale}
             row.update(result.summary())
-            row["not_standing_reason"] = result.extra.get("not_standing_reason", "")
             # The IK's multibody ZMP margin of the plan (clip timing), the outcome's predictor.
             row["planned_zmp_margin_min_m"] = planned_zmp_margin
             if args.plot is not None:

@@ -191,7 +191,6 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     finally:
         close()
     out: dict[str, Any] = result.summary()
-    out["not_standing_reason"] = result.extra.get("not_standing_reason", "")
     if args.plot is not None:
         from solvers.sim_plots import save_figures  # noqa: PLC0415
 
