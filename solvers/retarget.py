@@ -54,6 +54,7 @@ PELVIS_TILT_WEIGHT = 10.0
 SEAT_OFF_COM_AHEAD_OF_ANKLE_M = -0.01
 MARKER_LOWPASS_HZ = 6.0  # the usual cut-off for sit-to-stand kinematics
 STAND_COM_BELOW_MAX_M = 0.015
+STAND_COM_AHEAD_OF_MIDFOOT_M = -0.02
 LIMIT_TOLERANCE_RAD = 1e-3
 DISTAL_JOINT_KEYS = ("shoulder", "elbow", "wrist", "neck")
 DISTAL_REGULARIZATION_GAIN = 10.0
@@ -323,7 +324,9 @@ class Retargeter:
         end = max(self._end_of_rise_frame(), t_ext + 1)
         soles = np.array([self.robot.get_T_world_frame(f)[:3, 3] for f in self.desc.sole_frames])
         anchor_end = np.array([
-            soles[:, 0].mean(),  # mid-foot: the margin that lets even weak gains stand (DESIGN.md)
+            # Near mid-foot, the margin that lets even weak gains stand (DESIGN.md); a little behind
+            # it, since braking the forward swing at the end of the rise loads the toes.
+            soles[:, 0].mean() + STAND_COM_AHEAD_OF_MIDFOOT_M,
             soles[:, 1].mean(),
             min(human[min(end, self.n_frames - 1), 2], self._robot_max_com_z() - STAND_COM_BELOW_MAX_M),
         ])
