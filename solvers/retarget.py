@@ -97,12 +97,21 @@ class RetargetResult:
     def flagged_frames(self) -> list[int]:
         return [r.frame for r in self.reports if r.flagged]
 
+    def active_limit_frames(self) -> dict[str, int]:
+        """How many frames each joint spent at a position limit."""
+        counts: dict[str, int] = {}
+        for r in self.reports:
+            for name in r.active_limits:
+                counts[name] = counts.get(name, 0) + 1
+        return dict(sorted(counts.items(), key=lambda kv: -kv[1]))
+
     def diagnostics(self) -> dict[str, np.ndarray]:
         return {
             "com_error_m": np.array([r.com_error_m for r in self.reports]),
             "marker_rms_m": np.array([r.marker_rms_m for r in self.reports]),
             "marker_max_m": np.array([r.marker_max_m for r in self.reports]),
             "flagged": np.array([r.flagged for r in self.reports]),
+            "active_limit_count": np.array([len(r.active_limits) for r in self.reports]),
             "zmp_margin_m": self.zmp_margin_m,
             "support_polygon": self.support_polygon,
         }
@@ -118,6 +127,7 @@ class RetargetResult:
             "com_error_rms_m": float(np.sqrt(np.mean(com**2))) if com.size else float("nan"),
             "marker_rms_m": float(np.sqrt(np.mean(rms**2))) if rms.size else float("nan"),
             "flagged_frames": self.flagged_frames,
+            "active_limit_frames": self.active_limit_frames(),
             "zmp_margin_min_m": float(np.min(after)) if after.size else float("nan"),
             "cancelled": self.cancelled,
         }
