@@ -7,6 +7,8 @@ from typing import TYPE_CHECKING
 
 import viser
 
+from studio.debounce import Debouncer
+
 if TYPE_CHECKING:
     from studio.app import Studio
 
@@ -34,8 +36,10 @@ class AlignmentPanel:
                                                        lambda: app.state.set_sitting_frame(None)))
         self.auto_scale.on_update(lambda e: self._on_scale(e.client))
         self.scale.on_update(lambda e: self._on_scale(e.client))
-        self.heading.on_update(lambda e: self._syncing or self._apply(
-            e.client, "Set heading", lambda: app.state.set_heading(math.radians(self.heading.value))))
+        self._heading_debounce = Debouncer()
+        self.heading.on_update(lambda e: self._syncing or self._heading_debounce.call(
+            lambda: self._apply(e.client, "Set heading",
+                                lambda: app.state.set_heading(math.radians(self.heading.value)))))
         self.overlay.on_update(lambda e: self._layout())
         self.gap.on_update(lambda e: self._layout())
 
