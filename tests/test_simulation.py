@@ -212,6 +212,7 @@ def test_sitting_hold_stays_seated_on_the_chair(desc):
     weight = 93.6 * 9.81
     assert np.all(r.chair_force_n[-50:] > 0.5 * weight)
     assert r.seat_off_s is None
+    assert "chair" in r.summary()["not_standing_reason"]
     assert np.isnan(r.cop_m[-1]).all() or r.foot_force_n[-1].sum() < 0.3 * weight
 
 
