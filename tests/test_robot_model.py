@@ -94,7 +94,7 @@ def test_sitting_posture_is_statically_stable_on_the_chair(cb):
     assert drift.chair_force_n > 0.5 * 9.81 * 40  # the seat carries the body
 
 
-def test_seated_robot_has_both_feet_on_the_floor(cb):
+def test_seated_robot_has_both_feet_on_the_floor_carrying_weight(cb):
     from solvers.build_robot import sitting_scene
 
     model, data, _ = sitting_scene(cb)
@@ -102,3 +102,8 @@ def test_seated_robot_has_both_feet_on_the_floor(cb):
         mujoco.mj_step(model, data)
     for site in cb.sole_sites:
         assert abs(data.site(site).xpos[2]) < 0.002, site
+    # Like a seated person, the robot rests part of its weight on its feet; with none, the first lean
+    # of the trunk lifts them and they slide.
+    from solvers.build_robot import feet_load_share
+
+    assert 0.1 < feet_load_share(model, data, cb) < 0.5
