@@ -3,16 +3,20 @@
 Tasks on a floating-base ``placo.KinematicsSolver`` of the IK mass model (identified by default):
 - both soles: HARD 6-D frame tasks where the robot's feet stand;
 - the COM: HARD (mode ``3d``), x and z HARD with y soft (``sagittal``), or off;
-- the seat contact: HARD until seat-off, then released smoothly (a soft task whose weight ramps to
-  zero), with the buttock rolling forward by radius x pelvis tilt;
+- the seat contact (the seat pad's front edge, about which the pelvis pivots as it tilts forward):
+  HARD until seat-off, then released along a geometric weight ramp, then one-sided (it only pushes
+  the buttock back up if it dips to the seat);
+- a soft pull on the pelvis toward its sitting tilt, carried through seat-off;
 - each marker: a SOFT position task on its link point, with its own weight;
 - joint limits, velocity limits from the clip rate, and regularisation toward the previous frame.
 
-The COM target is built in two passes (DESIGN.md): a human-like COM dip during trunk flexion is not
-consistent with the pelvis staying on the seat, so a first pass with the seat hard (COM x soft, z
-free) fixes the seated-phase COM; the target then follows that pass until seat-off and blends into
-the scaled human COM afterwards, anchored at mid-foot when standing. The target is smoothed to the
-second derivative before it becomes hard.
+The COM target is built in two passes (DESIGN.md). A human-like COM path during trunk flexion is
+not consistent with the pelvis staying on the seat, so a seat-aware first pass (seat as planned, COM
+soft toward the scaled human COM, started from the robot's own seated COM and moved forward to the
+ankle by seat-off) fixes the seated-phase COM. After the release the target blends into the scaled
+human COM, anchored near mid-foot when standing, never goes down off the seat, and is smoothed to
+the second derivative before it becomes hard. The seat phase is then solved again with the COM hard,
+warm-started from the first pass, which keeps the QP feasible.
 """
 from __future__ import annotations
 
@@ -49,8 +53,9 @@ SEAT_PUSH_MEMORY = 0.99  # per solver iteration: the push fades over about 0.3 s
 SEAT_RELEASE_FLOOR = 1e-4  # the release ramp ends at SEAT_SOFT_WEIGHT * this
 PASS1_TRACK_Z = True  # the seat pass follows the human height changes too
 PELVIS_TILT_WEIGHT = 10.0
-# At seat-off the planned COM must be on or ahead of the ankle (DESIGN.md): a person carries
-# forward momentum through seat-off, a PD-tracking robot cannot rely on it.
+# Where the planned COM is at seat-off, relative to the ankles. A person carries forward momentum
+# through seat-off that a PD-tracking robot cannot rely on, so the robot gets close to the ankle
+# (DESIGN.md); further forward than this, the faster plans fell forward in MuJoCo.
 SEAT_OFF_COM_AHEAD_OF_ANKLE_M = -0.01
 MARKER_LOWPASS_HZ = 6.0  # the usual cut-off for sit-to-stand kinematics
 STAND_COM_BELOW_MAX_M = 0.015
@@ -325,8 +330,8 @@ class Retargeter:
         return float(pin.centerOfMass(model, data, q)[2] - np.mean([s[2] for s in soles]))
 
     def _plan_com_target(self) -> np.ndarray:
-        """Pass 1 (seat hard, COM x soft, z free) through seat-off and the release, then a blend
-        into the scaled human COM, anchored at mid-foot when standing."""
+        """The seat-aware pass through seat-off and the release, then a blend into the scaled human
+        COM, anchored near mid-foot when standing (see the module docstring)."""
         t_so = self.seat_off_frame
         t_ext = self._seat_phase_end()
         pass1 = self._seated_pass(self._seated_com_x_target(), track_z=PASS1_TRACK_Z)
@@ -395,8 +400,9 @@ class Retargeter:
         return reached
 
     def _seated_com_x_target(self) -> np.ndarray:
-        """The scaled human COM, shifted forward between onset and seat-off if needed so that at
-        seat-off it is ``SEAT_OFF_COM_AHEAD_OF_ANKLE_M`` ahead of the ankles."""
+        """The seat pass's COM target: the scaled human COM, starting from the robot's seated COM
+        and shifted forward between onset and seat-off if needed, so that at seat-off it is
+        ``SEAT_OFF_COM_AHEAD_OF_ANKLE_M`` ahead of the ankles."""
         target = self.com_human_robot.copy()
         t_so = self.seat_off_frame
         onset = self.clip.events.get("onset", 0.0)
@@ -482,8 +488,7 @@ class Retargeter:
             self.seat_task.target_world = self._seat_target()
             self.seat_task.configure("seat", "soft", weight)
 
-    def _solve_once(self, velocity_limits: bool = True) -> None:
-        self.solver.enable_velocity_limits(velocity_limits)
+    def _solve_once(self) -> None:
         self.solver.solve(True)
         self.robot.update_kinematics()
 
