@@ -18,8 +18,19 @@ DEFAULT_GROUP_WEIGHTS: dict[str, float] = {
 }
 
 
+class _JsonDataclass:
+    """``to_json`` / ``from_json`` for a settings dataclass of plain JSON fields."""
+
+    def to_json(self) -> dict:
+        return asdict(self)  # type: ignore[call-overload]
+
+    @classmethod
+    def from_json(cls, d: dict):
+        return cls(**d)
+
+
 @dataclass
-class AlignmentSettings:
+class AlignmentSettings(_JsonDataclass):
     """How the human frame is put over the robot's sitting posture.
 
     ``sitting_frame`` None means automatic (the last quiet seated frame before onset); ``scale``
@@ -32,16 +43,10 @@ class AlignmentSettings:
     heading_rad: float = 0.0
     marker_links: dict[str, str] = field(default_factory=dict)
 
-    def to_json(self) -> dict:
-        return asdict(self)
-
-    @staticmethod
-    def from_json(d: dict) -> AlignmentSettings:
-        return AlignmentSettings(**d)
 
 
 @dataclass
-class IKSettings:
+class IKSettings(_JsonDataclass):
     """placo IK settings. Weights are dimensionless task weights of the SOFT marker tasks."""
 
     com_mode: ComMode = "3d"
@@ -59,16 +64,10 @@ class IKSettings:
             return float(self.marker_weights[label])
         return float(self.group_weights.get(group, 1.0))
 
-    def to_json(self) -> dict:
-        return asdict(self)
-
-    @staticmethod
-    def from_json(d: dict) -> IKSettings:
-        return IKSettings(**d)
 
 
 @dataclass
-class SimSettings:
+class SimSettings(_JsonDataclass):
     """MuJoCo PD playback settings. ``kp_scale`` multiplies the MJCF's default kp (and kv) per
     joint name; ``time_scale`` > 1 slows playback; ``hold_s`` is the standing hold after the clip."""
 
@@ -78,12 +77,6 @@ class SimSettings:
     hold_s: float = 1.0
     chair_fixed: bool = True
 
-    def to_json(self) -> dict:
-        return asdict(self)
-
-    @staticmethod
-    def from_json(d: dict) -> SimSettings:
-        return SimSettings(**d)
 
 
 assert set(DEFAULT_GROUP_WEIGHTS) == set(GROUPS)
