@@ -10,6 +10,7 @@ import threading
 import mujoco
 import numpy as np
 import pytest
+from file_compare import assert_xml_close
 
 from solvers import identification as ident
 from solvers.identification import (
@@ -209,8 +210,8 @@ def test_shipped_identified_model_is_the_default_run(cb, tmp_path):
     result = run_identification(cb)
     path = write_identified_urdf(cb, result, tmp_path / "cb_identified.urdf")
     shipped = cb.identified_urdf_path.read_text()
-    assert path.read_text().replace(f'filename="{(cb.directory / "meshes").as_posix()}/',
-                                    'filename="meshes/') == shipped
+    fresh = path.read_text().replace(f'filename="{(cb.directory / "meshes").as_posix()}/', 'filename="meshes/')
+    assert_xml_close(fresh, shipped)
 
 
 def test_stored_parameters_reload(cb, small_run, tmp_path):

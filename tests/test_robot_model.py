@@ -11,6 +11,7 @@ import pytest
 from solvers.build_robot import build_robot, hold_sitting, pin_model_from_urdf_string
 from solvers.joint_map import JointMap
 from solvers.model_writers import mjcf_string, urdf_string
+from file_compare import assert_json_close, assert_xml_close
 
 
 def test_urdf_loads_in_pinocchio_placo_and_yourdfpy(cb):
@@ -77,8 +78,9 @@ def test_urdf_carries_cad_and_mjcf_carries_true_mass(cb):
 
 def test_committed_files_equal_a_fresh_generation(cb, tmp_path):
     build_robot(cb, tmp_path)
-    for name in (cb.urdf_file, cb.mjcf_file, cb.sitting_file):
-        assert (tmp_path / name).read_text() == (cb.directory / name).read_text(), name
+    for name in (cb.urdf_file, cb.mjcf_file):
+        assert_xml_close((tmp_path / name).read_text(), (cb.directory / name).read_text())
+    assert_json_close((tmp_path / cb.sitting_file).read_text(), (cb.directory / cb.sitting_file).read_text())
     fresh = sorted(p.name for p in (tmp_path / "meshes").iterdir())
     committed = sorted(p.name for p in (cb.directory / "meshes").iterdir())
     assert fresh == committed
@@ -107,3 +109,21 @@ def test_seated_robot_has_both_feet_on_the_floor_carrying_weight(cb):
     from solvers.build_robot import feet_load_share
 
     assert 0.1 < feet_load_share(model, data, cb) < 0.5
+
+
+def test_file_comparison_tolerates_last_digit_noise_but_not_real_changes():
+    base = '<robot name="cb"><link name="a"><inertia ixx="0.123456789012" iyy="0.0"/></link></robot>'
+    noisy = '<robot name="cb"><link name="a"><inertia ixx="0.123456789013" iyy="-0.0"/></link></robot>'
+    assert_xml_close(noisy, base)
+    for changed in ('<robot name="cb"><link name="b"><inertia ixx="0.123456789012" iyy="0.0"/></link></robot>',
+                    '<robot name="cb"><link name="a"><inertia ixx="0.1234568" iyy="0.0"/></link></robot>',
+                    '<robot name="cb"><link name="a"><inertia ixx="0.123456789012"/></link></robot>',
+                    '<robot name="cb"><link name="a"><inertia ixx="0.123456789012" iyy="0.0"/></link>'
+                    '<link name="c"/></robot>'):
+        with pytest.raises(AssertionError):
+            assert_xml_close(changed, base)
+    assert_json_close('{"q": {"a": -0.0, "b": 1.0000000000001}, "s": "x"}', '{"q": {"a": 0.0, "b": 1.0}, "s": "x"}')
+    for changed in ('{"q": {"a": 0.0, "b": 1.001}, "s": "x"}', '{"q": {"b": 1.0, "a": 0.0}, "s": "x"}',
+                    '{"q": {"a": 0.0, "b": 1.0}, "s": "y"}', '{"q": {"a": 0.0, "b": true}, "s": "x"}'):
+        with pytest.raises(AssertionError):
+            assert_json_close(changed, '{"q": {"a": 0.0, "b": 1.0}, "s": "x"}')
