@@ -34,7 +34,7 @@ from solvers.jsonable import to_jsonable
 from solvers.errors import InputError, SessionError
 from solvers.robot import PROJECT_ROOT, ROBOTS
 from solvers.settings import COM_MODES, AlignmentSettings, IKSettings, SimSettings
-from solvers.trajectory import RobotTrajectory
+from solvers.trajectory import RobotTrajectory, read_npz, validate_trajectory
 
 SCHEMA_VERSION = 1
 SESSIONS_DIR = PROJECT_ROOT / "sessions"
@@ -612,8 +612,7 @@ def _read_sidecar(path: Path, expected_sha: str | None, session: Session) -> Non
         give_up("does not match the session file (sha256 differs)")
         return
     try:
-        with np.load(path, allow_pickle=False) as npz:
-            arrays = {k: npz[k] for k in npz.files}
+        arrays = read_npz(path)
         traj_keys = {k for k in arrays if k.startswith(TRAJ_PREFIX)}
         if traj_keys:
             session.trajectory = RobotTrajectory.from_arrays(arrays, TRAJ_PREFIX)
@@ -621,7 +620,10 @@ def _read_sidecar(path: Path, expected_sha: str | None, session: Session) -> Non
         else:
             session.needs_recompute = True
         session.diagnostics = {k[len(DIAG_PREFIX):]: v for k, v in arrays.items() if k.startswith(DIAG_PREFIX)}
-        session.sim_traces = {k[len(SIM_PREFIX):]: v for k, v in arrays.items() if k.startswith(SIM_PREFIX)}
+        session.sim_traces = _checked_sim_traces(
+            {k[len(SIM_PREFIX):]: v for k, v in arrays.items() if k.startswith(SIM_PREFIX)})
+    except InputError as exc:
+        give_up(f"inconsistent ({exc})")
     except (OSError, ValueError, KeyError, TypeError, IndexError, EOFError) as exc:
         give_up(f"unreadable or inconsistent ({exc})")
     except Exception as exc:  # noqa: BLE001 - zipfile.BadZipFile and friends: never crash on a sidecar
@@ -629,14 +631,26 @@ def _read_sidecar(path: Path, expected_sha: str | None, session: Session) -> Non
 
 
 def _check_trajectory(t: RobotTrajectory) -> None:
-    n, j = t.n_frames, len(t.joint_names)
-    shapes = {"joints_rad": (n, j), "base_pos_m": (n, 3), "base_quat_wxyz": (n, 4),
-              "com_planned_m": (n, 3), "com_ik_m": (n, 3)}
-    for key, shape in shapes.items():
-        if getattr(t, key).shape != shape:
-            raise ValueError(f"{key} has shape {getattr(t, key).shape}, expected {shape}")
-    if n > 1 and not np.all(np.diff(t.time_s) > 0):
-        raise ValueError("time_s is not increasing")
+    """Shapes, finiteness and unit quaternions, before the arrays can reach MuJoCo, placo or viser."""
+    validate_trajectory(t, "sidecar trajectory")
+
+
+# The ghost replay is drawn in viser from these; a NaN quaternion there breaks the page's scene.
+_REPLAY_SHAPES = {"replay_base_pos_m": 3, "replay_base_quat_wxyz": 4}
+
+
+def _checked_sim_traces(traces: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    if "replay_time_s" not in traces:
+        return traces
+    n = int(np.asarray(traces["replay_time_s"]).shape[0]) if np.asarray(traces["replay_time_s"]).ndim == 1 else -1
+    for key, width in _REPLAY_SHAPES.items():
+        a = np.asarray(traces.get(key, np.zeros((0, 0))))
+        if a.shape != (n, width) or a.dtype.kind != "f" or not np.all(np.isfinite(a)):
+            raise InputError(f"sim {key} has shape {a.shape} or non-finite values")
+    joints = np.asarray(traces.get("replay_joints_rad", np.zeros((0, 0))))
+    if joints.ndim != 2 or joints.shape[0] != n or joints.dtype.kind != "f" or not np.all(np.isfinite(joints)):
+        raise InputError(f"sim replay_joints_rad has shape {joints.shape} or non-finite values")
+    return traces
 
 
 # ----------------------------------------------------------------------------------------------

@@ -434,6 +434,7 @@ def simulate(desc: RobotDescription, trajectory: RobotTrajectory, settings: SimS
     seconds; setting ``cancel`` stops the run after the current chunk (the result then has
     ``cancelled=True`` and the traces up to that point).
     """
+    trajectory.validate()  # MuJoCo segfaults on NaN joints or a zero quaternion
     if trajectory.n_frames < 2:
         raise InputError("the trajectory needs at least two frames to simulate")
     if settings.time_scale <= 0:

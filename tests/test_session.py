@@ -499,6 +499,7 @@ def test_fuzz_loader_session_path_tricks() -> None:
 
 def teardown_module() -> None:
     shutil.rmtree(_BASE_DIR, ignore_errors=True)
+    shutil.rmtree(_SIDECAR_DIR, ignore_errors=True)
 
 
 def test_saved_files_are_not_private(tmp_path: Path, clip_file: Path) -> None:
@@ -529,3 +530,177 @@ def test_changed_robot_model_is_a_warning_with_recompute(tmp_path: Path, clip_fi
     S.save_session(s, path)
     loaded = S.load_session(path)
     assert loaded.needs_recompute and any("robot.model_sha256" in w for w in loaded.warnings)
+
+
+# ---------------------------------------------------------------------------------------------
+# Sidecar arrays: nothing MuJoCo or placo cannot take gets through (NaN segfaulted MuJoCo)
+
+
+def _session_with_sidecar(folder: Path, clip: Path, arrays: dict[str, np.ndarray], name: str = "a") -> Path:
+    """A session whose JSON records the sha256 of exactly these sidecar arrays (a consistent pair)."""
+    path = S.save_session(make_session(clip), folder / f"{name}.json")
+    side = path.with_suffix(".npz")
+    np.savez(side, **arrays)
+    doc = json.loads(path.read_text())
+    doc["results"]["sidecar_sha256"] = S.sha256_file(side)
+    path.write_text(json.dumps(doc))
+    return path
+
+
+def _valid_arrays(clip: Path) -> dict[str, np.ndarray]:
+    return make_session(clip).sidecar_arrays()
+
+
+def _corrupt(arrays: dict[str, np.ndarray], key: str, kind: str) -> dict[str, np.ndarray]:
+    out = dict(arrays)
+    a = np.array(out[key], dtype=float, copy=True)
+    if kind == "nan":
+        a.flat[a.size // 2] = np.nan
+    elif kind == "inf":
+        a.flat[0] = -np.inf
+    elif kind == "huge":
+        a.flat[0] = 1e308
+    elif kind == "zero_quat":
+        a[3] = 0.0
+    elif kind == "long_quat":
+        a[3] *= 2.0
+    out[key] = a
+    return out
+
+
+@pytest.mark.parametrize("key, kind, named", [
+    ("traj_joints_rad", "nan", "joints_rad"), ("traj_joints_rad", "huge", "joints_rad"),
+    ("traj_base_pos_m", "inf", "base_pos_m"), ("traj_time_s", "nan", "time_s"),
+    ("traj_base_quat_wxyz", "zero_quat", "base_quat_wxyz"), ("traj_base_quat_wxyz", "long_quat", "norm 2"),
+    ("traj_com_ik_m", "nan", "com_ik_m"),
+])
+def test_sidecar_with_nan_or_bad_quaternion_is_not_trusted(tmp_path: Path, clip_file: Path, key: str,
+                                                            kind: str, named: str) -> None:
+    path = _session_with_sidecar(tmp_path, clip_file, _corrupt(_valid_arrays(clip_file), key, kind))
+    s = S.load_session(path)
+    assert s.needs_recompute and s.trajectory is None
+    assert any(named in w and "frame" in w for w in s.warnings), s.warnings
+
+
+@pytest.mark.parametrize("key, kind", [("traj_joints_rad", "nan"), ("traj_base_quat_wxyz", "zero_quat")])
+def test_simulate_refuses_a_bad_trajectory_before_mujoco(key: str, kind: str) -> None:
+    """The segfault of the issue (rc 139) becomes an InputError at the door of the simulation."""
+    from solvers.errors import InputError
+    from solvers.robot import load_robot
+    from solvers.simulation import simulate
+
+    bad = fake_trajectory(joints=("l_knee", "r_knee"))
+    setattr(bad, key[len("traj_"):], _corrupt(bad.arrays(), key, kind)[key])
+    with pytest.raises(InputError, match=key[len("traj_"):]):
+        simulate(load_robot("cb"), bad)
+
+
+def test_sidecar_declaring_more_than_the_limit_is_refused_before_loading(
+        tmp_path: Path, clip_file: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import zipfile
+
+    from solvers import trajectory as T
+
+    monkeypatch.setattr(T, "MAX_NPZ_BYTES", 1_000_000)
+    arrays = _valid_arrays(clip_file)
+    arrays["sim_padding"] = np.zeros(4_000_000 // 8)  # compresses to a few kB: a small zip bomb
+    path = S.save_session(make_session(clip_file), tmp_path / "a.json")
+    side = path.with_suffix(".npz")
+    np.savez_compressed(side, **arrays)
+    assert side.stat().st_size < 100_000
+    assert sum(i.file_size for i in zipfile.ZipFile(side).infolist()) > 4_000_000
+    doc = json.loads(path.read_text())
+    doc["results"]["sidecar_sha256"] = S.sha256_file(side)
+    path.write_text(json.dumps(doc))
+    s = S.load_session(path)
+    assert s.trajectory is None and any("limit" in w for w in s.warnings), s.warnings
+
+
+def test_npz_member_whose_header_claims_more_than_it_stores_is_refused(tmp_path: Path) -> None:
+    """A header may claim 80 GB in a few bytes; it is refused before numpy allocates it."""
+    import io
+    import zipfile
+
+    from solvers.errors import InputError
+    from solvers.trajectory import read_npz
+
+    buf = io.BytesIO()
+    np.lib.format.write_array_header_1_0(buf, {"descr": "<f8", "fortran_order": False, "shape": (10**10,)})
+    side = tmp_path / "lie.npz"
+    with zipfile.ZipFile(side, "w") as zf:
+        zf.writestr("traj_time_s.npy", buf.getvalue() + b"\0" * 64)
+    with pytest.raises(InputError, match="claims"):
+        read_npz(side)
+
+
+def test_pickled_object_arrays_in_a_sidecar_are_refused(tmp_path: Path) -> None:
+    from solvers.errors import InputError
+    from solvers.trajectory import read_npz
+
+    side = tmp_path / "obj.npz"
+    np.savez(side, traj_joint_names=np.array([{"a": 1}], dtype=object))
+    with pytest.raises(InputError, match="objects"):
+        read_npz(side)
+
+
+def _bad_array(draw) -> np.ndarray:
+    kind = draw(st.sampled_from(["nan", "inf", "shape", "dtype_str", "dtype_complex", "dtype_bool",
+                                 "empty", "scalar", "zero_quat", "huge_values", "big"]))
+    n = draw(st.integers(0, 60))
+    if kind == "nan":
+        return np.full((n, draw(st.integers(1, 5))), np.nan)
+    if kind == "inf":
+        return np.full((n, 3), draw(st.sampled_from([np.inf, -np.inf])))
+    if kind == "shape":
+        return np.zeros(tuple(draw(st.lists(st.integers(0, 7), min_size=0, max_size=4))))
+    if kind == "dtype_str":
+        return np.array(draw(st.lists(st.text(max_size=5), max_size=5)), dtype=str)
+    if kind == "dtype_complex":
+        return np.ones((n, 3)) * (1 + 2j)
+    if kind == "dtype_bool":
+        return np.ones((n, 4), dtype=bool)
+    if kind == "empty":
+        return np.zeros((0,))
+    if kind == "scalar":
+        return np.asarray(draw(st.floats(allow_nan=True, allow_infinity=True)))
+    if kind == "zero_quat":
+        return np.zeros((50, 4))
+    if kind == "huge_values":
+        return np.full((50, draw(st.integers(1, 4))), draw(st.sampled_from([1e308, -1e300, 1e20])))
+    return np.zeros((draw(st.integers(1000, 20000)), 31))  # large, but not the right shape
+
+
+_SIDECAR_DIR = Path(tempfile.mkdtemp(prefix="sts_sidecar_fuzz_"))
+_SIDECAR_CLIP = _SIDECAR_DIR / "clip.c3d"
+_SIDECAR_CLIP.write_bytes(b"fuzz clip")
+_SIDECAR_ARRAYS = _valid_arrays(_SIDECAR_CLIP)
+
+
+@FUZZ
+@given(data=st.data())
+def test_fuzz_sidecar_arrays_raise_only_session_error(data) -> None:
+    """NaN, inf, wrong shapes and dtypes, zero quaternions, big arrays, missing keys in a sidecar
+    whose hash the JSON records: loading either refuses with SessionError, or gives a trajectory
+    that passes the simulation's gate, or asks for a recompute."""
+    from solvers.trajectory import validate_trajectory
+
+    arrays = dict(_SIDECAR_ARRAYS)
+    for _ in range(data.draw(st.integers(1, 3))):
+        key = data.draw(st.sampled_from(sorted(arrays)))
+        if data.draw(st.integers(0, 5)) == 0:
+            del arrays[key]
+        else:
+            arrays[key] = _bad_array(data.draw)
+        if not arrays:
+            break
+    try:
+        path = _session_with_sidecar(_SIDECAR_DIR, _SIDECAR_CLIP, arrays, "fuzz")
+        s = S.load_session(path)
+    except SessionError as exc:
+        assert str(exc).strip() and "\n" not in str(exc)
+        return
+    if s.trajectory is not None:
+        validate_trajectory(s.trajectory)
+    else:
+        assert s.needs_recompute
+
