@@ -193,3 +193,79 @@ def test_export_recomputes_when_the_sidecar_is_missing(tmp_path: Path) -> None:
     assert result["recomputed"] is True
     table = np.loadtxt(csv_out, delimiter=",", skiprows=1)
     np.testing.assert_allclose(table[:, 8:], out.result.trajectory.joints_rad, atol=1e-9, rtol=0)
+
+
+# ---------------------------------------------------------------------------------------------
+# Bad arrays never leave the program silently, and a session that needs recomputing simulates
+
+
+def test_export_refuses_nan_rows_with_exit_2(saved_session: Path, tmp_path: Path, capsys: pytest.CaptureFixture,
+                                             monkeypatch: pytest.MonkeyPatch) -> None:
+    from studio.commands import _common
+
+    session = S.load_session(saved_session)
+    session.trajectory.joints_rad[7, 1] = np.nan  # as an IK that lost a frame would leave it
+    monkeypatch.setattr(_common, "load_computed_session", lambda text: (session, False))
+    out = tmp_path / "x.csv"
+    assert main(["export", str(saved_session), "--out", str(out), "--json"]) == 2
+    err = capsys.readouterr().err
+    assert "joints_rad" in err and "frame 7" in err and len(err.strip().splitlines()) == 1, err
+    assert not out.exists()
+
+
+def test_simulate_npz_with_a_zero_quaternion_exits_2_not_a_segfault(tmp_path: Path) -> None:
+    arrays = fake_trajectory(joints=("l_knee", "r_knee")).arrays()
+    arrays["traj_base_quat_wxyz"][5] = 0.0
+    path = tmp_path / "bad.npz"
+    np.savez(path, **arrays)
+    proc = run_cli("simulate", str(path), "--json", "--no-progress")
+    assert proc.returncode == 2, (proc.returncode, proc.stderr[-2000:])
+    assert proc.stdout == "" and "Traceback" not in proc.stderr
+    assert "base_quat_wxyz at frame 5" in proc.stderr.strip().splitlines()[-1]
+
+
+def _example_copy(folder: Path) -> Path:
+    """sessions/example_natural.json and its sidecar in a scratch folder (the clip path stays valid)."""
+    src = PROJECT_ROOT / "sessions" / "example_natural.json"
+    dst = folder / "example_copy.json"
+    dst.write_bytes(src.read_bytes())
+    dst.with_suffix(".npz").write_bytes(src.with_suffix(".npz").read_bytes())
+    return dst
+
+
+def _needs_recompute(path: Path, how: str) -> None:
+    side = path.with_suffix(".npz")
+    if how == "sidecar missing":
+        side.unlink()
+    elif how == "sidecar corrupt":
+        side.write_bytes(b"PK\x03\x04 not a zip at all" * 10)
+    elif how == "sidecar truncated":
+        side.write_bytes(side.read_bytes()[: side.stat().st_size // 2])
+    elif how == "results missing":
+        doc = json.loads(path.read_text())
+        del doc["results"]
+        path.write_text(json.dumps(doc))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("how", ["sidecar missing", "sidecar corrupt", "sidecar truncated", "results missing"])
+def test_simulating_a_session_that_needs_recomputing_recomputes_it(tmp_path: Path, how: str) -> None:
+    """Each used to fail with TypeError: 'bool' object is not callable (the progress flag as a callback)."""
+    from studio.commands.simulate import load_trajectory
+
+    path = _example_copy(tmp_path)
+    _needs_recompute(path, how)
+    assert S.load_session(path).needs_recompute
+    traj, robot_id, sim_settings, summary = load_trajectory(path, None, None, progress=True)
+    assert robot_id == "cb" and traj.n_frames > 100 and sim_settings is not None
+    traj.validate()
+    assert summary  # the recompute's retarget summary
+
+
+@pytest.mark.slow
+def test_simulate_cli_on_a_session_without_its_sidecar_exits_0(tmp_path: Path) -> None:
+    path = _example_copy(tmp_path)
+    _needs_recompute(path, "sidecar missing")
+    proc = run_cli("simulate", str(path), "--json", timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "stood_up" in only_json_line(proc.stdout)

@@ -82,7 +82,11 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     traj = session.trajectory
     if traj is None or traj.n_frames == 0:
         raise InputError(f"session {session.name} has no trajectory to export")
+    # A tracker fed NaN rows fails far from here; refuse them where they can still be explained.
+    traj.validate(f"session {session.name}")
     names, table = trajectory_table(traj)
+    if not np.all(np.isfinite(table)):
+        raise InputError(f"session {session.name}: the trajectory holds NaN or inf values; nothing exported")
     if fmt == "csv":
         write_csv(out, names, table)
     else:

@@ -71,11 +71,12 @@ def load_trajectory(path: Path, ik_settings: IKSettings | None, robot_id: str | 
         raise InputError(f"no such file: {path}")
     suffix = path.suffix.lower()
     if suffix == ".npz":
-        try:
-            arrays = dict(np.load(path, allow_pickle=False))
-            return RobotTrajectory.from_arrays(arrays), robot_id or DEFAULT_ROBOT, None, {}
-        except (KeyError, ValueError) as exc:
-            raise InputError(f"{path} is not a saved trajectory (traj_* arrays): {exc}") from exc
+        from solvers.trajectory import read_npz
+
+        arrays = read_npz(path)
+        if not any(k.startswith("traj_") for k in arrays):
+            raise InputError(f"{path} is not a saved trajectory (no traj_* arrays)")
+        return RobotTrajectory.from_arrays(arrays), robot_id or DEFAULT_ROBOT, None, {}
     if suffix == ".json":
         session_mod = _session_module()
         if session_mod is None:
@@ -86,9 +87,16 @@ def load_trajectory(path: Path, ik_settings: IKSettings | None, robot_id: str | 
         traj = getattr(sess, "trajectory", None)
         if traj is not None and ik_settings is None and not getattr(sess, "needs_recompute", False):
             return traj, rid, sess.sim_settings, {}
+        for warning in sess.warnings:
+            print(f"warning: {warning}", file=sys.stderr)
         if ik_settings is None:
             # Recompute with the session's own saved alignment, as the studio would.
-            session_mod.ensure_computed(sess, progress=progress)
+            from contextlib import nullcontext
+
+            from studio.commands._common import Progress
+
+            with Progress(f"retarget {sess.name}") if progress else nullcontext() as bar:
+                session_mod.ensure_computed(sess, progress=bar)
             return sess.trajectory, rid, sess.sim_settings, dict(sess.retarget_summary or {})
         clip = session_mod.load_session_clip(sess)
         out = _retarget(clip, rid, sess.alignment_settings, ik, progress,
