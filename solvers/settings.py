@@ -69,13 +69,23 @@ class IKSettings(_JsonDataclass):
 @dataclass
 class SimSettings(_JsonDataclass):
     """MuJoCo PD playback settings. ``kp_scale`` multiplies the MJCF's default kp (and kv) per
-    joint name; ``time_scale`` > 1 slows playback; ``hold_s`` is the standing hold after the clip."""
+    joint name; ``time_scale`` > 1 slows playback; ``hold_s`` is the standing hold after the clip.
+
+    Real-robot effects (both 0 by default, which plays exactly the ideal PD):
+    ``delay_ms`` is the actuation delay: the PD torque applied at time t is the one computed from
+    the measurement and reference at t - delay. ``noise`` scales Gaussian white noise on the joint
+    angles and velocities the PD measures: 1.0 means an encoder std of 1e-3 rad and a velocity std
+    of 2e-2 rad/s, drawn afresh every simulation step from a generator seeded with ``seed``.
+    """
 
     kp_scale: dict[str, float] = field(default_factory=dict)
     gain_scale: float = 1.0
     time_scale: float = 1.0
     hold_s: float = 1.0
     chair_fixed: bool = True
+    delay_ms: float = 0.0
+    noise: float = 0.0
+    seed: int = 0
 
 
 

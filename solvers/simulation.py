@@ -31,7 +31,7 @@ from solvers.joint_map import JointMap
 from solvers.mj_scene import Chair, add_chair, load_robot_spec
 from solvers.model_writers import FLOOR_BIT
 from solvers.robot import RobotDescription, SittingPosture
-from solvers.settings import SimSettings
+from solvers.settings import IKSettings, SimSettings
 from solvers.trajectory import RobotTrajectory
 
 log = logging.getLogger(__name__)
@@ -55,6 +55,15 @@ STAND_COM_HEIGHT_TOL_M = 0.10  # standing: COM within this of the planned final 
 STAND_COM_SPEED_MPS = 0.15  # balanced: horizontal COM speed below this at the end
 STAND_WINDOW_S = 0.5  # the end-of-run window the standing checks look at
 AFTER_FALL_S = 0.3  # keep simulating this long after a fall is detected, for the replay
+# Measurement noise at SimSettings.noise = 1: a good encoder behind a gearbox, and a filtered
+# velocity estimate (raw differences of that encoder at 500 Hz would be ~35x noisier).
+ENCODER_NOISE_STD_RAD = 1e-3
+VELOCITY_NOISE_STD_RADPS = 2e-2
+# Standing quality: the COP counts as well inside when this far inside the loaded feet's polygon,
+# over the stance from the simulated seat-off plus the IK's (default) seat release to the end.
+COP_INSIDE_MARGIN_M = 0.01
+STANCE_AFTER_SEAT_OFF_S = IKSettings().seat_release_s
+MARGIN_SAMPLE_S = 0.01  # margins are evaluated at 100 Hz (a Python loop per sample)
 
 
 @dataclass
@@ -100,6 +109,9 @@ class SimResult:
     identified_model: str  # "identified", or "cad" when the identified URDF was missing
     cancelled: bool = False
     com_human_m: np.ndarray | None = None  # (N,3) human COM on the sim clock, if the trajectory has it
+    # Share of the stance (seat-off + seat release to the end, chair unloaded) with the COP at least
+    # COP_INSIDE_MARGIN_M inside the loaded feet; None when it fell, never left the seat or was cancelled.
+    cop_inside_1cm_fraction: float | None = None
     extra: dict = field(default_factory=dict)
 
     def summary(self) -> dict:
@@ -112,6 +124,7 @@ class SimResult:
             "com_track_rms_m": float(self.com_track_rms_m),
             "cop_com_rms_m": _opt(self.cop_com_rms_m),
             "min_margin_m": _opt(self.min_margin_m),
+            "cop_inside_1cm_fraction": _opt(self.cop_inside_1cm_fraction),
             "realtime_factor": float(self.realtime_factor),
             "duration_s": float(self.duration_s),
             "not_standing_reason": str(self.extra.get("not_standing_reason", "")),
@@ -206,6 +219,102 @@ def apply_gains(model: mujoco.MjModel, settings: SimSettings) -> None:
         model.actuator_gainprm[a, 0] *= s
         model.actuator_biasprm[a, 1] *= s
         model.actuator_biasprm[a, 2] *= s
+
+
+# ----------------------------------------------------------------------------------------------
+# Joint PD on delayed, noisy measurements
+
+
+@dataclass
+class _FeedbackPD:
+    """The position actuators' PD law evaluated in Python on delayed, noisy measurements.
+
+    Step k applies the torque ``kp (u - q~) - kv q~'`` computed ``delay`` earlier, where ``u`` is the
+    ideal path's (clamped) command and ``q~``, ``q~'`` the measured angle and velocity plus noise. A
+    delay that is not a whole number of steps blends the two neighbouring buffered commands linearly.
+
+    The torque is delivered through the position actuators themselves, with the control chosen so
+    that their force ``kp (ctrl - q) - kv q'`` equals it. Driving torque motors instead is unstable
+    at the 2 ms step: kv dt / I is about 8 on a foot barely loaded while seated. This way MuJoCo's
+    implicit integration of the actuator damping still acts, as on the ideal path, adding
+    ``-kv (q'_next - q')``, a term that vanishes with the step. With no delay and no noise this is the
+    ideal path up to rounding.
+    """
+
+    ratio: np.ndarray  # (nu,) kv / kp, s
+    qpos_adr: np.ndarray  # (nu,) qpos address of each actuator's joint
+    dof_adr: np.ndarray  # (nu,) qvel address of each actuator's joint
+    ctrl: np.ndarray  # (N, nu) command angle per step, clamped to the actuator's ctrlrange
+    q_noise: np.ndarray  # (N, nu) rad
+    v_noise: np.ndarray  # (N, nu) rad/s
+    delay_steps: int
+    delay_frac: float
+    # Ring buffer of computed commands as angle offsets, torque / kp = u - q~ - (kv/kp) q~'.
+    offsets: np.ndarray  # (delay_steps + 2, nu) rad
+
+    def offset(self, q: np.ndarray, v: np.ndarray, k: int) -> np.ndarray:
+        return self.ctrl[k] - (q + self.q_noise[k]) - self.ratio * (v + self.v_noise[k])
+
+
+def _validate_feedback_settings(settings: SimSettings) -> None:
+    if not np.isfinite(settings.delay_ms) or settings.delay_ms < 0:
+        raise InputError(f"delay_ms must be a finite number >= 0, got {settings.delay_ms}")
+    if not np.isfinite(settings.noise) or settings.noise < 0:
+        raise InputError(f"noise must be a finite number >= 0, got {settings.noise}")
+    if isinstance(settings.seed, bool) or not isinstance(settings.seed, (int, np.integer)) or settings.seed < 0:
+        raise InputError(f"seed must be a non-negative integer, got {settings.seed!r}")
+
+
+def _feedback_pd(model: mujoco.MjModel, data: mujoco.MjData, settings: SimSettings,
+                 ctrl: np.ndarray) -> _FeedbackPD | None:
+    """The PD on delayed, noisy measurements for ``settings``, or None when delay and noise are both
+    0: MuJoCo's position actuators then do the PD inside ``rollout``, exactly and fast.
+
+    Call after ``apply_gains`` (it reads the scaled kp and kv) with ``data`` settled at t = 0.
+    """
+    if settings.delay_ms == 0 and settings.noise == 0:
+        return None
+    trn = model.actuator_trnid[:, 0]
+    lo, hi = model.actuator_ctrlrange[:, 0], model.actuator_ctrlrange[:, 1]
+    limited = model.actuator_ctrllimited.astype(bool)
+    kp = -model.actuator_biasprm[:, 1]
+    kv = -model.actuator_biasprm[:, 2]
+    rng = np.random.default_rng(int(settings.seed))
+    n, nu = ctrl.shape
+    delay = settings.delay_ms * 1e-3 / float(model.opt.timestep)
+    steps = int(np.floor(delay + 1e-9))
+    fb = _FeedbackPD(
+        ratio=np.divide(kv, kp, out=np.zeros(nu), where=kp > 0), qpos_adr=model.jnt_qposadr[trn].copy(),
+        dof_adr=model.jnt_dofadr[trn].copy(), ctrl=np.where(limited, np.clip(ctrl, lo, hi), ctrl),
+        q_noise=rng.standard_normal((n, nu)) * (settings.noise * ENCODER_NOISE_STD_RAD),
+        v_noise=rng.standard_normal((n, nu)) * (settings.noise * VELOCITY_NOISE_STD_RADPS),
+        delay_steps=steps, delay_frac=float(max(0.0, delay - steps)), offsets=np.empty((steps + 2, nu)))
+    # Commands "computed" before t = 0 are those of the settled state, without noise.
+    q, v = data.qpos[fb.qpos_adr], data.qvel[fb.dof_adr]
+    fb.offsets[:] = fb.ctrl[0] - q - fb.ratio * v
+    return fb
+
+
+def _step_feedback(model: mujoco.MjModel, data: mujoco.MjData, fb: _FeedbackPD, k0: int, k1: int,
+                   states: np.ndarray, sens: np.ndarray, state_spec: int) -> None:
+    """Steps k0..k1-1 one ``mj_step`` at a time, recording what ``rollout`` records: the state
+    after each step and the sensors evaluated at its start. The model's ctrl limits must be off
+    (the control carries the measured state's offset; the command itself is clamped already)."""
+    ring = fb.offsets
+    size = ring.shape[0]
+    d, f = fb.delay_steps, fb.delay_frac
+    qa, va, ratio = fb.qpos_adr, fb.dof_adr, fb.ratio
+    step, get_state = mujoco.mj_step, mujoco.mj_getState
+    for k in range(k0, k1):
+        q, v = data.qpos[qa], data.qvel[va]
+        ring[k % size] = fb.offset(q, v, k)
+        applied = ring[(k - d) % size] if f == 0.0 else (
+            (1.0 - f) * ring[(k - d) % size] + f * ring[(k - d - 1) % size])
+        # kp (ctrl - q) - kv q' = kp * applied
+        data.ctrl[:] = q + ratio * v + applied
+        step(model, data)
+        get_state(model, data, states[k], state_spec)
+        sens[k] = data.sensordata
 
 
 # ----------------------------------------------------------------------------------------------
@@ -439,6 +548,7 @@ def simulate(desc: RobotDescription, trajectory: RobotTrajectory, settings: SimS
         raise InputError("the trajectory needs at least two frames to simulate")
     if settings.time_scale <= 0:
         raise InputError(f"time_scale must be positive, got {settings.time_scale}")
+    _validate_feedback_settings(settings)
     if chair is None:
         chair = chair_from_posture(desc.sitting_posture(), fixed=settings.chair_fixed)
     scene = build_sim_scene(desc, chair)
@@ -460,6 +570,9 @@ def simulate(desc: RobotDescription, trajectory: RobotTrajectory, settings: SimS
     state = np.empty(nstate)
     mujoco.mj_getState(model, data, state, state_spec)
     initial_qpos = data.qpos.copy()
+    feedback = _feedback_pd(model, data, settings, tg.ctrl)
+    if feedback is not None:
+        model.actuator_ctrllimited[:] = 0
     floor_cols = [scene.sensor[f"floor_touch_{b}"].start for b in scene.floor_contact_bodies]
     r = scene.root_qpos
     chunk = max(1, int(round(CHUNK_S / dt)))
@@ -478,10 +591,13 @@ def simulate(desc: RobotDescription, trajectory: RobotTrajectory, settings: SimS
             cancelled = True
             break
         k1 = min(done + chunk, stop_at)
-        st, sd = states[done:k1][None], sens[done:k1][None]
-        rollout.rollout(model, data, state[None], tg.ctrl[done:k1][None], state=st, sensordata=sd,
-                        initial_warmstart=data.qacc_warmstart[None].copy())
-        state = states[k1 - 1].copy()
+        if feedback is None:
+            st, sd = states[done:k1][None], sens[done:k1][None]
+            rollout.rollout(model, data, state[None], tg.ctrl[done:k1][None], state=st, sensordata=sd,
+                            initial_warmstart=data.qacc_warmstart[None].copy())
+            state = states[k1 - 1].copy()
+        else:
+            _step_feedback(model, data, feedback, done, k1, states, sens, state_spec)
         if fall_idx is None:
             fall_idx, fall_reason = _detect_fall(states[done:k1, qpos_off + r:qpos_off + r + 7],
                                                  planned_tilt[done:k1], sens[done:k1][:, floor_cols],
@@ -577,15 +693,22 @@ def _analyse(desc: RobotDescription, traj: RobotTrajectory, settings: SimSetting
     # Margin of the COP inside the support polygon, sampled at ~100 Hz after seat-off.
     margin = np.full(n, np.nan)
     min_margin = None
+    idx = np.zeros(0, int)
     if seat_off is not None:
         i0 = int(round(seat_off / dt))
-        idx = np.arange(i0, end, max(1, int(round(0.01 / dt))))
+        idx = np.arange(i0, end, max(1, int(round(MARGIN_SAMPLE_S / dt))))
         if idx.size:
             margin[idx] = support_margins(desc, cop[idx, :2], np.stack(sole_pos, 1)[idx],
                                           np.stack(sole_quat, 1)[idx], loaded[idx])
             finite = margin[idx][np.isfinite(margin[idx])]
             # A fall after seat-off with no loaded foot is as bad as it gets: report it as -inf -> None.
             min_margin = float(finite.min()) if finite.size else None
+
+    chair_touch = sens[:, s["chair_touch_any"]][:, 0]
+    cop_inside = None
+    if seat_off is not None and not fell and not cancelled:
+        stance_s = seat_off + STANCE_AFTER_SEAT_OFF_S * float(settings.time_scale)
+        cop_inside = _cop_inside_fraction(time_s, idx, margin, chair_force, chair_touch, stance_s)
 
     clip_n = min(end, int(round(tg.clip_s / dt)) + 1)
     err = np.linalg.norm(com_true[:clip_n] - com_planned[:clip_n], axis=1)
@@ -599,7 +722,7 @@ def _analyse(desc: RobotDescription, traj: RobotTrajectory, settings: SimSetting
 
     not_standing = "fell" if fell else "cancelled" if cancelled else (
         _standing_at_end(desc, scene, traj, time_s, qpos, com_true, chair_force,
-                         sens[:, s["chair_touch_any"]][:, 0], sole_pos, sole_quat,
+                         chair_touch, sole_pos, sole_quat,
                          loaded, dt) if n == tg.ctrl.shape[0] else "run incomplete")
     stood = not_standing == ""
 
@@ -622,8 +745,21 @@ def _analyse(desc: RobotDescription, traj: RobotTrajectory, settings: SimSetting
         com_track_rms_m=com_track_rms, cop_com_rms_m=cop_com_rms,
         realtime_factor=float(duration / wall) if wall > 0 else float("inf"), duration_s=duration,
         wall_s=wall, identified_model=id_name, cancelled=cancelled, com_human_m=com_human,
+        cop_inside_1cm_fraction=cop_inside,
         extra={"not_standing_reason": not_standing},
     )
+
+
+def _cop_inside_fraction(time_s: np.ndarray, idx: np.ndarray, margin: np.ndarray, chair_force: np.ndarray,
+                         chair_touch: np.ndarray, start_s: float) -> float | None:
+    """Share of the margin samples ``idx`` from ``start_s`` on, while the chair carries nothing, with
+    the COP at least COP_INSIDE_MARGIN_M inside the loaded feet (no loaded foot counts as outside)."""
+    feet_carry = (chair_force[idx] < SEAT_OFF_FORCE_N) & (chair_touch[idx] < 0.5)
+    sel = idx[(time_s[idx] >= start_s - 1e-9) & feet_carry]
+    if sel.size == 0:
+        return None
+    m = margin[sel]
+    return float(np.mean(np.isfinite(m) & (m >= COP_INSIDE_MARGIN_M)))
 
 
 def _standing_at_end(desc: RobotDescription, scene: SimScene, traj: RobotTrajectory, time_s: np.ndarray,
