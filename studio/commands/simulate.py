@@ -32,6 +32,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "  sts-studio simulate assets/clips/sts_elderly.c3d --plot /tmp/elderly.png\n"
         "  sts-studio simulate assets/clips/sts_natural.c3d --mass-model cad --json\n"
         "  sts-studio simulate sessions/example.json --time-scale 2 --chair-free --json\n"
+        "  sts-studio simulate assets/clips/sts_natural.c3d --delay-ms 5 --noise 1 --seed 3 --json\n"
         "  sts-studio simulate /tmp/trajectory.npz --json   # a saved RobotTrajectory (traj_* arrays)",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
@@ -46,11 +47,22 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--hold", type=float, default=None, help="standing hold after the clip, s (default 1)")
     p.add_argument("--gain-scale", type=float, default=None, help="multiplies every joint's kp and kv")
     p.add_argument("--chair-free", action="store_true", help="free-standing chair instead of a fixed one")
+    add_real_robot_flags(p)
     p.add_argument("--plot", type=Path, default=None, metavar="FILE",
                    help="save figs. 6 and 7 as FILE_fig6.png and FILE_fig7.png")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     add_json_flag(p)
     p.set_defaults(func=run)
+
+
+def add_real_robot_flags(p: argparse.ArgumentParser) -> None:
+    """--delay-ms, --noise and --seed (see SimSettings), for every command that simulates."""
+    p.add_argument("--delay-ms", type=float, default=None, metavar="MS",
+                   help="actuation delay: the PD torque applied now was computed MS ms ago (default 0)")
+    p.add_argument("--noise", type=float, default=None, metavar="S",
+                   help="joint measurement noise seen by the PD: S x (1e-3 rad angle, 2e-2 rad/s velocity) "
+                   "std, white, every step (default 0)")
+    p.add_argument("--seed", type=int, default=None, help="seed of the noise (default 0)")
 
 
 def _session_module():
@@ -177,6 +189,21 @@ def sim_settings_from_args(args: argparse.Namespace, base: SimSettings | None) -
         s = replace(s, gain_scale=args.gain_scale)
     if args.chair_free:
         s = replace(s, chair_fixed=False)
+    delay_ms = getattr(args, "delay_ms", None)
+    if delay_ms is not None:
+        if not np.isfinite(delay_ms) or delay_ms < 0:
+            raise InputError(f"--delay-ms must be >= 0, got {delay_ms}")
+        s = replace(s, delay_ms=delay_ms)
+    noise = getattr(args, "noise", None)
+    if noise is not None:
+        if not np.isfinite(noise) or noise < 0:
+            raise InputError(f"--noise must be >= 0, got {noise}")
+        s = replace(s, noise=noise)
+    seed = getattr(args, "seed", None)
+    if seed is not None:
+        if seed < 0:
+            raise InputError(f"--seed must be >= 0, got {seed}")
+        s = replace(s, seed=seed)
     return s
 
 
