@@ -19,6 +19,7 @@ and set ``Session.needs_recompute``.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import json
 import math
@@ -74,6 +75,8 @@ class Session:
     clip_sha256: str = ""
     rise_index: int | None = None
     mot_path: str | None = None
+    # sha256 of the .mot (forces) file; a changed .mot changes the human COM fit like a changed clip.
+    mot_sha256: str = ""
     robot_id: str = "cb"
     # sha256 of the URDF of the mass model the trajectory was planned with ("" = not recorded):
     # re-identifying the robot changes the IK's COM, so saved results become stale.
@@ -108,6 +111,7 @@ class Session:
                 "sha256": self.clip_sha256,
                 "rise_index": self.rise_index,
                 "mot_path": self.mot_path,
+                "mot_sha256": self.mot_sha256,
             },
             "robot": {"id": self.robot_id, "model_sha256": self.robot_model_sha256},
             "alignment_settings": self.alignment_settings.to_json(),
@@ -514,13 +518,14 @@ def session_from_json(doc: Any, check_clip: bool = True) -> tuple[Session, str |
     if "clip" not in d:
         raise SessionError("clip: missing")
     clip = _require_dict(d["clip"], "clip")
-    _no_unknown(clip, "clip", ("path", "sha256", "rise_index", "mot_path"))
+    _no_unknown(clip, "clip", ("path", "sha256", "rise_index", "mot_path", "mot_sha256"))
     if "path" not in clip:
         raise SessionError("clip.path: missing")
     clip_path = _str(clip["path"], "clip.path", max_len=4096)
     clip_sha = _sha(clip.get("sha256", ""), "clip.sha256")
     rise_index = _optional(_int)(clip.get("rise_index"), "clip.rise_index", 0, 1000)
     mot_path = _optional(_str)(clip.get("mot_path"), "clip.mot_path", 4096)
+    mot_sha = _sha(clip.get("mot_sha256", ""), "clip.mot_sha256")
 
     robot = _require_dict(d.get("robot", {"id": "cb"}), "robot")
     _no_unknown(robot, "robot", ("id", "model_sha256"))
@@ -532,6 +537,7 @@ def session_from_json(doc: Any, check_clip: bool = True) -> tuple[Session, str |
         clip_sha256=clip_sha,
         rise_index=rise_index,
         mot_path=mot_path,
+        mot_sha256=mot_sha,
         robot_id=robot_id,
         robot_model_sha256=model_sha,
         alignment_settings=_settings(d.get("alignment_settings", {}), "alignment_settings",
@@ -552,19 +558,66 @@ def session_from_json(doc: Any, check_clip: bool = True) -> tuple[Session, str |
         if value is not None:
             setattr(session, key, _plain_json(_require_dict(value, f"results.{key}"), f"results.{key}"))
 
+    _check_marker_links(session)
     if check_clip:
-        real = resolve_clip_path(clip_path)
+        inputs = [("clip", clip_path, resolve_clip_path(clip_path), clip_sha)]
         if mot_path is not None:
-            resolve_clip_path(mot_path, "clip.mot_path", MOT_SUFFIXES)
-        if clip_sha:
-            actual = sha256_file(real)
-            if actual != clip_sha:
+            inputs.append(("clip.mot", mot_path, resolve_clip_path(mot_path, "clip.mot_path", MOT_SUFFIXES),
+                           mot_sha))
+        for label, ref, real, saved in inputs:
+            actual = sha256_file(real) if saved else ""
+            if saved and actual != saved:
+                # The saved alignment (sitting frame, marker offsets) belongs to the recording it was
+                # measured on; on another recording it is meaningless, so it is recomputed too.
                 session.warnings.append(
-                    f"clip.sha256: {clip_path} has changed since the session was saved "
-                    f"(saved {clip_sha[:12]}..., now {actual[:12]}...); results will be recomputed")
+                    f"{label}.sha256: {ref} is not the recording the session was saved with "
+                    f"(saved {saved[:12]}..., now {actual[:12]}...); the alignment and results will be "
+                    "recomputed from the settings")
                 session.needs_recompute = True
+                session.alignment = None
         _check_robot_model(session)
     return session, sidecar_sha
+
+
+def robot_link_names(robot_id: str) -> frozenset[str]:
+    """The link names of the robot's URDF (empty if the robot is not generated yet)."""
+    from solvers.robot import load_robot
+
+    return _urdf_links(str(load_robot(robot_id).urdf_path))
+
+
+@functools.lru_cache(maxsize=8)
+def _urdf_links(urdf: str) -> frozenset[str]:
+    import xml.etree.ElementTree as ET
+
+    try:
+        return frozenset(str(l.get("name")) for l in ET.parse(urdf).getroot().iter("link"))
+    except (OSError, ET.ParseError):
+        return frozenset()
+
+
+def _check_marker_links(session: Session) -> None:
+    links = robot_link_names(session.robot_id)
+    if not links:
+        return
+    sources = [("alignment_settings.marker_links", session.alignment_settings.marker_links)]
+    if session.alignment is not None:
+        sources.append(("alignment.marker_links", session.alignment.get("marker_links", {})))
+    for name, mapping in sources:
+        for marker, link in mapping.items():
+            if link not in links:
+                raise SessionError(f"{name}.{marker}: {link!r} is not a link of robot {session.robot_id} "
+                                   f"(links: {', '.join(sorted(links)[:6])}, ...)")
+
+
+def check_frames_against_clip(session: Session, n_frames: int) -> None:
+    """Refuse sitting frames past the end of the (selected rise of the) clip, naming the field."""
+    for name, frame in (("alignment_settings.sitting_frame", session.alignment_settings.sitting_frame),
+                        ("alignment.sitting_frame", (session.alignment or {}).get("sitting_frame"))):
+        if frame is not None and not 0 <= frame < n_frames:
+            where = "" if session.rise_index is None else f" (rise {session.rise_index})"
+            raise SessionError(f"{name}: frame {frame} is beyond the clip{where}, which has {n_frames} "
+                               f"frames (0..{n_frames - 1})")
 
 
 def robot_model_sha256(robot_id: str, mass_model: str) -> str:
@@ -816,6 +869,7 @@ def session_from_retarget(output: Any, clip_path: str | Path, robot_id: str = "c
         clip_sha256=sha256_file(real),
         rise_index=rise_index,
         mot_path=None if mot_path is None else clip_ref(mot_path),
+        mot_sha256="" if mot_path is None else sha256_file(mot_path),
         robot_id=robot_id,
         alignment_settings=alignment_settings or AlignmentSettings(),
         ik_settings=ik_settings or IKSettings(),
@@ -876,20 +930,22 @@ def recompute(session: Session, progress: Any = None) -> Session:
     """
     from solvers.retarget import retarget_clip
 
-    clip: Any = resolve_clip_path(session.clip_path)
-    if session.mot_path:
-        clip = load_session_clip(session)
+    clip = load_session_clip(session)
+    if session.rise_index is not None:
+        clip = clip.select_rise(session.rise_index)
+    check_frames_against_clip(session, int(clip.n_frames))
     output = retarget_clip(
         clip,
         robot_id=session.robot_id,
         alignment_settings=session.alignment_settings,
         ik_settings=session.ik_settings,
-        rise_index=session.rise_index,
         progress=progress,
         alignment=saved_alignment(session),
     )
     _fill_from_output(session, output)
     session.clip_sha256 = sha256_file(resolve_clip_path(session.clip_path))
+    if session.mot_path:
+        session.mot_sha256 = sha256_file(resolve_clip_path(session.mot_path, "clip.mot_path", MOT_SUFFIXES))
     return session
 
 

@@ -704,3 +704,60 @@ def test_fuzz_sidecar_arrays_raise_only_session_error(data) -> None:
     else:
         assert s.needs_recompute
 
+
+
+# ---------------------------------------------------------------------------------------------
+# Values out of range and inputs that changed
+
+
+@pytest.mark.parametrize("section", ["alignment_settings", "alignment"])
+def test_marker_link_the_robot_does_not_have_is_refused_naming_it(tmp_path: Path, clip_file: Path,
+                                                                  section: str) -> None:
+    path = S.save_session(make_session(clip_file), tmp_path / "a.json")
+    doc = json.loads(path.read_text())
+    doc[section]["marker_links"]["LKNE"] = "l_tentacle"
+    path.write_text(json.dumps(doc))
+    with pytest.raises(SessionError, match=rf"{section}\.marker_links\.LKNE: 'l_tentacle' is not a link"):
+        S.load_session(path)
+
+
+def _example_copy(folder: Path, edit) -> Path:
+    doc = json.loads((PROJECT_ROOT / "sessions" / "example_natural.json").read_text())
+    edit(doc)
+    path = folder / "ex.json"
+    path.write_text(json.dumps(doc))
+    return path
+
+
+@pytest.mark.parametrize("section", ["alignment_settings", "alignment"])
+def test_sitting_frame_beyond_the_clip_is_refused_before_retargeting(tmp_path: Path, section: str) -> None:
+    def edit(doc):
+        doc["alignment_settings"]["sitting_frame"] = doc["alignment"]["sitting_frame"]
+        doc[section]["sitting_frame"] = 99999
+
+    s = S.load_session(_example_copy(tmp_path, edit))
+    assert s.needs_recompute  # no sidecar beside the copy
+    with pytest.raises(SessionError, match=rf"{section}\.sitting_frame: frame 99999 is beyond the clip, which has 300"):
+        S.recompute(s)
+
+
+def test_clip_path_naming_another_recording_recomputes_the_alignment_with_a_warning(tmp_path: Path) -> None:
+    """Chosen: a warning and a recompute (the user pointed the settings at another recording on
+    purpose, or re-exported it); the old recording's sitting frame and offsets are not reused."""
+    s = S.load_session(_example_copy(tmp_path, lambda d: d["clip"].update(path="assets/clips/sts_elderly.c3d")))
+    assert s.needs_recompute and s.alignment is None
+    assert any("clip.sha256" in w and "not the recording" in w for w in s.warnings), s.warnings
+    assert S.saved_alignment(s) is None
+
+
+def test_a_changed_mot_is_noticed_like_a_changed_clip(tmp_path: Path, clip_file: Path) -> None:
+    mot = tmp_path / "forces.mot"
+    mot.write_bytes(b"forces v1")
+    s = make_session(clip_file)
+    s.mot_path, s.mot_sha256 = str(mot), S.sha256_file(mot)
+    path = S.save_session(s, tmp_path / "a.json")
+    assert json.loads(path.read_text())["clip"]["mot_sha256"] == S.sha256_file(mot)
+    assert not S.load_session(path).needs_recompute
+    mot.write_bytes(b"forces v2")
+    loaded = S.load_session(path)
+    assert loaded.needs_recompute and any("clip.mot.sha256" in w for w in loaded.warnings), loaded.warnings
