@@ -15,13 +15,15 @@ plates apply CAL_MATRIX; TYPE-2 plates store calibrated channels, so CAL_MATRIX 
 """
 from __future__ import annotations
 
+import dataclasses
 import logging
+import struct
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from solvers.clip import ForcePlate
+from solvers.clip import MAX_PLATE_FORCE_N, ForcePlate, check_input_file, check_rate, invalidate_absurd
 from solvers.errors import InputError
 
 log = logging.getLogger(__name__)
@@ -32,6 +34,8 @@ MODEL_OUTPUT_GROUPS: tuple[str, ...] = (
 )
 # Plates whose largest vertical load stays below this (N) carry nobody and are dropped.
 UNLOADED_PLATE_N = 30.0
+# More plates than this in one file is a corrupt FORCE_PLATFORM:USED, not a lab.
+MAX_FORCE_PLATES = 64
 
 # Plug-in-Gait writes its segment axes as POINTs named <segment><O|A|L|P> (e.g. PELO, LFEA).
 PIG_BONE_SEGMENTS: frozenset[str] = frozenset({
@@ -79,14 +83,178 @@ def length_scale(unit: str) -> float:
 def _open(path: Path, forceplat: bool = False):
     import ezc3d
 
-    if not path.exists():
-        raise InputError(f"file not found: {path}")
+    check_input_file(path, "C3D file")
+    check_c3d_layout(path)
     try:
         c = ezc3d.c3d(str(path), extract_forceplat_data=forceplat)
     except Exception as exc:  # noqa: BLE001 - ezc3d raises many kinds for bad files
         raise InputError(f"{path.name} is not a readable C3D file ({type(exc).__name__}: {exc})") from None
     _check_consistent(c, path)
     return c
+
+
+# Processor byte of the parameter section: Intel and DEC store integers little-endian, MIPS big-endian.
+_PROCESSOR_ENDIAN = {84: "<", 85: "<", 86: ">"}
+_DEC_PROCESSOR = 85
+_BLOCK = 512
+
+
+@dataclass
+class C3DLayout:
+    """What a C3D file's header and parameter section announce, before ezc3d allocates anything."""
+
+    n_points: int
+    n_frames: int
+    analog_per_frame: int
+    data_start_block: int
+    word_bytes: int
+    point_rate_hz: float
+    params: dict[str, float]  # "GROUP:NAME" -> first value, for the numeric parameters read here
+
+
+def _c3d_float(raw: bytes, endian: str, dec: bool) -> float:
+    if dec:
+        # A DEC F-float is an IEEE single with its 16-bit halves swapped and the exponent 2 higher.
+        return struct.unpack("<f", raw[2:4] + raw[0:2])[0] / 4.0
+    return struct.unpack(endian + "f", raw)[0]
+
+
+_WANTED = {"POINT:USED", "POINT:FRAMES", "POINT:DATA_START", "POINT:SCALE", "POINT:RATE",
+           "ANALOG:USED", "ANALOG:RATE", "FORCE_PLATFORM:USED"}
+
+
+def _read_parameter_records(data: bytes, start: int, endian: str, dec: bool, name: str) -> dict[str, float]:
+    """First values of the parameters in :data:`_WANTED`; refuses records whose data overrun them."""
+    size = len(data)
+    groups: dict[int, str] = {}
+    pending: list[tuple[int, str, float]] = []
+    pos = start + 4
+    for _ in range(100_000):
+        if pos + 2 > size:
+            raise InputError(f"{name}: the C3D parameter section runs past the end of the file")
+        nchars, gid = struct.unpack("bb", data[pos:pos + 2])
+        if nchars == 0:
+            break
+        n = abs(nchars)
+        off_pos = pos + 2 + n
+        if off_pos + 2 > size:
+            raise InputError(f"{name}: the C3D parameter section runs past the end of the file")
+        label = data[pos + 2:off_pos].decode("latin-1").strip().upper()
+        offset = struct.unpack(endian + "H", data[off_pos:off_pos + 2])[0]
+        nxt = off_pos + offset if offset else size
+        if nxt > size:
+            raise InputError(f"{name}: C3D parameter {label!r} points past the end of the file")
+        body = data[off_pos + 2:nxt]
+        if gid < 0:
+            groups[-gid] = label
+        elif gid > 0:
+            if len(body) < 2:
+                raise InputError(f"{name}: C3D parameter {label!r} is cut short")
+            ptype = struct.unpack("b", body[0:1])[0]
+            ndims = body[1]
+            if ptype not in (-1, 1, 2, 4):
+                raise InputError(f"{name}: C3D parameter {label!r} has an unknown data type {ptype}")
+            if 2 + ndims > len(body):
+                raise InputError(f"{name}: C3D parameter {label!r} is cut short")
+            dims = list(body[2:2 + ndims])
+            count = int(np.prod(dims)) if ndims else 1
+            nbytes = abs(ptype) * count
+            if 2 + ndims + nbytes > len(body):
+                raise InputError(
+                    f"{name}: C3D parameter {label!r} declares {'x'.join(map(str, dims)) or '1'} values "
+                    f"({nbytes} bytes), more than its record holds ({len(body) - 2 - ndims} bytes)")
+            raw = body[2 + ndims:2 + ndims + nbytes]
+            if count > 0 and ptype in (2, 4):
+                value = (float(struct.unpack(endian + "h", raw[:2])[0]) if ptype == 2
+                         else _c3d_float(raw[:4], endian, dec))
+                pending.append((gid, label, value))
+            elif count > 0 and ptype == 1:
+                pending.append((gid, label, float(raw[0])))
+        if offset == 0:
+            break
+        pos = nxt
+    out: dict[str, float] = {}
+    for gid, label, value in pending:
+        key = f"{groups.get(gid, '?')}:{label}"
+        if key in _WANTED and key not in out:
+            out[key] = value
+    return out
+
+
+def check_c3d_layout(path: Path) -> C3DLayout:
+    """Refuse a C3D whose header or parameter counts cannot fit in the file, before ezc3d reads it.
+
+    ezc3d trusts the counts: a huge POINT:USED makes it allocate gigabytes or throw a bare C++ error.
+    """
+    name = path.name
+    with open(path, "rb") as fh:
+        data = fh.read()
+    size = len(data)
+    if size < 2 * _BLOCK:
+        raise InputError(f"{name} is not a C3D file: {size} bytes, less than a header and a parameter block")
+    if data[1] != 0x50:
+        raise InputError(f"{name} is not a C3D file (its second byte is {data[1]:#04x}, expected 0x50)")
+    param_block = data[0]
+    param_start = (param_block - 1) * _BLOCK
+    if param_block < 2 or param_start + 4 > size:
+        raise InputError(f"{name}: the C3D header puts the parameter section at block {param_block}, "
+                         f"outside the file ({size // _BLOCK} blocks)")
+    processor = data[param_start + 3]
+    if processor not in _PROCESSOR_ENDIAN:
+        raise InputError(f"{name}: unknown C3D processor type {processor} (expected 84 Intel, 85 DEC, 86 MIPS)")
+    endian = _PROCESSOR_ENDIAN[processor]
+    dec = processor == _DEC_PROCESSOR
+    words = struct.unpack(endian + "10H", data[2:22])
+    n_points_h, analog_h, first, last = words[0], words[1], words[2], words[3]
+    scale_h = _c3d_float(data[12:16], endian, dec)
+    data_start_h = words[7]
+    rate_h = _c3d_float(data[20:24], endian, dec)
+    params = _read_parameter_records(data, param_start, endian, dec, name)
+
+    n_points = n_points_h
+    used = params.get("POINT:USED")
+    if used is not None:
+        if used < 0 or int(used) != n_points_h:
+            raise InputError(f"{name}: POINT:USED is {int(used)} but the C3D header announces {n_points_h} points")
+        n_points = int(used)
+    if last < first:
+        raise InputError(f"{name}: the C3D header's frame range {first}..{last} is backwards")
+    n_frames = last - first + 1
+    frames_param = params.get("POINT:FRAMES")
+    if frames_param is not None:
+        frames_param = int(frames_param) % 65536 if frames_param < 0 else int(frames_param)
+    if last == 65535:
+        # The C3D convention for "more than 65535 frames": POINT:FRAMES must then hold the real count.
+        if frames_param is None or frames_param + first - 1 < 65535:
+            raise InputError(f"{name}: the C3D header's last frame is 65535 (the 'too many frames' marker) "
+                             f"but POINT:FRAMES is {frames_param}: the frame count is inconsistent")
+        n_frames = frames_param
+    rate = params.get("POINT:RATE", rate_h)
+    check_rate(rate, f"{name}: POINT:RATE")
+    scale = params.get("POINT:SCALE", scale_h)
+    if not np.isfinite(scale):
+        raise InputError(f"{name}: POINT:SCALE is {scale}, not a number")
+    word = 4 if scale < 0 else 2
+    analog = analog_h
+    a_used = params.get("ANALOG:USED")
+    a_rate = params.get("ANALOG:RATE")
+    if a_used is not None and a_used < 0:
+        raise InputError(f"{name}: ANALOG:USED is {int(a_used)}, a negative count")
+    if a_used and a_rate is not None:
+        check_rate(a_rate, f"{name}: ANALOG:RATE")
+        analog = max(analog, int(a_used) * max(1, int(round(a_rate / rate))))
+    data_start = int(params.get("POINT:DATA_START", data_start_h))
+    if data_start <= param_block or (data_start - 1) * _BLOCK > size:
+        raise InputError(f"{name}: the C3D data section starts at block {data_start}, which is "
+                         f"{'inside the parameter section' if data_start <= param_block else 'past the end of the file'}")
+    needed = n_frames * word * (4 * n_points + analog)
+    available = size - (data_start - 1) * _BLOCK
+    if needed > available:
+        raise InputError(
+            f"{name} is inconsistent or truncated: {n_frames} frames of {n_points} points and {analog} "
+            f"analog samples need {needed} bytes of data, the file holds {available}")
+    return C3DLayout(n_points=n_points, n_frames=n_frames, analog_per_frame=analog,
+                     data_start_block=data_start, word_bytes=word, point_rate_hz=float(rate), params=params)
 
 
 def _check_consistent(c, path: Path) -> None:
@@ -171,17 +339,35 @@ def read_plates_file_frame(c, path: Path | None = None) -> list[PlateRaw]:
     fp = c["parameters"].get("FORCE_PLATFORM")
     if not fp or "USED" not in fp:
         return []
-    n_used = int(np.asarray(fp["USED"]["value"]).ravel()[0])
+    name = getattr(path, "name", "C3D")
+    used = np.asarray(fp["USED"]["value"]).ravel()
+    n_used = int(used[0]) if used.size else 0
     if n_used == 0:
         return []
-    types = np.asarray(fp["TYPE"]["value"]).ravel().astype(int)
-    corners_all = np.asarray(fp["CORNERS"]["value"], float).reshape(3, 4, -1)
-    origin_all = np.asarray(fp["ORIGIN"]["value"], float).reshape(3, -1)
-    channels = np.asarray(fp["CHANNEL"]["value"]).astype(int)
-    channels = channels.reshape(channels.shape[0], -1)
+    if n_used < 0 or n_used > MAX_FORCE_PLATES:
+        raise InputError(f"{name}: FORCE_PLATFORM:USED is {n_used}; expected 0 to {MAX_FORCE_PLATES}")
+    try:
+        types = np.asarray(fp["TYPE"]["value"]).ravel().astype(int)
+        corners_all = np.asarray(fp["CORNERS"]["value"], float).reshape(3, 4, -1)
+        origin_all = np.asarray(fp["ORIGIN"]["value"], float).reshape(3, -1)
+        channels = np.asarray(fp["CHANNEL"]["value"]).astype(int)
+        channels = channels.reshape(channels.shape[0], -1)
+    except (KeyError, TypeError, ValueError, IndexError) as exc:
+        raise InputError(f"{name}: FORCE_PLATFORM parameters are missing or malformed ({exc})") from None
+    if corners_all.shape[2] < n_used or origin_all.shape[1] < n_used:
+        raise InputError(f"{name}: FORCE_PLATFORM:USED is {n_used} but CORNERS or ORIGIN describe "
+                         f"{min(corners_all.shape[2], origin_all.shape[1])} plates")
+    if not (np.all(np.isfinite(corners_all[:, :, :n_used])) and np.all(np.isfinite(origin_all[:, :n_used]))):
+        raise InputError(f"{name}: FORCE_PLATFORM:CORNERS or ORIGIN hold NaN or infinite values")
+    if channels.shape[0] < 6 or channels.shape[1] < n_used:
+        raise InputError(f"{name}: FORCE_PLATFORM:CHANNEL has shape {channels.shape}, expected at least "
+                         f"(6, {n_used})")
     cal = fp.get("CAL_MATRIX", {}).get("value")
-    analogs = c["data"]["analogs"][0]
-    rate = float(np.asarray(_param(c, "ANALOG", "RATE")).ravel()[0])
+    analogs = c["data"]["analogs"][0] if c["data"]["analogs"].ndim == 3 else np.zeros((0, 0))
+    rate_param = np.asarray(_param(c, "ANALOG", "RATE", [])).ravel()
+    if rate_param.size == 0:
+        raise InputError(f"{name}: ANALOG:RATE is missing but the file has force plates")
+    rate = check_rate(rate_param[0], f"{name}: ANALOG:RATE")
     units = _labels_units(c)
     point_unit = str((_param(c, "POINT", "UNITS", ["mm"]) or ["mm"])[0]).strip() or "mm"
     plates: list[PlateRaw] = []
@@ -190,9 +376,11 @@ def read_plates_file_frame(c, path: Path | None = None) -> list[PlateRaw]:
         if kind not in (2, 4):
             log.warning("force plate %d is TYPE %d, which is not supported; skipped", i + 1, kind)
             continue
-        ch = channels[:6, i] - 1
-        if ch.max() >= analogs.shape[0]:
-            raise InputError(f"{getattr(path, 'name', 'C3D')}: plate {i + 1} points at missing analog channels")
+        ch1 = channels[:6, i]
+        if ch1.min() < 1 or ch1.max() > analogs.shape[0]:
+            raise InputError(f"{name}: plate {i + 1} has FORCE_PLATFORM:CHANNEL {ch1.tolist()}; channels "
+                             f"are numbered 1 to {analogs.shape[0]} (the file's analog channels)")
+        ch = ch1 - 1
         data = analogs[ch, :].astype(float)
         if kind == 4 and cal is not None and np.asarray(cal).size >= 36 * (i + 1):
             data = np.asarray(cal, float)[:, :, i] @ data
@@ -261,13 +449,16 @@ def read_c3d(path: str | Path) -> RawRecording:
     dropped = [labels[i] for i in range(n_pts) if i not in set(keep)]
     xyz = np.transpose(pts[:3, keep, :], (2, 1, 0)).astype(float) * scale
     resid = c["data"]["meta_points"]["residuals"][0][keep, :].T if "meta_points" in c["data"] else None
-    valid = np.all(np.isfinite(xyz), axis=2) & (np.abs(xyz).sum(axis=2) > 0)
+    with np.errstate(invalid="ignore", over="ignore"):
+        valid = np.all(np.isfinite(xyz), axis=2) & (np.abs(xyz).sum(axis=2) > 0)
     if resid is not None and resid.shape == valid.shape:
         valid &= resid >= 0
     xyz[~valid] = np.nan
-    rate = float(np.asarray(_param(c, "POINT", "RATE", [0])).ravel()[0])
-    if rate <= 0:
-        raise InputError(f"{p.name}: POINT:RATE is missing or zero")
+    invalidate_absurd(xyz, valid)
+    rate_param = np.asarray(_param(c, "POINT", "RATE", [])).ravel()
+    if rate_param.size == 0:
+        raise InputError(f"{p.name}: POINT:RATE is missing")
+    rate = check_rate(rate_param[0], f"{p.name}: POINT:RATE")
     if not keep:
         raise InputError(f"{p.name} holds no marker trajectories")
     plates = []
@@ -282,6 +473,18 @@ def read_c3d(path: str | Path) -> RawRecording:
 
 
 def _to_si_plate(pr: PlateRaw, pos_scale: float, c) -> ForcePlate | None:
+    with np.errstate(invalid="ignore"):
+        bad = ~(np.all(np.isfinite(pr.force), axis=1) & np.all(np.abs(pr.force) <= MAX_PLATE_FORCE_N, axis=1)
+                & np.all(np.isfinite(pr.moment), axis=1))
+    if bad.all():
+        log.warning("plate %s holds no finite samples; dropped", pr.name)
+        return None
+    if bad.any():
+        log.warning("plate %s: %d of %d samples are NaN, infinite or beyond %.0f N; they count as unloaded",
+                    pr.name, int(bad.sum()), len(bad), MAX_PLATE_FORCE_N)
+        pr = dataclasses.replace(pr, force=np.where(bad[:, None], 0.0, pr.force),
+                                 free_moment=np.where(bad[:, None], 0.0, pr.free_moment),
+                                 cop=np.where(bad[:, None], np.nan, pr.cop))
     force = np.nan_to_num(pr.force)
     vertical = _vertical_axis(pr.corners)
     fz = force @ vertical

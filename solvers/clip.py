@@ -13,6 +13,10 @@ Frames and units (after :func:`load_clip`):
 from __future__ import annotations
 
 import dataclasses
+import logging
+import math
+import os
+import stat
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -20,8 +24,71 @@ import numpy as np
 
 from solvers.errors import InputError
 
+log = logging.getLogger(__name__)
+
 # Below this vertical load (N) a plate's COP is meaningless and is reported as NaN.
 COP_MIN_FORCE_N = 20.0
+# Clip and force files past this size are refused before reading. Real recordings are a few MB, and
+# readers hold the whole file in memory (a TRC costs about twice its size).
+MAX_CLIP_FILE_BYTES = 256 * 1024 * 1024
+# A coordinate farther than this from the file's origin (m, after unit conversion) is a garbage
+# sample (e.g. a +-3e38 fill value), not a lab: it is treated as a gap.
+MAX_MARKER_COORD_M = 100.0
+# A plate sample beyond this force (N, about 10 tonnes) is corrupt and counts as unloaded.
+MAX_PLATE_FORCE_N = 1e5
+# Sampling rates outside this range (Hz) are header corruption, not a recording.
+MIN_RATE_HZ = 1.0
+MAX_RATE_HZ = 100_000.0
+
+
+def check_input_file(path: str | Path, what: str = "clip file", max_bytes: int = MAX_CLIP_FILE_BYTES) -> Path:
+    """The path, if it names a non-empty regular file of at most ``max_bytes``; InputError otherwise.
+
+    Runs before any reader opens the file: a FIFO would block the reader forever, and a huge (or
+    sparse) file would be read into memory in full.
+    """
+    p = Path(path)
+    try:
+        st = os.stat(p)
+    except FileNotFoundError:
+        raise InputError(f"{what} not found: {p}") from None
+    except OSError as exc:
+        raise InputError(f"{what} {p}: {exc.strerror or exc}") from None
+    if stat.S_ISDIR(st.st_mode):
+        raise InputError(f"{what} {p} is a folder, expected a file")
+    if not stat.S_ISREG(st.st_mode):
+        raise InputError(f"{what} {p} is not a regular file (a pipe, socket or device cannot be read)")
+    if st.st_size == 0:
+        raise InputError(f"{what} {p.name} is empty")
+    if st.st_size > max_bytes:
+        raise InputError(f"{what} {p.name} is {st.st_size / 2**20:.0f} MB, over the "
+                         f"{max_bytes / 2**20:.0f} MB limit for one clip file")
+    return p
+
+
+def check_rate(rate_hz: float, what: str) -> float:
+    """The rate as a float if it is finite and within [MIN_RATE_HZ, MAX_RATE_HZ]; InputError otherwise."""
+    try:
+        r = float(rate_hz)
+    except (TypeError, ValueError):
+        raise InputError(f"{what} is {rate_hz!r}, not a number") from None
+    if not math.isfinite(r) or not MIN_RATE_HZ <= r <= MAX_RATE_HZ:
+        raise InputError(f"{what} is {r:g} Hz; expected a sampling rate between {MIN_RATE_HZ:g} and "
+                         f"{MAX_RATE_HZ:g} Hz")
+    return r
+
+
+def invalidate_absurd(xyz_m: np.ndarray, valid: np.ndarray) -> int:
+    """Mark non-finite or absurdly far samples of (T,M,3) markers as gaps (NaN, invalid), in place.
+
+    Returns how many valid samples were turned into gaps.
+    """
+    with np.errstate(invalid="ignore"):
+        sane = np.all(np.isfinite(xyz_m) & (np.abs(xyz_m) <= MAX_MARKER_COORD_M), axis=2)
+    dropped = int(np.count_nonzero(valid & ~sane))
+    valid &= sane
+    xyz_m[~valid] = np.nan
+    return dropped
 
 
 @dataclass
@@ -29,7 +96,12 @@ class ForcePlate:
     """One force plate, sampled at its own rate, in the world frame.
 
     ``corners_m`` (4,3) are the plate's surface corners. ``role`` is 'chair' (under the chair),
-    'feet' (under the feet) or 'unknown'.
+    'feet' (under the feet), 'unknown', or 'external' for a force applied elsewhere on the body.
+
+    ``applied_to`` says what the file states the force acts on: 'ground' (a floor plate; its role
+    comes from the data), 'feet' (the file names a foot, e.g. OpenSim's ``R_ground_force_*``), or the
+    name of another body segment (e.g. 'pelvis' for an assistive device), which is never the feet
+    or the chair plate.
     """
 
     name: str
@@ -39,6 +111,7 @@ class ForcePlate:
     cop_m: np.ndarray
     corners_m: np.ndarray
     role: str = "unknown"
+    applied_to: str = "ground"
 
     @property
     def n_samples(self) -> int:
@@ -71,6 +144,32 @@ class ForcePlate:
         return dataclasses.replace(
             self, force_n=self.force_n[sl], moment_nm=self.moment_nm[sl], cop_m=self.cop_m[sl]
         )
+
+
+def merge_plates(plates: list[ForcePlate], name: str) -> ForcePlate:
+    """One plate carrying the summed wrench of plates sampled alike (same rate and length, same frame).
+
+    The wrench stays exact: the moment about the origin is the sum of the plates'. The COP is the
+    force-weighted mean of the loaded plates' COPs, and the moment is the rest about it.
+    """
+    n = plates[0].n_samples
+    force = sum(p.force_n for p in plates)
+    moment_origin = sum(p.moment_about_origin_nm() for p in plates)
+    w = np.stack([np.where(np.isfinite(p.cop_m[:, 0]), np.linalg.norm(p.force_n, axis=1), 0.0) for p in plates])
+    cops = np.stack([np.nan_to_num(p.cop_m) for p in plates])
+    wsum = w.sum(axis=0)
+    cop = np.full((n, 3), np.nan)
+    loaded = (wsum > 0) & (np.linalg.norm(force, axis=1) > COP_MIN_FORCE_N)
+    cop[loaded] = np.einsum("ft,ftk->tk", w[:, loaded], cops[:, loaded]) / wsum[loaded, None]
+    moment = moment_origin - np.cross(np.nan_to_num(cop), force)
+    corners = np.concatenate([p.corners_m for p in plates])
+    lo, hi = corners.min(axis=0), corners.max(axis=0)
+    outline = np.array([[hi[0], hi[1], hi[2]], [lo[0], hi[1], hi[2]], [lo[0], lo[1], lo[2]], [hi[0], lo[1], lo[2]]])
+    roles = {p.role for p in plates}
+    applied = {p.applied_to for p in plates}
+    return ForcePlate(name=name, rate_hz=plates[0].rate_hz, force_n=force, moment_nm=moment, cop_m=cop,
+                      corners_m=outline, role=roles.pop() if len(roles) == 1 else "unknown",
+                      applied_to=applied.pop() if len(applied) == 1 else "ground")
 
 
 def cop_from_wrench(force_n: np.ndarray, moment_origin_nm: np.ndarray, height_m: float = 0.0,
@@ -194,34 +293,96 @@ def load_clip(path: str | Path, mot_path: str | Path | None = None, marker_set: 
     """
     from solvers import c3d_io, events, frames, markerset, trc_io
 
-    p = Path(path)
-    if not p.exists():
-        raise InputError(f"file not found: {p}")
+    p = check_input_file(path, "clip file")
     suffix = p.suffix.lower()
     if suffix == ".c3d":
+        if mot_path is not None:
+            raise InputError(f"--mot only applies to a TRC: {p.name} is a C3D, whose force plates "
+                             f"are in the file itself")
         raw = c3d_io.read_c3d(p)
     elif suffix == ".trc":
         raw = trc_io.read_trc(p, mot_path=mot_path)
     else:
         raise InputError(f"unsupported file type {p.suffix!r} for {p.name}: expected .c3d or .trc")
+    rate = check_rate(raw.rate_hz, f"{p.name}: marker rate")
+    invalidate_absurd(raw.markers_m, raw.valid)
     mset = markerset.resolve(raw.labels, marker_set)
+    landmarks = _usable_landmarks(p.name, raw.labels, raw.valid, mset.landmark_columns,
+                                  markerset.known_marker_sets()[mset.name].required)
     clip = Clip(
         markers=raw.markers_m,
         labels=list(raw.labels),
         valid=raw.valid,
-        rate_hz=raw.rate_hz,
+        rate_hz=rate,
         plates=raw.plates,
         events={},
         source=str(p),
-        landmarks=mset.landmark_columns,
+        landmarks=landmarks,
         marker_set=mset.name,
     )
     if fill_gaps:
         fill_marker_gaps(clip)
     clip = frames.normalise(clip)
     events.assign_plate_roles(clip)
+    honour_applied_to(clip)
+    merge_feet_plates(clip)
     clip.events = events.detect_events(clip)
     return clip
+
+
+# A marker needs at least this many valid frames to say anything about the motion.
+MIN_VALID_FRAMES = 2
+
+
+def _usable_landmarks(name: str, labels: list[str], valid: np.ndarray, columns: dict[str, int],
+                      required: tuple[str, ...]) -> dict[str, int]:
+    """Landmark columns, without optional markers that have no valid sample (the model then falls
+    back as if they were absent). A required marker without valid samples is refused by name."""
+    out: dict[str, int] = {}
+    for landmark, j in columns.items():
+        n_ok = int(np.count_nonzero(valid[:, j]))
+        if n_ok >= MIN_VALID_FRAMES:
+            out[landmark] = j
+        elif landmark in required:
+            raise InputError(f"{name}: marker {labels[j]!r} ({landmark}) has {n_ok} valid samples in "
+                             f"{valid.shape[0]} frames (empty, NaN, infinite or beyond "
+                             f"{MAX_MARKER_COORD_M:g} m); the model needs it")
+        else:
+            log.warning("%s: marker %r (%s) has no valid samples; it is ignored", name, labels[j], landmark)
+    return out
+
+
+def honour_applied_to(clip: Clip) -> None:
+    """Give plates whose file names the body they act on the matching role, in place.
+
+    A force the file puts on the feet is the feet plate; one on any other segment is 'external',
+    so that it is never taken as the feet or the chair plate whatever its COP looks like.
+    """
+    for p in clip.plates:
+        if p.applied_to == "feet":
+            p.role = "feet"
+        elif p.applied_to != "ground":
+            p.role = "external"
+
+
+def merge_feet_plates(clip: Clip) -> None:
+    """Sum several plates under the feet (one per foot) into one feet plate, in place.
+
+    The pipeline reads one feet plate; taking the first would drop the other foot's load.
+    """
+    feet = [p for p in clip.plates if p.role == "feet"]
+    if len(feet) < 2:
+        return
+    if len({(p.rate_hz, p.n_samples) for p in feet}) > 1:
+        log.warning("%s: %d plates are under the feet but sampled differently; only %s is used as the "
+                    "feet plate", Path(clip.source).name, len(feet), feet[0].name)
+        for p in feet[1:]:
+            p.role = "unknown"
+        return
+    merged = merge_plates(feet, name="+".join(p.name for p in feet))
+    merged.role = "feet"
+    rest = [p for p in clip.plates if p.role != "feet"]
+    clip.plates = [merged] + rest
 
 
 # Gaps up to this long are filled by cubic interpolation; longer ones are flagged and left NaN.
