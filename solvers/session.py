@@ -710,13 +710,42 @@ def _checked_sim_traces(traces: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
 # Save and load
 
 
+# A temporary file untouched this long belongs to a save that was killed (a live write keeps
+# touching it, and renames it as soon as it is complete).
+STALE_TEMP_S = 60.0
+
+
+def _temp_prefix(path: Path) -> str:
+    return f".{path.name}."
+
+
+def remove_stale_temps(path: str | Path, older_than_s: float = STALE_TEMP_S) -> list[Path]:
+    """Delete the temporary files a killed save of ``path`` left behind; returns what was removed."""
+    import glob
+    import time
+
+    p = Path(path)
+    removed = []
+    now = time.time()
+    for name in glob.glob(glob.escape(str(p.parent / _temp_prefix(p))) + "*.tmp"):
+        tmp = Path(name)
+        try:
+            if now - tmp.stat().st_mtime >= older_than_s:
+                tmp.unlink()
+                removed.append(tmp)
+        except OSError:
+            pass  # another process cleaned it first, or it is not ours to remove
+    return removed
+
+
 def _atomic_write(path: Path, write: Callable[[Any], None]) -> None:
     """Write via ``write(file)`` to a temporary file beside ``path``, fsync, then rename over it."""
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    remove_stale_temps(path)
+    fd, tmp = tempfile.mkstemp(prefix=_temp_prefix(path), suffix=".tmp", dir=path.parent)
     try:
-        # mkstemp makes the file private (0600); a session file gets the usual umask permissions.
-        os.chmod(tmp, 0o666 & ~_umask())
         with os.fdopen(fd, "wb") as f:
+            # mkstemp makes the file private (0600); a session file gets the usual umask permissions.
+            os.fchmod(f.fileno(), 0o666 & ~_umask())
             write(f)
             f.flush()
             os.fsync(f.fileno())
@@ -828,6 +857,8 @@ def load_session(path: str | Path, allowed_roots: Iterable[str | Path] | None = 
     except OSError as exc:
         raise SessionError(f"cannot read session file {p}: {exc.strerror or exc}") from None
     doc = parse_session_text(raw, p.name)
+    for target in (p, sidecar_path(p), backup_path(p)):
+        remove_stale_temps(target)
     session, sidecar_sha = session_from_json(doc, check_clip=check_clip)
     session.path = p
     if not session.name:

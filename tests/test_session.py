@@ -761,3 +761,41 @@ def test_a_changed_mot_is_noticed_like_a_changed_clip(tmp_path: Path, clip_file:
     mot.write_bytes(b"forces v2")
     loaded = S.load_session(path)
     assert loaded.needs_recompute and any("clip.mot.sha256" in w for w in loaded.warnings), loaded.warnings
+
+
+# ---------------------------------------------------------------------------------------------
+# Leftovers of a killed save
+
+
+def _orphan(folder: Path, target: str, age_s: float) -> Path:
+    tmp = folder / f".{target}.k1ll3d{int(age_s)}.tmp"
+    tmp.write_bytes(b"half a sidecar")
+    old = tmp.stat().st_mtime - age_s
+    os.utime(tmp, (old, old))
+    return tmp
+
+
+def test_next_save_removes_the_temp_files_a_killed_save_left(tmp_path: Path, clip_file: Path) -> None:
+    stale_npz, stale_json = _orphan(tmp_path, "a.npz", 3600), _orphan(tmp_path, "a.json", 3600)
+    live = _orphan(tmp_path, "a.npz", 0)  # a save in progress elsewhere: not ours to delete
+    other = _orphan(tmp_path, "b.npz", 3600)  # another session's
+    S.save_session(make_session(clip_file), tmp_path / "a.json")
+    assert not stale_npz.exists() and not stale_json.exists()
+    assert live.exists() and other.exists()
+
+
+def test_loading_removes_stale_temp_files_of_the_session(tmp_path: Path, clip_file: Path) -> None:
+    path = S.save_session(make_session(clip_file), tmp_path / "a.json")
+    stale = _orphan(tmp_path, "a.npz", 3600)
+    assert not S.load_session(path).needs_recompute
+    assert not stale.exists()
+
+
+def test_a_failing_write_leaves_no_temp_file(tmp_path: Path, clip_file: Path) -> None:
+    def boom(f):
+        f.write(b"partial")
+        raise KeyboardInterrupt  # not only Exception: a Ctrl-C mid-save too
+
+    with pytest.raises(KeyboardInterrupt):
+        S._atomic_write(tmp_path / "x.npz", boom)
+    assert list(tmp_path.iterdir()) == []
