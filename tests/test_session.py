@@ -796,6 +796,8 @@ def test_a_failing_write_leaves_no_temp_file(tmp_path: Path, clip_file: Path) ->
         f.write(b"partial")
         raise KeyboardInterrupt  # not only Exception: a Ctrl-C mid-save too
 
+    folder = tmp_path / "out"
+    folder.mkdir()
     with pytest.raises(KeyboardInterrupt):
-        S._atomic_write(tmp_path / "x.npz", boom)
-    assert list(tmp_path.iterdir()) == []
+        S._atomic_write(folder / "x.npz", boom)
+    assert list(folder.iterdir()) == []
