@@ -9,6 +9,7 @@ robot's marker set".
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
@@ -20,6 +21,13 @@ from solvers.settings import AlignmentSettings
 
 # A seated frame is "quiet" when the pelvis moves slower than this (m/s).
 QUIET_SPEED_M_S = 0.03
+# Seated on a firm seat, the hip joint centres sit about this far above the seat surface for an
+# adult with the reference leg length (ischial tuberosities below the acetabulum plus compressed
+# soft tissue, roughly 8 + 1-2 cm); it scales with body size through the leg length.
+HIP_ABOVE_SEAT_M = 0.09
+REFERENCE_LEG_LENGTH_M = 0.84  # thigh + shank, 0.49 x 1.70 m stature (Winter's proportions)
+# A chair plate whose surface is higher than this is the seat itself, not a plate under the chair (m).
+SEAT_PLATE_MIN_HEIGHT_M = 0.2
 
 
 @dataclass
@@ -188,6 +196,79 @@ def align(clip, human, desc: RobotDescription, settings: AlignmentSettings | Non
     if not alignment.marker_offsets:
         raise InputError("no marker of this clip maps onto a robot link; check the marker set")
     return alignment
+
+
+@dataclass(frozen=True)
+class SeatEstimate:
+    """The human's seat height (m, floor to the seat surface) and how it was found."""
+
+    height_m: float
+    source: str  # 'seat_plate' | 'seated_hips' | 'hips_at_seat_off'
+    hip_height_m: float  # seated hip joint centre height used (NaN for a seat plate)
+    hip_above_seat_m: float  # offset subtracted from it (0 for a seat plate)
+    frames: int  # seated frames the median is over
+
+    def to_json(self) -> dict:
+        return {"height_m": self.height_m, "source": self.source, "hip_height_m": self.hip_height_m,
+                "hip_above_seat_m": self.hip_above_seat_m, "frames": self.frames}
+
+
+def human_seat_estimate(clip, human) -> SeatEstimate:
+    """Estimate the human's seat height.
+
+    A chair plate raised above the floor is the seat surface. Otherwise: the median height of the
+    hip joint centres over the seated frames before seat-off, minus :data:`HIP_ABOVE_SEAT_M` scaled by
+    the person's leg length. A clip that starts at seat-off has no seated frame; its seat-off frame,
+    where the buttocks just leave the seat, stands in.
+    """
+    from solvers.events import seated_phase
+
+    chair = clip.plate("chair")
+    if chair is not None:
+        top = float(np.mean(chair.corners_m[:, 2]))
+        if top > SEAT_PLATE_MIN_HEIGHT_M:
+            return SeatEstimate(top, "seat_plate", float("nan"), 0.0, 0)
+    jc = human.joint_centres
+    if "hip_l" not in jc or "hip_r" not in jc:
+        raise InputError(f"{Path(clip.source).name}: cannot estimate the seat height: no hip joint centres")
+    hips_z = 0.5 * (jc["hip_l"][:, 2] + jc["hip_r"][:, 2])
+    t_so = clip.events.get("seat_off")
+    if t_so is None:
+        raise InputError(f"{Path(clip.source).name}: cannot estimate the seat height: no seat-off found")
+    k_so = int(np.clip(round(t_so * clip.rate_hz), 0, clip.n_frames - 1))
+    k0 = int(round(seated_phase(clip).seated_from_s * clip.rate_hz))
+    if k_so > k0:
+        frames = np.arange(k0, k_so)
+        source = "seated_hips"
+    else:
+        frames = np.array([k_so])
+        source = "hips_at_seat_off"
+    hip = float(np.nanmedian(hips_z[frames]))
+    leg = human_leg_length_m(human, int(frames[len(frames) // 2]))
+    offset = HIP_ABOVE_SEAT_M * leg / REFERENCE_LEG_LENGTH_M
+    return SeatEstimate(hip - offset, source, hip, offset, int(len(frames)))
+
+
+def human_seat_height_m(clip, human) -> float:
+    """The human's seat height (m, floor to seat surface); see :func:`human_seat_estimate`."""
+    return human_seat_estimate(clip, human).height_m
+
+
+def chair_height_for_robot(clip, human, desc: RobotDescription, alignment: Alignment) -> float:
+    """The human's seat height mapped onto the robot by the alignment's uniform scale (m).
+
+    ``desc`` is the robot the alignment was made for (the map already carries its floor and feet
+    placement); :func:`chair_mismatch_m` compares the result with the robot's own chair.
+    """
+    seat = human_seat_height_m(clip, human)
+    point = alignment.human_origin_m + np.array([0.0, 0.0, seat])
+    return float(alignment.human_to_robot(point)[2])
+
+
+def chair_mismatch_m(clip, human, desc: RobotDescription, alignment: Alignment) -> float:
+    """Scaled human seat height minus the robot's seated chair height (m); positive: the person's
+    chair, scaled, is higher than the robot's."""
+    return chair_height_for_robot(clip, human, desc, alignment) - desc.sitting_posture().seat_height_m
 
 
 def _marker_columns(clip) -> dict[str, int]:

@@ -1,0 +1,119 @@
+"""Sit-to-stand events on the built-in clips and on synthetic ones made from them: sit-downs (the
+built-in rises played backwards), multi-cycle splitting, the seated lead and the seat height."""
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from solvers.alignment import align, chair_height_for_robot, chair_mismatch_m, human_seat_estimate
+from solvers.clip import Clip, load_clip
+from solvers.demonstrator import ELDERLY_CLIP, NATURAL_CLIP, SEAT_HEIGHT_M
+from solvers.errors import InputError
+from solvers.events import (SEATED_LEAD_S, assign_plate_roles, detect_events, find_rises, require_rise,
+                            seated_phase, split_rises)
+from solvers.human_model import estimate_human
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module", params=[NATURAL_CLIP, ELDERLY_CLIP], ids=["natural", "elderly"])
+def builtin(request) -> Clip:
+    return load_clip(ROOT / request.param)
+
+
+def reversed_clip(clip: Clip) -> Clip:
+    """The clip played backwards, plate roles and events found afresh as a reader would."""
+    plates = [dataclasses.replace(p, force_n=p.force_n[::-1].copy(), moment_nm=p.moment_nm[::-1].copy(),
+                                  cop_m=p.cop_m[::-1].copy(), role="unknown") for p in clip.plates]
+    out = dataclasses.replace(clip, markers=clip.markers[::-1].copy(), valid=clip.valid[::-1].copy(),
+                              plates=plates, events={}, source=clip.source.replace(".c3d", "_sitdown.c3d"))
+    assign_plate_roles(out)
+    out.events = detect_events(out)
+    return out
+
+
+def markers_only(*clips: Clip) -> Clip:
+    """The clips' markers one after another, without plates (a fast multi-cycle recording)."""
+    return dataclasses.replace(clips[0], markers=np.concatenate([c.markers for c in clips]),
+                               valid=np.concatenate([c.valid for c in clips]), plates=[], events={})
+
+
+def test_builtin_clips_are_rises_with_their_whole_seated_phase(builtin):
+    require_rise(builtin)
+    [(start, stop)] = split_rises(builtin)
+    assert start == 0 and stop >= (builtin.events["end_of_rise"] + 0.5) * builtin.rate_hz
+    phase = seated_phase(builtin)
+    assert phase.starts_still and phase.seated_from_s == 0.0
+    assert phase.seated_lead_s == pytest.approx(builtin.events["seat_off"], abs=0.02)
+    assert 0.4 < phase.quiet_seated_s <= phase.seated_lead_s
+    assert phase.lead_in_needed_s() == pytest.approx(max(0.0, SEATED_LEAD_S - phase.seated_lead_s))
+
+
+def test_a_sit_down_is_refused_naming_what_was_found(builtin):
+    sitdown = reversed_clip(builtin)
+    assert [p.role for p in sitdown.plates] == ["chair", "feet"]
+    assert find_rises(sitdown) == []
+    with pytest.raises(InputError) as err:
+        require_rise(sitdown)
+    msg = str(err.value)
+    assert "_sitdown.c3d" in msg and "sit-down (stand-to-sit)" in msg and "expected a rise" in msg
+    assert "pelvis falls 0.37 m from 0.99 to 0.62 m" in msg
+    start, end = (float(x) for x in msg.split("feet load falls from ")[1].split(" % of body")[0].split(" % to "))
+    assert 95 <= start <= 105 and 10 <= end <= 40
+
+
+def test_a_clip_without_a_rise_is_refused(builtin):
+    seated = dataclasses.replace(builtin, markers=builtin.markers[:40].copy(), valid=builtin.valid[:40].copy(),
+                                 plates=[], events={})
+    with pytest.raises(InputError, match="no sit-to-stand found: the pelvis height stays within"):
+        require_rise(seated)
+
+
+def test_multi_cycle_split_keeps_each_seated_phase(builtin):
+    sitdown = reversed_clip(builtin)
+    cycles = markers_only(builtin, sitdown, builtin)
+    rises = find_rises(cycles)
+    assert len(rises) == 2
+    n = builtin.n_frames
+    second = rises[1]
+    # The seated period between the sit-down and the second rise is still: the piece starts in it,
+    # once the sit-down's trunk has come back, and keeps at most SEATED_LEAD_S before the trunk moves.
+    settled = 2 * n - int(builtin.events["onset"] * builtin.rate_hz)
+    assert second.seated_still and settled - 5 < second.start < 2 * n
+    piece = cycles.select_rise(1)
+    phase = seated_phase(piece)
+    assert phase.starts_still
+    assert phase.seated_lead_s > builtin.events["seat_off"]
+    assert piece.events["onset"] <= SEATED_LEAD_S + 0.02
+    # The first piece ends standing still, before the sit-down moves.
+    first = rises[0]
+    assert first.standing_still and first.stop <= 2 * n - int(builtin.events["end_of_rise"] * builtin.rate_hz)
+    h = cycles.markers[:, [cycles.landmarks[k] for k in ("asis_l", "asis_r", "psis_l", "psis_r")], 2].mean(1)
+    assert h[first.stop - 1] > 0.95 and h[second.start] < 0.65
+
+
+def test_seat_height_from_the_seated_hips(builtin, cb):
+    human = estimate_human(builtin)
+    est = human_seat_estimate(builtin, human)
+    assert est.source == "seated_hips" and est.frames > 40
+    assert est.height_m == pytest.approx(SEAT_HEIGHT_M, abs=0.015)
+    alignment = align(builtin, human, cb)
+    chair = chair_height_for_robot(builtin, human, cb, alignment)
+    assert chair == pytest.approx(alignment.scale * est.height_m, abs=1e-9)
+    assert chair_mismatch_m(builtin, human, cb, alignment) == pytest.approx(
+        chair - cb.sitting_posture().seat_height_m)
+
+
+def test_seat_height_when_the_clip_starts_at_seat_off(builtin):
+    start = int(round(builtin.events["seat_off"] * builtin.rate_hz))
+    late = builtin.trimmed(start, builtin.n_frames, detect=detect_events)
+    phase = seated_phase(late)
+    assert phase.seated_lead_s < 0.2 and phase.quiet_seated_s <= phase.seated_lead_s
+    assert phase.lead_in_needed_s() > SEATED_LEAD_S - 0.2
+    est = human_seat_estimate(late, estimate_human(late))
+    assert est.frames <= 20 and est.source in ("seated_hips", "hips_at_seat_off")
+    # The buttocks just leave the seat at seat-off: the estimate is a little high, never low.
+    assert -0.005 < est.height_m - SEAT_HEIGHT_M < 0.04
