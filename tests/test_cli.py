@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import csv
 import json
+import os
 import subprocess
 import sys
 import uuid
@@ -269,3 +270,27 @@ def test_simulate_cli_on_a_session_without_its_sidecar_exits_0(tmp_path: Path) -
     proc = run_cli("simulate", str(path), "--json", timeout=600)
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert "stood_up" in only_json_line(proc.stdout)
+
+
+def test_mujoco_warnings_go_to_stderr_not_a_log_file_in_the_working_directory(tmp_path: Path) -> None:
+    """MuJoCo appends warnings to ./MUJOCO_LOG.TXT unless a handler is installed; the CLI installs one."""
+    script = (
+        "import mujoco\n"
+        "from studio.cli import main\n"
+        "assert mujoco.get_mju_user_warning() is None\n"
+        "try:\n"
+        "    main(['build-robot', '--help'])\n"
+        "except SystemExit:\n"
+        "    pass\n"
+        "m = mujoco.MjModel.from_xml_string('<mujoco><worldbody><body><freejoint/><geom size=\"0.1\"/>'\n"
+        "                                   '</body></worldbody></mujoco>')\n"
+        "d = mujoco.MjData(m)\n"
+        "d.qvel[:] = 1e20\n"
+        "mujoco.mj_step(m, d)\n"
+    )
+    env = {**os.environ, "PYTHONPATH": str(PROJECT_ROOT)}
+    proc = subprocess.run([sys.executable, "-c", script], cwd=tmp_path, capture_output=True, text=True,
+                          timeout=120, env=env)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert "Nan, Inf or huge value in QVEL" in proc.stderr
+    assert not (tmp_path / "MUJOCO_LOG.TXT").exists()
