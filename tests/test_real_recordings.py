@@ -8,7 +8,8 @@ import pytest
 from solvers.c3d_io import read_c3d, read_plates_file_frame
 from solvers.clip import load_clip
 from solvers.errors import InputError
-from solvers.events import split_rises
+from solvers.alignment import align, chair_mismatch_m, human_seat_height_m
+from solvers.events import find_rises, pelvis_height, require_rise, seated_phase, split_rises
 from solvers.human_model import estimate_human
 
 
@@ -91,3 +92,61 @@ def test_labval_splits_into_five_rises_each_raising_the_com(labval):
         assert 0.25 <= z.max() - z.min() <= 0.45
     piece = labval.select_rise(2)
     assert piece.time_offset_s > 0 and {"seat_off", "end_of_rise"} <= set(piece.events)
+
+
+@pytest.fixture(scope="module")
+def labval_asym(real_data):
+    return load_clip(real_data / "labval_sts_asym_5cycles.trc")
+
+
+@pytest.mark.parametrize("which", ["labval", "labval_asym"])
+def test_labval_rises_keep_their_seated_and_standing_phases(request, which):
+    clip = request.getfixturevalue(which)
+    spans = find_rises(clip)
+    assert len(spans) == 5
+    h = pelvis_height(clip)
+    seated, standing = np.percentile(h, [5, 95])
+    for i, span in enumerate(spans):
+        # The piece starts with the pelvis still on the seat and ends with the person up, before
+        # the next sit-down has lowered the pelvis.
+        assert span.seated_still
+        assert h[span.start] < seated + 0.03 and h[span.stop - 1] > standing - 0.03
+        piece = clip.select_rise(i)
+        ev = piece.events
+        assert 0.0 < ev["onset"] < ev["seat_off"] < ev["end_of_rise"] < piece.duration_s
+        phase = seated_phase(piece)
+        # Fast cycles: the old split kept 0.05-0.13 s before seat-off; the seated phase is now kept
+        # from the moment the pelvis is still after the sit-down.
+        assert phase.seated_lead_s >= 0.25 and phase.quiet_seated_s >= 0.1
+        assert phase.seated_from_s == 0.0
+
+
+def test_vaila_starts_at_seat_off_and_says_so(vaila):
+    require_rise(vaila)
+    phase = seated_phase(vaila)
+    assert phase.seated_lead_s < 0.05 and phase.quiet_seated_s == 0.0 and not phase.starts_still
+    assert phase.lead_in_needed_s() > 0.9
+
+
+def test_static_and_walking_recordings_are_refused(real_data):
+    with pytest.raises(InputError, match="labval_static.trc: no sit-to-stand found: the pelvis height stays"):
+        require_rise(load_clip(real_data / "labval_static.trc"))
+    for name in ("qualisys_walk_2plates.c3d", "c3dorg_sample01_walk_2plates.c3d"):
+        with pytest.raises(InputError):
+            require_rise(load_clip(real_data / name))
+
+
+def test_real_seat_heights_and_the_chair_they_give_the_robot(vaila, labval, cb):
+    # A child on a low chair: the leg-length scale puts the chair far above the robot's.
+    human = estimate_human(vaila)
+    seat = human_seat_height_m(vaila, human)
+    assert 0.25 < seat < 0.40
+    alignment = align(vaila, human, cb)
+    assert chair_mismatch_m(vaila, human, cb, alignment) > 0.1
+    # The adult sits on the same chair in every cycle.
+    seats = []
+    for i in range(5):
+        piece = labval.select_rise(i)
+        seats.append(human_seat_height_m(piece, estimate_human(piece, mass_kg=70.0)))
+    assert 0.30 < min(seats) and max(seats) < 0.45
+    assert max(seats) - min(seats) < 0.02
