@@ -19,12 +19,13 @@ from __future__ import annotations
 import logging
 import warnings
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 from scipy.optimize import least_squares
 from scipy.signal import savgol_filter
 
-from solvers.clip import Clip, cop_from_wrench
+from solvers.clip import MAX_MARKER_COORD_M, Clip, cop_from_wrench
 from solvers.errors import InputError
 
 log = logging.getLogger(__name__)
@@ -403,6 +404,36 @@ def fit_mass_scale(terms: SegmentTerms, mass_kg: float, cop_meas: np.ndarray, ma
 # ---------------------------------------------------------------- entry point
 
 
+def _check_model_inputs(clip: Clip) -> None:
+    """Refuse, naming the marker, a clip whose landmark markers hold no usable sample.
+
+    Non-finite or absurd samples of the other markers become gaps (NaN, invalid), as the readers do.
+    """
+    name = Path(clip.source).name or "clip"
+    if not (np.isfinite(clip.rate_hz) and clip.rate_hz > 0):
+        raise InputError(f"{name}: marker rate {clip.rate_hz} is not a positive number")
+    for landmark, j in clip.landmarks.items():
+        xyz = clip.markers[:, j, :]
+        with np.errstate(invalid="ignore"):
+            ok = np.all(np.isfinite(xyz) & (np.abs(xyz) <= MAX_MARKER_COORD_M), axis=1)
+        if ok.sum() < 2:
+            label = clip.labels[j] if j < len(clip.labels) else landmark
+            raise InputError(f"{name}: marker {label!r} ({landmark}) has {int(ok.sum())} usable samples "
+                             f"in {clip.n_frames} frames (empty, NaN, infinite or absurd); the human model "
+                             f"needs it")
+        if not ok.all():
+            clip.markers[~ok, j, :] = np.nan
+            if clip.valid.shape == clip.markers.shape[:2]:
+                clip.valid[~ok, j] = False
+
+
+def _check_joint_centres(clip: Clip, jc: dict[str, np.ndarray]) -> None:
+    bad = [k for k, v in jc.items() if not np.all(np.isfinite(v))]
+    if bad:
+        raise InputError(f"{Path(clip.source).name or 'clip'}: the markers give no joint centre for "
+                         f"{', '.join(bad)} (coincident or degenerate markers)")
+
+
 def estimate_human(clip: Clip, mass_kg: float | None = None, scale: bool = True,
                    segments: tuple[Segment, ...] = DE_LEVA) -> HumanEstimate:
     """COM, simulated COP and (optionally) COP-fitted segment masses for a clip.
@@ -411,7 +442,9 @@ def estimate_human(clip: Clip, mass_kg: float | None = None, scale: bool = True,
     with feet plates only, frames from seat-off + 0.05 s on (before that the chair carries load
     nobody measures).
     """
+    _check_model_inputs(clip)
     jc = joint_centres(clip)
+    _check_joint_centres(clip, jc)
     terms = segment_terms(jc, clip.rate_hz, segments)
     source = "argument"
     if mass_kg is None:

@@ -4,9 +4,11 @@ File format::
 
     {"name": "plug_in_gait_full", "description": "...",
      "markers": {"LASI": "asis_l", ...},       # lab label -> solvers.landmarks name
-     "required": ["asis_l", ...]}              # landmarks a recording must have to use this set
+     "required": ["asis_l", ...],              # landmarks a recording must have to use this set
+     "label_suffixes": ["_study"]}             # optional: suffixes a recording may add to each label
 
-Labels are matched after dropping a ``Subject:`` prefix, first exactly, then case-insensitively.
+Labels are matched after dropping a ``Subject:`` prefix, first exactly, then case-insensitively, then
+with each of the set's ``label_suffixes`` (OpenCap and AddBiomechanics write ``r_knee_study``).
 """
 from __future__ import annotations
 
@@ -27,6 +29,7 @@ class MarkerSet:
     description: str
     markers: dict[str, str]  # label -> landmark
     required: tuple[str, ...]
+    label_suffixes: tuple[str, ...] = ()
 
 
 @dataclass
@@ -43,7 +46,8 @@ def _load(path: Path) -> MarkerSet:
     try:
         d = json.loads(path.read_text())
         ms = MarkerSet(name=d["name"], description=d.get("description", ""),
-                       markers=dict(d["markers"]), required=tuple(d.get("required", ())))
+                       markers=dict(d["markers"]), required=tuple(d.get("required", ())),
+                       label_suffixes=tuple(str(x) for x in d.get("label_suffixes", ())))
     except (OSError, ValueError, KeyError, TypeError) as exc:
         raise InputError(f"bad marker-set file {path.name}: {exc}") from None
     unknown = sorted(set(ms.markers.values()) - set(LANDMARKS))
@@ -73,7 +77,10 @@ def match(labels: list[str], ms: MarkerSet) -> ResolvedMarkerSet:
     lower = {s.lower(): i for i, s in enumerate(bare)}
     cols: dict[str, int] = {}
     for label, landmark in ms.markers.items():
-        i = exact.get(label, lower.get(label.lower()))
+        for name in (label, *(label + sfx for sfx in ms.label_suffixes)):
+            i = exact.get(name, lower.get(name.lower()))
+            if i is not None:
+                break
         if i is not None and landmark not in cols:
             cols[landmark] = i
     missing = [lm for lm in ms.required if lm not in cols]

@@ -363,3 +363,58 @@ def _corners_around(cop: np.ndarray, half_size_m: float = 0.25) -> np.ndarray:
     # Which axis is vertical is unknown here; frames.normalise keeps corners only for display.
     d = half_size_m
     return np.array([c + [d, 0, d], c + [-d, 0, d], c + [-d, 0, -d], c + [d, 0, -d]])
+
+
+# ---------------------------------------------------------------- writers
+
+
+def write_trc(path: str | Path, labels: list[str], markers_m: np.ndarray, rate_hz: float,
+              start_s: float = 0.0) -> Path:
+    """Write markers (T,M,3, m, file axes; NaN = gap, an empty cell) as a TRC in mm."""
+    p = Path(path)
+    t, m, _ = markers_m.shape
+    lines = [f"PathFileType\t4\t(X/Y/Z)\t{p.name}",
+             "DataRate\tCameraRate\tNumFrames\tNumMarkers\tUnits\tOrigDataRate\tOrigDataStartFrame\tOrigNumFrames",
+             f"{rate_hz:g}\t{rate_hz:g}\t{t}\t{m}\tmm\t{rate_hz:g}\t1\t{t}",
+             "Frame#\tTime\t" + "\t\t\t".join(labels) + "\t\t",
+             "\t\t" + "\t".join(f"X{i + 1}\tY{i + 1}\tZ{i + 1}" for i in range(m)), ""]
+    with np.errstate(over="ignore"):
+        mm = markers_m * 1000.0
+    for k in range(t):
+        cells = [str(k + 1), f"{start_s + k / rate_hz:.6f}"]
+        cells += ["" if np.isnan(v) else f"{v:.5f}" for v in mm[k].ravel()]
+        lines.append("\t".join(cells))
+    p.write_text("\n".join(lines) + "\n")
+    return p
+
+
+def write_mot(path: str | Path, time_s: np.ndarray, columns: dict[str, np.ndarray],
+              in_degrees: bool = False, title: str | None = None) -> Path:
+    """Write an OpenSim .mot (``time`` then the given columns)."""
+    p = Path(path)
+    names = ["time", *columns]
+    data = np.column_stack([time_s, *columns.values()])
+    head = [title or p.name, "version=1", f"nRows={len(data)}", f"nColumns={len(names)}",
+            f"inDegrees={'yes' if in_degrees else 'no'}", "endheader", "\t".join(names)]
+    body = ["\t".join(f"{v:.6f}" for v in row) for row in data]
+    p.write_text("\n".join(head + body) + "\n")
+    return p
+
+
+def grf_columns(plates: list[ForcePlate], prefixes: list[str], rotation: np.ndarray | None = None,
+                style: str = "prefix") -> dict[str, np.ndarray]:
+    """OpenSim GRF columns of plates (rotated by ``rotation`` into the file's axes).
+
+    ``style='prefix'`` names them ``<prefix>force_vx``; ``style='infix'`` names them
+    ``ground_force_<prefix>_vx`` / ``ground_torque_<prefix>_x`` (prefix then is a side, e.g. 'r').
+    """
+    r = np.eye(3) if rotation is None else np.asarray(rotation)
+    cols: dict[str, np.ndarray] = {}
+    for pre, pl in zip(prefixes, plates):
+        f, c, m = pl.force_n @ r.T, np.nan_to_num(pl.cop_m) @ r.T, pl.moment_nm @ r.T
+        force = f"{pre}force_{{}}" if style == "prefix" else f"ground_force_{pre}_{{}}"
+        torque = f"{pre}torque_{{}}" if style == "prefix" else f"ground_torque_{pre}_{{}}"
+        for quantity, arr, name in (("v", f, force), ("p", c, force), ("", m, torque)):
+            for k, a in enumerate("xyz"):
+                cols[name.format(quantity + a)] = arr[:, k]
+    return cols

@@ -14,7 +14,7 @@ from solvers.clip import Clip, fill_marker_gaps, load_clip
 from solvers.demonstrator import ELDERLY_CLIP, NATURAL_CLIP
 from solvers.errors import InputError
 from solvers.landmarks import LANDMARKS
-from solvers.trc_io import read_trc
+from solvers.trc_io import grf_columns, read_grf_mot, read_trc, write_mot, write_trc
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -239,3 +239,84 @@ def test_elderly_clip_reads_back():
     clip = load_clip(ROOT / ELDERLY_CLIP)
     assert clip.n_frames == 450 and clip.rate_hz == 100.0
     assert abs(clip.events["seat_off"] - 1.75) < 0.06
+
+
+# ---------------------------------------------------------------- OpenCap / OpenSim conventions
+
+TO_YUP = np.array([[1.0, 0, 0], [0, 0, 1.0], [0, -1.0, 0]])
+
+
+def _split_feet(feet, dy: float = 0.1):
+    """The feet plate as two feet side by side carrying half the load each (the same total wrench)."""
+    import dataclasses
+
+    out = []
+    for sign in (-1.0, 1.0):
+        out.append(dataclasses.replace(feet, force_n=0.5 * feet.force_n, moment_nm=0.5 * feet.moment_nm,
+                                       cop_m=feet.cop_m + [0.0, sign * dy, 0.0]))
+    return out
+
+
+def test_study_suffixed_labval_labels_resolve_to_the_labval_set(tmp_path, real_data):
+    raw = read_trc(real_data / "labval_sts_5cycles.trc")
+    p = write_trc(tmp_path / "study.trc", [f"{s}_study" for s in raw.labels], raw.markers_m[:400], raw.rate_hz)
+    clip = load_clip(p)
+    assert clip.marker_set == "opencap_labval"
+    assert clip.labels[clip.landmarks["knee_lat_r"]] == "r_knee_study"
+    assert clip.labels[clip.landmarks["asis_l"]] == "L.ASIS_study"
+
+
+def test_opencap_augmenter_markers_resolve(tmp_path, natural):
+    study = markerset.known_marker_sets()["opencap_study"].markers
+    by_landmark = {lm: label for label, lm in study.items()}
+    cols = [(by_landmark[lm], j) for lm, j in natural.landmarks.items() if lm in by_landmark]
+    labels = [c[0] for c in cols]
+    xyz = natural.markers[:, [c[1] for c in cols]] @ TO_YUP.T
+    clip = load_clip(write_trc(tmp_path / "opencap.trc", labels, xyz, natural.rate_hz))
+    assert clip.marker_set == "opencap_study"
+    # Without plates the floor comes from the foot markers, so heights agree up to one offset.
+    dz = clip.marker("c7")[0, 2] - natural.marker("c7")[0, 2]
+    for lm in ("asis_l", "knee_lat_r", "heel_l", "c7", "elbow_lat_r", "wrist_ulnar_l"):
+        np.testing.assert_allclose(clip.marker(lm) - [0, 0, dz], natural.marker(lm), atol=5e-3)
+
+
+@pytest.mark.parametrize("style", ["prefix", "infix"])
+def test_opensim_grf_both_feet_are_read_and_summed(tmp_path, natural, style):
+    trc = _demo_as_trc(tmp_path, natural)
+    chair, feet = natural.plate("chair"), natural.plate("feet")
+    right, left = _split_feet(feet)
+    if style == "prefix":
+        cols = grf_columns([chair], ["1_ground_"], TO_YUP) | grf_columns([right, left], ["R_ground_", "L_ground_"], TO_YUP)
+    else:
+        cols = grf_columns([chair], ["1_ground_"], TO_YUP) | grf_columns([right, left], ["r", "l"], TO_YUP, style="infix")
+    clip = load_clip(trc, mot_path=write_mot(tmp_path / "grf.mot", feet.time_s, cols))
+    got = clip.plate("feet")
+    assert got.applied_to == "feet" and clip.plate("chair") is not None
+    assert len(clip.plates) == 2
+    np.testing.assert_allclose(got.force_n, feet.force_n, atol=1e-3)
+    ok = np.all(np.isfinite(feet.cop_m[:, :2]), axis=1)
+    np.testing.assert_allclose(got.cop_m[ok, :2], feet.cop_m[ok, :2], atol=1e-3)
+    np.testing.assert_allclose(got.moment_about_origin_nm(), feet.moment_about_origin_nm(), atol=0.05)
+
+
+def test_pelvis_force_is_external_and_never_the_feet_plate(tmp_path, natural):
+    import dataclasses
+
+    trc = _demo_as_trc(tmp_path, natural)
+    feet = natural.plate("feet")
+    # An assistive push applied right above the ankles: by its COP alone it would pass for the feet.
+    assist = dataclasses.replace(feet, force_n=feet.force_n * 0.2, moment_nm=np.zeros_like(feet.moment_nm))
+    cols = grf_columns([feet, assist], ["ground_", "pelvis_"], TO_YUP)
+    clip = load_clip(trc, mot_path=write_mot(tmp_path / "assist.mot", feet.time_s, cols))
+    roles = {p.name: (p.role, p.applied_to) for p in clip.plates}
+    assert roles["pelvis"] == ("external", "pelvis")
+    assert clip.plate("feet").name == "ground"
+
+
+def test_mot_holding_ik_coordinates_is_refused(tmp_path):
+    t = np.arange(100) / 100.0
+    cols = {n: np.zeros(100) for n in ("pelvis_tilt", "pelvis_tx", "hip_flexion_r", "knee_angle_r", "ankle_angle_r")}
+    for title in ("Coordinates", "ik.mot"):
+        p = write_mot(tmp_path / "ik.mot", t, cols, in_degrees=True, title=title)
+        with pytest.raises(InputError, match="this .mot holds joint coordinates, not ground reaction forces"):
+            read_grf_mot(p)
