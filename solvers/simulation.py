@@ -230,8 +230,10 @@ class _FeedbackPD:
     """The position actuators' PD law evaluated in Python on delayed, noisy measurements.
 
     Step k applies the torque ``kp (u - q~) - kv q~'`` computed ``delay`` earlier, where ``u`` is the
-    ideal path's (clamped) command and ``q~``, ``q~'`` the measured angle and velocity plus noise. A
-    delay that is not a whole number of steps blends the two neighbouring buffered commands linearly.
+    ideal path's (clamped) command and ``q~``, ``q~'`` the measured angle and velocity plus noise.
+    A delay that is not a whole number of steps blends the two neighbouring buffered torques
+    linearly, each within the actuator's force range first, so that a saturated history blends like
+    the torque itself.
 
     The torque is delivered through the position actuators themselves, with the control chosen so
     that their force ``kp (ctrl - q) - kv q'`` equals it. Driving torque motors instead is unstable
@@ -249,11 +251,23 @@ class _FeedbackPD:
     v_noise: np.ndarray  # (N, nu) rad/s
     delay_steps: int
     delay_frac: float
-    # Ring buffer of computed commands as angle offsets, torque / kp = u - q~ - (kv/kp) q~'.
+    # Ring buffer of computed torques in angle units, torque / kp = u - q~ - (kv/kp) q~', before
+    # the force limit (MuJoCo applies it, and then also drops the implicit damping, as it does on
+    # the ideal path).
     offsets: np.ndarray  # (delay_steps + 2, nu) rad
+    offset_lo: np.ndarray  # (nu,) force range / kp, rad (-inf: unlimited)
+    offset_hi: np.ndarray  # (nu,)
 
     def offset(self, q: np.ndarray, v: np.ndarray, k: int) -> np.ndarray:
         return self.ctrl[k] - (q + self.q_noise[k]) - self.ratio * (v + self.v_noise[k])
+
+    def blend(self, newer: np.ndarray, older: np.ndarray) -> np.ndarray:
+        f = self.delay_frac
+        lo, hi = self.offset_lo, self.offset_hi
+        limited = (1.0 - f) * np.clip(newer, lo, hi) + f * np.clip(older, lo, hi)
+        # Saturated on both: pass the unlimited blend so MuJoCo sees (and treats) a saturated torque.
+        at_limit = (limited <= lo) | (limited >= hi)
+        return np.where(at_limit, (1.0 - f) * newer + f * older, limited)
 
 
 def _validate_feedback_settings(settings: SimSettings) -> None:
@@ -279,17 +293,22 @@ def _feedback_pd(model: mujoco.MjModel, data: mujoco.MjData, settings: SimSettin
     limited = model.actuator_ctrllimited.astype(bool)
     kp = -model.actuator_biasprm[:, 1]
     kv = -model.actuator_biasprm[:, 2]
+    if np.any(kp <= 0):
+        raise InputError("the PD with delay or noise needs kp > 0 on every actuator")
+    force_limited = model.actuator_forcelimited.astype(bool)
     rng = np.random.default_rng(int(settings.seed))
     n, nu = ctrl.shape
     delay = settings.delay_ms * 1e-3 / float(model.opt.timestep)
     steps = int(np.floor(delay + 1e-9))
     fb = _FeedbackPD(
-        ratio=np.divide(kv, kp, out=np.zeros(nu), where=kp > 0), qpos_adr=model.jnt_qposadr[trn].copy(),
+        ratio=kv / kp, qpos_adr=model.jnt_qposadr[trn].copy(),
         dof_adr=model.jnt_dofadr[trn].copy(), ctrl=np.where(limited, np.clip(ctrl, lo, hi), ctrl),
         q_noise=rng.standard_normal((n, nu)) * (settings.noise * ENCODER_NOISE_STD_RAD),
         v_noise=rng.standard_normal((n, nu)) * (settings.noise * VELOCITY_NOISE_STD_RADPS),
-        delay_steps=steps, delay_frac=float(max(0.0, delay - steps)), offsets=np.empty((steps + 2, nu)))
-    # Commands "computed" before t = 0 are those of the settled state, without noise.
+        delay_steps=steps, delay_frac=float(max(0.0, delay - steps)), offsets=np.empty((steps + 2, nu)),
+        offset_lo=np.where(force_limited, model.actuator_forcerange[:, 0] / kp, -np.inf),
+        offset_hi=np.where(force_limited, model.actuator_forcerange[:, 1] / kp, np.inf))
+    # Torques "computed" before t = 0 are those of the settled state, without noise.
     q, v = data.qpos[fb.qpos_adr], data.qvel[fb.dof_adr]
     fb.offsets[:] = fb.ctrl[0] - q - fb.ratio * v
     return fb
@@ -308,8 +327,7 @@ def _step_feedback(model: mujoco.MjModel, data: mujoco.MjData, fb: _FeedbackPD, 
     for k in range(k0, k1):
         q, v = data.qpos[qa], data.qvel[va]
         ring[k % size] = fb.offset(q, v, k)
-        applied = ring[(k - d) % size] if f == 0.0 else (
-            (1.0 - f) * ring[(k - d) % size] + f * ring[(k - d - 1) % size])
+        applied = ring[(k - d) % size] if f == 0.0 else fb.blend(ring[(k - d) % size], ring[(k - d - 1) % size])
         # kp (ctrl - q) - kv q' = kp * applied
         data.ctrl[:] = q + ratio * v + applied
         step(model, data)

@@ -286,3 +286,191 @@ def test_cli_simulate_missing_file_is_input_error(capsys):
 
 def desc_has_identified() -> bool:
     return load_robot("cb").identified_urdf_path.exists()
+
+
+# ------------------------------------------------------------------------------------------------
+# Real-robot effects (delay, noise) and the standing-quality figure
+
+
+def _standing_pose(desc, com_ahead_m: float):
+    """placo: straight legs, soles flat around the origin, COM hard at ``com_ahead_m`` ahead of the
+    soles' centre. Returns (joint names, joint angles, base position, base wxyz, COM)."""
+    import placo
+
+    robot = placo.RobotWrapper(str(_ik_urdf(desc)), placo.Flags.ignore_collisions)
+    robot.update_kinematics()
+    soles = np.array([robot.get_T_world_frame(f)[:3, 3] for f in desc.sole_frames])
+    T = robot.get_T_world_fbase()
+    T[:3, 3] -= soles.mean(axis=0)
+    robot.set_T_world_fbase(T)
+    robot.update_kinematics()
+    solver = placo.KinematicsSolver(robot)
+    solver.mask_fbase(False)
+    for f in desc.sole_frames:
+        solver.add_frame_task(f, robot.get_T_world_frame(f)).configure(f, "hard", 1.0, 1.0)
+    start = robot.com_world().copy()
+    target = start.copy()
+    target[0] = com_ahead_m
+    com = solver.add_com_task(start.copy())
+    com.configure("com", "hard", 1.0)
+    solver.add_orientation_task("torso", np.eye(3)).configure("torso", "soft", 0.1)
+    solver.add_regularization_task(1e-3)
+    for k in range(100):
+        com.target_world = start + min(1.0, (k + 1) / 60) * (target - start)
+        solver.solve(True)
+        robot.update_kinematics()
+    names = list(robot.joint_names())
+    Tb = robot.get_T_world_fbase()
+    return (names, np.array([robot.get_joint(n) for n in names]), Tb[:3, 3].copy(),
+            matrix_to_quat_wxyz(Tb[:3, :3]), robot.com_world().copy())
+
+
+def standing_lean(desc, com_ahead_m: float, lean_s: float, hold_s: float) -> RobotTrajectory:
+    """Standing with the COM over the soles' centre, then leaning (quintic, over ``lean_s``) until the
+    COM is ``com_ahead_m`` ahead of it, then held. ``lean_s = 0`` with ``com_ahead_m = 0`` stands still."""
+    names, q0, p0, r0, c0 = _standing_pose(desc, 0.0)
+    _, q1, p1, r1, c1 = _standing_pose(desc, com_ahead_m) if com_ahead_m else (names, q0, p0, r0, c0)
+    t = np.arange(0.0, lean_s + hold_s, 1.0 / RATE_HZ)
+    u = _quintic(t / lean_s) if lean_s > 0 else np.ones_like(t)
+    blend = lambda a, b: a + u[:, None] * (b - a)  # noqa: E731
+    quat = blend(r0, r1)
+    com = blend(c0, c1)
+    return RobotTrajectory(time_s=t, joint_names=names, joints_rad=blend(q0, q1), base_pos_m=blend(p0, p1),
+                           base_quat_wxyz=quat / np.linalg.norm(quat, axis=1, keepdims=True),
+                           com_planned_m=com, com_ik_m=com, seat_off_s=0.0)
+
+
+def elbow_step(desc, step_rad: float = -0.3, at_s: float = 0.3, seconds: float = 0.8) -> RobotTrajectory:
+    """Seated (a base the arm cannot disturb), the left elbow's reference steps by ``step_rad``."""
+    traj = sitting_hold(desc, seconds)
+    j = traj.joint_names.index("l_elbow")
+    traj.joints_rad[traj.time_s >= at_s, j] += step_rad
+    return traj
+
+
+def _onset_s(r: SimResult, traj: RobotTrajectory, joint: str, step_rad: float, fraction: float = 0.05) -> float:
+    """When the measured joint angle has first covered ``fraction`` of the reference step
+    (interpolated between samples). Before it the robot is at rest, so a delay shifts it whole."""
+    j = r.joint_names.index(joint)
+    measured = r.joint_error_rad[:, j] + np.interp(r.time_s, traj.time_s, traj.joint(joint))
+    moved = (measured - measured[0]) / step_rad
+    i = int(np.flatnonzero(moved >= fraction)[0])
+    assert i > 0
+    return float(np.interp(fraction, moved[i - 1:i + 1], r.time_s[i - 1:i + 1]))
+
+
+@pytest.fixture(scope="module")
+def elbow_traj(desc) -> RobotTrajectory:
+    return elbow_step(desc)
+
+
+def test_zero_delay_and_noise_is_the_ideal_pd_exactly(desc, squat_rise, squat_rise_result):
+    r = simulate(desc, squat_rise, SimSettings(hold_s=1.0, delay_ms=0.0, noise=0.0, seed=7),
+                 chair=OUT_OF_THE_WAY_CHAIR)
+    np.testing.assert_array_equal(r.com_true_m, squat_rise_result.com_true_m)
+    np.testing.assert_array_equal(r.joint_error_rad, squat_rise_result.joint_error_rad)
+    assert r.summary() | {"realtime_factor": 0} == squat_rise_result.summary() | {"realtime_factor": 0}
+
+
+def test_feedback_pd_without_effects_matches_the_position_actuators(desc, elbow_traj):
+    """The Python-side PD (taken for any delay or noise) is the same law as MuJoCo's actuators:
+    with a negligible noise it reproduces the ideal run."""
+    ideal = simulate(desc, elbow_traj, SimSettings(hold_s=0.2))
+    fed = simulate(desc, elbow_traj, SimSettings(hold_s=0.2, noise=1e-9))
+    assert np.max(np.abs(fed.joint_error_rad - ideal.joint_error_rad)) < 1e-6
+    assert np.max(np.abs(fed.com_true_m - ideal.com_true_m)) < 1e-6
+
+
+def _elbow_onset(desc, traj: RobotTrajectory, delay_ms: float) -> float:
+    return _onset_s(simulate(desc, traj, SimSettings(hold_s=0.2, delay_ms=delay_ms)), traj, "l_elbow",
+                    SMALL_STEP_RAD)
+
+
+# Small enough that no torque saturates (kp 300, force limit 40 N m, the velocity lead included):
+# the response is then linear and a fractional delay blends like the torque itself.
+SMALL_STEP_RAD = -0.005
+
+
+@pytest.fixture(scope="module")
+def small_elbow_step(desc) -> RobotTrajectory:
+    return elbow_step(desc, step_rad=SMALL_STEP_RAD)
+
+
+@pytest.fixture(scope="module")
+def elbow_onsets(desc, small_elbow_step) -> dict[float, float]:
+    return {d: _elbow_onset(desc, small_elbow_step, d) for d in (0.0, 4.0, 5.0, 6.0)}
+
+
+def test_actuation_delay_shifts_the_joint_response(elbow_onsets):
+    assert elbow_onsets[4.0] - elbow_onsets[0.0] == pytest.approx(0.004, abs=0.0005)
+    assert elbow_onsets[6.0] - elbow_onsets[0.0] == pytest.approx(0.006, abs=0.0005)
+
+
+def test_fractional_delay_lies_between_its_neighbouring_steps(elbow_onsets):
+    """5 ms at a 2 ms step: the blend of the torques 2 and 3 steps old."""
+    lag4, lag5, lag6 = elbow_onsets[4.0], elbow_onsets[5.0], elbow_onsets[6.0]
+    assert lag4 < lag5 < lag6
+    assert lag5 == pytest.approx((lag4 + lag6) / 2, abs=0.0006)
+
+
+def test_noise_is_seeded(desc, elbow_traj):
+    runs = [simulate(desc, elbow_traj, SimSettings(hold_s=0.2, noise=1.0, seed=s)) for s in (3, 3, 4)]
+    np.testing.assert_array_equal(runs[0].joint_error_rad, runs[1].joint_error_rad)
+    diff = np.max(np.abs(runs[0].joint_error_rad - runs[2].joint_error_rad))
+    assert diff > 1e-5
+    ideal = simulate(desc, elbow_traj, SimSettings(hold_s=0.2))
+    # At noise 1 the PD's own tracking error stays of the order of the noise, not larger.
+    assert np.max(np.abs(runs[0].joint_error_rad - ideal.joint_error_rad)) < 0.05
+
+
+@pytest.mark.parametrize("field, value", [("delay_ms", -1.0), ("noise", -0.5), ("noise", float("nan")),
+                                          ("seed", -1), ("seed", 1.5)])
+def test_bad_delay_noise_or_seed_is_an_input_error(desc, elbow_traj, field, value):
+    from solvers.errors import InputError
+
+    with pytest.raises(InputError, match=field):
+        simulate(desc, elbow_traj, SimSettings(**{field: value}))
+
+
+def test_cop_inside_fraction_is_one_standing_still(desc):
+    r = simulate(desc, standing_lean(desc, 0.0, 0.0, 2.0), SimSettings(hold_s=0.0), chair=OUT_OF_THE_WAY_CHAIR)
+    assert not r.fell, r.summary()
+    assert r.seat_off_s == 0.0  # the chair is never touched
+    assert r.summary()["cop_inside_1cm_fraction"] == 1.0
+
+
+def test_cop_inside_fraction_drops_when_the_com_is_pushed_to_the_toes(desc):
+    # The COM ends 5 cm behind the toe edge; the PD's compliance carries it onto the toes.
+    r = simulate(desc, standing_lean(desc, 0.07, 1.0, 1.0), SimSettings(hold_s=0.0), chair=OUT_OF_THE_WAY_CHAIR)
+    assert not r.fell, r.summary()
+    f = r.cop_inside_1cm_fraction
+    assert f is not None and 0.0 <= f < 0.6
+    late = np.isfinite(r.margin_m) & (r.time_s > 1.5)
+    assert np.median(r.margin_m[late]) < 0.01
+
+
+def test_cop_inside_fraction_is_a_fraction_or_none(desc, squat_rise_result):
+    f = squat_rise_result.summary()["cop_inside_1cm_fraction"]
+    assert f is not None and 0.0 <= f <= 1.0
+    seated = simulate(desc, sitting_hold(desc), SimSettings(hold_s=0.2))
+    assert seated.summary()["cop_inside_1cm_fraction"] is None  # never left the seat
+
+
+def test_cop_inside_fraction_is_none_after_a_fall(desc):
+    r = simulate(desc, rise_from_squat(desc, com_x_offset_m=-0.20), SimSettings(hold_s=1.0),
+                 chair=OUT_OF_THE_WAY_CHAIR)
+    assert r.fell and r.cop_inside_1cm_fraction is None
+
+
+def test_cli_simulate_takes_delay_noise_and_seed(tmp_path, desc, capsys):
+    from studio.cli import main
+
+    npz = tmp_path / "traj.npz"
+    np.savez(npz, **elbow_step(desc).arrays())
+    outs = []
+    for extra in ([], ["--delay-ms", "10", "--noise", "1", "--seed", "2"]):
+        assert main(["simulate", str(npz), "--json", "--no-progress", *extra]) == 0
+        outs.append(json.loads(capsys.readouterr().out.strip().splitlines()[-1]))
+    assert "cop_inside_1cm_fraction" in outs[0]
+    assert outs[0]["com_track_rms_m"] != outs[1]["com_track_rms_m"]
+    assert main(["simulate", str(npz), "--json", "--delay-ms", "-3"]) == 2
