@@ -6,6 +6,8 @@
 Prints realtime factors (simulated seconds per wall second) and the ratio playback / bare. The
 playback figure is what ``simulate`` reports as ``realtime_factor`` (stepping with recording of
 every sensor at every step); the post-run analysis (COP, margins, FK COM estimates) is timed apart.
+The PD on delayed or noisy measurements steps in Python (one ``mj_step`` per step); its figure is
+measured with ``--noise`` (default 1) so that the run does not stop early at a fall.
 """
 from __future__ import annotations
 
@@ -87,11 +89,15 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--trajectory", type=Path, default=None)
     ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--noise", type=float, default=1.0, help="noise of the delayed/noisy-PD run")
+    ap.add_argument("--delay-ms", type=float, default=0.0, help="delay of the delayed/noisy-PD run")
     args = ap.parse_args()
     desc = load_robot("cb")
     traj, source = pick_trajectory(desc, args.trajectory)
-    runs, totals, bare_py_runs, bare_c_runs = [], [], [], []
+    runs, totals, bare_py_runs, bare_c_runs, fb_runs = [], [], [], [], []
     result = None
+    fb_settings = SimSettings(noise=args.noise, delay_ms=args.delay_ms)
+    fb_result = None
     # Interleaved, so load from other processes on this 2-core machine hits both sides alike.
     for _ in range(args.repeats):
         t0 = time.perf_counter()
@@ -100,6 +106,8 @@ def main() -> int:
         runs.append(result.realtime_factor)
         bare_py_runs.append(bare_step_rtf(desc, traj, result.duration_s, True))
         bare_c_runs.append(bare_step_rtf(desc, traj, result.duration_s, False))
+        fb_result = simulate(desc, traj, fb_settings)
+        fb_runs.append(fb_result.realtime_factor)
     sim_s = result.duration_s
     bare_py = statistics.median(bare_py_runs)
     bare_c = statistics.median(bare_c_runs)
@@ -115,6 +123,10 @@ def main() -> int:
         "bare_mj_step_nstep_rtf": round(bare_c, 1),
         "ratio_vs_python_loop": round(rtf / bare_py, 2),
         "ratio_vs_nstep": round(rtf / bare_c, 2),
+        "delayed_noisy_pd": {"noise": args.noise, "delay_ms": args.delay_ms,
+                             "realtime_factor": round(statistics.median(fb_runs), 1),
+                             "simulated_s": round(fb_result.duration_s, 3),
+                             "outcome": fb_result.summary()},
         "target": "realtime_factor >= 20, ratio >= 0.8",
     }
     print(f"trajectory: {source}")
@@ -122,6 +134,8 @@ def main() -> int:
     print(f"playback with recording: {rtf:6.1f}x real time  (incl. post-run analysis {out['realtime_factor_incl_analysis']:.1f}x)")
     print(f"bare mj_step (python loop): {bare_py:6.1f}x   ratio {out['ratio_vs_python_loop']:.2f}")
     print(f"bare mj_step (nstep, in C): {bare_c:6.1f}x   ratio {out['ratio_vs_nstep']:.2f}")
+    print(f"PD with noise {args.noise:g}, delay {args.delay_ms:g} ms (Python stepping): "
+          f"{out['delayed_noisy_pd']['realtime_factor']:6.1f}x")
     print(json.dumps(out))
     return 0
 
