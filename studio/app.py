@@ -220,6 +220,10 @@ class Studio:
     def drain_warnings(self) -> None:
         with self.state.lock:
             warnings, self.state.warnings = self.state.warnings, []
+            errors, self.state.errors = self.state.errors, []
+        for e in dict.fromkeys(errors):
+            self.notify(None, "Error", e, "error")
+            self.set_status(f"error: {e}")
         for w in dict.fromkeys(warnings):
             self.notify(None, "Note", w, "warn")
 
@@ -312,6 +316,8 @@ class Studio:
         self.jobs.cancel()
         self._saver.shutdown(wait=True)
         self.server.stop()
+        self.jobs.wait(10)
+        self.state.close()
 
 
 def _short(path: Path) -> str:

@@ -13,11 +13,14 @@ No numerics live here: every computation is a call into ``solvers/``.
 """
 from __future__ import annotations
 
+import hashlib
 import logging
+import re
 import shutil
 import tempfile
 import threading
-from dataclasses import dataclass, field
+import weakref
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Callable
 
@@ -33,6 +36,13 @@ ASSETS_DIR = PROJECT_ROOT / "assets"
 SESSIONS_DIR = PROJECT_ROOT / "sessions"
 CLIPS_DIR = ASSETS_DIR / "clips"
 DEFAULT_CLIP = CLIPS_DIR / "sts_natural.c3d"
+# What the studio writes on the user's behalf lives here (gitignored), never in assets/: the shipped
+# robot files change only through `sts-studio build-robot` / `sts-studio identify`.
+USER_DIR = SESSIONS_DIR / "user"
+# Uploads kept for saved sessions, one file per content (name-<sha256 prefix>.ext).
+SAVED_CLIPS_DIR = SESSIONS_DIR / "clips"
+# Sessions that ship with the project open read-only: saving one writes a copy.
+EXAMPLE_SESSION_RE = re.compile(r"^example_[A-Za-z0-9_-]+\.json$")
 # A motion-capture file of a single rise is a few MB; 50 MB leaves room for long multi-rise sessions.
 MAX_UPLOAD_BYTES = 50 * 1024 * 1024
 UPLOAD_SUFFIXES = (".c3d", ".trc", ".mot")
@@ -82,10 +92,19 @@ class StudioState:
     """Shared session state. Call the setters from any thread; they serialise on ``lock``."""
 
     def __init__(self, robot_id: str = "cb", upload_dir: Path | None = None) -> None:
+        from solvers.mujoco_log import route_mujoco_log
+
+        route_mujoco_log()  # MuJoCo warnings to the server log, not a MUJOCO_LOG.TXT in the cwd
         self.lock = threading.RLock()
         self.desc: RobotDescription = load_robot(robot_id)
         self.posture = self.desc.sitting_posture()
-        self.upload_dir = upload_dir or Path(tempfile.mkdtemp(prefix="sts-studio-uploads-"))
+        if upload_dir is None:
+            upload_dir = Path(tempfile.mkdtemp(prefix="sts-studio-uploads-"))
+            # Our own temp folder goes with us: on close(), or at exit if nobody closed us.
+            self._remove_uploads = weakref.finalize(self, shutil.rmtree, upload_dir, True)
+        else:
+            self._remove_uploads = None
+        self.upload_dir = upload_dir
         self.uploaded: set[Path] = set()
 
         # Settings: what a session file saves.
@@ -113,10 +132,16 @@ class StudioState:
         self.identification: Any = None
         self.last_report: Any = None  # FrameReport of the last interactive solve
         self.warnings: list[str] = []  # things the user should know, drained by the app
+        self.errors: list[str] = []  # failures the user must see (drained as error notifications)
+        self.ik_error: str | None = None  # why the IK could not be built on this alignment
+        # Why a loaded session's saved results were not used (a refused or stale sidecar), if so.
+        self.results_refused: str | None = None
 
         self.frame = 0
         self.dirty = False
         self.session_path: Path | None = None
+        # A shipped example: Save writes a copy instead of changing a tracked file.
+        self.read_only = False
         # Bumped whenever the clip/human/alignment/retargeter change, so a long job that started
         # on an older pipeline does not commit a result that no longer matches the settings.
         self.generation = 0
@@ -202,10 +227,18 @@ class StudioState:
                              f"{MAX_UPLOAD_BYTES / 1e6:.0f} MB limit")
         if not content:
             raise InputError(f"upload {safe}: the file is empty")
-        target = self.upload_dir / safe
+        # One folder per content: a second upload of the same name never replaces the clip in use.
+        target = self.upload_dir / hashlib.sha256(content).hexdigest()[:16] / safe
+        target.parent.mkdir(parents=True, exist_ok=True)
         target.write_bytes(content)
         self.uploaded.add(target)
         return target
+
+    def close(self) -> None:
+        """Delete the upload folder this state created (saved sessions keep their own copies)."""
+        if self._remove_uploads is not None:
+            self._remove_uploads()
+        self.uploaded.clear()
 
     def load_clip(self, path: Path, mot_path: Path | None = None, rise_index: int | None = None,
                   progress: Progress | None = None) -> None:
@@ -239,7 +272,8 @@ class StudioState:
         self.rebuild_alignment()
         with self.lock:
             # A freshly opened clip is a new, untouched session: nothing to save yet.
-            self.session_path, self.dirty = None, False
+            self.session_path, self.dirty, self.read_only = None, False, False
+            self.results_refused = None
         report(4, 4)
 
     def select_rise(self, rise_index: int) -> None:
@@ -279,33 +313,31 @@ class StudioState:
             if self.retargeter_busy:
                 raise InputError("the clip is being solved; cancel it before changing the alignment")
             self._invalidate_alignment()
-            try:
-                from solvers.alignment import align
-            except ImportError:
-                log.warning("solvers.alignment is not available yet; showing the unaligned clip")
-                return
+            from solvers.alignment import align
+
             self.alignment = align(self.clip, self.human, self.desc, self.alignment_settings)
             self.retargeter = self._make_retargeter()
             self.dirty = True
 
     def _make_retargeter(self) -> Any:
-        """Build the IK on the current alignment; a failure leaves the studio usable without it."""
+        """Build the IK on the current alignment; a failure is an error the user sees, and leaves
+        the studio usable without the IK (``ik_error`` says why)."""
         try:
-            return self._new_retargeter()
+            retargeter = self._new_retargeter()
         except InputError:
             raise
         except Exception as exc:  # noqa: BLE001 - e.g. placo's QPError on an impossible alignment
             log.exception("building the IK failed")
-            self.warnings.append(f"the IK could not be set up on this alignment "
-                                 f"({type(exc).__name__}: {exc}); try another sitting frame or scale")
+            self.ik_error = f"{type(exc).__name__}: {exc}"
+            self.errors.append(f"the IK could not be set up on this alignment ({self.ik_error}); "
+                               "try another sitting frame or scale")
             return None
+        self.ik_error = None
+        return retargeter
 
     def _new_retargeter(self) -> Any:
-        try:
-            from solvers.retarget import Retargeter
-        except ImportError:
-            log.warning("solvers.retarget is not available yet")
-            return None
+        from solvers.retarget import Retargeter
+
         if self.ik_settings.mass_model == "identified" and not self.desc.identified_urdf_path.exists():
             # The studio must open on a fresh checkout; plan with CAD until an identification runs.
             self.warnings.append("no identified mass model yet: the IK plans with the CAD model; "
@@ -342,7 +374,8 @@ class StudioState:
         if self.retargeter_busy:
             raise InputError("the clip is being solved; the setting applies when it finishes")
         if self.retargeter is None:
-            raise InputError("the IK is not ready yet (no clip, or the solver is still loading)")
+            why = f": {self.ik_error}" if self.ik_error else " (no clip, or the solver is still loading)"
+            raise InputError(f"the IK is not ready{why}")
         return self.retargeter
 
     def set_weight(self, key: str, weight: float) -> Any:
@@ -449,6 +482,7 @@ class StudioState:
             self.retarget_summary = dict(result.summary())
             self.support_polygon = getattr(result, "support_polygon", None)
             self._invalidate_sim()
+            self.results_refused = None
             self.dirty = True
         return result
 
@@ -474,8 +508,9 @@ class StudioState:
             if self.trajectory is None:
                 raise InputError("solve the clip first: there is no trajectory to send to MuJoCo")
             trajectory, settings, generation = self.trajectory, self.sim_settings, self.generation
-        result = simulate(self.desc, trajectory, settings, chair=chair_from_posture(self.posture),
-                          progress=progress, cancel=cancel)
+        # The session's chair (fixed or free), as `sts-studio simulate` plays the same session.
+        chair = chair_from_posture(self.posture, fixed=settings.chair_fixed)
+        result = simulate(self.desc, trajectory, settings, chair=chair, progress=progress, cancel=cancel)
         if cancel.is_set():
             return None
         from solvers.session import Session, attach_sim_result
@@ -489,14 +524,26 @@ class StudioState:
             self.dirty = True
         return result
 
+    def user_robot_dir(self) -> Path:
+        return USER_DIR / "robots" / self.desc.robot_id
+
     def identify(self, progress: Progress, cancel: threading.Event) -> Any:
-        from solvers.identification import run_identification, write_identified_urdf
+        """Re-identify the mass model into the user area and plan with it from now on.
+
+        The shipped ``assets/robots/<id>/`` files are never written here (they are tracked and the
+        example sessions record their hash); ``sts-studio identify`` is the explicit way to change them.
+        """
+        from solvers.identification import run_identification, write_identification_json, write_identified_urdf
 
         result = run_identification(self.desc, progress=progress, cancel=cancel)
         if cancel.is_set():
             return None
-        write_identified_urdf(self.desc, result)
+        folder = self.user_robot_dir()
+        urdf = write_identified_urdf(self.desc, result, folder / Path(self.desc.identified_urdf_file).name)
+        write_identification_json(self.desc, result, folder / "identification.json")
         with self.lock:
+            # An absolute file name replaces the directory in RobotDescription's path join.
+            self.desc = replace(self.desc, identified_urdf_file=str(urdf.resolve()))
             self.identification = result
             if self.ik_settings.mass_model == "identified" and self.alignment is not None:
                 self.generation += 1
@@ -529,10 +576,15 @@ class StudioState:
                 raise InputError("there is nothing to save: no clip is loaded")
             clip_file = self._persistent_clip_path(self.clip_path)
             mot = self._persistent_clip_path(self.mot_path) if self.mot_path else None
+            try:
+                model_sha = sha256_file(self.desc.urdf_for(self.ik_settings.mass_model))
+            except (InputError, OSError):
+                model_sha = ""
             return Session(
                 clip_path=clip_ref(clip_file), clip_sha256=sha256_file(clip_file),
                 rise_index=self.rise_index, mot_path=clip_ref(mot) if mot else None,
-                robot_id=self.desc.robot_id,
+                mot_sha256=sha256_file(mot) if mot else "",
+                robot_id=self.desc.robot_id, robot_model_sha256=model_sha,
                 alignment_settings=AlignmentSettings.from_json(self.alignment_settings.to_json()),
                 alignment=_plain_alignment(self.alignment),
                 ik_settings=IKSettings.from_json(self.ik_settings.to_json()),
@@ -543,25 +595,42 @@ class StudioState:
 
     def _persistent_clip_path(self, path: Path) -> Path:
         # An upload lives in a temp folder that dies with the server; a saved session must keep
-        # pointing at its clip, so uploads are copied next to the sessions first.
+        # pointing at its clip, so uploads are copied next to the sessions first. The copy is named
+        # by content: an upload of the same name must never change an older session's clip.
         if path.resolve() in {u.resolve() for u in self.uploaded}:
-            keep = SESSIONS_DIR / "clips" / path.name
+            from solvers.session import sha256_file
+
+            digest = sha256_file(path)[:16]
+            keep = SAVED_CLIPS_DIR / f"{path.stem}-{digest}{path.suffix}"
             keep.parent.mkdir(parents=True, exist_ok=True)
-            if not keep.exists() or keep.read_bytes() != path.read_bytes():
-                shutil.copyfile(path, keep)
+            if not keep.exists() or sha256_file(keep)[:16] != digest:
+                tmp = keep.with_name(f".{keep.name}.tmp")
+                shutil.copyfile(path, tmp)
+                tmp.replace(keep)
             return keep
         return path
+
+    def is_example(self, path: Path) -> bool:
+        """A session that ships with the project (``sessions/example_*.json``)."""
+        try:
+            real = Path(path).resolve()
+        except OSError:
+            return False
+        return real.parent == SESSIONS_DIR.resolve() and bool(EXAMPLE_SESSION_RE.match(real.name))
 
     def save(self, path: Path) -> Path:
         from solvers.session import save_session
 
         path = self.check_path(path)
+        if self.is_example(path):
+            raise InputError(f"{path.name} is an example that ships with the project and opens read-only; "
+                             "type a new name and press Save as")
         session = self.to_session(name=path.stem)
         with self.lock:
             revision_saved = (self.generation, id(self.trajectory), id(self.sim_result))
         out = save_session(session, path)
         with self.lock:
-            self.session_path = out
+            self.session_path, self.read_only = out, False
             # Only clear the dirty marker if nothing changed while the file was being written.
             if revision_saved == (self.generation, id(self.trajectory), id(self.sim_result)):
                 self.dirty = False
@@ -571,11 +640,14 @@ class StudioState:
         """Load a session file: settings first, then the clip, then the saved arrays if valid."""
         from solvers.session import load_session, resolve_clip_path
 
+        from solvers.session import check_frames_against_clip
+
         path = self.check_path(path)
         session = load_session(path, allowed_roots=(SESSIONS_DIR, ASSETS_DIR))
         clip_file = resolve_clip_path(session.clip_path)
         mot = resolve_clip_path(session.mot_path, "clip.mot_path") if session.mot_path else None
         self.load_clip(clip_file, mot, session.rise_index, progress=progress)
+        check_frames_against_clip(session, self.n_frames)
         with self.lock:
             self.alignment_settings = session.alignment_settings
             self.ik_settings = session.ik_settings
@@ -594,7 +666,13 @@ class StudioState:
                 self.sim_traces, self.sim_summary = dict(session.sim_traces), session.sim_summary
             elif session.needs_recompute:
                 warnings.append("saved results are stale or missing: press Solve clip to recompute")
+                refused = [w for w in session.warnings if w.startswith("sidecar")]
+                self.results_refused = refused[0] if refused else "the saved results are stale or missing"
             self.session_path = path
+            self.read_only = self.is_example(path)
+            if self.read_only:
+                warnings.append(f"{path.name} ships with the project and opens read-only: "
+                                "Save writes a copy under the name you give (Save as)")
             self.dirty = False
         return warnings
 
@@ -697,10 +775,8 @@ class StudioState:
 
 
 def _count_rises(clip: Any) -> int:
-    try:
-        from solvers.events import split_rises
-    except ImportError:
-        return 1
+    from solvers.events import split_rises
+
     try:
         return max(1, len(split_rises(clip)))
     except InputError:
@@ -708,11 +784,8 @@ def _count_rises(clip: Any) -> int:
 
 
 def _estimate_human(clip: Any) -> Any:
-    try:
-        from solvers.human_model import estimate_human
-    except ImportError:
-        log.warning("solvers.human_model is not available yet; drawing markers only")
-        return None
+    from solvers.human_model import estimate_human
+
     return estimate_human(clip)
 
 

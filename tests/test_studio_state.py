@@ -2,6 +2,7 @@
 rebuilds, uploads and paths a browser may name, concurrent tabs, and sessions."""
 from __future__ import annotations
 
+import hashlib
 import socket
 import threading
 import time
@@ -13,10 +14,13 @@ import pytest
 from solvers.errors import InputError, StudioError
 from studio.state import ASSETS_DIR, DEFAULT_CLIP, MAX_UPLOAD_BYTES, SESSIONS_DIR, StudioState
 
+from test_session import fake_trajectory  # tests/ is on sys.path under pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 SESSION_NAME = "tmp_state_test"
 
-pytestmark = pytest.mark.skipif(not DEFAULT_CLIP.exists(), reason=f"{DEFAULT_CLIP} not generated yet")
+# The built-in clip ships with the project: without it the studio cannot start, which is a failure.
+assert DEFAULT_CLIP.exists(), f"{DEFAULT_CLIP} is missing; run 'sts-studio demo'"
 
 
 def free_port() -> int:
@@ -81,8 +85,7 @@ def test_changing_the_alignment_rebuilds_only_what_depends_on_it(loaded):
 
 
 def test_a_weight_change_re_solves_the_current_frame(loaded):
-    if loaded.retargeter is None:
-        pytest.skip("the IK could not be built on this alignment")
+    assert loaded.retargeter is not None, f"the IK could not be built: {loaded.ik_error}"
     loaded.set_frame(30)
     report = loaded.set_weight("arms", 3.0)
     assert report.frame == 30
@@ -113,7 +116,7 @@ def test_uploads_are_checked(loaded, name, content, message):
     if message is None:
         # Folders in the name are dropped: the file lands in the upload folder, nowhere else.
         path = loaded.accept_upload(name, content)
-        assert path.parent == loaded.upload_dir and path.name == "evil.c3d"
+        assert path.parent.parent == loaded.upload_dir and path.name == "evil.c3d"
         return
     with pytest.raises(InputError, match=message):
         loaded.accept_upload(name, content)
@@ -238,3 +241,198 @@ def test_an_uploaded_multi_rise_recording_offers_its_rises(real_data):
     assert state.rise_index == 2 and state.full_clip is full
     assert state.clip.n_frames < full.n_frames
     assert state.check_path(state.clip_path) == state.clip_path  # an upload may be opened again
+
+
+# ----------------------------------------------------------------------------------------------
+# Reliability: errors are seen, tracked files stay untouched, nothing is left behind
+
+
+def test_a_broken_ik_build_is_an_error_the_user_sees_and_the_studio_stays_usable(loaded, monkeypatch):
+    import solvers.retarget
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("QPError: infeasible")
+
+    monkeypatch.setattr(solvers.retarget, "Retargeter", broken)
+    loaded.errors.clear()
+    loaded.set_scale(0.95)
+    assert loaded.retargeter is None and loaded.alignment is not None
+    assert any("IK could not be set up" in e and "infeasible" in e for e in loaded.errors), loaded.errors
+    with pytest.raises(InputError, match="infeasible"):
+        loaded.step()
+    loaded.set_frame(5)  # still usable: scrubbing, drawing
+    assert loaded.frame_view().markers is not None
+    monkeypatch.undo()
+    loaded.set_scale(None)
+    loaded.errors.clear()
+    assert loaded.retargeter is not None
+
+
+def test_the_app_shows_state_errors_as_error_notifications(app):
+    app.state.errors.append("the IK could not be set up (boom)")
+    app.drain_warnings()
+    assert ("Error", "the IK could not be set up (boom)", "error") in app.notes
+
+
+def test_the_studio_simulates_with_the_sessions_chair(loaded, monkeypatch):
+    """It used a fixed chair whatever SimSettings.chair_fixed said, unlike `sts-studio simulate`."""
+    import solvers.simulation
+
+    seen = {}
+
+    class Stop(Exception):
+        pass
+
+    def spy(desc, trajectory, settings, chair=None, **kw):
+        seen["chair_fixed"], seen["settings_fixed"] = chair.fixed if chair else None, settings.chair_fixed
+        raise Stop
+
+    monkeypatch.setattr(solvers.simulation, "simulate", spy)
+    monkeypatch.setattr(loaded, "trajectory", object())
+    for fixed in (False, True):
+        monkeypatch.setattr(loaded, "sim_settings", type(loaded.sim_settings)(chair_fixed=fixed))
+        with pytest.raises(Stop):
+            loaded.simulate(lambda d, t: None, threading.Event())
+        assert seen == {"chair_fixed": fixed, "settings_fixed": fixed}
+
+
+def _tracked_status() -> str:
+    import subprocess
+
+    return subprocess.run(["git", "status", "--porcelain", "--", "assets", "sessions"], cwd=ROOT,
+                          capture_output=True, text=True, check=True).stdout
+
+
+@pytest.mark.slow
+def test_re_running_the_identification_changes_no_tracked_file_and_the_ik_uses_the_new_model():
+    from studio.state import USER_DIR
+
+    before = _tracked_status()
+    shipped = {p.name: p.read_bytes() for p in (ROOT / "assets" / "robots" / "cb").glob("*.*")}
+    state = StudioState()
+    state.load_clip(DEFAULT_CLIP)
+    try:
+        result = state.identify(lambda d, t: None, threading.Event())
+        assert result is not None
+        assert _tracked_status() == before
+        assert {p.name: p.read_bytes() for p in (ROOT / "assets" / "robots" / "cb").glob("*.*")} == shipped
+        user_urdf = state.desc.identified_urdf_path
+        assert user_urdf.is_file() and user_urdf.resolve().is_relative_to(USER_DIR.resolve())
+        assert (user_urdf.parent / "identification.json").is_file()
+        # The session now plans with the re-identified model.
+        assert state.ik_settings.mass_model == "identified"
+        assert state.retargeter is not None and state.retargeter.desc.identified_urdf_path == user_urdf
+        assert state.identification_summary()["n_postures"] == result.summary()["n_postures"]
+        assert "sessions/user/" in _git_ignored(user_urdf)
+    finally:
+        state.close()
+
+
+def _git_ignored(path: Path) -> str:
+    import subprocess
+
+    return subprocess.run(["git", "check-ignore", "-v", str(path)], cwd=ROOT, capture_output=True,
+                          text=True).stdout
+
+
+def test_an_example_session_opens_read_only_and_save_writes_a_copy(app):
+    example = SESSIONS_DIR / "example_natural.json"
+    before = example.read_bytes(), example.with_suffix(".npz").read_bytes()
+    copy = SESSIONS_DIR / "my_example_natural.json"
+    try:
+        app.open_session(example, None)
+        wait_idle(app)
+        assert app.state.read_only and app.state.session_path == example
+        assert any("read-only" in body for _, body, _ in app.notes), app.notes
+        with pytest.raises(InputError, match="read-only"):
+            app.state.save(example)
+        app.session_panel._save(None, as_new=False)  # the Save button
+        t0 = time.monotonic()
+        while not copy.exists() or app.state.read_only:
+            assert time.monotonic() - t0 < 30, f"the copy was never saved: {app.notes[-3:]}"
+            time.sleep(0.05)
+        assert (example.read_bytes(), example.with_suffix(".npz").read_bytes()) == before
+        app.session_panel.name.value = "example_natural"  # Save as onto the example: refused
+        assert app.guarded("Save as", lambda: app.session_panel._save(None, as_new=True)) is None
+        assert app.notes[-1][2] == "error" and "read-only" in app.notes[-1][1]
+        assert example.read_bytes() == before[0]
+    finally:
+        for suffix in (".json", ".npz", ".bak"):
+            copy.with_suffix(suffix).unlink(missing_ok=True)
+
+
+def test_uploads_of_the_same_name_never_overwrite_each_other(tmp_path):
+    from solvers.session import load_session, resolve_clip_path
+
+    state = StudioState(upload_dir=tmp_path / "uploads")
+    clip = DEFAULT_CLIP.read_bytes()
+    first = state.accept_upload("take.c3d", clip)
+    state.load_clip(first)
+    names = []
+    try:
+        s1 = state.save(SESSIONS_DIR / f"{SESSION_NAME}_a.json")
+        names.append(s1)
+        # A different recording with the same file name: the elderly clip.
+        second = state.accept_upload("take.c3d", (DEFAULT_CLIP.parent / "sts_elderly.c3d").read_bytes())
+        assert second != first and first.read_bytes() == clip
+        state.load_clip(second)
+        s2 = state.save(SESSIONS_DIR / f"{SESSION_NAME}_b.json")
+        names.append(s2)
+        a, b = (load_session(p) for p in (s1, s2))
+        assert a.clip_path != b.clip_path and not a.warnings and not b.warnings, (a.warnings, b.warnings)
+        assert resolve_clip_path(a.clip_path).read_bytes() == clip
+    finally:
+        for p in names:
+            for suffix in (".json", ".npz", ".bak"):
+                p.with_suffix(suffix).unlink(missing_ok=True)
+        for data in (clip, (DEFAULT_CLIP.parent / "sts_elderly.c3d").read_bytes()):
+            digest = hashlib.sha256(data).hexdigest()[:16]
+            (SESSIONS_DIR / "clips" / f"take-{digest}.c3d").unlink(missing_ok=True)
+
+
+def test_the_upload_folder_is_deleted_when_the_studio_stops():
+    from studio.app import Studio
+
+    studio = Studio(port=free_port())
+    assert studio.ready.wait(60)
+    studio.jobs.wait(60)
+    upload = studio.state.accept_upload("x.trc", b"some bytes")
+    folder = studio.state.upload_dir
+    assert upload.is_file()
+    studio.stop()
+    assert not folder.exists()
+
+
+def test_a_session_with_a_nan_sidecar_cannot_reach_mujoco_and_the_server_survives(app):
+    import json
+
+    from solvers.session import sha256_file
+
+    src = SESSIONS_DIR / "example_natural.json"
+    path = SESSIONS_DIR / f"{SESSION_NAME}.json"
+    arrays = dict(np.load(src.with_suffix(".npz")))
+    arrays["traj_joints_rad"][10, 3] = np.nan
+    arrays["traj_base_quat_wxyz"][20] = 0.0
+    np.savez(path.with_suffix(".npz"), **arrays)
+    doc = json.loads(src.read_text())
+    doc["results"]["sidecar_sha256"] = sha256_file(path.with_suffix(".npz"))
+    path.write_text(json.dumps(doc))
+    app.open_session(path, None)
+    wait_idle(app)
+    assert app.state.trajectory is None  # the NaN arrays were not taken
+    assert any("joints_rad" in body for _, body, _ in app.notes), app.notes
+    app.sim_panel._send(None)
+    wait_idle(app)
+    title, body, kind = app.notes[-1]
+    assert kind == "error" and "joints_rad at frame 10" in body, app.notes[-3:]
+    assert "cannot send to MuJoCo" in app.status.content
+    # Even a bad trajectory that got past loading stops at the simulation's gate, as a notification.
+    bad = fake_trajectory(joints=("l_knee",))
+    bad.base_quat_wxyz[3] = 0.0
+    app.state.trajectory = bad
+    app.sim_panel._send(None)
+    wait_idle(app)
+    title, body, kind = app.notes[-1]
+    assert kind == "error" and "base_quat_wxyz at frame 3" in body, app.notes[-3:]
+    app.timeline.goto(12)  # the server still answers
+    assert app.state.frame == 12

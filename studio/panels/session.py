@@ -1,5 +1,6 @@
 """Session: save, save-as and load under sessions/, with a dirty marker. Saving runs on its own
-thread, so the page never waits on the disk."""
+thread, so the page never waits on the disk. The shipped examples open read-only: Save then writes
+a copy under the name in the Name box (it becomes Save as), never the tracked example file."""
 from __future__ import annotations
 
 import re
@@ -20,6 +21,7 @@ NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,80}$")
 class SessionPanel:
     def __init__(self, app: Studio) -> None:
         self.app = app
+        self._named_for: Path | None = None  # the read-only example the Name box was proposed for
         gui = app.server.gui
         self.marker = gui.add_markdown("_no session file_")
         self.name = gui.add_text("Name", "my_session", hint="letters, digits, '_', '-' and '.'")
@@ -44,8 +46,15 @@ class SessionPanel:
         return SESSIONS_DIR / f"{name}.json"
 
     def _save(self, client: viser.ClientHandle | None, as_new: bool) -> None:
-        current = self.app.state.session_path
-        path = self._target() if (as_new or current is None) else current
+        state = self.app.state
+        current = state.session_path
+        path = self._target() if (as_new or current is None or state.read_only) else current
+        if state.is_example(path):
+            raise InputError(f"{path.name} ships with the project and opens read-only; "
+                             "type a new name and press Save as")
+        if state.read_only and not as_new and current is not None:
+            self.app.notify(client, "Saving a copy", f"{current.name} is a read-only example; "
+                            f"Save writes sessions/{path.name} instead (Save as)", "info")
         self.app.save_in_background(path, client)
 
     def _load(self, client: viser.ClientHandle | None) -> None:
@@ -59,8 +68,15 @@ class SessionPanel:
         state = self.app.state
         self.pick.options = self._sessions()
         where = f"`sessions/{state.session_path.name}`" if state.session_path else "not saved yet"
-        self.marker.content = ("● **unsaved changes** · " if state.dirty else "✓ saved · ") + where
-        if state.session_path is not None:
+        if state.read_only and state.session_path is not None:
+            self.marker.content = (f"🔒 {where} is a **read-only example** · Save writes a copy under "
+                                   "the name below")
+            if self._named_for != state.session_path:  # once per load: later typing is the user's
+                self.name.value = f"my_{state.session_path.stem}"
+                self._named_for = state.session_path
+        else:
+            self.marker.content = ("● **unsaved changes** · " if state.dirty else "✓ saved · ") + where
+        if state.session_path is not None and not state.read_only:
             self.name.value = state.session_path.stem
             if state.session_path.name in self.pick.options:
                 self.pick.value = state.session_path.name

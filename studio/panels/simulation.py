@@ -47,7 +47,14 @@ class SimulationPanel:
     def _send(self, client: viser.ClientHandle | None) -> None:
         state = self.app.state
         if state.trajectory is None:
-            self.app.notify(client, "Nothing to simulate", "solve the clip first", "warn")
+            if state.results_refused:
+                # A loaded session whose saved trajectory was refused (e.g. NaN joints, which would
+                # crash MuJoCo): say so, rather than a bare "nothing to simulate".
+                msg = f"{state.results_refused}; press Solve clip in the IK tab to recompute it"
+                self.app.notify(client, "Cannot send to MuJoCo", msg, "error")
+                self.app.set_status(f"cannot send to MuJoCo: {msg}")
+            else:
+                self.app.notify(client, "Nothing to simulate", "solve the clip first", "warn")
             return
 
         def done(result: Any, error: BaseException | None) -> None:
