@@ -32,7 +32,9 @@ def plot_com_cop_x(result: SimResult, path: Path | str, title: str = "") -> Path
         ax.plot(t, result.com_human_m[:, 0], color="0.5", lw=1.5, label="human COM")
     ax.plot(t, result.com_planned_m[:, 0], "--", color="tab:blue", lw=1.5, label="planned COM")
     ax.plot(t, result.com_true_m[:, 0], color="tab:blue", lw=2, label="simulated COM")
-    ax.plot(t, result.cop_m[:, 0], color="tab:red", lw=1, label="simulated COP")
+    inside = result.cop_inside_1cm_fraction
+    cop_label = "simulated COP" if inside is None else f"simulated COP (>= 1 cm inside {inside:.0%} of the stance)"
+    ax.plot(t, result.cop_m[:, 0], color="tab:red", lw=1, label=cop_label)
     if result.seat_off_s is not None:
         ax.axvline(result.seat_off_s, color="k", lw=1, label=f"seat-off {result.seat_off_s:.2f} s")
     ax.axvline(result.planned_seat_off_s, color="k", ls=":", lw=1, label="human seat-off")
@@ -40,7 +42,7 @@ def plot_com_cop_x(result: SimResult, path: Path | str, title: str = "") -> Path
         ax.axvline(result.fall_s, color="tab:red", ls="--", lw=1, label=f"fall ({result.fall_reason})")
     ax.set_xlabel("time (s)")
     ax.set_ylabel("x (m)")
-    ax.set_title(title or "COM and COP, forward direction (paper fig. 6)")
+    ax.set_title((title or "COM and COP, forward direction (paper fig. 6)") + _effects(result))
     return _finish(fig, ax, path)
 
 
@@ -64,6 +66,14 @@ def plot_sagittal_com(result: SimResult, path: Path | str, title: str = "") -> P
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_title(title or "COM path in the sagittal plane (paper fig. 7); dot: seat-off")
     return _finish(fig, ax, path)
+
+
+def _effects(result: SimResult) -> str:
+    """The real-robot effects the run was played with, for the title ("" for the ideal PD)."""
+    delay, noise = result.extra.get("delay_ms", 0.0), result.extra.get("noise", 0.0)
+    parts = ([f"delay {delay:g} ms"] if delay else []) + (
+        [f"noise {noise:g} (seed {result.extra.get('seed', 0)})"] if noise else [])
+    return f" [{', '.join(parts)}]" if parts else ""
 
 
 def _finish(fig, ax, path: Path | str) -> Path:

@@ -764,7 +764,8 @@ def _analyse(desc: RobotDescription, traj: RobotTrajectory, settings: SimSetting
         realtime_factor=float(duration / wall) if wall > 0 else float("inf"), duration_s=duration,
         wall_s=wall, identified_model=id_name, cancelled=cancelled, com_human_m=com_human,
         cop_inside_1cm_fraction=cop_inside,
-        extra={"not_standing_reason": not_standing},
+        extra={"not_standing_reason": not_standing, "delay_ms": float(settings.delay_ms),
+               "noise": float(settings.noise), "seed": int(settings.seed)},
     )
 
 
