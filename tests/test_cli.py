@@ -138,22 +138,17 @@ def test_export_in_process_returns_dict(saved_session: Path, tmp_path: Path, cap
 # The issue's end-to-end check: retarget to a session, then simulate it, both with --json.
 
 
-def _pipeline_ready() -> str | None:
-    try:
-        import solvers.retarget  # noqa: F401
-        import solvers.simulation  # noqa: F401
-    except Exception as exc:  # noqa: BLE001
-        return f"retarget/simulation not importable yet ({type(exc).__name__}: {exc})"
-    if not (PROJECT_ROOT / "assets" / "clips" / "sts_natural.c3d").exists():
-        return "assets/clips/sts_natural.c3d not generated yet"
-    return None
+def _require_pipeline() -> None:
+    """The pipeline ships with the project: an import error or a missing clip is a failure, not a skip."""
+    import solvers.retarget  # noqa: F401
+    import solvers.simulation  # noqa: F401
+
+    assert (PROJECT_ROOT / "assets" / "clips" / "sts_natural.c3d").exists(), "assets/clips/sts_natural.c3d is missing"
 
 
 @pytest.mark.slow
 def test_retarget_then_simulate_session_json() -> None:
-    reason = _pipeline_ready()
-    if reason:
-        pytest.skip(reason)
+    _require_pipeline()
     name = f"sessions/tmp_test_{uuid.uuid4().hex[:8]}.json"
     try:
         proc = run_cli("retarget", "assets/clips/sts_natural.c3d", "--session", name, "--json", timeout=600)
@@ -175,10 +170,9 @@ def test_retarget_then_simulate_session_json() -> None:
 
 @pytest.mark.slow
 def test_export_recomputes_when_the_sidecar_is_missing(tmp_path: Path) -> None:
-    reason = _pipeline_ready()
+    _require_pipeline()
     clip = round_trip_clip()
-    if reason or clip is None:
-        pytest.skip(reason or "no clip to retarget")
+    assert clip is not None, "no clip to retarget"
     from solvers.retarget import retarget_clip
     from solvers.settings import AlignmentSettings, IKSettings, SimSettings
 
@@ -294,3 +288,12 @@ def test_mujoco_warnings_go_to_stderr_not_a_log_file_in_the_working_directory(tm
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert "Nan, Inf or huge value in QVEL" in proc.stderr
     assert not (tmp_path / "MUJOCO_LOG.TXT").exists()
+
+
+def test_a_broken_pipeline_import_fails_instead_of_skipping(monkeypatch: pytest.MonkeyPatch) -> None:
+    import test_session
+
+    monkeypatch.setitem(sys.modules, "solvers.retarget", None)  # `import solvers.retarget` now raises
+    for require in (_require_pipeline, test_session._require_retarget):
+        with pytest.raises(ImportError):
+            require()

@@ -130,21 +130,16 @@ def test_clip_inside_project_is_stored_relative() -> None:
     assert S.clip_ref("/tmp/x.c3d").startswith("/")
 
 
-def _retarget_available() -> str | None:
-    try:
-        from solvers.retarget import retarget_clip  # noqa: F401
-    except Exception as exc:  # noqa: BLE001 - anything means "not landed yet"
-        return f"solvers.retarget not importable yet ({type(exc).__name__}: {exc})"
-    if round_trip_clip() is None:
-        return f"neither {NATURAL} nor {REAL_RISE} exists"
-    return None
+def _require_retarget() -> None:
+    """The retargeter ships with the project: an import error or a missing clip fails, never skips."""
+    from solvers.retarget import retarget_clip  # noqa: F401
+
+    assert round_trip_clip() is not None, f"neither {NATURAL} nor {REAL_RISE} exists"
 
 
 @pytest.mark.slow
 def test_retarget_save_load_rerun_matches_within_1e9(tmp_path: Path) -> None:
-    reason = _retarget_available()
-    if reason:
-        pytest.skip(reason)
+    _require_retarget()
     from solvers.retarget import retarget_clip
 
     # The round trip is about the file, not the mass model. CAD, because 'sts-studio identify' may

@@ -112,11 +112,11 @@ def squat_rise_result(desc, squat_rise) -> SimResult:
 @pytest.fixture(scope="session")
 def natural_trajectory():
     """The natural built-in clip retargeted once per session (identified model, COM hard)."""
-    retarget = pytest.importorskip("solvers.retarget")
-    if not NATURAL_CLIP.exists():
-        pytest.skip(f"built-in clip {NATURAL_CLIP} not generated yet")
-    if not load_robot("cb").identified_urdf_path.exists():
-        pytest.skip("identified mass model not generated yet")
+    # The clip and the identified model ship with the project; without them the suite must fail.
+    from solvers import retarget
+
+    assert NATURAL_CLIP.exists(), f"built-in clip {NATURAL_CLIP} is missing"
+    assert load_robot("cb").identified_urdf_path.exists(), "the shipped identified mass model is missing"
     return retarget.retarget_clip(NATURAL_CLIP).result.trajectory
 
 
@@ -141,8 +141,8 @@ def test_robot_rises_from_a_squat_and_stands(squat_rise_result):
     r = squat_rise_result
     assert r.stood_up, r.summary()
     assert not r.fell
-    # Until the identified model exists the IK plans on CAD masses, about 5 cm off the true COM.
-    assert r.com_track_rms_m < (0.03 if desc_has_identified() else 0.08)
+    assert desc_has_identified(), "the shipped identified mass model is missing"
+    assert r.com_track_rms_m < 0.03
     assert r.min_margin_m is not None and r.min_margin_m > 0.0
     assert r.duration_s == pytest.approx(1.5 + 1.0, abs=0.01)
 

@@ -52,6 +52,9 @@ class RobotModelPanel:
             s = self.app.state.identification_summary() or {}
             rms = s.get("rms_identified_m")
             body = f"COP RMS {100 * rms:.2f} cm (identified)" if isinstance(rms, (int, float)) else "done"
+            # The shipped model is tracked; a studio run lives in the user area (see StudioState.identify).
+            body += f"; the IK now plans with sessions/user/robots/{self.app.state.desc.robot_id}/ " \
+                    "(shipped model unchanged; `sts-studio identify` updates it)"
             self.app.notify(None, "Identification finished", body, "ok")
             self.app.set_status("identification finished")
 
