@@ -29,12 +29,13 @@ from typing import Callable
 import numpy as np
 import pinocchio as pin
 import placo
-from scipy.ndimage import gaussian_filter1d
 from scipy.signal import savgol_filter
 
 from solvers.alignment import Alignment, align, sitting_q
+from solvers.com_plan import ComPlan, ComPlanSettings, RobotSummary, SoleBox, plan_com
 from solvers.errors import InputError, SolverError
 from solvers.landmarks import GROUPS, LANDMARK_GROUP
+from solvers.lead_in import lead_in_needed_s, with_seated_lead_in
 from solvers.quat import xyzw_to_wxyz
 from solvers.robot import RobotDescription, load_robot
 from solvers.settings import COM_MODES, AlignmentSettings, IKSettings
@@ -45,21 +46,13 @@ SEAT_FRAME = "seat_contact"
 PASS1_COM_X_WEIGHT = 1e4
 SEAT_SOFT_WEIGHT = 1e4
 RETRY_COM_WEIGHT = 1e4
-COM_TARGET_SMOOTHING_S = 0.04
-BLEND_AFTER_SEAT_OFF_S = 0.35
 SEAT_PHASE_MARGIN_S = 0.15
 SEAT_PUSH_BAND_M = 0.002
 SEAT_PUSH_MEMORY = 0.99  # per solver iteration: the push fades over about 0.3 s
 SEAT_RELEASE_FLOOR = 1e-4  # the release ramp ends at SEAT_SOFT_WEIGHT * this
-PASS1_TRACK_Z = True  # the seat pass follows the human height changes too
 PELVIS_TILT_WEIGHT = 10.0
-# Where the planned COM is at seat-off, relative to the ankles. A person carries forward momentum
-# through seat-off that a PD-tracking robot cannot rely on, so the robot gets close to the ankle
-# (DESIGN.md); further forward than this, the faster plans fell forward in MuJoCo.
-SEAT_OFF_COM_AHEAD_OF_ANKLE_M = -0.01
+FIRST_SOLVE_VELOCITY_SHARE = 0.8
 MARKER_LOWPASS_HZ = 6.0  # the usual cut-off for sit-to-stand kinematics
-STAND_COM_BELOW_MAX_M = 0.015
-STAND_COM_AHEAD_OF_MIDFOOT_M = -0.02
 LIMIT_TOLERANCE_RAD = 1e-3
 DISTAL_JOINT_KEYS = ("shoulder", "elbow", "wrist", "neck")
 DISTAL_REGULARIZATION_GAIN = 10.0
@@ -97,6 +90,35 @@ class RetargetResult:
     seat_off_frame: int
     fps: float
     cancelled: bool = False
+    time_scale: float = 1.0
+    plan_feasible: bool | None = None  # None when the COM is off (no plan)
+    plan_reason: str = ""
+    planned_margin_min_m: float = float("nan")  # cart-table ZMP of the COM plan, after seat-off
+    lead_in_s: float = 0.0
+    joint_speed_ratio_max: float = float("nan")  # planned joint speed / URDF limit, worst frame
+
+    @property
+    def feasible(self) -> bool:
+        """The plan keeps the ZMP inside the soles, and the IK met it on every frame."""
+        return bool(self.plan_feasible) and not self.flagged_frames and \
+            self.joint_speed_ratio_max <= 1.0 + 1e-6
+
+    def verdict(self) -> str:
+        """One line a user reads before simulating."""
+        if self.plan_feasible is None:
+            return "no COM plan (markers only): nothing guarantees balance"
+        if self.feasible:
+            slow = "at the demonstration's speed" if self.time_scale == 1.0 else \
+                f"{self.time_scale:g}x slower than the demonstration"
+            return (f"feasible {slow}: planned ZMP at least {self.planned_margin_min_m * 100:.1f} cm "
+                    f"inside the feet after seat-off")
+        if not self.plan_feasible:
+            return f"infeasible: {self.plan_reason}"
+        if self.flagged_frames:
+            return (f"infeasible: the IK could not meet the COM plan on {len(self.flagged_frames)} "
+                    f"frame(s), first at frame {self.flagged_frames[0]}")
+        return (f"infeasible: planned joint speeds reach {self.joint_speed_ratio_max:.2f}x the "
+                f"velocity limits")
 
     @property
     def flagged_frames(self) -> list[int]:
@@ -134,6 +156,12 @@ class RetargetResult:
             "flagged_frames": self.flagged_frames,
             "active_limit_frames": self.active_limit_frames(),
             "zmp_margin_min_m": float(np.min(after)) if after.size else float("nan"),
+            "feasible": self.feasible,
+            "verdict": self.verdict(),
+            "time_scale": float(self.time_scale),
+            "planned_margin_min_m": float(self.planned_margin_min_m),
+            "lead_in_s": float(self.lead_in_s),
+            "joint_speed_ratio_max": float(self.joint_speed_ratio_max),
             "cancelled": self.cancelled,
         }
 
@@ -165,12 +193,21 @@ class Retargeter:
     """Frame-by-frame IK of one clip. The studio drives it live; ``solve_clip`` runs it headless."""
 
     def __init__(self, clip, human, desc: RobotDescription, alignment: Alignment,
-                 settings: IKSettings | None = None):
+                 settings: IKSettings | None = None, plan_settings: ComPlanSettings | None = None,
+                 time_scale: float | None = None):
+        """``time_scale`` None lets the COM plan choose the smallest feasible slow-down; a number
+        fixes it."""
         self.clip, self.human, self.desc, self.alignment = clip, human, desc, alignment
         self.settings = IKSettings() if settings is None else settings
+        self.plan_settings = ComPlanSettings() if plan_settings is None else plan_settings
         if self.settings.com_mode not in COM_MODES:
             raise InputError(f"unknown COM mode {self.settings.com_mode!r}; expected one of {COM_MODES}")
-        self.rate_hz = float(clip.rate_hz)
+        if time_scale is not None and not (np.isfinite(time_scale) and 0.2 <= time_scale <= 10.0):
+            raise InputError(f"time scale must be between 0.2 and 10, got {time_scale!r}")
+        self.fixed_time_scale = time_scale
+        self.clip_rate_hz = float(clip.rate_hz)
+        self.time_scale = 1.0 if time_scale is None else float(time_scale)
+        self.rate_hz = self.clip_rate_hz / self.time_scale
         self.n_frames = int(clip.n_frames)
         self._lock = threading.RLock()
         self.posture = desc.sitting_posture()
@@ -180,7 +217,15 @@ class Retargeter:
         self._build_solver()
         self._map_targets()
         self.seat_off_frame = self._seat_off_frame()
-        self.com_target = self._plan_com_target()
+        self._set_time_scale(self.time_scale)
+        self.plan: ComPlan | None = None
+        self.q_seated = np.zeros((0, self.robot.model.nq))
+        if self.settings.com_mode == "off":
+            # Markers only: no COM in any pass. The reference is kept for display only.
+            self.com_target = self.com_human_robot.copy()
+        else:
+            self.plan = self._plan()
+            self.com_target = self.plan.com_target_m
         self.q_frames = np.tile(self.q_sit, (self.n_frames, 1))
         self.solved = np.zeros(self.n_frames, dtype=bool)
         self.reports: list[FrameReport | None] = [None] * self.n_frames
@@ -290,14 +335,14 @@ class Retargeter:
         self.marker_valid = np.asarray(self.clip.valid[:, cols], bool) & np.all(
             np.isfinite(self.clip.markers[:, cols, :]), axis=2)
         raw = self.alignment.human_to_robot(self.clip.markers[:, cols, :])
-        self.marker_targets = lowpass_markers(raw, self.marker_valid, self.rate_hz)
+        self.marker_targets = lowpass_markers(raw, self.marker_valid, self.clip_rate_hz)
         self.com_human_robot = self.alignment.human_to_robot(self.human.com_m)
 
     def _seat_off_frame(self) -> int:
         t = self.clip.events.get("seat_off")
         if t is None:
             raise InputError("the clip has no seat-off event; cannot plan the seated phase")
-        return int(np.clip(round(t * self.rate_hz), 1, self.n_frames - 1))
+        return int(np.clip(round(t * self.clip_rate_hz), 1, self.n_frames - 1))
 
     def _release_frames(self) -> int:
         return max(1, int(round(self.settings.seat_release_s * self.rate_hz)))
@@ -329,106 +374,95 @@ class Retargeter:
         soles = [data.oMf[model.getFrameId(f)].translation for f in self.desc.sole_frames]
         return float(pin.centerOfMass(model, data, q)[2] - np.mean([s[2] for s in soles]))
 
-    def _plan_com_target(self) -> np.ndarray:
-        """The seat-aware pass through seat-off and the release, then a blend into the scaled human
-        COM, anchored near mid-foot when standing (see the module docstring)."""
-        t_so = self.seat_off_frame
-        t_ext = self._seat_phase_end()
-        pass1 = self._seated_pass(self._seated_com_x_target(), track_z=PASS1_TRACK_Z)
-        human = self.com_human_robot
-        end = max(self._end_of_rise_frame(), t_ext + 1)
+    def robot_summary(self) -> RobotSummary:
+        """What the COM plan needs of this robot, from the IK model in its sitting posture."""
+        self.robot.state.q = self.q_sit.copy()
+        self.robot.update_kinematics()
         soles = np.array([self.robot.get_T_world_frame(f)[:3, 3] for f in self.desc.sole_frames])
-        anchor_end = np.array([
-            # Near mid-foot, the margin that lets even weak gains stand (DESIGN.md); a little behind
-            # it, since braking the forward swing at the end of the rise loads the toes.
-            soles[:, 0].mean() + STAND_COM_AHEAD_OF_MIDFOOT_M,
-            soles[:, 1].mean(),
-            min(human[min(end, self.n_frames - 1), 2], self._robot_max_com_z() - STAND_COM_BELOW_MAX_M),
-        ])
-        target = human.copy()
-        target[: t_ext + 1] = pass1
-        if t_ext + 1 < self.n_frames:
-            off_ext = pass1[t_ext] - human[t_ext]
-            off_end = anchor_end - human[min(end, self.n_frames - 1)]
-            blend_end = max(end, t_ext + int(BLEND_AFTER_SEAT_OFF_S * self.rate_hz))
-            for f in range(t_ext + 1, self.n_frames):
-                u = _quintic((f - t_ext) / max(1, blend_end - t_ext))
-                target[f] = human[f] + (1 - u) * off_ext + u * off_end
-        # Off the seat the robot only rises: a human-like dip after seat-off would lower the pelvis
-        # back into the chair the robot just left.
-        target[t_so:, 2] = np.maximum.accumulate(target[t_so:, 2])
-        sigma = COM_TARGET_SMOOTHING_S * self.rate_hz
-        smoothed = gaussian_filter1d(target, sigma, axis=0, mode="nearest")
-        # Smoothing can push the seated-phase target a little past what the seated robot reaches;
-        # project it back by tracking it once more with the seat, and keep what was reached.
-        reached = self._seated_pass(smoothed)
-        # Blend the step between what was reached and the smooth target away after the seat phase.
-        step = reached[t_ext] - smoothed[t_ext]
-        smoothed[: t_ext + 1] = reached
-        n_blend = int(round(BLEND_AFTER_SEAT_OFF_S * self.rate_hz))
-        for k in range(1, min(n_blend, self.n_frames - 1 - t_ext) + 1):
-            smoothed[t_ext + k] += step * (1.0 - _quintic(k / n_blend))
+        floor_z = float(soles[:, 2].mean())
+        return RobotSummary(seated_com_m=self.robot.com_world().copy(),
+                            standing_com_height_max_m=floor_z + self._robot_max_com_z(),
+                            soles=SoleBox.from_polygon(self.desc.support_polygon(soles)),
+                            floor_z_m=floor_z)
+
+    def _plan(self) -> ComPlan:
+        """The feasible COM plan (com_plan.plan_com), made consistent with the seat.
+
+        A human-like COM path during trunk flexion is not always reachable with the pelvis on the
+        seat, so the first plan is tracked SOFT through the seated phase with the seat as planned;
+        the second plan pins the seated phase to what that pass reached and re-plans the rest.
+        """
+        summary = self.robot_summary()
+        # The robot starts every clip in its sitting posture: that is where the plan starts too.
+        f_sit = 0
+        human = self.com_human_robot
+        first = plan_com(human, self.clip_rate_hz, f_sit, self.seat_off_frame, summary,
+                         self.plan_settings, time_scales=self._time_scales())
+        self._set_time_scale(first.time_scale)
+        reached = self._seated_pass(first.com_target_m)
+        scales = tuple(s for s in self._time_scales() if s >= first.time_scale)
+        plan = plan_com(human, self.clip_rate_hz, f_sit, self.seat_off_frame, summary,
+                        self.plan_settings, seated_com_m=reached[: self.seat_off_frame],
+                        time_scales=scales)
+        if plan.time_scale != first.time_scale:
+            self._set_time_scale(plan.time_scale)
+            reached = self._seated_pass(plan.com_target_m)
+            plan = plan_com(human, self.clip_rate_hz, f_sit, self.seat_off_frame, summary,
+                            self.plan_settings, seated_com_m=reached[: self.seat_off_frame],
+                            time_scales=(plan.time_scale,) + tuple(
+                                s for s in scales if s > plan.time_scale))
+            self._set_time_scale(plan.time_scale)
         self.robot.state.q = self.q_sit.copy()
         self.robot.update_kinematics()
         self._apply_com_mode(self.settings.com_mode)
-        return smoothed
+        return plan
+
+    def _time_scales(self) -> tuple[float, ...]:
+        if self.fixed_time_scale is not None:
+            return (float(self.fixed_time_scale),)
+        return self.plan_settings.time_scales
+
+    def _set_time_scale(self, scale: float) -> None:
+        """Play the clip ``scale`` times slower: same frames, a slower clock (and velocity limits
+        per frame that follow it)."""
+        self.time_scale = float(scale)
+        self.rate_hz = self.clip_rate_hz / self.time_scale
+        self.solver.dt = 1.0 / self.rate_hz
 
     def _seat_phase_end(self) -> int:
         """Last frame planned by the seat-aware pass: seat-off, the release, and a short margin."""
         extra = int(round(SEAT_PHASE_MARGIN_S * self.rate_hz))
         return min(self.n_frames - 1, self.seat_off_frame + self._release_frames() + extra)
 
-    def _seated_pass(self, com_target: np.ndarray, track_z: bool = True) -> np.ndarray:
+    def _seated_pass(self, com_target: np.ndarray) -> np.ndarray:
         """Solve the seat phase (frames up to ``_seat_phase_end``) with the seat as it is planned
-        (HARD, then released, then one-sided) and the COM SOFT toward ``com_target`` (z free
-        unless ``track_z``). Returns the COM reached."""
+        (HARD, then released, then one-sided) and the COM SOFT toward ``com_target``. Returns the
+        COM reached."""
         last = self._seat_phase_end()
         reached = np.zeros((last + 1, 3))
         self.q_seated = np.zeros((last + 1, self.robot.model.nq))
         for axis, task in self.com_tasks.items():
-            weight = PASS1_COM_X_WEIGHT if (axis != "z" or track_z) else 0.0
-            task.configure(f"com_{axis}", "soft", weight)
+            task.configure(f"com_{axis}", "soft", PASS1_COM_X_WEIGHT)
         self.robot.state.q = self.q_sit.copy()
         self.robot.update_kinematics()
+        self._push = 0.0
         for f in range(last + 1):
             self._set_frame_targets(f, com_target[f])
-            self._iterate(self.settings.iterations)
+            if f > 0:  # frame 0 is the sitting posture itself
+                self._iterate(self.settings.iterations)
             reached[f] = self.robot.com_world()
             self.q_seated[f] = self.robot.state.q
             if f == self.seat_off_frame:
                 self.pelvis_R_seat_off = self.robot.get_T_world_frame(self.desc.root_link)[:3, :3].copy()
+        self._pelvis_cache.clear()
+        self._push = 0.0
         return reached
-
-    def _seated_com_x_target(self) -> np.ndarray:
-        """The seat pass's COM target: the scaled human COM, starting from the robot's seated COM
-        and shifted forward between onset and seat-off if needed, so that at seat-off it is
-        ``SEAT_OFF_COM_AHEAD_OF_ANKLE_M`` ahead of the ankles."""
-        target = self.com_human_robot.copy()
-        t_so = self.seat_off_frame
-        onset = self.clip.events.get("onset", 0.0)
-        f_on = int(np.clip(round(onset * self.rate_hz), 0, t_so - 1))
-        ankle_x = self.alignment.robot_origin_m[0]
-        shift = max(0.0, ankle_x + SEAT_OFF_COM_AHEAD_OF_ANKLE_M - target[t_so, 0])
-        # Start from the robot's own seated COM: the human's sits elsewhere over the same seat.
-        self.robot.state.q = self.q_sit.copy()
-        self.robot.update_kinematics()
-        com_sit = self.robot.com_world().copy()
-        f_sit = self.alignment.sitting_frame
-        start_x = com_sit[0] - target[f_sit, 0]
-        for f in range(self.n_frames):
-            u = _quintic((f - f_on) / max(1, t_so - f_on))
-            target[f, 0] += (1.0 - u) * start_x + u * shift
-        # Height: the human's changes, from the robot's own seated COM height; never down once off
-        # the seat.
-        target[:, 2] += com_sit[2] - target[f_sit, 2]
-        target[t_so:, 2] = np.maximum.accumulate(target[t_so:, 2])
-        return target
 
     def _end_of_rise_frame(self) -> int:
         t = self.clip.events.get("end_of_rise")
         if t is None:
             return self.n_frames - 1
-        return int(np.clip(round(t * self.rate_hz), self.seat_off_frame + 1, self.n_frames - 1))
+        return int(np.clip(round(t * self.clip_rate_hz), self.seat_off_frame + 1, self.n_frames - 1))
 
     def _pelvis_target(self, frame: int) -> np.ndarray:
         """Sitting tilt while seated; after seat-off, from the tilt reached at seat-off back to the
@@ -493,9 +527,15 @@ class Retargeter:
         self.robot.update_kinematics()
 
     def _iterate(self, n: int) -> None:
+        """``n`` solves of one frame. placo limits the joint speed per solve, so one frame's
+        velocity budget is shared out: most to the first solve, which does the frame's motion,
+        the rest to the refining solves. The joint speeds then hold per frame."""
         for k in range(n):
             if k > 0 and self._release_weight is not None:
                 self._update_one_sided_seat()
+            share = 1.0 if n == 1 else (FIRST_SOLVE_VELOCITY_SHARE if k == 0
+                                         else (1.0 - FIRST_SOLVE_VELOCITY_SHARE) / (n - 1))
+            self.solver.dt = share / self.rate_hz
             self._solve_once()
 
     # ------------------------------------------------------------------ measures
@@ -540,19 +580,16 @@ class Retargeter:
             self._apply_com_mode(mode)
 
     def _warm_start(self, frame: int) -> None:
-        if frame < len(self.q_seated):
-            # The seat pass holds a configuration that meets every hard task of this frame (its
-            # COM *is* the target there); starting from it keeps the QP feasible and the seated
-            # motion as smooth as that pass.
-            self.robot.state.q = self.q_seated[frame].copy()
-        elif frame > 0 and self.solved[frame - 1]:
+        # From the previous frame, so that the per-frame velocity limits hold along the clip.
+        if frame > 0 and self.solved[frame - 1]:
             self.robot.state.q = self.q_frames[frame - 1].copy()
         elif self.solved[frame]:
             self.robot.state.q = self.q_frames[frame].copy()
         elif frame == 0:
-            # The seated pass's first frame already meets the hard tasks at frame 0.
-            self.robot.state.q = self.q_seated[0].copy()
+            self.robot.state.q = self.q_sit.copy()
         self.robot.update_kinematics()
+        if frame == 0:
+            self._push = 0.0
 
     def step(self, frame: int) -> FrameReport:
         """One solver iteration at ``frame`` from the current configuration."""
@@ -580,7 +617,17 @@ class Retargeter:
             self._check_frame(frame)
             self._warm_start(frame)
             q_start = self.robot.state.q.copy()
-            report = self._solve_frame_from(frame, q_start)
+            if frame < min(self.seat_off_frame, len(self.q_seated)):
+                # On the seat the plan *is* the COM the seat-aware pass reached (plan_com pins
+                # it), so that pass's configuration meets every hard task of this frame exactly.
+                self.robot.state.q = self.q_seated[frame].copy()
+                self.robot.update_kinematics()
+                self._set_frame_targets(frame, self.com_target[frame])
+                report = self._measure(frame)
+            else:
+                report = self._solve_frame_from(frame, q_start)
+            if frame == self.seat_off_frame and self.pelvis_R_seat_off is None:
+                self.pelvis_R_seat_off = self.robot.get_T_world_frame(self.desc.root_link)[:3, :3].copy()
             self.q_frames[frame] = self.robot.state.q.copy()
             self.solved[frame] = True
             self.reports[frame] = report
@@ -639,9 +686,26 @@ class Retargeter:
         reports = [r for r in self.reports[:n] if r is not None]
         traj = self.trajectory(n)
         margin, polygon = self.zmp_preview(traj)
-        return RetargetResult(trajectory=traj, reports=reports, zmp_margin_m=margin,
-                              support_polygon=polygon, seat_off_frame=self.seat_off_frame, fps=fps,
-                              cancelled=cancelled)
+        plan = self.plan
+        return RetargetResult(
+            trajectory=traj, reports=reports, zmp_margin_m=margin, support_polygon=polygon,
+            seat_off_frame=self.seat_off_frame, fps=fps, cancelled=cancelled,
+            time_scale=self.time_scale, plan_feasible=None if plan is None else plan.feasible,
+            plan_reason="" if plan is None else plan.reason,
+            planned_margin_min_m=float("nan") if plan is None else plan.margin_min_m,
+            lead_in_s=float(self.clip.events.get("lead_in_s", 0.0)),
+            joint_speed_ratio_max=self.joint_speed_ratio(n))
+
+    def joint_speed_ratio(self, n: int | None = None) -> float:
+        """Largest planned joint speed over its URDF velocity limit, over the first ``n`` frames."""
+        n = self.n_frames if n is None else n
+        if n < 2:
+            return 0.0
+        model = self.robot.model
+        limits = np.array([model.velocityLimit[model.joints[model.getJointId(j)].idx_v]
+                           for j in self.joint_names])
+        speed = np.abs(np.diff(self.q_frames[:n, self._joint_q_idx], axis=0)) * self.rate_hz
+        return float(np.max(speed / np.maximum(limits, 1e-9)))
 
     # ------------------------------------------------------------------ outputs
     def trajectory(self, n: int | None = None) -> RobotTrajectory:
@@ -795,22 +859,26 @@ class RetargetOutput:
 def retarget_clip(clip_or_path, robot_id: str = "cb", alignment_settings: AlignmentSettings | None = None,
                   ik_settings: IKSettings | None = None, rise_index: int | None = None,
                   progress: Progress | None = None, cancel: threading.Event | None = None,
-                  alignment: Alignment | None = None, robot: RobotDescription | None = None
-                  ) -> RetargetOutput:
+                  alignment: Alignment | None = None, robot: RobotDescription | None = None,
+                  time_scale: float | None = None, lead_in: bool = True) -> RetargetOutput:
     """Headless pipeline: read the clip, estimate the human COM, align, and solve every frame.
 
-    ``robot`` overrides ``robot_id`` with a description built elsewhere (e.g. a robot variant)."""
+    ``robot`` overrides ``robot_id`` with a description built elsewhere (e.g. a robot variant).
+    ``time_scale`` None lets the COM plan pick the smallest feasible slow-down. ``lead_in`` adds a
+    seated lead-in when the clip has too little seated time before seat-off (solvers.lead_in)."""
     from solvers.clip import load_clip
     from solvers.human_model import estimate_human
 
     clip = load_clip(clip_or_path) if isinstance(clip_or_path, (str, Path)) else clip_or_path
     if rise_index is not None:
         clip = clip.select_rise(rise_index)
+    if lead_in:
+        clip = with_seated_lead_in(clip, lead_in_needed_s(clip))
     human = estimate_human(clip)
     desc = load_robot(robot_id) if robot is None else robot
     if alignment is None:
         alignment = align(clip, human, desc, alignment_settings)
-    retargeter = Retargeter(clip, human, desc, alignment, ik_settings)
+    retargeter = Retargeter(clip, human, desc, alignment, ik_settings, time_scale=time_scale)
     result = retargeter.solve_clip(progress=progress, cancel=cancel)
     return RetargetOutput(clip, human, alignment, result, retargeter)
 

@@ -1,0 +1,302 @@
+"""A COM plan that a joint-PD robot can follow: the scaled human COM, made ZMP-feasible.
+
+The paper makes the scaled human COM a HARD IK target. A person carries momentum through seat-off
+that a PD-tracked robot does not have, so on real recordings that target asks for a ZMP far
+outside the feet. This module turns the human COM into a target that is dynamically feasible by
+construction (the paper's outlook: "additional constraints such as ZMP trajectory"):
+
+- the height path ``z(t)`` is fixed first (the human's height changes, from the robot's own seated
+  COM height, rising monotonically once off the seat, below the robot's straight-leg height, and
+  smooth to the jerk);
+- with ``z`` fixed the cart-table ZMP ``p = x - (z - z_floor) x'' / (z'' + g)`` is linear in the
+  horizontal COM, so one QP per horizontal axis over the whole rise follows the human COM, keeps
+  the ZMP inside the shrunk sole box after seat-off, pulls it toward the middle of the soles,
+  penalises jerk, and starts and ends at rest;
+- where no plan exists at the human's timing the same QP is solved on a slower clock: the smallest
+  slow-down that is feasible is returned as ``time_scale``.
+
+The function is pure: numpy arrays and small dataclasses in, a :class:`ComPlan` out.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from solvers.errors import InputError
+
+GRAVITY = 9.81
+# Tried in order; full speed first. Past 1.5x the motion no longer looks like the demonstration,
+# but a slower plan that stands is still more useful than a fast one that falls.
+TIME_SCALES: tuple[float, ...] = (1.0, 1.1, 1.2, 1.3, 1.4, 1.5, 1.75, 2.0, 2.5, 3.0)
+
+
+@dataclass(frozen=True)
+class SoleBox:
+    """Axis-aligned bounds of the feet's support polygon on the floor (world, m)."""
+
+    x_min: float
+    x_max: float
+    y_min: float
+    y_max: float
+
+    @staticmethod
+    def from_polygon(polygon: np.ndarray) -> "SoleBox":
+        p = np.asarray(polygon, float)
+        return SoleBox(float(p[:, 0].min()), float(p[:, 0].max()), float(p[:, 1].min()),
+                       float(p[:, 1].max()))
+
+    def shrunk(self, margin_m: float) -> "SoleBox":
+        mx = min(margin_m, 0.45 * (self.x_max - self.x_min))
+        my = min(margin_m, 0.45 * (self.y_max - self.y_min))
+        return SoleBox(self.x_min + mx, self.x_max - mx, self.y_min + my, self.y_max - my)
+
+    def centre(self) -> np.ndarray:
+        return np.array([0.5 * (self.x_min + self.x_max), 0.5 * (self.y_min + self.y_max)])
+
+    def signed_margin(self, xy: np.ndarray) -> np.ndarray:
+        """(N,) distance inside the box (m): > 0 inside, < 0 outside (the box's own L-inf measure)."""
+        xy = np.atleast_2d(xy)
+        return np.minimum.reduce([xy[:, 0] - self.x_min, self.x_max - xy[:, 0],
+                                  xy[:, 1] - self.y_min, self.y_max - xy[:, 1]])
+
+
+@dataclass(frozen=True)
+class RobotSummary:
+    """What the plan needs to know of the robot (world, m)."""
+
+    seated_com_m: np.ndarray  # (3,) COM in the sitting posture
+    standing_com_height_max_m: float  # highest COM the robot reaches with its feet where they are
+    soles: SoleBox  # support of both feet once off the seat
+    floor_z_m: float = 0.0
+
+
+@dataclass(frozen=True)
+class ComPlanSettings:
+    """Weights are relative to 1 on following the reference COM (m^2 per frame)."""
+
+    zmp_margin_m: float = 0.02  # the ZMP stays this far inside the sole box after seat-off
+    zmp_centre_weight: float = 10.0  # pulls the ZMP toward the middle of the soles after seat-off
+    jerk_weight: float = 1e-5  # on (m/s^3)^2
+    height_jerk_weight: float = 1e-5
+    height_below_max_m: float = 0.015  # straight knees are singular for the IK
+    time_scales: tuple[float, ...] = TIME_SCALES
+
+
+@dataclass
+class ComPlan:
+    """The COM target the IK tracks HARD, and how it was obtained."""
+
+    com_target_m: np.ndarray  # (T,3) world
+    zmp_m: np.ndarray  # (T,2) cart-table ZMP of the target
+    zmp_margin_m: np.ndarray  # (T,) signed margin inside the unshrunk sole box; NaN while seated
+    time_scale: float
+    feasible: bool
+    reason: str = ""
+    tried: list[float] = field(default_factory=list)
+
+    @property
+    def margin_min_m(self) -> float:
+        m = self.zmp_margin_m[np.isfinite(self.zmp_margin_m)]
+        return float(m.min()) if m.size else float("nan")
+
+
+def reference_com(human_com_m: np.ndarray, robot: RobotSummary, sitting_frame: int,
+                  seat_off_frame: int) -> np.ndarray:
+    """The scaled human COM moved so that at the sitting frame it is the robot's own seated COM.
+
+    The human sits elsewhere over the same seat; the robot follows the human's COM *changes*.
+    Once off the seat the COM only rises (a human-like dip would sit the robot back down) and it
+    stays below the robot's straight-leg height.
+    """
+    ref = np.asarray(human_com_m, float).copy()
+    if ref.ndim != 2 or ref.shape[1] != 3 or not np.all(np.isfinite(ref)):
+        raise InputError("the human COM must be a finite (T,3) array")
+    f_sit = int(np.clip(sitting_frame, 0, len(ref) - 1))
+    ref += robot.seated_com_m - ref[f_sit]
+    so = int(np.clip(seat_off_frame, 0, len(ref) - 1))
+    ref[so:, 2] = np.maximum.accumulate(ref[so:, 2])
+    return ref
+
+
+def _difference(n: int, order: int) -> np.ndarray:
+    return np.diff(np.eye(n), order, axis=0)
+
+
+def _second_derivative(n: int, dt: float) -> np.ndarray:
+    """(n,n) central second difference; one-sided rows at the ends (the plan is at rest there)."""
+    d2 = np.zeros((n, n))
+    for i in range(1, n - 1):
+        d2[i, i - 1:i + 2] = (1.0, -2.0, 1.0)
+    return d2 / dt**2
+
+
+def height_path(z_ref: np.ndarray, dt: float, z_max: float, settings: ComPlanSettings,
+                fixed: dict[int, float] | None = None) -> np.ndarray:
+    """Jerk-regularised fit of the COM height, at rest at both ends, below ``z_max``.
+
+    ``fixed`` pins frames to given heights (for the seated phase the IK could reach).
+    """
+    n = len(z_ref)
+    z_ref = np.minimum(z_ref, z_max)
+    if n < 8:
+        return z_ref.copy()
+    d3 = _difference(n, 3) / dt**3
+    hess = np.eye(n) + settings.height_jerk_weight * d3.T @ d3
+    grad = z_ref.copy()
+    # At rest at both ends: the first and last three samples equal, through a stiff penalty.
+    rest = np.zeros((4, n))
+    rest[0, 0], rest[0, 1] = 1, -1
+    rest[1, 1], rest[1, 2] = 1, -1
+    rest[2, -1], rest[2, -2] = 1, -1
+    rest[3, -2], rest[3, -3] = 1, -1
+    if fixed:
+        rest = rest[2:]
+    hess += 1e8 * rest.T @ rest
+    if not fixed:
+        z = np.linalg.solve(hess, grad)
+    else:
+        # Pinned frames are eliminated, so they hold exactly: the IK tracks this height HARD.
+        pinned = np.array(sorted(fixed))
+        free = np.setdiff1d(np.arange(n), pinned)
+        z = np.zeros(n)
+        z[pinned] = [fixed[i] for i in pinned]
+        rhs = grad[free] - hess[np.ix_(free, pinned)] @ z[pinned]
+        z[free] = np.linalg.solve(hess[np.ix_(free, free)], rhs)
+    return np.minimum(z, z_max)
+
+
+def _solve_axis(ref: np.ndarray, z: np.ndarray, dt: float, lo: float, hi: float, centre: float,
+                seat_off: int, settings: ComPlanSettings, fixed: dict[int, float] | None,
+                hard: bool) -> np.ndarray:
+    """One horizontal axis of the QP. Raises RuntimeError when the hard ZMP bounds cannot hold."""
+    import placo
+
+    n = len(ref)
+    z_dd = _second_derivative(n, dt) @ z
+    h = (z - 0.0)[:, None]
+    zmp_map = np.eye(n) - (h / (z_dd[:, None] + GRAVITY)) * _second_derivative(n, dt)
+    after = np.arange(seat_off, n)
+    problem = placo.Problem()
+    x = problem.add_variable(n)
+    problem.add_constraint(x.expr() == ref).configure("soft", 1.0)
+    jerk = placo.Expression()
+    jerk.A = _difference(n, 3) / dt**3
+    jerk.b = np.zeros(n - 3)
+    problem.add_constraint(jerk == np.zeros(n - 3)).configure("soft", settings.jerk_weight)
+    if after.size:
+        zmp = placo.Expression()
+        zmp.A = zmp_map[after]
+        zmp.b = np.zeros(after.size)
+        problem.add_constraint(zmp == np.full(after.size, centre)).configure(
+            "soft", settings.zmp_centre_weight)
+        if hard:
+            problem.add_constraint(zmp <= np.full(after.size, hi))
+            problem.add_constraint(zmp >= np.full(after.size, lo))
+        else:
+            # Best effort when no time scale is feasible: the bounds become stiff costs so the
+            # returned plan shows how far outside the soles the ZMP has to go.
+            problem.add_constraint(zmp == np.full(after.size, centre)).configure("soft", 1e3)
+    rest_rows = []
+    if not fixed:
+        rest_rows += [(0, 1), (1, 2)]
+    rest_rows += [(n - 1, n - 2), (n - 2, n - 3)]
+    rest = placo.Expression()
+    rest.A = np.zeros((len(rest_rows), n))
+    for k, (i, j) in enumerate(rest_rows):
+        rest.A[k, i], rest.A[k, j] = 1.0, -1.0
+    rest.b = np.zeros(len(rest_rows))
+    problem.add_constraint(rest == np.zeros(len(rest_rows)))
+    if fixed:
+        idx = np.array(sorted(fixed))
+        pin_expr = placo.Expression()
+        pin_expr.A = np.eye(n)[idx]
+        pin_expr.b = np.zeros(idx.size)
+        problem.add_constraint(pin_expr == np.array([fixed[i] for i in idx]))
+    problem.solve()
+    return np.asarray(x.value, float).copy()
+
+
+def cart_table_zmp(com_m: np.ndarray, dt: float, floor_z_m: float = 0.0) -> np.ndarray:
+    """(T,2) cart-table ZMP of a COM path, with the same discretisation as the plan."""
+    n = len(com_m)
+    d2 = _second_derivative(n, dt)
+    acc = d2 @ com_m
+    h = com_m[:, 2] - floor_z_m
+    scale = h / (acc[:, 2] + GRAVITY)
+    return com_m[:, :2] - scale[:, None] * acc[:, :2]
+
+
+def plan_com(human_com_m: np.ndarray, rate_hz: float, sitting_frame: int, seat_off_frame: int,
+             robot: RobotSummary, settings: ComPlanSettings = ComPlanSettings(),
+             seated_com_m: np.ndarray | None = None, time_scales: tuple[float, ...] | None = None
+             ) -> ComPlan:
+    """The feasible COM target over the clip's frames, at the smallest feasible slow-down.
+
+    ``seated_com_m`` (S,3), if given, pins the first S frames to a COM the seated robot is known to
+    reach (the IK's seat-aware pass); the plan then starts from exactly there.
+    """
+    if not np.isfinite(rate_hz) or rate_hz <= 0:
+        raise InputError(f"clip rate must be a positive number, got {rate_hz!r}")
+    n = len(human_com_m)
+    if n < 8:
+        raise InputError(f"the clip has {n} frames; a COM plan needs at least 8")
+    ref = reference_com(human_com_m, robot, sitting_frame, seat_off_frame)
+    so = int(np.clip(seat_off_frame, 1, n - 1))
+    box = robot.soles.shrunk(settings.zmp_margin_m)
+    centre = robot.soles.centre()
+    z_max = robot.standing_com_height_max_m - settings.height_below_max_m
+    fixed_xyz = None if seated_com_m is None else np.asarray(seated_com_m, float)
+    scales = tuple(time_scales if time_scales is not None else settings.time_scales)
+    tried: list[float] = []
+    best: tuple[np.ndarray, float] | None = None
+    for scale in scales:
+        tried.append(scale)
+        dt = scale / rate_hz
+        com = _plan_at(ref, dt, so, box, centre, z_max, settings, fixed_xyz, hard=True)
+        if com is not None:
+            return _finish(com, dt, so, robot, scale, True, "", tried)
+        best = (ref, scale)
+    scale = scales[-1]
+    dt = scale / rate_hz
+    com = _plan_at(ref, dt, so, box, centre, z_max, settings, fixed_xyz, hard=False)
+    assert com is not None
+    plan = _finish(com, dt, so, robot, scale, False, "", tried)
+    worst = int(np.nanargmin(np.where(np.isfinite(plan.zmp_margin_m), plan.zmp_margin_m, np.inf)))
+    plan.reason = (f"no COM path keeps the ZMP {settings.zmp_margin_m * 100:.0f} cm inside the soles"
+                   f" even {scale:g}x slower: at best it leaves them by "
+                   f"{-min(plan.margin_min_m, 0) * 100:.1f} cm at frame {worst}")
+    del best
+    return plan
+
+
+def _plan_at(ref: np.ndarray, dt: float, so: int, box: SoleBox, centre: np.ndarray, z_max: float,
+             settings: ComPlanSettings, fixed_xyz: np.ndarray | None, hard: bool) -> np.ndarray | None:
+    n = len(ref)
+    fixed_z = None if fixed_xyz is None else {i: float(fixed_xyz[i, 2]) for i in range(len(fixed_xyz))}
+    z = height_path(ref[:, 2], dt, z_max, settings, fixed_z)
+    out = np.zeros((n, 3))
+    out[:, 2] = z
+    bounds = ((box.x_min, box.x_max, centre[0]), (box.y_min, box.y_max, centre[1]))
+    for axis, (lo, hi, c) in enumerate(bounds):
+        fixed = None if fixed_xyz is None else {i: float(fixed_xyz[i, axis]) for i in range(len(fixed_xyz))}
+        try:
+            out[:, axis] = _solve_axis(ref[:, axis], z, dt, lo, hi, c, so, settings, fixed, hard)
+        except RuntimeError:
+            if hard:
+                return None
+            raise
+    return out
+
+
+def _finish(com: np.ndarray, dt: float, so: int, robot: RobotSummary, scale: float, feasible: bool,
+            reason: str, tried: list[float]) -> ComPlan:
+    zmp = cart_table_zmp(com, dt, robot.floor_z_m)
+    margin = np.full(len(com), np.nan)
+    margin[so:] = robot.soles.signed_margin(zmp[so:])
+    return ComPlan(com_target_m=com, zmp_m=zmp, zmp_margin_m=margin, time_scale=scale,
+                   feasible=feasible, reason=reason, tried=list(tried))
+
+
+__all__ = ["ComPlan", "ComPlanSettings", "RobotSummary", "SoleBox", "plan_com", "reference_com",
+           "height_path", "cart_table_zmp", "TIME_SCALES"]
