@@ -11,7 +11,8 @@ construction (the paper's outlook: "additional constraints such as ZMP trajector
 - with ``z`` fixed the cart-table ZMP ``p = x - (z - z_floor) x'' / (z'' + g)`` is linear in the
   horizontal COM, so one QP per horizontal axis over the whole rise follows the human COM, keeps
   the ZMP inside the shrunk sole box after seat-off, pulls it toward the middle of the soles,
-  penalises jerk, and starts and ends at rest;
+  keeps the capture point inside it too (the robot can always stop over its feet), penalises
+  jerk, and starts and ends at rest;
 - where no plan exists at the human's timing the same QP is solved on a slower clock: the smallest
   slow-down that is feasible is returned as ``time_scale``.
 
@@ -123,6 +124,14 @@ def _difference(n: int, order: int) -> np.ndarray:
     return np.diff(np.eye(n), order, axis=0)
 
 
+def _first_derivative(n: int, dt: float) -> np.ndarray:
+    """(n,n) central first difference; zero rows at the ends (the plan is at rest there)."""
+    d1 = np.zeros((n, n))
+    for i in range(1, n - 1):
+        d1[i, i - 1], d1[i, i + 1] = -0.5, 0.5
+    return d1 / dt
+
+
 def _second_derivative(n: int, dt: float) -> np.ndarray:
     """(n,n) central second difference; one-sided rows at the ends (the plan is at rest there)."""
     d2 = np.zeros((n, n))
@@ -145,13 +154,11 @@ def height_path(z_ref: np.ndarray, dt: float, z_max: float, settings: ComPlanSet
     hess = np.eye(n) + settings.height_jerk_weight * d3.T @ d3
     grad = z_ref.copy()
     # At rest at both ends: the first and last three samples equal, through a stiff penalty.
-    rest = np.zeros((4, n))
-    rest[0, 0], rest[0, 1] = 1, -1
-    rest[1, 1], rest[1, 2] = 1, -1
-    rest[2, -1], rest[2, -2] = 1, -1
-    rest[3, -2], rest[3, -3] = 1, -1
-    if fixed:
-        rest = rest[2:]
+    pairs = [(i, j) for i, j in ((0, 1), (1, 2), (n - 1, n - 2), (n - 2, n - 3))
+             if not (fixed and i in fixed and j in fixed)]
+    rest = np.zeros((len(pairs), n))
+    for k, (i, j) in enumerate(pairs):
+        rest[k, i], rest[k, j] = 1.0, -1.0
     hess += 1e8 * rest.T @ rest
     if not fixed:
         z = np.linalg.solve(hess, grad)
@@ -190,23 +197,43 @@ def _solve_axis(ref: np.ndarray, z: np.ndarray, dt: float, lo: float, hi: float,
         zmp.b = np.zeros(after.size)
         problem.add_constraint(zmp == np.full(after.size, centre)).configure(
             "soft", settings.zmp_centre_weight)
+        # The capture point x + x'/omega stays inside too: off the seat the robot must always be
+        # able to come to rest over its feet, since joint PD cannot carry momentum the way a
+        # person does through seat-off.
+        omega = np.sqrt(GRAVITY / np.maximum(h[:, 0], 1e-3))
+        capture = placo.Expression()
+        capture.A = (np.eye(n) + _first_derivative(n, dt) / omega[:, None])[after]
+        capture.b = np.zeros(after.size)
         if hard:
             problem.add_constraint(zmp <= np.full(after.size, hi))
             problem.add_constraint(zmp >= np.full(after.size, lo))
+            problem.add_constraint(capture <= np.full(after.size, hi))
+            problem.add_constraint(capture >= np.full(after.size, lo))
         else:
             # Best effort when no time scale is feasible: the bounds become stiff costs so the
             # returned plan shows how far outside the soles the ZMP has to go.
             problem.add_constraint(zmp == np.full(after.size, centre)).configure("soft", 1e3)
-    rest_rows = []
-    if not fixed:
-        rest_rows += [(0, 1), (1, 2)]
-    rest_rows += [(n - 1, n - 2), (n - 2, n - 3)]
-    rest = placo.Expression()
-    rest.A = np.zeros((len(rest_rows), n))
+    pinned = set(fixed or ())
+    # At rest at both ends; a pair that is pinned already needs no second equation.
+    rest_rows = [(i, j) for i, j in ((0, 1), (1, 2), (n - 1, n - 2), (n - 2, n - 3))
+                 if not (i in pinned and j in pinned)]
+    rest_a = np.zeros((len(rest_rows), n))
     for k, (i, j) in enumerate(rest_rows):
-        rest.A[k, i], rest.A[k, j] = 1.0, -1.0
+        rest_a[k, i], rest_a[k, j] = 1.0, -1.0
+    rest = placo.Expression()
+    rest.A = rest_a
     rest.b = np.zeros(len(rest_rows))
     problem.add_constraint(rest == np.zeros(len(rest_rows)))
+    if fixed and len(fixed) >= 3 and max(fixed) + 1 == seat_off < n:
+        # The COM leaves the seat with the velocity and acceleration the seated phase gave it:
+        # the first free frame continues the pinned path with zero jerk.
+        s0 = seat_off
+        cont_a = np.zeros((1, n))
+        cont_a[0, s0] = 1.0
+        cont = placo.Expression()
+        cont.A = cont_a
+        cont.b = np.array([-(3 * fixed[s0 - 1] - 3 * fixed[s0 - 2] + fixed[s0 - 3])])
+        problem.add_constraint(cont == np.zeros(1))
     if fixed:
         idx = np.array(sorted(fixed))
         pin_expr = placo.Expression()
@@ -246,7 +273,9 @@ def plan_com(human_com_m: np.ndarray, rate_hz: float, sitting_frame: int, seat_o
     box = robot.soles.shrunk(settings.zmp_margin_m)
     centre = robot.soles.centre()
     z_max = robot.standing_com_height_max_m - settings.height_below_max_m
-    fixed_xyz = None if seated_com_m is None else np.asarray(seated_com_m, float)
+    # The robot starts in its sitting posture: the plan starts exactly at its seated COM.
+    fixed_xyz = (np.asarray(robot.seated_com_m, float)[None] if seated_com_m is None
+                 else np.asarray(seated_com_m, float))
     scales = tuple(time_scales if time_scales is not None else settings.time_scales)
     tried: list[float] = []
     best: tuple[np.ndarray, float] | None = None

@@ -27,6 +27,7 @@ COMMANDS: tuple[str, ...] = (
     "retarget",
     "simulate",
     "ablation",
+    "batch",
     "export",
 )
 

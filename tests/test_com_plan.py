@@ -1,0 +1,95 @@
+"""The COM plan: ZMP-feasible by construction, the smallest slow-down, and no per-clip constants."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from solvers.com_plan import (ComPlanSettings, RobotSummary, SoleBox, cart_table_zmp, plan_com,
+                              reference_com)
+
+RATE_HZ = 100.0
+SOLES = SoleBox(x_min=-0.07, x_max=0.17, y_min=-0.14, y_max=0.14)
+ROBOT = RobotSummary(seated_com_m=np.array([-0.15, 0.0, 0.55]), standing_com_height_max_m=0.84,
+                     soles=SOLES)
+
+
+def human_rise(duration_s: float, seat_off_s: float, travel_m: float = 0.25) -> np.ndarray:
+    """A smooth forward-and-up COM path from seated to standing (robot frame, m)."""
+    t = np.arange(int(duration_s * RATE_HZ)) / RATE_HZ
+    u = np.clip((t - 0.3) / (seat_off_s + 0.4 - 0.3), 0, 1)
+    s = u**3 * (10 - 15 * u + 6 * u**2)
+    x = -0.15 + travel_m * s
+    v = np.clip((t - seat_off_s) / 0.6, 0, 1)
+    z = 0.55 + 0.25 * v**3 * (10 - 15 * v + 6 * v**2)
+    return np.stack([x, np.zeros_like(x), z], axis=1)
+
+
+def test_plan_keeps_the_zmp_inside_the_shrunk_soles_after_seat_off():
+    human = human_rise(3.0, seat_off_s=1.0)
+    plan = plan_com(human, RATE_HZ, 0, 100, ROBOT)
+    assert plan.feasible and plan.time_scale == 1.0
+    dt = plan.time_scale / RATE_HZ
+    zmp = cart_table_zmp(plan.com_target_m, dt)
+    inner = SOLES.shrunk(ComPlanSettings().zmp_margin_m)
+    assert np.all(inner.signed_margin(zmp[100:]) >= -1e-6)
+    assert plan.margin_min_m >= ComPlanSettings().zmp_margin_m - 1e-6
+    # Starts at the robot's seated COM at rest, ends at rest.
+    com = plan.com_target_m
+    assert np.allclose(com[0], ROBOT.seated_com_m, atol=0.02)
+    assert np.allclose(com[0], com[2], atol=1e-9) and np.allclose(com[-1], com[-3], atol=1e-9)
+    # Smooth: the plan's jerk is far below the raw reference's.
+    assert np.abs(np.diff(com[:, 0], 3)).max() < 1e-4
+
+
+def test_the_raw_human_com_would_have_left_the_soles():
+    """The same demonstration tracked as-is asks for a ZMP outside the feet: the plan is needed."""
+    human = human_rise(2.0, seat_off_s=0.5, travel_m=0.32)
+    ref = reference_com(human, ROBOT, 0, 50)
+    raw = cart_table_zmp(ref, 1 / RATE_HZ)
+    assert SOLES.signed_margin(raw[50:]).min() < 0
+    plan = plan_com(human, RATE_HZ, 0, 50, ROBOT)
+    assert plan.feasible
+
+
+def test_pinned_seated_frames_hold_exactly():
+    human = human_rise(3.0, seat_off_s=1.0)
+    first = plan_com(human, RATE_HZ, 0, 100, ROBOT)
+    seated = first.com_target_m[:100] + np.array([0.003, 0.0, -0.002])
+    plan = plan_com(human, RATE_HZ, 0, 100, ROBOT, seated_com_m=seated)
+    np.testing.assert_allclose(plan.com_target_m[:100], seated, atol=1e-8)
+
+
+def test_the_smallest_feasible_slow_down_is_chosen():
+    """A seated phase that ends fast toward the toes (the seat-aware pass reached it) cannot be
+    stopped inside the soles at full speed; slower it can, and the first such scale is returned."""
+    human = human_rise(3.0, seat_off_s=0.5)
+    f = np.arange(50)
+    seated = np.zeros((50, 3))
+    seated[:, 0] = -0.15 + 0.2 * (f / 49.0) ** 2
+    seated[:, 2] = 0.55
+    plan = plan_com(human, RATE_HZ, 0, 50, ROBOT, seated_com_m=seated)
+    assert plan.feasible and plan.time_scale > 1.0
+    scales = ComPlanSettings().time_scales
+    faster = scales[scales.index(plan.time_scale) - 1]
+    assert not plan_com(human, RATE_HZ, 0, 50, ROBOT, seated_com_m=seated,
+                        time_scales=(faster,)).feasible
+
+
+def test_a_seated_com_behind_the_heel_at_seat_off_is_infeasible():
+    """Seat-off on the first frame with the COM over the seat: no slow-down can help."""
+    human = human_rise(2.0, seat_off_s=0.0)
+    plan = plan_com(human, RATE_HZ, 0, 1, ROBOT, time_scales=(1.0, 1.5))
+    assert not plan.feasible
+    assert plan.reason.startswith("no COM path")
+
+
+PLAN_SOURCES = ("solvers/com_plan.py", "solvers/lead_in.py", "solvers/retarget.py")
+
+
+@pytest.mark.parametrize("source", PLAN_SOURCES)
+def test_no_plan_constant_names_a_clip(source):
+    text = (Path(__file__).resolve().parents[1] / source).read_text().lower()
+    for name in ("natural", "elderly", "labval", "vaila", "qualisys", "asym"):
+        assert name not in text, f"{source} mentions {name!r}"
