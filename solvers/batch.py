@@ -51,7 +51,7 @@ def plan_jobs(recordings: list[tuple[Path, Path | None]], models: tuple[str, ...
               sim: dict[str, Any]) -> tuple[list[RiseJob], list[dict[str, Any]]]:
     """One job per rise; recordings that hold no sit-to-stand become error rows instead."""
     from solvers.clip import load_clip
-    from solvers.events import split_rises
+    from solvers.events import require_rise, split_rises
 
     jobs: list[RiseJob] = []
     errors: list[dict[str, Any]] = []
@@ -59,10 +59,8 @@ def plan_jobs(recordings: list[tuple[Path, Path | None]], models: tuple[str, ...
         try:
             clip = load_clip(path, mot_path=mot)
             rises = split_rises(clip)
-            if not rises:
-                raise InputError("no sit-to-stand found (the pelvis never rises from sitting to standing)")
-            if "seat_off" not in clip.events and len(rises) == 1:
-                raise InputError("no seat-off found")
+            if len(rises) <= 1:
+                require_rise(clip)  # says what was found instead: a sit-down, a static trial, ...
         except InputError as exc:
             errors.append(_row(str(path), None, None, error=str(exc)))
             continue

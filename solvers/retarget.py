@@ -867,11 +867,13 @@ def retarget_clip(clip_or_path, robot_id: str = "cb", alignment_settings: Alignm
     ``time_scale`` None lets the COM plan pick the smallest feasible slow-down. ``lead_in`` adds a
     seated lead-in when the clip has too little seated time before seat-off (solvers.lead_in)."""
     from solvers.clip import load_clip
+    from solvers.events import require_rise
     from solvers.human_model import estimate_human
 
     clip = load_clip(clip_or_path) if isinstance(clip_or_path, (str, Path)) else clip_or_path
     if rise_index is not None:
         clip = clip.select_rise(rise_index)
+    require_rise(clip)
     if lead_in:
         clip = with_seated_lead_in(clip, lead_in_needed_s(clip))
     human = estimate_human(clip)

@@ -93,3 +93,62 @@ def test_no_plan_constant_names_a_clip(source):
     text = (Path(__file__).resolve().parents[1] / source).read_text().lower()
     for name in ("natural", "elderly", "labval", "vaila", "qualisys", "asym"):
         assert name not in text, f"{source} mentions {name!r}"
+
+
+@pytest.fixture(scope="module")
+def asym_rise(real_data):
+    """A real rise the plan's settings were never chosen on (the asymmetric labval recording)."""
+    from solvers.retarget import retarget_clip
+
+    return retarget_clip(real_data / "labval_sts_asym_5cycles.trc", rise_index=2)
+
+
+def test_planned_joint_speeds_hold_the_urdf_limits_on_every_frame(asym_rise):
+    r = asym_rise.retargeter
+    model = r.robot.model
+    limits = np.array([model.velocityLimit[model.joints[model.getJointId(j)].idx_v]
+                       for j in r.joint_names])
+    q = asym_rise.result.trajectory.joints_rad
+    speed = np.abs(np.diff(q, axis=0)) / np.diff(asym_rise.result.trajectory.time_s)[:, None]
+    assert np.all(speed <= limits * (1 + 1e-6))
+
+
+def test_a_real_rise_is_feasible_and_the_ik_meets_the_plan(asym_rise):
+    res = asym_rise.result
+    assert res.feasible, res.verdict()
+    assert res.verdict().startswith("feasible")
+    assert not res.flagged_frames
+    assert max(r.com_error_m for r in res.reports) < 1e-3
+
+
+@pytest.mark.slow
+def test_the_identified_robot_stands_on_a_real_rise_it_was_not_tuned_on(asym_rise):
+    from solvers.robot import load_robot
+    from solvers.settings import SimSettings
+    from solvers.simulation import simulate
+
+    summary = simulate(load_robot("cb"), asym_rise.result.trajectory, SimSettings()).summary()
+    assert summary["stood_up"] and not summary["fell"]
+
+
+def test_a_crop_that_starts_at_seat_off_gets_a_seated_lead_in(real_data):
+    from solvers.retarget import retarget_clip
+
+    out = retarget_clip(real_data / "vaila_sts_rise.c3d")
+    assert out.result.lead_in_s >= 0.9
+    assert out.result.feasible, out.result.verdict()
+    bare = retarget_clip(real_data / "vaila_sts_rise.c3d", lead_in=False)
+    assert not bare.result.feasible
+    assert bare.result.verdict().startswith("infeasible: ")
+
+
+def test_markers_only_runs_no_com_pass(real_data):
+    from solvers.retarget import retarget_clip
+    from solvers.settings import IKSettings
+
+    out = retarget_clip(real_data / "labval_sts_5cycles.trc", rise_index=0,
+                        ik_settings=IKSettings(com_mode="off"))
+    r = out.retargeter
+    assert r.plan is None and len(r.q_seated) == 0
+    assert out.result.plan_feasible is None
+    assert "markers only" in out.result.verdict()

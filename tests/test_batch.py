@@ -1,0 +1,38 @@
+"""`sts-studio batch`: every rise of every recording, with reasons for what is not a rise."""
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+
+@pytest.mark.slow
+def test_batch_runs_each_rise_and_refuses_what_is_not_a_rise(real_data, tmp_path):
+    folder = tmp_path / "recs"
+    folder.mkdir()
+    for name in ("vaila_sts_rise.c3d", "labval_static.trc"):
+        (folder / name).symlink_to(real_data / name)
+    proc = subprocess.run([sys.executable, "-m", "studio", "batch", str(folder), "--models",
+                           "identified,markers", "--jobs", "1", "--no-progress", "--json"],
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    doc = json.loads(proc.stdout.strip().splitlines()[-1])
+    rows = doc["rises"]
+    static = [r for r in rows if r["clip"].endswith("labval_static.trc")]
+    assert len(static) == 1 and "no sit-to-stand" in static[0]["error"]
+    vaila = {r["mass_model"]: r for r in rows if r["clip"].endswith("vaila_sts_rise.c3d")}
+    assert set(vaila) == {"identified", "markers"}
+    assert vaila["identified"]["feasible"] is True and vaila["identified"]["stood_up"] is True
+    assert vaila["markers"]["feasible"] is None
+    # The arms share the identified arm's timing.
+    assert vaila["markers"]["time_scale"] == vaila["identified"]["time_scale"]
+    assert doc["summary"]["identified"] == {"stood": 1, "total": 1, "feasible": 1}
+    assert "labval_static.trc" in proc.stderr  # the table names the refused file
+
+
+def test_batch_refuses_an_unknown_model(tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "studio", "batch", str(tmp_path), "--models", "nope"],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2 and "unknown model" in proc.stderr
