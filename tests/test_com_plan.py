@@ -1,0 +1,154 @@
+"""The COM plan: ZMP-feasible by construction, the smallest slow-down, and no per-clip constants."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from solvers.com_plan import (ComPlanSettings, RobotSummary, SoleBox, cart_table_zmp, plan_com,
+                              reference_com)
+
+RATE_HZ = 100.0
+SOLES = SoleBox(x_min=-0.07, x_max=0.17, y_min=-0.14, y_max=0.14)
+ROBOT = RobotSummary(seated_com_m=np.array([-0.15, 0.0, 0.55]), standing_com_height_max_m=0.84,
+                     soles=SOLES)
+
+
+def human_rise(duration_s: float, seat_off_s: float, travel_m: float = 0.25) -> np.ndarray:
+    """A smooth forward-and-up COM path from seated to standing (robot frame, m)."""
+    t = np.arange(int(duration_s * RATE_HZ)) / RATE_HZ
+    u = np.clip((t - 0.3) / (seat_off_s + 0.4 - 0.3), 0, 1)
+    s = u**3 * (10 - 15 * u + 6 * u**2)
+    x = -0.15 + travel_m * s
+    v = np.clip((t - seat_off_s) / 0.6, 0, 1)
+    z = 0.55 + 0.25 * v**3 * (10 - 15 * v + 6 * v**2)
+    return np.stack([x, np.zeros_like(x), z], axis=1)
+
+
+def test_plan_keeps_the_zmp_inside_the_shrunk_soles_after_seat_off():
+    human = human_rise(3.0, seat_off_s=1.0)
+    plan = plan_com(human, RATE_HZ, 0, 100, ROBOT)
+    assert plan.feasible and plan.time_scale == 1.0
+    dt = plan.time_scale / RATE_HZ
+    zmp = cart_table_zmp(plan.com_target_m, dt)
+    inner = SOLES.shrunk(ComPlanSettings().zmp_margin_m)
+    assert np.all(inner.signed_margin(zmp[100:]) >= -1e-6)
+    assert plan.margin_min_m >= ComPlanSettings().zmp_margin_m - 1e-6
+    # Starts at the robot's seated COM at rest, ends at rest.
+    com = plan.com_target_m
+    assert np.allclose(com[0], ROBOT.seated_com_m, atol=0.02)
+    assert np.allclose(com[0], com[2], atol=1e-9) and np.allclose(com[-1], com[-3], atol=1e-9)
+    # Smooth: the plan's jerk is far below the raw reference's.
+    assert np.abs(np.diff(com[:, 0], 3)).max() < 1e-4
+
+
+def test_the_raw_human_com_would_have_left_the_soles():
+    """The same demonstration tracked as-is asks for a ZMP outside the feet: the plan is needed."""
+    human = human_rise(2.0, seat_off_s=0.5, travel_m=0.32)
+    ref = reference_com(human, ROBOT, 0, 50)
+    raw = cart_table_zmp(ref, 1 / RATE_HZ)
+    assert SOLES.signed_margin(raw[50:]).min() < 0
+    plan = plan_com(human, RATE_HZ, 0, 50, ROBOT)
+    assert plan.feasible
+
+
+def test_pinned_seated_frames_hold_exactly():
+    human = human_rise(3.0, seat_off_s=1.0)
+    first = plan_com(human, RATE_HZ, 0, 100, ROBOT)
+    seated = first.com_target_m[:100] + np.array([0.003, 0.0, -0.002])
+    plan = plan_com(human, RATE_HZ, 0, 100, ROBOT, seated_com_m=seated)
+    np.testing.assert_allclose(plan.com_target_m[:100], seated, atol=1e-8)
+
+
+def test_the_smallest_feasible_slow_down_is_chosen():
+    """A seated phase that ends fast toward the toes (the seat-aware pass reached it) cannot be
+    stopped inside the soles at full speed; slower it can, and the first such scale is returned."""
+    human = human_rise(3.0, seat_off_s=0.5)
+    f = np.arange(50)
+    seated = np.zeros((50, 3))
+    seated[:, 0] = -0.15 + 0.2 * (f / 49.0) ** 2
+    seated[:, 2] = 0.55
+    plan = plan_com(human, RATE_HZ, 0, 50, ROBOT, seated_com_m=seated)
+    assert plan.feasible and plan.time_scale > 1.0
+    scales = ComPlanSettings().time_scales
+    faster = scales[scales.index(plan.time_scale) - 1]
+    assert not plan_com(human, RATE_HZ, 0, 50, ROBOT, seated_com_m=seated,
+                        time_scales=(faster,)).feasible
+
+
+def test_a_seated_com_behind_the_heel_at_seat_off_is_infeasible():
+    """Seat-off on the first frame with the COM over the seat: no slow-down can help."""
+    human = human_rise(2.0, seat_off_s=0.0)
+    plan = plan_com(human, RATE_HZ, 0, 1, ROBOT, time_scales=(1.0, 1.5))
+    assert not plan.feasible
+    assert plan.reason.startswith("no COM path")
+
+
+PLAN_SOURCES = ("solvers/com_plan.py", "solvers/lead_in.py", "solvers/retarget.py")
+
+
+@pytest.mark.parametrize("source", PLAN_SOURCES)
+def test_no_plan_constant_names_a_clip(source):
+    text = (Path(__file__).resolve().parents[1] / source).read_text().lower()
+    for name in ("natural", "elderly", "labval", "vaila", "qualisys", "asym"):
+        assert name not in text, f"{source} mentions {name!r}"
+
+
+@pytest.fixture(scope="module")
+def asym_rise(real_data):
+    """A real rise the plan's settings were never chosen on (the asymmetric labval recording)."""
+    from solvers.retarget import retarget_clip
+
+    return retarget_clip(real_data / "labval_sts_asym_5cycles.trc", rise_index=2)
+
+
+def test_planned_joint_speeds_hold_the_urdf_limits_on_every_frame(asym_rise):
+    r = asym_rise.retargeter
+    model = r.robot.model
+    limits = np.array([model.velocityLimit[model.joints[model.getJointId(j)].idx_v]
+                       for j in r.joint_names])
+    q = asym_rise.result.trajectory.joints_rad
+    speed = np.abs(np.diff(q, axis=0)) / np.diff(asym_rise.result.trajectory.time_s)[:, None]
+    assert np.all(speed <= limits * (1 + 1e-6))
+
+
+def test_a_real_rise_is_feasible_and_the_ik_meets_the_plan(asym_rise):
+    res = asym_rise.result
+    assert res.feasible, res.verdict()
+    assert res.verdict().startswith("feasible")
+    assert not res.flagged_frames
+    assert max(r.com_error_m for r in res.reports) < 1e-3
+
+
+@pytest.mark.slow
+def test_the_identified_robot_stands_on_a_real_rise_it_was_not_tuned_on(asym_rise):
+    from solvers.robot import load_robot
+    from solvers.settings import SimSettings
+    from solvers.simulation import simulate
+
+    summary = simulate(load_robot("cb"), asym_rise.result.trajectory, SimSettings()).summary()
+    assert summary["stood_up"] and not summary["fell"]
+
+
+def test_a_crop_that_starts_at_seat_off_gets_a_seated_lead_in(real_data):
+    from solvers.retarget import retarget_clip
+
+    out = retarget_clip(real_data / "vaila_sts_rise.c3d")
+    assert out.result.lead_in_s >= 0.9
+    assert out.result.feasible, out.result.verdict()
+    bare = retarget_clip(real_data / "vaila_sts_rise.c3d", lead_in=False)
+    assert not bare.result.feasible
+    assert bare.result.verdict().startswith("infeasible: ")
+
+
+def test_markers_only_runs_no_com_pass(real_data):
+    from solvers.retarget import retarget_clip
+    from solvers.settings import IKSettings
+
+    out = retarget_clip(real_data / "labval_sts_5cycles.trc", rise_index=0,
+                        ik_settings=IKSettings(com_mode="off"))
+    r = out.retargeter
+    assert r.plan is None and len(r.q_seated) == 0
+    assert out.result.plan_feasible is None
+    assert "markers only" in out.result.verdict()
