@@ -25,6 +25,15 @@ def lead_in_needed_s(clip, min_seated_s: float = MIN_SEATED_PHASE_S) -> float:
     return max(0.0, float(min_seated_s) - float(seat_off))
 
 
+def prepared_rise(clip, lead_in: bool = True):
+    """The clip as the pipeline plans it: refused unless it holds a rise, with a seated lead-in
+    in front when it has too little seated time before seat-off."""
+    from solvers.events import require_rise
+
+    require_rise(clip)
+    return with_seated_lead_in(clip, lead_in_needed_s(clip)) if lead_in else clip
+
+
 def with_seated_lead_in(clip, lead_in_s: float):
     """A copy of ``clip`` with its first frame held for ``lead_in_s`` seconds in front.
 
@@ -56,4 +65,4 @@ def _padded_plate(plate, shift_s: float):
     return dataclasses.replace(plate, **fields)
 
 
-__all__ = ["MIN_SEATED_PHASE_S", "lead_in_needed_s", "with_seated_lead_in"]
+__all__ = ["MIN_SEATED_PHASE_S", "lead_in_needed_s", "prepared_rise", "with_seated_lead_in"]

@@ -35,7 +35,7 @@ from solvers.alignment import Alignment, align, sitting_q
 from solvers.com_plan import ComPlan, ComPlanSettings, RobotSummary, SoleBox, plan_com
 from solvers.errors import InputError, SolverError
 from solvers.landmarks import GROUPS, LANDMARK_GROUP
-from solvers.lead_in import lead_in_needed_s, with_seated_lead_in
+from solvers.lead_in import prepared_rise
 from solvers.quat import xyzw_to_wxyz
 from solvers.robot import RobotDescription, load_robot
 from solvers.settings import COM_MODES, AlignmentSettings, IKSettings
@@ -219,13 +219,8 @@ class Retargeter:
         self.seat_off_frame = self._seat_off_frame()
         self._set_time_scale(self.time_scale)
         self.plan: ComPlan | None = None
-        self.q_seated = np.zeros((0, self.robot.model.nq))
-        if self.settings.com_mode == "off":
-            # Markers only: no COM in any pass. The reference is kept for display only.
-            self.com_target = self.com_human_robot.copy()
-        else:
-            self.plan = self._plan()
-            self.com_target = self.plan.com_target_m
+        self._plan_key: tuple | None = None
+        self._ensure_plan()
         self.q_frames = np.tile(self.q_sit, (self.n_frames, 1))
         self.solved = np.zeros(self.n_frames, dtype=bool)
         self.reports: list[FrameReport | None] = [None] * self.n_frames
@@ -416,6 +411,27 @@ class Retargeter:
         self.robot.update_kinematics()
         self._apply_com_mode(self.settings.com_mode)
         return plan
+
+    def _settings_key(self) -> tuple:
+        return (self.settings.com_mode, tuple(sorted(self.marker_weights.items())))
+
+    def _ensure_plan(self) -> None:
+        """(Re)plan when the COM mode or a marker weight changed since the last plan: the seated
+        phase of the plan is what the seat-aware pass reached with those weights."""
+        key = self._settings_key()
+        if key == self._plan_key:
+            return
+        self._plan_key = key
+        self.q_seated = np.zeros((0, self.robot.model.nq))
+        if self.settings.com_mode == "off":
+            # Markers only: no COM in any pass. The reference is kept for display only.
+            self.plan = None
+            self._set_time_scale(self.time_scale if self.fixed_time_scale is None
+                                 else self.fixed_time_scale)
+            self.com_target = self.com_human_robot.copy()
+        else:
+            self.plan = self._plan()
+            self.com_target = self.plan.com_target_m
 
     def _time_scales(self) -> tuple[float, ...]:
         if self.fixed_time_scale is not None:
@@ -668,6 +684,7 @@ class Retargeter:
         t0 = time.perf_counter()
         cancelled = False
         with self._lock:
+            self._ensure_plan()
             self.solved[:] = False
             done = 0
             for f in range(self.n_frames):
@@ -867,15 +884,12 @@ def retarget_clip(clip_or_path, robot_id: str = "cb", alignment_settings: Alignm
     ``time_scale`` None lets the COM plan pick the smallest feasible slow-down. ``lead_in`` adds a
     seated lead-in when the clip has too little seated time before seat-off (solvers.lead_in)."""
     from solvers.clip import load_clip
-    from solvers.events import require_rise
     from solvers.human_model import estimate_human
 
     clip = load_clip(clip_or_path) if isinstance(clip_or_path, (str, Path)) else clip_or_path
     if rise_index is not None:
         clip = clip.select_rise(rise_index)
-    require_rise(clip)
-    if lead_in:
-        clip = with_seated_lead_in(clip, lead_in_needed_s(clip))
+    clip = prepared_rise(clip, lead_in)
     human = estimate_human(clip)
     desc = load_robot(robot_id) if robot is None else robot
     if alignment is None:

@@ -248,6 +248,7 @@ class StudioState:
         the current session as it was.
         """
         from solvers.clip import load_clip
+        from solvers.lead_in import prepared_rise
 
         report = progress or (lambda d, t: None)
         report(0, 4)
@@ -259,6 +260,7 @@ class StudioState:
             clip = full.select_rise(rise_index)
         else:
             rise_index = None
+        clip = prepared_rise(clip)
         report(1, 4)
         human = _estimate_human(clip)
         report(2, 4)
@@ -277,9 +279,11 @@ class StudioState:
         report(4, 4)
 
     def select_rise(self, rise_index: int) -> None:
+        from solvers.lead_in import prepared_rise
+
         if self.full_clip is None or self.n_rises <= 1:
             raise InputError("this recording holds a single rise")
-        clip = self.full_clip.select_rise(rise_index)
+        clip = prepared_rise(self.full_clip.select_rise(rise_index))
         human = _estimate_human(clip)
         with self.lock:
             self.clip, self.rise_index, self.human = clip, rise_index, human

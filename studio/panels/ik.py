@@ -191,6 +191,10 @@ class IKPanel:
                        "marginal: the ZMP nears the polygon's edge" if worst > 0 else
                        "likely to fall: the ZMP leaves the support polygon")
             self.stability.content = f"Minimum ZMP margin after seat-off **{_cm(worst)}**: {verdict}"
+            plan_verdict = (state.retarget_summary or {}).get("verdict")
+            if plan_verdict:
+                self.stability.content = f"**{plan_verdict[0].upper()}{plan_verdict[1:]}**. " + \
+                    f"Multibody ZMP after the seat release: at least {_cm(worst)} inside the feet."
         else:
             self.stability.content = "Planned ZMP (red) against heel and toe (blue)"
 
