@@ -172,7 +172,7 @@ def _finite(a: np.ndarray, key: str, what: str, bound: float) -> None:
     if np.any(bad):
         frame = int(np.argwhere(bad)[0][0])
         value = a[np.unravel_index(int(np.flatnonzero(bad)[0]), a.shape)]
-        raise InputError(f"{what}: {key} at frame {frame} is {value!r} "
+        raise InputError(f"{what}: {key} at frame {frame} is {float(value):g} "
                          f"(must be finite and within ±{bound:g})")
 
 

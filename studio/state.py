@@ -671,7 +671,8 @@ class StudioState:
             elif session.needs_recompute:
                 warnings.append("saved results are stale or missing: press Solve clip to recompute")
                 refused = [w for w in session.warnings if w.startswith("sidecar")]
-                self.results_refused = refused[0] if refused else "the saved results are stale or missing"
+                reason = refused[0].removesuffix("; results will be recomputed") if refused else ""
+                self.results_refused = reason or "the saved results are stale or missing"
             self.session_path = path
             self.read_only = self.is_example(path)
             if self.read_only:

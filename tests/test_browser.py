@@ -20,6 +20,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 SESSION_NAME = "tmp_browser_test"
+NAN_SESSION = "tmp_browser_nan"
 CHROMIUM_ARGS = ["--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--no-sandbox"]
 
 pytestmark = [
@@ -55,8 +56,34 @@ def wait_for_port(port: int, timeout_s: float) -> float:
     raise TimeoutError(f"studio did not listen on port {port} within {timeout_s} s")
 
 
+def write_nan_session() -> Path:
+    """sessions/<NAN_SESSION>.json: the natural example with NaN joints in a sidecar whose hash the
+    JSON records (before the fix, Send to MuJoCo on it segfaulted the server for every tab)."""
+    import json
+
+    import numpy as np
+
+    from solvers.session import sha256_file
+
+    src = ROOT / "sessions" / "example_natural.json"
+    path = ROOT / "sessions" / f"{NAN_SESSION}.json"
+    arrays = dict(np.load(src.with_suffix(".npz")))
+    arrays["traj_joints_rad"][10, 3] = np.nan
+    np.savez(path.with_suffix(".npz"), **arrays)
+    doc = json.loads(src.read_text())
+    doc["results"]["sidecar_sha256"] = sha256_file(path.with_suffix(".npz"))
+    path.write_text(json.dumps(doc))
+    return path
+
+
+def tracked_status() -> str:
+    return subprocess.run(["git", "status", "--porcelain", "--", "assets", "sessions"], cwd=ROOT,
+                          capture_output=True, text=True, check=True).stdout
+
+
 @pytest.fixture()
 def studio_url(tmp_path):
+    write_nan_session()  # before the studio starts, so the session list offers it
     port = free_port()
     log_path = tmp_path / "studio.log"
     proc = start_studio(port, log_path)
@@ -71,8 +98,9 @@ def studio_url(tmp_path):
         except subprocess.TimeoutExpired:
             proc.kill()
         print(log_path.read_text()[-3000:])
-        for suffix in (".json", ".npz", ".bak"):
-            (ROOT / "sessions" / f"{SESSION_NAME}{suffix}").unlink(missing_ok=True)
+        for name in (SESSION_NAME, NAN_SESSION):
+            for suffix in (".json", ".npz", ".bak"):
+                (ROOT / "sessions" / f"{name}{suffix}").unlink(missing_ok=True)
 
 
 @pytest.fixture()
@@ -236,6 +264,29 @@ def test_studio_end_to_end(studio_url, shots):
         open_tab(page, "Align")
         page.get_by_text(re.compile(r"Sitting frame\s*40\s*\(chosen\)")).wait_for(timeout=10_000)
         page.screenshot(path=shots / "08_session_loaded.png")
+
+        # 9. A session whose sidecar holds NaN joints: Send to MuJoCo shows an error, the server lives.
+        open_tab(page, "Session")
+        choose(page, "Saved sessions", f"{NAN_SESSION}.json")
+        page.get_by_role("button", name="Load session").click()
+        wait_status(page, rf"loaded session {NAN_SESSION}\.json", 60)
+        open_tab(page, "Sim")
+        page.get_by_role("button", name="Send to MuJoCo").click()
+        text = wait_status(page, r"cannot send to MuJoCo", 30)
+        assert "joints_rad at frame 10" in text, text
+        page.get_by_text("Cannot send to MuJoCo").first.wait_for(timeout=10_000)  # the notification
+        page.screenshot(path=shots / "09_nan_session_refused.png")
+        set_number(page, "Frame", 12)  # the page still answers
+        page.get_by_text("frame 12 /").wait_for(timeout=10_000)
+
+        # 10. Re-run identification: the IK gets the new model, and no tracked file changes.
+        before = tracked_status()
+        open_tab(page, "Robot")
+        page.get_by_role("button", name="Re-run identification").click()
+        wait_status(page, r"identification finished", 240)
+        page.get_by_text("Identification finished").first.wait_for(timeout=10_000)
+        assert tracked_status() == before, tracked_status()
+        page.screenshot(path=shots / "10_identified.png")
 
         assert not errors, f"page errors: {errors}"
         browser.close()
