@@ -297,3 +297,25 @@ def test_a_broken_pipeline_import_fails_instead_of_skipping(monkeypatch: pytest.
     for require in (_require_pipeline, test_session._require_retarget):
         with pytest.raises(ImportError):
             require()
+
+
+def test_ablation_removes_the_heavier_robots_scratch_files(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The rebuilt, re-identified heavier robot went to a mkdtemp folder that was never deleted."""
+    import solvers.robot_variants
+    from studio.commands import ablation
+
+    seen: dict[str, Path] = {}
+
+    def fake_variant(desc, kg, out_dir):
+        seen["dir"] = Path(out_dir)
+        (Path(out_dir) / "cb_identified.urdf").write_text("<robot/>")
+        return desc
+
+    def fake_run(clip, desc, variants, args):
+        assert seen["dir"].is_dir()  # still there while the variants run
+        return []
+
+    monkeypatch.setattr(solvers.robot_variants, "with_heavier_backpack", fake_variant)
+    monkeypatch.setattr(ablation, "_run_settings", fake_run)
+    assert main(["ablation", "--json"]) == 0
+    assert "dir" in seen and not seen["dir"].exists()

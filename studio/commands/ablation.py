@@ -94,19 +94,21 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     if not args.no_harder:
         variants.append((f"fast{args.fast_time_scale:g}", replace(base, time_scale=args.fast_time_scale)))
     robots = [(desc, variants)]
-    if not args.no_harder and args.backpack_kg > 0:
-        import tempfile  # noqa: PLC0415
+    import tempfile  # noqa: PLC0415
 
-        from solvers.robot_variants import with_heavier_backpack  # noqa: PLC0415
+    # The heavier robot's generated files are scratch: gone when the ablation ends, however it ends.
+    with tempfile.TemporaryDirectory(prefix="sts-backpack-") as scratch:
+        if not args.no_harder and args.backpack_kg > 0:
+            from solvers.robot_variants import with_heavier_backpack  # noqa: PLC0415
 
-        print(f"building and identifying the robot with {args.backpack_kg:g} kg more backpack",
-              file=sys.stderr)
-        heavy = with_heavier_backpack(desc, args.backpack_kg, Path(tempfile.mkdtemp(prefix="sts-backpack-")))
-        robots.append((heavy, [(f"pack+{args.backpack_kg:g}kg", base)]))
-    rows: list[dict[str, Any]] = []
-    for clip in clips:
-        for robot, robot_variants in robots:
-            rows.extend(_run_settings(clip, robot, robot_variants, args))
+            print(f"building and identifying the robot with {args.backpack_kg:g} kg more backpack",
+                  file=sys.stderr)
+            heavy = with_heavier_backpack(desc, args.backpack_kg, Path(scratch))
+            robots.append((heavy, [(f"pack+{args.backpack_kg:g}kg", base)]))
+        rows: list[dict[str, Any]] = []
+        for clip in clips:
+            for robot, robot_variants in robots:
+                rows.extend(_run_settings(clip, robot, robot_variants, args))
     print(_format_table(rows), file=sys.stderr)
     return {"rows": rows}
 
