@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -53,6 +54,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         out = retarget_clip(clip, robot_id=args.robot, alignment_settings=align_settings,
                             ik_settings=ik_settings, rise_index=args.rise, progress=progress)
     summary = out.result.summary()
+    # The verdict comes before any simulation: a plan that cannot work says so here.
+    print(("" if out.result.feasible else "warning: ") + out.result.verdict(), file=sys.stderr)
     summary["seat_penetration_max_m"] = out.retargeter.seat_penetration_max_m()
     summary["session"] = None
     if args.session is not None:

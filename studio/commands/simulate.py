@@ -15,6 +15,7 @@ from solvers.robot import DEFAULT_ROBOT, load_robot
 from solvers.settings import COM_MODES, IKSettings, SimSettings
 from solvers.trajectory import RobotTrajectory
 from studio.cli import add_json_flag
+from studio.commands._common import resolve_input_path
 
 CLIP_SUFFIXES = (".c3d", ".trc")
 
@@ -38,6 +39,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("path", type=Path, help="clip (.c3d/.trc), session (.json) or trajectory (.npz)")
     p.add_argument("--robot", default=None, help=f"robot id (default: the session's, else {DEFAULT_ROBOT})")
+    p.add_argument("--rise", type=int, default=None, help="which rise of a multi-rise recording (0-based)")
+    p.add_argument("--mot", default=None, help="OpenSim GRF .mot file for a TRC clip")
     p.add_argument("--mass-model", choices=("identified", "cad"), default=None,
                    help="mass model the IK plans the COM with (default: identified)")
     p.add_argument("--com-mode", choices=COM_MODES, default=None,
@@ -74,7 +77,8 @@ def _session_module():
 
 
 def load_trajectory(path: Path, ik_settings: IKSettings | None, robot_id: str | None,
-                    progress: bool = True) -> tuple[RobotTrajectory, str, SimSettings | None, dict]:
+                    progress: bool = True, rise_index: int | None = None, mot_path: Path | None = None
+                    ) -> tuple[RobotTrajectory, str, SimSettings | None, dict]:
     """Trajectory to simulate from a clip (retargeted now), a session or a saved trajectory .npz.
 
     Returns (trajectory, robot id, the session's sim settings or None, retarget summary).
@@ -116,7 +120,12 @@ def load_trajectory(path: Path, ik_settings: IKSettings | None, robot_id: str | 
         return out.result.trajectory, rid, sess.sim_settings, _summary(out)
     if suffix in CLIP_SUFFIXES:
         rid = robot_id or DEFAULT_ROBOT
-        out = _retarget(path, rid, None, ik_settings or IKSettings(), progress)
+        clip = path
+        if mot_path is not None:
+            from solvers.clip import load_clip  # noqa: PLC0415
+
+            clip = load_clip(path, mot_path=mot_path)
+        out = _retarget(clip, rid, None, ik_settings or IKSettings(), progress, rise_index=rise_index)
         return out.result.trajectory, rid, None, _summary(out)
     raise InputError(f"cannot simulate {path}: expected a clip (.c3d/.trc), a session (.json) or .npz")
 
@@ -217,7 +226,11 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
             ik.mass_model = args.mass_model
         if args.com_mode is not None:
             ik.com_mode = args.com_mode
-    traj, robot_id, session_sim, _ = load_trajectory(args.path, ik, args.robot, not args.no_progress)
+    if (args.rise is not None or args.mot is not None) and args.path.suffix.lower() not in CLIP_SUFFIXES:
+        raise InputError("--rise and --mot apply to a clip (.c3d/.trc), not to a session or trajectory")
+    mot = None if args.mot is None else resolve_input_path(args.mot, "force file")
+    traj, robot_id, session_sim, plan = load_trajectory(args.path, ik, args.robot, not args.no_progress,
+                                                        rise_index=args.rise, mot_path=mot)
     settings = sim_settings_from_args(args, session_sim)
     desc = load_robot(robot_id)
     update, close = tqdm_progress("simulate", not args.no_progress)
@@ -226,6 +239,10 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     finally:
         close()
     out: dict[str, Any] = result.summary()
+    if plan.get("verdict"):
+        # What the plan promised, next to what the simulation found.
+        out["plan"] = {k: plan.get(k) for k in ("feasible", "verdict", "time_scale", "lead_in_s",
+                                                "planned_margin_min_m")}
     if args.plot is not None:
         from solvers.sim_plots import save_figures  # noqa: PLC0415
 
