@@ -247,8 +247,12 @@ def check_c3d_layout(path: Path) -> C3DLayout:
     if data_start <= param_block or (data_start - 1) * _BLOCK > size:
         raise InputError(f"{name}: the C3D data section starts at block {data_start}, which is "
                          f"{'inside the parameter section' if data_start <= param_block else 'past the end of the file'}")
-    needed = n_frames * word * (4 * n_points + analog)
     available = size - (data_start - 1) * _BLOCK
+    if frames_param is not None and frames_param > n_frames:
+        if frames_param * word * (4 * n_points + analog) > available:
+            raise InputError(f"{name} is inconsistent: POINT:FRAMES is {frames_param} but the header "
+                             f"announces {n_frames} frames and the data holds fewer than {frames_param}")
+    needed = n_frames * word * (4 * n_points + analog)
     if needed > available:
         raise InputError(
             f"{name} is inconsistent or truncated: {n_frames} frames of {n_points} points and {analog} "

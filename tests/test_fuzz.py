@@ -1,0 +1,58 @@
+"""A fast subset of benchmarks/fuzz.py: every reader input (C3D, TRC, GRF .mot) the fuzzer makes is
+refused cleanly or read, never a traceback, a signal or a hang (issue 11). Session cases are left to
+the full harness."""
+from __future__ import annotations
+
+import importlib.util
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def fuzz():
+    spec = importlib.util.spec_from_file_location("fuzz", ROOT / "benchmarks" / "fuzz.py")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules["fuzz"] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.fixture(scope="module")
+def outcomes(fuzz, tmp_path_factory):
+    work = tmp_path_factory.mktemp("fuzz")
+    # 15 random cases cover every reader generator once; the specials are the non-regular files.
+    cases = fuzz.generate_cases(len(fuzz.READER_GENERATORS), seed=11, work=work, families=("reader",))
+    return fuzz.run_cases(cases, jobs=2)
+
+
+def test_reader_inputs_never_crash_hang_or_die_by_signal(outcomes):
+    bad = [(o.status, o.name, o.stderr_tail) for o in outcomes if o.status not in ("refused", "ok")]
+    assert not bad, bad
+
+
+def test_non_regular_and_oversize_files_are_refused(outcomes):
+    special = [o for o in outcomes if o.name.startswith("special/")]
+    assert len(special) == 12
+    for o in special:
+        assert o.status == "refused", (o.name, o.stderr_tail)
+        assert o.seconds < 10.0, o.name
+
+
+def test_fuzzed_inputs_stay_within_memory_and_time(fuzz, outcomes):
+    assert max(o.max_rss_mb for o in outcomes) <= 1024.0
+    assert max(o.seconds for o in outcomes) <= fuzz.TIMEOUT_S
+
+
+def test_classification_of_outcomes(fuzz):
+    err = "progress...\nsts-studio human: error: x.c3d is empty\n"
+    assert fuzz.classify("human", 2, "", err, False) == "refused"
+    assert fuzz.classify("human", 2, "", "usage: ...\n", False) == "crash"
+    assert fuzz.classify("human", 1, "", "Traceback (most recent call last):\n ...", False) == "crash"
+    assert fuzz.classify("human", -11, "", "", False) == "signal"
+    assert fuzz.classify("human", None, "", "", True) == "hang"
+    assert fuzz.classify("human", 0, '{"a": 1}\n', "", False) == "ok"
+    assert fuzz.classify("human", 0, "not json\n", "", False) == "crash"
