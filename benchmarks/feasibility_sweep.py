@@ -1,0 +1,113 @@
+"""Does the plan's verdict predict the simulation? A sweep of rises x timing x gain x delay.
+
+Each rise is planned at fixed time scales (faster than the demonstration too), with and without
+the seated lead-in (without it, crops that start near seat-off give plans the verdict should
+refuse), then every plan is simulated under each gain and delay. Prints, per
+condition, how many feasible plans stood and how many infeasible ones fell; the headline figure
+is the share of feasible plans that stood (goal >= 90 %).
+
+    python benchmarks/feasibility_sweep.py [PATH ...] [--time-scales 0.7,0.85,1.0]
+        [--gains 0.75,1.0,1.5] [--delays 0,5] [--jobs 2] [--json]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+DEFAULT_PATHS = (str(ROOT.parent / "shared" / "data" / "real"), str(ROOT / "assets" / "clips"))
+
+
+def _floats(text: str) -> list[float]:
+    return [float(x) for x in text.split(",") if x.strip()]
+
+
+def run_rise(args: tuple[str, str | None, int | None, list[float], list[float], list[float]]
+             ) -> list[dict]:
+    clip_path, mot, rise, scales, gains, delays = args
+    from solvers.clip import load_clip
+    from solvers.errors import InputError
+    from solvers.retarget import retarget_clip
+    from solvers.robot import load_robot
+    from solvers.settings import SimSettings
+    from solvers.simulation import simulate
+
+    desc = load_robot("cb")
+    clip = load_clip(clip_path, mot_path=mot)
+    rows = []
+    for scale in scales:
+        for lead_in in (True, False):
+            try:
+                out = retarget_clip(clip, robot=desc, rise_index=rise, time_scale=scale, lead_in=lead_in)
+            except InputError as exc:
+                rows.append({"clip": clip_path, "rise": rise, "time_scale": scale, "error": str(exc)})
+                continue
+            feasible = out.result.feasible
+            for gain in gains:
+                for delay in delays:
+                    s = simulate(desc, out.result.trajectory,
+                                 SimSettings(gain_scale=gain, delay_ms=delay)).summary()
+                    rows.append({"clip": Path(clip_path).name, "rise": rise, "time_scale": scale,
+                                 "lead_in": lead_in, "gain_scale": gain, "delay_ms": delay, "feasible": feasible,
+                                 "stood_up": bool(s["stood_up"]), "fell": bool(s["fell"])})
+    return rows
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("paths", nargs="*", default=list(DEFAULT_PATHS))
+    ap.add_argument("--time-scales", default="0.7,0.85,1.0")
+    ap.add_argument("--gains", default="0.75,1.0,1.5")
+    ap.add_argument("--delays", default="0,5")
+    ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--json", action="store_true")
+    args = ap.parse_args(argv)
+
+    from solvers.batch import find_recordings, plan_jobs
+
+    jobs, refused = plan_jobs(find_recordings(args.paths), ("identified",), "cb", {})
+    scales, gains, delays = _floats(args.time_scales), _floats(args.gains), _floats(args.delays)
+    work = [(j.clip, j.mot, j.rise, scales, gains, delays) for j in jobs]
+    rows: list[dict] = []
+    with ProcessPoolExecutor(max_workers=max(1, args.jobs)) as pool:
+        for k, part in enumerate(pool.map(run_rise, work), start=1):
+            rows += part
+            print(f"\r{k}/{len(work)} rises", end="", file=sys.stderr)
+    print(file=sys.stderr)
+    ran = [r for r in rows if "error" not in r]
+    print(f"{'time scale':>10s} {'gain':>5s} {'delay ms':>8s} {'feasible: stood':>16s} "
+          f"{'infeasible: fell or not standing':>33s}")
+    for scale in scales:
+        for gain in gains:
+            for delay in delays:
+                cell = [r for r in ran if (r["time_scale"], r["gain_scale"], r["delay_ms"]) == (scale, gain, delay)]
+                f = [r for r in cell if r["feasible"]]
+                nf = [r for r in cell if not r["feasible"]]
+                print(f"{scale:10.2f} {gain:5.2f} {delay:8.1f} "
+                      f"{sum(r['stood_up'] for r in f):>9d}/{len(f):<6d} "
+                      f"{sum(not r['stood_up'] for r in nf):>26d}/{len(nf):<6d}")
+    feasible = [r for r in ran if r["feasible"]]
+    infeasible = [r for r in ran if not r["feasible"]]
+    stood = sum(r["stood_up"] for r in feasible)
+    summary = {
+        "runs": len(ran),
+        "feasible_runs": len(feasible),
+        "feasible_stood": stood,
+        "feasible_stood_fraction": stood / len(feasible) if feasible else None,
+        "infeasible_runs": len(infeasible),
+        "infeasible_not_standing": sum(not r["stood_up"] for r in infeasible),
+        "refused_recordings": [e["clip"] for e in refused],
+    }
+    print(f"feasible plans stood in {stood}/{len(feasible)} runs"
+          + (f" ({100 * stood / len(feasible):.0f} %)" if feasible else ""))
+    print(f"infeasible plans did not stand in {summary['infeasible_not_standing']}/{len(infeasible)} runs")
+    if args.json:
+        print(json.dumps({"summary": summary, "runs": rows}))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
