@@ -126,14 +126,19 @@ def _origin(clip: Clip) -> np.ndarray:
     if len(ok) == 0:
         raise InputError(f"{clip.source}: no valid ankle markers to place the origin")
     start = ankles[ok[: max(1, int(0.05 * clip.rate_hz))]].mean(axis=0)
-    if clip.plates:
-        # The COP lies on the plate surface, which is the floor (C3D corners and .mot alike).
+    floor = np.nan
+    floor_plates = [p for p in clip.plates if p.applied_to in ("ground", "feet")]
+    if floor_plates:
+        # The COP lies on the plate surface, which is the floor (C3D corners and .mot alike); a force
+        # applied to another segment (an assistive device) acts above it.
         with _quiet():
-            floor = float(np.nanmean([np.nanmedian(p.cop_m[:, 2]) for p in clip.plates]))
-    else:
+            floor = float(np.nanmean([np.nanmedian(p.cop_m[:, 2]) for p in floor_plates]))
+    if not np.isfinite(floor):
         cols = [clip.landmarks[n] for n in _FEET if n in clip.landmarks]
         with _quiet():
             floor = float(np.nanpercentile(clip.markers[:, cols, 2], 1)) - FOOT_MARKER_HEIGHT_M
+    if not np.isfinite(floor):
+        raise InputError(f"{clip.source}: cannot place the floor (no plate COP and no valid foot markers)")
     return np.array([start[0], start[1], floor])
 
 

@@ -304,13 +304,16 @@ def test_pelvis_force_is_external_and_never_the_feet_plate(tmp_path, natural):
 
     trc = _demo_as_trc(tmp_path, natural)
     feet = natural.plate("feet")
-    # An assistive push applied right above the ankles: by its COP alone it would pass for the feet.
-    assist = dataclasses.replace(feet, force_n=feet.force_n * 0.2, moment_nm=np.zeros_like(feet.moment_nm))
+    # An assistive push applied above the ankles: by its COP alone it would pass for the feet.
+    assist = dataclasses.replace(feet, force_n=feet.force_n * 0.2, moment_nm=np.zeros_like(feet.moment_nm),
+                                 cop_m=feet.cop_m + [0.0, 0.0, 0.9])
     cols = grf_columns([feet, assist], ["ground_", "pelvis_"], TO_YUP)
     clip = load_clip(trc, mot_path=write_mot(tmp_path / "assist.mot", feet.time_s, cols))
     roles = {p.name: (p.role, p.applied_to) for p in clip.plates}
     assert roles["pelvis"] == ("external", "pelvis")
     assert clip.plate("feet").name == "ground"
+    # The floor comes from the feet plate, not from the push's point of application.
+    assert abs(np.nanmedian(clip.plate("feet").cop_m[:, 2])) < 1e-3
 
 
 def test_mot_holding_ik_coordinates_is_refused(tmp_path):
