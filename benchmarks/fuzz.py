@@ -31,6 +31,7 @@ import struct
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 import zipfile
 from concurrent.futures import ThreadPoolExecutor
@@ -713,20 +714,25 @@ def run_case(case: Case, timeout_s: float = TIMEOUT_S) -> Outcome:
     out_path, err_path = folder / "_stdout.txt", folder / "_stderr.txt"
     env = dict(os.environ, PYTHONUNBUFFERED="1", MPLBACKEND="Agg")
     t0 = time.monotonic()
-    timed_out = False
     with open(out_path, "wb") as out, open(err_path, "wb") as err:
         proc = subprocess.Popen(_cli() + case.argv, cwd=folder, stdin=subprocess.DEVNULL, stdout=out,
                                 stderr=err, env=env, preexec_fn=_limit_memory, start_new_session=True)
-        while True:
-            pid, status, usage = os.wait4(proc.pid, os.WNOHANG)
-            if pid == proc.pid:
-                break
-            if time.monotonic() - t0 > timeout_s:
-                timed_out = True
-                os.killpg(proc.pid, 9)
-                pid, status, usage = os.wait4(proc.pid, 0)
-                break
-            time.sleep(0.02)
+        fired = threading.Event()
+
+        def kill() -> None:
+            fired.set()
+            try:
+                os.killpg(proc.pid, 9)  # the case's own process group (start_new_session)
+            except ProcessLookupError:
+                pass
+
+        timer = threading.Timer(timeout_s, kill)
+        timer.start()
+        try:
+            _, status, usage = os.wait4(proc.pid, 0)
+        finally:
+            timer.cancel()
+        timed_out = fired.is_set()
     seconds = time.monotonic() - t0
     proc.returncode = os.waitstatus_to_exitcode(status)
     rc = proc.returncode
