@@ -33,6 +33,17 @@ log = logging.getLogger(__name__)
 GRAVITY = 9.81
 # Bounds of the automatic scaling, per segment mass fraction (symmetric segments share a factor).
 MASS_SCALE_BOUNDS = (0.7, 1.3)
+# The total mass from the plates' stillest 0.5 s may be refitted this much against the Newton residual.
+TOTAL_MASS_SCALE_BOUNDS = (0.95, 1.05)
+# A factor this close to a bound counts as clamped.
+BOUND_TOLERANCE = 1e-3
+# Scaling that lowers the COP RMS by less than this fraction did not earn its factors.
+MIN_COP_IMPROVEMENT = 0.02
+# Length that 100 % of body weight of force residual counts as in the fit (1 % BW ~ 2.5 mm of COP):
+# marker noise alone leaves about 1 % BW, which must not outweigh the COP.
+FORCE_RESIDUAL_WEIGHT_M = 0.25
+# Length of the standing-phase window over which the GRF is integrated twice.
+GRF_INTEGRAL_WINDOW_S = 0.75
 DEFAULT_MASS_KG = 70.0
 SG_WINDOW_S = 0.21
 SG_ORDER = 3
@@ -109,6 +120,17 @@ class HumanEstimate:
     com_before_scaling_m: np.ndarray
     cop_fit_frames: str  # 'all' (chair + feet plates) | 'after_seat_off' | 'none'
     segments: tuple[Segment, ...] = field(default=DE_LEVA)
+    # Newton check: m (c'' + g) against the plates wherever the whole body stands on them.
+    newton_mask: np.ndarray | None = None  # (T,) frames of the check
+    residual_force_rms_pct_bw: float = float("nan")
+    residual_force_rms_before_scaling_pct_bw: float = float("nan")
+    com_vs_grf_integral_rms_m: float = float("nan")
+    grf_integral_window_s: tuple[float, float] | None = None
+    # None when scaling was off; False with a reason when the fitted factors were not applied.
+    scaling_trusted: bool | None = None
+    scaling_untrusted_reason: str | None = None
+    mass_scale_fitted: dict[str, float] | None = None  # what the fit returned, applied only if trusted
+    total_mass_factor_fitted: float | None = None
 
 
 # ---------------------------------------------------------------- joint centres
@@ -301,12 +323,16 @@ def com_and_cop(terms: SegmentTerms, masses: np.ndarray) -> tuple[np.ndarray, np
     return com, cop_from_wrench(f, mo, min_force_n=-np.inf)
 
 
-def measured_cop(clip: Clip) -> tuple[np.ndarray, np.ndarray]:
-    """Combined plate COP (T,3) and vertical force (T,) at the marker frames, smoothed like the model."""
+def plate_wrench_at_markers(clip: Clip) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Total plate force (T,3) N and moment about the origin (T,3) N m at the marker frames.
+
+    Plates run at their own rate: each marker frame gets the box average of the plate samples inside
+    its frame period, then the same Savitzky-Golay smoothing as the model terms, so that both see the
+    same bandwidth. The third array (T,) flags marker frames past the plates' last sample.
+    """
     force, moment, rate = clip.combined_wrench()
     t_plate = np.arange(len(force)) / rate
     t = clip.time_s
-    # Box-average over each marker frame, then the same Savitzky-Golay smoothing as the model terms.
     half = 0.5 / clip.rate_hz
     cs_f = np.vstack([np.zeros((1, 3)), np.cumsum(force, axis=0)])
     cs_m = np.vstack([np.zeros((1, 3)), np.cumsum(moment, axis=0)])
@@ -314,11 +340,15 @@ def measured_cop(clip: Clip) -> tuple[np.ndarray, np.ndarray]:
     i1 = np.clip(np.searchsorted(t_plate, t + half), 1, len(force))
     i1 = np.maximum(i1, i0 + 1)
     n = (i1 - i0)[:, None]
-    f = (cs_f[i1] - cs_f[i0]) / n
-    mo = (cs_m[i1] - cs_m[i0]) / n
-    f = _sg(f, clip.rate_hz)
-    mo = _sg(mo, clip.rate_hz)
+    f = _sg((cs_f[i1] - cs_f[i0]) / n, clip.rate_hz)
+    mo = _sg((cs_m[i1] - cs_m[i0]) / n, clip.rate_hz)
     beyond = t > t_plate[-1] + 1e-9
+    return f, mo, beyond
+
+
+def measured_cop(clip: Clip) -> tuple[np.ndarray, np.ndarray]:
+    """Combined plate COP (T,3) and vertical force (T,) at the marker frames, smoothed like the model."""
+    f, mo, beyond = plate_wrench_at_markers(clip)
     cop = cop_from_wrench(f, mo, min_force_n=50.0)
     cop[beyond] = np.nan
     return cop, f[:, 2]
@@ -354,6 +384,85 @@ def body_mass_from_plates(clip: Clip) -> float | None:
     return mass if mass > 5.0 else None
 
 
+# ---------------------------------------------------------------- Newton check (kinetic vs kinematic COM)
+
+
+def whole_body_on_plates(clip: Clip, beyond: np.ndarray) -> tuple[np.ndarray, str]:
+    """Frames (T,) where every external force on the body is measured, and which ones those are.
+
+    With a chair plate and a feet plate that is every frame; with feet plates only, the frames from
+    seat-off + 0.05 s on (before that the chair carries load nobody measures). Frames within half a
+    derivative window of either end, or past the plates, never count.
+    """
+    t = clip.time_s
+    mask = ~beyond
+    if clip.plate("chair") is not None:
+        label = "all"
+    else:
+        label = "after_seat_off"
+        so = clip.events.get("seat_off")
+        if so is None:
+            # Without a seat-off time the feet plate alone is trusted only if the person never sat.
+            so = 0.0 if not clip.events else clip.duration_s
+        mask &= t >= so + 0.05
+    edge = int(round(0.5 * SG_WINDOW_S * clip.rate_hz))
+    mask[:edge] = False
+    if edge:
+        mask[-edge:] = False
+    return mask, label
+
+
+def newton_residual_n(terms: SegmentTerms, masses: np.ndarray, force_meas_n: np.ndarray) -> np.ndarray:
+    """(T,3) N: ``m (c'' + g) - sum F``, the force the plates did not explain."""
+    return (masses[:, None, None] * terms.force).sum(0) - force_meas_n
+
+
+def residual_force_rms_pct_bw(residual_n: np.ndarray, mask: np.ndarray, mass_kg: float) -> float:
+    """RMS of the 3-D force residual over the masked frames, in % of body weight (NaN if none)."""
+    if not mask.any():
+        return float("nan")
+    rms = np.sqrt(np.mean(np.sum(residual_n[mask] ** 2, axis=1)))
+    return float(100.0 * rms / (mass_kg * GRAVITY))
+
+
+def standing_window(clip: Clip, mask: np.ndarray, window_s: float = GRF_INTEGRAL_WINDOW_S) -> np.ndarray:
+    """(T,) the first ``window_s`` of contiguous whole-body-on-plates frames after seat-off."""
+    t = clip.time_s
+    so = clip.events.get("seat_off", 0.0 if clip.plate("chair") is None else None)
+    out = np.zeros_like(mask)
+    if so is None:
+        return out
+    idx = np.flatnonzero(mask & (t >= so + 0.05))
+    if len(idx) < 3:
+        return out
+    k0 = idx[0]
+    k1 = k0
+    while k1 + 1 < len(mask) and mask[k1 + 1] and t[k1 + 1] - t[k0] <= window_s + 1e-9:
+        k1 += 1
+    out[k0:k1 + 1] = True
+    return out
+
+
+def com_vs_grf_integral_rms_m(com_m: np.ndarray, force_meas_n: np.ndarray, mass_kg: float, rate_hz: float,
+                              window: np.ndarray) -> float:
+    """Horizontal RMS (m) between the kinematic COM and the double-integrated ground force.
+
+    ``F_xy / m`` is integrated twice (trapezoid) from the kinematic COM's position and velocity at
+    the window's first frame; a short window keeps the drift of double integration small.
+    """
+    idx = np.flatnonzero(window)
+    if len(idx) < 3:
+        return float("nan")
+    sl = slice(idx[0], idx[-1] + 1)
+    dt = 1.0 / rate_hz
+    v0 = _sg(com_m, rate_hz, deriv=1)[idx[0], :2]
+    a = force_meas_n[sl, :2] / mass_kg
+    v = v0 + np.vstack([np.zeros((1, 2)), np.cumsum(0.5 * (a[1:] + a[:-1]) * dt, axis=0)])
+    p = com_m[idx[0], :2] + np.vstack([np.zeros((1, 2)), np.cumsum(0.5 * (v[1:] + v[:-1]) * dt, axis=0)])
+    d = p - com_m[sl, :2]
+    return float(np.sqrt(np.mean(np.sum(d ** 2, axis=1))))
+
+
 # ---------------------------------------------------------------- scaling
 
 
@@ -379,26 +488,85 @@ def _cop_rms(cop_sim: np.ndarray, cop_meas: np.ndarray, mask: np.ndarray) -> flo
     return float(np.sqrt(np.mean(np.sum(d ** 2, axis=1))))
 
 
-def fit_mass_scale(terms: SegmentTerms, mass_kg: float, cop_meas: np.ndarray, mask: np.ndarray,
-                   segments: tuple[Segment, ...] = DE_LEVA, regularisation: float = 0.01) -> np.ndarray:
-    """Per-group mass scale factors minimising the simulated-vs-measured COP error (least squares).
+@dataclass(frozen=True)
+class ScaleFit:
+    """Result of :func:`fit_mass_scale`: per-group factors and the factor on the total mass."""
 
-    Factors stay within :data:`MASS_SCALE_BOUNDS`; the total mass stays fixed. A small pull towards
-    1 keeps groups the COP cannot see at their de Leva values.
+    factors: np.ndarray  # (G,) in group order
+    total_mass_factor: float  # 1.0 unless the total mass was fitted
+
+
+def fit_mass_scale(terms: SegmentTerms, mass_kg: float, cop_meas: np.ndarray, mask: np.ndarray,
+                   segments: tuple[Segment, ...] = DE_LEVA, regularisation: float = 0.01,
+                   force_meas_n: np.ndarray | None = None, newton_mask: np.ndarray | None = None,
+                   fit_total_mass: bool = False) -> ScaleFit:
+    """Per-group mass scale factors minimising the simulated-vs-measured COP error and, where the
+    whole body stands on plates, the Newton force residual ``m (c'' + g) - sum F`` (least squares).
+
+    The force residual enters in units of body weight times :data:`FORCE_RESIDUAL_WEIGHT_M`, so 1 %
+    of body weight weighs as much as 1 cm of COP error. The segment factors move the COM acceleration
+    (and so both terms); the total-mass factor (only with ``fit_total_mass``, within
+    :data:`TOTAL_MASS_SCALE_BOUNDS`) moves only the residual. Segment factors stay within
+    :data:`MASS_SCALE_BOUNDS`. A small pull towards 1 keeps groups neither term can see at their
+    table values.
     """
     groups, _ = _group_index(segments)
     n = int(mask.sum())
     sub = SegmentTerms(terms.com[:, mask], terms.force[:, mask], terms.moment[:, mask], terms.names)
     target = cop_meas[mask, :2]
     lam = regularisation * np.sqrt(n)
+    use_newton = force_meas_n is not None and newton_mask is not None and newton_mask.any()
+    if use_newton:
+        f_terms = terms.force[:, newton_mask]
+        f_meas = force_meas_n[newton_mask]
+        f_weight = FORCE_RESIDUAL_WEIGHT_M / (mass_kg * GRAVITY)
+    n_groups = len(groups)
 
     def residual(x: np.ndarray) -> np.ndarray:
-        _, cop = com_and_cop(sub, segment_masses(mass_kg, x, segments))
-        return np.concatenate([(cop[:, :2] - target).ravel(), lam * (x - 1.0)])
+        total = x[n_groups] if fit_total_mass else 1.0
+        masses = segment_masses(mass_kg * total, x[:n_groups], segments)
+        _, cop = com_and_cop(sub, masses)
+        parts = [(cop[:, :2] - target).ravel()]
+        if use_newton:
+            r = (masses[:, None, None] * f_terms).sum(0) - f_meas
+            parts.append(f_weight * r.ravel())
+        parts.append(lam * (x[:n_groups] - 1.0))
+        return np.concatenate(parts)
 
-    x0 = np.ones(len(groups))
-    res = least_squares(residual, x0, bounds=MASS_SCALE_BOUNDS, x_scale=0.1, method="trf")
-    return res.x
+    lo = [MASS_SCALE_BOUNDS[0]] * n_groups + ([TOTAL_MASS_SCALE_BOUNDS[0]] if fit_total_mass else [])
+    hi = [MASS_SCALE_BOUNDS[1]] * n_groups + ([TOTAL_MASS_SCALE_BOUNDS[1]] if fit_total_mass else [])
+    x0 = np.ones(len(lo))
+    res = least_squares(residual, x0, bounds=(lo, hi), x_scale=0.1, method="trf")
+    return ScaleFit(factors=res.x[:n_groups], total_mass_factor=float(res.x[n_groups]) if fit_total_mass else 1.0)
+
+
+def factors_at_bounds(fit: ScaleFit, groups: list[str]) -> list[str]:
+    """Names of the factors within :data:`BOUND_TOLERANCE` of a bound ('total_mass' for the total)."""
+    lo, hi = MASS_SCALE_BOUNDS
+    tol = BOUND_TOLERANCE
+    out = [g for g, v in zip(groups, fit.factors) if v <= lo + tol or v >= hi - tol]
+    tlo, thi = TOTAL_MASS_SCALE_BOUNDS
+    if fit.total_mass_factor != 1.0 and (fit.total_mass_factor <= tlo + tol or fit.total_mass_factor >= thi - tol):
+        out.append("total_mass")
+    return out
+
+
+def scaling_verdict(fit: ScaleFit, groups: list[str], cop_rms_before_m: float,
+                    cop_rms_after_m: float) -> str | None:
+    """Why the fitted scaling cannot be trusted, or None when it can.
+
+    A factor at its bound says the fit wanted more than the bounds allow, so the model is missing
+    something the factor only stands in for; a COP that does not improve by
+    :data:`MIN_COP_IMPROVEMENT` says the factors were not needed for what they claim to explain.
+    """
+    reasons = []
+    at = factors_at_bounds(fit, groups)
+    if at:
+        reasons.append(f"scale factors at their bounds: {', '.join(at)}")
+    if not (cop_rms_after_m <= (1.0 - MIN_COP_IMPROVEMENT) * cop_rms_before_m):
+        reasons.append(f"the COP fit did not improve by {MIN_COP_IMPROVEMENT:.0%} "
+                       f"({1000 * cop_rms_before_m:.1f} -> {1000 * cop_rms_after_m:.1f} mm)")
+    return "; ".join(reasons) or None
 
 
 # ---------------------------------------------------------------- entry point
@@ -457,43 +625,59 @@ def estimate_human(clip: Clip, mass_kg: float | None = None, scale: bool = True,
         raise InputError(f"body mass must be positive, got {mass_kg}")
     t = clip.time_s
     cop_meas = np.full((clip.n_frames, 3), np.nan)
+    force_meas = np.full((clip.n_frames, 3), np.nan)
     mask = np.zeros(clip.n_frames, dtype=bool)
+    newton_mask = np.zeros(clip.n_frames, dtype=bool)
     fit_frames = "none"
     if clip.plates:
-        cop_meas, fz = measured_cop(clip)
-        mask = np.all(np.isfinite(cop_meas[:, :2]), axis=1) & (fz > 0.2 * mass_kg * GRAVITY)
-        if clip.plate("chair") is not None:
-            fit_frames = "all"
-        else:
-            fit_frames = "after_seat_off"
-            so = clip.events.get("seat_off")
-            if so is None:
-                # Without a seat-off time the feet plate alone is trusted only if the person never sat.
-                so = 0.0 if not clip.events else clip.duration_s
-            mask &= t >= so + 0.05
-        edge = int(round(0.5 * SG_WINDOW_S * clip.rate_hz))
-        mask[:edge] = False
-        if edge:
-            mask[-edge:] = False
+        force_meas, moment_meas, beyond = plate_wrench_at_markers(clip)
+        cop_meas = cop_from_wrench(force_meas, moment_meas, min_force_n=50.0)
+        cop_meas[beyond] = np.nan
+        newton_mask, fit_frames = whole_body_on_plates(clip, beyond)
+        mask = newton_mask & np.all(np.isfinite(cop_meas[:, :2]), axis=1) & (
+            force_meas[:, 2] > 0.2 * mass_kg * GRAVITY)
     groups, _ = _group_index(segments)
-    x = np.ones(len(groups))
-    masses0 = segment_masses(mass_kg, x, segments)
+    masses0 = segment_masses(mass_kg, np.ones(len(groups)), segments)
     com0, cop0 = com_and_cop(terms, masses0)
     rms0 = _cop_rms(cop0, cop_meas, mask)
-    if scale and mask.sum() > 10:
-        x = fit_mass_scale(terms, mass_kg, cop_meas, mask, segments)
-    masses = segment_masses(mass_kg, x, segments)
+    res0 = residual_force_rms_pct_bw(newton_residual_n(terms, masses0, force_meas), newton_mask, mass_kg)
+    fit: ScaleFit | None = None
+    trusted: bool | None = None
+    reason: str | None = "scaling off"
+    if scale:
+        if mask.sum() > 10:
+            fit = fit_mass_scale(terms, mass_kg, cop_meas, mask, segments, force_meas_n=force_meas,
+                                 newton_mask=newton_mask, fit_total_mass=source == "plates")
+            fitted = segment_masses(mass_kg * fit.total_mass_factor, fit.factors, segments)
+            reason = scaling_verdict(fit, groups, rms0, _cop_rms(com_and_cop(terms, fitted)[1], cop_meas, mask))
+        else:
+            reason = f"too few frames with a measured COP to fit ({int(mask.sum())})"
+        trusted = reason is None
+    # Untrusted factors stand in for something the model lacks: keep the table's masses instead.
+    x = fit.factors if trusted else np.ones(len(groups))
+    body_mass = mass_kg * fit.total_mass_factor if trusted else mass_kg
+    masses = segment_masses(body_mass, x, segments)
     com, cop = com_and_cop(terms, masses)
     rms = _cop_rms(cop, cop_meas, mask)
+    res = residual_force_rms_pct_bw(newton_residual_n(terms, masses, force_meas), newton_mask, body_mass)
+    window = standing_window(clip, newton_mask)
     return HumanEstimate(
         time_s=t, com_m=com, cop_sim_m=cop, cop_measured_m=cop_meas, valid_cop_mask=mask,
-        joint_centres=jc, skeleton_edges=list(SKELETON_EDGES), mass_kg=float(mass_kg), mass_source=source,
+        joint_centres=jc, skeleton_edges=list(SKELETON_EDGES), mass_kg=float(body_mass), mass_source=source,
         segment_masses_kg={s.name: float(m) for s, m in zip(segments, masses)},
         mass_scale={g: float(v) for g, v in zip(groups, x)},
         cop_rms_m=rms, cop_rms_before_scaling_m=rms0, com_before_scaling_m=com0,
         cop_fit_frames=fit_frames, segments=segments,
+        newton_mask=newton_mask,
+        residual_force_rms_pct_bw=res,
+        residual_force_rms_before_scaling_pct_bw=res0,
+        com_vs_grf_integral_rms_m=com_vs_grf_integral_rms_m(com, force_meas, body_mass, clip.rate_hz, window),
+        grf_integral_window_s=(float(t[window][0]), float(t[window][-1])) if window.any() else None,
+        scaling_trusted=trusted,
+        scaling_untrusted_reason=None if trusted else reason,
+        mass_scale_fitted=None if fit is None else {g: float(v) for g, v in zip(groups, fit.factors)},
+        total_mass_factor_fitted=None if fit is None else fit.total_mass_factor,
     )
-
 
 def com_error_rms(com_m: np.ndarray, truth_m: np.ndarray) -> float:
     """RMS of the 3-D distance between two COM tracks (m), over frames where both are finite."""

@@ -19,8 +19,14 @@ from studio.cli import add_json_flag
 EPILOG = """\
 Reads the clip (C3D, or TRC with an optional OpenSim GRF .mot), fits a 15-segment de Leva model to the
 markers, computes the COM and the simulated COP (multibody ZMP), and scales segment masses (within
-+-30 %, total fixed) until the simulated COP matches the measured combined COP. With a feet plate
-only, the fit uses frames after seat-off. A <clip stem>_truth.npz beside the clip adds the COM error.
++-30 %) until the simulated COP matches the measured combined COP and Newton's m (c'' + g) = sum F
+holds wherever the whole body stands on plates (the total mass from the plates may move +-5 %).
+With a feet plate only, both use frames after seat-off. residual_force_rms_pct_bw is that Newton
+residual in % of body weight; com_vs_grf_integral_rms_m compares the COM with the ground force
+integrated twice over 0.75 s of standing. scaling_trusted is false (with scaling_untrusted_reason)
+when a factor sits at its bound or the COP does not improve by 2 %: the model then keeps the de Leva
+masses, mass_scale is null and the rejected factors appear as mass_scale_untrusted.
+A <clip stem>_truth.npz beside the clip adds the COM error.
 
 examples:
   sts-studio human assets/clips/sts_natural.c3d --json
@@ -76,8 +82,19 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         "cop_rms_m": est.cop_rms_m,
         "cop_rms_before_scaling_m": est.cop_rms_before_scaling_m,
         "com_rise_m": float(np.nanmax(est.com_m[:, 2]) - np.nanmin(est.com_m[:, 2])),
-        "mass_scale": est.mass_scale,
+        "residual_force_rms_pct_bw": _num(est.residual_force_rms_pct_bw),
+        "residual_force_rms_before_scaling_pct_bw": _num(est.residual_force_rms_before_scaling_pct_bw),
+        "newton_frames": int(est.newton_mask.sum()) if est.newton_mask is not None else 0,
+        "com_vs_grf_integral_rms_m": _num(est.com_vs_grf_integral_rms_m),
+        "grf_integral_window_s": est.grf_integral_window_s,
+        "scaling_trusted": est.scaling_trusted,
+        "scaling_untrusted_reason": est.scaling_untrusted_reason,
+        # Factors that were not applied are no result: they appear only under a name that says so.
+        "mass_scale": est.mass_scale if est.scaling_trusted else None,
     }
+    if est.scaling_trusted is False and est.mass_scale_fitted is not None:
+        out["mass_scale_untrusted"] = est.mass_scale_fitted
+        out["total_mass_factor_untrusted"] = est.total_mass_factor_fitted
     truth = Path(args.clip).with_name(Path(args.clip).stem + "_truth.npz")
     if truth.exists() and args.rise is None:
         with np.load(truth) as t:
@@ -88,6 +105,10 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     if args.plot:
         out["plot"] = str(_plot(est, clip, Path(args.plot)))
     return out
+
+
+def _num(x: float) -> float | None:
+    return float(x) if np.isfinite(x) else None
 
 
 def _plot(est, clip, path: Path) -> Path:
