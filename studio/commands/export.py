@@ -1,79 +1,67 @@
-"""`sts-studio export`: write a session's robot joint trajectory as CSV or NPZ, with named columns."""
+"""`sts-studio export`: write a session's robot motion as the project's CSV/NPZ or a tracker's format."""
 from __future__ import annotations
 
 import argparse
-import io
 from pathlib import Path
 from typing import Any
-
-import numpy as np
 
 from solvers.errors import InputError
 from studio.cli import add_json_flag
 
-FORMATS = ("csv", "npz")
-BASE_COLUMNS = ("time_s", "base_x_m", "base_y_m", "base_z_m", "base_qw", "base_qx", "base_qy", "base_qz")
+FORMAT_HELP = """formats (quaternion order in brackets):
+  csv          named columns: time_s, base x y z (m, world), base qw qx qy qz [wxyz], one column per
+               joint (rad); clip frames unless --fps is given
+  npz          the same columns as named arrays, plus 'table', 'columns' and 'joint_names' [wxyz]
+  gmr          GMR motion pickle (a dict, numpy arrays only): fps, root_pos (T,3) m, root_rot (T,4)
+               [xyzw], dof_pos (T,n) rad, local_body_pos (T,B,3) m (FK with the root at the origin,
+               identity rotation), link_body_list (B link names)
+  beyondmimic  BeyondMimic / mjlab motion CSV, no header, no time column: x,y,z,qx,qy,qz,qw [xyzw]
+               then the n joint angles (rad), 7 + n columns per row; tell the tracker the --fps
+  mjlab        mjlab / BeyondMimic motion npz, world frame: fps (1,), joint_pos (T,n), joint_vel
+               (T,n), body_pos_w (T,B,3), body_quat_w (T,B,4) [wxyz], body_lin_vel_w (T,B,3),
+               body_ang_vel_w (T,B,3), joint_names (n,), body_names (B,)
+Joints of gmr/beyondmimic/mjlab are the robot URDF's actuated joints in pinocchio's order (matched by
+name); bodies are its links. Tracker formats are resampled to --fps (default 50) on the trajectory's
+own clock: joints linearly, the root orientation by slerp; velocities are finite differences."""
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    from solvers.export import DEFAULT_TRACKER_FPS, FORMATS, MAX_FPS
+
     p = sub.add_parser(
         "export",
-        help="write a session's robot joint trajectory (CSV or NPZ, named columns, clip rate)",
-        description="Columns: time_s, base position (m, world), base quaternion (wxyz), then one column "
-        "per joint (rad), named by joint, one row per clip frame. If the session's results are missing "
-        "or stale they are recomputed first.",
+        help="write a session's robot motion (csv, npz, or gmr / beyondmimic / mjlab for RL trackers)",
+        description="Write the session's retargeted robot motion. If the session's results are missing "
+        "or stale they are recomputed first; the session file is never changed.\n\n" + FORMAT_HELP,
         epilog="examples:\n"
         "  sts-studio export sessions/example_natural.json --format csv --out natural.csv\n"
-        "  sts-studio export sessions/tmp.json --format npz --out /tmp/traj.npz --json",
+        "  sts-studio export sessions/example_natural.json --format gmr --fps 30 --out natural.pkl\n"
+        "  sts-studio export sessions/example_natural.json --format beyondmimic --out natural_bm.csv\n"
+        "  sts-studio export sessions/tmp.json --format mjlab --fps 50 --out /tmp/motion.npz --json",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("session", help="session file (.json)")
-    p.add_argument("--format", choices=FORMATS, default=None,
-                   help="output format (default: from the --out suffix)")
+    # Checked in run(), not by argparse, so a bad value is one error line and exit 2.
+    p.add_argument("--format", default=None, metavar="F",
+                   help=f"one of {', '.join(FORMATS)} (default: csv or npz from the --out suffix)")
+    p.add_argument("--fps", default=None, metavar="N",
+                   help=f"output rate in frames/s, 0 < N <= {MAX_FPS:g} (default: {DEFAULT_TRACKER_FPS:g} "
+                   "for gmr/beyondmimic/mjlab, the clip's own frames for csv/npz)")
     p.add_argument("--out", required=True, type=Path, help="output file")
     add_json_flag(p)
     p.set_defaults(func=run)
 
 
-def trajectory_table(trajectory: Any) -> tuple[list[str], np.ndarray]:
-    """Column names and the (T, 8 + J) table of a RobotTrajectory."""
-    names = list(BASE_COLUMNS) + list(trajectory.joint_names)
-    table = np.column_stack([
-        np.asarray(trajectory.time_s, float),
-        np.asarray(trajectory.base_pos_m, float),
-        np.asarray(trajectory.base_quat_wxyz, float),
-        np.asarray(trajectory.joints_rad, float).reshape(trajectory.n_frames, -1),
-    ])
-    return names, table
-
-
-def write_csv(path: Path, names: list[str], table: np.ndarray) -> None:
-    # %.17g round-trips float64 exactly, so an exported CSV loses nothing.
-    buf = io.StringIO()
-    np.savetxt(buf, table, delimiter=",", header=",".join(names), comments="", fmt="%.17g")
-    _atomic_bytes(path, buf.getvalue().encode("utf-8"))
-
-
-def write_npz(path: Path, names: list[str], table: np.ndarray, joint_names: list[str]) -> None:
-    buf = io.BytesIO()
-    arrays = {name: table[:, i] for i, name in enumerate(names)}
-    np.savez(buf, columns=np.asarray(names), joint_names=np.asarray(joint_names), table=table, **arrays)
-    _atomic_bytes(path, buf.getvalue())
-
-
-def _atomic_bytes(path: Path, data: bytes) -> None:
-    from solvers.session import _atomic_write
-
-    _atomic_write(path, lambda f: f.write(data))
-
-
 def run(args: argparse.Namespace) -> dict[str, Any]:
+    from solvers.export import FORMATS, check_fps, export_trajectory
     from studio.commands._common import load_computed_session
 
     out: Path = args.out.expanduser()
-    fmt = args.format or out.suffix.lower().lstrip(".")
+    fmt = (args.format or out.suffix.lower().lstrip(".")).lower()
     if fmt not in FORMATS:
-        raise InputError(f"--format: choose csv or npz (could not tell from {out.name!r})")
+        given = repr(args.format) if args.format is not None else f"nothing, and the suffix of {out.name!r}"
+        raise InputError(f"--format: choose one of {', '.join(FORMATS)} (got {given})")
+    fps = None if args.fps is None else check_fps(args.fps)
     if out.is_dir():
         raise InputError(f"--out {out} is a folder; name a file")
     if not out.parent.exists():
@@ -82,23 +70,20 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     traj = session.trajectory
     if traj is None or traj.n_frames == 0:
         raise InputError(f"session {session.name} has no trajectory to export")
-    # A tracker fed NaN rows fails far from here; refuse them where they can still be explained.
-    traj.validate(f"session {session.name}")
-    names, table = trajectory_table(traj)
-    if not np.all(np.isfinite(table)):
-        raise InputError(f"session {session.name}: the trajectory holds NaN or inf values; nothing exported")
-    if fmt == "csv":
-        write_csv(out, names, table)
-    else:
-        write_npz(out, names, table, list(traj.joint_names))
+    result = export_trajectory(traj, session.robot_id, fmt, out, fps, what=f"session {session.name}")
     return {
         "session": str(session.path),
         "out": str(out.resolve()),
         "format": fmt,
-        "frames": traj.n_frames,
-        "rate_hz": traj.rate_hz,
-        "columns": len(names),
-        "joints": len(traj.joint_names),
+        "robot": session.robot_id,
+        "frames": result.frames,
+        "fps": result.fps,
+        "rate_hz": result.fps,
+        "source_frames": traj.n_frames,
+        "source_rate_hz": traj.rate_hz,
+        "columns": result.columns,
+        "joints": result.joints,
+        "bodies": result.bodies,
         "recomputed": recomputed,
         "warnings": list(session.warnings),
     }
