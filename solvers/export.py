@@ -34,6 +34,8 @@ from solvers.trajectory import RobotTrajectory, validate_trajectory
 
 FORMATS = ("csv", "npz", "gmr", "beyondmimic", "mjlab")
 TRACKER_FORMATS = ("gmr", "beyondmimic", "mjlab")
+# What --out's suffix means when --format is not given; .csv stays the project's named-column CSV.
+SUFFIX_FORMATS = {".csv": "csv", ".npz": "npz", ".pkl": "gmr", ".pickle": "gmr"}
 DEFAULT_TRACKER_FPS = 50.0
 MAX_FPS = 1000.0
 BASE_COLUMNS = ("time_s", "base_x_m", "base_y_m", "base_z_m", "base_qw", "base_qx", "base_qy", "base_qz")
@@ -85,10 +87,7 @@ def check_fps(value: Any, what: str = "--fps") -> float:
 
 def checked_trajectory(trajectory: RobotTrajectory, what: str) -> RobotTrajectory:
     """Refuse what a tracker would choke on far from here: NaN/inf rows, bad quaternions, no frames."""
-    validate_trajectory(trajectory, what)
-    for key in ("time_s", "joints_rad", "base_pos_m", "base_quat_wxyz"):
-        if not np.all(np.isfinite(np.asarray(getattr(trajectory, key), float))):
-            raise InputError(f"{what}: the trajectory's {key} holds NaN or inf values; nothing exported")
+    validate_trajectory(trajectory, what)  # names the array and the first frame holding NaN/inf
     return trajectory
 
 

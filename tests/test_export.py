@@ -357,3 +357,16 @@ def test_help_states_the_quaternion_order_of_every_format(capsys) -> None:
     assert set(entries) == set(E.FORMATS)
     for fmt, order in orders.items():
         assert f"[{order}]" in entries[fmt], (fmt, entries[fmt])
+
+
+def test_csv_at_a_requested_fps_is_resampled_and_pkl_means_gmr(tmp_path: Path, capsys) -> None:
+    out = tmp_path / "m.csv"
+    assert main(["export", str(EXAMPLE), "--fps", "50", "--out", str(out), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out.splitlines()[-1])["frames"] == 150
+    table = np.loadtxt(out, delimiter=",", skiprows=1)
+    np.testing.assert_allclose(np.diff(table[:, 0]), 0.02, atol=1e-12)
+    np.testing.assert_allclose(np.linalg.norm(table[:, 4:8], axis=1), 1.0, atol=1e-12)
+    pkl = tmp_path / "m.pkl"
+    assert main(["export", str(EXAMPLE), "--out", str(pkl), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out.splitlines()[-1])["format"] == "gmr"
+    assert E.read_gmr(pkl).fps == E.DEFAULT_TRACKER_FPS

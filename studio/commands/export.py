@@ -43,7 +43,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("session", help="session file (.json)")
     # Checked in run(), not by argparse, so a bad value is one error line and exit 2.
     p.add_argument("--format", default=None, metavar="F",
-                   help=f"one of {', '.join(FORMATS)} (default: csv or npz from the --out suffix)")
+                   help=f"one of {', '.join(FORMATS)} (default: from the --out suffix: .csv, .npz, .pkl = gmr)")
     p.add_argument("--fps", default=None, metavar="N",
                    help=f"output rate in frames/s, 0 < N <= {MAX_FPS:g} (default: {DEFAULT_TRACKER_FPS:g} "
                    "for gmr/beyondmimic/mjlab, the clip's own frames for csv/npz)")
@@ -53,11 +53,11 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
-    from solvers.export import FORMATS, check_fps, export_trajectory
+    from solvers.export import FORMATS, SUFFIX_FORMATS, check_fps, export_trajectory
     from studio.commands._common import load_computed_session
 
     out: Path = args.out.expanduser()
-    fmt = (args.format or out.suffix.lower().lstrip(".")).lower()
+    fmt = args.format.lower() if args.format is not None else SUFFIX_FORMATS.get(out.suffix.lower(), "")
     if fmt not in FORMATS:
         given = repr(args.format) if args.format is not None else f"nothing, and the suffix of {out.name!r}"
         raise InputError(f"--format: choose one of {', '.join(FORMATS)} (got {given})")
