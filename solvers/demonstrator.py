@@ -301,7 +301,8 @@ CHAIR_PLATE = (np.array([-0.38, 0.0]), np.array([0.25, 0.25]))  # world centre x
 FEET_PLATE = (np.array([0.08, 0.0]), np.array([0.20, 0.30]))
 
 
-def _plate_spec(centre_xy, half_xy, force_w, moment_w) -> PlateSpec:
+def plate_spec(centre_xy, half_xy, force_w, moment_w) -> PlateSpec:
+    """A TYPE-2 plate in file axes carrying a world-frame wrench (moment about the world origin)."""
     centre_f = FILE_ROTATION @ np.array([centre_xy[0], centre_xy[1], 0.0]) + FILE_OFFSET_M
     # World x (half_xy[0]) runs along file y.
     a, b = half_xy[1], half_xy[0]
@@ -328,8 +329,8 @@ def write_demo_clip(style: Style, out_dir: str | Path) -> Path:
     xyz_w = np.stack([d.markers[k] for k in labels], axis=1)
     xyz_f = xyz_w @ FILE_ROTATION.T + FILE_OFFSET_M
     plates = [
-        _plate_spec(*CHAIR_PLATE, d.chair_force_n, d.chair_moment_nm),
-        _plate_spec(*FEET_PLATE, d.feet_force_n, d.feet_moment_nm),
+        plate_spec(*CHAIR_PLATE, d.chair_force_n, d.chair_moment_nm),
+        plate_spec(*FEET_PLATE, d.feet_force_n, d.feet_moment_nm),
     ]
     path = write_c3d(out / f"sts_{style.name}.c3d", labels, xyz_f, MARKER_RATE_HZ, plates,
                      analog_rate_hz=PLATE_RATE_HZ, events={"seat_off": d.seat_off_s})

@@ -13,6 +13,20 @@ The simulated COP is where the ground reaction that the model's motion needs cro
     cop_x = -M_y / F_z,  cop_y = M_x / F_z,
 with dH_i/dt = I_i (u_i x u_i'') for a segment of unit axis u_i. Derivatives use Savitzky-Golay
 filters; the measured COP is smoothed by the same filter so both see the same bandwidth.
+
+Newton check: wherever the whole body stands on measured plates, ``m (c'' + g) = sum F``. Its
+residual (% of body weight) and the COM against the ground force integrated twice over a short
+standing window test the COM without any truth; the residual also joins the COP in the mass fit.
+Scaling whose factors sit at their bounds, or that does not improve the COP, is reported as not
+trusted and not applied (the table's masses stay).
+
+Segment lengths are measured, not fitted. The COP and the force residual see the segments only
+through the whole-body COM and its acceleration, i.e. through sums of ``m_i c_i``. Along a segment,
+a length change moves ``c_i`` exactly as a change of its COM fraction does, and across segments the
+nine mass factors already leave directions the data cannot tell apart (they need the pull towards
+1). Length factors would add as many unobservable directions, and would also move the joint centres
+away from the markers that define them. Marker-placement bias, which is what wrong lengths mostly
+stand for, is absorbed instead by one horizontal model shift in the fit.
 """
 from __future__ import annotations
 
@@ -44,6 +58,10 @@ MIN_COP_IMPROVEMENT = 0.02
 FORCE_RESIDUAL_WEIGHT_M = 0.25
 # Length of the standing-phase window over which the GRF is integrated twice.
 GRF_INTEGRAL_WINDOW_S = 0.75
+# Largest horizontal shift of the model the COP fit may apply (m): markers misplaced by 1-2 cm move
+# the model COM by about a centimetre; more says the marker set is wrong, not misplaced.
+COM_OFFSET_BOUND_M = 0.03
+FIT_COM_OFFSET = True
 DEFAULT_MASS_KG = 70.0
 SG_WINDOW_S = 0.21
 SG_ORDER = 3
@@ -131,6 +149,7 @@ class HumanEstimate:
     scaling_untrusted_reason: str | None = None
     mass_scale_fitted: dict[str, float] | None = None  # what the fit returned, applied only if trusted
     total_mass_factor_fitted: float | None = None
+    com_offset_m: np.ndarray = field(default_factory=lambda: np.zeros(2))  # horizontal shift applied
 
 
 # ---------------------------------------------------------------- joint centres
@@ -494,12 +513,13 @@ class ScaleFit:
 
     factors: np.ndarray  # (G,) in group order
     total_mass_factor: float  # 1.0 unless the total mass was fitted
+    com_offset_m: np.ndarray = field(default_factory=lambda: np.zeros(2))  # (2,) horizontal shift
 
 
 def fit_mass_scale(terms: SegmentTerms, mass_kg: float, cop_meas: np.ndarray, mask: np.ndarray,
                    segments: tuple[Segment, ...] = DE_LEVA, regularisation: float = 0.01,
                    force_meas_n: np.ndarray | None = None, newton_mask: np.ndarray | None = None,
-                   fit_total_mass: bool = False) -> ScaleFit:
+                   fit_total_mass: bool = False, fit_offset: bool = False) -> ScaleFit:
     """Per-group mass scale factors minimising the simulated-vs-measured COP error and, where the
     whole body stands on plates, the Newton force residual ``m (c'' + g) - sum F`` (least squares).
 
@@ -509,6 +529,12 @@ def fit_mass_scale(terms: SegmentTerms, mass_kg: float, cop_meas: np.ndarray, ma
     :data:`TOTAL_MASS_SCALE_BOUNDS`) moves only the residual. Segment factors stay within
     :data:`MASS_SCALE_BOUNDS`. A small pull towards 1 keeps groups neither term can see at their
     table values.
+
+    With ``fit_offset`` a constant horizontal shift of the whole model (within
+    :data:`COM_OFFSET_BOUND_M`) joins the fit. Markers misplaced on the skin shift the joint centres
+    and so the model COM by a near-constant amount that no mass factor can represent (symmetric
+    groups cannot move it sideways at all); without the shift the factors bend to absorb it. A
+    shift moves the simulated COP by the same amount and leaves the Newton residual unchanged.
     """
     groups, _ = _group_index(segments)
     n = int(mask.sum())
@@ -524,9 +550,10 @@ def fit_mass_scale(terms: SegmentTerms, mass_kg: float, cop_meas: np.ndarray, ma
 
     def residual(x: np.ndarray) -> np.ndarray:
         total = x[n_groups] if fit_total_mass else 1.0
+        shift = x[-2:] if fit_offset else np.zeros(2)
         masses = segment_masses(mass_kg * total, x[:n_groups], segments)
         _, cop = com_and_cop(sub, masses)
-        parts = [(cop[:, :2] - target).ravel()]
+        parts = [(cop[:, :2] + shift - target).ravel()]
         if use_newton:
             r = (masses[:, None, None] * f_terms).sum(0) - f_meas
             parts.append(f_weight * r.ravel())
@@ -535,9 +562,15 @@ def fit_mass_scale(terms: SegmentTerms, mass_kg: float, cop_meas: np.ndarray, ma
 
     lo = [MASS_SCALE_BOUNDS[0]] * n_groups + ([TOTAL_MASS_SCALE_BOUNDS[0]] if fit_total_mass else [])
     hi = [MASS_SCALE_BOUNDS[1]] * n_groups + ([TOTAL_MASS_SCALE_BOUNDS[1]] if fit_total_mass else [])
+    if fit_offset:
+        lo += [-COM_OFFSET_BOUND_M] * 2
+        hi += [COM_OFFSET_BOUND_M] * 2
     x0 = np.ones(len(lo))
+    if fit_offset:
+        x0[-2:] = 0.0
     res = least_squares(residual, x0, bounds=(lo, hi), x_scale=0.1, method="trf")
-    return ScaleFit(factors=res.x[:n_groups], total_mass_factor=float(res.x[n_groups]) if fit_total_mass else 1.0)
+    return ScaleFit(factors=res.x[:n_groups], total_mass_factor=float(res.x[n_groups]) if fit_total_mass else 1.0,
+                    com_offset_m=res.x[-2:].copy() if fit_offset else np.zeros(2))
 
 
 def factors_at_bounds(fit: ScaleFit, groups: list[str]) -> list[str]:
@@ -548,6 +581,8 @@ def factors_at_bounds(fit: ScaleFit, groups: list[str]) -> list[str]:
     tlo, thi = TOTAL_MASS_SCALE_BOUNDS
     if fit.total_mass_factor != 1.0 and (fit.total_mass_factor <= tlo + tol or fit.total_mass_factor >= thi - tol):
         out.append("total_mass")
+    if np.any(np.abs(fit.com_offset_m) >= COM_OFFSET_BOUND_M - 1e-4):
+        out.append("com_offset")
     return out
 
 
@@ -647,9 +682,11 @@ def estimate_human(clip: Clip, mass_kg: float | None = None, scale: bool = True,
     if scale:
         if mask.sum() > 10:
             fit = fit_mass_scale(terms, mass_kg, cop_meas, mask, segments, force_meas_n=force_meas,
-                                 newton_mask=newton_mask, fit_total_mass=source == "plates")
+                                 newton_mask=newton_mask, fit_total_mass=source == "plates",
+                                 fit_offset=FIT_COM_OFFSET)
             fitted = segment_masses(mass_kg * fit.total_mass_factor, fit.factors, segments)
-            reason = scaling_verdict(fit, groups, rms0, _cop_rms(com_and_cop(terms, fitted)[1], cop_meas, mask))
+            cop_fitted = com_and_cop(terms, fitted)[1] + np.append(fit.com_offset_m, 0.0)
+            reason = scaling_verdict(fit, groups, rms0, _cop_rms(cop_fitted, cop_meas, mask))
         else:
             reason = f"too few frames with a measured COP to fit ({int(mask.sum())})"
         trusted = reason is None
@@ -657,7 +694,9 @@ def estimate_human(clip: Clip, mass_kg: float | None = None, scale: bool = True,
     x = fit.factors if trusted else np.ones(len(groups))
     body_mass = mass_kg * fit.total_mass_factor if trusted else mass_kg
     masses = segment_masses(body_mass, x, segments)
+    offset = np.append(fit.com_offset_m, 0.0) if trusted else np.zeros(3)
     com, cop = com_and_cop(terms, masses)
+    com, cop = com + offset, cop + offset
     rms = _cop_rms(cop, cop_meas, mask)
     res = residual_force_rms_pct_bw(newton_residual_n(terms, masses, force_meas), newton_mask, body_mass)
     window = standing_window(clip, newton_mask)
@@ -677,6 +716,7 @@ def estimate_human(clip: Clip, mass_kg: float | None = None, scale: bool = True,
         scaling_untrusted_reason=None if trusted else reason,
         mass_scale_fitted=None if fit is None else {g: float(v) for g, v in zip(groups, fit.factors)},
         total_mass_factor_fitted=None if fit is None else fit.total_mass_factor,
+        com_offset_m=offset[:2].copy(),
     )
 
 def com_error_rms(com_m: np.ndarray, truth_m: np.ndarray) -> float:

@@ -15,8 +15,14 @@ Simulates the built-in demonstrator (1.70 m, 68 kg, non-de-Leva mass distributio
 0.45 m chair in two styles, and writes sts_natural.c3d / sts_elderly.c3d (Plug-in-Gait markers at
 100 Hz, chair and feet TYPE-2 plates at 1 kHz) with sts_<style>_truth.npz (true COM). Deterministic.
 
+--variant skin writes sts_natural_skin.c3d / sts_elderly_skin.c3d instead: an independent person
+(1.78 m, 74 kg, Dempster masses via Winter's table, Bell hip centres, wider knees and ankles) with
+markers misplaced by 1-2 cm and soft-tissue artefact that follows the joint angles, so the human
+model's rules are tested against a body they were not derived from. The clean clips are untouched.
+
 examples:
   sts-studio demo
+  sts-studio demo --variant skin
   sts-studio demo --out /tmp/clips --json
 """
 
@@ -29,15 +35,21 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--out", default=str(REPO_ROOT / "assets" / "clips"),
                    help="output folder (default: assets/clips)")
+    p.add_argument("--variant", choices=("clean", "skin"), default="clean",
+                   help="clean: the built-in clips; skin: the independent skin-marker person")
     add_json_flag(p)
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
-    from solvers.demonstrator import write_demo_clips
+    if args.variant == "skin":
+        from solvers.demonstrator_skin import write_skin_clips as write
+    else:
+        from solvers.demonstrator import write_demo_clips as write
 
-    paths = write_demo_clips(args.out)
+    paths = write(args.out)
     return {
+        "variant": args.variant,
         "clips": [str(p) for p in paths],
         "truth": [str(p.with_name(p.stem + "_truth.npz")) for p in paths],
     }
