@@ -233,3 +233,26 @@ def test_shipped_skin_clips_match_their_generator(tmp_path):
     assert shipped.exists(), "run `sts-studio demo --variant skin`"
     a, b = load_clip(path), load_clip(shipped)
     np.testing.assert_allclose(a.markers, b.markers, atol=1e-6)
+
+
+# ------------------------------------------------------------------ the CLI's JSON
+
+
+def _human_json(path: Path) -> dict:
+    import argparse
+
+    from studio.commands import human
+
+    args = argparse.Namespace(clip=str(path), mot=None, mass_kg=None, marker_set=None, rise=None,
+                              no_scale=False, plot=None)
+    return human.run(args)
+
+
+def test_cli_reports_residual_and_trust(real_data):
+    out = _human_json(ROOT / demo.NATURAL_CLIP)
+    assert out["scaling_trusted"] is True and out["residual_force_rms_pct_bw"] <= 5.0
+    assert isinstance(out["mass_scale"], dict) and "mass_scale_untrusted" not in out
+    vaila = _human_json(real_data / "vaila_sts_rise.c3d")
+    assert vaila["scaling_trusted"] is False and vaila["scaling_untrusted_reason"]
+    assert vaila["mass_scale"] is None and isinstance(vaila["mass_scale_untrusted"], dict)
+    assert vaila["residual_force_rms_pct_bw"] > 0

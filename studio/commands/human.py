@@ -20,7 +20,8 @@ EPILOG = """\
 Reads the clip (C3D, or TRC with an optional OpenSim GRF .mot), fits a 15-segment de Leva model to the
 markers, computes the COM and the simulated COP (multibody ZMP), and scales segment masses (within
 +-30 %) until the simulated COP matches the measured combined COP and Newton's m (c'' + g) = sum F
-holds wherever the whole body stands on plates (the total mass from the plates may move +-5 %).
+holds wherever the whole body stands on plates (the total mass from the plates may move +-5 %, and
+the whole model may shift up to 3 cm horizontally, com_offset_m, to absorb marker-placement bias).
 With a feet plate only, both use frames after seat-off. residual_force_rms_pct_bw is that Newton
 residual in % of body weight; com_vs_grf_integral_rms_m compares the COM with the ground force
 integrated twice over 0.75 s of standing. scaling_trusted is false (with scaling_untrusted_reason)
@@ -87,6 +88,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         "newton_frames": int(est.newton_mask.sum()) if est.newton_mask is not None else 0,
         "com_vs_grf_integral_rms_m": _num(est.com_vs_grf_integral_rms_m),
         "grf_integral_window_s": est.grf_integral_window_s,
+        "com_offset_m": [float(v) for v in est.com_offset_m],
         "scaling_trusted": est.scaling_trusted,
         "scaling_untrusted_reason": est.scaling_untrusted_reason,
         # Factors that were not applied are no result: they appear only under a name that says so.
