@@ -29,6 +29,7 @@ class RiseJob:
     models: tuple[str, ...]
     robot: str = "cb"
     sim: dict[str, Any] = field(default_factory=dict)
+    chair_height_m: float | None = None  # None: the human's chair, scaled
 
 
 def find_recordings(paths: Iterable[str | Path]) -> list[tuple[Path, Path | None]]:
@@ -48,7 +49,8 @@ def find_recordings(paths: Iterable[str | Path]) -> list[tuple[Path, Path | None
 
 
 def plan_jobs(recordings: list[tuple[Path, Path | None]], models: tuple[str, ...], robot: str,
-              sim: dict[str, Any]) -> tuple[list[RiseJob], list[dict[str, Any]]]:
+              sim: dict[str, Any], chair_height_m: float | None = None
+              ) -> tuple[list[RiseJob], list[dict[str, Any]]]:
     """One job per rise; recordings that hold no sit-to-stand become error rows instead."""
     from solvers.clip import load_clip
     from solvers.events import require_rise, split_rises
@@ -65,8 +67,8 @@ def plan_jobs(recordings: list[tuple[Path, Path | None]], models: tuple[str, ...
             errors.append(_row(str(path), None, None, error=str(exc)))
             continue
         indices: list[int | None] = [None] if len(rises) == 1 else list(range(len(rises)))
-        jobs += [RiseJob(str(path), None if mot is None else str(mot), i, models, robot, dict(sim))
-                 for i in indices]
+        jobs += [RiseJob(str(path), None if mot is None else str(mot), i, models, robot, dict(sim),
+                         chair_height_m) for i in indices]
     return jobs, errors
 
 
@@ -74,7 +76,8 @@ def _row(clip: str, rise: int | None, model: str | None, **values: Any) -> dict[
     row: dict[str, Any] = {"clip": clip, "rise": rise, "mass_model": model, "feasible": None,
                            "time_scale": None, "planned_margin_min_m": None, "lead_in_s": None,
                            "seat_off_s": None, "stood_up": None, "fell": None,
-                           "cop_inside_1cm_fraction": None, "verdict": None, "error": None}
+                           "cop_inside_1cm_fraction": None, "chair_height_m": None,
+                           "verdict": None, "error": None}
     row.update(values)
     return row
 
@@ -84,7 +87,7 @@ def run_job(job: RiseJob) -> list[dict[str, Any]]:
     from solvers.clip import load_clip
     from solvers.retarget import retarget_clip
     from solvers.robot import load_robot
-    from solvers.settings import IKSettings, SimSettings
+    from solvers.settings import AlignmentSettings, IKSettings, SimSettings
     from solvers.simulation import simulate
 
     rows: list[dict[str, Any]] = []
@@ -101,7 +104,8 @@ def run_job(job: RiseJob) -> list[dict[str, Any]]:
         try:
             ik = IKSettings(**MODELS[model])
             out = retarget_clip(clip, robot=desc, ik_settings=ik, rise_index=job.rise,
-                                time_scale=time_scale)
+                                time_scale=time_scale,
+                                alignment_settings=AlignmentSettings(chair_height_m=job.chair_height_m))
             result = out.result
             if model == "identified":
                 time_scale = result.time_scale
@@ -111,7 +115,8 @@ def run_job(job: RiseJob) -> list[dict[str, Any]]:
                 else None, time_scale=result.time_scale,
                 planned_margin_min_m=result.planned_margin_min_m, lead_in_s=result.lead_in_s,
                 seat_off_s=sim.get("seat_off_s"), stood_up=sim.get("stood_up"), fell=sim.get("fell"),
-                cop_inside_1cm_fraction=sim.get("cop_inside_1cm_fraction"), verdict=result.verdict()))
+                cop_inside_1cm_fraction=sim.get("cop_inside_1cm_fraction"),
+                chair_height_m=result.chair_height_m, verdict=result.verdict()))
         except InputError as exc:
             rows.append(_row(job.clip, job.rise, model, error=str(exc)))
     return rows
@@ -158,7 +163,7 @@ def summarise(rows: list[dict[str, Any]], models: tuple[str, ...]) -> dict[str, 
 def table(rows: list[dict[str, Any]]) -> str:
     """A fixed-width table of the rows, for stderr."""
     head = f"{'clip':34s} {'rise':>4s} {'model':10s} {'feasible':8s} {'scale':>5s} {'margin':>7s} " \
-           f"{'lead-in':>7s} {'stood':5s} {'fell':5s} {'cop>1cm':>7s}  note"
+           f"{'lead-in':>7s} {'chair':>5s} {'stood':5s} {'fell':5s} {'cop>1cm':>7s}"
     lines = [head, "-" * len(head)]
     for r in rows:
         name = Path(r["clip"]).name[:34]
@@ -173,7 +178,8 @@ def table(rows: list[dict[str, Any]]) -> str:
         lines.append(
             f"{name:34s} {rise:>4s} {r['mass_model']:10s} {str(r['feasible']):8s} "
             f"{num(r['time_scale'], '5.2f')} {num(r['planned_margin_min_m'], '+7.3f')} "
-            f"{num(r['lead_in_s'], '7.2f')} {str(r['stood_up']):5s} {str(r['fell']):5s} "
+            f"{num(r['lead_in_s'], '7.2f')} {num(r['chair_height_m'], '5.3f')} {str(r['stood_up']):5s} "
+            f"{str(r['fell']):5s} "
             f"{num(r['cop_inside_1cm_fraction'], '7.2f')}")
     return "\n".join(lines)
 

@@ -90,8 +90,20 @@ def settle_sitting(desc: RobotDescription, mjcf_path: Path, urdf: str) -> Sittin
     seat_pt = lowest_seat_point(pin_model, q0, desc)
     front_x = float(seat_pt[0]) + SEAT_FRONT_AHEAD_OF_BUTTOCKS_M
     # The seat top goes under the seat pad (the thighs do not touch the chair).
-    height = float(seat_pt[2])
-    chair = Chair(seat_height_m=round(height, 3), front_x_m=round(front_x, 3))
+    return _settle(pin_model, mjcf_path, desc, q0, float(seat_pt[2]), front_x)
+
+
+def settle_on_chair(desc: RobotDescription, q0: np.ndarray, seat_height_m: float,
+                    front_x_m: float) -> SittingPosture:
+    """Settle the true robot from pinocchio posture ``q0`` onto a chair of the given seat height
+    and front edge (world m), as for the robot's own chair."""
+    pin_model = pin_model_from_urdf_string(desc.urdf_path.read_text())
+    return _settle(pin_model, desc.mjcf_path, desc, q0, seat_height_m, front_x_m)
+
+
+def _settle(pin_model: pin.Model, mjcf_path: Path, desc: RobotDescription, q0: np.ndarray,
+            seat_height_m: float, front_x_m: float) -> SittingPosture:
+    chair = Chair(seat_height_m=round(seat_height_m, 3), front_x_m=round(front_x_m, 3))
     # The thighs may land on the seat before the feet reach the floor; lower the seat by the gap
     # and settle again until the soles rest on the floor.
     for _ in range(SEAT_FIT_ROUNDS):

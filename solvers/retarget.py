@@ -20,6 +20,8 @@ warm-started from the first pass, which keeps the QP feasible.
 """
 from __future__ import annotations
 
+import dataclasses
+import logging
 import threading
 import time
 from dataclasses import dataclass, field
@@ -58,6 +60,7 @@ DISTAL_JOINT_KEYS = ("shoulder", "elbow", "wrist", "neck")
 DISTAL_REGULARIZATION_GAIN = 10.0
 
 Progress = Callable[[int, int], None]
+log = logging.getLogger(__name__)
 
 
 @dataclass
@@ -96,6 +99,8 @@ class RetargetResult:
     planned_margin_min_m: float = float("nan")  # cart-table ZMP of the COM plan, after seat-off
     lead_in_s: float = 0.0
     joint_speed_ratio_max: float = float("nan")  # planned joint speed / URDF limit, worst frame
+    chair_height_m: float | None = None  # the seat the robot plans on
+    human_chair_height_m: float | None = None  # the human's seat scaled to the robot, if estimated
 
     @property
     def feasible(self) -> bool:
@@ -161,6 +166,8 @@ class RetargetResult:
             "time_scale": float(self.time_scale),
             "planned_margin_min_m": float(self.planned_margin_min_m),
             "lead_in_s": float(self.lead_in_s),
+            "chair_height_m": self.chair_height_m,
+            "human_chair_height_m": self.human_chair_height_m,
             "joint_speed_ratio_max": float(self.joint_speed_ratio_max),
             "cancelled": self.cancelled,
         }
@@ -711,7 +718,9 @@ class Retargeter:
             plan_reason="" if plan is None else plan.reason,
             planned_margin_min_m=float("nan") if plan is None else plan.margin_min_m,
             lead_in_s=float(self.clip.events.get("lead_in_s", 0.0)),
-            joint_speed_ratio_max=self.joint_speed_ratio(n))
+            joint_speed_ratio_max=self.joint_speed_ratio(n),
+            chair_height_m=float(self.posture.seat_height_m),
+            human_chair_height_m=self.desc.extra.get("human_chair_height_m"))
 
     def joint_speed_ratio(self, n: int | None = None) -> float:
         """Largest planned joint speed over its URDF velocity limit, over the first ``n`` frames."""
@@ -739,6 +748,7 @@ class Retargeter:
             com_ik_m=com_ik, seat_off_s=self.seat_off_frame / self.rate_hz,
             flagged=np.array([bool(r and r.flagged) for r in self.reports[:n]]),
             com_human_m=np.asarray(self.human.com_m[:n], float),
+            chair_seat_height_m=self.posture.seat_height_m, chair_front_x_m=self.posture.seat_front_x_m,
         )
 
     def zmp_preview(self, traj: RobotTrajectory) -> tuple[np.ndarray, np.ndarray]:
@@ -864,6 +874,40 @@ def signed_distance_inside(polygon: np.ndarray, point: np.ndarray) -> float:
     return best if inside else -best
 
 
+# Past this the robot sits on the human's chair, scaled, instead of its own. Closer than this the
+# settle on a re-posed chair moves the seat about as much as it would gain.
+CHAIR_MISMATCH_TOLERANCE_M = 0.01
+# The human's chair, scaled, is used within this fraction of the robot's own seat height. Beyond
+# it the re-posed legs leave the range a seat is sat on (thighs far from level: a perch or a
+# squat), which no demonstration asks for; a child on an adult chair scales to a bar stool.
+CHAIR_RANGE_FRACTION = 0.2
+
+
+def robot_on_chair(clip, human, desc: RobotDescription, settings: AlignmentSettings
+                   ) -> RobotDescription:
+    """``desc`` sitting on the chair the plan should use: ``settings.chair_height_m`` if given,
+    else the human's seat height scaled to the robot (solvers.alignment.human_seat_height_m)."""
+    from solvers.chair_fit import seated_on
+
+    height = settings.chair_height_m
+    if height is None:
+        from solvers.alignment import chair_height_for_robot
+
+        first = align(clip, human, desc, settings)
+        scaled = chair_height_for_robot(clip, human, desc, first)
+        own = desc.sitting_posture().seat_height_m
+        height = float(np.clip(scaled, own * (1 - CHAIR_RANGE_FRACTION), own * (1 + CHAIR_RANGE_FRACTION)))
+        if height != scaled:
+            log.warning("the human's chair scaled to the robot is %.3f m; the robot sits on %.3f m, "
+                        "the nearest seat within %d %% of its own %.3f m chair", scaled, height,
+                        round(100 * CHAIR_RANGE_FRACTION), own)
+        if abs(height - own) < CHAIR_MISMATCH_TOLERANCE_M:
+            return dataclasses.replace(desc, extra={**desc.extra, "human_chair_height_m": scaled})
+        seated = seated_on(desc, height)
+        return dataclasses.replace(seated, extra={**seated.extra, "human_chair_height_m": scaled})
+    return seated_on(desc, height)
+
+
 @dataclass
 class RetargetOutput:
     clip: object
@@ -892,8 +936,10 @@ def retarget_clip(clip_or_path, robot_id: str = "cb", alignment_settings: Alignm
     clip = prepared_rise(clip, lead_in)
     human = estimate_human(clip)
     desc = load_robot(robot_id) if robot is None else robot
+    settings = alignment_settings or AlignmentSettings()
     if alignment is None:
-        alignment = align(clip, human, desc, alignment_settings)
+        desc = robot_on_chair(clip, human, desc, settings)
+        alignment = align(clip, human, desc, settings)
     retargeter = Retargeter(clip, human, desc, alignment, ik_settings, time_scale=time_scale)
     result = retargeter.solve_clip(progress=progress, cancel=cancel)
     return RetargetOutput(clip, human, alignment, result, retargeter)

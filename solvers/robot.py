@@ -86,6 +86,8 @@ class RobotDescription:
     identified_urdf_file: str = "cb_identified.urdf"
     sitting_file: str = "sitting.json"
     extra: dict = field(default_factory=dict)
+    # A posture measured on another chair (solvers.chair_fit); None: the robot's own, on file.
+    sitting_override: SittingPosture | None = None
 
     @property
     def urdf_path(self) -> Path:
@@ -104,9 +106,17 @@ class RobotDescription:
         return self.directory / self.sitting_file
 
     def sitting_posture(self) -> SittingPosture:
+        if self.sitting_override is not None:
+            return self.sitting_override
         if not self.sitting_path.exists():
             raise InputError(f"no sitting posture at {self.sitting_path}; run 'sts-studio build-robot'")
         return SittingPosture.from_json(json.loads(self.sitting_path.read_text()))
+
+    def with_sitting(self, posture: SittingPosture) -> "RobotDescription":
+        """The same robot sitting in ``posture`` (on that posture's chair)."""
+        import dataclasses
+
+        return dataclasses.replace(self, sitting_override=posture)
 
     def urdf_for(self, mass_model: str) -> Path:
         """The URDF carrying the given mass model ('cad' or 'identified')."""

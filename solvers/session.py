@@ -351,6 +351,7 @@ ALIGNMENT_SETTINGS_RULES: dict[str, Rule] = {
     "scale": lambda v, n: _optional(_float)(v, n, 0.2, 5.0),
     "heading_rad": lambda v, n: _float(v, n, -2 * math.pi, 2 * math.pi),
     "marker_links": _str_map,
+    "chair_height_m": lambda v, n: _optional(_float)(v, n, 0.15, 1.2),
 }
 
 def _group_weights(v: Any, n: str) -> dict[str, float]:

@@ -35,13 +35,16 @@ class AlignmentSettings(_JsonDataclass):
 
     ``sitting_frame`` None means automatic (the last quiet seated frame before onset); ``scale``
     None means the ratio of robot to human leg length. ``marker_links`` overrides the marker set's
-    landmark-to-link table, by marker label.
+    landmark-to-link table, by marker label. ``chair_height_m`` None puts the robot on the
+    human's chair scaled by the alignment; a number overrides it.
     """
 
     sitting_frame: int | None = None
     scale: float | None = None
     heading_rad: float = 0.0
     marker_links: dict[str, str] = field(default_factory=dict)
+    # Seat height of the robot's chair (m). None: the human's seat, scaled to the robot.
+    chair_height_m: float | None = None
 
 
 

@@ -49,6 +49,10 @@ class RobotTrajectory:
     flagged: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))  # (T,)
     zmp_m: np.ndarray | None = None  # (T, 3) planned multibody ZMP on the floor
     com_human_m: np.ndarray | None = None  # (T, 3) the human COM, in the human's world frame
+    # The chair the plan sits on at frame 0: seat top height and front edge (world, m). None: the
+    # robot's own chair.
+    chair_seat_height_m: float | None = None
+    chair_front_x_m: float | None = None
 
     @property
     def n_frames(self) -> int:
@@ -77,6 +81,8 @@ class RobotTrajectory:
             out["zmp_m"] = self.zmp_m
         if self.com_human_m is not None:
             out["com_human_m"] = self.com_human_m
+        if self.chair_seat_height_m is not None and self.chair_front_x_m is not None:
+            out["chair_m"] = np.array([self.chair_seat_height_m, self.chair_front_x_m])
         return {prefix + k: v for k, v in out.items()}
 
     @staticmethod
@@ -112,6 +118,13 @@ class RobotTrajectory:
             zmp_m=real("zmp_m") if prefix + "zmp_m" in d else None,
             com_human_m=real("com_human_m") if prefix + "com_human_m" in d else None,
         )
+        if prefix + "chair_m" in d:
+            chair = real("chair_m").reshape(-1)
+            if chair.size != 2 or not np.all(np.isfinite(chair)) or not 0.1 <= chair[0] <= 1.5 \
+                    or abs(chair[1]) > 2.0:
+                raise InputError(f"trajectory: {prefix}chair_m must be a seat height in 0.1-1.5 m "
+                                 f"and a front edge within 2 m, got {chair.tolist()}")
+            trajectory.chair_seat_height_m, trajectory.chair_front_x_m = float(chair[0]), float(chair[1])
         validate_trajectory(trajectory)
         return trajectory
 

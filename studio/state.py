@@ -98,6 +98,8 @@ class StudioState:
         self.lock = threading.RLock()
         self.desc: RobotDescription = load_robot(robot_id)
         self.posture = self.desc.sitting_posture()
+        # The robot on the chair the plan uses (the human's, scaled, unless the settings say).
+        self.plan_desc: RobotDescription = self.desc
         if upload_dir is None:
             upload_dir = Path(tempfile.mkdtemp(prefix="sts-studio-uploads-"))
             # Our own temp folder goes with us: on close(), or at exit if nobody closed us.
@@ -318,8 +320,11 @@ class StudioState:
                 raise InputError("the clip is being solved; cancel it before changing the alignment")
             self._invalidate_alignment()
             from solvers.alignment import align
+            from solvers.retarget import robot_on_chair
 
-            self.alignment = align(self.clip, self.human, self.desc, self.alignment_settings)
+            self.plan_desc = robot_on_chair(self.clip, self.human, self.desc, self.alignment_settings)
+            self.posture = self.plan_desc.sitting_posture()
+            self.alignment = align(self.clip, self.human, self.plan_desc, self.alignment_settings)
             self.retargeter = self._make_retargeter()
             self.dirty = True
 
@@ -347,7 +352,7 @@ class StudioState:
             self.warnings.append("no identified mass model yet: the IK plans with the CAD model; "
                                  "run the identification in the Robot tab")
             self.ik_settings.mass_model = "cad"
-        return Retargeter(self.clip, self.human, self.desc, self.alignment, self.ik_settings)
+        return Retargeter(self.clip, self.human, self.plan_desc, self.alignment, self.ik_settings)
 
     def set_sitting_frame(self, frame: int | None) -> None:
         with self.lock:
@@ -506,15 +511,15 @@ class StudioState:
     # Simulation and identification
 
     def simulate(self, progress: Progress, cancel: threading.Event) -> Any:
-        from solvers.simulation import chair_from_posture, simulate
+        from solvers.simulation import simulate
 
         with self.lock:
             if self.trajectory is None:
                 raise InputError("solve the clip first: there is no trajectory to send to MuJoCo")
             trajectory, settings, generation = self.trajectory, self.sim_settings, self.generation
-        # The session's chair (fixed or free), as `sts-studio simulate` plays the same session.
-        chair = chair_from_posture(self.posture, fixed=settings.chair_fixed)
-        result = simulate(self.desc, trajectory, settings, chair=chair, progress=progress, cancel=cancel)
+        # The session's chair (fixed or free) at the height the plan sat on, as `sts-studio
+        # simulate` plays the same session.
+        result = simulate(self.desc, trajectory, settings, progress=progress, cancel=cancel)
         if cancel.is_set():
             return None
         from solvers.session import Session, attach_sim_result

@@ -8,7 +8,7 @@ from typing import Any
 
 from solvers.errors import InputError
 from studio.cli import add_json_flag
-from studio.commands._common import Progress
+from studio.commands._common import Progress, add_chair_flag, chair_height_from_arg
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -37,6 +37,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--noise", type=float, default=0.0, help="joint encoder and velocity noise scale")
     p.add_argument("--chair-free", action="store_true", help="free-standing chair instead of a fixed one")
     p.add_argument("--hold", type=float, default=1.0, help="standing hold after the clip, s")
+    add_chair_flag(p)
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     add_json_flag(p)
     p.set_defaults(func=run)
@@ -56,7 +57,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     recordings = find_recordings(args.paths)
     if not recordings:
         raise InputError("no .c3d or .trc recordings under the given paths")
-    jobs, rows = plan_jobs(recordings, models, args.robot, sim)
+    chair = chair_height_from_arg(args.chair_height, args.robot)
+    jobs, rows = plan_jobs(recordings, models, args.robot, sim, chair_height_m=chair)
     if args.no_progress:
         rows += run_batch(jobs, n_jobs=args.jobs)
     else:

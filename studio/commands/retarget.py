@@ -8,7 +8,8 @@ from typing import Any
 
 from solvers.settings import COM_MODES, AlignmentSettings, IKSettings
 from studio.cli import add_json_flag
-from studio.commands._common import Progress, resolve_input_path
+from studio.commands._common import (Progress, add_chair_flag, chair_height_from_arg,
+                                     resolve_input_path)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -34,6 +35,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--iterations", type=int, default=3, help="solver iterations per frame (default: 3)")
     p.add_argument("--sitting-frame", type=int, default=None, help="alignment frame (default: automatic)")
     p.add_argument("--scale", type=float, default=None, help="alignment scale (default: leg-length ratio)")
+    add_chair_flag(p)
     p.add_argument("--session", type=Path, default=None, help="write the session (JSON + .npz) here")
     add_json_flag(p)
     p.set_defaults(func=run)
@@ -45,7 +47,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
 
     clip_path = resolve_input_path(args.clip, "clip")
     mot = None if args.mot is None else resolve_input_path(args.mot, "force file")
-    align_settings = AlignmentSettings(sitting_frame=args.sitting_frame, scale=args.scale)
+    align_settings = AlignmentSettings(sitting_frame=args.sitting_frame, scale=args.scale,
+                                       chair_height_m=chair_height_from_arg(args.chair_height, args.robot))
     ik_settings = IKSettings(com_mode=args.com_mode, mass_model=args.mass_model, iterations=args.iterations)
     from solvers.clip import load_clip
 
