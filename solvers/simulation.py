@@ -19,7 +19,7 @@ from __future__ import annotations
 import logging
 import threading
 import time
-from dataclasses import dataclass, field
+from dataclasses import replace, dataclass, field
 from typing import Callable
 
 import mujoco
@@ -190,10 +190,12 @@ def build_sim_scene(desc: RobotDescription, chair: Chair) -> SimScene:
         spec.add_sensor(name=f"floor_touch_{body}", type=mujoco.mjtSensor.mjSENS_CONTACT,
                         objtype=mujoco.mjtObj.mjOBJ_GEOM, objname="floor",
                         reftype=mujoco.mjtObj.mjOBJ_BODY, refname=body, intprm=[1, 0, 1])
-    # Any touch between the robot and the chair (seat top, front edge, legs): a robot that ends up
-    # leaning on the chair has not stood up, whatever the seat-top force says.
+    # Any touch between the robot (the root's subtree) and the chair (seat top, front edge, legs): a
+    # robot that ends up leaning on the chair has not stood up, whatever the seat-top force says.
+    # Only robot touches count: a free chair's legs always touch the floor.
     spec.add_sensor(name="chair_touch_any", type=mujoco.mjtSensor.mjSENS_CONTACT,
-                    objtype=mujoco.mjtObj.mjOBJ_BODY, objname="chair", intprm=[1, 0, 1])
+                    objtype=mujoco.mjtObj.mjOBJ_BODY, objname="chair",
+                    reftype=mujoco.mjtObj.mjOBJ_XBODY, refname=desc.root_link, intprm=[1, 0, 1])
     model = spec.compile()
     sensors = {}
     for s in range(model.nsensor):
@@ -569,6 +571,10 @@ def simulate(desc: RobotDescription, trajectory: RobotTrajectory, settings: SimS
     _validate_feedback_settings(settings)
     if chair is None:
         chair = chair_from_posture(desc.sitting_posture(), fixed=settings.chair_fixed)
+        if trajectory.chair_seat_height_m is not None and trajectory.chair_front_x_m is not None:
+            # The chair the plan was made on, which may be the human's, scaled to the robot.
+            chair = replace(chair, seat_height_m=trajectory.chair_seat_height_m,
+                            front_x_m=trajectory.chair_front_x_m)
     scene = build_sim_scene(desc, chair)
     model = scene.model
     apply_gains(model, settings)
