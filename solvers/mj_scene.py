@@ -9,6 +9,9 @@ import mujoco
 from solvers.model_writers import CHAIR_BIT, FLOOR_BIT
 
 
+CHAIR_SEAT_MASS_FRACTION = 0.6  # of a free chair's mass in its seat slab, the rest in the legs
+
+
 @dataclass(frozen=True)
 class Chair:
     """A stool without backrest. The seat top is at ``seat_height_m``; the seat spans
@@ -54,6 +57,9 @@ def add_chair(spec: mujoco.MjSpec, chair: Chair) -> None:
     if not chair.fixed:
         body.add_freejoint(name="chair_free")
         body.mass = chair.mass_kg
+        # The COM where a stool's mass is: mostly the seat slab on top, the rest in the legs.
+        body.ipos = [0.0, 0.0, CHAIR_SEAT_MASS_FRACTION * (chair.seat_height_m - thickness / 2)
+                     + (1.0 - CHAIR_SEAT_MASS_FRACTION) * leg_h / 2]
         body.inertia = [0.3, 0.3, 0.3]
         body.explicitinertial = True
 

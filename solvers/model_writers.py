@@ -20,6 +20,11 @@ FLOOR_BIT = 1
 CHAIR_BIT = 2
 # The command may lead the joint range by the velocity feed-forward (kv/kp x joint speed).
 CTRL_LEAD_MARGIN_RAD = 1.0
+# Contact spring time constant, in simulation steps. MuJoCo resolves a contact only if its time
+# constant is at least 2 steps; at exactly 2 the soles chattered at about 24 Hz against the ankle PD.
+# Four steps (8 ms at 2 ms) leaves the spring several steps to act and removes that chatter, at the
+# cost of about 4x the static sinkage (still under a millimetre under the robot's weight).
+CONTACT_TIME_CONSTANT_STEPS = 4.0
 _CONAFFINITY = {"floor": FLOOR_BIT, "floor_chair": FLOOR_BIT | CHAIR_BIT}
 
 
@@ -145,7 +150,12 @@ def mjcf_string(spec: RobotSpec, mass_model: MassModel, timestep: float = 0.002,
     """MJCF of the robot on a floor, with a free base, position actuators and sole F/T sensors.
 
     Actuator ``kv`` = ``damping_ratio_time * kp`` (N m s/rad): an explicit damping, because MuJoCo's
-    ``dampratio`` is computed from the inertia at qpos0 and under-damps the robot in stance.
+    ``dampratio`` is computed from the inertia at qpos0 and under-damps the robot in stance. Each
+    joint's armature is its actuator's reflected inertia. Damping set instead from that inertia
+    alone (2 zeta sqrt(kp armature), zeta 1-3) left the whole-body sway after standing
+    under-damped, and the COP spent far less of the stance inside the feet; with the large drives'
+    armature the velocity loop's own time constant, armature / kv, stays above one 2 ms step.
+    Contacts use ``solref`` = CONTACT_TIME_CONSTANT_STEPS x ``timestep``, critically damped.
     """
     lines = [
         f"<mujoco model={quoteattr(spec.name)}>",
@@ -155,7 +165,7 @@ def mjcf_string(spec: RobotSpec, mass_model: MassModel, timestep: float = 0.002,
         "  <visual><global offwidth=\"1280\" offheight=\"720\"/></visual>",
         "  <default>",
         '    <geom contype="0" conaffinity="0" condim="3" friction="1.0 0.02 0.001" '
-        'solref="0.004 1" solimp="0.95 0.99 0.001"/>',
+        f'solref="{_f(CONTACT_TIME_CONSTANT_STEPS * timestep)} 1" solimp="0.95 0.99 0.001"/>',
         "  </default>",
         "  <worldbody>",
         f'    <geom name="floor" type="plane" size="5 5 0.1" contype="{FLOOR_BIT}" conaffinity="0" '

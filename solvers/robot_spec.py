@@ -83,11 +83,31 @@ class Geom:
 
 
 @dataclass(frozen=True)
+class Actuator:
+    """Geared electric drives on one joint: each motor's rotor inertia seen through its gearbox.
+
+    The joint feels ``drives * rotor_inertia * gear_ratio**2`` (kg m^2), the reflected inertia
+    that MuJoCo calls armature; it adds to the link inertia on that joint's own axis only.
+    ``drives`` > 1 is a parallel linkage whose motors all turn when this joint turns.
+    """
+
+    name: str
+    rotor_inertia_kgm2: float
+    gear_ratio: float
+    drives: int = 1
+
+    @property
+    def reflected_inertia_kgm2(self) -> float:
+        return self.drives * self.rotor_inertia_kgm2 * self.gear_ratio ** 2
+
+
+@dataclass(frozen=True)
 class JointSpec:
     """A revolute joint between ``parent`` and the link that owns it.
 
     ``origin`` (m) is the joint's position in the parent link frame; ``axis`` is a unit vector.
-    Limits are rad, rad/s and N m. ``kp`` is the default PD stiffness (N m/rad).
+    Limits are rad, rad/s and N m. ``kp`` is the default PD stiffness (N m/rad). ``actuator``
+    drives the joint; its reflected inertia is the joint's armature.
     """
 
     name: str
@@ -99,7 +119,11 @@ class JointSpec:
     effort: float
     velocity: float
     kp: float
-    armature: float = 0.05
+    actuator: Actuator
+
+    @property
+    def armature(self) -> float:
+        return self.actuator.reflected_inertia_kgm2
 
 
 @dataclass(frozen=True)

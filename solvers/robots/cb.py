@@ -12,7 +12,7 @@ forward, elbow < 0 is flexion.
 """
 from __future__ import annotations
 
-from solvers.robot_spec import Geom, Inertial, JointSpec, LinkSpec, RobotSpec, Site
+from solvers.robot_spec import Actuator, Geom, Inertial, JointSpec, LinkSpec, RobotSpec, Site
 
 # Segment lengths (m) for a 1.58 m body.
 ANKLE_HEIGHT = 0.07
@@ -31,6 +31,22 @@ PELVIS_HEIGHT = ANKLE_HEIGHT + SHANK + THIGH + HIP_BELOW_PELVIS  # 0.88 m at the
 FOOT_LENGTH = 0.24
 FOOT_WIDTH = 0.10
 HEEL_BEHIND_ANKLE = 0.07
+
+# Actuators: geared electric drives (a frameless torque motor behind a 100:1 harmonic drive), sized
+# by each joint group's peak torque; the joint feels rotor inertia x ratio^2 as armature. (The CB of
+# the paper is hydraulic; the stand-in uses electric drives, whose reflected inertia is well known.)
+# Hip pitch/roll, knee, waist pitch/roll (180-250 N m, so 1.8-2.5 N m at the motor): an 85 mm
+# frameless motor, 5e-5 kg m^2 rotor -> 0.50 kg m^2.
+LARGE_DRIVE = Actuator("large", rotor_inertia_kgm2=5.0e-5, gear_ratio=100.0)
+# Hip yaw, waist yaw (80-120 N m): a 70 mm motor, 2.5e-5 kg m^2 -> 0.25 kg m^2.
+MEDIUM_DRIVE = Actuator("medium", rotor_inertia_kgm2=2.5e-5, gear_ratio=100.0)
+# Ankle pitch/roll (160/120 N m): two medium drives on the shank push the foot through a parallel
+# linkage (mass off the foot, as heavy humanoids do), and both turn for either joint -> 0.50 kg m^2.
+ANKLE_LINKAGE = Actuator("ankle linkage", rotor_inertia_kgm2=2.5e-5, gear_ratio=100.0, drives=2)
+# Shoulders and elbows (40-60 N m): a 0.6 N m motor, 6e-6 kg m^2 -> 0.06 kg m^2.
+ARM_DRIVE = Actuator("arm", rotor_inertia_kgm2=6.0e-6, gear_ratio=100.0)
+# Wrists and neck (15-20 N m): a 0.2 N m motor, 2e-6 kg m^2 -> 0.02 kg m^2.
+SMALL_DRIVE = Actuator("small", rotor_inertia_kgm2=2.0e-6, gear_ratio=100.0)
 
 _METAL = (0.62, 0.64, 0.68, 1.0)
 _DARK = (0.25, 0.27, 0.30, 1.0)
@@ -60,16 +76,16 @@ def _leg(side: str) -> list[LinkSpec]:
     links = [
         _small(f"{p}hip_yaw_link", 0.8,
                JointSpec(f"{p}hip_yaw", "pelvis", (0.0, s * HIP_HALF_WIDTH, -HIP_BELOW_PELVIS), _Z,
-                         yaw_lo, yaw_hi, 80.0, 6.0, 1500.0)),
+                         yaw_lo, yaw_hi, 80.0, 6.0, 1500.0, MEDIUM_DRIVE)),
         _small(f"{p}hip_roll_link", 1.2,
                JointSpec(f"{p}hip_roll", f"{p}hip_yaw_link", (0.0, 0.0, 0.0), _X, roll_lo, roll_hi,
-                         180.0, 6.0, 3000.0),
+                         180.0, 6.0, 3000.0, LARGE_DRIVE),
                extras=(Inertial.box(0.6, (-0.06, 0.0, 0.0), (0.06, 0.06, 0.06)),)),  # valve manifold
         LinkSpec(
             name=f"{p}thigh",
             cad=Inertial.cylinder(5.0, (0.0, 0.0, -0.16), 0.06, THIGH),
             joint=JointSpec(f"{p}hip_pitch", f"{p}hip_roll_link", (0.0, 0.0, 0.0), _Y, -2.6, 0.5,
-                            250.0, 7.0, 3000.0),
+                            250.0, 7.0, 3000.0, LARGE_DRIVE),
             extras=(Inertial.cylinder(3.0, (-0.05, 0.0, -0.17), 0.03, 0.3),),  # hoses, actuators
             # The thighs touch only the floor: the robot sits on its seat pad, and thighs that
             # slope down to the seat's front edge would make it perch on that edge instead.
@@ -80,19 +96,19 @@ def _leg(side: str) -> list[LinkSpec]:
             name=f"{p}shank",
             cad=Inertial.cylinder(3.0, (0.0, 0.0, -0.15), 0.045, SHANK),
             joint=JointSpec(f"{p}knee", f"{p}thigh", (0.0, 0.0, -THIGH), _Y, 0.0, 2.4, 250.0, 8.0,
-                            3000.0),
+                            3000.0, LARGE_DRIVE),
             extras=(Inertial.cylinder(2.5, (-0.04, 0.0, -0.20), 0.03, 0.25),),  # valves, hoses
             geoms=(Geom("capsule", (0.05,), (0.0, 0.0, -0.02), (0.0, 0.0, -SHANK + 0.04),
                         contact="floor_chair", rgba=_METAL),),
         ),
         _small(f"{p}ankle_pitch_link", 0.4,
                JointSpec(f"{p}ankle_pitch", f"{p}shank", (0.0, 0.0, -SHANK), _Y, -0.95, 0.75, 160.0,
-                         8.0, 3000.0)),
+                         8.0, 3000.0, ANKLE_LINKAGE)),
         LinkSpec(
             name=f"{p}foot",
             cad=Inertial.box(1.2, (0.04, 0.0, -0.045), (FOOT_LENGTH, FOOT_WIDTH, 0.04)),
             joint=JointSpec(f"{p}ankle_roll", f"{p}ankle_pitch_link", (0.0, 0.0, 0.0), _X, -0.4, 0.4,
-                            120.0, 8.0, 3000.0),
+                            120.0, 8.0, 3000.0, ANKLE_LINKAGE),
             geoms=(Geom("box", (FOOT_LENGTH - 0.02, FOOT_WIDTH - 0.01, 0.03),
                         (FOOT_LENGTH / 2 - HEEL_BEHIND_ANKLE, 0.0, -0.045), rgba=_DARK),),
         ),
@@ -117,15 +133,15 @@ def _arm(side: str) -> list[LinkSpec]:
     return [
         _small(f"{p}shoulder_pitch_link", 0.5,
                JointSpec(f"{p}shoulder_pitch", "torso", (0.0, s * SHOULDER_HALF_WIDTH, SHOULDER_ABOVE_WAIST),
-                         _Y, -3.0, 1.0, 60.0, 8.0, 300.0)),
+                         _Y, -3.0, 1.0, 60.0, 8.0, 300.0, ARM_DRIVE)),
         _small(f"{p}shoulder_roll_link", 0.5,
                JointSpec(f"{p}shoulder_roll", f"{p}shoulder_pitch_link", (0.0, 0.0, 0.0), _X,
-                         roll_lo, roll_hi, 60.0, 8.0, 300.0)),
+                         roll_lo, roll_hi, 60.0, 8.0, 300.0, ARM_DRIVE)),
         LinkSpec(
             name=f"{p}upper_arm",
             cad=Inertial.cylinder(1.8, (0.0, 0.0, -0.12), 0.04, UPPER_ARM),
             joint=JointSpec(f"{p}shoulder_yaw", f"{p}shoulder_roll_link", (0.0, 0.0, 0.0), _Z, yaw_lo,
-                            yaw_hi, 40.0, 8.0, 300.0),
+                            yaw_hi, 40.0, 8.0, 300.0, ARM_DRIVE),
             extras=(Inertial.cylinder(0.4, (-0.02, 0.0, -0.12), 0.02, 0.2),),
             geoms=(Geom("capsule", (0.042,), (0.0, 0.0, -0.03), (0.0, 0.0, -UPPER_ARM + 0.02),
                         contact="floor", rgba=_METAL),),
@@ -134,22 +150,22 @@ def _arm(side: str) -> list[LinkSpec]:
             name=f"{p}forearm",
             cad=Inertial.cylinder(1.1, (0.0, 0.0, -0.11), 0.035, FOREARM),
             joint=JointSpec(f"{p}elbow", f"{p}upper_arm", (0.0, 0.0, -UPPER_ARM), _Y, -2.4, 0.0, 40.0,
-                            8.0, 300.0),
+                            8.0, 300.0, ARM_DRIVE),
             extras=(Inertial.cylinder(0.3, (-0.015, 0.0, -0.1), 0.02, 0.18),),
             geoms=(Geom("capsule", (0.036,), (0.0, 0.0, -0.02), (0.0, 0.0, -FOREARM + 0.02),
                         contact="floor", rgba=_METAL),),
         ),
         _small(f"{p}wrist_yaw_link", 0.2,
                JointSpec(f"{p}wrist_yaw", f"{p}forearm", (0.0, 0.0, -FOREARM), _Z, -1.6, 1.6, 15.0,
-                         10.0, 150.0)),
+                         10.0, 150.0, SMALL_DRIVE)),
         _small(f"{p}wrist_pitch_link", 0.2,
                JointSpec(f"{p}wrist_pitch", f"{p}wrist_yaw_link", (0.0, 0.0, 0.0), _Y, -1.0, 1.0, 15.0,
-                         10.0, 150.0)),
+                         10.0, 150.0, SMALL_DRIVE)),
         LinkSpec(
             name=f"{p}hand",
             cad=Inertial.box(0.4, (0.0, 0.0, -0.06), (0.03, 0.08, 0.12)),
             joint=JointSpec(f"{p}wrist_roll", f"{p}wrist_pitch_link", (0.0, 0.0, 0.0), _X, -0.8, 0.8,
-                            15.0, 10.0, 150.0),
+                            15.0, 10.0, 150.0, SMALL_DRIVE),
             geoms=(Geom("box", (0.03, 0.08, 0.12), (0.0, 0.0, -0.07), contact="floor", rgba=_DARK),),
         ),
     ]
@@ -176,15 +192,15 @@ def cb_spec(extra_backpack_kg: float = 0.0) -> RobotSpec:
     waist = [
         _small("waist_yaw_link", 0.8,
                JointSpec("waist_yaw", "pelvis", (0.0, 0.0, WAIST_ABOVE_PELVIS), _Z, -0.8, 0.8, 120.0,
-                         5.0, 3000.0)),
+                         5.0, 3000.0, MEDIUM_DRIVE)),
         _small("waist_roll_link", 0.8,
                JointSpec("waist_roll", "waist_yaw_link", (0.0, 0.0, 0.0), _X, -0.5, 0.5, 200.0, 5.0,
-                         3000.0)),
+                         3000.0, LARGE_DRIVE)),
         LinkSpec(
             name="torso",
             cad=Inertial.box(16.0, (0.01, 0.0, 0.20), (0.20, 0.30, 0.38)),
             joint=JointSpec("waist_pitch", "waist_roll_link", (0.0, 0.0, 0.0), _Y, -0.5, 1.3, 250.0,
-                            5.0, 3000.0),
+                            5.0, 3000.0, LARGE_DRIVE),
             extras=(
                 Inertial.box(10.0, (-0.17, 0.0, 0.07), (0.12, 0.30, 0.30)),  # backpack, low on the back
                 Inertial.box(2.5, (-0.06, 0.0, 0.06), (0.10, 0.20, 0.10)),  # computers
@@ -200,12 +216,12 @@ def cb_spec(extra_backpack_kg: float = 0.0) -> RobotSpec:
     neck = [
         _small("neck_yaw_link", 0.3,
                JointSpec("neck_yaw", "torso", (0.0, 0.0, NECK_ABOVE_WAIST), _Z, -1.2, 1.2, 20.0, 6.0,
-                         150.0)),
+                         150.0, SMALL_DRIVE)),
         LinkSpec(
             name="head",
             cad=Inertial.box(3.0, (0.01, 0.0, 0.10), (0.18, 0.16, 0.20)),
             joint=JointSpec("neck_pitch", "neck_yaw_link", (0.0, 0.0, 0.04), _Y, -0.6, 0.8, 20.0, 6.0,
-                            150.0),
+                            150.0, SMALL_DRIVE),
             geoms=(Geom("sphere", (0.10,), (0.01, 0.0, 0.10), contact="floor", rgba=_METAL),
                    Geom("box", (0.04, 0.14, 0.05), (0.10, 0.0, 0.11), rgba=_DARK)),
         ),

@@ -2,9 +2,9 @@
 <robot name="cb">
   <link name="pelvis">
     <inertial>
-      <origin xyz="-0.060554885 0.0 0.002089832" rpy="0 0 0"/>
-      <mass value="15.3685468"/>
-      <inertia ixx="0.125509798867" ixy="0.0" ixz="0.0" iyy="0.066597036133" iyz="0.0" izz="0.141902915453"/>
+      <origin xyz="-0.060555216 0.0 0.002073115" rpy="0 0 0"/>
+      <mass value="15.367767314"/>
+      <inertia ixx="0.125503433068" ixy="0.0" ixz="0.0" iyy="0.066593658363" iyz="0.0" izz="0.141895718203"/>
     </inertial>
     <visual>
       <origin xyz="0 0 0" rpy="0 0 0"/>
@@ -35,9 +35,9 @@
   </link>
   <link name="torso">
     <inertial>
-      <origin xyz="-0.066218518 0.0 0.176577038" rpy="0 0 0"/>
-      <mass value="24.561252902"/>
-      <inertia ixx="0.479763140017" ixy="0.0" ixz="0.0" iyy="0.377424586259" iyz="0.0" izz="0.266080239771"/>
+      <origin xyz="-0.066225675 0.0 0.176575282" rpy="0 0 0"/>
+      <mass value="24.558922217"/>
+      <inertia ixx="0.479717613963" ixy="0.0" ixz="0.0" iyy="0.377388771394" iyz="0.0" izz="0.266054990679"/>
     </inertial>
     <visual>
       <origin xyz="0 0 0" rpy="0 0 0"/>
@@ -244,9 +244,9 @@
   </link>
   <link name="l_thigh">
     <inertial>
-      <origin xyz="-0.016199294 0.0 -0.084116374" rpy="0 0 0"/>
-      <mass value="9.103979191"/>
-      <inertia ixx="0.117744797535" ixy="0.0" ixz="0.0" iyy="0.117744797535" iyz="0.0" izz="0.016387162544"/>
+      <origin xyz="-0.01620812 0.0 -0.084115143" rpy="0 0 0"/>
+      <mass value="9.104235781"/>
+      <inertia ixx="0.117748116105" ixy="0.0" ixz="0.0" iyy="0.117748116105" iyz="0.0" izz="0.016387624406"/>
     </inertial>
     <visual>
       <origin xyz="0 0 0" rpy="0 0 0"/>
@@ -255,9 +255,9 @@
   </link>
   <link name="l_shank">
     <inertial>
-      <origin xyz="-0.023096825 0.0 -0.070201838" rpy="0 0 0"/>
-      <mass value="5.804140448"/>
-      <inertia ixx="0.072781502824" ixy="0.0" ixz="0.0" iyy="0.072781502824" iyz="0.0" izz="0.005876692203"/>
+      <origin xyz="-0.023066147 0.0 -0.070193867" rpy="0 0 0"/>
+      <mass value="5.804791248"/>
+      <inertia ixx="0.072789663587" ixy="0.0" ixz="0.0" iyy="0.072789663587" iyz="0.0" izz="0.005877351139"/>
     </inertial>
     <visual>
       <origin xyz="0 0 0" rpy="0 0 0"/>
@@ -266,9 +266,9 @@
   </link>
   <link name="l_ankle_pitch_link">
     <inertial>
-      <origin xyz="0.006521073 0.0 0.0" rpy="0 0 0"/>
-      <mass value="1.587670988"/>
-      <inertia ixx="0.001296597974" ixy="0.0" ixz="0.0" iyy="0.001296597974" iyz="0.0" izz="0.001296597974"/>
+      <origin xyz="0.006513441 0.0 -0.0" rpy="0 0 0"/>
+      <mass value="1.588299494"/>
+      <inertia ixx="0.001297111253" ixy="0.0" ixz="0.0" iyy="0.001297111253" iyz="0.0" izz="0.001297111253"/>
     </inertial>
     <visual>
       <origin xyz="0 0 0" rpy="0 0 0"/>
@@ -321,9 +321,9 @@
   </link>
   <link name="r_thigh">
     <inertial>
-      <origin xyz="-0.016199294 0.0 -0.084116374" rpy="0 0 0"/>
-      <mass value="9.103979191"/>
-      <inertia ixx="0.117744797535" ixy="0.0" ixz="0.0" iyy="0.117744797535" iyz="0.0" izz="0.016387162544"/>
+      <origin xyz="-0.01620812 0.0 -0.084115143" rpy="0 0 0"/>
+      <mass value="9.104235781"/>
+      <inertia ixx="0.117748116105" ixy="0.0" ixz="0.0" iyy="0.117748116105" iyz="0.0" izz="0.016387624406"/>
     </inertial>
     <visual>
       <origin xyz="0 0 0" rpy="0 0 0"/>
@@ -332,9 +332,9 @@
   </link>
   <link name="r_shank">
     <inertial>
-      <origin xyz="-0.023096825 0.0 -0.070201838" rpy="0 0 0"/>
-      <mass value="5.804140448"/>
-      <inertia ixx="0.072781502824" ixy="0.0" ixz="0.0" iyy="0.072781502824" iyz="0.0" izz="0.005876692203"/>
+      <origin xyz="-0.023066147 0.0 -0.070193867" rpy="0 0 0"/>
+      <mass value="5.804791248"/>
+      <inertia ixx="0.072789663587" ixy="0.0" ixz="0.0" iyy="0.072789663587" iyz="0.0" izz="0.005877351139"/>
     </inertial>
     <visual>
       <origin xyz="0 0 0" rpy="0 0 0"/>
@@ -343,9 +343,9 @@
   </link>
   <link name="r_ankle_pitch_link">
     <inertial>
-      <origin xyz="0.006521073 0.0 0.0" rpy="0 0 0"/>
-      <mass value="1.587670988"/>
-      <inertia ixx="0.001296597974" ixy="0.0" ixz="0.0" iyy="0.001296597974" iyz="0.0" izz="0.001296597974"/>
+      <origin xyz="0.006513441 0.0 -0.0" rpy="0 0 0"/>
+      <mass value="1.588299494"/>
+      <inertia ixx="0.001297111253" ixy="0.0" ixz="0.0" iyy="0.001297111253" iyz="0.0" izz="0.001297111253"/>
     </inertial>
     <visual>
       <origin xyz="0 0 0" rpy="0 0 0"/>
