@@ -18,6 +18,9 @@ from solvers.mj_scene import Chair, add_chair
 from solvers.model_writers import mjcf_string, urdf_string, write_meshes
 from solvers.robot import RobotDescription, SittingPosture
 from solvers.robot_spec import RobotSpec
+from solvers.mujoco_log import route_mujoco_log
+
+route_mujoco_log()  # wherever MuJoCo is loaded: its warnings to logging, no MUJOCO_LOG.TXT
 
 # The commanded sitting posture before settling: thighs about 10 deg below horizontal, shanks
 # slightly behind vertical (feet a little behind the knees, as people sit before rising), trunk

@@ -7,6 +7,9 @@ import mujoco
 import numpy as np
 
 from solvers.quat import wxyz_to_xyzw, xyzw_to_wxyz
+from solvers.mujoco_log import route_mujoco_log
+
+route_mujoco_log()  # wherever MuJoCo is loaded: its warnings to logging, no MUJOCO_LOG.TXT
 
 
 @dataclass(frozen=True)

@@ -7,6 +7,9 @@ from pathlib import Path
 import mujoco
 
 from solvers.model_writers import CHAIR_BIT, FLOOR_BIT
+from solvers.mujoco_log import route_mujoco_log
+
+route_mujoco_log()  # wherever MuJoCo is loaded: its warnings to logging, no MUJOCO_LOG.TXT
 
 
 CHAIR_SEAT_MASS_FRACTION = 0.6  # of a free chair's mass in its seat slab, the rest in the legs

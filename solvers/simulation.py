@@ -33,6 +33,9 @@ from solvers.model_writers import FLOOR_BIT
 from solvers.robot import RobotDescription, SittingPosture
 from solvers.settings import IKSettings, SimSettings
 from solvers.trajectory import RobotTrajectory
+from solvers.mujoco_log import route_mujoco_log
+
+route_mujoco_log()  # wherever MuJoCo is loaded: its warnings to logging, no MUJOCO_LOG.TXT
 
 log = logging.getLogger(__name__)
 

@@ -69,9 +69,6 @@ def emit(result: dict[str, Any], as_json: bool) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     logging.basicConfig(level=logging.INFO, format="%(message)s", stream=sys.stderr)
-    from solvers.mujoco_log import route_mujoco_log
-
-    route_mujoco_log()  # MuJoCo warnings to stderr, not a MUJOCO_LOG.TXT in the user's folder
     parser = build_parser()
     argv = list(sys.argv[1:] if argv is None else argv)
     # `sts-studio --port 8081` means `sts-studio serve --port 8081`: serve is the default command.
