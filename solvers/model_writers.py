@@ -22,8 +22,8 @@ CHAIR_BIT = 2
 CTRL_LEAD_MARGIN_RAD = 1.0
 # Contact spring time constant, in simulation steps. MuJoCo resolves a contact only if its time
 # constant is at least 2 steps; at exactly 2 the soles chattered at about 24 Hz against the ankle PD.
-# Four steps (8 ms at 2 ms) leaves the spring several steps to act and removes that chatter, at the
-# cost of about 4x the static sinkage (still under a millimetre under the robot's weight).
+# Four steps (8 ms at 2 ms) leaves the spring several steps to act and removes that chatter; the
+# softer spring sinks about 4x deeper, still a few hundredths of a millimetre seated.
 CONTACT_TIME_CONSTANT_STEPS = 4.0
 _CONAFFINITY = {"floor": FLOOR_BIT, "floor_chair": FLOOR_BIT | CHAIR_BIT}
 

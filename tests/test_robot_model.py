@@ -127,3 +127,51 @@ def test_file_comparison_tolerates_last_digit_noise_but_not_real_changes():
                     '{"q": {"a": 0.0, "b": 1.0}, "s": "y"}', '{"q": {"a": 0.0, "b": true}, "s": "x"}'):
         with pytest.raises(AssertionError):
             assert_json_close(changed, '{"q": {"a": 0.0, "b": 1.0}, "s": "x"}')
+
+
+def test_each_joint_armature_is_its_drives_reflected_inertia_and_contacts_span_four_steps(cb):
+    from solvers.model_writers import CONTACT_TIME_CONSTANT_STEPS
+
+    spec = cb.spec_factory()
+    model = mujoco.MjModel.from_xml_path(str(cb.mjcf_path))
+    for j in spec.joints:
+        a = j.actuator
+        expected = a.drives * a.rotor_inertia_kgm2 * a.gear_ratio ** 2
+        assert model.dof_armature[model.joint(j.name).dofadr[0]] == pytest.approx(expected, rel=1e-12), j.name
+    arm = {j.name: j.armature for j in spec.joints}
+    # Bigger joints carry bigger drives: every leg/waist-pitch drive outweighs every arm drive, and
+    # the wrists and neck have the smallest.
+    big = [arm[n] for n in ("l_knee", "l_hip_pitch", "l_ankle_pitch", "waist_pitch")]
+    assert min(big) > max(arm[n] for n in ("l_shoulder_pitch", "l_elbow")) > arm["l_wrist_roll"]
+    assert arm["l_wrist_roll"] == arm["neck_pitch"]
+    assert CONTACT_TIME_CONSTANT_STEPS >= 2.0  # MuJoCo cannot resolve a stiffer contact
+    expected_solref = CONTACT_TIME_CONSTANT_STEPS * model.opt.timestep
+    np.testing.assert_allclose(model.geom_solref[:, 0], expected_solref, rtol=1e-12)
+
+
+@pytest.fixture(scope="module")
+def example_natural_trajectory():
+    from solvers.robot import PROJECT_ROOT
+    from solvers.trajectory import RobotTrajectory
+
+    return RobotTrajectory.from_arrays(dict(np.load(PROJECT_ROOT / "sessions" / "example_natural.npz")))
+
+
+def test_robot_standing_still_survives_a_5_ms_actuation_delay(cb, example_natural_trajectory):
+    from dataclasses import replace
+
+    from solvers.settings import SimSettings
+    from solvers.simulation import simulate
+
+    traj = example_natural_trajectory
+    n = 300  # 3 s at 100 Hz, then the 1 s hold
+    last = lambda a: np.repeat(a[-1:], n, axis=0)  # noqa: E731
+    still = replace(traj, time_s=np.arange(n) / 100.0, joints_rad=last(traj.joints_rad),
+                    base_pos_m=last(traj.base_pos_m), base_quat_wxyz=last(traj.base_quat_wxyz),
+                    com_planned_m=last(traj.com_planned_m), com_ik_m=last(traj.com_ik_m),
+                    flagged=np.zeros(n, bool), zmp_m=None, com_human_m=None, seat_off_s=0.0)
+    res = simulate(cb, still, SimSettings(delay_ms=5.0, hold_s=1.0))
+    assert not res.fell, res.fall_reason
+    tail = res.joint_error_rad[res.joint_error_rad.shape[0] // 2:]
+    # No growing oscillation: every joint stays within a few milliradians over the last 2 s.
+    assert float(np.max(np.ptp(tail, axis=0))) < 0.01
