@@ -73,7 +73,11 @@ class FrameView:
     marker_targets: np.ndarray | None = None
     com_planned: np.ndarray | None = None
     zmp: np.ndarray | None = None
-    ghost: tuple[np.ndarray, np.ndarray, dict[str, float]] | None = None
+    ghost: tuple[np.ndarray, np.ndarray, dict[str, float]] | None = None  # the simulated robot
+    # The compare view's robots: arm name -> (base pos, base quat wxyz, joints) at this time.
+    compare: dict[str, tuple[np.ndarray, np.ndarray, dict[str, float]]] = field(default_factory=dict)
+    sim_time_s: float | None = None  # the simulation's clock at this timeline position
+    past_clip_end: bool = False  # the human and the plan hold their last frame
 
 
 @dataclass
@@ -86,6 +90,29 @@ class ClipSummary:
     events: dict[str, float]
     n_rises: int
     rise_index: int | None
+    lead_in_s: float = 0.0
+
+
+# Robot-to-human leg-length ratios outside this band mean a marker or model problem more often
+# than a person that size (the CB robot is about an adult's size).
+PLAUSIBLE_SCALE = (0.7, 1.45)
+ARM_LABELS = {"identified": "identified COM", "cad": "CAD COM", "markers": "markers only (COM off)"}
+# A seat-off this early means the recording starts as the person leaves the seat.
+EARLY_SEAT_OFF_S = 0.05
+
+
+@dataclass
+class CompareArm:
+    """One arm of the compare view: how it was planned and what the simulation did."""
+
+    name: str
+    label: str
+    retarget_summary: dict
+    sim_summary: dict
+    sim_traces: dict[str, np.ndarray]
+    trajectory_time_s: np.ndarray
+    joint_names: list[str]
+    error: str | None = None
 
 
 class StudioState:
@@ -133,6 +160,14 @@ class StudioState:
         self.sim_summary: dict | None = None
         self.identification: Any = None
         self.last_report: Any = None  # FrameReport of the last interactive solve
+        # What solvers/ logged while loading this clip / solving it (shown in the page).
+        self.clip_notes: list[str] = []
+        self.solve_notes: list[str] = []
+        self.compare_arms: dict[str, CompareArm] = {}
+        self.compare_generation = -1
+        self.batch_rows: list[dict] = []
+        # What the user has done, for the first-run guide.
+        self.sitting_frame_checked = False
         self.warnings: list[str] = []  # things the user should know, drained by the app
         self.errors: list[str] = []  # failures the user must see (drained as error notifications)
         self.ik_error: str | None = None  # why the IK could not be built on this alignment
@@ -160,6 +195,61 @@ class StudioState:
     def rate_hz(self) -> float:
         return float(self.clip.rate_hz) if self.clip is not None else 100.0
 
+    @property
+    def ik_frame(self) -> int:
+        """The clip frame the IK acts on: past the clip's end the timeline holds the last frame."""
+        return min(self.frame, self.n_frames - 1)
+
+    def _sim_clock(self) -> tuple[np.ndarray, float] | None:
+        """The simulation's time at each clip frame (s, from 0) and its step past the clip's end."""
+        t = self.trajectory
+        if t is not None:
+            time_s = np.asarray(t.time_s, float)
+        else:
+            # The compare arms share one clock (the identified arm's time scale).
+            arm = next((a for a in self.compare_arms.values() if len(a.trajectory_time_s) > 1), None)
+            if arm is None or self.compare_generation != self.generation:
+                return None
+            time_s = arm.trajectory_time_s
+        if len(time_s) < 2:
+            return None
+        scale = float(getattr(self.sim_settings, "time_scale", 1.0) or 1.0)
+        clock = (time_s - float(time_s[0])) * scale
+        return clock, float(np.median(np.diff(clock)))
+
+    def sim_time_at(self, frame: int) -> float | None:
+        """Where the simulation is at timeline position ``frame`` (None before any trajectory)."""
+        sc = self._sim_clock()
+        if sc is None:
+            return None
+        clock, dt = sc
+        if frame < len(clock):
+            return float(clock[max(frame, 0)])
+        return float(clock[-1] + (frame - len(clock) + 1) * dt)
+
+    def sim_end_s(self) -> float | None:
+        """The last simulated instant of the simulation or of any compare arm."""
+        ends = []
+        arms = list(self.compare_arms.values()) if self.compare_generation == self.generation else []
+        for tr in [self.sim_traces] + [a.sim_traces for a in arms]:
+            rt = tr.get("replay_time_s") if tr else None
+            if rt is not None and len(rt):
+                ends.append(float(np.asarray(rt)[-1]))
+        return max(ends) if ends else None
+
+    @property
+    def timeline_frames(self) -> int:
+        """Timeline positions: the clip's frames, then on at the same step to the simulation's end,
+        so the standing hold or a fall after the clip can be watched."""
+        n = self.n_frames
+        end, sc = self.sim_end_s(), self._sim_clock()
+        if end is None or sc is None:
+            return n
+        clock, dt = sc
+        if end <= clock[-1] or dt <= 0:
+            return n
+        return n + int(np.ceil((end - clock[-1]) / dt - 1e-9))
+
     def seat_off_frame(self) -> int | None:
         if self.clip is None or "seat_off" not in self.clip.events:
             return None
@@ -172,8 +262,8 @@ class StudioState:
         return ClipSummary(
             name=Path(c.source).name if c.source else "?", rate_hz=float(c.rate_hz),
             duration_s=float(c.duration_s), n_markers=len(c.labels), n_plates=len(c.plates),
-            events={k: float(v) for k, v in c.events.items()}, n_rises=self.n_rises,
-            rise_index=self.rise_index)
+            events={k: float(v) for k, v in c.events.items() if k != "lead_in_s"}, n_rises=self.n_rises,
+            rise_index=self.rise_index, lead_in_s=float(c.events.get("lead_in_s", 0.0)))
 
     def marker_groups(self) -> list[str]:
         """The weight group of each marker column ('' for markers no landmark names)."""
@@ -243,56 +333,104 @@ class StudioState:
         self.uploaded.clear()
 
     def load_clip(self, path: Path, mot_path: Path | None = None, rise_index: int | None = None,
-                  progress: Progress | None = None) -> None:
+                  progress: Progress | None = None, from_session: bool = False) -> None:
         """Load a recording, pick a rise, fit the human, align and build the retargeter.
 
         Everything is computed into locals first and committed at the end, so a bad file leaves
-        the current session as it was.
+        the current session as it was. A clip opened on its own starts from the default settings
+        (a session's settings are applied by ``load`` afterwards).
         """
         from solvers.clip import load_clip
-        from solvers.lead_in import prepared_rise
+        from studio.log_capture import captured_warnings
 
         report = progress or (lambda d, t: None)
         report(0, 4)
-        full = load_clip(path, mot_path=mot_path)
-        n_rises = _count_rises(full)
-        clip = full
-        if n_rises > 1:
-            rise_index = 0 if rise_index is None else rise_index
-            clip = full.select_rise(rise_index)
-        else:
-            rise_index = None
-        clip = prepared_rise(clip)
-        report(1, 4)
-        human = _estimate_human(clip)
+        with captured_warnings() as notes:
+            full = load_clip(path, mot_path=mot_path)
+            n_rises = _count_rises(full)
+            if n_rises > 1:
+                rise_index = 0 if rise_index is None else rise_index
+                if not 0 <= rise_index < n_rises:
+                    raise InputError(f"{Path(path).name}: rise {rise_index} does not exist "
+                                     f"(rises 0-{n_rises - 1})")
+            else:
+                rise_index = None
+            clip, human, early = _prepare(full, rise_index)
         report(2, 4)
         with self.lock:
+            reset = not from_session and (self.ik_settings.to_json() != IKSettings().to_json())
             self.full_clip, self.n_rises, self.clip = full, n_rises, clip
             self.clip_path, self.mot_path, self.rise_index = Path(path), mot_path, rise_index
             self.human = human
             self.alignment_settings = AlignmentSettings()
-            self.frame = min(self.frame, clip.n_frames - 1)
+            if not from_session:
+                self.ik_settings = IKSettings()
+            self.frame = 0
+            self.last_report = None
+            self.sitting_frame_checked = False
+            self.clip_notes = list(notes) + early
             self._invalidate_alignment()
-        self.rebuild_alignment()
+        self._rebuild_with_notes()
         with self.lock:
             # A freshly opened clip is a new, untouched session: nothing to save yet.
             self.session_path, self.dirty, self.read_only = None, False, False
             self.results_refused = None
+            if reset:
+                self.warnings.append(f"{Path(path).name} opened with the default weights, COM mode and "
+                                     "mass model (the previous clip's settings were not carried over)")
         report(4, 4)
 
     def select_rise(self, rise_index: int) -> None:
-        from solvers.lead_in import prepared_rise
+        from studio.log_capture import captured_warnings
 
         if self.full_clip is None or self.n_rises <= 1:
             raise InputError("this recording holds a single rise")
-        clip = prepared_rise(self.full_clip.select_rise(rise_index))
-        human = _estimate_human(clip)
+        if not 0 <= rise_index < self.n_rises:
+            raise InputError(f"rise {rise_index} does not exist (rises 0-{self.n_rises - 1})")
+        with captured_warnings() as notes:
+            clip, human, early = _prepare(self.full_clip, rise_index)
         with self.lock:
             self.clip, self.rise_index, self.human = clip, rise_index, human
             self.frame = 0
+            self.last_report = None
+            self.sitting_frame_checked = False
+            self.clip_notes = list(notes) + early
             self.alignment_settings = AlignmentSettings()
             self._invalidate_alignment()
-        self.rebuild_alignment()
+        self._rebuild_with_notes()
+
+    def _rebuild_with_notes(self) -> None:
+        """Rebuild the alignment, keeping what it logs (e.g. the chair-height clamp) with the clip."""
+        from studio.log_capture import captured_warnings
+
+        with captured_warnings() as notes:
+            self.rebuild_alignment()
+        with self.lock:
+            extra = [n for n in notes if n not in self.clip_notes]
+            extra += self._alignment_notes()
+            self.clip_notes = self.clip_notes + [n for n in extra if n not in self.clip_notes]
+
+    def _alignment_notes(self) -> list[str]:
+        a = self.alignment
+        scale = getattr(a, "scale", None) if a is not None else None
+        if isinstance(scale, (int, float)) and not PLAUSIBLE_SCALE[0] <= scale <= PLAUSIBLE_SCALE[1]:
+            return [f"the robot-to-human scale is {scale:.2f}, outside the usual "
+                    f"{PLAUSIBLE_SCALE[0]:.2f}-{PLAUSIBLE_SCALE[1]:.2f}: check the leg markers, or set the "
+                    "scale by hand in the Align tab"]
+        return []
+
+    def human_note(self) -> str:
+        """Whether the human model's segment scaling can be trusted, in words."""
+        h = self.human
+        if h is None:
+            return ""
+        trusted = getattr(h, "scaling_trusted", None)
+        if trusted is None:
+            return "human COM from average segment masses (de Leva); scaling not checked"
+        if trusted:
+            return "human COM from de Leva segments, scaled to match the measured COP (scaling trusted)"
+        why = getattr(h, "scaling_untrusted_reason", None) or "no reason given"
+        return f"human COM from unscaled de Leva segments: the scaling was not trusted ({why})"
 
     # ------------------------------------------------------------------------------------------
     # Alignment
@@ -356,8 +494,14 @@ class StudioState:
 
     def set_sitting_frame(self, frame: int | None) -> None:
         with self.lock:
-            self.alignment_settings.sitting_frame = None if frame is None else int(frame)
+            self.alignment_settings.sitting_frame = None if frame is None else min(int(frame), self.n_frames - 1)
+            self.sitting_frame_checked = True
         self.rebuild_alignment()
+
+    def confirm_sitting_frame(self) -> None:
+        """The user looked at the automatic sitting frame and keeps it (the guide's first step)."""
+        with self.lock:
+            self.sitting_frame_checked = True
 
     def set_scale(self, scale: float | None) -> None:
         with self.lock:
@@ -403,7 +547,7 @@ class StudioState:
             self._mark_trajectory_stale()
             r = self._ready_retargeter()
             r.set_weight(key, float(weight))
-            self.last_report = r.solve_frame(self.frame)
+            self.last_report = r.solve_frame(self.ik_frame)
             return self.last_report
 
     def clear_marker_weight(self, label: str) -> Any:
@@ -418,7 +562,7 @@ class StudioState:
             r = self._ready_retargeter()
             r.set_weight(label, float(w))
             self.dirty = True
-            self.last_report = r.solve_frame(self.frame)
+            self.last_report = r.solve_frame(self.ik_frame)
             return self.last_report
 
     def set_com_mode(self, mode: str) -> Any:
@@ -428,7 +572,7 @@ class StudioState:
             self._mark_trajectory_stale()
             r = self._ready_retargeter()
             r.set_com_mode(mode)
-            self.last_report = r.solve_frame(self.frame)
+            self.last_report = r.solve_frame(self.ik_frame)
             return self.last_report
 
     def set_iterations(self, n: int) -> None:
@@ -460,12 +604,12 @@ class StudioState:
 
     def step(self) -> Any:
         with self.lock:
-            self.last_report = self._ready_retargeter().step(self.frame)
+            self.last_report = self._ready_retargeter().step(self.ik_frame)
             return self.last_report
 
     def solve_frame(self) -> Any:
         with self.lock:
-            self.last_report = self._ready_retargeter().solve_frame(self.frame)
+            self.last_report = self._ready_retargeter().solve_frame(self.ik_frame)
             return self.last_report
 
     def solve_clip(self, progress: Progress, cancel: threading.Event) -> Any:
@@ -474,8 +618,11 @@ class StudioState:
             r = self._ready_retargeter()
             self.retargeter_busy = True
             generation = self.generation
+        from studio.log_capture import captured_warnings
+
         try:
-            result = r.solve_clip(progress=progress, cancel=cancel)
+            with captured_warnings() as notes:
+                result = r.solve_clip(progress=progress, cancel=cancel)
         finally:
             with self.lock:
                 self.retargeter_busy = False
@@ -492,6 +639,8 @@ class StudioState:
             self.support_polygon = getattr(result, "support_polygon", None)
             self._invalidate_sim()
             self.results_refused = None
+            self.last_report = None
+            self.solve_notes = list(notes)
             self.dirty = True
         return result
 
@@ -533,6 +682,88 @@ class StudioState:
             self.dirty = True
         return result
 
+    def compare(self, progress: Progress, cancel: threading.Event) -> dict[str, CompareArm]:
+        """Identified, CAD and markers-only, each planned and simulated on this rise (a job).
+
+        As ``sts-studio batch`` runs them: the identified arm first, the others at its time scale,
+        so the arms differ only in the mass model or the COM task. Alignment settings are the
+        session's, so all three sit on the same chair and share the timeline.
+        """
+        from solvers.batch import MODELS
+        from solvers.retarget import retarget_clip
+        from solvers.simulation import simulate
+
+        with self.lock:
+            if self.full_clip is None:
+                raise InputError("open a clip first: there is nothing to compare")
+            full, rise, desc = self.full_clip, self.rise_index, self.desc
+            align_settings = AlignmentSettings.from_json(self.alignment_settings.to_json())
+            sim_settings, generation = self.sim_settings, self.generation
+        arms: dict[str, CompareArm] = {}
+        time_scale: float | None = None
+        order = sorted(MODELS, key=lambda m: m != "identified")
+        for k, name in enumerate(order):
+            if cancel.is_set():
+                return {}
+
+            def part(done: float, total: float, k: int = k) -> None:
+                progress(k + (done / total if total else 0.0), len(order))
+
+            try:
+                out = retarget_clip(full, robot=desc, ik_settings=IKSettings(**MODELS[name]),
+                                    rise_index=rise, time_scale=time_scale,
+                                    alignment_settings=align_settings, cancel=cancel,
+                                    progress=lambda d, t: part(0.4 * d / max(t, 1), 1.0))
+                if cancel.is_set():
+                    return {}
+                result = out.result
+                if name == "identified":
+                    time_scale = result.time_scale
+                sim = simulate(desc, result.trajectory, sim_settings, cancel=cancel,
+                               progress=lambda d, t: part(0.4 + 0.6 * d / max(t, 1e-9), 1.0))
+                if cancel.is_set():
+                    return {}
+                from solvers.session import Session, attach_sim_result
+
+                holder = attach_sim_result(Session(clip_path=""), sim)
+                arms[name] = CompareArm(
+                    name=name, label=ARM_LABELS[name], retarget_summary=dict(result.summary()),
+                    sim_summary=dict(holder.sim_summary or {}), sim_traces=holder.sim_traces,
+                    trajectory_time_s=np.asarray(result.trajectory.time_s, float),
+                    joint_names=list(result.trajectory.joint_names))
+            except InputError as exc:
+                arms[name] = CompareArm(name, ARM_LABELS[name], {}, {}, {}, np.zeros(0), [], error=str(exc))
+        with self.lock:
+            if generation != self.generation:
+                raise InputError("the clip or alignment changed while comparing; compare again")
+            self.compare_arms = arms
+            self.compare_generation = self.generation
+        return arms
+
+    def clear_compare(self) -> None:
+        with self.lock:
+            self.compare_arms = {}
+            self.compare_generation = -1
+
+    def run_batch(self, paths: list[Path], progress: Progress, cancel: threading.Event) -> list[dict]:
+        """Every rise of every recording in ``paths`` through the three arms (``sts-studio batch``)."""
+        from solvers.batch import MODELS, RiseJob, find_recordings, plan_jobs, run_job
+
+        recordings = find_recordings(paths)
+        if not recordings:
+            raise InputError("no .c3d or .trc recordings to run")
+        jobs, rows = plan_jobs(recordings, tuple(MODELS), self.desc.robot_id, {})
+        for k, job in enumerate(jobs):
+            if cancel.is_set():
+                return []
+            progress(k, len(jobs))
+            rows += run_job(RiseJob(job.clip, job.mot, job.rise, job.models, job.robot, job.sim,
+                                    job.chair_height_m))
+        progress(len(jobs), len(jobs))
+        with self.lock:
+            self.batch_rows = rows
+        return rows
+
     def user_robot_dir(self) -> Path:
         return USER_DIR / "robots" / self.desc.robot_id
 
@@ -553,6 +784,8 @@ class StudioState:
         with self.lock:
             # An absolute file name replaces the directory in RobotDescription's path join.
             self.desc = replace(self.desc, identified_urdf_file=str(urdf.resolve()))
+            # The IK plans on the robot re-seated on this clip's chair: give that one the model too.
+            self.plan_desc = replace(self.plan_desc, identified_urdf_file=str(urdf.resolve()))
             self.identification = result
             if self.ik_settings.mass_model == "identified" and self.alignment is not None:
                 self.generation += 1
@@ -655,13 +888,13 @@ class StudioState:
         session = load_session(path, allowed_roots=(SESSIONS_DIR, ASSETS_DIR))
         clip_file = resolve_clip_path(session.clip_path)
         mot = resolve_clip_path(session.mot_path, "clip.mot_path") if session.mot_path else None
-        self.load_clip(clip_file, mot, session.rise_index, progress=progress)
+        self.load_clip(clip_file, mot, session.rise_index, progress=progress, from_session=True)
         check_frames_against_clip(session, self.n_frames)
         with self.lock:
             self.alignment_settings = session.alignment_settings
             self.ik_settings = session.ik_settings
             self.sim_settings = session.sim_settings
-        self.rebuild_alignment()
+        self._rebuild_with_notes()
         warnings = list(session.warnings)
         with self.lock:
             if self.retargeter is not None:
@@ -673,6 +906,7 @@ class StudioState:
                 poly = self.diagnostics.get("support_polygon")
                 self.support_polygon = np.asarray(poly, float) if poly is not None else None
                 self.sim_traces, self.sim_summary = dict(session.sim_traces), session.sim_summary
+                self.sitting_frame_checked = True
             elif session.needs_recompute:
                 warnings.append("saved results are stale or missing: press Solve clip to recompute")
                 refused = [w for w in session.warnings if w.startswith("sidecar")]
@@ -693,7 +927,9 @@ class StudioState:
         """What to draw at ``frame`` (default: the current frame)."""
         with self.lock:
             f = self.frame if frame is None else int(frame)
-            view = FrameView(frame=f, time_s=f / self.rate_hz)
+            cf = min(f, self.n_frames - 1)
+            view = FrameView(frame=cf, time_s=cf / self.rate_hz, past_clip_end=f > cf)
+            view.sim_time_s = self.sim_time_at(f)
             self._human_view(view)
             self._robot_view(view)
             self._ghost_view(view)
@@ -767,21 +1003,51 @@ class StudioState:
         return solved is not None and 0 <= f < len(solved) and bool(solved[f])
 
     def _ghost_view(self, view: FrameView) -> None:
-        tr = self.sim_traces
-        if not tr or "replay_time_s" not in tr or "replay_joints_rad" not in tr:
-            return
-        names = [str(n) for n in tr.get("replay_joint_names", tr.get("joint_names", []))]
-        if not names and self.trajectory is not None:
-            names = list(self.trajectory.joint_names)
-        times = tr["replay_time_s"]
-        i = int(np.clip(np.searchsorted(times, view.time_s), 0, len(times) - 1))
-        view.ghost = (tr["replay_base_pos_m"][i], tr["replay_base_quat_wxyz"][i],
-                      dict(zip(names, tr["replay_joints_rad"][i])))
+        t = view.sim_time_s if view.sim_time_s is not None else view.time_s
+        fallback = list(self.trajectory.joint_names) if self.trajectory is not None else []
+        view.ghost = _replay_pose(self.sim_traces, t, fallback)
+        if self.compare_generation == self.generation:
+            for name, arm in self.compare_arms.items():
+                pose = _replay_pose(arm.sim_traces, t, arm.joint_names)
+                if pose is not None:
+                    view.compare[name] = pose
 
     def set_frame(self, frame: int) -> int:
         with self.lock:
-            self.frame = int(np.clip(frame, 0, self.n_frames - 1))
+            self.frame = int(np.clip(frame, 0, self.timeline_frames - 1))
             return self.frame
+
+
+def _replay_pose(tr: dict, t: float, fallback_names: list[str]
+                 ) -> tuple[np.ndarray, np.ndarray, dict[str, float]] | None:
+    """The replayed robot at simulation time ``t`` (the last pose once the replay has ended)."""
+    if not tr or "replay_time_s" not in tr or "replay_joints_rad" not in tr:
+        return None
+    times = np.asarray(tr["replay_time_s"], float)
+    if not len(times):
+        return None
+    names = [str(n) for n in tr.get("replay_joint_names", tr.get("joint_names", []))] or fallback_names
+    i = int(np.clip(np.searchsorted(times, t - 1e-9), 0, len(times) - 1))
+    return (tr["replay_base_pos_m"][i], tr["replay_base_quat_wxyz"][i],
+            dict(zip(names, tr["replay_joints_rad"][i])))
+
+
+def _prepare(full: Any, rise_index: int | None) -> tuple[Any, Any, list[str]]:
+    """The rise as the pipeline plans it, its human model, and notes on a seat-off at the start."""
+    from solvers.lead_in import prepared_rise
+
+    clip = full.select_rise(rise_index) if rise_index is not None else full
+    notes = []
+    seat_off = clip.events.get("seat_off")
+    if seat_off is not None and float(seat_off) < EARLY_SEAT_OFF_S:
+        notes.append(f"seat-off detected at {float(seat_off):.2f} s: the recording starts as the person "
+                     "leaves the seat, so there is no measured seated phase")
+    clip = prepared_rise(clip)
+    lead = float(clip.events.get("lead_in_s", 0.0))
+    if lead > 0:
+        notes.append(f"a seated lead-in of {lead:.2f} s was added in front of the recording "
+                     "(too little seated time before seat-off to plan the rise)")
+    return clip, _estimate_human(clip), notes
 
 
 def _count_rises(clip: Any) -> int:

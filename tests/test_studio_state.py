@@ -293,7 +293,9 @@ def test_the_studio_simulates_with_the_sessions_chair(loaded, monkeypatch):
         monkeypatch.setattr(loaded, "sim_settings", type(loaded.sim_settings)(chair_fixed=fixed))
         with pytest.raises(Stop):
             loaded.simulate(lambda d, t: None, threading.Event())
-        assert seen == {"chair_fixed": fixed, "settings_fixed": fixed}
+        # No chair override: simulate() takes the seat the trajectory was planned on, as the CLI does,
+        # and the session's chair_fixed reaches it.
+        assert seen == {"chair_fixed": None, "settings_fixed": fixed}
 
 
 def _tracked_status() -> str:
