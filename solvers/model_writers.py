@@ -10,7 +10,6 @@ from pathlib import Path
 from xml.sax.saxutils import quoteattr
 
 import numpy as np
-import trimesh
 
 from solvers.robot_spec import Geom, Inertial, LinkSpec, MassModel, RobotSpec
 
@@ -37,9 +36,25 @@ def _v(xs) -> str:
     return " ".join(_f(x) for x in xs)
 
 
+def _rpy(rpy) -> str:
+    # Generated robots have unrotated joints; their files keep the plain "0 0 0".
+    return "0 0 0" if not any(rpy) else _v(rpy)
+
+
+def _quat_attr(rpy) -> str:
+    if not any(rpy):
+        return ""
+    from scipy.spatial.transform import Rotation
+
+    x, y, z, w = Rotation.from_euler("xyz", rpy).as_quat()
+    return f' quat="{_v((w, x, y, z))}"'
+
+
 # ---------------------------------------------------------------- meshes
 def link_mesh(link: LinkSpec) -> trimesh.Trimesh | None:
     """One visual mesh per link: the union (concatenation) of its shapes."""
+    import trimesh  # only the mesh writers need it; the simulation imports this module
+
     parts = [_geom_mesh(g) for g in link.geoms]
     parts = [p for p in parts if p is not None]
     if not parts:
@@ -51,6 +66,8 @@ def link_mesh(link: LinkSpec) -> trimesh.Trimesh | None:
 
 
 def _geom_mesh(g: Geom) -> trimesh.Trimesh | None:
+    import trimesh  # only the mesh writers need it; the simulation imports this module
+
     if g.kind == "box":
         m = trimesh.creation.box(extents=g.size)
         m.apply_translation(g.pos)
@@ -74,6 +91,8 @@ def _geom_mesh(g: Geom) -> trimesh.Trimesh | None:
 
 def write_meshes(spec: RobotSpec, mesh_dir: Path) -> dict[str, str]:
     """Write ``<link>.stl`` files; returns link name -> file name."""
+    import trimesh  # only the mesh writers need it; the simulation imports this module
+
     mesh_dir.mkdir(parents=True, exist_ok=True)
     written: dict[str, str] = {}
     for link in spec.links:
@@ -128,7 +147,7 @@ def _urdf_joint(link: LinkSpec) -> list[str]:
             f'  <joint name={quoteattr(link.name + "_fixed")} type="fixed">',
             f"    <parent link={quoteattr(str(link.fixed_parent))}/>",
             f"    <child link={quoteattr(link.name)}/>",
-            f'    <origin xyz="{_v(link.fixed_origin)}" rpy="0 0 0"/>',
+            f'    <origin xyz="{_v(link.fixed_origin)}" rpy="{_rpy(link.fixed_rpy)}"/>',
             "  </joint>",
         ]
     j = link.joint
@@ -136,7 +155,7 @@ def _urdf_joint(link: LinkSpec) -> list[str]:
         f'  <joint name={quoteattr(j.name)} type="revolute">',
         f"    <parent link={quoteattr(j.parent)}/>",
         f"    <child link={quoteattr(link.name)}/>",
-        f'    <origin xyz="{_v(j.origin)}" rpy="0 0 0"/>',
+        f'    <origin xyz="{_v(j.origin)}" rpy="{_rpy(j.rpy)}"/>',
         f'    <axis xyz="{_v(j.axis)}"/>',
         f'    <limit lower="{_f(j.lower)}" upper="{_f(j.upper)}" effort="{_f(j.effort)}" '
         f'velocity="{_f(j.velocity)}"/>',
@@ -198,7 +217,7 @@ def _mjcf_body(spec: RobotSpec, link: LinkSpec, mass_model: MassModel, indent: i
     pad = " " * indent
     inertial = link.inertial(mass_model)
     i = inertial.inertia_matrix()
-    out = [f"{pad}<body name={quoteattr(link.name)} pos=\"{_v(link.origin)}\">"]
+    out = [f"{pad}<body name={quoteattr(link.name)} pos=\"{_v(link.origin)}\"{_quat_attr(link.rpy)}>"]
     if is_root:
         out.append(f'{pad}  <freejoint name="root"/>')
     elif link.joint is not None:

@@ -132,7 +132,7 @@ class RobotDescription:
     def support_polygon(self, sole_positions: np.ndarray, sole_yaws: np.ndarray | None = None
                         ) -> np.ndarray:
         """Convex hull (K,2) of both foot rectangles given the two sole centres (2,3) in world."""
-        from scipy.spatial import ConvexHull
+        from solvers.geometry import convex_hull_2d
 
         yaws = np.zeros(2) if sole_yaws is None else sole_yaws
         pts = []
@@ -142,7 +142,7 @@ class RobotDescription:
             for dx, dy in ((hl, hw), (hl, -hw), (-hl, -hw), (-hl, hw)):
                 pts.append([centre[0] + c * dx - s * dy, centre[1] + s * dx + c * dy])
         pts = np.asarray(pts)
-        return pts[ConvexHull(pts).vertices]
+        return convex_hull_2d(pts)
 
 
 def _cb() -> RobotDescription:
