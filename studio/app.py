@@ -23,13 +23,31 @@ import viser
 
 from solvers.errors import InputError, StudioError
 from studio.jobs import Job, JobRunner
+from studio.words import plain_error
 from studio.scene import SceneView
 from studio.state import DEFAULT_CLIP, StudioState
 
 log = logging.getLogger(__name__)
 
 BRAND = (30, 64, 175)
+# The human stands at +gap, the plan at 0 and the simulated robot at -gap (y, m).
+DEFAULT_GAP_M = 1.0
+CAMERA_POSITION = (2.55, -0.55, 1.35)
+CAMERA_LOOK_AT = (-0.15, 0.0, 0.7)
 
+SCENE_LEGEND = """\
+**Scene**
+- 🟤 **chair** under the planned robot; the grid is the floor (0.1 m cells)
+- ⚪ **planned robot** (grey, the IK's pose) · 🟧 **simulated robot** (solid orange, MuJoCo), beside it on its own chair
+- 🟦🟧🟪 **compare view**: identified / CAD / markers-only robots, each labelled with its outcome
+- human **markers** coloured by segment: 🩷 head 🟧 trunk 🟨 pelvis 🟩 arms 🟦 legs 🟪 feet; grey lines: skeleton
+- 🔴 **red sphere**: human COM · 🟢 **green sphere**: planned robot COM (green dot: its floor projection)
+- ⚫ **dark dot** on the floor: measured COP of a plate; **red bar**: its ground force (1 m per 1000 N)
+- 🟠 **orange dots**: the robot's virtual markers · 🔷 **blue diamonds**: the human markers they track ·
+  **red lines**: what is left between them
+- **blue outline** on the floor: the feet's support polygon · small sphere: planned ZMP (green inside,
+  red outside) · grey line: ZMP path
+"""
 
 class Studio:
     """The running application. ``Studio(...).serve_forever()`` or use it from a test."""
@@ -37,12 +55,18 @@ class Studio:
     def __init__(self, host: str = "127.0.0.1", port: int = 8080, session_path: Path | None = None,
                  clip_path: Path | None = None) -> None:
         t0 = self._t0 = time.monotonic()
+        check_port_free(host, port)
         self.server = viser.ViserServer(host=host, port=port, label="Sit-to-stand studio", verbose=False)
+        if self.server.get_port() != port:
+            # viser moves to the next port when one is taken: a race with another program.
+            self.server.stop()
+            raise InputError(f"--port {port}: already in use on {host}; pick another with --port")
         self.server.gui.configure_theme(control_width="large", brand_color=BRAND, show_share_button=False)
         self.server.gui.main_panel.dock_right()
-        # Front-left, slightly above: the robot and the human beside it are both in view.
+        # Front-left, slightly above, close enough that the human, the planned robot and the
+        # simulated robot beside it fill the view.
         cam = self.server.initial_camera
-        cam.position, cam.look_at, cam.up = (2.1, -1.5, 1.25), (-0.1, 0.4, 0.55), (0.0, 0.0, 1.0)
+        cam.position, cam.look_at, cam.up = CAMERA_POSITION, CAMERA_LOOK_AT, (0.0, 0.0, 1.0)
         self.state = StudioState()
         self.jobs = JobRunner(self._on_job_progress, self._on_job_finish)
         self._saver = ThreadPoolExecutor(1, thread_name_prefix="save")
@@ -64,16 +88,20 @@ class Studio:
     # GUI
 
     def _build_gui(self) -> None:
-        from studio.panels import alignment, clip, ik, robot_model, session, simulation, timeline
+        from studio.panels import alignment, batch, clip, compare, ik, robot_model, session, simulation, timeline
 
         gui = self.server.gui
         self.status = gui.add_markdown("**Status:** starting…")
+        self.guide = gui.add_markdown("")
+        self.clip_notes = gui.add_markdown("", visible=False)
         self.job_label = gui.add_markdown("", visible=False)
         self.job_progress = gui.add_progress_bar(0.0, visible=False, animated=True)
         self.cancel_button = gui.add_button("Cancel", color="red", icon=viser.Icon.PLAYER_STOP,
                                             visible=False)
         self.cancel_button.on_click(lambda e: self._cancel_job(e.client))
         self.timeline = timeline.TimelinePanel(self)
+        with gui.add_folder("Legend", expand_by_default=False):
+            self.legend = gui.add_markdown(SCENE_LEGEND)
         tabs = gui.add_tab_group()
         with tabs.add_tab("Clip", viser.Icon.FILE_IMPORT):
             self.clip_panel = clip.ClipPanel(self)
@@ -83,12 +111,17 @@ class Studio:
             self.ik_panel = ik.IKPanel(self)
         with tabs.add_tab("Sim", viser.Icon.PLAYER_PLAY):
             self.sim_panel = simulation.SimulationPanel(self)
+        with tabs.add_tab("Compare", viser.Icon.LAYOUT_COLUMNS):
+            self.compare_panel = compare.ComparePanel(self)
+        with tabs.add_tab("Batch", viser.Icon.TABLE):
+            self.batch_panel = batch.BatchPanel(self)
         with tabs.add_tab("Robot", viser.Icon.ROBOT):
             self.robot_panel = robot_model.RobotModelPanel(self)
         with tabs.add_tab("Session", viser.Icon.DEVICE_FLOPPY):
             self.session_panel = session.SessionPanel(self)
         self.panels = [self.timeline, self.clip_panel, self.alignment_panel, self.ik_panel,
-                       self.sim_panel, self.robot_panel, self.session_panel]
+                       self.sim_panel, self.compare_panel, self.batch_panel, self.robot_panel,
+                       self.session_panel]
 
     def _on_client_connect(self, client: viser.ClientHandle) -> None:
         self.drain_warnings()
@@ -103,6 +136,36 @@ class Studio:
 
     def refresh_status(self) -> None:
         self.set_status(getattr(self, "_status_text", "ready"))
+        self.refresh_guide()
+
+    def refresh_guide(self) -> None:
+        """The first-run guide: the three steps of the main path, ticked off as they are done."""
+        st = self.state
+        if st.clip is None:
+            self.guide.content = "_Open a clip in the Clip tab to start._"
+            return
+        steps = [
+            (st.sitting_frame_checked, "check the sitting frame (Align tab: scrub to a seated frame, "
+                                       "then *Use current frame* or *Sitting frame looks right*)"),
+            (st.trajectory is not None, "**Solve clip** (IK tab): plans the COM and solves every frame"),
+            (bool(st.sim_summary), "**Send to MuJoCo** (Sim tab): plays the plan on the true robot"),
+        ]
+        nxt = next((i for i, (done, _) in enumerate(steps) if not done), None)
+        lines = []
+        for i, (done, text) in enumerate(steps):
+            mark = "✅" if done else ("👉" if i == nxt else "▫️")
+            lines.append(f"{mark} {i + 1}. {text}")
+        tail = ("  \n_All done: press Play to watch, or try the Compare tab._" if nxt is None else
+                "  \n_Before Solve clip the robot stays seated and only the human moves._"
+                if st.trajectory is None else "")
+        self.guide.content = "**Next steps**  \n" + "  \n".join(lines) + tail
+
+    def refresh_clip_notes(self) -> None:
+        notes = list(self.state.clip_notes)
+        if notes:
+            self.clip_notes.content = ("**⚠️ Notes on this recording**\n" +
+                                       "".join(f"- {n}\n" for n in notes))
+        self.clip_notes.visible = bool(notes)
 
     def notify(self, client: viser.ClientHandle | None, title: str, body: str, kind: str = "info") -> None:
         """A notification in the tab that acted, or in every tab for background results."""
@@ -124,7 +187,7 @@ class Studio:
             self.set_status(f"{action} failed: {exc}")
         except Exception as exc:  # noqa: BLE001 - the server must survive any user input
             log.exception("%s failed", action)
-            self.notify(client, f"{action} failed", f"internal error: {type(exc).__name__}: {exc}", "error")
+            self.notify(client, f"{action} failed", plain_error(exc), "error")
             self.set_status(f"{action} failed (internal error, see the server log)")
         return None
 
@@ -158,7 +221,7 @@ class Studio:
             self.set_status(f"{job.name} cancelled")
             self.notify(None, f"{job.name} cancelled", f"after {job.elapsed_s:.1f} s", "warn")
         elif error is not None:
-            msg = str(error) if isinstance(error, StudioError) else f"{type(error).__name__}: {error}"
+            msg = str(error) if isinstance(error, StudioError) else plain_error(error)
             self.set_status(f"{job.name} failed: {msg}")
             self.notify(None, f"{job.name} failed", msg, "error")
         if hook is not None:
@@ -182,7 +245,7 @@ class Studio:
                 return
             except Exception as exc:  # noqa: BLE001
                 log.exception("save failed")
-                self.notify(client, "Save failed", f"{type(exc).__name__}: {exc}", "error")
+                self.notify(client, "Save failed", plain_error(exc), "error")
                 return
             self.set_status(f"saved {_short(out)}")
             self.notify(None, "Session saved", _short(out), "ok")
@@ -215,6 +278,7 @@ class Studio:
                 log.exception("refreshing %s failed", type(p).__name__)
         self.redraw()
         self.refresh_status()
+        self.refresh_clip_notes()
         self.drain_warnings()
 
     def drain_warnings(self) -> None:
@@ -241,7 +305,7 @@ class Studio:
                 continue
             carry -= step
             nxt = self.state.frame + step
-            if nxt >= self.state.n_frames:
+            if nxt >= self.state.timeline_frames:
                 nxt = 0  # loop: a rise is short, and watching it again is what people do
             self.timeline.goto(nxt)
 
@@ -268,7 +332,9 @@ class Studio:
 
         def done(_: Any, error: BaseException | None) -> None:
             if error is None:
-                self._after_pipeline_change(f"ready · {name}")
+                self._after_pipeline_change(f"ready · {name} · the robot sits until you Solve clip")
+                for note in self.state.clip_notes:
+                    self.notify(None, f"Note on {name}", note, "warn")
                 if not self.ready.is_set():
                     log.info("ready: %s loaded, aligned and IK built %.2f s after start", name,
                              time.monotonic() - self._t0)
@@ -318,6 +384,21 @@ class Studio:
         self.server.stop()
         self.jobs.wait(10)
         self.state.close()
+
+
+def check_port_free(host: str, port: int) -> None:
+    """A taken port is an error that names it: viser would silently serve on the next one."""
+    import socket
+
+    family = socket.AF_INET6 if ":" in host else socket.AF_INET
+    with socket.socket(family, socket.SOCK_STREAM) as s:
+        # As the server binds (asyncio sets SO_REUSEADDR): only a listening socket blocks it.
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            s.bind((host, port))
+        except OSError as exc:
+            raise InputError(f"--port {port}: already in use on {host} ({exc.strerror}); "
+                             "pick another with --port") from None
 
 
 def _short(path: Path) -> str:

@@ -11,7 +11,11 @@ Scene tree::
     /robot/base                    the floating base; ViserUrdf hangs under it
     /ik/virtual /ik/targets /ik/residuals /ik/com_planned
     /stability/support /stability/zmp /stability/zmp_path
-    /ghost/base                    translucent MuJoCo replay
+    /sim                           the MuJoCo replay, a solid robot on its own chair, beside the
+        /base /chair /label        plan (or on top of it, or hidden: the Sim tab's toggle)
+    /compare/<arm>                 the compare view: identified, CAD and markers-only side by side
+        /base /chair /label
+    /labels                        what each figure is
 """
 from __future__ import annotations
 
@@ -45,6 +49,12 @@ SUPPORT_COLOUR = (30, 64, 175)
 # Force arrows: 1 m of arrow per 1000 N keeps body-weight arrows about knee high.
 FORCE_SCALE_M_PER_N = 1e-3
 MARKER_RADIUS_M = 0.014
+# The simulated robot is solid and clearly not the planned one (the plan is the URDF's own grey).
+SIM_ROBOT_RGB = (0.96, 0.55, 0.10)
+# The compare view's robots, coloured as in the plots (identified blue, CAD orange, markers purple).
+ARM_RGB = {"identified": (0.15, 0.39, 0.92), "cad": (0.98, 0.45, 0.09), "markers": (0.55, 0.36, 0.96)}
+LABEL_HEIGHT_M = 1.85
+SIM_PLACES = ("beside", "overlaid", "hidden")
 
 
 class SceneView:
@@ -55,16 +65,32 @@ class SceneView:
         self.scene = server.scene
         self.desc = desc
         self.layout = "side"
-        self.gap_m = 0.8
+        # At 0.8 m the robot's arms reached into the human figure during the rise.
+        self.gap_m = 1.0
         self._n_markers = -1
         self._build_static(posture)
         self.robot_base = self.scene.add_frame("/robot/base", show_axes=False)
         self.robot = ViserUrdf(server, urdf_path, root_node_name="/robot/base")
         self._joint_names = list(self.robot.get_actuated_joint_names())
-        self.ghost_base = self.scene.add_frame("/ghost/base", show_axes=False, visible=False)
+        self._posture = posture
+        self.sim_place = "beside"
+        self.sim_root = self.scene.add_frame("/sim", show_axes=False, visible=False)
+        self.ghost_base = self.scene.add_frame("/sim/base", show_axes=False)
         self.ghost: ViserUrdf | None = None
+        self.sim_chair = self._add_chair("/sim/chair", posture)
+        self.sim_label = self.scene.add_label("/sim/label", "simulated (MuJoCo)",
+                                              position=(0.0, 0.0, LABEL_HEIGHT_M))
+        self.compare_roots: dict[str, viser.FrameHandle] = {}
+        self.compare_bases: dict[str, viser.FrameHandle] = {}
+        self.compare_robots: dict[str, ViserUrdf] = {}
+        self.compare_labels: dict[str, viser.LabelHandle] = {}
+        self.show_compare = True
         self._urdf_path = urdf_path
         self.human_root = self.scene.add_frame("/human", show_axes=False)
+        self.human_label = self.scene.add_label("/human/label", "human (markers, skeleton, COM)",
+                                                position=(0.0, 0.0, LABEL_HEIGHT_M))
+        self.robot_label = self.scene.add_label("/labels/robot", "planned robot (IK)",
+                                                position=(0.0, 0.0, LABEL_HEIGHT_M))
         self._build_dynamic()
         self.set_layout("side", self.gap_m)
 
@@ -77,15 +103,21 @@ class SceneView:
         s.add_grid("/floor", width=6.0, height=6.0, cell_size=0.1, section_size=0.5,
                    plane="xy", position=(0.0, 0.0, 0.0))
         # The chair as the IK and MuJoCo see it: a seat of the measured height, depth and width.
-        h, d, w = posture.seat_height_m, posture.seat_depth_m, posture.seat_width_m
-        front = posture.seat_front_x_m
-        self.chair = s.add_box("/chair/seat", color=(161, 98, 7), dimensions=(d, w, 0.04),
-                               position=(front - d / 2, 0.0, h - 0.02), opacity=0.85)
-        for i, (dx, dy) in enumerate(((0.02, 1), (0.02, -1), (d - 0.02, 1), (d - 0.02, -1))):
-            s.add_box(f"/chair/leg{i}", color=(120, 72, 6), dimensions=(0.03, 0.03, h - 0.04),
-                      position=(front - dx, dy * (w / 2 - 0.02), (h - 0.04) / 2))
+        self.chair = self._add_chair("/chair", posture)
         # Where the two layouts put the human, seen from the scene: a label on the floor.
         self.cam_target = (0.0, 0.0, 0.6)
+
+    def _add_chair(self, prefix: str, posture) -> list:
+        """A seat of the posture's height, depth and width, and four legs, under ``prefix``."""
+        s = self.scene
+        h, d, w = posture.seat_height_m, posture.seat_depth_m, posture.seat_width_m
+        front = posture.seat_front_x_m
+        parts = [s.add_box(f"{prefix}/seat", color=(161, 98, 7), dimensions=(d, w, 0.04),
+                           position=(front - d / 2, 0.0, h - 0.02), opacity=0.85)]
+        for i, (dx, dy) in enumerate(((0.02, 1), (0.02, -1), (d - 0.02, 1), (d - 0.02, -1))):
+            parts.append(s.add_box(f"{prefix}/leg{i}", color=(120, 72, 6), dimensions=(0.03, 0.03, h - 0.04),
+                                   position=(front - dx, dy * (w / 2 - 0.02), (h - 0.04) / 2)))
+        return parts
 
     def _build_dynamic(self) -> None:
         s = self.scene
@@ -123,6 +155,25 @@ class SceneView:
         """'side': the human stands ``gap_m`` to the robot's left; 'overlay': on top of it."""
         self.layout, self.gap_m = layout, float(gap_m)
         self.human_root.position = (0.0, self.gap_m, 0.0) if layout == "side" else (0.0, 0.0, 0.0)
+        # Overlaid, the human label would sit on the robot's: lift it above.
+        self.human_label.position = (0.0, 0.0, LABEL_HEIGHT_M + (0.0 if layout == "side" else 0.12))
+        self._place_sim()
+
+    def set_sim_place(self, place: str) -> None:
+        """Where the simulated robot stands: beside the plan (on its own chair), on it, or hidden."""
+        if place not in SIM_PLACES:
+            raise ValueError(place)
+        self.sim_place = place
+        self._place_sim()
+
+    def _place_sim(self) -> None:
+        beside = self.sim_place == "beside"
+        self.sim_root.position = (0.0, -self.gap_m, 0.0) if beside else (0.0, 0.0, 0.0)
+        for part in self.sim_chair:
+            part.visible = beside
+        self.sim_label.position = (0.0, 0.0, LABEL_HEIGHT_M + (0.0 if beside else -0.12))
+        for k, root in enumerate(self.compare_roots.values()):
+            root.position = (0.0, -(k + 1) * self.gap_m, 0.0)
 
     def set_robot_urdf(self, urdf_path: Path) -> None:
         """Swap the drawn model (e.g. the identified URDF after an identification run)."""
@@ -146,6 +197,7 @@ class SceneView:
             self._draw_robot(view)
             self._draw_ik(view)
             self._draw_ghost(view)
+            self._draw_compare(view)
 
     def _draw_human(self, v: FrameView) -> None:
         if v.markers is None:
@@ -235,18 +287,60 @@ class SceneView:
         self.zmp.color = ZMP_INSIDE if inside else ZMP_OUTSIDE
 
     def _draw_ghost(self, v: FrameView) -> None:
-        if v.ghost is None:
-            self.ghost_base.visible = False
+        comparing = self.show_compare and bool(v.compare)
+        if v.ghost is None or self.sim_place == "hidden" or comparing:
+            self.sim_root.visible = False
             return
         if self.ghost is None:
             # Built on first use: most sessions never simulate, and it doubles the mesh traffic.
-            self.ghost = ViserUrdf(self.server, self._urdf_path, root_node_name="/ghost/base",
-                                   mesh_color_override=(0.55, 0.75, 1.0, 0.35))
+            self.ghost = ViserUrdf(self.server, self._urdf_path, root_node_name="/sim/base",
+                                   mesh_color_override=SIM_ROBOT_RGB)
         pos, quat, joints = v.ghost
         self.ghost_base.position = tuple(np.asarray(pos, float))
         self.ghost_base.wxyz = tuple(np.asarray(quat, float))
-        self.ghost.update_cfg(np.array([float(joints.get(n, 0.0)) for n in self._joint_names]))
-        self.ghost_base.visible = True
+        self.ghost.update_cfg(self._cfg(joints))
+        self.sim_root.visible = True
+
+    def set_sim_label(self, text: str) -> None:
+        self.sim_label.text = text
+
+    def set_compare(self, labels: dict[str, str]) -> None:
+        """The compare view's robots (one per arm, labelled with its outcome); {} removes them."""
+        for name in list(self.compare_roots):
+            if name not in labels:
+                self.compare_roots.pop(name).remove()
+                self.compare_bases.pop(name, None)
+                self.compare_robots.pop(name, None)
+                self.compare_labels.pop(name, None)
+        for name, text in labels.items():
+            if name not in self.compare_roots:
+                root = self.scene.add_frame(f"/compare/{name}", show_axes=False, visible=False)
+                self.compare_roots[name] = root
+                self._add_chair(f"/compare/{name}/chair", self._posture)
+                self.compare_bases[name] = self.scene.add_frame(f"/compare/{name}/base", show_axes=False)
+                self.compare_robots[name] = ViserUrdf(self.server, self._urdf_path,
+                                                      root_node_name=f"/compare/{name}/base",
+                                                      mesh_color_override=ARM_RGB.get(name, SIM_ROBOT_RGB))
+                self.compare_labels[name] = self.scene.add_label(f"/compare/{name}/label", text,
+                                                                 position=(0.0, 0.0, LABEL_HEIGHT_M))
+            self.compare_labels[name].text = text
+        self._place_sim()
+
+    def set_show_compare(self, show: bool) -> None:
+        self.show_compare = bool(show)
+
+    def _draw_compare(self, v: FrameView) -> None:
+        for name, root in self.compare_roots.items():
+            pose = v.compare.get(name)
+            if pose is None or not self.show_compare:
+                root.visible = False
+                continue
+            pos, quat, joints = pose
+            base = self.compare_bases[name]
+            base.position = tuple(np.asarray(pos, float))
+            base.wxyz = tuple(np.asarray(quat, float))
+            self.compare_robots[name].update_cfg(self._cfg(joints))
+            root.visible = True
 
     def hide_ik(self) -> None:
         for h in (self.virtual, self.targets, self.residuals, self.com_planned, self.com_planned_floor,

@@ -475,7 +475,9 @@ class StudioState:
             raise
         except Exception as exc:  # noqa: BLE001 - e.g. placo's QPError on an impossible alignment
             log.exception("building the IK failed")
-            self.ik_error = f"{type(exc).__name__}: {exc}"
+            from studio.words import plain_solver_message
+
+            self.ik_error = plain_solver_message(str(exc))
             self.errors.append(f"the IK could not be set up on this alignment ({self.ik_error}); "
                                "try another sitting frame or scale")
             return None
@@ -547,6 +549,7 @@ class StudioState:
             self._mark_trajectory_stale()
             r = self._ready_retargeter()
             r.set_weight(key, float(weight))
+            self._warm_up(r, self.ik_frame)
             self.last_report = r.solve_frame(self.ik_frame)
             return self.last_report
 
@@ -562,6 +565,7 @@ class StudioState:
             r = self._ready_retargeter()
             r.set_weight(label, float(w))
             self.dirty = True
+            self._warm_up(r, self.ik_frame)
             self.last_report = r.solve_frame(self.ik_frame)
             return self.last_report
 
@@ -572,6 +576,7 @@ class StudioState:
             self._mark_trajectory_stale()
             r = self._ready_retargeter()
             r.set_com_mode(mode)
+            self._warm_up(r, self.ik_frame)
             self.last_report = r.solve_frame(self.ik_frame)
             return self.last_report
 
@@ -609,8 +614,23 @@ class StudioState:
 
     def solve_frame(self) -> Any:
         with self.lock:
-            self.last_report = self._ready_retargeter().solve_frame(self.ik_frame)
+            r = self._ready_retargeter()
+            self._warm_up(r, self.ik_frame)
+            self.last_report = r.solve_frame(self.ik_frame)
             return self.last_report
+
+    @staticmethod
+    def _warm_up(r: Any, frame: int) -> None:
+        """Solve the frames before ``frame`` that are not solved yet: the IK warm-starts from the
+        previous frame, and a cold start far into the rise (from the sitting pose) cannot meet the
+        hard COM and feet at once. Done once; later changes at this frame are warm."""
+        solved = getattr(r, "solved", None)
+        if solved is None or frame <= 0 or bool(solved[frame - 1]):
+            return
+        done = np.flatnonzero(np.asarray(solved[:frame], bool))
+        start = int(done[-1]) + 1 if done.size else 0
+        for f in range(start, frame):
+            r.solve_frame(f)
 
     def solve_clip(self, progress: Progress, cancel: threading.Event) -> Any:
         """Solve every frame (runs in a job thread, without the lock)."""

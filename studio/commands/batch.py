@@ -27,7 +27,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("paths", nargs="+", help="recordings or folders of recordings")
-    p.add_argument("--robot", default="cb", help="robot id (default: %(default)s)")
+    p.add_argument("--robot", default=DEFAULT_ROBOT, help="robot id (default: %(default)s)")
     p.add_argument("--models", default="identified",
                    help="comma-separated arms: identified, cad, markers (default: %(default)s)")
     p.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1),

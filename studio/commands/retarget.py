@@ -28,7 +28,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("clip", help="C3D or TRC clip")
     p.add_argument("--mot", default=None, help="OpenSim GRF .mot file for a TRC clip")
     p.add_argument("--rise", type=int, default=None, help="which rise of a multi-rise recording (0-based)")
-    p.add_argument("--robot", default="cb", help="robot id (default: %(default)s)")
+    p.add_argument("--robot", default=DEFAULT_ROBOT, help="robot id (default: %(default)s)")
     p.add_argument("--mass-model", choices=("identified", "cad"), default="identified",
                    help="mass model of the IK (default: %(default)s)")
     p.add_argument("--com-mode", choices=COM_MODES, default="3d", help="COM task mode (default: %(default)s)")

@@ -20,13 +20,15 @@ class AlignmentPanel:
         gui = app.server.gui
         self.use_frame = gui.add_button("Use current frame as sitting frame", icon=viser.Icon.ARMCHAIR)
         self.auto_frame = gui.add_button("Automatic sitting frame", color="gray")
+        self.confirm_frame = gui.add_button("Sitting frame looks right", icon=viser.Icon.CHECK, color="green",
+                                            hint="keep this sitting frame: the robot's seated pose matches the human's")
         self.info = gui.add_markdown("_not aligned yet_")
         self.auto_scale = gui.add_checkbox("Auto scale", True, hint="robot-to-human leg length ratio")
         self.scale = gui.add_number("Scale", 1.0, min=0.2, max=5.0, step=0.01, disabled=True)
         self.heading = gui.add_slider("Heading (deg)", min=-180.0, max=180.0, step=1.0, initial_value=0.0)
         self.overlay = gui.add_checkbox("Overlay robot on human", False,
                                         hint="off: side by side (the default); on: for checking the alignment")
-        self.gap = gui.add_slider("Side-by-side gap (m)", min=0.3, max=2.0, step=0.05, initial_value=0.8)
+        self.gap = gui.add_slider("Side-by-side gap (m)", min=0.3, max=2.0, step=0.05, initial_value=app.scene.gap_m)
         self.links_folder = gui.add_folder("Marker → link", expand_by_default=False)
         self.link_dropdowns: dict[str, viser.GuiDropdownHandle] = {}
 
@@ -34,6 +36,7 @@ class AlignmentPanel:
                                                       lambda: app.state.set_sitting_frame(app.state.frame)))
         self.auto_frame.on_click(lambda e: self._apply(e.client, "Automatic sitting frame",
                                                        lambda: app.state.set_sitting_frame(None)))
+        self.confirm_frame.on_click(lambda e: self._confirm(e.client))
         self.auto_scale.on_update(lambda e: self._on_scale(e.client))
         self.scale.on_update(lambda e: self._on_scale(e.client))
         self._heading_debounce = Debouncer()
@@ -42,6 +45,14 @@ class AlignmentPanel:
                                 lambda: app.state.set_heading(math.radians(self.heading.value)))))
         self.overlay.on_update(lambda e: self._layout())
         self.gap.on_update(lambda e: self._layout())
+
+    def _confirm(self, client: viser.ClientHandle | None) -> None:
+        def run() -> None:
+            self.app.state.confirm_sitting_frame()
+            self.app.set_status("sitting frame kept · next: Solve clip in the IK tab")
+            self.app.refresh_guide()
+
+        self.app.guarded("Sitting frame", run, client)
 
     def _layout(self) -> None:
         self.app.scene.set_layout("overlay" if self.overlay.value else "side", self.gap.value)

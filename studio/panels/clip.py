@@ -14,6 +14,7 @@ if TYPE_CHECKING:
     from studio.app import Studio
 
 SESSION_PREFIX = "sessions/"
+UPLOAD_PREFIX = "upload: "
 
 
 class ClipPanel:
@@ -28,8 +29,9 @@ class ClipPanel:
             hint=f"a .c3d, or a .trc with its OpenSim GRF .mot (upload the .mot first); "
                  f"at most {MAX_UPLOAD_BYTES // 2**20} MB")
         self.info = gui.add_markdown("_no clip loaded_")
-        self.rise = gui.add_dropdown("Rise", ("1",), visible=False,
-                                     hint="this recording holds several rises; retarget one of them")
+        self.rise = gui.add_dropdown("Rise", ("rise 0",), visible=False,
+                                     hint="this recording holds several rises; numbered from 0 like "
+                                          "the CLI's --rise")
 
         self.open.on_click(lambda e: self.app.guarded("Open", lambda: self._open(e.client), e.client))
         self.upload.on_upload(lambda e: self.app.guarded("Upload", lambda: self._uploaded(e.client), e.client))
@@ -38,14 +40,27 @@ class ClipPanel:
 
     def _sources(self) -> tuple[str, ...]:
         clips = list(builtin_clips())
+        uploads = [UPLOAD_PREFIX + p.name for p in self._uploads()]
         sessions = [SESSION_PREFIX + n for n in saved_sessions()]
-        return tuple(clips + sessions) or ("(no clips found)",)
+        return tuple(clips + uploads + sessions) or ("(no clips found)",)
+
+    def _uploads(self) -> list[Path]:
+        return sorted((p for p in self.app.state.uploaded if p.suffix.lower() in (".c3d", ".trc")),
+                      key=lambda p: p.name)
 
     def _open(self, client: viser.ClientHandle | None) -> None:
         choice = self.source.value
         if choice.startswith(SESSION_PREFIX):
             path = self.app.state.check_path(Path("sessions") / choice[len(SESSION_PREFIX):])
             self.app.open_session(path, client)
+            return
+        if choice.startswith(UPLOAD_PREFIX):
+            name = choice[len(UPLOAD_PREFIX):]
+            path = next((p for p in self._uploads() if p.name == name), None)
+            if path is None:
+                raise InputError(f"{name}: no such upload in this session")
+            mot = self.pending_mot if path.suffix.lower() == ".trc" else None
+            self.app.open_clip(path, client, mot_path=mot)
             return
         clips = builtin_clips()
         if choice not in clips:
@@ -68,34 +83,43 @@ class ClipPanel:
 
     def _select_rise(self, client: viser.ClientHandle | None) -> None:
         state = self.app.state
-        index = int(self.rise.value) - 1
+        index = int(self.rise.value.removeprefix("rise "))
         if state.n_rises <= 1 or index == state.rise_index:
             return
 
         def work(progress, cancel) -> None:
             state.select_rise(index)
 
-        self.app.run_job(f"Selecting rise {index + 1}", work, client,
-                         lambda _, err: err is None and self.app._after_pipeline_change(f"rise {index + 1}"))
+        self.app.run_job(f"Selecting rise {index}", work, client,
+                         lambda _, err: err is None and self.app._after_pipeline_change(
+                             f"ready · rise {index} (--rise {index}) · the robot sits until you Solve clip"))
 
     def refresh(self) -> None:
         self.source.options = self._sources()
         current = self.app.state.clip_path
-        if current is not None and current.name in self.source.options:
-            self.source.value = current.name
+        if current is not None:
+            for option in (current.name, UPLOAD_PREFIX + current.name):
+                if option in self.source.options:
+                    self.source.value = option
+                    break
         s = self.app.state.clip_summary()
         if s is None:
             self.info.content = "_no clip loaded_"
             self.rise.visible = False
             return
         events = ", ".join(f"{k.replace('_', '-')} {v:.2f} s" for k, v in s.events.items()) or "none detected"
+        lead = f"  \nSeated lead-in added: {s.lead_in_s:.2f} s (times include it)" if s.lead_in_s > 0 else ""
+        rise = (f"  \nRise **{s.rise_index}** of 0-{s.n_rises - 1} (the CLI's `--rise {s.rise_index}`)"
+                if s.n_rises > 1 else "")
+        human = self.app.state.human_note()
         self.info.content = (
             f"**{s.name}**  \n{s.rate_hz:.0f} Hz · {s.duration_s:.2f} s · {s.n_markers} markers · "
-            f"{s.n_plates} plates  \nEvents: {events}")
+            f"{s.n_plates} plates  \nEvents: {events}{lead}{rise}" + (f"  \n{human[:1].upper() + human[1:]}"
+                                                                     if human else ""))
         if s.n_rises > 1:
-            options = tuple(str(i + 1) for i in range(s.n_rises))
+            options = tuple(f"rise {i}" for i in range(s.n_rises))
             self.rise.options = options
-            self.rise.value = str((s.rise_index or 0) + 1)
+            self.rise.value = f"rise {s.rise_index or 0}"
             self.rise.visible = True
         else:
             self.rise.visible = False

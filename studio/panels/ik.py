@@ -9,7 +9,9 @@ import viser
 from viser import uplot
 
 from solvers.landmarks import GROUPS
+from solvers.outcome import zmp_excursion
 from solvers.settings import COM_MODES
+from studio.words import plain_solver_message, plan_verdict
 
 if TYPE_CHECKING:
     from studio.app import Studio
@@ -46,6 +48,7 @@ class IKPanel:
                                    hint="one solver iteration at the current frame")
         self.solve_frame = gui.add_button("Solve frame", icon=viser.Icon.CHECK)
         self.solve_clip = gui.add_button("Solve clip", icon=viser.Icon.PLAYER_SKIP_FORWARD, color="blue")
+        self.verdict = gui.add_markdown("_Solve clip to get the feasibility verdict and time scale_")
         self.report = gui.add_markdown("_IK not run yet_")
         with gui.add_folder("Stability preview"):
             self.stability = gui.add_markdown("_solve the clip to preview the planned ZMP_")
@@ -89,7 +92,8 @@ class IKPanel:
             self._show_report(action, report)
             if getattr(report, "flagged", False):
                 self.app.notify(client, f"Frame {report.frame} flagged",
-                                getattr(report, "message", "") or "the IK could not meet its hard tasks", "warn")
+                                plain_solver_message(getattr(report, "message", ""))
+                                or "the IK could not meet its hard tasks", "warn")
 
         self.app.guarded(action, run, client)
         self._refresh_overrides()
@@ -108,7 +112,8 @@ class IKPanel:
                          f"**{_cm(getattr(report, 'marker_rms_m', None))}** · max "
                          f"{_cm(getattr(report, 'marker_max_m', None))}")
         if getattr(report, "flagged", False):
-            lines.append(f"  \n⚑ flagged: {getattr(report, 'message', '') or 'not trustworthy'}")
+            why = plain_solver_message(getattr(report, "message", "")) or "not trustworthy"
+            lines.append(f"  \n⚑ flagged: {why}")
         text = "\n".join(lines)
         self.report.content = text
         status = text.replace("**", "").replace("\n", " ").replace("  ", " ")
@@ -125,9 +130,13 @@ class IKPanel:
             flagged = len(state.flagged_frames())
             rate = summary.get("fps", summary.get("frames_per_s"))
             speed = f" at {rate:.0f} frames/s" if isinstance(rate, (int, float)) else ""
-            self.app.set_status(f"solved clip: {n} frames{speed}, {flagged} flagged")
-            kind = "warn" if flagged else "ok"
-            self.app.notify(None, "Clip solved", f"{n} frames, {flagged} flagged", kind)
+            self.app.set_status(f"solved clip: {n} frames{speed}, {flagged} flagged · next: Send to "
+                                "MuJoCo in the Sim tab")
+            head, _ = plan_verdict(summary)
+            kind = "warn" if flagged or not summary.get("feasible") else "ok"
+            self.app.notify(None, "Clip solved", f"{n} frames, {flagged} flagged. {head}", kind)
+            for note in state.solve_notes:
+                self.app.notify(None, "Note on this solve", note, "warn")
 
         self.app.run_job("Solving clip", state.solve_clip, client, done)
 
@@ -160,7 +169,28 @@ class IKPanel:
         finally:
             self._syncing = False
         self._refresh_overrides()
+        self._refresh_verdict()
         self._refresh_stability()
+
+    def _refresh_verdict(self) -> None:
+        state = self.app.state
+        head, lines = plan_verdict(state.retarget_summary)
+        notes = "".join(f"\n- ⚠️ {n}" for n in state.solve_notes)
+        if head:
+            self.verdict.content = f"### {head}\n" + "  \n".join(lines) + notes
+        else:
+            self.verdict.content = "_Solve clip to get the feasibility verdict and time scale_"
+        if state.last_report is None:
+            s = state.retarget_summary
+            if s and state.trajectory is not None:
+                flagged = len(s.get("flagged_frames") or [])
+                self.report.content = (
+                    f"**Solve clip**: {s.get('frames', state.n_frames)} frames, {flagged} flagged · "
+                    f"hard COM error max {_mm(s.get('com_error_max_m'))} · marker RMS "
+                    f"{_cm(s.get('marker_rms_m'))}")
+            else:
+                self.report.content = ("_No IK result yet. Before Solve clip the robot stays seated; "
+                                       "Step / Solve frame try the current frame_")
 
     def _refresh_stability(self) -> None:
         state = self.app.state
@@ -181,22 +211,31 @@ class IKPanel:
         data = (x, zx, np.asarray(t.com_planned_m[:, 0], float), heel, toe)
         self.zmp_plot.scales = y_range(data[1:])
         self.zmp_plot.data = data
-        margin = state.diagnostics.get("zmp_margin_m")
-        if margin is not None and len(margin):
-            m = np.asarray(margin, float)
-            seat = state.seat_off_frame() or 0
-            after = m[seat:] if seat < len(m) else m
-            worst = float(np.nanmin(after)) if np.isfinite(after).any() else float("nan")
-            verdict = ("likely to stand" if worst > 0.01 else
-                       "marginal: the ZMP nears the polygon's edge" if worst > 0 else
-                       "likely to fall: the ZMP leaves the support polygon")
-            self.stability.content = f"Minimum ZMP margin after seat-off **{_cm(worst)}**: {verdict}"
-            plan_verdict = (state.retarget_summary or {}).get("verdict")
-            if plan_verdict:
-                self.stability.content = f"**{plan_verdict[0].upper()}{plan_verdict[1:]}**. " + \
-                    f"Multibody ZMP after the seat release: at least {_cm(worst)} inside the feet."
+        self.stability.content = self._stability_text()
+
+    def _stability_text(self) -> str:
+        """The planned ZMP from seat-off on, the seat-release window included, in words. With no
+        COM plan (COM off) nothing is promised, whatever the margin after the release."""
+        state = self.app.state
+        t = state.trajectory
+        seat = state.seat_off_frame() or 0
+        ex = zmp_excursion(t.zmp_m if t is not None else None, state.support_polygon, seat)
+        s = state.retarget_summary or {}
+        head, _ = plan_verdict(s)
+        legend = ("_Plot: planned ZMP x (red) and planned COM x (green) against the heel and toe of "
+                  "the feet (dashed blue); outside the dashed lines the feet would roll._")
+        if not np.isfinite(ex.worst_m):
+            return f"**{head or 'No verdict yet'}**  \n{legend}"
+        if ex.worst_m >= 0:
+            where = f"the planned multibody ZMP stays at least {_cm(ex.worst_m)} inside the feet from seat-off on"
         else:
-            self.stability.content = "Planned ZMP (red) against heel and toe (blue)"
+            tf = ex.worst_frame / state.rate_hz if ex.worst_frame is not None else float("nan")
+            where = (f"the planned multibody ZMP leaves the feet by up to {_cm(-ex.worst_m)} after "
+                     f"seat-off (worst at frame {ex.worst_frame}, {tf:.2f} s; {ex.frames_outside} frames "
+                     "outside), mostly in the seat-release window")
+        if s.get("verdict", "").startswith("no COM plan"):
+            where += "; with the COM task off nothing plans the balance, so any stand is luck, not the plan"
+        return f"**{head or 'Solved'}**  \n{where[:1].upper() + where[1:]}.  \n{legend}"
 
     def _zmp_inside(self) -> bool | None:
         m = self.app.state.diagnostics.get("zmp_margin_m")

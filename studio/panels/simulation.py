@@ -9,10 +9,13 @@ import numpy as np
 import viser
 from viser import uplot
 
+from solvers.outcome import sim_outcome
+
 if TYPE_CHECKING:
     from studio.app import Studio
 
-NO_DATA = (np.zeros(2),) * 6
+NO_DATA = (np.zeros(2),) * 8
+SIM_PLACE_LABELS = {"beside": "beside the plan", "overlaid": "on the plan", "hidden": "hidden"}
 
 
 class SimulationPanel:
@@ -22,18 +25,27 @@ class SimulationPanel:
         self.send = gui.add_button("Send to MuJoCo", icon=viser.Icon.SEND, color="blue",
                                    hint="joint PD playback of the solved trajectory on the true robot")
         self.outcome = gui.add_markdown("_not simulated yet_")
+        self.sim_place = gui.add_dropdown(
+            "Simulated robot", tuple(SIM_PLACE_LABELS.values()), initial_value=SIM_PLACE_LABELS["beside"],
+            hint="the MuJoCo replay (solid orange) beside the planned robot on its own chair, on top "
+                 "of it, or hidden; the timeline runs on past the clip to the simulation's end")
         self.com_plot = gui.add_uplot(
             data=NO_DATA,
             series=(uplot.Series(label="t (s)"),
                     uplot.Series(label="human COM", stroke="#dc2626", width=2),
                     uplot.Series(label="planned COM", stroke="#16a34a", width=2),
                     uplot.Series(label="simulated COM", stroke="#2563eb", width=2),
-                    uplot.Series(label="COP", stroke="#64748b", width=1),
+                    uplot.Series(label="foot COP", stroke="#64748b", width=1),
+                    uplot.Series(label="heel", stroke="#1e40af", dash=(6.0, 4.0), width=1),
+                    uplot.Series(label="toe", stroke="#1e40af", dash=(2.0, 3.0), width=1),
                     uplot.Series(label="seat-off", stroke="#0f172a", width=0,
                                  points=uplot.Series_Points(show=True, size=10.0, fill="#0f172a"))),
-            title="COM and COP x (m) against time",
+            title="COM and COP x (m) against simulated time (s)",
             scales={"x": uplot.Scale(time=False, auto=True), "y": uplot.Scale(auto=True)},
-            legend=uplot.Legend(show=True), aspect=1.4)
+            legend=uplot.Legend(show=True), aspect=0.9)
+        self.com_caption = gui.add_markdown(
+            "_Fig. 6: x is forward. The foot COP runs along the heel or toe line (dashed) when the "
+            "feet are about to roll: it cannot leave the feet, so it rides their edge._")
         self.path_plot = gui.add_uplot(
             data=(np.zeros(2), np.zeros(2), np.zeros(2)),
             series=(uplot.Series(label="COM x (m)"),
@@ -41,8 +53,17 @@ class SimulationPanel:
                     uplot.Series(label="CAD", stroke="#f97316", width=2, spanGaps=True)),
             title="Sagittal COM path, z against x (m)",
             scales={"x": uplot.Scale(time=False, auto=True), "y": uplot.Scale(auto=True)},
-            legend=uplot.Legend(show=True), aspect=1.4)
+            legend=uplot.Legend(show=True), aspect=1.0)
+        self.path_caption = gui.add_markdown(
+            "_Fig. 7: the simulated robot's COM as the identified (blue) and the CAD (orange) mass "
+            "models compute it from the same joint angles._")
         self.send.on_click(lambda e: self._send(e.client))
+        self.sim_place.on_update(lambda e: self._set_place())
+
+    def _set_place(self) -> None:
+        place = next(k for k, v in SIM_PLACE_LABELS.items() if v == self.sim_place.value)
+        self.app.scene.set_sim_place(place)
+        self.app.redraw()
 
     def _send(self, client: viser.ClientHandle | None) -> None:
         state = self.app.state
@@ -60,16 +81,12 @@ class SimulationPanel:
         def done(result: Any, error: BaseException | None) -> None:
             if result is None or error is not None:
                 return
-            s = state.sim_summary or {}
-            if s.get("fell"):
-                reason = s.get("fall_reason") or "lost balance"
-                self.app.notify(None, "The robot fell", str(reason), "error")
-            elif s.get("stood_up"):
-                self.app.notify(None, "The robot stood up", _seat_off_text(s), "ok")
-            else:
-                why = s.get("not_standing_reason") or "not standing and balanced at the end"
-                self.app.notify(None, "The robot did not stand up", str(why), "warn")
-            self.app.set_status(f"simulated: {_verdict(s)}")
+            o = sim_outcome(state.sim_summary, state.sim_traces)
+            kind = {"stood": "ok", "fell": "error"}.get(o.kind, "warn")
+            self.app.notify(None, f"Simulation: {o.headline}", "; ".join(o.details), kind)
+            self.app.timeline.reset_range(keep_frame=True)
+            self.app.set_status(f"simulated: {o.headline.lower()} · press Play to watch it to the end "
+                                f"({state.sim_end_s() or 0:.2f} s simulated)")
 
         self.app.run_job("Simulating", state.simulate, client, done)
 
@@ -77,10 +94,14 @@ class SimulationPanel:
         state = self.app.state
         tr, s = state.sim_traces, state.sim_summary
         if not tr or "time_s" not in tr:
-            self.outcome.content = "_not simulated yet_"
+            self.outcome.content = "_not simulated yet: solve the clip in the IK tab, then Send to MuJoCo_"
+            self.app.scene.set_sim_label("simulated (MuJoCo)")
             return
-        self.outcome.content = (f"### {_verdict(s or {})}\n{_seat_off_text(s or {})}"
-                                f"{_margin_text(s or {})}  \nIK mass model: {state.ik_settings.mass_model}")
+        o = sim_outcome(s, tr)
+        self.outcome.content = (f"### {o.headline}\n" + "".join(f"- {d}\n" for d in o.details) +
+                                f"\nIK mass model: {state.ik_settings.mass_model} · simulated "
+                                f"{float((s or {}).get('duration_s') or 0):.2f} s on the true robot")
+        self.app.scene.set_sim_label(f"simulated (MuJoCo): {o.headline}")
         t = np.asarray(tr["time_s"], float)
 
         def x_of(key: str) -> np.ndarray:
@@ -101,8 +122,12 @@ class SimulationPanel:
         if isinstance(seat_off, (int, float)) and np.isfinite(seat_off) and len(t):
             i = int(np.clip(np.searchsorted(t, seat_off), 0, len(t) - 1))
             seat[i] = sim[i]
-        data = (t, human, planned, sim, x_of("cop_m"), seat)
-        self.com_plot.scales = y_range(data[1:])
+        poly = state.support_polygon
+        heel = np.full_like(t, np.nan if poly is None else float(np.min(poly[:, 0])))
+        toe = np.full_like(t, np.nan if poly is None else float(np.max(poly[:, 0])))
+        data = (t, human, planned, sim, x_of("cop_m"), heel, toe, seat)
+        # An explicit x range: after the expand button uPlot kept an auto range of older data.
+        self.com_plot.scales = {**y_range(data[1:]), "x": x_range(t)}
         self.com_plot.data = data
         paths = _sagittal_paths(tr.get("com_fk_identified_m"), tr.get("com_fk_cad_m"))
         self.path_plot.scales = {**y_range(paths[1:]), "x": x_range(paths[0])}
@@ -143,19 +168,3 @@ def _sagittal_paths(ident: Any, cad: Any) -> tuple[np.ndarray, ...]:
     return (x, za, zb)
 
 
-def _verdict(s: dict) -> str:
-    if s.get("stood_up"):
-        return "stood_up"
-    if s.get("fell"):
-        return f"fell ({s.get('fall_reason') or 'lost balance'})"
-    return "did not stand up"
-
-
-def _seat_off_text(s: dict) -> str:
-    v = s.get("seat_off_s")
-    return f"seat-off at {v:.2f} s" if isinstance(v, (int, float)) else "no seat-off"
-
-
-def _margin_text(s: dict) -> str:
-    v = s.get("min_margin_m")
-    return f" · minimum margin {100 * v:.1f} cm" if isinstance(v, (int, float)) else ""

@@ -38,13 +38,26 @@ class TimelinePanel:
         self.frame.value = int(frame)
 
     def _on_frame(self, event: viser.GuiEvent) -> None:
-        f = self.app.state.set_frame(int(self.frame.value))
-        seat = self.app.state.seat_off_frame()
-        # The slider's marks do not update after creation in viser's client, so say it in text.
-        seat_text = f" · seat-off at {seat}" if seat is not None else ""
-        self.time.content = f"t = {f / self.app.state.rate_hz:.2f} s · frame {f} / {self.app.state.n_frames - 1}{seat_text}"
+        self.app.state.set_frame(int(self.frame.value))
+        self.update_text()
         self.app.redraw()
         self.app.ik_panel.on_frame_changed()
+
+    def update_text(self) -> None:
+        """Where the timeline is, in the clip and in the simulation (the slider's marks do not
+        update after creation in viser's client, so it is said in text)."""
+        state = self.app.state
+        f, n = state.frame, state.n_frames
+        seat = state.seat_off_frame()
+        seat_text = f" · seat-off at frame {seat}" if seat is not None else ""
+        cf = min(f, n - 1)
+        text = f"t = {cf / state.rate_hz:.2f} s · frame {cf} / {n - 1}{seat_text}"
+        sim_t, end = state.sim_time_at(f), state.sim_end_s()
+        if end is not None and sim_t is not None:
+            text += f"  \nsimulated robot at {min(sim_t, end):.2f} s of {end:.2f} s"
+            if f > n - 1:
+                text += " · **after the clip's end**: the human and the plan hold their last frame"
+        self.time.content = text
 
     def _toggle_play(self) -> None:
         self.playing = not self.playing
@@ -59,16 +72,23 @@ class TimelinePanel:
             raise InputError("this clip has no detected seat-off")
         self.goto(f)
 
-    def reset_range(self) -> None:
-        n = self.app.state.n_frames
+    def reset_range(self, keep_frame: bool = False) -> None:
+        """Fit the slider to the clip plus the simulation; a new clip starts at frame 0."""
+        n = self.app.state.timeline_frames
         self.frame.max = max(1, n - 1)
-        if self.frame.value > n - 1:
+        if not keep_frame and self.app.state.frame == 0 and self.frame.value != 0:
+            self.frame.value = 0
+        elif self.frame.value > n - 1:
             self.frame.value = n - 1
         self._set_marks()
+        self.update_text()
 
     def _set_marks(self, flagged: np.ndarray | None = None) -> None:
         n = self.app.state.n_frames
-        marks: list[tuple[int, str]] = [(0, "0"), (n - 1, f"{n - 1}")]
+        marks: list[tuple[int, str]] = [(0, "0"), (n - 1, "clip end")]
+        total = self.app.state.timeline_frames
+        if total > n:
+            marks.append((total - 1, "sim end"))
         seat = self.app.state.seat_off_frame()
         if seat is not None:
             marks.append((seat, "seat-off"))
@@ -88,4 +108,8 @@ class TimelinePanel:
             self.flagged.visible = True
         else:
             self.flagged.visible = False
+        n = self.app.state.timeline_frames
+        if self.frame.max != max(1, n - 1):
+            self.frame.max = max(1, n - 1)
         self._set_marks(flagged)
+        self.update_text()

@@ -1,0 +1,79 @@
+"""Compare: the paper's ablation on this rise. Identified COM, CAD COM and markers-only are each
+planned and simulated (in the background, with progress and Cancel) and drawn as three robots side
+by side over the same timeline, each labelled with what happened to it."""
+from __future__ import annotations
+
+import time
+from typing import TYPE_CHECKING, Any
+
+import viser
+
+from solvers.outcome import sim_outcome
+from studio.words import capitalised
+
+if TYPE_CHECKING:
+    from studio.app import Studio
+
+ARM_COLOUR_NAME = {"identified": "🟦 blue", "cad": "🟧 orange", "markers": "🟪 purple"}
+
+
+class ComparePanel:
+    def __init__(self, app: Studio) -> None:
+        self.app = app
+        self.elapsed_s: float | None = None
+        gui = app.server.gui
+        self.intro = gui.add_markdown(
+            "Plans and simulates this rise three ways, as `sts-studio batch` does: with the "
+            "**identified** mass model, with the **CAD** one, and with **markers only** (COM task off). "
+            "The identified plan's time scale is used for all three.")
+        self.run = gui.add_button("Compare identified / CAD / markers-only", icon=viser.Icon.LAYOUT_COLUMNS,
+                                  color="blue")
+        self.show = gui.add_checkbox("Show the three robots", True,
+                                     hint="beside the planned robot, one per arm, labelled with its outcome")
+        self.table = gui.add_markdown("_not compared yet_")
+        self.run.on_click(lambda e: self._compare(e.client))
+        self.show.on_update(lambda e: self._show())
+
+    def _show(self) -> None:
+        self.app.scene.set_show_compare(bool(self.show.value))
+        self.app.redraw()
+
+    def _compare(self, client: viser.ClientHandle | None) -> None:
+        t0 = time.monotonic()
+
+        def done(result: Any, error: BaseException | None) -> None:
+            if result is None or error is not None:
+                return
+            self.elapsed_s = time.monotonic() - t0
+            self.app.timeline.reset_range(keep_frame=True)
+            outcomes = "; ".join(f"{a.label}: {self._headline(a).lower()}" for a in result.values())
+            self.app.set_status(f"compared in {self.elapsed_s:.1f} s · {outcomes}")
+            self.app.notify(None, "Compare finished", outcomes, "ok")
+
+        self.app.run_job("Comparing", self.app.state.compare, client, done)
+
+    @staticmethod
+    def _headline(arm: Any) -> str:
+        if arm.error:
+            return f"not run: {arm.error}"
+        return sim_outcome(arm.sim_summary, arm.sim_traces).headline
+
+    def refresh(self) -> None:
+        state = self.app.state
+        arms = state.compare_arms if state.compare_generation == state.generation else {}
+        self.app.scene.set_compare({n: f"{a.label}: {self._headline(a)}" for n, a in arms.items()})
+        if not arms:
+            self.table.content = "_not compared yet (or the clip or alignment changed since)_"
+            return
+        rows = ["| arm (robot colour) | plan | outcome |", "|---|---|---|"]
+        for name, a in arms.items():
+            verdict = capitalised(str(a.retarget_summary.get("verdict") or "–"))
+            ts = a.retarget_summary.get("time_scale")
+            plan = f"{verdict}" + (f" (time scale {ts:.2f}x)" if isinstance(ts, (int, float)) else "")
+            o = sim_outcome(a.sim_summary, a.sim_traces) if not a.error else None
+            outcome = f"**{o.headline}**" + (f": {o.details[0]}" if o and o.details else "") if o else \
+                f"not run: {a.error}"
+            rows.append(f"| {a.label} ({ARM_COLOUR_NAME.get(name, '')}) | {plan} | {outcome} |")
+        took = f"  \n_Computed in {self.elapsed_s:.1f} s. Scrub or Play the timeline to watch all three._" \
+            if self.elapsed_s is not None else ""
+        self.table.content = "\n".join(rows) + took
