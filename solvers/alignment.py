@@ -138,19 +138,20 @@ def sitting_q(model: pin.Model, posture: SittingPosture) -> np.ndarray:
     return q
 
 
-def robot_leg_length_m(model: pin.Model, data: pin.Data, q: np.ndarray) -> float:
+def robot_leg_length_m(model: pin.Model, data: pin.Data, q: np.ndarray, desc: RobotDescription) -> float:
     pin.forwardKinematics(model, data, q)
     lengths = []
-    for s in "lr":
-        h, k, a = (data.oMi[model.getJointId(f"{s}_{j}")].translation
-                   for j in ("hip_pitch", "knee", "ankle_pitch"))
+    legs = zip(*(desc.five_link_joints[k] for k in ("hip", "knee", "ankle")))
+    for chain in legs:
+        h, k, a = (data.oMi[model.getJointId(j)].translation for j in chain)
         lengths.append(np.linalg.norm(h - k) + np.linalg.norm(k - a))
     return float(np.mean(lengths))
 
 
-def robot_feet_midpoint(model: pin.Model, data: pin.Data, q: np.ndarray) -> np.ndarray:
+def robot_feet_midpoint(model: pin.Model, data: pin.Data, q: np.ndarray, desc: RobotDescription
+                        ) -> np.ndarray:
     pin.forwardKinematics(model, data, q)
-    mid = np.mean([data.oMi[model.getJointId(f"{s}_ankle_pitch")].translation for s in "lr"], axis=0)
+    mid = np.mean([data.oMi[model.getJointId(j)].translation for j in desc.ankle_joints], axis=0)
     return np.array([mid[0], mid[1], 0.0])
 
 
@@ -159,7 +160,7 @@ def align(clip, human, desc: RobotDescription, settings: AlignmentSettings | Non
     """Align the human at the sitting frame onto the robot's sitting posture."""
     settings = AlignmentSettings() if settings is None else settings
     if model is None:
-        model = pin.buildModelFromUrdf(str(desc.urdf_path), pin.JointModelFreeFlyer())
+        model = desc.pin_model("cad")
     data = model.createData()
     frame = default_sitting_frame(clip, human) if settings.sitting_frame is None else settings.sitting_frame
     if not 0 <= frame < clip.n_frames:
@@ -167,13 +168,13 @@ def align(clip, human, desc: RobotDescription, settings: AlignmentSettings | Non
     q = sitting_q(model, desc.sitting_posture())
     scale = settings.scale
     if scale is None:
-        scale = robot_leg_length_m(model, data, q) / human_leg_length_m(human, frame)
+        scale = robot_leg_length_m(model, data, q, desc) / human_leg_length_m(human, frame)
     if not (0.2 <= scale <= 5.0):
         raise InputError(f"alignment scale {scale:.3f} is implausible (expected 0.2..5)")
     alignment = Alignment(
         sitting_frame=int(frame), scale=float(scale), heading_rad=float(settings.heading_rad),
         human_origin_m=human_feet_midpoint(human, frame),
-        robot_origin_m=robot_feet_midpoint(model, data, q),
+        robot_origin_m=robot_feet_midpoint(model, data, q, desc),
         marker_links={}, marker_offsets={},
     )
     pin.forwardKinematics(model, data, q)

@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any, Callable, Iterable
 
 from solvers.errors import InputError
+from solvers.robot import DEFAULT_ROBOT
 
 CLIP_SUFFIXES = (".c3d", ".trc")
 MODELS: dict[str, dict[str, str]] = {
@@ -27,7 +28,7 @@ class RiseJob:
     mot: str | None
     rise: int | None  # None: the whole clip holds one rise
     models: tuple[str, ...]
-    robot: str = "cb"
+    robot: str = DEFAULT_ROBOT
     sim: dict[str, Any] = field(default_factory=dict)
     chair_height_m: float | None = None  # None: the human's chair, scaled
 

@@ -22,20 +22,7 @@ from solvers.mujoco_log import route_mujoco_log
 
 route_mujoco_log()  # wherever MuJoCo is loaded: its warnings to logging, no MUJOCO_LOG.TXT
 
-# The commanded sitting posture before settling: thighs about 10 deg below horizontal, shanks
-# slightly behind vertical (feet a little behind the knees, as people sit before rising), trunk
-# leaning forward enough that the heavy backpack keeps the seated COM over the seat.
-SITTING_COMMAND_RAD: dict[str, float] = {
-    "l_hip_pitch": -1.48, "r_hip_pitch": -1.48,
-    "l_knee": 1.88, "r_knee": 1.88,
-    "l_ankle_pitch": -0.40, "r_ankle_pitch": -0.40,
-    "waist_pitch": 0.30,
-    "l_shoulder_pitch": -0.35, "r_shoulder_pitch": -0.35,
-    "l_shoulder_roll": 0.12, "r_shoulder_roll": -0.12,
-    "l_elbow": -0.9, "r_elbow": -0.9,
-}
 SETTLE_TIME_S = 2.0
-SEAT_FRONT_AHEAD_OF_BUTTOCKS_M = 0.06  # ahead of the seat pad front edge
 SEAT_FIT_ROUNDS = 5
 SOLE_GAP_TOLERANCE_M = 0.001
 
@@ -66,12 +53,12 @@ def initial_sitting_q(pin_model: pin.Model, desc: RobotDescription) -> np.ndarra
     """Joint command with the root placed so the ankles' midpoint is over the world origin and the
     soles are on the floor."""
     q = pin.neutral(pin_model)
-    for name, value in SITTING_COMMAND_RAD.items():
+    for name, value in desc.sitting_command_rad.items():
         q[pin_model.joints[pin_model.getJointId(name)].idx_q] = value
     data = pin_model.createData()
     pin.framesForwardKinematics(pin_model, data, q)
     soles = np.array([data.oMf[pin_model.getFrameId(f)].translation for f in desc.sole_frames])
-    ankles = np.array([data.oMi[pin_model.getJointId(f"{s}_ankle_pitch")].translation for s in "lr"])
+    ankles = np.array([data.oMi[pin_model.getJointId(j)].translation for j in desc.ankle_joints])
     q[0] = -ankles[:, 0].mean()
     q[1] = -ankles[:, 1].mean()
     q[2] = -soles[:, 2].mean()
@@ -86,31 +73,30 @@ def lowest_seat_point(pin_model: pin.Model, q: np.ndarray, desc: RobotDescriptio
     return centre - np.array([0.0, 0.0, desc.seat_contact_radius_m])
 
 
-def settle_sitting(desc: RobotDescription, mjcf_path: Path, urdf: str) -> SittingPosture:
+def settle_sitting(desc: RobotDescription) -> SittingPosture:
     """Lower the true robot onto a chair under PD hold and record where it comes to rest."""
-    pin_model = pin_model_from_urdf_string(urdf)
+    pin_model = desc.pin_model("cad")
     q0 = initial_sitting_q(pin_model, desc)
     seat_pt = lowest_seat_point(pin_model, q0, desc)
-    front_x = float(seat_pt[0]) + SEAT_FRONT_AHEAD_OF_BUTTOCKS_M
-    # The seat top goes under the seat pad (the thighs do not touch the chair).
-    return _settle(pin_model, mjcf_path, desc, q0, float(seat_pt[2]), front_x)
+    front_x = float(seat_pt[0]) + desc.seat_front_ahead_m
+    # The seat top goes under the seat contact (the thighs do not touch the chair).
+    return _settle(pin_model, desc, q0, float(seat_pt[2]), front_x)
 
 
 def settle_on_chair(desc: RobotDescription, q0: np.ndarray, seat_height_m: float,
                     front_x_m: float) -> SittingPosture:
     """Settle the true robot from pinocchio posture ``q0`` onto a chair of the given seat height
     and front edge (world m), as for the robot's own chair."""
-    pin_model = pin_model_from_urdf_string(desc.urdf_path.read_text())
-    return _settle(pin_model, desc.mjcf_path, desc, q0, seat_height_m, front_x_m)
+    return _settle(desc.pin_model("cad"), desc, q0, seat_height_m, front_x_m)
 
 
-def _settle(pin_model: pin.Model, mjcf_path: Path, desc: RobotDescription, q0: np.ndarray,
+def _settle(pin_model: pin.Model, desc: RobotDescription, q0: np.ndarray,
             seat_height_m: float, front_x_m: float) -> SittingPosture:
     chair = Chair(seat_height_m=round(seat_height_m, 3), front_x_m=round(front_x_m, 3))
     # The thighs may land on the seat before the feet reach the floor; lower the seat by the gap
     # and settle again until the soles rest on the floor.
     for _ in range(SEAT_FIT_ROUNDS):
-        model, data, jmap = _settle_on(mjcf_path, chair, pin_model, q0)
+        model, data, jmap = _settle_on(desc, chair, pin_model, q0)
         gap = _sole_gap_m(model, data, desc)
         if gap < SOLE_GAP_TOLERANCE_M:
             break
@@ -119,7 +105,7 @@ def _settle(pin_model: pin.Model, mjcf_path: Path, desc: RobotDescription, q0: n
     # from the stored posture will command, so the stored contacts are the ones a replay sees.
     settled = jmap.mj_to_pin_q(data.qpos, pin_model.nq)
     settled[:7] = q0[:7]
-    model, data, jmap = _settle_on(mjcf_path, chair, pin_model, settled)
+    model, data, jmap = _settle_on(desc, chair, pin_model, settled)
     qpos = data.qpos.copy()
     q = jmap.mj_to_pin_q(qpos, pin_model.nq)
     joints = {name: float(q[i]) for name, i in zip(jmap.names, jmap.pin_q_idx)}
@@ -135,9 +121,9 @@ def _settle(pin_model: pin.Model, mjcf_path: Path, desc: RobotDescription, q0: n
     )
 
 
-def _settle_on(mjcf_path: Path, chair: Chair, pin_model: pin.Model, q0: np.ndarray
+def _settle_on(desc: RobotDescription, chair: Chair, pin_model: pin.Model, q0: np.ndarray
                ) -> tuple[mujoco.MjModel, mujoco.MjData, JointMap]:
-    spec = mujoco.MjSpec.from_file(str(mjcf_path))
+    spec = desc.mj_spec()
     add_chair(spec, chair)
     model = spec.compile()
     data = mujoco.MjData(model)
@@ -159,7 +145,8 @@ def _sole_gap_m(model: mujoco.MjModel, data: mujoco.MjData, desc: RobotDescripti
 def feet_load_share(model: mujoco.MjModel, data: mujoco.MjData, desc: RobotDescription) -> float:
     """Fraction of the robot's weight the sole force sensors carry."""
     load = sum(abs(float(data.sensor(f"{s}_force").data[2])) for s in desc.sole_sites)
-    return load / (float(model.body_subtreemass[1]) * 9.81)
+    root = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, desc.root_link)
+    return load / (float(model.body_subtreemass[root]) * float(np.linalg.norm(model.opt.gravity)))
 
 
 def _ctrl_for(model: mujoco.MjModel, jmap: JointMap, q: np.ndarray) -> np.ndarray:
@@ -188,11 +175,11 @@ def sitting_scene(desc: RobotDescription, posture: SittingPosture | None = None
     posture = desc.sitting_posture() if posture is None else posture
     chair = Chair(seat_height_m=posture.seat_height_m, front_x_m=posture.seat_front_x_m,
                   depth_m=posture.seat_depth_m, width_m=posture.seat_width_m)
-    spec = mujoco.MjSpec.from_file(str(desc.mjcf_path))
+    spec = desc.mj_spec()
     add_chair(spec, chair)
     model = spec.compile()
     data = mujoco.MjData(model)
-    pin_model = pin.buildModelFromUrdf(str(desc.urdf_path), pin.JointModelFreeFlyer())
+    pin_model = desc.pin_model("cad")
     jmap = JointMap.build(pin_model, model)
     r = jmap.mj_root_qpos
     data.qpos[r:r + 3] = posture.base_pos_m
@@ -207,6 +194,12 @@ def sitting_scene(desc: RobotDescription, posture: SittingPosture | None = None
 
 def hold_sitting(desc: RobotDescription, seconds: float = 2.0) -> SittingDrift:
     """Simulate the seated robot under PD hold and measure how much it drifts."""
+    return hold_sitting_scene(desc, seconds)[0]
+
+
+def hold_sitting_scene(desc: RobotDescription, seconds: float = 2.0
+                       ) -> tuple[SittingDrift, mujoco.MjModel, mujoco.MjData]:
+    """``hold_sitting`` with the scene as it ended (for the feet's share of the weight)."""
     model, data, jmap = sitting_scene(desc)
     r = jmap.mj_root_qpos
     pos0 = data.qpos[r:r + 3].copy()
@@ -227,7 +220,7 @@ def hold_sitting(desc: RobotDescription, seconds: float = 2.0) -> SittingDrift:
         base_tilt_rad=tilt,
         max_joint_speed_rad_s=float(np.max(np.abs(data.qvel[jmap.mj_dof_idx]))),
         chair_force_n=float(chair_n),
-    )
+    ), model, data
 
 
 def _up_axis(quat_wxyz: np.ndarray) -> np.ndarray:
@@ -237,13 +230,27 @@ def _up_axis(quat_wxyz: np.ndarray) -> np.ndarray:
 
 
 def build_robot(desc: RobotDescription, out_dir: Path | None = None) -> BuiltFiles:
-    """Rewrite every generated file of the robot (deterministically)."""
-    if desc.spec_factory is None:
-        raise ValueError(f"robot {desc.robot_id} ships its files; there is nothing to generate")
-    out_dir = desc.directory if out_dir is None else out_dir
-    spec = desc.spec_factory()
-    urdf_path, mjcf_path, meshes = write_model_files(spec, desc, out_dir)
-    posture = settle_sitting(desc, mjcf_path, urdf_path.read_text())
+    """Rewrite every generated file of the robot (deterministically).
+
+    A generated robot gets its URDF, MJCF and meshes written; a shipped one keeps its files and
+    gets the record of its true model (what the project adds to the shipped MJCF). Both get their
+    sitting posture measured."""
+    import dataclasses
+
+    out_dir = desc.directory if out_dir is None else Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    if desc.generated:
+        if desc.spec_factory is None:
+            raise ValueError(f"robot {desc.robot_id} is generated but has no spec factory")
+        urdf_path, mjcf_path, meshes = write_model_files(desc.spec_factory(), desc, out_dir)
+    else:
+        urdf_path, mjcf_path, meshes = desc.urdf_path, desc.mjcf_path, []
+        record = desc.extra.get("true_model_record")
+        if record is not None:
+            mjcf_path = out_dir / "true_model.json"
+            mjcf_path.write_text(json.dumps(_rounded(record()), indent=2) + "\n")
+    desc = dataclasses.replace(desc, directory=out_dir) if desc.generated else desc
+    posture = settle_sitting(desc)
     sitting_path = out_dir / desc.sitting_file
     sitting_path.write_text(json.dumps(_rounded(posture.to_json()), indent=2) + "\n")
     return BuiltFiles(urdf_path, mjcf_path, sitting_path, meshes)
@@ -260,4 +267,5 @@ def _rounded(d):
     return d
 
 
-__all__ = ["build_robot", "settle_sitting", "sitting_scene", "hold_sitting", "pin_model_from_urdf_string"]
+__all__ = ["build_robot", "settle_sitting", "sitting_scene", "hold_sitting", "hold_sitting_scene",
+           "pin_model_from_urdf_string", "feet_load_share"]

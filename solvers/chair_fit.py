@@ -47,7 +47,7 @@ def reposed_sitting_q(desc: RobotDescription, seat_height_m: float) -> np.ndarra
     from solvers.alignment import sitting_q
 
     posture = desc.sitting_posture()
-    model = pin.buildModelFromUrdf(str(desc.urdf_path), pin.JointModelFreeFlyer())
+    model = desc.pin_model("cad")
     data = model.createData()
     q0 = sitting_q(model, posture)
     legs = [leg_pitch_joints(model, f) for f in desc.sole_frames]

@@ -259,12 +259,13 @@ def generalized_force(geometry: FiveLinkGeometry, angles: np.ndarray, joint_torq
 
 # ====================================================================== geometry and mass models
 def _zero_posture_positions(spec: RobotSpec) -> dict[str, np.ndarray]:
-    """Link frame origins (m) at the zero posture; all joint origins are pure translations."""
-    pos: dict[str, np.ndarray] = {}
-    for link in spec.links:
-        parent = link.parent
-        pos[link.name] = np.asarray(link.origin, float) + (pos[parent] if parent else 0.0)
-    return pos
+    """Link frame origins (m, root frame) at the zero posture."""
+    return {k: p for k, (p, _) in spec.zero_posture_frames().items()}
+
+
+def _zero_posture_rotations(spec: RobotSpec) -> dict[str, np.ndarray]:
+    """Link frame orientations at the zero posture (real URDFs rotate joint frames)."""
+    return {k: r for k, (_, r) in spec.zero_posture_frames().items()}
 
 
 def _joint_child(spec: RobotSpec, joint: str) -> str:
@@ -298,15 +299,14 @@ def five_link_geometry(desc: RobotDescription, spec: RobotSpec | None = None) ->
 
 
 def _spec(desc: RobotDescription) -> RobotSpec:
-    if desc.spec_factory is None:
-        raise InputError(f"robot {desc.robot_id} has no spec; identification needs its link tree")
-    return desc.spec_factory()
+    return desc.spec()
 
 
 def group_params(spec: RobotSpec, geometry: FiveLinkGeometry, inertials: dict[str, Inertial],
                  exclude: tuple[str, ...] = ()) -> FiveLinkParams:
     """Lump link inertials (link frames) into the 5-link ``phi_g`` (each group's own frame)."""
     pos = _zero_posture_positions(spec)
+    rot = _zero_posture_rotations(spec)
     phi = np.zeros(N_PARAMS)
     for i, name in enumerate(LINKS):
         frame = pos[geometry.main_links[name][0]]
@@ -314,7 +314,7 @@ def group_params(spec: RobotSpec, geometry: FiveLinkGeometry, inertials: dict[st
             if link in exclude:
                 continue
             inertial = inertials[link]
-            c = pos[link] + np.asarray(inertial.com) - frame
+            c = pos[link] + rot[link] @ np.asarray(inertial.com) - frame
             phi[3 * i] += inertial.mass
             phi[3 * i + 1] += inertial.mass * c[0]
             phi[3 * i + 2] += inertial.mass * c[2]
@@ -511,7 +511,7 @@ def collect_static_data(desc: RobotDescription, commands: list[PostureCommand],
     """
     import mujoco
 
-    model = mujoco.MjModel.from_xml_path(str(desc.mjcf_path))
+    model = desc.mj_spec().compile()
     if model_hook is not None:
         model_hook(model)
     data = mujoco.MjData(model)
@@ -647,7 +647,8 @@ def _place_standing(model, data, geometry: FiveLinkGeometry, angles: np.ndarray,
     theta = float(feet_flat_base_pitch(angles[None])[0])
     pose = chain_pose(geometry, np.array([theta]), angles[None])
     mujoco.mj_resetData(model, data)
-    root_q = int(model.jnt_qposadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, "root")])
+    free = [j for j in range(model.njnt) if model.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE]
+    root_q = int(model.jnt_qposadr[free[0]])
     sole = pose.sole[0]
     # Pelvis origin so the sole centre lands at x = 0, just touching the floor.
     data.qpos[root_q:root_q + 3] = [-sole[0], 0.0, -sole[1]]
@@ -811,6 +812,7 @@ def identified_inertials(desc: RobotDescription, params: FiveLinkParams) -> dict
     spec = _spec(desc)
     geometry = params.geometry
     pos = _zero_posture_positions(spec)
+    rot = _zero_posture_rotations(spec)
     cad = {l.name: l.inertial("cad") for l in spec.links}
     out = dict(cad)
     for i, name in enumerate(LINKS):
@@ -827,7 +829,7 @@ def identified_inertials(desc: RobotDescription, params: FiveLinkParams) -> dict
         s_main = s_id.copy()
         for l in others:
             inert = cad[l]
-            c = pos[l] + np.asarray(inert.com) - frame
+            c = pos[l] + rot[l] @ np.asarray(inert.com) - frame
             s_main -= scale * inert.mass * np.array([c[0], c[2]])
             if scale != 1.0:
                 out[l] = Inertial(scale * inert.mass, inert.com,
@@ -838,7 +840,10 @@ def identified_inertials(desc: RobotDescription, params: FiveLinkParams) -> dict
             # Main-link frames coincide with the group frame in x-z (pairs differ only in y).
             cx, cz = (s_main / m_main) + (np.array([frame[0], frame[2]]) - np.array([pos[l][0], pos[l][2]]))
             k = m / inert.mass
-            out[l] = Inertial(float(m), (float(cx), float(inert.com[1]), float(cz)),
+            # The COM in zero-posture axes, back into the link's own (possibly rotated) frame.
+            c_world = np.array([cx, (rot[l] @ np.asarray(inert.com))[1], cz])
+            com = rot[l].T @ c_world
+            out[l] = Inertial(float(m), (float(com[0]), float(com[1]), float(com[2])),
                               tuple(tuple(float(k * v) for v in row) for row in inert.inertia))
     return out
 
@@ -854,6 +859,15 @@ def write_identified_urdf(desc: RobotDescription, result: IdentificationResult |
     inertials = {k: Inertial(round(v.mass, 9), tuple(round(c, 9) for c in v.com),
                              tuple(tuple(round(x, 12) for x in row) for row in v.inertia))
                  for k, v in identified_inertials(desc, params).items()}
+    if not desc.generated:
+        from solvers.urdf_spec import urdf_with_inertials
+
+        # A shipped URDF keeps everything but the inertials (its meshes resolve as before).
+        path = desc.identified_urdf_path if path is None else Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        changed = {k: v for k, v in inertials.items() if k not in desc.extra_frames}
+        path.write_text(urdf_with_inertials(desc.urdf_path.read_text(), changed))
+        return path
     links = [dataclasses.replace(l, cad=inertials[l.name], extras=()) for l in spec.links]
     new_spec = dataclasses.replace(spec, links=links)
     mesh_dir = desc.directory / "meshes"
@@ -985,7 +999,10 @@ def placo_com_check(desc: RobotDescription, params: FiveLinkParams, urdf_path: P
     """|placo COM - 5-link COM| (n, 2) in m (x, z) over random feet-flat postures."""
     import placo
 
-    robot = placo.RobotWrapper(str(urdf_path), placo.Flags.ignore_collisions)
+    from solvers.urdf_spec import urdf_with_extra_frames
+
+    text = urdf_with_extra_frames(Path(urdf_path).read_text(), desc.extra_frames)
+    robot = placo.RobotWrapper(str(Path(urdf_path).parent), placo.Flags.ignore_collisions, text)
     rng = np.random.default_rng(seed)
     spec = _spec(desc)
     limits = {j.name: (j.lower, j.upper) for j in spec.joints}
@@ -1080,7 +1097,7 @@ def identify_full_model(desc: RobotDescription, result: IdentificationResult,
     rec = result.recording
     if not rec.joint_names:
         raise InputError("the recording lacks the all-joint data the full model needs")
-    model = pin.buildModelFromUrdf(str(desc.urdf_path), pin.JointModelFreeFlyer())
+    model = desc.pin_model("cad")
     data = model.createData()
     phi_cad = np.concatenate([model.inertias[j].toDynamicParameters() for j in range(1, model.njoints)])
     zero = np.zeros(model.nv)

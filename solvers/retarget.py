@@ -39,7 +39,7 @@ from solvers.errors import InputError, SolverError
 from solvers.landmarks import GROUPS, LANDMARK_GROUP
 from solvers.lead_in import prepared_rise
 from solvers.quat import xyzw_to_wxyz
-from solvers.robot import RobotDescription, load_robot
+from solvers.robot import DEFAULT_ROBOT, RobotDescription, load_robot
 from solvers.settings import COM_MODES, AlignmentSettings, IKSettings
 from solvers.trajectory import RobotTrajectory
 
@@ -56,7 +56,6 @@ PELVIS_TILT_WEIGHT = 10.0
 FIRST_SOLVE_VELOCITY_SHARE = 0.8
 MARKER_LOWPASS_HZ = 6.0  # the usual cut-off for sit-to-stand kinematics
 LIMIT_TOLERANCE_RAD = 1e-3
-DISTAL_JOINT_KEYS = ("shoulder", "elbow", "wrist", "neck")
 DISTAL_REGULARIZATION_GAIN = 10.0
 
 Progress = Callable[[int, int], None]
@@ -185,6 +184,8 @@ def augmented_urdf(urdf: str, alignment: Alignment, desc: RobotDescription) -> t
         frames[label] = name
         extra.append(_fixed_frame(name, alignment.marker_links[label], offset))
     extra.append(_fixed_frame(SEAT_FRAME, desc.root_link, np.asarray(desc.seat_contact_centre)))
+    for name, (parent, xyz) in desc.extra_frames.items():
+        extra.append(_fixed_frame(name, parent, np.asarray(xyz, float)))
     head, tail = urdf.rsplit("</robot>", 1)
     return head + "".join(extra) + "</robot>" + tail, frames
 
@@ -288,7 +289,7 @@ class Retargeter:
         # millimetre, and with a uniform regularisation they thrash at their velocity limits.
         # Weight their motion by how little mass they carry, so the trunk and legs move the COM.
         for name in self.joint_names:
-            if any(k in name for k in DISTAL_JOINT_KEYS):
+            if name in self.desc.distal_joints:
                 self.reg_task.set_joint_weight(name, DISTAL_REGULARIZATION_GAIN)
         self._apply_marker_weights()
         self._apply_com_mode(self.settings.com_mode)
@@ -917,7 +918,7 @@ class RetargetOutput:
     retargeter: Retargeter
 
 
-def retarget_clip(clip_or_path, robot_id: str = "cb", alignment_settings: AlignmentSettings | None = None,
+def retarget_clip(clip_or_path, robot_id: str = DEFAULT_ROBOT, alignment_settings: AlignmentSettings | None = None,
                   ik_settings: IKSettings | None = None, rise_index: int | None = None,
                   progress: Progress | None = None, cancel: threading.Event | None = None,
                   alignment: Alignment | None = None, robot: RobotDescription | None = None,

@@ -1,9 +1,14 @@
 """The robot description the rest of the code reads.
 
 A ``RobotDescription`` names the files (URDF with the CAD mass model, MJCF of the true robot), the
-sole frames, the measured sitting posture, the landmark-to-link table, and the 5-link grouping for
-identification. Nothing in solvers/ knows more about a robot than this, so a second robot needs only
-a new entry in ``ROBOTS`` (and its generated or shipped files).
+sole frames, the measured sitting posture, the landmark-to-link table, the joint groups, and the
+5-link grouping for identification. Nothing in solvers/ knows more about a robot than this: each
+robot's names live in its module under ``solvers/robots/``, which builds its description, and a new
+robot is one such module plus one entry in ``ROBOTS``.
+
+A robot is either *generated* (``generated=True``: its ``spec_factory`` writes URDF and MJCF, as
+the CB's does) or *shipped* (a manufacturer's URDF read as it is; ``mjcf_builder`` assembles the
+true robot's MuJoCo model from the shipped MJCF plus what the project adds to it).
 """
 from __future__ import annotations
 
@@ -83,11 +88,29 @@ class RobotDescription:
     seat_contact_centre: tuple[float, float, float]  # buttock contact centre, root link frame (m)
     seat_contact_radius_m: float
     spec_factory: Callable[[], RobotSpec] | None = None
-    identified_urdf_file: str = "cb_identified.urdf"
+    identified_urdf_file: str = ""  # "" -> "<robot_id>_identified.urdf"
     sitting_file: str = "sitting.json"
     extra: dict = field(default_factory=dict)
     # A posture measured on another chair (solvers.chair_fit); None: the robot's own, on file.
     sitting_override: SittingPosture | None = None
+    # True: spec_factory writes the URDF and MJCF (sts-studio build-robot); False: files shipped.
+    generated: bool = True
+    # Massless frames the URDF lacks (name -> (parent link, xyz in m)), added wherever it is loaded.
+    extra_frames: dict[str, tuple[str, tuple[float, float, float]]] = field(default_factory=dict)
+    # The true robot's MuJoCo model for a mass model ('cad' or 'true'); None: the MJCF file as is.
+    mjcf_builder: Callable[[str], object] | None = None
+    # Joints commanded before the robot is lowered onto its chair (rad, by name; others at 0).
+    sitting_command_rad: dict[str, float] = field(default_factory=dict)
+    # Seat front edge ahead of the lowest buttock contact point (m).
+    seat_front_ahead_m: float = 0.06
+    # Joint groups (group -> joint names) for the studio's weight sliders.
+    joint_groups: dict[str, tuple[str, ...]] = field(default_factory=dict)
+    # Light distal joints (arms, wrists, neck) whose motion the IK's regularisation weighs heavier.
+    distal_joints: tuple[str, ...] = ()
+    # The generator with extra payload mass the CAD model does not know (kg -> RobotSpec).
+    payload_spec_factory: Callable[[float], RobotSpec] | None = None
+    # PD gains of the true robot's position actuators, as its module documents them.
+    pd_gains_note: str = ""
 
     @property
     def urdf_path(self) -> Path:
@@ -99,7 +122,39 @@ class RobotDescription:
 
     @property
     def identified_urdf_path(self) -> Path:
-        return self.directory / self.identified_urdf_file
+        return self.directory / (self.identified_urdf_file or f"{self.robot_id}_identified.urdf")
+
+    @property
+    def ankle_joints(self) -> tuple[str, ...]:
+        return tuple(self.five_link_joints["ankle"])
+
+    def spec(self) -> RobotSpec:
+        """The link tree with both mass models (generated, or read from the shipped URDF)."""
+        if self.spec_factory is None:
+            raise InputError(f"robot {self.robot_id} has no spec; identification needs its link tree")
+        return self.spec_factory()
+
+    def urdf_text(self, mass_model: str = "cad") -> str:
+        """The URDF for ``mass_model`` with the description's extra frames (sole centres)."""
+        from solvers.urdf_spec import urdf_with_extra_frames
+
+        return urdf_with_extra_frames(self.urdf_for(mass_model).read_text(), self.extra_frames)
+
+    def pin_model(self, mass_model: str = "cad"):
+        """Pinocchio model (free-flyer root) of ``urdf_text(mass_model)``."""
+        import pinocchio as pin
+
+        return pin.buildModelFromXML(self.urdf_text(mass_model), pin.JointModelFreeFlyer())
+
+    def mj_spec(self, mass_model: str = "true"):
+        """A fresh ``mujoco.MjSpec`` of the robot (the simulator's 'true' robot by default)."""
+        import mujoco
+
+        if self.mjcf_builder is not None:
+            return self.mjcf_builder(mass_model)
+        if mass_model != "true":
+            raise InputError(f"robot {self.robot_id}: its MJCF carries only the true mass model")
+        return mujoco.MjSpec.from_file(str(self.mjcf_path))
 
     @property
     def sitting_path(self) -> Path:
@@ -148,26 +203,16 @@ class RobotDescription:
 def _cb() -> RobotDescription:
     from solvers.robots import cb
 
-    return RobotDescription(
-        robot_id="cb",
-        directory=ASSETS / "robots" / "cb",
-        urdf_file="cb.urdf",
-        mjcf_file="cb.xml",
-        root_link="pelvis",
-        sole_frames=("l_sole", "r_sole"),
-        sole_sites=("l_sole_ft", "r_sole_ft"),
-        foot_length_m=cb.FOOT_LENGTH,
-        foot_width_m=cb.FOOT_WIDTH,
-        landmark_to_link=dict(cb.LANDMARK_TO_LINK),
-        five_link_groups=dict(cb.FIVE_LINK_GROUPS),
-        five_link_joints=dict(cb.FIVE_LINK_JOINTS),
-        seat_contact_centre=cb.SEAT_CONTACT_CENTRE,
-        seat_contact_radius_m=cb.SEAT_CONTACT_RADIUS,
-        spec_factory=cb.cb_spec,
-    )
+    return cb.description(ASSETS / "robots" / "cb")
 
 
-ROBOTS: dict[str, Callable[[], RobotDescription]] = {"cb": _cb}
+def _g1() -> RobotDescription:
+    from solvers.robots import g1
+
+    return g1.description(ASSETS / "robots" / "g1")
+
+
+ROBOTS: dict[str, Callable[[], RobotDescription]] = {"cb": _cb, "g1": _g1}
 DEFAULT_ROBOT = "cb"
 
 

@@ -1,9 +1,10 @@
 """A robot's kinematic tree and its two mass models, as plain data.
 
 One ``RobotSpec`` is the single source from which the URDF (pinocchio, placo, viser) and the MJCF
-(MuJoCo) are written, so the two can never disagree about kinematics. All joint origins are pure
-translations in the parent link's frame (identity rotation), which keeps the zero posture readable:
-standing upright, X forward, Y left, Z up, arms hanging down.
+(MuJoCo) are written, so the two can never disagree about kinematics. The generated robots use pure
+translations as joint origins, which keeps the zero posture readable (standing upright, X forward,
+Y left, Z up, arms hanging down); a tree read from a real URDF (``solvers.urdf_spec``) keeps its
+joints' rotations in ``rpy``.
 
 Mass models:
 - ``"cad"``: what a manufacturer's CAD would give (``LinkSpec.cad``).
@@ -51,9 +52,20 @@ def _diag(d: tuple[float, float, float]) -> tuple[tuple[float, float, float], ..
     return ((d[0], 0.0, 0.0), (0.0, d[1], 0.0), (0.0, 0.0, d[2]))
 
 
+def rpy_matrix(rpy) -> np.ndarray:
+    """URDF roll-pitch-yaw (rad) as a rotation matrix: Rz(yaw) Ry(pitch) Rx(roll)."""
+    r, p, y = (float(v) for v in rpy)
+    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
+    return np.array([[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+                     [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+                     [-sp, cp * sr, cp * cr]])
+
+
 def combine_inertials(parts: list[Inertial]) -> Inertial:
     """Lump rigidly attached bodies into one inertial (parallel-axis theorem)."""
     mass = sum(p.mass for p in parts)
+    if mass <= 0.0:
+        return Inertial(0.0, (0.0, 0.0, 0.0), _diag((0.0, 0.0, 0.0)))
     com = sum(p.mass * np.asarray(p.com) for p in parts) / mass
     inertia = np.zeros((3, 3))
     for p in parts:
@@ -120,6 +132,7 @@ class JointSpec:
     velocity: float
     kp: float
     actuator: Actuator
+    rpy: tuple[float, float, float] = (0.0, 0.0, 0.0)  # URDF origin rotation (rad, fixed axes)
 
     @property
     def armature(self) -> float:
@@ -140,6 +153,7 @@ class LinkSpec:
     fixed_parent: str | None = None
     fixed_origin: tuple[float, float, float] = (0.0, 0.0, 0.0)
     extras: tuple[Inertial, ...] = ()
+    fixed_rpy: tuple[float, float, float] = (0.0, 0.0, 0.0)
     geoms: tuple[Geom, ...] = ()
 
     @property
@@ -149,6 +163,10 @@ class LinkSpec:
     @property
     def origin(self) -> tuple[float, float, float]:
         return self.joint.origin if self.joint is not None else self.fixed_origin
+
+    @property
+    def rpy(self) -> tuple[float, float, float]:
+        return self.joint.rpy if self.joint is not None else self.fixed_rpy
 
     def inertial(self, mass_model: MassModel) -> Inertial:
         if mass_model == "cad" or not self.extras:
@@ -193,6 +211,18 @@ class RobotSpec:
     @property
     def joint_names(self) -> list[str]:
         return [j.name for j in self.joints]
+
+    def zero_posture_frames(self) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        """Each link frame's (position m, rotation) in the root frame with every joint at zero."""
+        out: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+        for link in self.links:
+            local = rpy_matrix(link.rpy)
+            if link.parent is None:
+                out[link.name] = (np.zeros(3), np.eye(3))
+                continue
+            p, r = out[link.parent]
+            out[link.name] = (p + r @ np.asarray(link.origin, float), r @ local)
+        return out
 
     def total_mass(self, mass_model: MassModel) -> float:
         return float(sum(link.inertial(mass_model).mass for link in self.links))

@@ -20,12 +20,12 @@ def with_heavier_backpack(desc: RobotDescription, extra_kg: float, out_dir: Path
     from solvers.build_robot import build_robot
     from solvers.identification import run_identification, write_identified_urdf
 
-    if desc.spec_factory is None:
+    if desc.payload_spec_factory is None or not desc.generated:
         raise InputError(f"robot {desc.robot_id} has no generator; cannot make a heavier variant")
     if not 0.0 < extra_kg <= 50.0:
         raise InputError(f"extra backpack mass must be in (0, 50] kg, got {extra_kg}")
     variant = replace(desc, robot_id=f"{desc.robot_id}+backpack{extra_kg:g}kg", directory=Path(out_dir),
-                      spec_factory=functools.partial(desc.spec_factory, extra_backpack_kg=extra_kg))
+                      spec_factory=functools.partial(desc.payload_spec_factory, extra_kg))
     build_robot(variant)
     write_identified_urdf(variant, run_identification(variant, progress=progress))
     return variant

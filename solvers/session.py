@@ -33,7 +33,7 @@ import numpy as np
 
 from solvers.jsonable import to_jsonable
 from solvers.errors import InputError, SessionError
-from solvers.robot import PROJECT_ROOT, ROBOTS
+from solvers.robot import DEFAULT_ROBOT, PROJECT_ROOT, ROBOTS
 from solvers.settings import COM_MODES, AlignmentSettings, IKSettings, SimSettings
 from solvers.trajectory import RobotTrajectory, read_npz, validate_trajectory
 
@@ -77,7 +77,7 @@ class Session:
     mot_path: str | None = None
     # sha256 of the .mot (forces) file; a changed .mot changes the human COM fit like a changed clip.
     mot_sha256: str = ""
-    robot_id: str = "cb"
+    robot_id: str = DEFAULT_ROBOT
     # sha256 of the URDF of the mass model the trajectory was planned with ("" = not recorded):
     # re-identifying the robot changes the IK's COM, so saved results become stale.
     robot_model_sha256: str = ""
@@ -528,9 +528,9 @@ def session_from_json(doc: Any, check_clip: bool = True) -> tuple[Session, str |
     mot_path = _optional(_str)(clip.get("mot_path"), "clip.mot_path", 4096)
     mot_sha = _sha(clip.get("mot_sha256", ""), "clip.mot_sha256")
 
-    robot = _require_dict(d.get("robot", {"id": "cb"}), "robot")
+    robot = _require_dict(d.get("robot", {"id": DEFAULT_ROBOT}), "robot")
     _no_unknown(robot, "robot", ("id", "model_sha256"))
-    robot_id = _choice(robot.get("id", "cb"), "robot.id", ROBOTS)
+    robot_id = _choice(robot.get("id", DEFAULT_ROBOT), "robot.id", ROBOTS)
     model_sha = _sha(robot.get("model_sha256", ""), "robot.model_sha256")
 
     session = Session(
@@ -889,7 +889,7 @@ def parse_session_text(raw: bytes | str, label: str = "session") -> Any:
 # Computing
 
 
-def session_from_retarget(output: Any, clip_path: str | Path, robot_id: str = "cb",
+def session_from_retarget(output: Any, clip_path: str | Path, robot_id: str = DEFAULT_ROBOT,
                           alignment_settings: AlignmentSettings | None = None,
                           ik_settings: IKSettings | None = None, sim_settings: SimSettings | None = None,
                           rise_index: int | None = None, mot_path: str | Path | None = None,
@@ -1033,7 +1033,7 @@ def write_example_sessions(out_dir: str | Path | None = None, progress_factory: 
     from solvers.robot import load_robot
 
     # The examples show the paper's method, which plans with the identified mass model.
-    identified = load_robot("cb").identified_urdf_path
+    identified = load_robot(DEFAULT_ROBOT).identified_urdf_path
     if not identified.exists():
         raise InputError(f"no identified model at {identified}; run 'sts-studio identify' before "
                          "writing the example sessions")
@@ -1045,9 +1045,9 @@ def write_example_sessions(out_dir: str | Path | None = None, progress_factory: 
             continue
         progress = progress_factory(f"retarget {style}") if progress_factory else None
         align, ik, sim = AlignmentSettings(), IKSettings(), SimSettings()
-        output = retarget_clip(clip_file, robot_id="cb", alignment_settings=align, ik_settings=ik,
+        output = retarget_clip(clip_file, robot_id=DEFAULT_ROBOT, alignment_settings=align, ik_settings=ik,
                                progress=progress)
-        session = session_from_retarget(output, clip_file, "cb", align, ik, sim, name=f"example_{style}")
+        session = session_from_retarget(output, clip_file, DEFAULT_ROBOT, align, ik, sim, name=f"example_{style}")
         if with_simulation:
             simulate_session(session, progress_factory(f"simulate {style}") if progress_factory else None)
         written.append(save_session(session, folder / f"example_{style}.json"))

@@ -173,7 +173,7 @@ def _robot_floor_bodies(spec: mujoco.MjSpec, foot_bodies: tuple[str, ...]) -> li
 
 def build_sim_scene(desc: RobotDescription, chair: Chair) -> SimScene:
     """Compile robot MJCF + chair + the extra sensors the recording uses."""
-    spec = load_robot_spec(desc.mjcf_path)
+    spec = desc.mj_spec()
     add_chair(spec, chair)
     chair_body = spec.body("chair")
     # The touch zone straddles the seat top, so it sees every robot-seat contact and nothing else.
@@ -207,7 +207,7 @@ def build_sim_scene(desc: RobotDescription, chair: Chair) -> SimScene:
         sensors[name] = slice(adr, adr + dim)
     root = -1
     for j in range(model.njnt):
-        if model.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE and model.jnt_bodyid[j] == model.body("pelvis").id:
+        if model.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE and model.jnt_bodyid[j] == model.body(desc.root_link).id:
             root = int(model.jnt_qposadr[j])
     pelvis = model.body(desc.root_link).id
     mass = float(model.body_subtreemass[pelvis])

@@ -271,3 +271,51 @@ FIVE_LINK_JOINTS: dict[str, tuple[str, ...]] = {
 # forward on a flat seat it pivots about this edge, which stays put (radius 0: no rolling).
 SEAT_CONTACT_CENTRE: tuple[float, float, float] = (0.02, 0.0, -0.12)
 SEAT_CONTACT_RADIUS = 0.0
+
+# The commanded sitting posture before settling: thighs about 10 deg below horizontal, shanks
+# slightly behind vertical (feet a little behind the knees, as people sit before rising), trunk
+# leaning forward enough that the heavy backpack keeps the seated COM over the seat.
+SITTING_COMMAND_RAD: dict[str, float] = {
+    "l_hip_pitch": -1.48, "r_hip_pitch": -1.48,
+    "l_knee": 1.88, "r_knee": 1.88,
+    "l_ankle_pitch": -0.40, "r_ankle_pitch": -0.40,
+    "waist_pitch": 0.30,
+    "l_shoulder_pitch": -0.35, "r_shoulder_pitch": -0.35,
+    "l_shoulder_roll": 0.12, "r_shoulder_roll": -0.12,
+    "l_elbow": -0.9, "r_elbow": -0.9,
+}
+
+
+def _joints_of(spec: RobotSpec, *fragments: str) -> tuple[str, ...]:
+    return tuple(n for n in spec.joint_names if any(f in n for f in fragments))
+
+
+def description(directory):
+    """The CB's ``RobotDescription`` (files generated into ``directory`` by build-robot)."""
+    from solvers.robot import RobotDescription
+
+    spec = cb_spec()
+    return RobotDescription(
+        robot_id="cb",
+        directory=directory,
+        urdf_file="cb.urdf",
+        mjcf_file="cb.xml",
+        root_link="pelvis",
+        sole_frames=("l_sole", "r_sole"),
+        sole_sites=("l_sole_ft", "r_sole_ft"),
+        foot_length_m=FOOT_LENGTH,
+        foot_width_m=FOOT_WIDTH,
+        landmark_to_link=dict(LANDMARK_TO_LINK),
+        five_link_groups=dict(FIVE_LINK_GROUPS),
+        five_link_joints=dict(FIVE_LINK_JOINTS),
+        seat_contact_centre=SEAT_CONTACT_CENTRE,
+        seat_contact_radius_m=SEAT_CONTACT_RADIUS,
+        spec_factory=cb_spec,
+        sitting_command_rad=dict(SITTING_COMMAND_RAD),
+        seat_front_ahead_m=0.06,
+        joint_groups={"legs": _joints_of(spec, "hip", "knee", "ankle"), "waist": _joints_of(spec, "waist"),
+                      "arms": _joints_of(spec, "shoulder", "elbow", "wrist"), "neck": _joints_of(spec, "neck")},
+        distal_joints=_joints_of(spec, "shoulder", "elbow", "wrist", "neck"),
+        payload_spec_factory=lambda kg: cb_spec(extra_backpack_kg=kg),
+        pd_gains_note="generated MJCF: kp per joint from JointSpec.kp, kv = 0.08 kp",
+    )
