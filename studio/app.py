@@ -36,17 +36,15 @@ CAMERA_POSITION = (2.55, -0.55, 1.35)
 CAMERA_LOOK_AT = (-0.15, 0.0, 0.7)
 
 SCENE_LEGEND = """\
-**Scene**
-- 🟤 **chair** under the planned robot; the grid is the floor (0.1 m cells)
-- ⚪ **planned robot** (grey, the IK's pose) · 🟧 **simulated robot** (solid orange, MuJoCo), beside it on its own chair
-- 🟦🟧🟪 **compare view**: identified / CAD / markers-only robots, each labelled with its outcome
-- human **markers** coloured by segment: 🩷 head 🟧 trunk 🟨 pelvis 🟩 arms 🟦 legs 🟪 feet; grey lines: skeleton
-- 🔴 **red sphere**: human COM · 🟢 **green sphere**: planned robot COM (green dot: its floor projection)
-- ⚫ **dark dot** on the floor: measured COP of a plate; **red bar**: its ground force (1 m per 1000 N)
-- 🟠 **orange dots**: the robot's virtual markers · 🔷 **blue diamonds**: the human markers they track ·
-  **red lines**: what is left between them
-- **blue outline** on the floor: the feet's support polygon · small sphere: planned ZMP (green inside,
-  red outside) · grey line: ZMP path
+**Scene legend**
+- **brown chair** under each robot; the grid is the floor (0.1 m cells)
+- **grey robot**: the planned pose (IK) · **solid orange robot**: the MuJoCo simulation, beside it on its own chair
+- **compare view**: blue = identified COM, orange = CAD COM, purple = markers only; each robot's label says what happened
+- **human markers**, coloured by segment: pink head, orange trunk, yellow pelvis, green arms, blue legs, violet feet; dark grey lines: skeleton
+- **red sphere**: human COM · **green sphere**: planned robot COM (green dot: its floor projection)
+- **black dot** on the floor: a force plate's measured COP · **red bar**: its ground force (1 m per 1000 N)
+- **orange dots** on the robot: its virtual markers · **light-blue diamonds**: the human markers they track · **red lines**: the distance left between them
+- **blue outline** on the floor: the feet's support polygon · **small sphere**: planned ZMP (green inside, red outside) · **grey line**: the ZMP path
 """
 
 class Studio:
@@ -153,7 +151,7 @@ class Studio:
         nxt = next((i for i, (done, _) in enumerate(steps) if not done), None)
         lines = []
         for i, (done, text) in enumerate(steps):
-            mark = "✅" if done else ("👉" if i == nxt else "▫️")
+            mark = "✓ done:" if done else ("→ **next:**" if i == nxt else "·")
             lines.append(f"{mark} {i + 1}. {text}")
         tail = ("  \n_All done: press Play to watch, or try the Compare tab._" if nxt is None else
                 "  \n_Before Solve clip the robot stays seated and only the human moves._"
@@ -163,7 +161,7 @@ class Studio:
     def refresh_clip_notes(self) -> None:
         notes = list(self.state.clip_notes)
         if notes:
-            self.clip_notes.content = ("**⚠️ Notes on this recording**\n" +
+            self.clip_notes.content = ("**⚠ Notes on this recording**\n" +
                                        "".join(f"- {n}\n" for n in notes))
         self.clip_notes.visible = bool(notes)
 

@@ -799,7 +799,7 @@ class StudioState:
         if cancel.is_set():
             return None
         folder = self.user_robot_dir()
-        urdf = write_identified_urdf(self.desc, result, folder / Path(self.desc.identified_urdf_file).name)
+        urdf = write_identified_urdf(self.desc, result, folder / self.desc.identified_urdf_path.name)
         write_identification_json(self.desc, result, folder / "identification.json")
         with self.lock:
             # An absolute file name replaces the directory in RobotDescription's path join.

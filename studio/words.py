@@ -49,7 +49,7 @@ def plan_verdict(summary: Mapping[str, Any] | None) -> tuple[str, list[str]]:
         return "", []
     ok = bool(s.get("feasible"))
     no_plan = verdict.startswith("no COM plan")
-    icon = "⚠️" if no_plan else ("✅" if ok else "⛔")
+    icon = "⚠" if no_plan else ("✓" if ok else "✗")
     head = f"{icon} {capitalised(verdict)}"
     lines = []
     ts = s.get("time_scale")

@@ -12,7 +12,9 @@ import numpy as np
 import pytest
 
 from solvers.errors import InputError, StudioError
-from studio.state import ASSETS_DIR, DEFAULT_CLIP, MAX_UPLOAD_BYTES, SESSIONS_DIR, StudioState
+from studio.state import ASSETS_DIR, CLIPS_DIR, DEFAULT_CLIP, MAX_UPLOAD_BYTES, SESSIONS_DIR, StudioState
+
+CLIP_ELDERLY = CLIPS_DIR / "sts_elderly.c3d"
 
 from test_session import fake_trajectory  # tests/ is on sys.path under pytest
 
@@ -257,8 +259,10 @@ def test_a_broken_ik_build_is_an_error_the_user_sees_and_the_studio_stays_usable
     loaded.errors.clear()
     loaded.set_scale(0.95)
     assert loaded.retargeter is None and loaded.alignment is not None
-    assert any("IK could not be set up" in e and "infeasible" in e for e in loaded.errors), loaded.errors
-    with pytest.raises(InputError, match="infeasible"):
+    # In words, without the solver's exception name (issue 15).
+    assert any("IK could not be set up" in e and "no pose that meets every hard target" in e
+               and "QPError" not in e for e in loaded.errors), loaded.errors
+    with pytest.raises(InputError, match="no pose that meets every hard target"):
         loaded.step()
     loaded.set_frame(5)  # still usable: scrubbing, drawing
     assert loaded.frame_view().markers is not None
@@ -438,3 +442,120 @@ def test_a_session_with_a_nan_sidecar_cannot_reach_mujoco_and_the_server_survive
     assert kind == "error" and "base_quat_wxyz at frame 3" in body, app.notes[-3:]
     app.timeline.goto(12)  # the server still answers
     assert app.state.frame == 12
+
+
+# ----------------------------------------------------------------------------------------------
+# Issue 15: the studio for real work
+
+
+def test_a_weight_change_far_into_the_rise_before_any_solve_is_not_flagged():
+    """A cold IK start at frame 150 from the sitting pose was infeasible (shown as a QPError); the
+    frames before it are now solved first, so the hard COM holds."""
+    state = StudioState()
+    state.load_clip(DEFAULT_CLIP)
+    state.set_frame(150)
+    report = state.set_weight("head", 2.0)
+    assert not report.flagged, report.message
+    assert report.com_error_m < 1e-4
+
+
+def test_the_timeline_runs_on_to_the_simulations_end(loaded, monkeypatch):
+    traj = fake_trajectory(loaded.n_frames)
+    end_s = float(traj.time_s[-1] - traj.time_s[0]) + 1.0  # one second of standing hold after the clip
+    times = np.arange(0.0, end_s + 1e-9, 0.01)
+    n_j = len(traj.joint_names)
+    traces = {"time_s": times, "replay_time_s": times, "replay_joints_rad": np.zeros((len(times), n_j)),
+              "replay_base_pos_m": np.tile([0.0, 0.0, 0.5], (len(times), 1)),
+              "replay_base_quat_wxyz": np.tile([1.0, 0, 0, 0], (len(times), 1)),
+              "replay_joint_names": np.asarray(traj.joint_names)}
+    traces["replay_base_pos_m"][-1, 0] = 0.123  # the last simulated pose, to find it drawn
+    monkeypatch.setattr(loaded, "trajectory", traj)
+    monkeypatch.setattr(loaded, "sim_traces", traces)
+    dt = float(np.median(np.diff(traj.time_s)))
+    assert loaded.timeline_frames == loaded.n_frames + int(np.ceil(1.0 / dt - 1e-9))
+    last = loaded.set_frame(10 ** 6)
+    assert last == loaded.timeline_frames - 1
+    view = loaded.frame_view()
+    assert view.past_clip_end and view.frame == loaded.n_frames - 1
+    assert view.ghost is not None and view.ghost[0][0] == pytest.approx(0.123)
+    assert loaded.ik_frame == loaded.n_frames - 1  # the IK acts on the clip's last frame
+    loaded.set_frame(0)
+
+
+def test_sim_outcomes_are_words_never_codes():
+    from solvers.outcome import sim_outcome
+
+    stood = sim_outcome({"stood_up": True, "fell": False, "seat_off_s": 1.0, "min_margin_m": -0.0,
+                         "cop_inside_1cm_fraction": 0.8})
+    assert stood.headline == "Stood up"
+    assert any("edge of the feet" in d for d in stood.details)  # not "minimum margin -0.0 cm"
+    t = np.linspace(0, 2, 201)
+    tilt = np.clip((t - 1.3) * 3, 0, 1.4)  # pitching forward about y from 1.3 s
+    quat = np.stack([np.cos(tilt / 2), 0 * t, np.sin(tilt / 2), 0 * t], 1)
+    fell = sim_outcome({"stood_up": False, "fell": True, "fall_reason": "base tilted 69 deg",
+                        "seat_off_s": 1.0, "duration_s": 2.0},
+                       {"replay_time_s": t, "replay_base_quat_wxyz": quat,
+                        "replay_base_pos_m": np.tile([0, 0, 0.8], (len(t), 1))})
+    assert fell.headline.startswith("Fell forwards at 1.7") and "(base tilted 69 deg)" in fell.headline
+    chair = sim_outcome({"stood_up": False, "fell": False, "seat_off_s": 1.2,
+                         "not_standing_reason": "still on or leaning on the chair, COM too low"})
+    assert chair.headline == "Still on or leaning on the chair"
+    assert not any("1.20" in d for d in chair.details)  # no seat-off time for a run that did not stand
+    for o in (stood, fell, chair):
+        text = o.headline + " ".join(o.details)
+        assert "stood_up" not in text and "_" not in text
+
+
+def test_solver_messages_lose_their_exception_names():
+    from studio.words import plain_solver_message
+
+    msg = ("solver failed (QPError: Problem: Infeasible QP (check your hard inequality constraints)); "
+           "retried with the COM soft")
+    plain = plain_solver_message(msg)
+    assert "QPError" not in plain and "QP" not in plain and "soft target" in plain
+
+
+def test_a_real_recordings_warnings_are_kept_with_the_clip(real_data):
+    state = StudioState()
+    state.load_clip(real_data / "labval_sts_5cycles.trc")
+    assert any("using 70 kg" in n for n in state.clip_notes), state.clip_notes
+    assert state.rise_index == 0 and state.n_rises == 5
+    assert "scaling" in state.human_note()
+
+
+def test_opening_a_clip_starts_from_the_default_settings_at_frame_zero():
+    from solvers.settings import IKSettings
+
+    state = StudioState()
+    state.load_clip(DEFAULT_CLIP)
+    state.set_frame(200)
+    state.set_weight("head", 3.0)
+    state.load_clip(CLIP_ELDERLY)
+    assert state.frame == 0 and state.last_report is None
+    assert state.ik_settings.to_json() == IKSettings().to_json()
+    assert any("default weights" in w for w in state.warnings)
+
+
+def test_a_busy_port_is_an_error_not_a_silent_move():
+    from studio.app import check_port_free
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        s.listen(1)
+        port = s.getsockname()[1]
+        with pytest.raises(InputError, match=f"--port {port}: already in use"):
+            check_port_free("127.0.0.1", port)
+
+
+@pytest.mark.slow
+def test_the_compare_view_runs_all_three_arms_for_the_natural_clip(loaded):
+    t0 = time.monotonic()
+    arms = loaded.compare(lambda d, t: None, threading.Event())
+    elapsed = time.monotonic() - t0
+    assert set(arms) == {"identified", "cad", "markers"}
+    assert all(a.error is None and a.sim_summary for a in arms.values())
+    scales = {a.retarget_summary["time_scale"] for a in arms.values()}
+    assert len(scales) == 1  # all three at the identified arm's time scale
+    view = loaded.frame_view()
+    assert set(view.compare) == {"identified", "cad", "markers"}
+    print(f"compare: {elapsed:.1f} s")

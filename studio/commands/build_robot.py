@@ -28,13 +28,18 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> dict[str, Any]:
     from solvers.build_robot import build_robot
 
-    desc = load_robot(args.robot)
-    built = build_robot(desc, args.out)
-    spec = desc.spec_factory()
-    sitting = built.sitting.read_text()
+    import dataclasses
     import json
 
-    posture = json.loads(sitting)
+    from solvers.build_robot import feet_load_share, hold_sitting_scene
+
+    desc = load_robot(args.robot)
+    built = build_robot(desc, args.out)
+    spec = desc.spec()
+    posture = json.loads(built.sitting.read_text())
+    # The seated robot held for 2 s in MuJoCo on the posture just written.
+    held = dataclasses.replace(desc, directory=built.sitting.parent) if args.out is not None else desc
+    drift, model, data = hold_sitting_scene(held, 2.0)
     return {
         "robot": desc.robot_id,
         "urdf": str(built.urdf),
@@ -45,4 +50,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         "mass_cad_kg": spec.total_mass("cad"),
         "mass_true_kg": spec.total_mass("true"),
         "seat_height_m": posture["seat_height_m"],
+        "hold_2s_base_drift_m": drift.base_translation_m,
+        "hold_2s_base_tilt_rad": drift.base_tilt_rad,
+        "feet_weight_share": feet_load_share(model, data, held),
+        "chair_force_n": drift.chair_force_n,
     }

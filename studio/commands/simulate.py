@@ -32,7 +32,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "  sts-studio simulate assets/clips/sts_natural.c3d --json\n"
         "  sts-studio simulate assets/clips/sts_elderly.c3d --plot /tmp/elderly.png\n"
         "  sts-studio simulate assets/clips/sts_natural.c3d --mass-model cad --json\n"
-        "  sts-studio simulate sessions/example.json --time-scale 2 --chair-free --json\n"
+        "  sts-studio simulate sessions/example_natural.json --time-scale 2 --chair-free --json\n"
         "  sts-studio simulate assets/clips/sts_natural.c3d --delay-ms 5 --noise 1 --seed 3 --json\n"
         "  sts-studio simulate /tmp/trajectory.npz --json   # a saved RobotTrajectory (traj_* arrays)",
         formatter_class=argparse.RawDescriptionHelpFormatter,

@@ -14,7 +14,7 @@ from studio.words import capitalised
 if TYPE_CHECKING:
     from studio.app import Studio
 
-ARM_COLOUR_NAME = {"identified": "🟦 blue", "cad": "🟧 orange", "markers": "🟪 purple"}
+ARM_COLOUR_NAME = {"identified": "blue", "cad": "orange", "markers": "purple"}
 
 
 class ComparePanel:

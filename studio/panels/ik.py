@@ -175,7 +175,7 @@ class IKPanel:
     def _refresh_verdict(self) -> None:
         state = self.app.state
         head, lines = plan_verdict(state.retarget_summary)
-        notes = "".join(f"\n- ⚠️ {n}" for n in state.solve_notes)
+        notes = "".join(f"\n- ⚠ {n}" for n in state.solve_notes)
         if head:
             self.verdict.content = f"### {head}\n" + "  \n".join(lines) + notes
         else:
