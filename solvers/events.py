@@ -18,10 +18,10 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from scipy.signal import savgol_filter
 
 from solvers.clip import Clip
 from solvers.errors import InputError
+from solvers.filters import savgol_filter
 
 GRAVITY = 9.81
 _PELVIS = ("asis_l", "asis_r", "psis_l", "psis_r", "sacrum")

@@ -36,11 +36,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from scipy.optimize import least_squares
-from scipy.signal import savgol_filter
 
 from solvers.clip import MAX_MARKER_COORD_M, Clip, cop_from_wrench
 from solvers.errors import InputError
+from solvers.filters import savgol_filter
 
 log = logging.getLogger(__name__)
 
@@ -568,6 +567,8 @@ def fit_mass_scale(terms: SegmentTerms, mass_kg: float, cop_meas: np.ndarray, ma
     x0 = np.ones(len(lo))
     if fit_offset:
         x0[-2:] = 0.0
+    from scipy.optimize import least_squares  # 0.3 s to import; only the mass fit needs it
+
     res = least_squares(residual, x0, bounds=(lo, hi), x_scale=0.1, method="trf")
     return ScaleFit(factors=res.x[:n_groups], total_mass_factor=float(res.x[n_groups]) if fit_total_mass else 1.0,
                     com_offset_m=res.x[-2:].copy() if fit_offset else np.zeros(2))

@@ -51,3 +51,21 @@ def matrix_to_quat_wxyz(r: np.ndarray) -> np.ndarray:
         q[1 + k] = (r[k, i] + r[i, k]) / s
     q = np.asarray(q)
     return q / np.linalg.norm(q) * (1 if q[0] >= 0 else -1)
+
+
+def slerp_matrices(r_from: np.ndarray, r_to: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """(k, 3, 3) rotations along the shortest arc from ``r_from`` (u = 0) to ``r_to`` (u = 1), at
+    constant angular speed in u (k,): r_from @ exp(u log(r_from^T r_to))."""
+    u = np.atleast_1d(np.asarray(u, dtype=float))
+    r_from = np.asarray(r_from, dtype=float)
+    w, *v = matrix_to_quat_wxyz(r_from.T @ np.asarray(r_to, dtype=float))
+    v = np.asarray(v)
+    sin_half = float(np.linalg.norm(v))
+    if sin_half == 0.0:
+        return np.broadcast_to(r_from, (len(u), 3, 3)).copy()
+    angle = 2.0 * np.arctan2(sin_half, w)  # w >= 0, so the arc is at most pi
+    x, y, z = v / sin_half
+    k = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+    theta = (u * angle)[:, None, None]
+    steps = np.eye(3) + np.sin(theta) * k + (1.0 - np.cos(theta)) * (k @ k)
+    return r_from @ steps

@@ -31,14 +31,14 @@ from typing import Callable
 import numpy as np
 import pinocchio as pin
 import placo
-from scipy.signal import savgol_filter
 
 from solvers.alignment import Alignment, align, sitting_q
 from solvers.com_plan import ComPlan, ComPlanSettings, RobotSummary, SoleBox, plan_com
 from solvers.errors import InputError, SolverError
+from solvers.filters import butter_lowpass, filtfilt, savgol_filter
 from solvers.landmarks import GROUPS, LANDMARK_GROUP
 from solvers.lead_in import prepared_rise
-from solvers.quat import xyzw_to_wxyz
+from solvers.quat import slerp_matrices, xyzw_to_wxyz
 from solvers.robot import DEFAULT_ROBOT, RobotDescription, load_robot
 from solvers.settings import COM_MODES, AlignmentSettings, IKSettings
 from solvers.trajectory import RobotTrajectory
@@ -493,14 +493,17 @@ class Retargeter:
         sitting tilt over the rise, so releasing the seat does not snap the pelvis upright."""
         if frame <= self.seat_off_frame or self.pelvis_R_seat_off is None:
             return self.pelvis_R_sit
-        key = (frame, self.pelvis_R_seat_off.tobytes())
+        seat_off_bytes = self.pelvis_R_seat_off.tobytes()
+        key = (frame, seat_off_bytes)
         if key not in self._pelvis_cache:
-            from scipy.spatial.transform import Rotation, Slerp
-
-            end = max(self._end_of_rise_frame(), self.seat_off_frame + 1)
-            u = _quintic((frame - self.seat_off_frame) / (end - self.seat_off_frame))
-            keys = Rotation.from_matrix(np.stack([self.pelvis_R_seat_off, self.pelvis_R_sit]))
-            self._pelvis_cache[key] = Slerp([0.0, 1.0], keys)(u).as_matrix()
+            # All rise frames in one batch: one rotation interpolation per frame cost more than
+            # the frame's QP solve.
+            start = self.seat_off_frame
+            end = max(self._end_of_rise_frame(), start + 1)
+            frames = range(start + 1, self.n_frames)
+            u = np.array([_quintic((f - start) / (end - start)) for f in frames])
+            targets = slerp_matrices(self.pelvis_R_seat_off, self.pelvis_R_sit, u)
+            self._pelvis_cache.update(((f, seat_off_bytes), r) for f, r in zip(frames, targets))
         return self._pelvis_cache[key]
 
     def _set_frame_targets(self, frame: int, com: np.ndarray, seat_hard: bool | None = None) -> None:
@@ -808,19 +811,19 @@ def lowpass_markers(points: np.ndarray, valid: np.ndarray, rate_hz: float,
                     cutoff_hz: float = MARKER_LOWPASS_HZ) -> np.ndarray:
     """Zero-lag 4th-order Butterworth on each marker (T,M,3); invalid samples are bridged by linear
     interpolation for the filter only and stay flagged invalid."""
-    from scipy.signal import butter, filtfilt
-
     out = points.copy()
+    # filtfilt needs more samples than its padding, 3 * (order + 1).
     if points.shape[0] < 16 or cutoff_hz >= 0.45 * rate_hz:
         return out
-    b, a = butter(4, cutoff_hz / (0.5 * rate_hz))
+    b, a = butter_lowpass(4, cutoff_hz / (0.5 * rate_hz))
     t = np.arange(points.shape[0])
-    for m in range(points.shape[1]):
-        ok = valid[:, m]
-        if ok.sum() < 2:
-            continue
-        filled = np.stack([np.interp(t, t[ok], points[ok, m, k]) for k in range(3)], axis=1)
-        out[:, m] = filtfilt(b, a, filled, axis=0)
+    kept = [m for m in range(points.shape[1]) if valid[:, m].sum() >= 2]
+    if not kept:
+        return out
+    filled = np.stack([np.stack([np.interp(t, t[valid[:, m]], points[valid[:, m], m, k]) for k in range(3)],
+                                axis=1) for m in kept], axis=1)
+    # One pass over all markers at once: the numpy filter loops over samples, not channels.
+    out[:, kept] = filtfilt(b, a, filled, axis=0)
     return out
 
 
