@@ -16,7 +16,7 @@ import pinocchio as pin
 from solvers.joint_map import JointMap
 from solvers.mj_scene import Chair, add_chair
 from solvers.model_writers import mjcf_string, urdf_string, write_meshes
-from solvers.robot import RobotDescription, SittingPosture
+from solvers.robot import DEFAULT_ROBOT, RobotDescription, SittingPosture
 from solvers.robot_spec import RobotSpec
 from solvers.mujoco_log import route_mujoco_log
 
@@ -251,6 +251,8 @@ def build_robot(desc: RobotDescription, out_dir: Path | None = None) -> BuiltFil
             mjcf_path.write_text(json.dumps(_rounded(record()), indent=2) + "\n")
     desc = dataclasses.replace(desc, directory=out_dir) if desc.generated else desc
     posture = settle_sitting(desc)
+    if desc.robot_id != DEFAULT_ROBOT:
+        posture = dataclasses.replace(posture, command=f"sts-studio build-robot --robot {desc.robot_id}")
     sitting_path = out_dir / desc.sitting_file
     sitting_path.write_text(json.dumps(_rounded(posture.to_json()), indent=2) + "\n")
     return BuiltFiles(urdf_path, mjcf_path, sitting_path, meshes)

@@ -50,7 +50,7 @@ from typing import Callable
 import numpy as np
 
 from solvers.errors import InputError
-from solvers.robot import RobotDescription
+from solvers.robot import DEFAULT_ROBOT, RobotDescription
 from solvers.robot_spec import Inertial, RobotSpec
 
 GRAVITY = 9.81  # m/s^2, MuJoCo's default |g|; read from the model where one is at hand
@@ -896,7 +896,8 @@ def write_identification_json(desc: RobotDescription, result: IdentificationResu
     """Store the identified parameters and the report figures beside the URDF."""
     path = desc.directory / "identification.json" if path is None else Path(path)
     doc = {
-        "command": f"sts-studio identify --seed {result.seed}",
+        "command": f"sts-studio identify --seed {result.seed}"
+                   + (f" --robot {desc.robot_id}" if desc.robot_id != DEFAULT_ROBOT else ""),
         "method": "weighted least squares of eq. (8), ridge prior toward CAD",
         "noise": result.recording.noise.to_json(),
         "report": result.summary(),

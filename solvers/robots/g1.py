@@ -49,16 +49,23 @@ FOOT_WIDTH = 0.06 + 2 * FOOT_SPHERE_RADIUS
 # its housing, strapped low on the back; an on-board computer above it; per leg the rotor and
 # stator steel plus the cabling of the hip and knee drives, which the URDF's shell meshes miss.
 TRUE_EXTRAS: dict[str, tuple[tuple[float, tuple[float, float, float], tuple[float, float, float]], ...]] = {
-    "torso_link": ((3.2, (-0.11, 0.0, 0.10), (0.08, 0.20, 0.18)),   # battery pack
-                   (1.3, (-0.09, 0.0, 0.26), (0.06, 0.16, 0.10))),  # computer
+    "torso_link": ((3.2, (-0.14, 0.0, 0.10), (0.08, 0.20, 0.18)),   # battery pack
+                   (1.3, (-0.12, 0.0, 0.26), (0.06, 0.16, 0.10))),  # computer
     **{f"{s}_hip_roll_link": ((0.35, (0.0, 0.0, -0.06), (0.06, 0.06, 0.06)),) for s in SIDES},
     **{f"{s}_knee_link": ((0.40, (-0.03, 0.0, -0.06), (0.05, 0.05, 0.08)),) for s in SIDES},
     **{f"{s}_hip_pitch_link": ((0.25, (0.0, 0.03, -0.02), (0.05, 0.05, 0.05)),) for s in SIDES},
 }
 
-# Position actuators: the Menagerie's own kp 500 N m/rad and damping ratio 1 on every joint, which
-# stood the robot up in 9 of 9 trials (DESIGN.md).
-PD_GAINS_NOTE = "Menagerie MJCF position actuators: kp 500 N m/rad, dampratio 1, every joint"
+# Position actuators (N m/rad), damping ratio 1 as in the Menagerie MJCF. Its own kp 500 stood the
+# shipped (lighter) G1 up in 9 of 9 trials (DESIGN.md); carrying TRUE_EXTRAS it fell forward in the
+# hold after the natural clip, and kp 1000 on legs and waist (which also stood in that trial) holds.
+PD_KP: dict[str, float] = {"hip": 1000.0, "knee": 1000.0, "ankle": 1000.0, "waist": 1000.0}
+PD_KP_DEFAULT = 500.0
+PD_GAINS_NOTE = "position actuators, dampratio 1: kp 1000 N m/rad legs and waist, 500 arms"
+
+
+def joint_kp(joint: str) -> float:
+    return next((kp for part, kp in PD_KP.items() if part in joint), PD_KP_DEFAULT)
 ARMATURE_KGM2 = 0.01
 
 # Sitting (DESIGN.md, a trial with these files): thighs near horizontal, shanks behind the knees
@@ -169,7 +176,7 @@ def _cached_spec() -> RobotSpec:
                           extra_frames=sole_frames(), sites={f"{s}_sole_ft": f"{s}_sole" for s in SIDES})
     spec = RobotSpec(spec.name, [dataclasses.replace(
         link, joint=None if link.joint is None else dataclasses.replace(
-            link.joint, kp=500.0, actuator=dataclasses.replace(link.joint.actuator,
+            link.joint, kp=joint_kp(link.joint.name), actuator=dataclasses.replace(link.joint.actuator,
                                                                rotor_inertia_kgm2=ARMATURE_KGM2)))
         for link in spec.links], spec.sites)
     extras = _extras()
@@ -257,6 +264,10 @@ def mj_spec(mass_model: str = "true"):
         body.ipos = list(inert.com)
         body.inertia, body.iquat = _principal(inert.inertia_matrix())
         body.explicitinertial = True
+    for act in spec.actuators:
+        kp = joint_kp(act.target)
+        act.gainprm[0] = kp
+        act.biasprm[1] = -kp  # biasprm[2] keeps the damping ratio, resolved against the new kp
     timestep = float(spec.option.timestep)
     for geom in spec.geoms:
         # Self-collisions off: at sitting angles the pelvis meets the hip roll links and the
