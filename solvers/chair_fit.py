@@ -117,7 +117,10 @@ def posture_for_seat(desc: RobotDescription, seat_height_m: float) -> SittingPos
     own = desc.sitting_posture()
     if abs(seat_height_m - own.seat_height_m) < SAME_SEAT_TOLERANCE_M:
         return own
-    if desc.sitting_override is not None:
+    from solvers.robot import ROBOTS
+
+    # The cache reloads registered robots by id; a description built elsewhere is settled as is.
+    if desc.sitting_override is not None or desc.robot_id not in ROBOTS:
         return settled_posture(desc, seat_height_m)
     return _posture_cached(desc.robot_id, str(desc.directory), int(round(seat_height_m * 1000)))
 
