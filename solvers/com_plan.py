@@ -24,9 +24,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from solvers.constants import GRAVITY_M_S2
 from solvers.errors import InputError
 
-GRAVITY = 9.81
+GRAVITY = GRAVITY_M_S2
 # Tried in order; full speed first. Past 1.5x the motion no longer looks like the demonstration,
 # but a slower plan that stands is still more useful than a fast one that falls.
 TIME_SCALES: tuple[float, ...] = (1.0, 1.1, 1.2, 1.3, 1.4, 1.5, 1.75, 2.0, 2.5, 3.0)

@@ -23,12 +23,13 @@ from pathlib import Path
 
 import numpy as np
 
+from solvers.constants import GRAVITY_M_S2
 from solvers.c3d_io import PlateSpec, write_c3d
 
 NATURAL_CLIP = "assets/clips/sts_natural.c3d"
 ELDERLY_CLIP = "assets/clips/sts_elderly.c3d"
 
-GRAVITY = 9.81
+GRAVITY = GRAVITY_M_S2
 BODY_MASS_KG = 68.0
 SEAT_HEIGHT_M = 0.45
 PLATE_RATE_HZ = 1000.0

@@ -28,6 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
+from solvers.constants import GRAVITY_M_S2
 from solvers.c3d_io import write_c3d
 from solvers.demonstrator import (
     CHAIR_PLATE, ELDERLY, FEET_PLATE, FILE_OFFSET_M, FILE_ROTATION, FORCE_NOISE_N, MARKER_NOISE_M,
@@ -39,7 +40,7 @@ NATURAL_SKIN_CLIP = "assets/clips/sts_natural_skin.c3d"
 ELDERLY_SKIN_CLIP = "assets/clips/sts_elderly_skin.c3d"
 SKIN_SEEDS = {"natural": 21, "elderly": 22}
 
-GRAVITY = 9.81
+GRAVITY = GRAVITY_M_S2
 BODY_MASS_KG = 74.0
 
 # Segment lengths (m) of this person.

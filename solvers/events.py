@@ -19,11 +19,12 @@ from pathlib import Path
 
 import numpy as np
 
+from solvers.constants import GRAVITY_M_S2
 from solvers.clip import Clip
 from solvers.errors import InputError
 from solvers.filters import savgol_filter
 
-GRAVITY = 9.81
+GRAVITY = GRAVITY_M_S2
 _PELVIS = ("asis_l", "asis_r", "psis_l", "psis_r", "sacrum")
 _UPPER = ("c7", "clavicle", "shoulder_l", "shoulder_r", "head_front_l", "head_front_r", "sternum")
 # A rise raises the pelvis by more than this (m).

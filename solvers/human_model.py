@@ -37,13 +37,14 @@ from pathlib import Path
 
 import numpy as np
 
+from solvers.constants import GRAVITY_M_S2
 from solvers.clip import MAX_MARKER_COORD_M, Clip, cop_from_wrench
 from solvers.errors import InputError
 from solvers.filters import savgol_filter
 
 log = logging.getLogger(__name__)
 
-GRAVITY = 9.81
+GRAVITY = GRAVITY_M_S2
 # Bounds of the automatic scaling, per segment mass fraction (symmetric segments share a factor).
 MASS_SCALE_BOUNDS = (0.7, 1.3)
 # The total mass from the plates' stillest 0.5 s may be refitted this much against the Newton residual.

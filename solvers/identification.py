@@ -49,11 +49,12 @@ from typing import Callable
 
 import numpy as np
 
+from solvers.constants import GRAVITY_M_S2
 from solvers.errors import InputError
 from solvers.robot import DEFAULT_ROBOT, RobotDescription
 from solvers.robot_spec import Inertial, RobotSpec
 
-GRAVITY = 9.81  # m/s^2, MuJoCo's default |g|; read from the model where one is at hand
+GRAVITY = GRAVITY_M_S2  # read from the model where one is at hand
 LINKS: tuple[str, ...] = ("foot", "shank", "thigh", "pelvis", "torso")
 JOINTS: tuple[str, ...] = ("ankle", "knee", "hip", "torso")
 # Rows of the per-posture regressor: base z, base pitch, then the 4 joints.

@@ -65,11 +65,3 @@ def add_chair(spec: mujoco.MjSpec, chair: Chair) -> None:
                      + (1.0 - CHAIR_SEAT_MASS_FRACTION) * leg_h / 2]
         body.inertia = [0.3, 0.3, 0.3]
         body.explicitinertial = True
-
-
-def build_scene(mjcf_path: Path | str, chair: Chair | None) -> mujoco.MjModel:
-    """Compile the robot MJCF with an optional chair."""
-    spec = load_robot_spec(mjcf_path)
-    if chair is not None:
-        add_chair(spec, chair)
-    return spec.compile()

@@ -32,9 +32,11 @@ import numpy as np
 import pinocchio as pin
 import placo
 
+from solvers.constants import GRAVITY_M_S2
 from solvers.alignment import Alignment, align, sitting_q
 from solvers.com_plan import ComPlan, ComPlanSettings, RobotSummary, SoleBox, plan_com
 from solvers.errors import InputError, SolverError
+from solvers.geometry import signed_distance_inside
 from solvers.filters import butter_lowpass, filtfilt, savgol_filter
 from solvers.landmarks import GROUPS, LANDMARK_GROUP
 from solvers.lead_in import prepared_rise
@@ -43,7 +45,7 @@ from solvers.robot import DEFAULT_ROBOT, RobotDescription, load_robot
 from solvers.settings import COM_MODES, AlignmentSettings, IKSettings
 from solvers.trajectory import RobotTrajectory
 
-G = 9.81
+G = GRAVITY_M_S2
 SEAT_FRAME = "seat_contact"
 PASS1_COM_X_WEIGHT = 1e4
 SEAT_SOFT_WEIGHT = 1e4
@@ -859,23 +861,6 @@ def planned_zmp(model: pin.Model, q: np.ndarray, rate_hz: float) -> np.ndarray:
     px = com[:, 0] - (com[:, 2] * mass * cdd[:, 0] + ldot[:, 1]) / fz
     py = com[:, 1] - (com[:, 2] * mass * cdd[:, 1] - ldot[:, 0]) / fz
     return np.stack([px, py, np.zeros(n)], axis=1)
-
-
-def signed_distance_inside(polygon: np.ndarray, point: np.ndarray) -> float:
-    """Distance (m) from a point to a convex polygon's boundary (CCW vertices): > 0 inside."""
-    best = np.inf
-    inside = True
-    k = len(polygon)
-    for i in range(k):
-        a, b = polygon[i], polygon[(i + 1) % k]
-        edge = b - a
-        normal = np.array([edge[1], -edge[0]]) / np.linalg.norm(edge)  # outward for CCW
-        d = float((point - a) @ normal)
-        if d > 0:
-            inside = False
-        t = np.clip((point - a) @ edge / (edge @ edge), 0.0, 1.0)
-        best = min(best, float(np.linalg.norm(point - (a + t * edge))))
-    return best if inside else -best
 
 
 # Past this the robot sits on the human's chair, scaled, instead of its own. Closer than this the

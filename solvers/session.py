@@ -382,7 +382,7 @@ SIM_SETTINGS_RULES: dict[str, Rule] = {
 
 
 def _rule_from_default(default: Any) -> Rule:
-    """Fallback for a settings field added after these rules were written: check its JSON type."""
+    """The rule of a settings field without its own entry above: its JSON type, from its default."""
     if isinstance(default, bool):
         return _bool
     if isinstance(default, int):

@@ -26,6 +26,9 @@ import mujoco
 import numpy as np
 from mujoco import rollout
 
+from solvers.quat import quat_wxyz_to_matrix
+from solvers.geometry import signed_distance_inside
+from solvers.constants import GRAVITY_M_S2
 from solvers.errors import InputError
 from solvers.joint_map import JointMap
 from solvers.mj_scene import Chair, add_chair, load_robot_spec
@@ -47,13 +50,14 @@ CHUNK_S = 0.1  # simulated seconds per rollout call (progress / cancel / fall-ch
 SEAT_OFF_FORCE_N = 5.0  # chair normal force below which the seat counts as unloaded
 SEAT_OFF_HOLD_S = 0.2  # the seat must stay unloaded this long for seat-off
 FOOT_LOADED_FRACTION = 0.05  # a foot carries at least this share of body weight to count in the polygon
-# Base (pelvis) tilt from vertical beyond which the robot has fallen. The plans themselves flex the
-# pelvis forward by up to about 0.85 rad on the built-in clips, so the bound sits well above that; a
-# tilt relative to the plan was tried and misfired where a plan's pelvis orientation jumps.
+# Base (pelvis) tilt from vertical beyond which the robot has fallen. A seated trunk flexion tilts
+# the pelvis forward by up to about 0.85 rad, so the bound sits well above that. It is absolute, not
+# relative to the plan: a plan's pelvis orientation may jump at the seat release.
 FALL_TILT_RAD = 1.2
 FALL_MIN_BASE_HEIGHT_M = 0.30  # below the seat: off the chair and down
-STAND_TILT_TOL_RAD = 0.3  # standing: pelvis tilt within this of the plan's final pelvis tilt
-# (relative, because the retargeted plans may end with the pelvis pitched; 0.6 rad was seen)
+# Standing: pelvis tilt within this of the plan's final pelvis tilt. Relative, because a plan may
+# end with the pelvis pitched (a person standing with a forward lean).
+STAND_TILT_TOL_RAD = 0.3
 STAND_COM_HEIGHT_TOL_M = 0.10  # standing: COM within this of the planned final COM height
 STAND_COM_SPEED_MPS = 0.15  # balanced: horizontal COM speed below this at the end
 STAND_WINDOW_S = 0.5  # the end-of-run window the standing checks look at
@@ -424,17 +428,6 @@ def _settle(model: mujoco.MjModel, data: mujoco.MjData, scene: SimScene, qpos: n
 # Post-processing (vectorised over samples)
 
 
-def _quat_to_matrices(q: np.ndarray) -> np.ndarray:
-    """(N,4) wxyz -> (N,3,3). Same convention as solvers.quat, vectorised."""
-    q = q / np.linalg.norm(q, axis=1, keepdims=True)
-    w, x, y, z = q.T
-    return np.stack([
-        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], -1),
-        np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], -1),
-        np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], -1),
-    ], -2)
-
-
 def _tilt_rad(quat_wxyz: np.ndarray) -> np.ndarray:
     """Angle between the body's z axis and world z, (N,)."""
     q = quat_wxyz / np.linalg.norm(quat_wxyz, axis=-1, keepdims=True)
@@ -452,27 +445,12 @@ def foot_cops(force_site: np.ndarray, torque_site: np.ndarray, site_pos: np.ndar
     fz = force_site[:, 2]
     safe = np.where(np.abs(fz) > 1e-6, fz, np.nan)
     p_local = np.stack([-torque_site[:, 1] / safe, torque_site[:, 0] / safe, np.zeros_like(fz)], -1)
-    rot = _quat_to_matrices(site_quat)
+    rot = quat_wxyz_to_matrix(site_quat)
     cop = site_pos + np.einsum("nij,nj->ni", rot, p_local)
     # MuJoCo reports the force the parent exerts on the sole's side with the child-to-parent sign,
     # so the floor's push shows up as negative site-z; the world normal force is its magnitude.
     f_world = np.einsum("nij,nj->ni", rot, force_site)
     return cop, np.abs(f_world[:, 2])
-
-
-def _polygon_margin(points_xy: np.ndarray, polygon: np.ndarray) -> float:
-    """Signed distance (m) of a point inside a convex polygon (K,2): > 0 inside, < 0 outside."""
-    poly = polygon
-    v0 = poly
-    v1 = np.roll(poly, -1, axis=0)
-    edge = v1 - v0
-    length = np.linalg.norm(edge, axis=1)
-    # Orientation-independent: flip if the hull is clockwise.
-    area = 0.5 * np.sum(v0[:, 0] * v1[:, 1] - v1[:, 0] * v0[:, 1])
-    sign = 1.0 if area > 0 else -1.0
-    rel = points_xy - v0
-    cross = sign * (edge[:, 0] * rel[:, 1] - edge[:, 1] * rel[:, 0]) / length
-    return float(np.min(cross))
 
 
 def support_margins(desc: RobotDescription, point_xy: np.ndarray, sole_pos: np.ndarray,
@@ -498,7 +476,7 @@ def support_margins(desc: RobotDescription, point_xy: np.ndarray, sole_pos: np.n
             f = feet[0]
             c, s = np.cos(yaw[i, f]), np.sin(yaw[i, f])
             poly = sole_pos[i, f, :2] + corners @ np.array([[c, s], [-s, c]])
-        out[i] = _polygon_margin(point_xy[i:i + 1], poly)
+        out[i] = signed_distance_inside(poly, point_xy[i])
     return out
 
 
@@ -604,8 +582,6 @@ def simulate(desc: RobotDescription, trajectory: RobotTrajectory, settings: SimS
     r = scene.root_qpos
     chunk = max(1, int(round(CHUNK_S / dt)))
     total_s = n * dt
-    t_traj = (trajectory.time_s - trajectory.time_s[0]) * settings.time_scale
-    planned_tilt = np.interp((np.arange(n) + 1) * dt, t_traj, _tilt_rad(trajectory.base_quat_wxyz))
 
     done = 0
     fall_idx: int | None = None
@@ -627,8 +603,7 @@ def simulate(desc: RobotDescription, trajectory: RobotTrajectory, settings: SimS
             _step_feedback(model, data, feedback, done, k1, states, sens, state_spec)
         if fall_idx is None:
             fall_idx, fall_reason = _detect_fall(states[done:k1, qpos_off + r:qpos_off + r + 7],
-                                                 planned_tilt[done:k1], sens[done:k1][:, floor_cols],
-                                                 scene.floor_contact_bodies)
+                                                 sens[done:k1][:, floor_cols], scene.floor_contact_bodies)
             if fall_idx is not None:
                 fall_idx += done
                 stop_at = min(n, fall_idx + int(round(AFTER_FALL_S / dt)))
@@ -641,12 +616,11 @@ def simulate(desc: RobotDescription, trajectory: RobotTrajectory, settings: SimS
                     fall_idx, fall_reason, cancelled, wall)
 
 
-def _detect_fall(base_qpos: np.ndarray, planned_tilt: np.ndarray, floor_contacts: np.ndarray,
+def _detect_fall(base_qpos: np.ndarray, floor_contacts: np.ndarray,
                  bodies: tuple[str, ...]) -> tuple[int | None, str]:
     """First sample (within a chunk) where the base is out of bounds or a non-foot body is on the floor.
 
-    ``base_qpos`` (n,7) root position and wxyz quaternion; ``planned_tilt`` (n,) the plan's base tilt
-    from vertical (rad) at the same instants (kept for diagnostics; the bound is absolute).
+    ``base_qpos`` (n,7) root position and wxyz quaternion; the tilt bound is absolute.
     """
     tilt = _tilt_rad(base_qpos[:, 3:7])
     bad_tilt = tilt > FALL_TILT_RAD
@@ -688,7 +662,7 @@ def _analyse(desc: RobotDescription, traj: RobotTrajectory, settings: SimSetting
         sole_pos.append(sens[:, s[f"{site}_pos"]])
         sole_quat.append(sens[:, s[f"{site}_quat"]])
     foot_force = np.stack(forces, 1)
-    weight = scene.robot_mass_kg * 9.81
+    weight = scene.robot_mass_kg * GRAVITY_M_S2
     loaded = foot_force > FOOT_LOADED_FRACTION * weight
     wsum = np.where(loaded, foot_force, 0.0)
     tot = wsum.sum(1)

@@ -103,3 +103,16 @@ def test_studio_holds_no_numerics():
 def test_the_circle_check_sees_a_circle():
     assert find_circle({"a": {"b"}, "b": {"c"}, "c": {"a"}}) == ["a", "b", "c", "a"]
     assert find_circle({"a": {"b"}, "b": {"c"}, "c": set()}) is None
+
+
+def test_the_cli_parser_loads_no_heavy_library():
+    """`sts-studio --help` (and the parsing of every command) imports no simulator, solver or UI."""
+    import subprocess
+    import sys
+
+    code = ("import sys\nfrom studio.cli import build_parser\nbuild_parser()\n"
+            "print(','.join(m for m in ('mujoco', 'scipy', 'placo', 'pinocchio', 'trimesh', 'viser') "
+            "if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True,
+                         timeout=60, check=True).stdout.strip()
+    assert out == "", f"loaded at parse time: {out}"

@@ -267,15 +267,14 @@ def test_simulate_cli_on_a_session_without_its_sidecar_exits_0(tmp_path: Path) -
 
 
 def test_mujoco_warnings_go_to_stderr_not_a_log_file_in_the_working_directory(tmp_path: Path) -> None:
-    """MuJoCo appends warnings to ./MUJOCO_LOG.TXT unless a handler is installed; the CLI installs one."""
+    """MuJoCo appends warnings to ./MUJOCO_LOG.TXT unless a handler is installed; every project
+    module that loads MuJoCo installs one (the simulation, the scene, the joint map, the builder)."""
     script = (
         "import mujoco\n"
-        "from studio.cli import main\n"
         "assert mujoco.get_mju_user_warning() is None\n"
-        "try:\n"
-        "    main(['build-robot', '--help'])\n"
-        "except SystemExit:\n"
-        "    pass\n"
+        "import logging, sys\n"
+        "logging.basicConfig(stream=sys.stderr)\n"
+        "import solvers.simulation\n"
         "m = mujoco.MjModel.from_xml_string('<mujoco><worldbody><body><freejoint/><geom size=\"0.1\"/>'\n"
         "                                   '</body></worldbody></mujoco>')\n"
         "d = mujoco.MjData(m)\n"

@@ -68,14 +68,6 @@ def add_real_robot_flags(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=None, help="seed of the noise (default 0)")
 
 
-def _session_module():
-    try:
-        from solvers import session  # noqa: PLC0415 - being written by another engineer
-    except ImportError:
-        return None
-    return session
-
-
 def load_trajectory(path: Path, ik_settings: IKSettings | None, robot_id: str | None,
                     progress: bool = True, rise_index: int | None = None, mot_path: Path | None = None
                     ) -> tuple[RobotTrajectory, str, SimSettings | None, dict]:
@@ -94,9 +86,7 @@ def load_trajectory(path: Path, ik_settings: IKSettings | None, robot_id: str | 
             raise InputError(f"{path} is not a saved trajectory (no traj_* arrays)")
         return RobotTrajectory.from_arrays(arrays), robot_id or DEFAULT_ROBOT, None, {}
     if suffix == ".json":
-        session_mod = _session_module()
-        if session_mod is None:
-            raise InputError("session files are not supported yet; pass a clip (.c3d or .trc)")
+        from solvers import session as session_mod  # noqa: PLC0415 - only sessions need it
         sess = session_mod.load_session(path)
         ik = ik_settings if ik_settings is not None else sess.ik_settings
         rid = robot_id or sess.robot_id
@@ -139,10 +129,7 @@ def _summary(out) -> dict:
 
 def _retarget(clip, robot_id: str, alignment_settings, ik_settings: IKSettings, progress: bool,
               rise_index: int | None = None):
-    try:
-        from solvers.retarget import retarget_clip  # noqa: PLC0415 - heavy import, only when needed
-    except ImportError as exc:
-        raise InputError(f"retargeting is not available yet ({exc}); pass a trajectory .npz") from exc
+    from solvers.retarget import retarget_clip  # noqa: PLC0415 - heavy import, only when needed
     name = clip if isinstance(clip, (str, Path)) else getattr(clip, "name", "clip")
     print(f"retargeting {name} (mass model {ik_settings.mass_model}, COM {ik_settings.com_mode})",
           file=sys.stderr)
