@@ -926,8 +926,9 @@ def retarget_clip(clip_or_path, robot_id: str = DEFAULT_ROBOT, alignment_setting
     human = estimate_human(clip)
     desc = load_robot(robot_id) if robot is None else robot
     settings = alignment_settings or AlignmentSettings()
+    # A saved alignment was made on the chair these settings choose, so the robot sits there too.
+    desc = robot_on_chair(clip, human, desc, settings)
     if alignment is None:
-        desc = robot_on_chair(clip, human, desc, settings)
         alignment = align(clip, human, desc, settings)
     retargeter = Retargeter(clip, human, desc, alignment, ik_settings, time_scale=time_scale)
     result = retargeter.solve_clip(progress=progress, cancel=cancel)
