@@ -8,10 +8,16 @@ Prints:
   (clip loaded, human fitted, aligned, IK built) in a browser opened as soon as the port answered;
 - ``weight_to_pose_ms``: a weight slider step (one key press) leaving the page, to the first
   websocket message moving the robot's joints arriving back (median, p90, max over N steps);
+- ``process_start_to_robot_drawn_s``: ``sts-studio serve`` started to the first animation frame
+  after the robot's meshes arrived;
+- ``idle_round_trip_ms``: a small HTTP request from the page to the same server while it is idle
+  (median, p90, max), the baseline every other figure is measured against in the same run;
+- ``compare_view_s``: the Compare button clicked to the page showing all three outcomes (natural clip);
 - ``server_weight_to_pose_ms``: the same path inside the server only (set_weight + redraw), no
   network, for the breakdown.
 
-Target (issue 8): weight change to updated robot pose <= 50 ms.
+Targets (issues 8 and 15): weight change to updated robot pose <= 50 ms median; the page ready with
+the robot drawn <= 3 s after the process starts; the compare view <= 10 s after one click.
 
     python benchmarks/ui_latency.py [--steps 30] [--json]
 """
@@ -127,10 +133,23 @@ def _drive(page, port: int, steps: int, t_process_start: float) -> dict:
         # Two animation frames after the meshes arrived: the renderer has drawn them.
         page.evaluate("() => new Promise(r => requestAnimationFrame(() => requestAnimationFrame(r)))")
         out["page_open_to_first_robot_frame_s"] = time.perf_counter() - t0
+        out["process_start_to_robot_drawn_s"] = time.perf_counter() - t_process_start
 
         page.locator("p", has_text="ready").first.wait_for(timeout=30_000)
         out["page_open_to_ready_status_s"] = time.perf_counter() - t0
         out["process_start_to_ready_page_s"] = time.perf_counter() - t_process_start
+        page.wait_for_timeout(300)
+        rtt = page.evaluate("""async (n) => {
+            const out = [];
+            for (let i = 0; i < n; i++) {
+                const t = performance.now();
+                await fetch('/?ping=' + i, {cache: 'no-store'}).then(r => r.arrayBuffer());
+                out.push(performance.now() - t);
+            }
+            return out;
+        }""", 30)
+        out["idle_round_trip_ms"] = {"median": statistics.median(rtt), "p90": percentile(rtt, 0.9),
+                                     "max": max(rtt), "n": len(rtt)}
         page.get_by_role("tab", name="IK").click()
         page.wait_for_timeout(300)
         thumb = page.locator("xpath=//label[normalize-space(text())='Arms']/ancestor::div"
@@ -159,6 +178,13 @@ def _drive(page, port: int, steps: int, t_process_start: float) -> dict:
         out["weight_to_pose_ms"] = {"median": statistics.median(latencies),
                                     "p90": percentile(latencies, 0.9), "max": max(latencies),
                                     "n": len(latencies)}
+        page.get_by_role("tab", name="Compare").click()
+        page.wait_for_timeout(300)
+        t_click = time.perf_counter()
+        page.get_by_role("button", name="Compare identified / CAD / markers-only").click()
+        page.locator("p", has_text="compared in").first.wait_for(timeout=60_000)
+        out["compare_view_s"] = time.perf_counter() - t_click
+        out["compare_status"] = page.locator("p", has_text="compared in").first.inner_text()
     return out
 
 
@@ -193,6 +219,11 @@ def main() -> int:
     figures.update(server_figures(args.steps))
     figures["target_weight_to_pose_ms"] = 50.0
     figures["meets_target"] = figures["weight_to_pose_ms"]["median"] <= 50.0
+    idle = figures["idle_round_trip_ms"]["median"]
+    figures["weight_to_pose_minus_idle_ms"] = figures["weight_to_pose_ms"]["median"] - idle
+    figures["robot_drawn_minus_idle_s"] = figures["process_start_to_robot_drawn_s"] - idle / 1000.0
+    figures["meets_startup_target"] = figures["process_start_to_robot_drawn_s"] <= 3.0
+    figures["meets_compare_target"] = figures["compare_view_s"] <= 10.0
 
     if args.json:
         print(json.dumps(figures))

@@ -561,9 +561,17 @@ class StudioState:
             from solvers.landmarks import LANDMARK_GROUP
 
             lm = {self.clip.labels[c]: l for l, c in self.clip.landmarks.items()}.get(label) if self.clip else None
-            w = group.get(LANDMARK_GROUP.get(lm, ""), 1.0) if lm else 1.0
+            g = LANDMARK_GROUP.get(lm, "") if lm else ""
             r = self._ready_retargeter()
-            r.set_weight(label, float(w))
+            # The retargeter has no "unset" and may share the settings object: drop the override
+            # there too, then re-apply the group's weight (which re-weights every marker of it).
+            r.settings.marker_weights.pop(label, None)
+            if g in group:
+                r.set_weight(g, float(group[g]))
+            else:
+                r.set_weight(label, 1.0)
+                r.settings.marker_weights.pop(label, None)
+            self.ik_settings.marker_weights.pop(label, None)
             self.dirty = True
             self._warm_up(r, self.ik_frame)
             self.last_report = r.solve_frame(self.ik_frame)

@@ -1,7 +1,12 @@
 """The studio driven end to end in Debian's Chromium through Playwright.
 
-One test walks the path a user takes: open the page, scrub the timeline, set the sitting frame,
-change a weight, solve the clip, send it to MuJoCo, save the session, reload and load it back.
+One test walks the path a user takes and drives every control issue 15 names: the first-run guide
+and legend, the timeline (slider, Play, speed, seat-off), the sitting frame and the marker-to-link
+dropdowns, weights before any solve, per-marker overrides, COM mode, Step / Solve frame / Solve clip,
+Send to MuJoCo and the simulated robot past the clip's end with its toggle, the compare view, the
+batch results page and opening a rise from it, an upload of a real recording (its warnings in the
+page, the Rise picker), saving and loading sessions, and re-running the identification. After every
+step the page text is checked for raw codes (``stood_up``, ``QPError``...).
 Screenshots of every step go to ``test-artifacts/browser/<time>/`` (printed at the start).
 """
 from __future__ import annotations
@@ -18,6 +23,11 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
+REAL = ROOT.parent / "shared" / "data" / "real"
+RAW_CODES = re.compile(r"\bstood_up\b|QPError|Infeasible QP|not_standing_reason|fall_reason|Traceback|"
+                       r"\b[A-Z]\w+Error\b")
+# The solid orange simulated robot (studio.scene.SIM_ROBOT_RGB), lit: red high, green mid, blue low.
+COMPARE_LIMIT_S = 10.0
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 SESSION_NAME = "tmp_browser_test"
 NAN_SESSION = "tmp_browser_nan"
@@ -181,6 +191,298 @@ def plot_pixels(page, rgb: tuple[int, int, int], tol: int = 40) -> int:
         }""", [*rgb, tol])
 
 
+def page_text(page) -> str:
+    return page.locator("body").inner_text()
+
+
+def assert_no_raw_codes(page, where: str) -> None:
+    text = page_text(page)
+    m = RAW_CODES.search(text)
+    assert m is None, f"{where}: raw code {m.group(0)!r} in the page: ...{text[max(0, m.start() - 200):m.end() + 100]}..."
+
+
+def orange_pixels(path: Path) -> int:
+    """Pixels of the 3D view (left of the panel) in the simulated robot's orange."""
+    import numpy as np
+    from PIL import Image
+
+    img = np.asarray(Image.open(path).convert("RGB")).astype(int)
+    view = img[:, : int(img.shape[1] * 0.66)]
+    r, g, b = view[..., 0], view[..., 1], view[..., 2]
+    return int(np.sum((r > 150) & (r - g > 45) & (g - b > 35) & (g > 60)))
+
+
+def folder(page, title: str, inside: str | None = None) -> None:
+    """Click a GUI folder's title to open (or close) it; with ``inside``, until that text shows."""
+    for _ in range(4):
+        page.get_by_text(title, exact=True).first.click()
+        page.wait_for_timeout(400)
+        if inside is None or page.get_by_text(inside).first.is_visible():
+            return
+    raise AssertionError(f"folder {title!r} never showed {inside!r}")
+
+
+def timeline_text(page) -> str:
+    return page.locator("p", has_text="t = ").first.inner_text()
+
+
+def walk(browser, page, shots: Path, studio_url: str) -> None:
+
+    # 1. The page opens on the natural clip with the first-run guide and the scene legend.
+    t0 = time.monotonic()
+    page.goto(studio_url)
+    wait_status(page, r"ready · sts_natural\.c3d · the robot sits until you Solve clip", 30)
+    print(f"page ready after {time.monotonic() - t0:.2f} s")
+    page.get_by_text("Next steps").wait_for(timeout=20_000)
+    assert "next: 1. check the sitting frame" in page_text(page)
+    folder(page, "Legend", inside="the MuJoCo simulation, beside it on its own chair")
+    assert "red bar" in page_text(page) and "light-blue diamonds" in page_text(page)
+    page.screenshot(path=shots / "01_loaded_guide_legend.png")
+    folder(page, "Legend")
+    assert_no_raw_codes(page, "loaded")
+
+    # 2. The timeline: scrub, jump to seat-off, play at 2x, pause.
+    set_number(page, "Frame", 40)
+    page.get_by_text("frame 40 /").wait_for(timeout=10_000)
+    seat = int(re.search(r"seat-off at frame (\d+)", timeline_text(page)).group(1))
+    page.get_by_role("button", name="Jump to seat-off").click()
+    page.get_by_text(f"frame {seat} /").wait_for(timeout=10_000)
+    choose(page, "Speed", "2x")
+    page.get_by_role("button", name="Play").click()
+    page.wait_for_timeout(800)
+    page.get_by_role("button", name="Pause").click()
+    played = int(re.search(r"frame (\d+) /", timeline_text(page)).group(1))
+    assert played != seat, "Play did not move the timeline"
+    page.screenshot(path=shots / "02_timeline.png")
+    set_number(page, "Frame", 40)
+    page.get_by_text("frame 40 /").wait_for(timeout=10_000)
+
+    # A second tab on the same server sees the same session, at the same frame.
+    other = browser.new_page(viewport={"width": 1200, "height": 800})
+    other.goto(studio_url)
+    other.get_by_text("frame 40 /").wait_for(timeout=20_000)
+    other.screenshot(path=shots / "02b_second_tab.png")
+    other.close()
+
+    # 3. Align: this frame becomes the sitting frame; a marker moves to another link.
+    open_tab(page, "Align")
+    page.get_by_role("button", name="Use current frame as sitting frame").click()
+    wait_status(page, r"set sitting frame: alignment rebuilt")
+    page.get_by_text(re.compile(r"Sitting frame\s*40\s*\(chosen\)")).wait_for(timeout=10_000)
+    assert "✓ done: 1. check the sitting frame" in page_text(page)
+    folder(page, "Marker → link")
+    page.wait_for_timeout(300)
+    link_box = page.locator("xpath=//*[normalize-space(text())='Marker → link']/following::input[1]").first
+    label = link_box.evaluate("e => e.closest('.mantine-Flex-root').querySelector('label').textContent")
+    link_box.click()
+    page.get_by_role("option").nth(1).click()
+    wait_status(page, rf"(?i)link {re.escape(label.strip())}: alignment rebuilt")
+    page.screenshot(path=shots / "03_sitting_frame_marker_link.png")
+    folder(page, "Marker → link")
+    assert_no_raw_codes(page, "align")
+
+    # 4. IK before any Solve clip: a weight change far into the rise is solved in plain words.
+    open_tab(page, "IK")
+    set_number(page, "Frame", 180)
+    page.get_by_text("frame 180 /").wait_for(timeout=10_000)
+    set_number(page, "Head", 2.0)
+    text = wait_status(page, r"head weight at frame 180")
+    assert re.search(r"marker RMS", text) and "flagged" not in text, text
+    assert_no_raw_codes(page, "head weight before Solve clip")
+    page.screenshot(path=shots / "04_weight_before_solve.png")
+
+    # Per-marker override: set, listed, cleared.
+    folder(page, "Per-marker override", inside="Set override")
+    marker = text_input(page, "Marker").first
+    marker.click()
+    first_marker = page.get_by_role("option").first.inner_text()
+    page.get_by_role("option").first.click()
+    set_number(page, "Weight", 3.0)
+    page.get_by_role("button", name="Set override").click()
+    page.get_by_text(f"{first_marker} = 3").wait_for(timeout=10_000)
+    page.get_by_role("button", name="Clear override").click()
+    page.get_by_text("no overrides").wait_for(timeout=10_000)
+    folder(page, "Per-marker override")
+
+    # Step and Solve frame report at the current frame.
+    page.get_by_role("button", name="Step").click()
+    wait_status(page, r"Step at frame 180")
+    page.get_by_role("button", name="Solve frame").click()
+    wait_status(page, r"Solve frame at frame 180")
+
+    # 5. COM off: the preview promises nothing, and says how far the ZMP leaves the feet.
+    choose(page, "COM mode", "off")
+    wait_status(page, r"COM mode at frame")
+    page.get_by_role("button", name="Solve clip").click()
+    wait_status(page, r"solved clip: \d+ frames", 120)
+    page.get_by_text(re.compile(r"No COM plan \(markers only\)")).first.wait_for(timeout=10_000)
+    text = page_text(page)
+    assert "likely to stand" not in text
+    assert "luck, not the plan" in text, text
+    page.screenshot(path=shots / "05_com_off_preview.png")
+    choose(page, "COM mode", "3d")
+    wait_status(page, r"COM mode at frame")
+    page.get_by_text("settings changed since this solve").wait_for(timeout=10_000)
+
+    # Solve clip again: the verdict stands out, the old Solve frame line is gone.
+    page.get_by_role("button", name="Solve clip").click()
+    wait_status(page, r"solved clip: \d+ frames", 120)
+    verdict = page.get_by_role("heading", name=re.compile(r"^✓ Feasible|^✗ Infeasible"))
+    verdict.wait_for(timeout=10_000)
+    assert re.search(r"time scale \d\.\d\dx", page_text(page))
+    assert "Solve frame at frame" not in page_text(page)
+    page.get_by_text(re.compile(r"Solve clip: \d+ frames")).wait_for(timeout=10_000)
+    assert "✓ done: 2. Solve clip" in page_text(page)
+    page.screenshot(path=shots / "06_solved_verdict.png")
+    assert_no_raw_codes(page, "solved")
+
+    # 6. Send to MuJoCo: the outcome in words, the plots with their legends.
+    open_tab(page, "Sim")
+    page.get_by_role("button", name="Send to MuJoCo").click()
+    wait_status(page, r"simulated: (stood up|fell|still on|did not stand up)", 180)
+    outcome_rx = re.compile(r"^(Stood up|Fell (forwards|backwards)|Still on or leaning on the chair|"
+                            r"Did not stand up)")
+    verdict = page.get_by_role("heading", name=outcome_rx)
+    verdict.wait_for(timeout=10_000)
+    outcome = verdict.inner_text()
+    t_plot = time.monotonic()
+    while plot_pixels(page, (37, 99, 235)) < 50:  # the simulated COM series (#2563eb)
+        assert time.monotonic() - t_plot < 15, "the COM plot never showed the simulated COM"
+        page.wait_for_timeout(200)
+    for legend in ("simulated COM", "foot COP", "heel", "toe", "identified", "CAD"):
+        assert page.get_by_text(legend, exact=True).count() > 0, legend
+    assert "✓ done: 3. Send to MuJoCo" in page_text(page)
+    page.screenshot(path=shots / "07_simulated.png")
+    assert_no_raw_codes(page, "simulated")
+
+    # The simulated robot plays on past the clip's end, solid orange, and the toggle hides it.
+    set_number(page, "Frame", 99999)
+    page.get_by_text("after the clip's end").wait_for(timeout=10_000)
+    page.wait_for_timeout(500)
+    page.screenshot(path=shots / "08_sim_robot_past_clip_end.png")
+    shown = orange_pixels(shots / "08_sim_robot_past_clip_end.png")
+    choose(page, "Simulated robot", "hidden")
+    page.wait_for_timeout(800)
+    page.screenshot(path=shots / "08b_sim_robot_hidden.png")
+    hidden = orange_pixels(shots / "08b_sim_robot_hidden.png")
+    print(f"orange pixels past the clip's end: shown {shown}, hidden {hidden}")
+    assert shown > hidden + 1500, (shown, hidden)
+    choose(page, "Simulated robot", "beside the plan")
+
+    # 7. Compare: three robots, each labelled with its outcome, within 10 s of one click.
+    open_tab(page, "Compare")
+    t_click = time.monotonic()
+    page.get_by_role("button", name="Compare identified / CAD / markers-only").click()
+    wait_status(page, r"compared in", 60)
+    compare_s = time.monotonic() - t_click
+    print(f"compare view: all three outcomes {compare_s:.2f} s after the click")
+    # The scene's labels are drawn in WebGL; the table beside them says the same in the page.
+    table = page.locator("table").filter(has_text="identified COM").first
+    table.wait_for(timeout=10_000)
+    rows = table.locator("tr")
+    assert rows.count() == 4, rows.all_inner_texts()
+    for arm in ("identified COM", "CAD COM", "markers only (COM off)"):
+        row = table.locator("tr", has_text=arm).first.inner_text()
+        assert re.search(outcome_rx.pattern[1:], row), row
+    set_number(page, "Frame", 200)
+    page.wait_for_timeout(500)
+    page.screenshot(path=shots / "09_compare.png")
+    assert compare_s <= COMPARE_LIMIT_S, compare_s
+    page.get_by_text("Show the three robots").click()
+    assert_no_raw_codes(page, "compare")
+
+    # 8. Batch results over the built-in clips; a rise's button opens it.
+    open_tab(page, "Batch")
+    page.get_by_role("button", name="Run batch").click()
+    wait_status(page, r"batch finished: \d+ rises", 300)
+    assert page.locator("table").filter(has_text="time scale").count() > 0
+    page.screenshot(path=shots / "10_batch.png")
+    page.get_by_role("button", name="Open sts_elderly.c3d").click()
+    wait_status(page, r"ready · sts_elderly\.c3d", 60)
+    # Nothing stale: the timeline, the IK line and the guide are the new clip's.
+    page.get_by_text("frame 0 /").wait_for(timeout=10_000)
+    open_tab(page, "IK")
+    page.get_by_text("No IK result yet").wait_for(timeout=10_000)
+    assert "Solve clip: " not in page_text(page)
+    page.get_by_text("opened with the default weights").first.wait_for(timeout=10_000)
+    page.screenshot(path=shots / "11_opened_from_batch.png")
+    assert_no_raw_codes(page, "batch")
+
+    # 9. An upload of a real recording: its warnings in the page, the Rise picker counts from 0.
+    open_tab(page, "Clip")
+    page.locator("input[type=file]").first.set_input_files(str(REAL / "labval_sts_5cycles.trc"))
+    wait_status(page, r"ready · labval_sts_5cycles\.trc", 90)
+    page.get_by_text("using 70 kg").first.wait_for(timeout=10_000)
+    page.get_by_text("Notes on this recording").wait_for(timeout=10_000)
+    page.get_by_text(re.compile(r"scaling was not trusted|scaling trusted")).first.wait_for(timeout=10_000)
+    assert text_input(page, "Open").first.input_value() == "upload: labval_sts_5cycles.trc"
+    page.get_by_text("frame 0 /").wait_for(timeout=10_000)
+    page.screenshot(path=shots / "12_upload_real.png")
+    choose(page, "Rise", "rise 1")
+    wait_status(page, r"rise 1 \(--rise 1\)", 90)
+    page.get_by_text(re.compile(r"Rise\s*1\s*of 0-4")).wait_for(timeout=10_000)
+    page.screenshot(path=shots / "13_rise_1.png")
+    assert_no_raw_codes(page, "upload")
+
+    # 10. Open the natural clip again, solve, simulate and save the session (Save as).
+    choose(page, "Open", "sts_natural.c3d")
+    page.get_by_role("button", name="Open", exact=True).click()
+    wait_status(page, r"ready · sts_natural\.c3d", 60)
+    open_tab(page, "IK")
+    page.get_by_role("button", name="Solve clip").click()
+    wait_status(page, r"solved clip", 120)
+    open_tab(page, "Sim")
+    page.get_by_role("button", name="Send to MuJoCo").click()
+    wait_status(page, r"simulated: ", 180)
+    outcome = page.get_by_role("heading", name=outcome_rx).inner_text()
+    open_tab(page, "Session")
+    type_into(text_input(page, "Name").first, SESSION_NAME)
+    page.get_by_role("button", name="Save as").click()
+    wait_status(page, rf"saved sessions/{SESSION_NAME}\.json", 30)
+    assert (ROOT / "sessions" / f"{SESSION_NAME}.json").is_file()
+    page.screenshot(path=shots / "14_saved.png")
+
+    # 11. Reload the page, load the session back, and find the simulation outcome again.
+    page.reload()
+    wait_status(page, r"saved|ready|simulated", 30)
+    open_tab(page, "Session")
+    choose(page, "Saved sessions", f"{SESSION_NAME}.json")
+    page.get_by_role("button", name="Load session").click()
+    wait_status(page, rf"loaded session {SESSION_NAME}\.json", 60)
+    open_tab(page, "Sim")
+    again = page.get_by_role("heading", name=outcome_rx)
+    again.wait_for(timeout=10_000)
+    assert again.inner_text() == outcome
+    open_tab(page, "IK")
+    assert "Solve frame at frame" not in page_text(page)
+    page.screenshot(path=shots / "15_session_loaded.png")
+
+    # 12. A session whose sidecar holds NaN joints: Send to MuJoCo shows an error, the server lives.
+    open_tab(page, "Session")
+    choose(page, "Saved sessions", f"{NAN_SESSION}.json")
+    page.get_by_role("button", name="Load session").click()
+    wait_status(page, rf"loaded session {NAN_SESSION}\.json", 60)
+    open_tab(page, "Sim")
+    page.get_by_role("button", name="Send to MuJoCo").click()
+    text = wait_status(page, r"cannot send to MuJoCo", 30)
+    assert "joints_rad at frame 10" in text, text
+    page.get_by_text("Cannot send to MuJoCo").first.wait_for(timeout=10_000)  # the notification
+    page.screenshot(path=shots / "16_nan_session_refused.png")
+    set_number(page, "Frame", 12)  # the page still answers
+    page.get_by_text("frame 12 /").wait_for(timeout=10_000)
+
+    # 13. Re-run identification to completion: no tracked file changes.
+    before = tracked_status()
+    open_tab(page, "Robot")
+    page.get_by_role("button", name="Re-run identification").click()
+    wait_status(page, r"identification finished", 240)
+    page.get_by_text("Identification finished").first.wait_for(timeout=10_000)
+    assert tracked_status() == before, tracked_status()
+    page.screenshot(path=shots / "17_identified.png")
+    assert_no_raw_codes(page, "end")
+
+
+
 def test_studio_end_to_end(studio_url, shots):
     from playwright.sync_api import sync_playwright
 
@@ -190,104 +492,12 @@ def test_studio_end_to_end(studio_url, shots):
         page = browser.new_page(viewport={"width": 1500, "height": 950})
         errors: list[str] = []
         page.on("pageerror", lambda e: errors.append(str(e)))
-
-        # 1. The page opens and the default clip is ready.
-        t0 = time.monotonic()
-        page.goto(studio_url)
-        wait_status(page, r"ready", 30)
-        print(f"page ready after {time.monotonic() - t0:.2f} s")
-        page.screenshot(path=shots / "01_loaded.png")
-
-        # 2. Scrub the timeline.
-        set_number(page, "Frame", 40)
-        page.get_by_text("frame 40 /").wait_for(timeout=10_000)
-        page.screenshot(path=shots / "02_timeline.png")
-
-        # A second tab on the same server sees the same session, at the same frame.
-        other = browser.new_page(viewport={"width": 1200, "height": 800})
-        other.goto(studio_url)
-        other.get_by_text("frame 40 /").wait_for(timeout=20_000)
-        other.screenshot(path=shots / "02b_second_tab.png")
-        other.close()
-
-        # 3. This frame becomes the sitting frame.
-        open_tab(page, "Align")
-        page.get_by_role("button", name="Use current frame as sitting frame").click()
-        wait_status(page, r"set sitting frame: alignment rebuilt")
-        page.get_by_text(re.compile(r"Sitting frame\s*40\s*\(chosen\)")).wait_for(timeout=10_000)
-        page.screenshot(path=shots / "03_sitting_frame.png")
-
-        # 4. A weight change re-solves the frame live and reports it.
-        open_tab(page, "IK")
-        set_number(page, "Arms", 2.5)
-        text = wait_status(page, r"arms weight at frame 40")
-        assert re.search(r"marker RMS", text), text
-        page.screenshot(path=shots / "04_weight.png")
-
-        # 5. Solve the clip.
-        page.get_by_role("button", name="Solve clip").click()
-        wait_status(page, r"solved clip: \d+ frames", 120)
-        page.screenshot(path=shots / "05_solved.png")
-
-        # 6. Send it to MuJoCo: the outcome appears and the plots hold the simulated COM.
-        open_tab(page, "Sim")
-        page.get_by_role("button", name="Send to MuJoCo").click()
-        wait_status(page, r"simulated: (stood_up|fell|did not stand up)", 180)
-        verdict = page.get_by_role("heading", name=re.compile(r"^(stood_up|fell|did not stand up)"))
-        verdict.wait_for(timeout=10_000)
-        t_plot = time.monotonic()
-        while plot_pixels(page, (37, 99, 235)) < 50:  # the simulated COM series (#2563eb)
-            assert time.monotonic() - t_plot < 15, "the COM plot never showed the simulated COM"
-            page.wait_for_timeout(200)
-        page.screenshot(path=shots / "06_simulated.png")
-        outcome = verdict.inner_text()
-
-        # 7. Save the session (Save as, under sessions/).
-        open_tab(page, "Session")
-        type_into(text_input(page, "Name").first, SESSION_NAME)
-        page.get_by_role("button", name="Save as").click()
-        wait_status(page, rf"saved sessions/{SESSION_NAME}\.json", 30)
-        assert (ROOT / "sessions" / f"{SESSION_NAME}.json").is_file()
-        page.screenshot(path=shots / "07_saved.png")
-
-        # 8. Reload the page, load the session back, and find the simulation outcome again.
-        page.reload()
-        wait_status(page, r"saved|ready", 30)
-        open_tab(page, "Session")
-        choose(page, "Saved sessions", f"{SESSION_NAME}.json")
-        page.get_by_role("button", name="Load session").click()
-        wait_status(page, rf"loaded session {SESSION_NAME}\.json", 60)
-        open_tab(page, "Sim")
-        again = page.get_by_role("heading", name=re.compile(r"^(stood_up|fell|did not stand up)"))
-        again.wait_for(timeout=10_000)
-        assert again.inner_text() == outcome
-        open_tab(page, "Align")
-        page.get_by_text(re.compile(r"Sitting frame\s*40\s*\(chosen\)")).wait_for(timeout=10_000)
-        page.screenshot(path=shots / "08_session_loaded.png")
-
-        # 9. A session whose sidecar holds NaN joints: Send to MuJoCo shows an error, the server lives.
-        open_tab(page, "Session")
-        choose(page, "Saved sessions", f"{NAN_SESSION}.json")
-        page.get_by_role("button", name="Load session").click()
-        wait_status(page, rf"loaded session {NAN_SESSION}\.json", 60)
-        open_tab(page, "Sim")
-        page.get_by_role("button", name="Send to MuJoCo").click()
-        text = wait_status(page, r"cannot send to MuJoCo", 30)
-        assert "joints_rad at frame 10" in text, text
-        page.get_by_text("Cannot send to MuJoCo").first.wait_for(timeout=10_000)  # the notification
-        page.screenshot(path=shots / "09_nan_session_refused.png")
-        set_number(page, "Frame", 12)  # the page still answers
-        page.get_by_text("frame 12 /").wait_for(timeout=10_000)
-
-        # 10. Re-run identification: the IK gets the new model, and no tracked file changes.
-        before = tracked_status()
-        open_tab(page, "Robot")
-        page.get_by_role("button", name="Re-run identification").click()
-        wait_status(page, r"identification finished", 240)
-        page.get_by_text("Identification finished").first.wait_for(timeout=10_000)
-        assert tracked_status() == before, tracked_status()
-        page.screenshot(path=shots / "10_identified.png")
-
+        try:
+            walk(browser, page, shots, studio_url)
+        except BaseException:
+            page.screenshot(path=shots / "failed.png")
+            print(page_text(page)[:4000])
+            raise
         assert not errors, f"page errors: {errors}"
         browser.close()
     print(f"browser test took {time.monotonic() - t_start:.1f} s")

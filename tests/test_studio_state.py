@@ -559,3 +559,15 @@ def test_the_compare_view_runs_all_three_arms_for_the_natural_clip(loaded):
     view = loaded.frame_view()
     assert set(view.compare) == {"identified", "cad", "markers"}
     print(f"compare: {elapsed:.1f} s")
+
+
+def test_clearing_a_marker_override_removes_it():
+    state = StudioState()
+    state.load_clip(DEFAULT_CLIP)
+    label = state.clip.labels[0]
+    state.set_weight("head", 2.0)
+    state.set_weight(label, 3.0)
+    assert state.ik_settings.marker_weights == {label: 3.0}
+    state.clear_marker_weight(label)
+    assert label not in state.ik_settings.marker_weights
+    assert label not in state.retargeter.settings.marker_weights

@@ -74,6 +74,6 @@ class ComparePanel:
             outcome = f"**{o.headline}**" + (f": {o.details[0]}" if o and o.details else "") if o else \
                 f"not run: {a.error}"
             rows.append(f"| {a.label} ({ARM_COLOUR_NAME.get(name, '')}) | {plan} | {outcome} |")
-        took = f"  \n_Computed in {self.elapsed_s:.1f} s. Scrub or Play the timeline to watch all three._" \
+        took = f"\n\n_Computed in {self.elapsed_s:.1f} s. Scrub or Play the timeline to watch all three._" \
             if self.elapsed_s is not None else ""
         self.table.content = "\n".join(rows) + took

@@ -97,6 +97,7 @@ class IKPanel:
 
         self.app.guarded(action, run, client)
         self._refresh_overrides()
+        self._refresh_verdict()  # a weight or COM-mode change makes the last Solve clip stale
 
     def _show_report(self, action: str, report: Any) -> None:
         if report is None:
