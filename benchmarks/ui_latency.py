@@ -40,6 +40,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 CHROMIUM_ARGS = ["--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--no-sandbox"]
 ROBOT_NODE = b"/robot/base/"
+WEIGHT_FRAME = 150  # natural clip: after seat-off (frame 100), mid-rise
 
 
 def free_port() -> int:
@@ -150,6 +151,14 @@ def _drive(page, port: int, steps: int, t_process_start: float) -> dict:
         }""", 30)
         out["idle_round_trip_ms"] = {"median": statistics.median(rtt), "p90": percentile(rtt, 0.9),
                                      "max": max(rtt), "n": len(rtt)}
+        # A frame after seat-off: on the seat the pose is the seated pass's whatever the weights.
+        frame_box = page.locator("xpath=//label[normalize-space(text())='Frame']/ancestor::div"
+                                 "[contains(@class,'mantine-Flex-root')][1]//input[contains(@class,'NumberInput-input')]").first
+        frame_box.click()
+        frame_box.press("Control+a")
+        frame_box.type(str(WEIGHT_FRAME), delay=20)
+        frame_box.press("Enter")
+        page.get_by_text(f"frame {WEIGHT_FRAME} /").wait_for(timeout=10_000)
         page.get_by_role("tab", name="IK").click()
         page.wait_for_timeout(300)
         thumb = page.locator("xpath=//label[normalize-space(text())='Arms']/ancestor::div"

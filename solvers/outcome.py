@@ -101,14 +101,15 @@ def cop_lines(s: Mapping[str, Any]) -> list[str]:
     out = []
     frac = s.get("cop_inside_1cm_fraction")
     if isinstance(frac, (int, float)):
-        out.append(f"foot COP at least 1 cm inside the feet for {100 * frac:.0f} % of the stance")
+        out.append(f"standing phase: the foot COP was at least 1 cm inside the feet {100 * frac:.0f} % "
+                   "of the time")
     m = s.get("min_margin_m")
     if isinstance(m, (int, float)):
         if m <= 0.001:
-            out.append("the foot COP reached the edge of the feet at least once after seat-off "
-                       "(the feet were about to roll)")
+            out.append("from seat-off on (the seat release included) the foot COP touched the edge of "
+                       "the feet at least once: the feet were about to roll")
         else:
-            out.append(f"the foot COP stayed at least {100 * m:.1f} cm inside the feet after seat-off")
+            out.append(f"from seat-off on the foot COP stayed at least {100 * m:.1f} cm inside the feet")
     return out
 
 

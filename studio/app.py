@@ -32,8 +32,8 @@ log = logging.getLogger(__name__)
 BRAND = (30, 64, 175)
 # The human stands at +gap, the plan at 0 and the simulated robot at -gap (y, m).
 DEFAULT_GAP_M = 1.0
-CAMERA_POSITION = (2.55, -0.55, 1.35)
-CAMERA_LOOK_AT = (-0.15, 0.0, 0.7)
+CAMERA_POSITION = (2.75, -1.0, 1.4)
+CAMERA_LOOK_AT = (-0.15, -0.1, 0.7)
 
 SCENE_LEGEND = """\
 **Scene legend**
@@ -61,6 +61,9 @@ class Studio:
             raise InputError(f"--port {port}: already in use on {host}; pick another with --port")
         self.server.gui.configure_theme(control_width="large", brand_color=BRAND, show_share_button=False)
         self.server.gui.main_panel.dock_right()
+        # Shadow maps of five robots and their chairs cost seconds on a software renderer before
+        # the first frame; the grid and the chairs carry the depth cues.
+        self.server.scene.configure_default_lights(True, cast_shadow=False)
         # Front-left, slightly above, close enough that the human, the planned robot and the
         # simulated robot beside it fill the view.
         cam = self.server.initial_camera

@@ -46,11 +46,24 @@ class ComparePanel:
                 return
             self.elapsed_s = time.monotonic() - t0
             self.app.timeline.reset_range(keep_frame=True)
+            self._frame_all()
             outcomes = "; ".join(f"{a.label}: {self._headline(a).lower()}" for a in result.values())
             self.app.set_status(f"compared in {self.elapsed_s:.1f} s · {outcomes}")
             self.app.notify(None, "Compare finished", outcomes, "ok")
 
         self.app.run_job("Comparing", self.app.state.compare, client, done)
+
+    def _frame_all(self) -> None:
+        """Pull every tab's camera back so the human, the plan and the three arms are all in view."""
+        gap = self.app.scene.gap_m
+        centre_y = -gap  # from the human at +gap to the last arm at -3 gap
+        for client in list(self.app.server.get_clients().values()):
+            try:
+                with client.atomic():
+                    client.camera.look_at = (-0.1, centre_y, 0.65)
+                    client.camera.position = (4.3, centre_y - 1.6, 1.9)
+            except Exception:  # noqa: BLE001 - a tab that just closed
+                continue
 
     @staticmethod
     def _headline(arm: Any) -> str:
