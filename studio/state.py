@@ -584,6 +584,11 @@ class StudioState:
             self._mark_trajectory_stale()
             r = self._ready_retargeter()
             r.set_com_mode(mode)
+            # Frames solved under the old mode hold a COM far from the new target: warm-starting
+            # from them made the hard COM infeasible. Re-solve from the start (once, ~0.1 s).
+            solved = getattr(r, "solved", None)
+            if solved is not None:
+                solved[:] = False
             self._warm_up(r, self.ik_frame)
             self.last_report = r.solve_frame(self.ik_frame)
             return self.last_report

@@ -571,3 +571,23 @@ def test_clearing_a_marker_override_removes_it():
     state.clear_marker_weight(label)
     assert label not in state.ik_settings.marker_weights
     assert label not in state.retargeter.settings.marker_weights
+
+
+def test_a_crop_that_starts_at_seat_off_says_so_with_its_scale_and_chair(real_data):
+    state = StudioState()
+    state.load_clip(real_data / "vaila_sts_rise.c3d")
+    notes = " | ".join(state.clip_notes)
+    assert "seat-off detected at 0.00 s" in notes
+    assert "scale is 1.91" in notes  # a child's recording: implausible for this robot
+    assert "chair scaled to the robot" in notes  # the chair-height clamp, logged by the retarget
+    assert "not trusted" in state.human_note()
+
+
+def test_a_com_mode_change_mid_rise_is_solved_warm_from_the_start():
+    state = StudioState()
+    state.load_clip(DEFAULT_CLIP)
+    state.set_com_mode("off")
+    state.set_frame(180)
+    state.solve_frame()
+    report = state.set_com_mode("3d")
+    assert not report.flagged, report.message

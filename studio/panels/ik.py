@@ -210,7 +210,10 @@ class IKPanel:
         from studio.panels.simulation import y_range
 
         data = (x, zx, np.asarray(t.com_planned_m[:, 0], float), heel, toe)
-        self.zmp_plot.scales = y_range(data[1:])
+        from studio.panels.simulation import x_range
+
+        # An explicit x range: after the expand button uPlot kept the auto range of older data.
+        self.zmp_plot.scales = {**y_range(data[1:]), "x": x_range(x)}
         self.zmp_plot.data = data
         self.stability.content = self._stability_text()
 
