@@ -68,6 +68,11 @@ def sha(path: Path) -> str:
 # Round trip: re-read the file, replay FK, land on the original body positions
 
 
+def frames_at(traj, fps: float) -> int:
+    """Frames of a resampling to ``fps``: every 1/fps from the first time stamp, none past the last."""
+    return int(math.floor((traj.time_s[-1] - traj.time_s[0]) * fps + 1e-9)) + 1
+
+
 @pytest.mark.parametrize("fmt", TRACKERS)
 def test_round_trip_replays_fk_to_the_original_bodies_within_1mm(fmt: str, example, kin, tmp_path: Path) -> None:
     traj, robot = example
@@ -143,7 +148,7 @@ def test_gmr_pickle_loads_with_plain_pickle_and_numpy_only(example, kin, tmp_pat
     assert got["mods"] == []
     assert got["keys"] == sorted(["fps", "root_pos", "root_rot", "dof_pos", "local_body_pos", "link_body_list"])
     assert got["fps"] == 30
-    t, n, b = 90, kin.n_joints, len(kin.body_names)
+    t, n, b = frames_at(example[0], 30), kin.n_joints, len(kin.body_names)
     assert got["shapes"] == {"root_pos": [t, 3], "root_rot": [t, 4], "dof_pos": [t, n], "local_body_pos": [t, b, 3]}
     assert got["links"] == b
 
@@ -156,7 +161,7 @@ def test_beyondmimic_csv_has_7_plus_n_columns_no_header_and_robot_joint_order(ex
     rows = [line.split(",") for line in lines]
     assert {len(r) for r in rows} == {7 + kin.n_joints} and result.columns == 7 + kin.n_joints
     table = np.array(rows, float)  # the first line is numbers too: no header
-    assert table.shape == (150, 7 + kin.n_joints)
+    assert table.shape == (frames_at(traj, 50), 7 + kin.n_joints)
     np.testing.assert_allclose(np.linalg.norm(table[:, 3:7], axis=1), 1.0, atol=1e-12)
     # qw is the last quaternion column: compare with the trajectory's wxyz w.
     np.testing.assert_allclose(np.abs(table[:, 6]), np.abs(traj.base_quat_wxyz[::2, 0]), atol=1e-12)
@@ -189,11 +194,11 @@ def test_a_trajectory_without_every_robot_joint_is_refused(example, tmp_path: Pa
 
 def test_resampling_frame_counts_and_unit_quaternions(example) -> None:
     traj, _ = example
-    assert traj.n_frames == 300
+    assert np.allclose(np.diff(traj.time_s), 0.01)  # the example is at 100 Hz
     at50 = E.resample(traj, 50)
     at30 = E.resample(traj, 30)
-    assert at50.n_frames == 150  # (300 - 1) / 2 + 1: 0 .. 2.98 s
-    assert at30.n_frames == 90  # 2.99 s * 30 = 89.7: 0 .. 2.9667 s
+    assert at50.n_frames == (traj.n_frames - 1) // 2 + 1  # every other frame, the first included
+    assert at30.n_frames == math.floor((traj.n_frames - 1) / 100 * 30 + 1e-9) + 1
     first201 = copy_of(traj, **{k: getattr(traj, k)[:201] for k in
                                 ("time_s", "joints_rad", "base_pos_m", "base_quat_wxyz", "com_planned_m",
                                  "com_ik_m", "flagged", "zmp_m", "com_human_m")})
@@ -209,7 +214,8 @@ def test_resampling_follows_the_time_stamps_of_a_slowed_plan(example) -> None:
     traj, _ = example
     slow = copy_of(traj, time_s=traj.time_s * 1.5)  # the plan played 1.5x slower
     m = E.resample(slow, 50)
-    assert m.n_frames == math.floor(2.99 * 1.5 * 50) + 1  # 225, not the 150 of frame / clip rate
+    # On the slowed clock, not frame / clip rate.
+    assert m.n_frames == math.floor((traj.time_s[-1] - traj.time_s[0]) * 1.5 * 50 + 1e-9) + 1
     k = traj.joint_names.index("l_knee")
     np.testing.assert_allclose(m.joints_rad[:, k], np.interp(m.time_s, slow.time_s, traj.joints_rad[:, k]),
                                atol=1e-12)
@@ -253,7 +259,7 @@ def test_mjlab_velocities_of_a_known_motion(example, kin, tmp_path: Path) -> Non
     d = E.read_mjlab(out).extra
     assert d["fps"].tolist() == [50]
     assert list(d["joint_names"]) == list(kin.joint_names) and list(d["body_names"]) == list(kin.body_names)
-    T, B = 150, len(kin.body_names)
+    T, B = frames_at(moving, 50), len(kin.body_names)
     assert d["body_quat_w"].shape == (T, B, 4) and d["body_ang_vel_w"].shape == (T, B, 3)
     np.testing.assert_allclose(d["joint_vel"], 0.0, atol=1e-12)
     np.testing.assert_allclose(d["body_lin_vel_w"][:, 0], np.tile(speed, (T, 1)), atol=1e-9)
@@ -306,7 +312,11 @@ def test_fk_of_a_two_link_urdf_matches_geometry(tmp_path: Path) -> None:
 def test_cli_exports_every_format_and_leaves_the_example_unchanged(tmp_path: Path, capsys) -> None:
     npz = EXAMPLE.with_suffix(".npz")
     before = (sha(EXAMPLE), sha(npz), sorted(p.name for p in EXAMPLE.parent.iterdir()))
-    for fmt, fps, frames in (("gmr", "30", 90), ("beyondmimic", "50", 150), ("mjlab", None, 150)):
+    from solvers.session import load_session
+
+    traj = load_session(EXAMPLE).trajectory
+    for fmt, fps, frames in (("gmr", "30", frames_at(traj, 30)), ("beyondmimic", "50", frames_at(traj, 50)),
+                             ("mjlab", None, frames_at(traj, 50))):
         out = tmp_path / f"motion_{fmt}"
         argv = ["export", str(EXAMPLE), "--format", fmt, "--out", str(out), "--json"]
         assert main(argv + (["--fps", fps] if fps else [])) == 0
@@ -362,7 +372,10 @@ def test_help_states_the_quaternion_order_of_every_format(capsys) -> None:
 def test_csv_at_a_requested_fps_is_resampled_and_pkl_means_gmr(tmp_path: Path, capsys) -> None:
     out = tmp_path / "m.csv"
     assert main(["export", str(EXAMPLE), "--fps", "50", "--out", str(out), "--json"]) == 0
-    assert json.loads(capsys.readouterr().out.splitlines()[-1])["frames"] == 150
+    from solvers.session import load_session
+
+    frames = frames_at(load_session(EXAMPLE).trajectory, 50)
+    assert json.loads(capsys.readouterr().out.splitlines()[-1])["frames"] == frames
     table = np.loadtxt(out, delimiter=",", skiprows=1)
     np.testing.assert_allclose(np.diff(table[:, 0]), 0.02, atol=1e-12)
     np.testing.assert_allclose(np.linalg.norm(table[:, 4:8], axis=1), 1.0, atol=1e-12)
