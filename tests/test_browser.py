@@ -212,6 +212,18 @@ def orange_pixels(path: Path) -> int:
     return int(np.sum((r > 150) & (r - g > 45) & (g - b > 35) & (g > 60)))
 
 
+def uplot_x_max(page, series_label: str) -> float:
+    """The x-axis maximum of the in-panel plot that has a series called ``series_label``."""
+    value = page.evaluate(
+        """(label) => {
+            const tps = Object.values((window.__viserTestpoints || {}).uplots || {});
+            const t = tps.find(t => t.chart.series.some(s => s.label === label));
+            return t ? t.chart.scales.x.max : null;
+        }""", series_label)
+    assert value is not None, f"no plot with a {series_label!r} series"
+    return float(value)
+
+
 def folder(page, title: str, inside: str | None = None) -> None:
     """Click a GUI folder's title to open (or close) it; with ``inside``, until that text shows."""
     for _ in range(4):
@@ -353,6 +365,21 @@ def walk(browser, page, shots: Path, studio_url: str) -> None:
         assert page.get_by_text(legend, exact=True).count() > 0, legend
     assert "✓ done: 3. Send to MuJoCo" in page_text(page)
     page.screenshot(path=shots / "07_simulated.png")
+
+    # The plot's expand button: the big copy opens, and the in-panel plot keeps the whole run.
+    sim_end = float(re.search(r"of (\d+\.\d+) s", timeline_text(page)).group(1))
+    x_max = uplot_x_max(page, "simulated COM")
+    assert x_max >= sim_end - 0.05, (x_max, sim_end)
+    container = page.locator(".uplot-container:visible").first
+    container.hover()
+    container.locator("button.mantine-ActionIcon-root").first.click()
+    page.get_by_role("dialog").wait_for(timeout=10_000)
+    page.wait_for_timeout(500)
+    page.screenshot(path=shots / "07b_plot_expanded.png")
+    page.keyboard.press("Escape")
+    page.get_by_role("dialog").wait_for(state="detached", timeout=10_000)
+    page.wait_for_timeout(300)
+    assert uplot_x_max(page, "simulated COM") == pytest.approx(x_max), "the in-panel plot lost its range"
     assert_no_raw_codes(page, "simulated")
 
     # The simulated robot plays on past the clip's end, solid orange, and the toggle hides it.
