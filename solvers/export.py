@@ -493,7 +493,7 @@ def read_mjlab(path: Path) -> TrackerMotion:
 def trajectory_table(motion: Motion | RobotTrajectory) -> tuple[list[str], np.ndarray]:
     """Column names and the (T, 8 + J) table: time, base position, base quaternion wxyz, joints."""
     n = int(np.asarray(motion.time_s).shape[0])
-    names = list(BASE_COLUMNS) + list(motion.joint_names)
+    names = list(BASE_COLUMNS) + [f"{j}_rad" for j in motion.joint_names]  # units in every name
     table = np.column_stack([
         np.asarray(motion.time_s, float),
         np.asarray(motion.base_pos_m, float),

@@ -75,7 +75,7 @@ def test_export_csv_has_named_columns_at_clip_rate(saved_session: Path, tmp_path
     with out.open() as f:
         rows = list(csv.reader(f))
     assert rows[0] == ["time_s", "base_x_m", "base_y_m", "base_z_m", "base_qw", "base_qx", "base_qy", "base_qz",
-                       *traj.joint_names]
+                       *(f"{j}_rad" for j in traj.joint_names)]
     table = np.array(rows[1:], float)
     assert table.shape == (traj.n_frames, 8 + len(traj.joint_names))
     # %.17g: the export is exact, not rounded.
@@ -91,7 +91,7 @@ def test_export_npz_has_named_columns(saved_session: Path, tmp_path: Path, capsy
     traj = fake_trajectory()
     with np.load(out) as npz:
         np.testing.assert_array_equal(npz["base_qw"], traj.base_quat_wxyz[:, 0])
-        np.testing.assert_array_equal(npz["l_knee"], traj.joint("l_knee"))
+        np.testing.assert_array_equal(npz["l_knee_rad"], traj.joint("l_knee"))
         assert list(npz["columns"])[:2] == ["time_s", "base_x_m"]
 
 

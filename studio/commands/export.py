@@ -10,7 +10,7 @@ from studio.cli import add_json_flag
 
 FORMAT_HELP = """formats (quaternion order in brackets):
   csv          named columns: time_s, base x y z (m, world), base qw qx qy qz [wxyz], one column per
-               joint (rad); clip frames unless --fps is given
+               joint named <joint>_rad; clip frames unless --fps is given
   npz          the same columns as named arrays, plus 'table', 'columns' and 'joint_names' [wxyz]
   gmr          GMR motion pickle (a dict, numpy arrays only): fps, root_pos (T,3) m, root_rot (T,4)
                [xyzw], dof_pos (T,n) rad, local_body_pos (T,B,3) m (FK with the root at the origin,
