@@ -54,6 +54,7 @@ SIM_ROBOT_RGB = (0.96, 0.55, 0.10)
 # The compare view's robots, coloured as in the plots (identified blue, CAD orange, markers purple).
 ARM_RGB = {"identified": (0.15, 0.39, 0.92), "cad": (0.98, 0.45, 0.09), "markers": (0.55, 0.36, 0.96)}
 LABEL_HEIGHT_M = 1.85
+LABEL_STAGGER_M = 0.15  # neighbours' labels alternate in height so long ones do not overlap
 SIM_PLACES = ("beside", "overlaid", "hidden")
 
 
@@ -78,7 +79,7 @@ class SceneView:
         self.ghost_base = self.scene.add_frame("/sim/base", show_axes=False)
         self.ghost: ViserUrdf | None = None
         self.sim_chair = self._add_chair("/sim/chair", posture)
-        self.sim_label = self.scene.add_label("/sim/label", "simulated (MuJoCo)",
+        self.sim_label = self.scene.add_label("/sim/label", "MuJoCo",
                                               position=(0.0, 0.0, LABEL_HEIGHT_M))
         self.compare_roots: dict[str, viser.FrameHandle] = {}
         self.compare_bases: dict[str, viser.FrameHandle] = {}
@@ -87,10 +88,10 @@ class SceneView:
         self.show_compare = True
         self._urdf_path = urdf_path
         self.human_root = self.scene.add_frame("/human", show_axes=False)
-        self.human_label = self.scene.add_label("/human/label", "human (markers, skeleton, COM)",
+        self.human_label = self.scene.add_label("/human/label", "human",
                                                 position=(0.0, 0.0, LABEL_HEIGHT_M))
-        self.robot_label = self.scene.add_label("/labels/robot", "planned robot (IK)",
-                                                position=(0.0, 0.0, LABEL_HEIGHT_M))
+        self.robot_label = self.scene.add_label("/labels/robot", "planned (IK)",
+                                                position=(0.0, 0.0, LABEL_HEIGHT_M + LABEL_STAGGER_M))
         self._build_dynamic()
         self.set_layout("side", self.gap_m)
 
@@ -172,8 +173,9 @@ class SceneView:
         for part in self.sim_chair:
             part.visible = beside
         self.sim_label.position = (0.0, 0.0, LABEL_HEIGHT_M + (0.0 if beside else -0.12))
-        for k, root in enumerate(self.compare_roots.values()):
+        for k, (name, root) in enumerate(self.compare_roots.items()):
             root.position = (0.0, -(k + 1) * self.gap_m, 0.0)
+            self.compare_labels[name].position = (0.0, 0.0, LABEL_HEIGHT_M + (k % 2) * LABEL_STAGGER_M)
 
     def set_robot_urdf(self, urdf_path: Path) -> None:
         """Swap the drawn model (e.g. the identified URDF after an identification run)."""

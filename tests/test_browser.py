@@ -327,10 +327,9 @@ def walk(browser, page, shots: Path, studio_url: str) -> None:
     wait_status(page, r"COM mode at frame")
     page.get_by_role("button", name="Solve clip").click()
     wait_status(page, r"solved clip: \d+ frames", 120)
-    page.get_by_text(re.compile(r"No COM plan \(markers only\)")).first.wait_for(timeout=10_000)
-    text = page_text(page)
-    assert "likely to stand" not in text
-    assert "luck, not the plan" in text, text
+    page.get_by_role("heading", name=re.compile(r"No COM plan \(markers only\)")).wait_for(timeout=10_000)
+    page.get_by_text(re.compile("luck, not the plan")).first.wait_for(timeout=10_000)
+    assert "likely to stand" not in page_text(page)
     page.screenshot(path=shots / "05_com_off_preview.png")
     choose(page, "COM mode", "3d")
     wait_status(page, r"COM mode at frame")

@@ -14,6 +14,7 @@ from studio.words import capitalised
 if TYPE_CHECKING:
     from studio.app import Studio
 
+SHORT = {"identified": "identified", "cad": "CAD", "markers": "markers only"}
 ARM_COLOUR_NAME = {"identified": "blue", "cad": "orange", "markers": "purple"}
 
 
@@ -35,8 +36,28 @@ class ComparePanel:
         self.show.on_update(lambda e: self._show())
 
     def _show(self) -> None:
-        self.app.scene.set_show_compare(bool(self.show.value))
+        show = bool(self.show.value)
+        self.app.scene.set_show_compare(show)
         self.app.redraw()
+        state = self.app.state
+        if show and state.compare_arms and state.compare_generation == state.generation:
+            self._frame_all()
+        else:
+            self._frame_default()
+
+    def _frame_default(self) -> None:
+        from studio.app import CAMERA_LOOK_AT, CAMERA_POSITION
+
+        self._set_cameras(CAMERA_LOOK_AT, CAMERA_POSITION)
+
+    def _set_cameras(self, look_at: tuple[float, float, float], position: tuple[float, float, float]) -> None:
+        for client in list(self.app.server.get_clients().values()):
+            try:
+                with client.atomic():
+                    client.camera.look_at = look_at
+                    client.camera.position = position
+            except Exception:  # noqa: BLE001 - a tab that just closed
+                continue
 
     def _compare(self, client: viser.ClientHandle | None) -> None:
         t0 = time.monotonic()
@@ -55,15 +76,8 @@ class ComparePanel:
 
     def _frame_all(self) -> None:
         """Pull every tab's camera back so the human, the plan and the three arms are all in view."""
-        gap = self.app.scene.gap_m
-        centre_y = -gap  # from the human at +gap to the last arm at -3 gap
-        for client in list(self.app.server.get_clients().values()):
-            try:
-                with client.atomic():
-                    client.camera.look_at = (-0.1, centre_y, 0.65)
-                    client.camera.position = (4.3, centre_y - 1.6, 1.9)
-            except Exception:  # noqa: BLE001 - a tab that just closed
-                continue
+        centre_y = -self.app.scene.gap_m  # from the human at +gap to the last arm at -3 gap
+        self._set_cameras((-0.1, centre_y, 0.65), (4.3, centre_y - 1.6, 1.9))
 
     @staticmethod
     def _headline(arm: Any) -> str:
@@ -74,7 +88,7 @@ class ComparePanel:
     def refresh(self) -> None:
         state = self.app.state
         arms = state.compare_arms if state.compare_generation == state.generation else {}
-        self.app.scene.set_compare({n: f"{a.label}: {self._headline(a)}" for n, a in arms.items()})
+        self.app.scene.set_compare({n: f"{SHORT[n]}: {self._headline(a)}" for n, a in arms.items()})
         if not arms:
             self.table.content = "_not compared yet (or the clip or alignment changed since)_"
             return

@@ -95,13 +95,13 @@ class SimulationPanel:
         tr, s = state.sim_traces, state.sim_summary
         if not tr or "time_s" not in tr:
             self.outcome.content = "_not simulated yet: solve the clip in the IK tab, then Send to MuJoCo_"
-            self.app.scene.set_sim_label("simulated (MuJoCo)")
+            self.app.scene.set_sim_label("MuJoCo")
             return
         o = sim_outcome(s, tr)
         self.outcome.content = (f"### {o.headline}\n" + "".join(f"- {d}\n" for d in o.details) +
                                 f"\nIK mass model: {state.ik_settings.mass_model} · simulated "
                                 f"{float((s or {}).get('duration_s') or 0):.2f} s on the true robot")
-        self.app.scene.set_sim_label(f"simulated (MuJoCo): {o.headline}")
+        self.app.scene.set_sim_label(f"MuJoCo: {o.headline}")
         t = np.asarray(tr["time_s"], float)
 
         def x_of(key: str) -> np.ndarray:
