@@ -11,8 +11,6 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from solvers.simulation import AFTER_FALL_S, FALL_MIN_BASE_HEIGHT_M, FALL_TILT_RAD
-
 ON_CHAIR = "still on or leaning on the chair"
 
 
@@ -39,6 +37,9 @@ def _tilt_and_lean(quat_wxyz: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 def fall_time_and_direction(traces: Mapping[str, Any], duration_s: float | None
                             ) -> tuple[float | None, str | None]:
     """When the replayed base first went out of bounds, and whether it went forwards or backwards."""
+    # Imported here: solvers.simulation loads MuJoCo, which the studio's start-up does not need.
+    from solvers.simulation import AFTER_FALL_S, FALL_MIN_BASE_HEIGHT_M, FALL_TILT_RAD
+
     t = traces.get("replay_time_s")
     quat = traces.get("replay_base_quat_wxyz")
     pos = traces.get("replay_base_pos_m")
