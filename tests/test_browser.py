@@ -224,14 +224,17 @@ def uplot_x_max(page, series_label: str) -> float:
     return float(value)
 
 
-def folder(page, title: str, inside: str | None = None) -> None:
-    """Click a GUI folder's title to open (or close) it; with ``inside``, until that text shows."""
+def folder(page, title: str, inside: str | None = None, open_: bool = True) -> None:
+    """Click a GUI folder's title to open (or close) it; with ``inside``, until that text is shown
+    (or hidden): the folder animates, so one click's effect is checked before another."""
     for _ in range(4):
-        page.get_by_text(title, exact=True).first.click()
-        page.wait_for_timeout(400)
-        if inside is None or page.get_by_text(inside).first.is_visible():
+        if inside is not None and page.get_by_text(inside).first.is_visible() == open_:
             return
-    raise AssertionError(f"folder {title!r} never showed {inside!r}")
+        page.get_by_text(title, exact=True).first.click()
+        page.wait_for_timeout(600)
+        if inside is None:
+            return
+    raise AssertionError(f"folder {title!r} never {'showed' if open_ else 'hid'} {inside!r}")
 
 
 def timeline_text(page) -> str:
@@ -250,7 +253,7 @@ def walk(browser, page, shots: Path, studio_url: str) -> None:
     folder(page, "Legend", inside="the MuJoCo simulation, beside it on its own chair")
     assert "red bar" in page_text(page) and "light-blue diamonds" in page_text(page)
     page.screenshot(path=shots / "01_loaded_guide_legend.png")
-    folder(page, "Legend")
+    folder(page, "Legend", inside="the MuJoCo simulation, beside it on its own chair", open_=False)
     assert_no_raw_codes(page, "loaded")
 
     # 2. The timeline: scrub, jump to seat-off, play at 2x, pause.
@@ -314,7 +317,7 @@ def walk(browser, page, shots: Path, studio_url: str) -> None:
     page.get_by_text(f"{first_marker} = 3").wait_for(timeout=10_000)
     page.get_by_role("button", name="Clear override").click()
     page.get_by_text("no overrides").wait_for(timeout=10_000)
-    folder(page, "Per-marker override")
+    folder(page, "Per-marker override", inside="Set override", open_=False)
 
     # Step and Solve frame report at the current frame.
     page.get_by_role("button", name="Step").click()
