@@ -28,12 +28,12 @@ def _floats(text: str) -> list[float]:
 def run_rise(args: tuple[str, str | None, int | None, list[float], list[float], list[float]]
              ) -> list[dict]:
     clip_path, mot, rise, scales, gains, delays = args
-    from solvers.clip import load_clip
+    from solvers.human.clip import load_clip
     from solvers.errors import InputError
-    from solvers.retarget import retarget_clip
-    from solvers.robot import load_robot
+    from solvers.retarget.retargeter import retarget_clip
+    from solvers.robot.description import load_robot
     from solvers.settings import SimSettings
-    from solvers.simulation import simulate
+    from solvers.sim.playback import simulate
 
     desc = load_robot("cb")
     clip = load_clip(clip_path, mot_path=mot)

@@ -98,9 +98,9 @@ class Base:
 
 
 def build_base(work: Path) -> Base:
-    from solvers.clip import load_clip
-    from solvers.markerset import known_marker_sets
-    from solvers.trc_io import grf_columns, write_trc
+    from solvers.human.clip import load_clip
+    from solvers.human.markerset import known_marker_sets
+    from solvers.human.readers.trc import grf_columns, write_trc
 
     clip = load_clip(CLIPS[0])
     trc = write_trc(work / "base.trc", clip.labels, clip.markers @ TO_YUP.T, clip.rate_hz).read_bytes()
@@ -282,7 +282,7 @@ def gen_c3d_random(rng, base, folder):
 
 
 def gen_c3d_with_mot(rng, base, folder):
-    from solvers.trc_io import write_mot
+    from solvers.human.readers.trc import write_mot
 
     mot = write_mot(folder / "grf.mot", base.mot_time, base.mot_columns)
     return "c3d", "--mot with a C3D", [_write(folder, "clip.c3d", base.c3d[0]), "--mot", str(mot)]
@@ -389,7 +389,7 @@ def gen_trc_byteflip(rng, base, folder):
 
 def _mot_case(folder: Path, base: Base, time_s: np.ndarray, cols: dict[str, np.ndarray], label: str,
               **kw) -> tuple[str, str, list[str]]:
-    from solvers.trc_io import write_mot
+    from solvers.human.readers.trc import write_mot
 
     trc = _write(folder, "clip.trc", base.trc)
     mot = write_mot(folder / "grf.mot", time_s, cols, **kw)
@@ -424,7 +424,7 @@ def gen_mot(rng, base, folder):
         cols[c][i0:i0 + int(rng.integers(1, n))] = value
         return _mot_case(folder, base, t, cols, f"{op} in {c}")
     if op == "no time":
-        from solvers.trc_io import write_mot
+        from solvers.human.readers.trc import write_mot
 
         trc = _write(folder, "clip.trc", base.trc)
         first = next(iter(cols))
@@ -449,7 +449,7 @@ def gen_mot(rng, base, folder):
 
 
 def gen_mot_text(rng, base, folder):
-    from solvers.trc_io import write_mot
+    from solvers.human.readers.trc import write_mot
 
     trc = _write(folder, "clip.trc", base.trc)
     mot = write_mot(folder / "grf.mot", base.mot_time, base.mot_columns)
@@ -480,7 +480,7 @@ def gen_mot_text(rng, base, folder):
 
 def _special_cases(base: Base, work: Path) -> list[tuple[str, str, str, list[str]]]:
     """(name, kind, label, args) of the non-regular and oversize inputs."""
-    from solvers.trc_io import write_mot
+    from solvers.human.readers.trc import write_mot
 
     out = []
     d = work / "special"

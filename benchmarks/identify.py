@@ -12,8 +12,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from solvers.identification import SensorNoise, run_identification  # noqa: E402
-from solvers.robot import load_robot  # noqa: E402
+from solvers.robot.identification import SensorNoise, run_identification  # noqa: E402
+from solvers.robot.description import load_robot  # noqa: E402
 
 
 def main() -> None:

@@ -16,11 +16,11 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def main() -> None:
-    from solvers.alignment import align
-    from solvers.clip import load_clip
-    from solvers.human_model import estimate_human
-    from solvers.retarget import Retargeter
-    from solvers.robot import load_robot
+    from solvers.retarget.alignment import align
+    from solvers.human.clip import load_clip
+    from solvers.human.segment_model import estimate_human
+    from solvers.retarget.retargeter import Retargeter
+    from solvers.robot.description import load_robot
     from solvers.settings import IKSettings
 
     parser = argparse.ArgumentParser(description=__doc__)

@@ -23,9 +23,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from solvers.robot import PROJECT_ROOT, load_robot  # noqa: E402
+from solvers.robot.description import PROJECT_ROOT, load_robot  # noqa: E402
 from solvers.settings import SimSettings  # noqa: E402
-from solvers.simulation import (_initial_qpos, _settle, _targets, apply_gains, build_sim_scene,  # noqa: E402
+from solvers.sim.playback import (_initial_qpos, _settle, _targets, apply_gains, build_sim_scene,  # noqa: E402
                                 chair_from_posture, simulate)
 from solvers.trajectory import RobotTrajectory  # noqa: E402
 
@@ -48,7 +48,7 @@ def pick_trajectory(desc, path: Path | None) -> tuple[RobotTrajectory, str]:
         return RobotTrajectory.from_arrays(dict(np.load(path))), str(path)
     if NATURAL.exists() and desc.identified_urdf_path.exists():
         try:
-            from solvers.retarget import retarget_clip
+            from solvers.retarget.retargeter import retarget_clip
 
             return retarget_clip(NATURAL).result.trajectory, str(NATURAL.relative_to(PROJECT_ROOT))
         except ImportError:

@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Any, Callable, Iterable
 
 from solvers.errors import InputError
-from solvers.robot import DEFAULT_ROBOT
+from solvers.robot.description import DEFAULT_ROBOT
 
 CLIP_SUFFIXES = (".c3d", ".trc")
 MODELS: dict[str, dict[str, str]] = {
@@ -53,8 +53,8 @@ def plan_jobs(recordings: list[tuple[Path, Path | None]], models: tuple[str, ...
               sim: dict[str, Any], chair_height_m: float | None = None
               ) -> tuple[list[RiseJob], list[dict[str, Any]]]:
     """One job per rise; recordings that hold no sit-to-stand become error rows instead."""
-    from solvers.clip import load_clip
-    from solvers.events import require_rise, split_rises
+    from solvers.human.clip import load_clip
+    from solvers.human.events import require_rise, split_rises
 
     jobs: list[RiseJob] = []
     errors: list[dict[str, Any]] = []
@@ -85,11 +85,11 @@ def _row(clip: str, rise: int | None, model: str | None, **values: Any) -> dict[
 
 def run_job(job: RiseJob) -> list[dict[str, Any]]:
     """Retarget and simulate one rise under each arm. Errors become rows, never exceptions."""
-    from solvers.clip import load_clip
-    from solvers.retarget import retarget_clip
-    from solvers.robot import load_robot
+    from solvers.human.clip import load_clip
+    from solvers.retarget.retargeter import retarget_clip
+    from solvers.robot.description import load_robot
     from solvers.settings import AlignmentSettings, IKSettings, SimSettings
-    from solvers.simulation import simulate
+    from solvers.sim.playback import simulate
 
     rows: list[dict[str, Any]] = []
     time_scale: float | None = None

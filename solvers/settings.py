@@ -1,13 +1,13 @@
 """User-editable settings of each pipeline step: plain data that a session file saves.
 
-Each dataclass has ``to_json()`` / ``from_json()``; validation of ranges lives in ``solvers.session``.
+Each dataclass has ``to_json()`` / ``from_json()``; validation of ranges lives in ``solvers.session.files``.
 """
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
 from typing import Literal
 
-from solvers.landmarks import GROUPS
+from solvers.human.landmarks import GROUPS
 
 ComMode = Literal["3d", "sagittal", "off"]
 COM_MODES: tuple[str, ...] = ("3d", "sagittal", "off")

@@ -403,7 +403,7 @@ def check_port_free(host: str, port: int) -> None:
 
 
 def _short(path: Path) -> str:
-    from solvers.robot import PROJECT_ROOT
+    from solvers.robot.description import PROJECT_ROOT
 
     try:
         return Path(path).resolve().relative_to(PROJECT_ROOT.resolve()).as_posix()

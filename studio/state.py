@@ -27,7 +27,7 @@ from typing import Any, Callable
 import numpy as np
 
 from solvers.errors import InputError, SolverError
-from solvers.robot import PROJECT_ROOT, RobotDescription, load_robot
+from solvers.robot.description import PROJECT_ROOT, RobotDescription, load_robot
 from solvers.settings import AlignmentSettings, IKSettings, SimSettings
 
 log = logging.getLogger(__name__)
@@ -119,7 +119,7 @@ class StudioState:
     """Shared session state. Call the setters from any thread; they serialise on ``lock``."""
 
     def __init__(self, robot_id: str = "cb", upload_dir: Path | None = None) -> None:
-        from solvers.mujoco_log import route_mujoco_log
+        from solvers.sim.mujoco_log import route_mujoco_log
 
         route_mujoco_log()  # MuJoCo warnings to the server log, not a MUJOCO_LOG.TXT in the cwd
         self.lock = threading.RLock()
@@ -267,7 +267,7 @@ class StudioState:
 
     def marker_groups(self) -> list[str]:
         """The weight group of each marker column ('' for markers no landmark names)."""
-        from solvers.landmarks import LANDMARK_GROUP
+        from solvers.human.landmarks import LANDMARK_GROUP
 
         if self.clip is None:
             return []
@@ -296,7 +296,7 @@ class StudioState:
 
     def check_path(self, path: str | Path) -> Path:
         """A path the browser named, refused unless inside sessions/, assets/ or an upload."""
-        from solvers.session import is_allowed_path
+        from solvers.session.files import is_allowed_path
 
         p = Path(path)
         if not p.is_absolute():
@@ -340,7 +340,7 @@ class StudioState:
         the current session as it was. A clip opened on its own starts from the default settings
         (a session's settings are applied by ``load`` afterwards).
         """
-        from solvers.clip import load_clip
+        from solvers.human.clip import load_clip
         from studio.log_capture import captured_warnings
 
         report = progress or (lambda d, t: None)
@@ -457,8 +457,8 @@ class StudioState:
             if self.retargeter_busy:
                 raise InputError("the clip is being solved; cancel it before changing the alignment")
             self._invalidate_alignment()
-            from solvers.alignment import align
-            from solvers.retarget import robot_on_chair
+            from solvers.retarget.alignment import align
+            from solvers.retarget.retargeter import robot_on_chair
 
             self.plan_desc = robot_on_chair(self.clip, self.human, self.desc, self.alignment_settings)
             self.posture = self.plan_desc.sitting_posture()
@@ -485,7 +485,7 @@ class StudioState:
         return retargeter
 
     def _new_retargeter(self) -> Any:
-        from solvers.retarget import Retargeter
+        from solvers.retarget.retargeter import Retargeter
 
         if self.ik_settings.mass_model == "identified" and not self.desc.identified_urdf_path.exists():
             # The studio must open on a fresh checkout; plan with CAD until an identification runs.
@@ -538,7 +538,7 @@ class StudioState:
 
         The weight is stored even while the clip is being solved, and applied after.
         """
-        from solvers.landmarks import GROUPS
+        from solvers.human.landmarks import GROUPS
 
         with self.lock:
             if key in GROUPS:
@@ -558,7 +558,7 @@ class StudioState:
             self.ik_settings.marker_weights.pop(label, None)
             group = self.ik_settings.group_weights
             # The retargeter has no "unset": give the marker its group's weight back.
-            from solvers.landmarks import LANDMARK_GROUP
+            from solvers.human.landmarks import LANDMARK_GROUP
 
             lm = {self.clip.labels[c]: l for l, c in self.clip.landmarks.items()}.get(label) if self.clip else None
             g = LANDMARK_GROUP.get(lm, "") if lm else ""
@@ -693,7 +693,7 @@ class StudioState:
     # Simulation and identification
 
     def simulate(self, progress: Progress, cancel: threading.Event) -> Any:
-        from solvers.simulation import simulate
+        from solvers.sim.playback import simulate
 
         with self.lock:
             if self.trajectory is None:
@@ -704,7 +704,7 @@ class StudioState:
         result = simulate(self.desc, trajectory, settings, progress=progress, cancel=cancel)
         if cancel.is_set():
             return None
-        from solvers.session import Session, attach_sim_result
+        from solvers.session.files import Session, attach_sim_result
 
         holder = attach_sim_result(Session(clip_path=""), result)
         with self.lock:
@@ -723,8 +723,8 @@ class StudioState:
         session's, so all three sit on the same chair and share the timeline.
         """
         from solvers.batch import MODELS
-        from solvers.retarget import retarget_clip
-        from solvers.simulation import simulate
+        from solvers.retarget.retargeter import retarget_clip
+        from solvers.sim.playback import simulate
 
         with self.lock:
             if self.full_clip is None:
@@ -756,7 +756,7 @@ class StudioState:
                                progress=lambda d, t: part(0.4 + 0.6 * d / max(t, 1e-9), 1.0))
                 if cancel.is_set():
                     return {}
-                from solvers.session import Session, attach_sim_result
+                from solvers.session.files import Session, attach_sim_result
 
                 holder = attach_sim_result(Session(clip_path=""), sim)
                 arms[name] = CompareArm(
@@ -806,7 +806,7 @@ class StudioState:
         The shipped ``assets/robots/<id>/`` files are never written here (they are tracked and the
         example sessions record their hash); ``sts-studio identify`` is the explicit way to change them.
         """
-        from solvers.identification import run_identification, write_identification_json, write_identified_urdf
+        from solvers.robot.identification import run_identification, write_identification_json, write_identified_urdf
 
         result = run_identification(self.desc, progress=progress, cancel=cancel)
         if cancel.is_set():
@@ -844,7 +844,7 @@ class StudioState:
     # Sessions
 
     def to_session(self, name: str = "") -> Any:
-        from solvers.session import Session, clip_ref, sha256_file
+        from solvers.session.files import Session, clip_ref, sha256_file
 
         with self.lock:
             if self.clip_path is None:
@@ -873,7 +873,7 @@ class StudioState:
         # pointing at its clip, so uploads are copied next to the sessions first. The copy is named
         # by content: an upload of the same name must never change an older session's clip.
         if path.resolve() in {u.resolve() for u in self.uploaded}:
-            from solvers.session import sha256_file
+            from solvers.session.files import sha256_file
 
             digest = sha256_file(path)[:16]
             keep = SAVED_CLIPS_DIR / f"{path.stem}-{digest}{path.suffix}"
@@ -894,7 +894,7 @@ class StudioState:
         return real.parent == SESSIONS_DIR.resolve() and bool(EXAMPLE_SESSION_RE.match(real.name))
 
     def save(self, path: Path) -> Path:
-        from solvers.session import save_session
+        from solvers.session.files import save_session
 
         path = self.check_path(path)
         if self.is_example(path):
@@ -913,9 +913,9 @@ class StudioState:
 
     def load(self, path: Path, progress: Progress | None = None) -> list[str]:
         """Load a session file: settings first, then the clip, then the saved arrays if valid."""
-        from solvers.session import load_session, resolve_clip_path
+        from solvers.session.files import load_session, resolve_clip_path
 
-        from solvers.session import check_frames_against_clip
+        from solvers.session.files import check_frames_against_clip
 
         path = self.check_path(path)
         session = load_session(path, allowed_roots=(SESSIONS_DIR, ASSETS_DIR))
@@ -1067,7 +1067,7 @@ def _replay_pose(tr: dict, t: float, fallback_names: list[str]
 
 def _prepare(full: Any, rise_index: int | None) -> tuple[Any, Any, list[str]]:
     """The rise as the pipeline plans it, its human model, and notes on a seat-off at the start."""
-    from solvers.lead_in import prepared_rise
+    from solvers.retarget.lead_in import prepared_rise
 
     clip = full.select_rise(rise_index) if rise_index is not None else full
     notes = []
@@ -1084,7 +1084,7 @@ def _prepare(full: Any, rise_index: int | None) -> tuple[Any, Any, list[str]]:
 
 
 def _count_rises(clip: Any) -> int:
-    from solvers.events import split_rises
+    from solvers.human.events import split_rises
 
     try:
         return max(1, len(split_rises(clip)))
@@ -1093,7 +1093,7 @@ def _count_rises(clip: Any) -> int:
 
 
 def _estimate_human(clip: Any) -> Any:
-    from solvers.human_model import estimate_human
+    from solvers.human.segment_model import estimate_human
 
     return estimate_human(clip)
 

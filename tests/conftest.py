@@ -17,6 +17,6 @@ def real_data() -> Path:
 
 @pytest.fixture(scope="session")
 def cb():
-    from solvers.robot import load_robot
+    from solvers.robot.description import load_robot
 
     return load_robot("cb")

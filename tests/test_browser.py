@@ -73,7 +73,7 @@ def write_nan_session() -> Path:
 
     import numpy as np
 
-    from solvers.session import sha256_file
+    from solvers.session.files import sha256_file
 
     src = ROOT / "sessions" / "example_natural.json"
     path = ROOT / "sessions" / f"{NAN_SESSION}.json"

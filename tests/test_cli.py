@@ -12,8 +12,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from solvers import session as S
-from solvers.robot import PROJECT_ROOT
+from solvers.session import files as S
+from solvers.robot.description import PROJECT_ROOT
 from studio.cli import COMMANDS, main
 
 from test_session import fake_trajectory, make_session, round_trip_clip  # tests/ is on sys.path under pytest
@@ -140,8 +140,8 @@ def test_export_in_process_returns_dict(saved_session: Path, tmp_path: Path, cap
 
 def _require_pipeline() -> None:
     """The pipeline ships with the project: an import error or a missing clip is a failure, not a skip."""
-    import solvers.retarget  # noqa: F401
-    import solvers.simulation  # noqa: F401
+    import solvers.retarget.retargeter  # noqa: F401
+    import solvers.sim.playback  # noqa: F401
 
     assert (PROJECT_ROOT / "assets" / "clips" / "sts_natural.c3d").exists(), "assets/clips/sts_natural.c3d is missing"
 
@@ -173,7 +173,7 @@ def test_export_recomputes_when_the_sidecar_is_missing(tmp_path: Path) -> None:
     _require_pipeline()
     clip = round_trip_clip()
     assert clip is not None, "no clip to retarget"
-    from solvers.retarget import retarget_clip
+    from solvers.retarget.retargeter import retarget_clip
     from solvers.settings import AlignmentSettings, IKSettings, SimSettings
 
     # CAD: 'sts-studio identify' may rewrite the identified URDF between the two retargets.
@@ -274,7 +274,7 @@ def test_mujoco_warnings_go_to_stderr_not_a_log_file_in_the_working_directory(tm
         "assert mujoco.get_mju_user_warning() is None\n"
         "import logging, sys\n"
         "logging.basicConfig(stream=sys.stderr)\n"
-        "import solvers.simulation\n"
+        "import solvers.sim.playback\n"
         "m = mujoco.MjModel.from_xml_string('<mujoco><worldbody><body><freejoint/><geom size=\"0.1\"/>'\n"
         "                                   '</body></worldbody></mujoco>')\n"
         "d = mujoco.MjData(m)\n"
@@ -292,7 +292,7 @@ def test_mujoco_warnings_go_to_stderr_not_a_log_file_in_the_working_directory(tm
 def test_a_broken_pipeline_import_fails_instead_of_skipping(monkeypatch: pytest.MonkeyPatch) -> None:
     import test_session
 
-    monkeypatch.setitem(sys.modules, "solvers.retarget", None)  # `import solvers.retarget` now raises
+    monkeypatch.setitem(sys.modules, "solvers.retarget.retargeter", None)  # `import solvers.retarget.retargeter` now raises
     for require in (_require_pipeline, test_session._require_retarget):
         with pytest.raises(ImportError):
             require()
@@ -300,7 +300,7 @@ def test_a_broken_pipeline_import_fails_instead_of_skipping(monkeypatch: pytest.
 
 def test_ablation_removes_the_heavier_robots_scratch_files(monkeypatch: pytest.MonkeyPatch) -> None:
     """The rebuilt, re-identified heavier robot went to a mkdtemp folder that was never deleted."""
-    import solvers.robot_variants
+    import solvers.robot.variants
     from studio.commands import ablation
 
     seen: dict[str, Path] = {}
@@ -314,7 +314,7 @@ def test_ablation_removes_the_heavier_robots_scratch_files(monkeypatch: pytest.M
         assert seen["dir"].is_dir()  # still there while the variants run
         return []
 
-    monkeypatch.setattr(solvers.robot_variants, "with_heavier_backpack", fake_variant)
+    monkeypatch.setattr(solvers.robot.variants, "with_heavier_backpack", fake_variant)
     monkeypatch.setattr(ablation, "_run_settings", fake_run)
     assert main(["ablation", "--json"]) == 0
     assert "dir" in seen and not seen["dir"].exists()

@@ -8,13 +8,13 @@ import ezc3d
 import numpy as np
 import pytest
 
-from solvers import markerset
-from solvers.c3d_io import PlateSpec, read_c3d, read_plates_file_frame, write_c3d
-from solvers.clip import Clip, fill_marker_gaps, load_clip
-from solvers.demonstrator import ELDERLY_CLIP, NATURAL_CLIP
+from solvers.human import markerset
+from solvers.human.readers.c3d import PlateSpec, read_c3d, read_plates_file_frame, write_c3d
+from solvers.human.clip import Clip, fill_marker_gaps, load_clip
+from solvers.human.demonstrator import ELDERLY_CLIP, NATURAL_CLIP
 from solvers.errors import InputError
-from solvers.landmarks import LANDMARKS
-from solvers.trc_io import grf_columns, read_grf_mot, read_trc, write_mot, write_trc
+from solvers.human.landmarks import LANDMARKS
+from solvers.human.readers.trc import grf_columns, read_grf_mot, read_trc, write_mot, write_trc
 
 ROOT = Path(__file__).resolve().parents[1]
 

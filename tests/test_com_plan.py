@@ -6,7 +6,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from solvers.com_plan import (ComPlanSettings, RobotSummary, SoleBox, cart_table_zmp, plan_com,
+from solvers.retarget.com_plan import (ComPlanSettings, RobotSummary, SoleBox, cart_table_zmp, plan_com,
                               reference_com)
 
 RATE_HZ = 100.0
@@ -85,7 +85,7 @@ def test_a_seated_com_behind_the_heel_at_seat_off_is_infeasible():
     assert plan.reason.startswith("no COM path")
 
 
-PLAN_SOURCES = ("solvers/com_plan.py", "solvers/lead_in.py", "solvers/retarget.py")
+PLAN_SOURCES = ("solvers/retarget/com_plan.py", "solvers/retarget/lead_in.py", "solvers/retarget/retargeter.py")
 
 
 @pytest.mark.parametrize("source", PLAN_SOURCES)
@@ -98,7 +98,7 @@ def test_no_plan_constant_names_a_clip(source):
 @pytest.fixture(scope="module")
 def asym_rise(real_data):
     """A real rise the plan's settings were never chosen on (the asymmetric labval recording)."""
-    from solvers.retarget import retarget_clip
+    from solvers.retarget.retargeter import retarget_clip
 
     return retarget_clip(real_data / "labval_sts_asym_5cycles.trc", rise_index=2)
 
@@ -123,16 +123,16 @@ def test_a_real_rise_is_feasible_and_the_ik_meets_the_plan(asym_rise):
 
 @pytest.mark.slow
 def test_the_identified_robot_stands_on_a_real_rise_it_was_not_tuned_on(asym_rise):
-    from solvers.robot import load_robot
+    from solvers.robot.description import load_robot
     from solvers.settings import SimSettings
-    from solvers.simulation import simulate
+    from solvers.sim.playback import simulate
 
     summary = simulate(load_robot("cb"), asym_rise.result.trajectory, SimSettings()).summary()
     assert summary["stood_up"] and not summary["fell"]
 
 
 def test_a_crop_that_starts_at_seat_off_gets_a_seated_lead_in(real_data):
-    from solvers.retarget import retarget_clip
+    from solvers.retarget.retargeter import retarget_clip
 
     out = retarget_clip(real_data / "vaila_sts_rise.c3d")
     assert out.result.lead_in_s >= 0.9
@@ -143,7 +143,7 @@ def test_a_crop_that_starts_at_seat_off_gets_a_seated_lead_in(real_data):
 
 
 def test_markers_only_runs_no_com_pass(real_data):
-    from solvers.retarget import retarget_clip
+    from solvers.retarget.retargeter import retarget_clip
     from solvers.settings import IKSettings
 
     out = retarget_clip(real_data / "labval_sts_5cycles.trc", rise_index=0,

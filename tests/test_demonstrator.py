@@ -6,9 +6,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from solvers import demonstrator as demo
-from solvers.c3d_io import read_c3d
-from solvers.clip import load_clip
+from solvers.human import demonstrator as demo
+from solvers.human.readers.c3d import read_c3d
+from solvers.human.clip import load_clip
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -30,7 +30,7 @@ def test_generation_is_deterministic(natural):
 
 
 def test_mass_distribution_differs_from_de_leva():
-    from solvers.human_model import DE_LEVA
+    from solvers.human.segment_model import DE_LEVA
 
     true = demo.true_masses()
     assert sum(true.values()) == pytest.approx(demo.BODY_MASS_KG)

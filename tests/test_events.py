@@ -8,13 +8,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from solvers.alignment import align, chair_height_for_robot, chair_mismatch_m, human_seat_estimate
-from solvers.clip import Clip, load_clip
-from solvers.demonstrator import ELDERLY_CLIP, NATURAL_CLIP, SEAT_HEIGHT_M
+from solvers.retarget.alignment import align, chair_height_for_robot, chair_mismatch_m, human_seat_estimate
+from solvers.human.clip import Clip, load_clip
+from solvers.human.demonstrator import ELDERLY_CLIP, NATURAL_CLIP, SEAT_HEIGHT_M
 from solvers.errors import InputError
-from solvers.events import (SEATED_LEAD_S, assign_plate_roles, detect_events, find_rises, require_rise,
+from solvers.human.events import (SEATED_LEAD_S, assign_plate_roles, detect_events, find_rises, require_rise,
                             seated_phase, split_rises)
-from solvers.human_model import estimate_human
+from solvers.human.segment_model import estimate_human
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -12,11 +12,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from solvers import export as E
+from solvers.session import export as E
 from solvers.errors import InputError
 from solvers.quat import yaw_quat_wxyz
-from solvers.robot import PROJECT_ROOT
-from solvers.session import load_session
+from solvers.robot.description import PROJECT_ROOT
+from solvers.session.files import load_session
 from solvers.trajectory import RobotTrajectory
 from studio.cli import main
 
@@ -312,7 +312,7 @@ def test_fk_of_a_two_link_urdf_matches_geometry(tmp_path: Path) -> None:
 def test_cli_exports_every_format_and_leaves_the_example_unchanged(tmp_path: Path, capsys) -> None:
     npz = EXAMPLE.with_suffix(".npz")
     before = (sha(EXAMPLE), sha(npz), sorted(p.name for p in EXAMPLE.parent.iterdir()))
-    from solvers.session import load_session
+    from solvers.session.files import load_session
 
     traj = load_session(EXAMPLE).trajectory
     for fmt, fps, frames in (("gmr", "30", frames_at(traj, 30)), ("beyondmimic", "50", frames_at(traj, 50)),
@@ -372,7 +372,7 @@ def test_help_states_the_quaternion_order_of_every_format(capsys) -> None:
 def test_csv_at_a_requested_fps_is_resampled_and_pkl_means_gmr(tmp_path: Path, capsys) -> None:
     out = tmp_path / "m.csv"
     assert main(["export", str(EXAMPLE), "--fps", "50", "--out", str(out), "--json"]) == 0
-    from solvers.session import load_session
+    from solvers.session.files import load_session
 
     frames = frames_at(load_session(EXAMPLE).trajectory, 50)
     assert json.loads(capsys.readouterr().out.splitlines()[-1])["frames"] == frames

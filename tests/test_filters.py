@@ -153,7 +153,7 @@ def test_filtfilt_keeps_constants_and_has_no_lag() -> None:
 
 
 def test_retarget_path_does_not_import_scipy_signal() -> None:
-    code = ("import sys, solvers.retarget, solvers.events, solvers.human_model; "
+    code = ("import sys, solvers.retarget.retargeter, solvers.human.events, solvers.human.segment_model; "
             "print(','.join(m for m in ('scipy.signal', 'scipy.optimize', 'scipy.spatial') if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, check=True)
     assert out.stdout.strip() == ""

@@ -6,9 +6,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from solvers import human_model as hm
-from solvers.clip import load_clip
-from solvers.demonstrator import ELDERLY_CLIP, NATURAL_CLIP
+from solvers.human import segment_model as hm
+from solvers.human.clip import load_clip
+from solvers.human.demonstrator import ELDERLY_CLIP, NATURAL_CLIP
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -9,10 +9,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from solvers import demonstrator as demo
-from solvers import demonstrator_skin as skin
-from solvers import human_model as hm
-from solvers.clip import load_clip
+from solvers.human import demonstrator as demo
+from solvers.human import demonstrator_skin as skin
+from solvers.human import segment_model as hm
+from solvers.human.clip import load_clip
 
 ROOT = Path(__file__).resolve().parents[1]
 ESTIMATOR_RULES = {"KNEE_HALF_WIDTH_M", "ANKLE_HALF_WIDTH_M", "ELBOW_HALF_WIDTH_M", "SHOULDER_OFFSET_M",

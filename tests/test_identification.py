@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 from file_compare import assert_xml_close
 
-from solvers import identification as ident
-from solvers.identification import (
+from solvers.robot import identification as ident
+from solvers.robot.identification import (
     JOINTS,
     SensorNoise,
     five_link_com,

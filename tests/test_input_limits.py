@@ -9,12 +9,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from solvers.c3d_io import read_c3d, write_c3d
-from solvers.clip import MAX_CLIP_FILE_BYTES, Clip, load_clip
-from solvers.demonstrator import NATURAL_CLIP
+from solvers.human.readers.c3d import read_c3d, write_c3d
+from solvers.human.clip import MAX_CLIP_FILE_BYTES, Clip, load_clip
+from solvers.human.demonstrator import NATURAL_CLIP
 from solvers.errors import InputError
-from solvers.human_model import estimate_human
-from solvers.trc_io import grf_columns, read_grf_mot, read_trc, write_mot, write_trc
+from solvers.human.segment_model import estimate_human
+from solvers.human.readers.trc import grf_columns, read_grf_mot, read_trc, write_mot, write_trc
 
 ROOT = Path(__file__).resolve().parents[1]
 # World (Z up) to OpenSim file axes (Y up).

@@ -5,12 +5,12 @@ import ezc3d
 import numpy as np
 import pytest
 
-from solvers.c3d_io import read_c3d, read_plates_file_frame
-from solvers.clip import load_clip
+from solvers.human.readers.c3d import read_c3d, read_plates_file_frame
+from solvers.human.clip import load_clip
 from solvers.errors import InputError
-from solvers.alignment import align, chair_mismatch_m, human_seat_height_m
-from solvers.events import find_rises, pelvis_height, require_rise, seated_phase, split_rises
-from solvers.human_model import estimate_human
+from solvers.retarget.alignment import align, chair_mismatch_m, human_seat_height_m
+from solvers.human.events import find_rises, pelvis_height, require_rise, seated_phase, split_rises
+from solvers.human.segment_model import estimate_human
 
 
 @pytest.mark.parametrize("name", ["qualisys_walk_2plates.c3d", "c3dorg_sample01_walk_2plates.c3d"])

@@ -4,10 +4,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from solvers.alignment import Alignment, align
-from solvers.clip import load_clip
-from solvers.human_model import estimate_human
-from solvers.retarget import Retargeter, signed_distance_inside
+from solvers.retarget.alignment import Alignment, align
+from solvers.human.clip import load_clip
+from solvers.human.segment_model import estimate_human
+from solvers.retarget.retargeter import Retargeter, signed_distance_inside
 from solvers.settings import IKSettings
 
 NATURAL = "assets/clips/sts_natural.c3d"

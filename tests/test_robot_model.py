@@ -8,9 +8,9 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from solvers.build_robot import build_robot, hold_sitting, pin_model_from_urdf_string
-from solvers.joint_map import JointMap
-from solvers.model_writers import mjcf_string, urdf_string
+from solvers.robot.build import build_robot, hold_sitting, pin_model_from_urdf_string
+from solvers.robot.joint_map import JointMap
+from solvers.robot.writers import mjcf_string, urdf_string
 from file_compare import assert_json_close, assert_xml_close
 
 
@@ -97,7 +97,7 @@ def test_sitting_posture_is_statically_stable_on_the_chair(cb):
 
 
 def test_seated_robot_has_both_feet_on_the_floor_carrying_weight(cb):
-    from solvers.build_robot import sitting_scene
+    from solvers.robot.build import sitting_scene
 
     model, data, _ = sitting_scene(cb)
     for _ in range(500):
@@ -106,7 +106,7 @@ def test_seated_robot_has_both_feet_on_the_floor_carrying_weight(cb):
         assert abs(data.site(site).xpos[2]) < 0.002, site
     # Like a seated person, the robot rests part of its weight on its feet; with none, the first lean
     # of the trunk lifts them and they slide.
-    from solvers.build_robot import feet_load_share
+    from solvers.robot.build import feet_load_share
 
     assert 0.1 < feet_load_share(model, data, cb) < 0.5
 
@@ -130,7 +130,7 @@ def test_file_comparison_tolerates_last_digit_noise_but_not_real_changes():
 
 
 def test_each_joint_armature_is_its_drives_reflected_inertia_and_contacts_span_four_steps(cb):
-    from solvers.model_writers import CONTACT_TIME_CONSTANT_STEPS
+    from solvers.robot.writers import CONTACT_TIME_CONSTANT_STEPS
 
     spec = cb.spec_factory()
     model = mujoco.MjModel.from_xml_path(str(cb.mjcf_path))
@@ -151,7 +151,7 @@ def test_each_joint_armature_is_its_drives_reflected_inertia_and_contacts_span_f
 
 @pytest.fixture(scope="module")
 def example_natural_trajectory():
-    from solvers.robot import PROJECT_ROOT
+    from solvers.robot.description import PROJECT_ROOT
     from solvers.trajectory import RobotTrajectory
 
     return RobotTrajectory.from_arrays(dict(np.load(PROJECT_ROOT / "sessions" / "example_natural.npz")))
@@ -161,7 +161,7 @@ def test_robot_standing_still_survives_a_5_ms_actuation_delay(cb, example_natura
     from dataclasses import replace
 
     from solvers.settings import SimSettings
-    from solvers.simulation import simulate
+    from solvers.sim.playback import simulate
 
     traj = example_natural_trajectory
     n = 300  # 3 s at 100 Hz, then the 1 s hold

@@ -5,7 +5,7 @@ import mujoco
 import pinocchio as pin
 import pytest
 
-from solvers.robot_variants import with_heavier_backpack
+from solvers.robot.variants import with_heavier_backpack
 
 
 @pytest.mark.slow

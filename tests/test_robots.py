@@ -12,9 +12,9 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from solvers.joint_map import JointMap
-from solvers.robot import PROJECT_ROOT, ROBOTS, load_robot
-from solvers.robot_spec import RobotSpec
+from solvers.robot.joint_map import JointMap
+from solvers.robot.description import PROJECT_ROOT, ROBOTS, load_robot
+from solvers.robot.spec import RobotSpec
 
 # Words that are robot link names *and* the human side's anatomical vocabulary (marker groups,
 # body segments): those are not robot knowledge.
@@ -45,7 +45,7 @@ def test_no_robot_names_outside_its_description(robot_id):
     names = _robot_names(robot_id)
     fragments = {n.split("_", 1)[1] for n in names if n[:2] in ("l_", "r_")} | \
                 {n.split("_", 1)[1] for n in names if n.startswith(("left_", "right_"))}
-    descriptions = PROJECT_ROOT / "solvers" / "robots"
+    descriptions = PROJECT_ROOT / "solvers" / "robot" / "robots"
     hits = []
     for folder in ("solvers", "studio"):
         for path in sorted((PROJECT_ROOT / folder).rglob("*.py")):
@@ -106,7 +106,7 @@ def test_g1_true_model_carries_what_its_urdf_lacks():
 
 
 def test_g1_sits_on_its_chair_with_feet_on_the_floor():
-    from solvers.build_robot import feet_load_share, hold_sitting_scene
+    from solvers.robot.build import feet_load_share, hold_sitting_scene
 
     desc = load_robot("g1")
     drift, model, data = hold_sitting_scene(desc, 2.0)
@@ -118,7 +118,7 @@ def test_g1_sits_on_its_chair_with_feet_on_the_floor():
 
 @pytest.mark.slow
 def test_g1_identification_beats_cad():
-    from solvers.identification import run_identification
+    from solvers.robot.identification import run_identification
 
     result = run_identification(load_robot("g1"), seed=1)
     s = result.summary()
@@ -129,8 +129,8 @@ def test_g1_identification_beats_cad():
 
 @pytest.mark.slow
 def test_g1_session_records_the_robot(tmp_path):
-    from solvers.retarget import retarget_clip
-    from solvers.session import load_session, save_session, session_from_retarget
+    from solvers.retarget.retargeter import retarget_clip
+    from solvers.session.files import load_session, save_session, session_from_retarget
     from solvers.settings import IKSettings
 
     clip = PROJECT_ROOT / "assets" / "clips" / "sts_natural.c3d"
@@ -183,9 +183,9 @@ def third_robot(directory: Path):
 
 @pytest.mark.slow
 def test_a_third_robot_runs_the_pipeline_from_its_description_alone(tmp_path):
-    from solvers.build_robot import build_robot, hold_sitting
-    from solvers.clip import load_clip
-    from solvers.retarget import retarget_clip
+    from solvers.robot.build import build_robot, hold_sitting
+    from solvers.human.clip import load_clip
+    from solvers.retarget.retargeter import retarget_clip
     from solvers.settings import AlignmentSettings, IKSettings
 
     desc = third_robot(tmp_path / "third")

@@ -14,10 +14,10 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from solvers.errors import SessionError
-from solvers.robot import PROJECT_ROOT
+from solvers.robot.description import PROJECT_ROOT
 from solvers.settings import AlignmentSettings, IKSettings, SimSettings
 from solvers.trajectory import RobotTrajectory
-from solvers import session as S
+from solvers.session import files as S
 
 NATURAL = PROJECT_ROOT / "assets" / "clips" / "sts_natural.c3d"
 # A real recording of one rise, used for the round trip when the built-in clip is not generated.
@@ -132,7 +132,7 @@ def test_clip_inside_project_is_stored_relative() -> None:
 
 def _require_retarget() -> None:
     """The retargeter ships with the project: an import error or a missing clip fails, never skips."""
-    from solvers.retarget import retarget_clip  # noqa: F401
+    from solvers.retarget.retargeter import retarget_clip  # noqa: F401
 
     assert round_trip_clip() is not None, f"neither {NATURAL} nor {REAL_RISE} exists"
 
@@ -140,7 +140,7 @@ def _require_retarget() -> None:
 @pytest.mark.slow
 def test_retarget_save_load_rerun_matches_within_1e9(tmp_path: Path) -> None:
     _require_retarget()
-    from solvers.retarget import retarget_clip
+    from solvers.retarget.retargeter import retarget_clip
 
     # The round trip is about the file, not the mass model. CAD, because 'sts-studio identify' may
     # rewrite the identified URDF while this runs (the session would then rightly ask to recompute).
@@ -581,8 +581,8 @@ def test_sidecar_with_nan_or_bad_quaternion_is_not_trusted(tmp_path: Path, clip_
 def test_simulate_refuses_a_bad_trajectory_before_mujoco(key: str, kind: str) -> None:
     """The segfault of the issue (rc 139) becomes an InputError at the door of the simulation."""
     from solvers.errors import InputError
-    from solvers.robot import load_robot
-    from solvers.simulation import simulate
+    from solvers.robot.description import load_robot
+    from solvers.sim.playback import simulate
 
     bad = fake_trajectory(joints=("l_knee", "r_knee"))
     setattr(bad, key[len("traj_"):], _corrupt(bad.arrays(), key, kind)[key])

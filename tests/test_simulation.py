@@ -8,11 +8,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from solvers.mj_scene import Chair
+from solvers.sim.scene import Chair
 from solvers.quat import matrix_to_quat_wxyz
-from solvers.robot import PROJECT_ROOT, load_robot
+from solvers.robot.description import PROJECT_ROOT, load_robot
 from solvers.settings import SimSettings
-from solvers.simulation import SimResult, chair_from_posture, simulate, support_margins
+from solvers.sim.playback import SimResult, chair_from_posture, simulate, support_margins
 from solvers.trajectory import RobotTrajectory
 
 NATURAL_CLIP = PROJECT_ROOT / "assets" / "clips" / "sts_natural.c3d"
@@ -113,7 +113,7 @@ def squat_rise_result(desc, squat_rise) -> SimResult:
 def natural_trajectory():
     """The natural built-in clip retargeted once per session (identified model, COM hard)."""
     # The clip and the identified model ship with the project; without them the suite must fail.
-    from solvers import retarget
+    from solvers.retarget import retargeter as retarget
 
     assert NATURAL_CLIP.exists(), f"built-in clip {NATURAL_CLIP} is missing"
     assert load_robot("cb").identified_urdf_path.exists(), "the shipped identified mass model is missing"
@@ -190,7 +190,7 @@ def _sole_positions(desc, r: SimResult, sel: np.ndarray) -> np.ndarray:
     """Sole centres from the last replay frame's FK (feet stay put while standing)."""
     import mujoco
 
-    from solvers.simulation import build_sim_scene
+    from solvers.sim.playback import build_sim_scene
 
     scene = build_sim_scene(desc, OUT_OF_THE_WAY_CHAIR)
     m = scene.model

@@ -250,12 +250,12 @@ def test_an_uploaded_multi_rise_recording_offers_its_rises(real_data):
 
 
 def test_a_broken_ik_build_is_an_error_the_user_sees_and_the_studio_stays_usable(loaded, monkeypatch):
-    import solvers.retarget
+    import solvers.retarget.retargeter
 
     def broken(*args, **kwargs):
         raise RuntimeError("QPError: infeasible")
 
-    monkeypatch.setattr(solvers.retarget, "Retargeter", broken)
+    monkeypatch.setattr(solvers.retarget.retargeter, "Retargeter", broken)
     loaded.errors.clear()
     loaded.set_scale(0.95)
     assert loaded.retargeter is None and loaded.alignment is not None
@@ -280,7 +280,7 @@ def test_the_app_shows_state_errors_as_error_notifications(app):
 
 def test_the_studio_simulates_with_the_sessions_chair(loaded, monkeypatch):
     """It used a fixed chair whatever SimSettings.chair_fixed said, unlike `sts-studio simulate`."""
-    import solvers.simulation
+    import solvers.sim.playback
 
     seen = {}
 
@@ -291,7 +291,7 @@ def test_the_studio_simulates_with_the_sessions_chair(loaded, monkeypatch):
         seen["chair_fixed"], seen["settings_fixed"] = chair.fixed if chair else None, settings.chair_fixed
         raise Stop
 
-    monkeypatch.setattr(solvers.simulation, "simulate", spy)
+    monkeypatch.setattr(solvers.sim.playback, "simulate", spy)
     monkeypatch.setattr(loaded, "trajectory", object())
     for fixed in (False, True):
         monkeypatch.setattr(loaded, "sim_settings", type(loaded.sim_settings)(chair_fixed=fixed))
@@ -368,7 +368,7 @@ def test_an_example_session_opens_read_only_and_save_writes_a_copy(app):
 
 
 def test_uploads_of_the_same_name_never_overwrite_each_other(tmp_path):
-    from solvers.session import load_session, resolve_clip_path
+    from solvers.session.files import load_session, resolve_clip_path
 
     state = StudioState(upload_dir=tmp_path / "uploads")
     clip = DEFAULT_CLIP.read_bytes()
@@ -412,7 +412,7 @@ def test_the_upload_folder_is_deleted_when_the_studio_stops():
 def test_a_session_with_a_nan_sidecar_cannot_reach_mujoco_and_the_server_survives(app):
     import json
 
-    from solvers.session import sha256_file
+    from solvers.session.files import sha256_file
 
     src = SESSIONS_DIR / "example_natural.json"
     path = SESSIONS_DIR / f"{SESSION_NAME}.json"
@@ -483,7 +483,7 @@ def test_the_timeline_runs_on_to_the_simulations_end(loaded, monkeypatch):
 
 
 def test_sim_outcomes_are_words_never_codes():
-    from solvers.outcome import sim_outcome
+    from solvers.sim.outcome import sim_outcome
 
     stood = sim_outcome({"stood_up": True, "fell": False, "seat_off_s": 1.0, "min_margin_m": -0.0,
                          "cop_inside_1cm_fraction": 0.8})

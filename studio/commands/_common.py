@@ -84,7 +84,7 @@ def load_session_or_clip(text: str | Path) -> tuple[str, Any]:
 
     A session's warnings (changed clip, stale sidecar) are printed to stderr: the user may go on.
     """
-    from solvers.session import load_session
+    from solvers.session.files import load_session
 
     path = resolve_input_path(text, "session or clip")
     if path.suffix.lower() == ".json":
@@ -102,7 +102,7 @@ def load_computed_session(text: str | Path) -> tuple[Any, bool]:
 
     Returns ``(session, recomputed)``. The file is not rewritten: saving is the caller's choice.
     """
-    from solvers.session import ensure_computed
+    from solvers.session.files import ensure_computed
 
     kind, value = load_session_or_clip(text)
     if kind != "session":
@@ -127,7 +127,7 @@ def chair_height_from_arg(text: str, robot_id: str) -> float | None:
     if text == "human":
         return None
     if text == "robot":
-        from solvers.robot import load_robot
+        from solvers.robot.description import load_robot
 
         return load_robot(robot_id).sitting_posture().seat_height_m
     try:

@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from solvers.errors import InputError
-from solvers.robot import DEFAULT_ROBOT, PROJECT_ROOT, load_robot
+from solvers.robot.description import DEFAULT_ROBOT, PROJECT_ROOT, load_robot
 from solvers.settings import IKSettings, SimSettings
 from studio.cli import add_json_flag
 
@@ -99,7 +99,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     # The heavier robot's generated files are scratch: gone when the ablation ends, however it ends.
     with tempfile.TemporaryDirectory(prefix="sts-backpack-") as scratch:
         if not args.no_harder and args.backpack_kg > 0:
-            from solvers.robot_variants import with_heavier_backpack  # noqa: PLC0415
+            from solvers.robot.variants import with_heavier_backpack  # noqa: PLC0415
 
             print(f"building and identifying the robot with {args.backpack_kg:g} kg more backpack",
                   file=sys.stderr)
@@ -116,8 +116,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
 def _run_settings(clip: Path, desc, variants: list[tuple[str, SimSettings]],
                   args: argparse.Namespace) -> list[dict[str, Any]]:
     """Retarget ``clip`` for ``desc`` under each IK setting and simulate every variant."""
-    from solvers.retarget import retarget_clip  # noqa: PLC0415
-    from solvers.simulation import simulate  # noqa: PLC0415
+    from solvers.retarget.retargeter import retarget_clip  # noqa: PLC0415
+    from solvers.sim.playback import simulate  # noqa: PLC0415
     from studio.commands._common import Progress  # noqa: PLC0415
     from studio.commands.simulate import tqdm_progress  # noqa: PLC0415
 
@@ -144,7 +144,7 @@ def _run_settings(clip: Path, desc, variants: list[tuple[str, SimSettings]],
             # The IK's multibody ZMP margin of the plan (clip timing), the outcome's predictor.
             row["planned_zmp_margin_min_m"] = planned_zmp_margin
             if args.plot is not None:
-                from solvers.sim_plots import save_figures  # noqa: PLC0415
+                from solvers.sim.plots import save_figures  # noqa: PLC0415
 
                 prefix = args.plot.with_name(f"{args.plot.name}_{clip.stem}_{setting_name}_{variant}")
                 row["plots"] = [str(p) for p in save_figures(

@@ -7,7 +7,7 @@ import sys
 from typing import Any
 
 from solvers.errors import InputError
-from solvers.robot import DEFAULT_ROBOT
+from solvers.robot.description import DEFAULT_ROBOT
 from studio.cli import add_json_flag
 from studio.commands._common import Progress, add_chair_flag, chair_height_from_arg
 

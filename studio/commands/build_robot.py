@@ -6,7 +6,7 @@ from pathlib import Path
 from typing import Any
 
 
-from solvers.robot import DEFAULT_ROBOT, load_robot
+from solvers.robot.description import DEFAULT_ROBOT, load_robot
 from studio.cli import add_json_flag
 
 
@@ -26,12 +26,12 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
-    from solvers.build_robot import build_robot
+    from solvers.robot.build import build_robot
 
     import dataclasses
     import json
 
-    from solvers.build_robot import feet_load_share, hold_sitting_scene
+    from solvers.robot.build import feet_load_share, hold_sitting_scene
 
     desc = load_robot(args.robot)
     built = build_robot(desc, args.out)

@@ -43,9 +43,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
     if args.variant == "skin":
-        from solvers.demonstrator_skin import write_skin_clips as write
+        from solvers.human.demonstrator_skin import write_skin_clips as write
     else:
-        from solvers.demonstrator import write_demo_clips as write
+        from solvers.human.demonstrator import write_demo_clips as write
 
     paths = write(args.out)
     return {

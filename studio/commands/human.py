@@ -54,9 +54,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
-    from solvers.clip import load_clip
-    from solvers.events import split_rises
-    from solvers.human_model import com_error_rms, estimate_human
+    from solvers.human.clip import load_clip
+    from solvers.human.events import split_rises
+    from solvers.human.segment_model import com_error_rms, estimate_human
 
     if args.mass_kg is not None and not 5.0 <= args.mass_kg <= 300.0:
         raise InputError(f"--mass-kg must be between 5 and 300, got {args.mass_kg}")

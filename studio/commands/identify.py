@@ -7,7 +7,7 @@ from pathlib import Path
 from typing import Any
 
 from solvers.errors import InputError
-from solvers.robot import DEFAULT_ROBOT, load_robot
+from solvers.robot.description import DEFAULT_ROBOT, load_robot
 from studio.cli import add_json_flag
 
 EPILOG = """\
@@ -55,7 +55,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> dict[str, Any]:
     from tqdm import tqdm
 
-    from solvers.identification import (
+    from solvers.robot.identification import (
         SensorNoise,
         identify_full_model,
         plot_com_over_postures,

@@ -6,7 +6,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from solvers.robot import DEFAULT_ROBOT
+from solvers.robot.description import DEFAULT_ROBOT
 from solvers.settings import COM_MODES, AlignmentSettings, IKSettings
 from studio.cli import add_json_flag
 from studio.commands._common import (Progress, add_chair_flag, chair_height_from_arg,
@@ -43,15 +43,15 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
-    from solvers.retarget import retarget_clip
-    from solvers.session import save_session, session_from_retarget
+    from solvers.retarget.retargeter import retarget_clip
+    from solvers.session.files import save_session, session_from_retarget
 
     clip_path = resolve_input_path(args.clip, "clip")
     mot = None if args.mot is None else resolve_input_path(args.mot, "force file")
     align_settings = AlignmentSettings(sitting_frame=args.sitting_frame, scale=args.scale,
                                        chair_height_m=chair_height_from_arg(args.chair_height, args.robot))
     ik_settings = IKSettings(com_mode=args.com_mode, mass_model=args.mass_model, iterations=args.iterations)
-    from solvers.clip import load_clip
+    from solvers.human.clip import load_clip
 
     clip = load_clip(clip_path, mot_path=mot)
     with Progress("retarget") as progress:

@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 
 from solvers.errors import InputError
-from solvers.robot import DEFAULT_ROBOT, load_robot
+from solvers.robot.description import DEFAULT_ROBOT, load_robot
 from solvers.settings import COM_MODES, IKSettings, SimSettings
 from solvers.trajectory import RobotTrajectory
 from studio.cli import add_json_flag
@@ -86,7 +86,7 @@ def load_trajectory(path: Path, ik_settings: IKSettings | None, robot_id: str | 
             raise InputError(f"{path} is not a saved trajectory (no traj_* arrays)")
         return RobotTrajectory.from_arrays(arrays), robot_id or DEFAULT_ROBOT, None, {}
     if suffix == ".json":
-        from solvers import session as session_mod  # noqa: PLC0415 - only sessions need it
+        from solvers.session import files as session_mod  # noqa: PLC0415 - only sessions need it
         sess = session_mod.load_session(path)
         ik = ik_settings if ik_settings is not None else sess.ik_settings
         rid = robot_id or sess.robot_id
@@ -112,7 +112,7 @@ def load_trajectory(path: Path, ik_settings: IKSettings | None, robot_id: str | 
         rid = robot_id or DEFAULT_ROBOT
         clip = path
         if mot_path is not None:
-            from solvers.clip import load_clip  # noqa: PLC0415
+            from solvers.human.clip import load_clip  # noqa: PLC0415
 
             clip = load_clip(path, mot_path=mot_path)
         out = _retarget(clip, rid, None, ik_settings or IKSettings(), progress, rise_index=rise_index)
@@ -129,7 +129,7 @@ def _summary(out) -> dict:
 
 def _retarget(clip, robot_id: str, alignment_settings, ik_settings: IKSettings, progress: bool,
               rise_index: int | None = None):
-    from solvers.retarget import retarget_clip  # noqa: PLC0415 - heavy import, only when needed
+    from solvers.retarget.retargeter import retarget_clip  # noqa: PLC0415 - heavy import, only when needed
     name = clip if isinstance(clip, (str, Path)) else getattr(clip, "name", "clip")
     print(f"retargeting {name} (mass model {ik_settings.mass_model}, COM {ik_settings.com_mode})",
           file=sys.stderr)
@@ -204,7 +204,7 @@ def sim_settings_from_args(args: argparse.Namespace, base: SimSettings | None) -
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
-    from solvers.simulation import simulate  # noqa: PLC0415
+    from solvers.sim.playback import simulate  # noqa: PLC0415
 
     ik = None
     if args.mass_model is not None or args.com_mode is not None:
@@ -231,7 +231,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         out["plan"] = {k: plan.get(k) for k in ("feasible", "verdict", "time_scale", "lead_in_s",
                                                 "planned_margin_min_m")}
     if args.plot is not None:
-        from solvers.sim_plots import save_figures  # noqa: PLC0415
+        from solvers.sim.plots import save_figures  # noqa: PLC0415
 
         out["plots"] = [str(p) for p in save_figures(result, args.plot, title=args.path.name)]
     return out

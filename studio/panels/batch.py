@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING, Any
 import viser
 
 from solvers.errors import InputError
-from solvers.outcome import sim_outcome
+from solvers.sim.outcome import sim_outcome
 from studio.state import CLIPS_DIR
 from studio.words import capitalised
 

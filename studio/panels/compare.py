@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING, Any
 
 import viser
 
-from solvers.outcome import sim_outcome
+from solvers.sim.outcome import sim_outcome
 from studio.words import capitalised
 
 if TYPE_CHECKING:

@@ -8,8 +8,8 @@ import numpy as np
 import viser
 from viser import uplot
 
-from solvers.landmarks import GROUPS
-from solvers.outcome import zmp_excursion
+from solvers.human.landmarks import GROUPS
+from solvers.sim.outcome import zmp_excursion
 from solvers.settings import COM_MODES
 from studio.words import plain_solver_message, plan_verdict
 

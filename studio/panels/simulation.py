@@ -9,7 +9,7 @@ import numpy as np
 import viser
 from viser import uplot
 
-from solvers.outcome import sim_outcome
+from solvers.sim.outcome import sim_outcome
 
 if TYPE_CHECKING:
     from studio.app import Studio

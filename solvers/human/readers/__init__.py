@@ -1,0 +1,1 @@
+"""File readers: each turns one format into SI units in the file's own axes."""

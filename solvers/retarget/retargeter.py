@@ -1,0 +1,939 @@
+"""placo IK retargeting (paper section III, step 4): the human COM is HARD, the markers are SOFT.
+
+Tasks on a floating-base ``placo.KinematicsSolver`` of the IK mass model (identified by default):
+- both soles: HARD 6-D frame tasks where the robot's feet stand;
+- the COM: HARD (mode ``3d``), x and z HARD with y soft (``sagittal``), or off;
+- the seat contact (the seat pad's front edge, about which the pelvis pivots as it tilts forward):
+  HARD until seat-off, then released along a geometric weight ramp, then one-sided (it only pushes
+  the buttock back up if it dips to the seat);
+- a soft pull on the pelvis toward its sitting tilt, carried through seat-off;
+- each marker: a SOFT position task on its link point, with its own weight;
+- joint limits, velocity limits from the clip rate, and regularisation toward the previous frame.
+
+The COM target is built in two passes (DESIGN.md). A human-like COM path during trunk flexion is
+not consistent with the pelvis staying on the seat, so a seat-aware first pass (seat as planned, COM
+soft toward the scaled human COM, started from the robot's own seated COM and moved forward to the
+ankle by seat-off) fixes the seated-phase COM. After the release the target blends into the scaled
+human COM, anchored near mid-foot when standing, never goes down off the seat, and is smoothed to
+the second derivative before it becomes hard. The seat phase is then solved again with the COM hard,
+warm-started from the first pass, which keeps the QP feasible.
+"""
+from __future__ import annotations
+
+import dataclasses
+import logging
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+import pinocchio as pin
+import placo
+
+from solvers.constants import GRAVITY_M_S2
+from solvers.retarget.alignment import Alignment, align, sitting_q
+from solvers.retarget.com_plan import ComPlan, ComPlanSettings, RobotSummary, SoleBox, plan_com
+from solvers.errors import InputError, SolverError
+from solvers.geometry import signed_distance_inside
+from solvers.filters import butter_lowpass, filtfilt, savgol_filter
+from solvers.human.landmarks import GROUPS, LANDMARK_GROUP
+from solvers.retarget.lead_in import prepared_rise
+from solvers.quat import slerp_matrices, xyzw_to_wxyz
+from solvers.robot.description import DEFAULT_ROBOT, RobotDescription, load_robot
+from solvers.settings import COM_MODES, AlignmentSettings, IKSettings
+from solvers.trajectory import RobotTrajectory
+
+G = GRAVITY_M_S2
+SEAT_FRAME = "seat_contact"
+PASS1_COM_X_WEIGHT = 1e4
+SEAT_SOFT_WEIGHT = 1e4
+RETRY_COM_WEIGHT = 1e4
+SEAT_PHASE_MARGIN_S = 0.15
+SEAT_PUSH_BAND_M = 0.002
+SEAT_PUSH_MEMORY = 0.99  # per solver iteration: the push fades over about 0.3 s
+SEAT_RELEASE_FLOOR = 1e-4  # the release ramp ends at SEAT_SOFT_WEIGHT * this
+PELVIS_TILT_WEIGHT = 10.0
+FIRST_SOLVE_VELOCITY_SHARE = 0.8
+MARKER_LOWPASS_HZ = 6.0  # the usual cut-off for sit-to-stand kinematics
+LIMIT_TOLERANCE_RAD = 1e-3
+DISTAL_REGULARIZATION_GAIN = 10.0
+
+Progress = Callable[[int, int], None]
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class FrameReport:
+    """What one frame's solve achieved (m). ``before`` holds the same figures before a step."""
+
+    frame: int
+    com_error_m: float
+    marker_rms_m: float
+    marker_max_m: float
+    flagged: bool = False
+    retried: bool = False
+    active_limits: list[str] = field(default_factory=list)
+    message: str = ""
+    before: dict[str, float] | None = None
+
+    def figures(self) -> dict[str, float]:
+        return {"com_error_m": self.com_error_m, "marker_rms_m": self.marker_rms_m,
+                "marker_max_m": self.marker_max_m}
+
+
+@dataclass
+class RetargetResult:
+    """A solved clip: trajectory, per-frame diagnostics and the stability preview."""
+
+    trajectory: RobotTrajectory
+    reports: list[FrameReport]
+    zmp_margin_m: np.ndarray  # (T,) signed distance of the planned ZMP inside the feet (NaN before release)
+    support_polygon: np.ndarray  # (K,2)
+    seat_off_frame: int
+    fps: float
+    cancelled: bool = False
+    time_scale: float = 1.0
+    plan_feasible: bool | None = None  # None when the COM is off (no plan)
+    plan_reason: str = ""
+    planned_margin_min_m: float = float("nan")  # cart-table ZMP of the COM plan, after seat-off
+    lead_in_s: float = 0.0
+    joint_speed_ratio_max: float = float("nan")  # planned joint speed / URDF limit, worst frame
+    chair_height_m: float | None = None  # the seat the robot plans on
+    human_chair_height_m: float | None = None  # the human's seat scaled to the robot, if estimated
+
+    @property
+    def feasible(self) -> bool:
+        """The plan keeps the ZMP inside the soles, and the IK met it on every frame."""
+        return bool(self.plan_feasible) and not self.flagged_frames and \
+            self.joint_speed_ratio_max <= 1.0 + 1e-6
+
+    def verdict(self) -> str:
+        """One line a user reads before simulating."""
+        if self.plan_feasible is None:
+            return "no COM plan (markers only): nothing guarantees balance"
+        if self.feasible:
+            slow = "at the demonstration's speed" if self.time_scale == 1.0 else \
+                f"{self.time_scale:g}x slower than the demonstration"
+            return (f"feasible {slow}: planned ZMP at least {self.planned_margin_min_m * 100:.1f} cm "
+                    f"inside the feet after seat-off")
+        if not self.plan_feasible:
+            return f"infeasible: {self.plan_reason}"
+        if self.flagged_frames:
+            return (f"infeasible: the IK could not meet the COM plan on {len(self.flagged_frames)} "
+                    f"frame(s), first at frame {self.flagged_frames[0]}")
+        return (f"infeasible: planned joint speeds reach {self.joint_speed_ratio_max:.2f}x the "
+                f"velocity limits")
+
+    @property
+    def flagged_frames(self) -> list[int]:
+        return [r.frame for r in self.reports if r.flagged]
+
+    def active_limit_frames(self) -> dict[str, int]:
+        """How many frames each joint spent at a position limit."""
+        counts: dict[str, int] = {}
+        for r in self.reports:
+            for name in r.active_limits:
+                counts[name] = counts.get(name, 0) + 1
+        return dict(sorted(counts.items(), key=lambda kv: -kv[1]))
+
+    def diagnostics(self) -> dict[str, np.ndarray]:
+        return {
+            "com_error_m": np.array([r.com_error_m for r in self.reports]),
+            "marker_rms_m": np.array([r.marker_rms_m for r in self.reports]),
+            "marker_max_m": np.array([r.marker_max_m for r in self.reports]),
+            "flagged": np.array([r.flagged for r in self.reports]),
+            "active_limit_count": np.array([len(r.active_limits) for r in self.reports]),
+            "zmp_margin_m": self.zmp_margin_m,
+            "support_polygon": self.support_polygon,
+        }
+
+    def summary(self) -> dict:
+        com = np.array([r.com_error_m for r in self.reports])
+        rms = np.array([r.marker_rms_m for r in self.reports])
+        after = self.zmp_margin_m[np.isfinite(self.zmp_margin_m)]
+        return {
+            "frames": len(self.reports),
+            "fps": float(self.fps),
+            "com_error_max_m": float(np.max(com)) if com.size else float("nan"),
+            "com_error_rms_m": float(np.sqrt(np.mean(com**2))) if com.size else float("nan"),
+            "marker_rms_m": float(np.sqrt(np.mean(rms**2))) if rms.size else float("nan"),
+            "flagged_frames": self.flagged_frames,
+            "active_limit_frames": self.active_limit_frames(),
+            "zmp_margin_min_m": float(np.min(after)) if after.size else float("nan"),
+            "feasible": self.feasible,
+            "verdict": self.verdict(),
+            "time_scale": float(self.time_scale),
+            "planned_margin_min_m": float(self.planned_margin_min_m),
+            "lead_in_s": float(self.lead_in_s),
+            "chair_height_m": self.chair_height_m,
+            "human_chair_height_m": self.human_chair_height_m,
+            "joint_speed_ratio_max": float(self.joint_speed_ratio_max),
+            "cancelled": self.cancelled,
+        }
+
+
+def augmented_urdf(urdf: str, alignment: Alignment, desc: RobotDescription) -> tuple[str, dict[str, str]]:
+    """The IK model's URDF plus one massless frame per marker and one at the seat contact.
+
+    Returns the URDF text and the frame name of each marker label.
+    """
+    frames: dict[str, str] = {}
+    extra = []
+    for k, (label, offset) in enumerate(sorted(alignment.marker_offsets.items())):
+        name = f"marker_{k:03d}"
+        frames[label] = name
+        extra.append(_fixed_frame(name, alignment.marker_links[label], offset))
+    extra.append(_fixed_frame(SEAT_FRAME, desc.root_link, np.asarray(desc.seat_contact_centre)))
+    for name, (parent, xyz) in desc.extra_frames.items():
+        extra.append(_fixed_frame(name, parent, np.asarray(xyz, float)))
+    head, tail = urdf.rsplit("</robot>", 1)
+    return head + "".join(extra) + "</robot>" + tail, frames
+
+
+def _fixed_frame(name: str, parent: str, xyz: np.ndarray) -> str:
+    x, y, z = (repr(float(v)) for v in xyz)
+    return (f'  <link name="{name}"/>\n  <joint name="{name}_fixed" type="fixed">'
+            f'<parent link="{parent}"/><child link="{name}"/><origin xyz="{x} {y} {z}" rpy="0 0 0"/>'
+            f"</joint>\n")
+
+
+class Retargeter:
+    """Frame-by-frame IK of one clip. The studio drives it live; ``solve_clip`` runs it headless."""
+
+    def __init__(self, clip, human, desc: RobotDescription, alignment: Alignment,
+                 settings: IKSettings | None = None, plan_settings: ComPlanSettings | None = None,
+                 time_scale: float | None = None):
+        """``time_scale`` None lets the COM plan choose the smallest feasible slow-down; a number
+        fixes it."""
+        self.clip, self.human, self.desc, self.alignment = clip, human, desc, alignment
+        self.settings = IKSettings() if settings is None else settings
+        self.plan_settings = ComPlanSettings() if plan_settings is None else plan_settings
+        if self.settings.com_mode not in COM_MODES:
+            raise InputError(f"unknown COM mode {self.settings.com_mode!r}; expected one of {COM_MODES}")
+        if time_scale is not None and not (np.isfinite(time_scale) and 0.2 <= time_scale <= 10.0):
+            raise InputError(f"time scale must be between 0.2 and 10, got {time_scale!r}")
+        self.fixed_time_scale = time_scale
+        self.clip_rate_hz = float(clip.rate_hz)
+        self.time_scale = 1.0 if time_scale is None else float(time_scale)
+        self.rate_hz = self.clip_rate_hz / self.time_scale
+        self.n_frames = int(clip.n_frames)
+        self._lock = threading.RLock()
+        self.posture = desc.sitting_posture()
+        self._release_weight: float | None = None
+        self._push = 0.0
+        self._pelvis_cache: dict[tuple[int, bytes], np.ndarray] = {}
+        self._build_solver()
+        self._map_targets()
+        self.seat_off_frame = self._seat_off_frame()
+        self._set_time_scale(self.time_scale)
+        self.plan: ComPlan | None = None
+        self._plan_key: tuple | None = None
+        self._ensure_plan()
+        self.q_frames = np.tile(self.q_sit, (self.n_frames, 1))
+        self.solved = np.zeros(self.n_frames, dtype=bool)
+        self.reports: list[FrameReport | None] = [None] * self.n_frames
+        self.current_frame = 0
+
+    # ------------------------------------------------------------------ model and tasks
+    def _build_solver(self) -> None:
+        urdf_path = self.desc.urdf_for(self.settings.mass_model)
+        text, self.marker_frames = augmented_urdf(urdf_path.read_text(), self.alignment, self.desc)
+        self.robot = placo.RobotWrapper(str(urdf_path.parent), placo.Flags.ignore_collisions, text)
+        model = self.robot.model
+        self.q_sit = sitting_q(model, self.posture)
+        self.robot.state.q = self.q_sit.copy()
+        self.robot.update_kinematics()
+        self.joint_names = list(self.robot.joint_names())
+        self._joint_q_idx = np.array([model.joints[model.getJointId(j)].idx_q for j in self.joint_names])
+        self._q_lower = model.lowerPositionLimit[self._joint_q_idx]
+        self._q_upper = model.upperPositionLimit[self._joint_q_idx]
+        scale = self.settings.velocity_limit_scale
+        for name in self.joint_names:
+            jid = model.getJointId(name)
+            self.robot.set_velocity_limit(name, float(model.velocityLimit[model.joints[jid].idx_v]) * scale)
+        solver = placo.KinematicsSolver(self.robot)
+        solver.mask_fbase(False)
+        solver.enable_joint_limits(True)
+        solver.enable_velocity_limits(True)
+        solver.dt = 1.0 / self.rate_hz
+        self.solver = solver
+        self.feet = []
+        for frame in self.desc.sole_frames:
+            task = solver.add_frame_task(frame, self.robot.get_T_world_frame(frame))
+            task.configure(frame, "hard", 1.0)
+            self.feet.append(task)
+        com0 = self.robot.com_world().copy()
+        self.com_tasks = {}
+        for axis in "xyz":
+            task = solver.add_com_task(com0)
+            task.mask.set_axises(axis)
+            self.com_tasks[axis] = task
+        seat0 = self.robot.get_T_world_frame(SEAT_FRAME)[:3, 3].copy()
+        self.seat_centre0 = seat0
+        self.pelvis_pitch0 = self._pelvis_pitch()
+        self.seat_task = solver.add_position_task(SEAT_FRAME, seat0)
+        self.seat_task.configure("seat", "hard", 1.0)
+        self.marker_tasks: dict[str, placo.PositionTask] = {}
+        for label, frame in self.marker_frames.items():
+            task = solver.add_position_task(frame, self.robot.get_T_world_frame(frame)[:3, 3])
+            self.marker_tasks[label] = task
+        # The pelvis is the cheapest lever for the seated COM: without a pull toward its sitting
+        # tilt it rolls far forward on the seat and snaps back upright right after the release,
+        # a motion joint PD cannot follow. Keep it near the sitting tilt; the waist flexes instead.
+        self.pelvis_R_sit = self.robot.get_T_world_frame(self.desc.root_link)[:3, :3].copy()
+        self.pelvis_R_seat_off: np.ndarray | None = None
+        self.pelvis_task = solver.add_orientation_task(self.desc.root_link, self.pelvis_R_sit)
+        self.pelvis_task.configure("pelvis_tilt", "soft", PELVIS_TILT_WEIGHT)
+        self.reg_task = solver.add_regularization_task(self.settings.regularization)
+        # Light distal joints (arms, wrists, neck) are the cheapest way to nudge the hard COM by a
+        # millimetre, and with a uniform regularisation they thrash at their velocity limits.
+        # Weight their motion by how little mass they carry, so the trunk and legs move the COM.
+        for name in self.joint_names:
+            if name in self.desc.distal_joints:
+                self.reg_task.set_joint_weight(name, DISTAL_REGULARIZATION_GAIN)
+        self._apply_marker_weights()
+        self._apply_com_mode(self.settings.com_mode)
+        self.total_mass_kg = float(self.robot.total_mass())
+
+    def _pelvis_pitch(self) -> float:
+        rot = self.robot.get_T_world_frame(self.desc.root_link)[:3, :3]
+        return float(np.arctan2(rot[0, 2], rot[2, 2]))
+
+    def _group_of(self, label: str) -> str:
+        column = self.clip.labels.index(label)
+        for landmark, c in self.clip.landmarks.items():
+            if c == column:
+                return LANDMARK_GROUP.get(landmark, "trunk")
+        return "trunk"
+
+    def _apply_marker_weights(self) -> None:
+        self.marker_weights = {}
+        self._configured_weight: dict[str, float] = {}
+        for label, task in self.marker_tasks.items():
+            w = self.settings.weight_of(label, self._group_of(label))
+            self.marker_weights[label] = w
+            task.configure(label, "soft", w)
+            self._configured_weight[label] = w
+
+    def _apply_com_mode(self, mode: str, retry: bool = False) -> None:
+        for axis, task in self.com_tasks.items():
+            if retry:
+                task.configure(f"com_{axis}", "soft", RETRY_COM_WEIGHT if mode != "off" else 0.0)
+            elif mode == "3d" or (mode == "sagittal" and axis != "y"):
+                task.configure(f"com_{axis}", "hard", 1.0)
+            elif mode == "sagittal":
+                task.configure(f"com_{axis}", "soft", 1.0)
+            else:
+                task.configure(f"com_{axis}", "soft", 0.0)
+
+    def hard_com_axes(self) -> list[int]:
+        mode = self.settings.com_mode
+        return [0, 1, 2] if mode == "3d" else [0, 2] if mode == "sagittal" else []
+
+    # ------------------------------------------------------------------ targets
+    def _map_targets(self) -> None:
+        labels = list(self.marker_tasks)
+        cols = [self.clip.labels.index(lb) for lb in labels]
+        self.marker_labels = labels
+        self.marker_valid = np.asarray(self.clip.valid[:, cols], bool) & np.all(
+            np.isfinite(self.clip.markers[:, cols, :]), axis=2)
+        raw = self.alignment.human_to_robot(self.clip.markers[:, cols, :])
+        self.marker_targets = lowpass_markers(raw, self.marker_valid, self.clip_rate_hz)
+        self.com_human_robot = self.alignment.human_to_robot(self.human.com_m)
+
+    def _seat_off_frame(self) -> int:
+        t = self.clip.events.get("seat_off")
+        if t is None:
+            raise InputError("the clip has no seat-off event; cannot plan the seated phase")
+        return int(np.clip(round(t * self.clip_rate_hz), 1, self.n_frames - 1))
+
+    def _release_frames(self) -> int:
+        return max(1, int(round(self.settings.seat_release_s * self.rate_hz)))
+
+    def seat_weight(self, frame: int) -> float | None:
+        """None while the seat is HARD; then the soft weight of the smooth release."""
+        if frame < self.seat_off_frame:
+            return None
+        u = (frame - self.seat_off_frame) / self._release_frames()
+        if u >= 1.0:
+            return 0.0
+        # Geometric ramp: the seat loses authority over the other tasks evenly across the window
+        # rather than in the last frame or two, where a linear ramp crosses their weights.
+        return SEAT_SOFT_WEIGHT * SEAT_RELEASE_FLOOR ** _quintic(u)
+
+    def _seat_target(self) -> np.ndarray:
+        # Rolling without slipping: the contact centre moves forward by radius x tilt change.
+        tilt = self._pelvis_pitch() - self.pelvis_pitch0
+        target = self.seat_centre0.copy()
+        target[0] += self.desc.seat_contact_radius_m * tilt
+        return target
+
+    def _robot_max_com_z(self) -> float:
+        """COM height of the IK model standing straight with the feet where they are."""
+        model = self.robot.model
+        data = model.createData()
+        q = pin.neutral(model)
+        pin.framesForwardKinematics(model, data, q)
+        soles = [data.oMf[model.getFrameId(f)].translation for f in self.desc.sole_frames]
+        return float(pin.centerOfMass(model, data, q)[2] - np.mean([s[2] for s in soles]))
+
+    def robot_summary(self) -> RobotSummary:
+        """What the COM plan needs of this robot, from the IK model in its sitting posture."""
+        self.robot.state.q = self.q_sit.copy()
+        self.robot.update_kinematics()
+        soles = np.array([self.robot.get_T_world_frame(f)[:3, 3] for f in self.desc.sole_frames])
+        floor_z = float(soles[:, 2].mean())
+        return RobotSummary(seated_com_m=self.robot.com_world().copy(),
+                            standing_com_height_max_m=floor_z + self._robot_max_com_z(),
+                            soles=SoleBox.from_polygon(self.desc.support_polygon(soles)),
+                            floor_z_m=floor_z)
+
+    def _plan(self) -> ComPlan:
+        """The feasible COM plan (com_plan.plan_com), made consistent with the seat.
+
+        A human-like COM path during trunk flexion is not always reachable with the pelvis on the
+        seat, so the first plan is tracked SOFT through the seated phase with the seat as planned;
+        the second plan pins the seated phase to what that pass reached and re-plans the rest.
+        """
+        summary = self.robot_summary()
+        # The robot starts every clip in its sitting posture: that is where the plan starts too.
+        f_sit = 0
+        human = self.com_human_robot
+        first = plan_com(human, self.clip_rate_hz, f_sit, self.seat_off_frame, summary,
+                         self.plan_settings, time_scales=self._time_scales())
+        self._set_time_scale(first.time_scale)
+        reached = self._seated_pass(first.com_target_m)
+        scales = tuple(s for s in self._time_scales() if s >= first.time_scale)
+        plan = plan_com(human, self.clip_rate_hz, f_sit, self.seat_off_frame, summary,
+                        self.plan_settings, seated_com_m=reached[: self.seat_off_frame],
+                        time_scales=scales)
+        if plan.time_scale != first.time_scale:
+            self._set_time_scale(plan.time_scale)
+            reached = self._seated_pass(plan.com_target_m)
+            plan = plan_com(human, self.clip_rate_hz, f_sit, self.seat_off_frame, summary,
+                            self.plan_settings, seated_com_m=reached[: self.seat_off_frame],
+                            time_scales=(plan.time_scale,) + tuple(
+                                s for s in scales if s > plan.time_scale))
+            self._set_time_scale(plan.time_scale)
+        self.robot.state.q = self.q_sit.copy()
+        self.robot.update_kinematics()
+        self._apply_com_mode(self.settings.com_mode)
+        return plan
+
+    def _settings_key(self) -> tuple:
+        return (self.settings.com_mode, tuple(sorted(self.marker_weights.items())))
+
+    def _ensure_plan(self) -> None:
+        """(Re)plan when the COM mode or a marker weight changed since the last plan: the seated
+        phase of the plan is what the seat-aware pass reached with those weights."""
+        key = self._settings_key()
+        if key == self._plan_key:
+            return
+        self._plan_key = key
+        self.q_seated = np.zeros((0, self.robot.model.nq))
+        if self.settings.com_mode == "off":
+            # Markers only: no COM in any pass. The reference is kept for display only.
+            self.plan = None
+            self._set_time_scale(self.time_scale if self.fixed_time_scale is None
+                                 else self.fixed_time_scale)
+            self.com_target = self.com_human_robot.copy()
+        else:
+            self.plan = self._plan()
+            self.com_target = self.plan.com_target_m
+
+    def _time_scales(self) -> tuple[float, ...]:
+        if self.fixed_time_scale is not None:
+            return (float(self.fixed_time_scale),)
+        return self.plan_settings.time_scales
+
+    def _set_time_scale(self, scale: float) -> None:
+        """Play the clip ``scale`` times slower: same frames, a slower clock (and velocity limits
+        per frame that follow it)."""
+        self.time_scale = float(scale)
+        self.rate_hz = self.clip_rate_hz / self.time_scale
+        self.solver.dt = 1.0 / self.rate_hz
+
+    def _seat_phase_end(self) -> int:
+        """Last frame planned by the seat-aware pass: seat-off, the release, and a short margin."""
+        extra = int(round(SEAT_PHASE_MARGIN_S * self.rate_hz))
+        return min(self.n_frames - 1, self.seat_off_frame + self._release_frames() + extra)
+
+    def _seated_pass(self, com_target: np.ndarray) -> np.ndarray:
+        """Solve the seat phase (frames up to ``_seat_phase_end``) with the seat as it is planned
+        (HARD, then released, then one-sided) and the COM SOFT toward ``com_target``. Returns the
+        COM reached."""
+        last = self._seat_phase_end()
+        reached = np.zeros((last + 1, 3))
+        self.q_seated = np.zeros((last + 1, self.robot.model.nq))
+        for axis, task in self.com_tasks.items():
+            task.configure(f"com_{axis}", "soft", PASS1_COM_X_WEIGHT)
+        self.robot.state.q = self.q_sit.copy()
+        self.robot.update_kinematics()
+        self._push = 0.0
+        for f in range(last + 1):
+            self._set_frame_targets(f, com_target[f])
+            if f > 0:  # frame 0 is the sitting posture itself
+                self._iterate(self.settings.iterations)
+            reached[f] = self.robot.com_world()
+            self.q_seated[f] = self.robot.state.q
+            if f == self.seat_off_frame:
+                self.pelvis_R_seat_off = self.robot.get_T_world_frame(self.desc.root_link)[:3, :3].copy()
+        self._pelvis_cache.clear()
+        self._push = 0.0
+        return reached
+
+    def _end_of_rise_frame(self) -> int:
+        t = self.clip.events.get("end_of_rise")
+        if t is None:
+            return self.n_frames - 1
+        return int(np.clip(round(t * self.clip_rate_hz), self.seat_off_frame + 1, self.n_frames - 1))
+
+    def _pelvis_target(self, frame: int) -> np.ndarray:
+        """Sitting tilt while seated; after seat-off, from the tilt reached at seat-off back to the
+        sitting tilt over the rise, so releasing the seat does not snap the pelvis upright."""
+        if frame <= self.seat_off_frame or self.pelvis_R_seat_off is None:
+            return self.pelvis_R_sit
+        seat_off_bytes = self.pelvis_R_seat_off.tobytes()
+        key = (frame, seat_off_bytes)
+        if key not in self._pelvis_cache:
+            # All rise frames in one batch: one rotation interpolation per frame cost more than
+            # the frame's QP solve.
+            start = self.seat_off_frame
+            end = max(self._end_of_rise_frame(), start + 1)
+            frames = range(start + 1, self.n_frames)
+            u = np.array([_quintic((f - start) / (end - start)) for f in frames])
+            targets = slerp_matrices(self.pelvis_R_seat_off, self.pelvis_R_sit, u)
+            self._pelvis_cache.update(((f, seat_off_bytes), r) for f, r in zip(frames, targets))
+        return self._pelvis_cache[key]
+
+    def _set_frame_targets(self, frame: int, com: np.ndarray, seat_hard: bool | None = None) -> None:
+        self.pelvis_task.R_world_frame = self._pelvis_target(frame)
+        for task in self.com_tasks.values():
+            task.target_world = com
+        for k, label in enumerate(self.marker_labels):
+            task = self.marker_tasks[label]
+            # A missing marker pulls nowhere.
+            weight = self.marker_weights[label] if self.marker_valid[frame, k] else 0.0
+            if weight:
+                task.target_world = self.marker_targets[frame, k]
+            if self._configured_weight.get(label) != weight:
+                task.configure(label, "soft", weight)
+                self._configured_weight[label] = weight
+        weight = None if seat_hard else self.seat_weight(frame)
+        self._release_weight = weight
+        if weight is None:
+            self.seat_task.target_world = self._seat_target()
+            self.seat_task.configure("seat", "hard", 1.0)
+            return
+        self._release_weight = weight
+        self._update_one_sided_seat()
+
+    def _update_one_sided_seat(self) -> None:
+        """Released (or being released), the seat is one-sided: it pushes the buttock back up when
+        it comes within ``SEAT_PUSH_BAND_M`` of the seat surface, with a weight that grows smoothly
+        with depth, and otherwise fades out along the release ramp. Re-evaluated every solver
+        iteration (an active set), since a once-per-frame switch makes the hips chatter."""
+        weight = self._release_weight
+        here = self.robot.get_T_world_frame(SEAT_FRAME)[:3, 3]
+        floor_z = self.seat_centre0[2] + SEAT_PUSH_BAND_M
+        depth = floor_z - here[2]
+        push = SEAT_SOFT_WEIGHT * _quintic(depth / (2.0 * SEAT_PUSH_BAND_M)) if depth > 0.0 else 0.0
+        # The push decays over a few frames instead of vanishing as soon as the buttock is clear:
+        # on/off pushing from frame to frame is a period-2 oscillation of the pelvis.
+        push = max(push, SEAT_PUSH_MEMORY * self._push)
+        self._push = push
+        if push > weight:
+            self.seat_task.target_world = np.array([here[0], here[1], max(floor_z, here[2])])
+            self.seat_task.configure("seat", "soft", push)
+        else:
+            self.seat_task.target_world = self._seat_target()
+            self.seat_task.configure("seat", "soft", weight)
+
+    def _solve_once(self) -> None:
+        self.solver.solve(True)
+        self.robot.update_kinematics()
+
+    def _iterate(self, n: int) -> None:
+        """``n`` solves of one frame. placo limits the joint speed per solve, so one frame's
+        velocity budget is shared out: most to the first solve, which does the frame's motion,
+        the rest to the refining solves. The joint speeds then hold per frame."""
+        for k in range(n):
+            if k > 0 and self._release_weight is not None:
+                self._update_one_sided_seat()
+            share = 1.0 if n == 1 else (FIRST_SOLVE_VELOCITY_SHARE if k == 0
+                                         else (1.0 - FIRST_SOLVE_VELOCITY_SHARE) / (n - 1))
+            self.solver.dt = share / self.rate_hz
+            self._solve_once()
+
+    # ------------------------------------------------------------------ measures
+    def _measure(self, frame: int) -> FrameReport:
+        com = self.robot.com_world()
+        axes = self.hard_com_axes()
+        err = float(np.linalg.norm((com - self.com_target[frame])[axes])) if axes else 0.0
+        valid = self.marker_valid[frame]
+        if valid.any():
+            points = np.array([self.robot.get_T_world_frame(self.marker_frames[lb])[:3, 3]
+                               for lb, ok in zip(self.marker_labels, valid) if ok])
+            d = np.linalg.norm(points - self.marker_targets[frame, valid], axis=1)
+        else:
+            d = np.zeros(1)
+        return FrameReport(frame=frame, com_error_m=err, marker_rms_m=float(np.sqrt(np.mean(d**2))),
+                           marker_max_m=float(d.max()), active_limits=self._active_limits())
+
+    def _active_limits(self) -> list[str]:
+        q = self.robot.state.q[self._joint_q_idx]
+        near = (q <= self._q_lower + LIMIT_TOLERANCE_RAD) | (q >= self._q_upper - LIMIT_TOLERANCE_RAD)
+        return [self.joint_names[i] for i in np.flatnonzero(near)]
+
+    # ------------------------------------------------------------------ live API
+    def set_weight(self, marker_or_group: str, weight: float) -> None:
+        """Set a group's weight (head, trunk, ...) or one marker's override. No rebuild."""
+        if not np.isfinite(weight) or weight < 0:
+            raise InputError(f"weight must be a finite number >= 0, got {weight!r}")
+        with self._lock:
+            if marker_or_group in GROUPS:
+                self.settings.group_weights[marker_or_group] = float(weight)
+            elif marker_or_group in self.marker_tasks:
+                self.settings.marker_weights[marker_or_group] = float(weight)
+            else:
+                raise InputError(f"{marker_or_group!r} is neither a marker group {GROUPS} nor a marker")
+            self._apply_marker_weights()
+
+    def set_com_mode(self, mode: str) -> None:
+        if mode not in COM_MODES:
+            raise InputError(f"unknown COM mode {mode!r}; expected one of {COM_MODES}")
+        with self._lock:
+            self.settings.com_mode = mode  # type: ignore[assignment]
+            self._apply_com_mode(mode)
+
+    def _warm_start(self, frame: int) -> None:
+        # From the previous frame, so that the per-frame velocity limits hold along the clip.
+        if frame > 0 and self.solved[frame - 1]:
+            self.robot.state.q = self.q_frames[frame - 1].copy()
+        elif self.solved[frame]:
+            self.robot.state.q = self.q_frames[frame].copy()
+        elif frame == 0:
+            self.robot.state.q = self.q_sit.copy()
+        self.robot.update_kinematics()
+        if frame == 0:
+            self._push = 0.0
+
+    def step(self, frame: int) -> FrameReport:
+        """One solver iteration at ``frame`` from the current configuration."""
+        with self._lock:
+            self._check_frame(frame)
+            if frame != self.current_frame:
+                self._warm_start(frame)
+                self.current_frame = frame
+            before = self._measure(frame).figures()
+            self._set_frame_targets(frame, self.com_target[frame])
+            try:
+                self._solve_once()
+            except RuntimeError as exc:
+                report = self._measure(frame)
+                report.flagged, report.message, report.before = True, f"solver failed: {exc}", before
+                return report
+            report = self._measure(frame)
+            report.before = before
+            self.q_frames[frame] = self.robot.state.q.copy()
+            return report
+
+    def solve_frame(self, frame: int) -> FrameReport:
+        """Solve one frame (warm-started from the previous one) with the set iteration count."""
+        with self._lock:
+            self._check_frame(frame)
+            self._warm_start(frame)
+            q_start = self.robot.state.q.copy()
+            if frame < min(self.seat_off_frame, len(self.q_seated)):
+                # On the seat the plan *is* the COM the seat-aware pass reached (plan_com pins
+                # it), so that pass's configuration meets every hard task of this frame exactly.
+                self.robot.state.q = self.q_seated[frame].copy()
+                self.robot.update_kinematics()
+                self._set_frame_targets(frame, self.com_target[frame])
+                report = self._measure(frame)
+            else:
+                report = self._solve_frame_from(frame, q_start)
+            if frame == self.seat_off_frame and self.pelvis_R_seat_off is None:
+                self.pelvis_R_seat_off = self.robot.get_T_world_frame(self.desc.root_link)[:3, :3].copy()
+            self.q_frames[frame] = self.robot.state.q.copy()
+            self.solved[frame] = True
+            self.reports[frame] = report
+            self.current_frame = frame
+            return report
+
+    def _solve_frame_from(self, frame: int, q_start: np.ndarray) -> FrameReport:
+        self._set_frame_targets(frame, self.com_target[frame])
+        message = ""
+        try:
+            self._iterate(self.settings.iterations)
+            report = self._measure(frame)
+            if report.com_error_m <= self.settings.com_error_tolerance_m:
+                return report
+            message = f"hard COM error {report.com_error_m * 1000:.1f} mm after {self.settings.iterations} iterations"
+        except RuntimeError as exc:
+            message = f"solver failed ({exc})"
+        # Infeasible: retry from the warm start with the COM soft at a high weight, and flag it.
+        self.robot.state.q = q_start.copy()
+        self.robot.update_kinematics()
+        self._apply_com_mode(self.settings.com_mode, retry=True)
+        try:
+            self._iterate(self.settings.iterations)
+        except RuntimeError as exc:
+            self.robot.state.q = q_start.copy()
+            self.robot.update_kinematics()
+            message += f"; retry failed ({exc}), kept the previous pose"
+        finally:
+            self._apply_com_mode(self.settings.com_mode)
+        report = self._measure(frame)
+        report.flagged, report.retried = True, True
+        report.message = message + "; retried with the COM soft"
+        return report
+
+    def solve_clip(self, progress: Progress | None = None, cancel: threading.Event | None = None
+                   ) -> RetargetResult:
+        """Solve every frame in order. ``cancel`` stops early; solved frames are kept."""
+        t0 = time.perf_counter()
+        cancelled = False
+        with self._lock:
+            self._ensure_plan()
+            self.solved[:] = False
+            done = 0
+            for f in range(self.n_frames):
+                if cancel is not None and cancel.is_set():
+                    cancelled = True
+                    break
+                self.solve_frame(f)
+                done += 1
+                if progress is not None and (f % 10 == 0 or f == self.n_frames - 1):
+                    progress(f + 1, self.n_frames)
+            elapsed = time.perf_counter() - t0
+        return self.result(fps=done / max(elapsed, 1e-9), cancelled=cancelled)
+
+    def result(self, fps: float = float("nan"), cancelled: bool = False) -> RetargetResult:
+        n = int(np.argmin(self.solved)) if not self.solved.all() else self.n_frames
+        reports = [r for r in self.reports[:n] if r is not None]
+        traj = self.trajectory(n)
+        margin, polygon = self.zmp_preview(traj)
+        plan = self.plan
+        return RetargetResult(
+            trajectory=traj, reports=reports, zmp_margin_m=margin, support_polygon=polygon,
+            seat_off_frame=self.seat_off_frame, fps=fps, cancelled=cancelled,
+            time_scale=self.time_scale, plan_feasible=None if plan is None else plan.feasible,
+            plan_reason="" if plan is None else plan.reason,
+            planned_margin_min_m=float("nan") if plan is None else plan.margin_min_m,
+            lead_in_s=float(self.clip.events.get("lead_in_s", 0.0)),
+            joint_speed_ratio_max=self.joint_speed_ratio(n),
+            chair_height_m=float(self.posture.seat_height_m),
+            human_chair_height_m=self.desc.extra.get("human_chair_height_m"))
+
+    def joint_speed_ratio(self, n: int | None = None) -> float:
+        """Largest planned joint speed over its URDF velocity limit, over the first ``n`` frames."""
+        n = self.n_frames if n is None else n
+        if n < 2:
+            return 0.0
+        model = self.robot.model
+        limits = np.array([model.velocityLimit[model.joints[model.getJointId(j)].idx_v]
+                           for j in self.joint_names])
+        speed = np.abs(np.diff(self.q_frames[:n, self._joint_q_idx], axis=0)) * self.rate_hz
+        return float(np.max(speed / np.maximum(limits, 1e-9)))
+
+    # ------------------------------------------------------------------ outputs
+    def trajectory(self, n: int | None = None) -> RobotTrajectory:
+        n = self.n_frames if n is None else n
+        q = self.q_frames[:n]
+        model = self.robot.model
+        idx = [model.joints[model.getJointId(j)].idx_q for j in self.joint_names]
+        data = model.createData()
+        com_ik = np.array([pin.centerOfMass(model, data, qi) for qi in q]) if n else np.zeros((0, 3))
+        return RobotTrajectory(
+            time_s=np.arange(n) / self.rate_hz, joint_names=list(self.joint_names),
+            joints_rad=q[:, idx].copy(), base_pos_m=q[:, :3].copy(),
+            base_quat_wxyz=xyzw_to_wxyz(q[:, 3:7]), com_planned_m=self.com_target[:n].copy(),
+            com_ik_m=com_ik, seat_off_s=self.seat_off_frame / self.rate_hz,
+            flagged=np.array([bool(r and r.flagged) for r in self.reports[:n]]),
+            com_human_m=np.asarray(self.human.com_m[:n], float),
+            chair_seat_height_m=self.posture.seat_height_m, chair_front_x_m=self.posture.seat_front_x_m,
+        )
+
+    def zmp_preview(self, traj: RobotTrajectory) -> tuple[np.ndarray, np.ndarray]:
+        """Planned multibody ZMP on the IK mass model and its signed margin inside the feet."""
+        soles = np.array([self.robot.get_T_world_frame(f)[:3, 3] for f in self.desc.sole_frames])
+        polygon = self.desc.support_polygon(soles)
+        n = traj.n_frames
+        margin = np.full(n, np.nan)
+        if n < 7:
+            traj.zmp_m = np.full((n, 3), np.nan)
+            return margin, polygon
+        zmp = planned_zmp(self.robot.model, self.q_frames[:n], self.rate_hz)
+        traj.zmp_m = zmp
+        start = self.seat_off_frame + self._release_frames()
+        for f in range(min(start, n), n):
+            margin[f] = signed_distance_inside(polygon, zmp[f, :2])
+        return margin, polygon
+
+    def robot_pose(self, frame: int) -> tuple[np.ndarray, np.ndarray, dict[str, float]]:
+        q = self.q_frames[frame]
+        model = self.robot.model
+        joints = {j: float(q[model.joints[model.getJointId(j)].idx_q]) for j in self.joint_names}
+        return q[:3].copy(), xyzw_to_wxyz(q[3:7]), joints
+
+    def marker_points(self, frame: int) -> tuple[np.ndarray, np.ndarray, list[str]]:
+        """Virtual robot markers and their targets (M,3) at ``frame`` (world, m)."""
+        with self._lock:
+            model = self.robot.model
+            data = model.createData()
+            pin.framesForwardKinematics(model, data, self.q_frames[frame])
+            virtual = np.array([data.oMf[model.getFrameId(self.marker_frames[lb])].translation
+                                for lb in self.marker_labels])
+        return virtual, self.marker_targets[frame].copy(), list(self.marker_labels)
+
+    def seat_penetration_max_m(self) -> float:
+        """Deepest the buttock contact goes below the seat surface over the solved frames (m)."""
+        model = self.robot.model
+        data = model.createData()
+        fid = model.getFrameId(SEAT_FRAME)
+        seat_z = self.posture.seat_height_m + self.desc.seat_contact_radius_m
+        depth = 0.0
+        for f in np.flatnonzero(self.solved):
+            pin.framesForwardKinematics(model, data, self.q_frames[f])
+            depth = max(depth, seat_z - float(data.oMf[fid].translation[2]))
+        return depth
+
+    def com_target_at(self, frame: int) -> np.ndarray:
+        return self.com_target[frame].copy()
+
+    def _check_frame(self, frame: int) -> None:
+        if not 0 <= frame < self.n_frames:
+            raise InputError(f"frame {frame} is outside the clip (0..{self.n_frames - 1})")
+
+
+def lowpass_markers(points: np.ndarray, valid: np.ndarray, rate_hz: float,
+                    cutoff_hz: float = MARKER_LOWPASS_HZ) -> np.ndarray:
+    """Zero-lag 4th-order Butterworth on each marker (T,M,3); invalid samples are bridged by linear
+    interpolation for the filter only and stay flagged invalid."""
+    out = points.copy()
+    # filtfilt needs more samples than its padding, 3 * (order + 1).
+    if points.shape[0] < 16 or cutoff_hz >= 0.45 * rate_hz:
+        return out
+    b, a = butter_lowpass(4, cutoff_hz / (0.5 * rate_hz))
+    t = np.arange(points.shape[0])
+    kept = [m for m in range(points.shape[1]) if valid[:, m].sum() >= 2]
+    if not kept:
+        return out
+    filled = np.stack([np.stack([np.interp(t, t[valid[:, m]], points[valid[:, m], m, k]) for k in range(3)],
+                                axis=1) for m in kept], axis=1)
+    # One pass over all markers at once: the numpy filter loops over samples, not channels.
+    out[:, kept] = filtfilt(b, a, filled, axis=0)
+    return out
+
+
+def _quintic(u: float) -> float:
+    u = min(max(u, 0.0), 1.0)
+    return u**3 * (10 - 15 * u + 6 * u * u)
+
+
+def planned_zmp(model: pin.Model, q: np.ndarray, rate_hz: float) -> np.ndarray:
+    """(T,3) multibody ZMP on the floor (z=0) from COM acceleration and centroidal angular momentum.
+
+    p_x = c_x - (c_z m c''_x + L'_y) / (m (c''_z + g)),  p_y = c_y - (c_z m c''_y - L'_x) / (m (c''_z + g)),
+    with L the angular momentum about the COM. Derivatives by Savitzky-Golay over ~100 ms.
+    """
+    data = model.createData()
+    dt = 1.0 / rate_hz
+    n = q.shape[0]
+    v = np.zeros((n, model.nv))
+    for f in range(n):
+        a, b = max(f - 1, 0), min(f + 1, n - 1)
+        v[f] = pin.difference(model, q[a], q[b]) / ((b - a) * dt)
+    com = np.zeros((n, 3))
+    ang = np.zeros((n, 3))
+    for f in range(n):
+        pin.computeCentroidalMomentum(model, data, q[f], v[f])
+        com[f] = data.com[0]
+        ang[f] = data.hg.angular
+    mass = float(pin.computeTotalMass(model))
+    window = max(5, int(round(0.10 * rate_hz)) | 1)
+    cdd = savgol_filter(com, window, 3, deriv=2, delta=dt, axis=0, mode="interp")
+    ldot = savgol_filter(ang, window, 3, deriv=1, delta=dt, axis=0, mode="interp")
+    fz = mass * (cdd[:, 2] + G)
+    px = com[:, 0] - (com[:, 2] * mass * cdd[:, 0] + ldot[:, 1]) / fz
+    py = com[:, 1] - (com[:, 2] * mass * cdd[:, 1] - ldot[:, 0]) / fz
+    return np.stack([px, py, np.zeros(n)], axis=1)
+
+
+# Past this the robot sits on the human's chair, scaled, instead of its own. Closer than this the
+# settle on a re-posed chair moves the seat about as much as it would gain.
+CHAIR_MISMATCH_TOLERANCE_M = 0.01
+# The human's chair, scaled, is used within this fraction of the robot's own seat height. Beyond
+# it the re-posed legs leave the range a seat is sat on (thighs far from level: a perch or a
+# squat), which no demonstration asks for; a child on an adult chair scales to a bar stool.
+CHAIR_RANGE_FRACTION = 0.2
+
+
+def robot_on_chair(clip, human, desc: RobotDescription, settings: AlignmentSettings
+                   ) -> RobotDescription:
+    """``desc`` sitting on the chair the plan should use: ``settings.chair_height_m`` if given,
+    else the human's seat height scaled to the robot (solvers.retarget.alignment.human_seat_height_m)."""
+    from solvers.robot.chair_fit import seated_on
+
+    height = settings.chair_height_m
+    if height is None:
+        from solvers.retarget.alignment import chair_height_for_robot
+
+        first = align(clip, human, desc, settings)
+        scaled = chair_height_for_robot(clip, human, desc, first)
+        own = desc.sitting_posture().seat_height_m
+        height = float(np.clip(scaled, own * (1 - CHAIR_RANGE_FRACTION), own * (1 + CHAIR_RANGE_FRACTION)))
+        if height != scaled:
+            log.warning("the human's chair scaled to the robot is %.3f m; the robot sits on %.3f m, "
+                        "the nearest seat within %d %% of its own %.3f m chair", scaled, height,
+                        round(100 * CHAIR_RANGE_FRACTION), own)
+        if abs(height - own) < CHAIR_MISMATCH_TOLERANCE_M:
+            return dataclasses.replace(desc, extra={**desc.extra, "human_chair_height_m": scaled})
+        seated = seated_on(desc, height)
+        return dataclasses.replace(seated, extra={**seated.extra, "human_chair_height_m": scaled})
+    return seated_on(desc, height)
+
+
+@dataclass
+class RetargetOutput:
+    clip: object
+    human: object
+    alignment: Alignment
+    result: RetargetResult
+    retargeter: Retargeter
+
+
+def retarget_clip(clip_or_path, robot_id: str = DEFAULT_ROBOT, alignment_settings: AlignmentSettings | None = None,
+                  ik_settings: IKSettings | None = None, rise_index: int | None = None,
+                  progress: Progress | None = None, cancel: threading.Event | None = None,
+                  alignment: Alignment | None = None, robot: RobotDescription | None = None,
+                  time_scale: float | None = None, lead_in: bool = True) -> RetargetOutput:
+    """Headless pipeline: read the clip, estimate the human COM, align, and solve every frame.
+
+    ``robot`` overrides ``robot_id`` with a description built elsewhere (e.g. a robot variant).
+    ``time_scale`` None lets the COM plan pick the smallest feasible slow-down. ``lead_in`` adds a
+    seated lead-in when the clip has too little seated time before seat-off (solvers.retarget.lead_in)."""
+    from solvers.human.clip import load_clip
+    from solvers.human.segment_model import estimate_human
+
+    clip = load_clip(clip_or_path) if isinstance(clip_or_path, (str, Path)) else clip_or_path
+    if rise_index is not None:
+        clip = clip.select_rise(rise_index)
+    clip = prepared_rise(clip, lead_in)
+    human = estimate_human(clip)
+    desc = load_robot(robot_id) if robot is None else robot
+    settings = alignment_settings or AlignmentSettings()
+    # A saved alignment was made on the chair these settings choose, so the robot sits there too.
+    desc = robot_on_chair(clip, human, desc, settings)
+    if alignment is None:
+        alignment = align(clip, human, desc, settings)
+    retargeter = Retargeter(clip, human, desc, alignment, ik_settings, time_scale=time_scale)
+    result = retargeter.solve_clip(progress=progress, cancel=cancel)
+    return RetargetOutput(clip, human, alignment, result, retargeter)
+
+
+__all__ = ["Retargeter", "RetargetResult", "FrameReport", "RetargetOutput", "retarget_clip",
+           "planned_zmp", "signed_distance_inside", "augmented_urdf", "SolverError"]

@@ -1,0 +1,1 @@
+"""Sessions (model, validation, atomic files) and exports."""

@@ -1,0 +1,143 @@
+"""What a simulation or a planned ZMP path amounts to, in words a user reads.
+
+The simulation's summary holds flags and reason codes; this module turns them, with the replay of
+the base pose, into a headline ("Stood up", "Fell forwards at 1.30 s (base tilted 69 deg)", "Still
+on or leaning on the chair") and a few detail lines. Numbers are computed here, never in studio/.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Mapping
+
+import numpy as np
+
+ON_CHAIR = "still on or leaning on the chair"
+
+
+@dataclass(frozen=True)
+class SimOutcome:
+    """``kind`` is one of stood / fell / on_chair / not_standing / cancelled / unknown."""
+
+    kind: str
+    headline: str
+    details: list[str] = field(default_factory=list)
+    fall_s: float | None = None
+
+
+def _tilt_and_lean(quat_wxyz: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Tilt of the body z axis from vertical (rad), and its forward (+x) component."""
+    q = np.asarray(quat_wxyz, float)
+    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    zx = 2 * (x * z + w * y)
+    zz = 1 - 2 * (x * x + y * y)
+    return np.arccos(np.clip(zz, -1.0, 1.0)), zx
+
+
+def fall_time_and_direction(traces: Mapping[str, Any], duration_s: float | None
+                            ) -> tuple[float | None, str | None]:
+    """When the replayed base first went out of bounds, and whether it went forwards or backwards."""
+    # Imported here: solvers.sim.playback loads MuJoCo, which the studio's start-up does not need.
+    from solvers.sim.playback import AFTER_FALL_S, FALL_MIN_BASE_HEIGHT_M, FALL_TILT_RAD
+
+    t = traces.get("replay_time_s")
+    quat = traces.get("replay_base_quat_wxyz")
+    pos = traces.get("replay_base_pos_m")
+    if t is None or quat is None or len(t) == 0:
+        fall_s = None if duration_s is None else max(0.0, float(duration_s) - AFTER_FALL_S)
+        return fall_s, None
+    t, quat = np.asarray(t, float), np.asarray(quat, float)
+    tilt, lean = _tilt_and_lean(quat)
+    bad = tilt > FALL_TILT_RAD
+    if pos is not None and len(pos) == len(t):
+        bad |= np.asarray(pos, float)[:, 2] < FALL_MIN_BASE_HEIGHT_M
+    if bad.any():
+        fall_s = float(t[int(np.argmax(bad))])
+    else:
+        # A body touched the floor first: the simulation ran on AFTER_FALL_S past that instant.
+        fall_s = None if duration_s is None else max(0.0, float(duration_s) - AFTER_FALL_S)
+    # The last replayed pose shows where the fall went; the base's z axis leans that way.
+    direction = "forwards" if lean[-1] > 0 else "backwards"
+    return fall_s, direction
+
+
+def sim_outcome(summary: Mapping[str, Any] | None, traces: Mapping[str, Any] | None = None) -> SimOutcome:
+    """The simulation's outcome in words (headline plus detail lines)."""
+    s = dict(summary or {})
+    tr = dict(traces or {})
+    if not s:
+        return SimOutcome("unknown", "Not simulated yet")
+    seat_off = s.get("seat_off_s")
+    has_seat_off = isinstance(seat_off, (int, float)) and np.isfinite(seat_off)
+    reason = str(s.get("not_standing_reason") or "")
+    if s.get("stood_up"):
+        details = [f"left the seat at {seat_off:.2f} s and stood balanced to the end"
+                   if has_seat_off else "stood balanced to the end"]
+        details += cop_lines(s)
+        return SimOutcome("stood", "Stood up", details)
+    if s.get("fell"):
+        fall_s, direction = fall_time_and_direction(tr, s.get("duration_s"))
+        why = str(s.get("fall_reason") or "lost balance")
+        head = "Fell" + (f" {direction}" if direction else "")
+        head += f" at {fall_s:.2f} s" if fall_s is not None else ""
+        head += f" ({why})"
+        details = [f"left the seat at {seat_off:.2f} s before falling" if has_seat_off
+                   else "fell before leaving the seat"]
+        return SimOutcome("fell", head, details, fall_s)
+    if reason == "cancelled":
+        return SimOutcome("cancelled", "Simulation cancelled", [])
+    if ON_CHAIR in reason:
+        others = [r.strip() for r in reason.split(",") if r.strip() and r.strip() != ON_CHAIR]
+        details = ["the chair still carries weight at the end of the run: the robot did not stand up"]
+        if others:
+            details.append("also: " + ", ".join(others))
+        return SimOutcome("on_chair", "Still on or leaning on the chair", details)
+    details = [f"not standing and balanced at the end: {reason}" if reason else
+               "not standing and balanced at the end"]
+    return SimOutcome("not_standing", "Did not stand up", details)
+
+
+def cop_lines(s: Mapping[str, Any]) -> list[str]:
+    """What the foot COP did during the stance, said as what it is."""
+    out = []
+    frac = s.get("cop_inside_1cm_fraction")
+    if isinstance(frac, (int, float)):
+        out.append(f"standing phase: the foot COP was at least 1 cm inside the feet {100 * frac:.0f} % "
+                   "of the time")
+    m = s.get("min_margin_m")
+    if isinstance(m, (int, float)):
+        if m <= 0.001:
+            out.append("from seat-off on (the seat release included) the foot COP touched the edge of "
+                       "the feet at least once: the feet were about to roll")
+        else:
+            out.append(f"from seat-off on the foot COP stayed at least {100 * m:.1f} cm inside the feet")
+    return out
+
+
+@dataclass(frozen=True)
+class ZmpExcursion:
+    """The worst planned-ZMP distance inside the feet (m, < 0 outside) from ``start_frame`` on."""
+
+    worst_m: float
+    worst_frame: int | None
+    frames_outside: int
+
+
+def zmp_excursion(zmp_m: np.ndarray | None, polygon: np.ndarray | None, start_frame: int) -> ZmpExcursion:
+    """Planned multibody ZMP against the support polygon over every frame from seat-off on,
+    the seat-release window included (the IK's own margin leaves that window out)."""
+    from solvers.retarget.retargeter import signed_distance_inside
+
+    if zmp_m is None or polygon is None or len(polygon) < 3:
+        return ZmpExcursion(float("nan"), None, 0)
+    z = np.asarray(zmp_m, float)[max(0, int(start_frame)):, :2]
+    poly = np.asarray(polygon, float)
+    d = np.array([signed_distance_inside(poly, p) if np.all(np.isfinite(p)) else np.nan for p in z])
+    if not np.isfinite(d).any():
+        return ZmpExcursion(float("nan"), None, 0)
+    k = int(np.nanargmin(d))
+    return ZmpExcursion(float(d[k]), int(start_frame) + k, int(np.sum(d < 0)))
+
+
+__all__ = ["SimOutcome", "ZmpExcursion", "sim_outcome", "cop_lines", "fall_time_and_direction",
+           "zmp_excursion"]
