@@ -25,7 +25,8 @@ from solvers.errors import InputError, StudioError
 from studio.jobs import Job, JobRunner
 from studio.words import plain_error
 from studio.scene import SceneView
-from studio.state import DEFAULT_CLIP, StudioState
+from solvers.robot.description import DEFAULT_ROBOT
+from studio.state import DEFAULT_CLIP, StudioState, robot_label
 
 log = logging.getLogger(__name__)
 
@@ -51,7 +52,7 @@ class Studio:
     """The running application. ``Studio(...).serve_forever()`` or use it from a test."""
 
     def __init__(self, host: str = "127.0.0.1", port: int = 8080, session_path: Path | None = None,
-                 clip_path: Path | None = None) -> None:
+                 clip_path: Path | None = None, robot_id: str = DEFAULT_ROBOT) -> None:
         t0 = self._t0 = time.monotonic()
         check_port_free(host, port)
         self.server = viser.ViserServer(host=host, port=port, label="Sit-to-stand studio", verbose=False)
@@ -68,7 +69,7 @@ class Studio:
         # simulated robot beside it fill the view.
         cam = self.server.initial_camera
         cam.position, cam.look_at, cam.up = CAMERA_POSITION, CAMERA_LOOK_AT, (0.0, 0.0, 1.0)
-        self.state = StudioState()
+        self.state = StudioState(robot_id)
         self.jobs = JobRunner(self._on_job_progress, self._on_job_finish)
         self._saver = ThreadPoolExecutor(1, thread_name_prefix="save")
         self._draw_lock = threading.Lock()
@@ -363,7 +364,37 @@ class Studio:
         self.set_status(f"loading session {path.name}…")
         self.run_job(f"Loading session {path.name}", work, client, done)
 
+    def switch_robot(self, robot_id: str, client: viser.ClientHandle | None) -> Job | None:
+        """Rebuild the session and the scene on another robot (a job); the clip stays open."""
+        old = robot_label(self.state.desc.robot_id)
+        new = robot_label(robot_id)
+
+        def work(progress, cancel) -> bool:
+            return self.state.set_robot(robot_id, progress=progress)
+
+        def done(changed: Any, error: BaseException | None) -> None:
+            if error is not None:
+                # The state stayed on the old robot; the picker must say so too.
+                self.robot_panel.refresh()
+                self.set_status(f"switching to {new} failed, still on {old}: {error}")
+                return
+            if not changed:
+                return
+            clip = self.state.clip_summary()
+            kept = f" · {clip.name} kept, the robot sits until you Solve clip" if clip else ""
+            self._after_pipeline_change(f"robot: {self.state.robot_summary()}{kept}")
+            self.notify(None, f"Robot: {new}", f"switched from {old}; the alignment and IK were "
+                        "rebuilt, solve the clip again", "ok")
+
+        return self.run_job(f"Switching to {new}", work, client, done)
+
+    def _sync_robot_drawing(self) -> None:
+        """After a change of robot (the picker, or a session of another robot): draw the new one."""
+        if self.scene.desc.robot_id != self.state.desc.robot_id:
+            self.scene.set_robot(self._robot_urdf(), self.state.posture, self.state.desc)
+
     def _after_pipeline_change(self, status: str) -> None:
+        self._sync_robot_drawing()
         self.timeline.reset_range()
         self.set_status(status)
         self.refresh_all()
@@ -412,6 +443,7 @@ def _short(path: Path) -> str:
 
 
 def serve(host: str = "127.0.0.1", port: int = 8080, session_path: Path | None = None,
-          clip_path: Path | None = None) -> Studio:
+          clip_path: Path | None = None, robot_id: str = DEFAULT_ROBOT) -> Studio:
     """Start the studio and return it (the server runs on its own threads)."""
-    return Studio(host=host, port=port, session_path=session_path, clip_path=clip_path)
+    return Studio(host=host, port=port, session_path=session_path, clip_path=clip_path,
+                  robot_id=robot_id)

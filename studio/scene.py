@@ -181,10 +181,31 @@ class SceneView:
         """Swap the drawn model (e.g. the identified URDF after an identification run)."""
         if urdf_path == self._urdf_path:
             return
-        self.robot.remove()
+        _remove_urdf(self.robot)
         self.robot = ViserUrdf(self.server, urdf_path, root_node_name="/robot/base")
         self._joint_names = list(self.robot.get_actuated_joint_names())
         self._urdf_path = urdf_path
+
+    def set_robot(self, urdf_path: Path, posture, desc) -> None:
+        """Draw another robot: its model on the plan, the simulation and the compare view, and the
+        chairs at its seat height. Safe to call with the robot already drawn."""
+        with self.server.atomic():
+            self.set_robot_urdf(urdf_path)
+            if self.ghost is not None:
+                _remove_urdf(self.ghost)
+                self.ghost = None  # rebuilt from the new URDF when a simulation is shown
+            self.set_compare({})
+            self.set_chair(posture)
+        self.desc = desc
+
+    def set_chair(self, posture) -> None:
+        """Redraw both chairs for ``posture`` (the robot's seat height, depth and width)."""
+        for part in self.chair + self.sim_chair:
+            part.remove()
+        self.chair = self._add_chair("/chair", posture)
+        self.sim_chair = self._add_chair("/sim/chair", posture)
+        self._posture = posture
+        self._place_sim()
 
     def _cfg(self, joints: dict[str, float]) -> np.ndarray:
         # ViserUrdf wants its own joint order; everything else names joints, so map by name.
@@ -348,3 +369,13 @@ class SceneView:
         for h in (self.virtual, self.targets, self.residuals, self.com_planned, self.com_planned_floor,
                   self.zmp, self.zmp_path, self.support):
             h.visible = False
+
+
+def _remove_urdf(robot: ViserUrdf) -> None:
+    # ViserUrdf removes each link frame and then its meshes, which went with the frame; viser
+    # warns once per mesh about those, which says nothing.
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message="Attempted to remove already removed node")
+        robot.remove()

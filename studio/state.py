@@ -162,6 +162,7 @@ class StudioState:
         self.last_report: Any = None  # FrameReport of the last interactive solve
         # What solvers/ logged while loading this clip / solving it (shown in the page).
         self.clip_notes: list[str] = []
+        self._recording_notes: list[str] = []  # the clip's own notes, without the alignment's
         self.solve_notes: list[str] = []
         self.compare_arms: dict[str, CompareArm] = {}
         self.compare_generation = -1
@@ -369,6 +370,7 @@ class StudioState:
             self.last_report = None
             self.sitting_frame_checked = False
             self.clip_notes = list(notes) + early
+            self._recording_notes = list(self.clip_notes)
             self._invalidate_alignment()
         self._rebuild_with_notes()
         with self.lock:
@@ -395,6 +397,7 @@ class StudioState:
             self.last_report = None
             self.sitting_frame_checked = False
             self.clip_notes = list(notes) + early
+            self._recording_notes = list(self.clip_notes)
             self.alignment_settings = AlignmentSettings()
             self._invalidate_alignment()
         self._rebuild_with_notes()
@@ -841,6 +844,63 @@ class StudioState:
         return None
 
     # ------------------------------------------------------------------------------------------
+    # Robot
+
+    def set_robot(self, robot_id: str, progress: Progress | None = None) -> bool:
+        """Put the session on another robot: the clip and human stay, everything the robot shapes
+        (posture, chair, alignment, IK, results) is rebuilt. False if it already is that robot.
+
+        A failure leaves the session on the robot it was on.
+        """
+        report = progress or (lambda d, t: None)
+        with self.lock:
+            if robot_id == self.desc.robot_id:
+                return False
+            if self.retargeter_busy:
+                raise InputError("the clip is being solved; cancel it before changing the robot")
+            old = (self.desc, self.plan_desc, self.posture, self.alignment_settings,
+                   IKSettings.from_json(self.ik_settings.to_json()), self.identification)
+        report(0, 3)
+        desc = load_robot(robot_id)
+        posture = desc.sitting_posture()
+        report(1, 3)
+        try:
+            with self.lock:
+                self._use_robot(desc, posture)
+                if self.clip is not None:
+                    self.clip_notes = list(self._recording_notes)
+                    # Links, scale and chair height of one robot mean nothing on another.
+                    self.alignment_settings = AlignmentSettings(
+                        sitting_frame=self.alignment_settings.sitting_frame,
+                        heading_rad=self.alignment_settings.heading_rad)
+                    self._rebuild_with_notes()
+        except BaseException:
+            with self.lock:
+                (self.desc, self.plan_desc, self.posture, self.alignment_settings, self.ik_settings,
+                 self.identification) = old
+                if self.clip is not None:
+                    self._rebuild_with_notes()
+            raise
+        report(3, 3)
+        return True
+
+    def _use_robot(self, desc: RobotDescription, posture: Any) -> None:
+        """Swap the robot and drop what was computed on the old one (under ``lock``)."""
+        self.desc, self.plan_desc, self.posture = desc, desc, posture
+        self.identification = None
+        self.compare_arms, self.compare_generation = {}, -1
+        self.last_report = None
+        self._invalidate_alignment()
+        self.dirty = True
+
+    def robot_summary(self) -> str:
+        """The robot in words: its id, joint count and mass model file, for the page."""
+        names = self.retargeter.joint_names if self.retargeter is not None and hasattr(
+            self.retargeter, "joint_names") else None
+        n = len(names) if names is not None else len(self.posture.joints_rad)
+        return f"{robot_label(self.desc.robot_id)}: {n} joints"
+
+    # ------------------------------------------------------------------------------------------
     # Sessions
 
     def to_session(self, name: str = "") -> Any:
@@ -921,8 +981,26 @@ class StudioState:
         session = load_session(path, allowed_roots=(SESSIONS_DIR, ASSETS_DIR))
         clip_file = resolve_clip_path(session.clip_path)
         mot = resolve_clip_path(session.mot_path, "clip.mot_path") if session.mot_path else None
-        self.load_clip(clip_file, mot, session.rise_index, progress=progress, from_session=True)
-        check_frames_against_clip(session, self.n_frames)
+        switched_from = None
+        if session.robot_id != self.desc.robot_id:
+            desc = load_robot(session.robot_id)
+            posture = desc.sitting_posture()
+            with self.lock:
+                if self.retargeter_busy:
+                    raise InputError("the clip is being solved; cancel it before loading a session")
+                switched_from = (self.desc, self.plan_desc, self.posture, self.identification)
+                self._use_robot(desc, posture)
+        try:
+            self.load_clip(clip_file, mot, session.rise_index, progress=progress, from_session=True)
+            check_frames_against_clip(session, self.n_frames)
+        except BaseException:
+            if switched_from is not None:
+                with self.lock:
+                    self._use_robot(*switched_from[:3])
+                    self.identification = switched_from[3]
+                    if self.clip is not None:
+                        self._rebuild_with_notes()
+            raise
         with self.lock:
             self.alignment_settings = session.alignment_settings
             self.ik_settings = session.ik_settings
@@ -951,6 +1029,9 @@ class StudioState:
                 warnings.append(f"{path.name} ships with the project and opens read-only: "
                                 "Save writes a copy under the name you give (Save as)")
             self.dirty = False
+            if switched_from is not None:
+                warnings.append(f"the session was made on {robot_label(self.desc.robot_id)}: the studio "
+                                f"switched from {robot_label(switched_from[0].robot_id)}")
         return warnings
 
     # ------------------------------------------------------------------------------------------
@@ -1104,6 +1185,12 @@ def _plain_alignment(alignment: Any) -> dict | None:
     from solvers.jsonable import to_jsonable
 
     return to_jsonable(alignment.to_json())
+
+
+def robot_label(robot_id: str) -> str:
+    """How the page names a robot: its id as people write it (G1, CB). Derived, never listed, so a
+    new robot needs nothing here."""
+    return robot_id.upper()
 
 
 def builtin_clips() -> dict[str, Path]:

@@ -591,3 +591,60 @@ def test_a_com_mode_change_mid_rise_is_solved_warm_from_the_start():
     state.solve_frame()
     report = state.set_com_mode("3d")
     assert not report.flagged, report.message
+
+
+def test_switching_robots_rebuilds_the_ik_on_the_new_robots_joints_and_keeps_the_clip():
+    from solvers.robot.description import load_robot
+
+    state = StudioState()
+    state.load_clip(DEFAULT_CLIP)
+    clip, human = state.clip, state.human
+    cb_joints = list(state.retargeter.joint_names)
+    state.trajectory = fake_trajectory(state.n_frames)
+    g1_joints = set(load_robot("g1").spec().joint_names)
+
+    assert state.set_robot("g1") is True
+    assert state.desc.robot_id == "g1" and state.plan_desc.robot_id == "g1"
+    assert state.clip is clip and state.human is human, "the clip and human fit must be kept"
+    assert state.trajectory is None and state.sim_summary is None
+    assert set(state.retargeter.joint_names) == g1_joints and len(g1_joints) == 29
+    assert set(state.retargeter.joint_names) != set(cb_joints)
+    assert set(state.posture.joints_rad) == g1_joints
+    assert "G1: 29 joints" in state.robot_summary()
+    # The IK on the G1 solves a frame.
+    assert np.isfinite(state.solve_frame().marker_rms_m)
+
+    assert state.set_robot("g1") is False, "choosing the robot it is on rebuilds nothing"
+    with pytest.raises(InputError, match="known robots: cb, g1"):
+        state.set_robot("nao")
+    assert state.desc.robot_id == "g1" and state.retargeter is not None
+
+    state.set_robot("cb")
+    assert list(state.retargeter.joint_names) == cb_joints
+
+
+def test_serve_refuses_an_unknown_robot_in_one_line(capsys):
+    from studio.cli import main
+
+    assert main(["--robot", "nao"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["sts-studio serve: error: --robot 'nao': unknown robot; known robots: cb, g1"], err
+
+
+def test_the_robot_picker_swaps_the_drawn_robot_and_a_session_of_another_robot_switches_back(app):
+    from solvers.robot.description import load_robot
+
+    app.switch_robot("g1", None)
+    wait_idle(app)
+    assert app.state.desc.robot_id == "g1"
+    assert app.scene._urdf_path == load_robot("g1").urdf_path
+    assert set(app.scene._joint_names) == set(load_robot("g1").spec().joint_names)
+    assert "G1: 29 joints" in app.robot_panel.robot_text.content and app.robot_panel.robot.value == "g1"
+    assert "robot: G1: 29 joints" in app.status.content
+    assert any(t == "Robot: G1" for t, _, _ in app.notes)
+    # The shipped example was made on the CB: loading it puts the studio back on the CB.
+    app.open_session(SESSIONS_DIR / "example_natural.json", None)
+    wait_idle(app)
+    assert app.state.desc.robot_id == "cb" and app.robot_panel.robot.value == "cb"
+    assert app.scene._urdf_path == load_robot("cb").urdf_path
+    assert app.state.trajectory is not None, "the session's saved results are used"

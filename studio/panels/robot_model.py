@@ -1,4 +1,5 @@
-"""Robot model: which mass model the IK plans with (CAD or identified; the true one is MuJoCo's and
+"""Robot model: which robot the session is on (the picker rebuilds the alignment, IK and scene on
+it), which mass model the IK plans with (CAD or identified; the true one is MuJoCo's and
 shown for comparison), the identification figures, and re-running the identification."""
 from __future__ import annotations
 
@@ -15,6 +16,13 @@ class RobotModelPanel:
         self.app = app
         self._syncing = False
         gui = app.server.gui
+        from solvers.robot.description import ROBOTS
+
+        self.robot = gui.add_dropdown("Robot", tuple(sorted(ROBOTS)), initial_value=app.state.desc.robot_id,
+                                      hint="switching rebuilds the chair, alignment and IK on that robot; "
+                                      "the clip stays open, solved results are cleared")
+        self.robot_text = gui.add_markdown(self._robot_line())
+        self.robot.on_update(lambda e: self._set_robot(e.client))
         self.mass_model = gui.add_dropdown("IK mass model", ("identified", "cad"),
                                            initial_value=app.state.ik_settings.mass_model,
                                            hint="the IK's COM model; MuJoCo always simulates the true robot")
@@ -33,6 +41,16 @@ class RobotModelPanel:
         return ("| model | mass (kg) | used by |\n|---|---|---|\n"
                 f"| CAD | {cad} | IK (ablation) |\n| identified | {idm} | IK (default) |\n"
                 f"| true | {true} | MuJoCo |")
+
+    def _robot_line(self) -> str:
+        st = self.app.state
+        return f"**Robot:** {st.robot_summary()}, {len(st.desc.landmark_to_link)} marker links"
+
+    def _set_robot(self, client: viser.ClientHandle | None) -> None:
+        if self._syncing or self.robot.value == self.app.state.desc.robot_id:
+            return
+        if self.app.switch_robot(str(self.robot.value), client) is None:
+            self.refresh()  # busy: the picker goes back to the robot the session is on
 
     def _set_model(self, client: viser.ClientHandle | None) -> None:
         if self._syncing:
@@ -63,13 +81,14 @@ class RobotModelPanel:
     def refresh(self) -> None:
         self._syncing = True
         try:
+            self.robot.value = self.app.state.desc.robot_id
+            self.robot_text.content = self._robot_line()
             self.mass_model.value = self.app.state.ik_settings.mass_model
         finally:
             self._syncing = False
         s = self.app.state.identification_summary()
         self.masses.content = self._mass_table(s)
-        if s:
-            self.figures.content = _figures_table(s)
+        self.figures.content = _figures_table(s) if s else "_identification figures appear after a run_"
 
 
 FIGURES = (
