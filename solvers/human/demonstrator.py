@@ -202,15 +202,23 @@ def true_masses() -> dict[str, float]:
 
 def whole_body_dynamics(jc: dict[str, np.ndarray], rate_hz: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """COM (T,3), ground force (T,3) N and ground moment about the origin (T,3) N m."""
-    masses = true_masses()
+    return segment_dynamics(jc, rate_hz, TRUE_SEGMENTS, true_masses(), BODY_MASS_KG)
+
+
+def segment_dynamics(points: dict[str, np.ndarray], rate_hz: float,
+                     segments: dict[str, tuple], masses: dict[str, float], body_mass_kg: float
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Newton-Euler of a chain of slender segments: COM (T,3), ground force (T,3) N and ground
+    moment about the origin (T,3) N m. ``segments[name] = (proximal, distal, _, COM fraction,
+    radius of gyration fraction)`` over the named points (T,3); ``masses`` sum to ``body_mass_kg``."""
     dt = 1.0 / rate_hz
     g = np.array([0.0, 0.0, GRAVITY])
-    com = np.zeros_like(jc["neck"])
+    com = np.zeros_like(next(iter(points.values())))
     force = np.zeros_like(com)
     moment = np.zeros_like(com)
-    for name, (prox, dist, _, cf, rg) in TRUE_SEGMENTS.items():
+    for name, (prox, dist, _, cf, rg) in segments.items():
         m = masses[name]
-        p, d = jc[prox], jc[dist]
+        p, d = points[prox], points[dist]
         c = p + cf * (d - p)
         a = np.gradient(np.gradient(c, dt, axis=0), dt, axis=0)
         axis = d - p
@@ -221,7 +229,7 @@ def whole_body_dynamics(jc: dict[str, np.ndarray], rate_hz: float) -> tuple[np.n
         com += m * c
         force += f
         moment += np.cross(c, f) + m * (rg * length) ** 2 * np.cross(u, u_dd)
-    return com / BODY_MASS_KG, force, moment
+    return com / body_mass_kg, force, moment
 
 
 def split_wrench(t: np.ndarray, force: np.ndarray, moment: np.ndarray, seat_off_s: float,

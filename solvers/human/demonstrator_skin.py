@@ -31,6 +31,7 @@ import numpy as np
 from solvers.constants import GRAVITY_M_S2
 from solvers.human.readers.c3d import write_c3d
 from solvers.human.demonstrator import (
+    segment_dynamics,
     CHAIR_PLATE, ELDERLY, FEET_PLATE, FILE_OFFSET_M, FILE_ROTATION, FORCE_NOISE_N, MARKER_NOISE_M,
     MARKER_RATE_HZ, MOMENT_NOISE_NM, NATURAL, PLATE_RATE_HZ, DemoClip, Style, angle_track, plate_spec,
     split_wrench,
@@ -230,26 +231,7 @@ def true_masses() -> dict[str, float]:
 
 def dynamics(pts: dict[str, np.ndarray], rate_hz: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """COM (T,3), ground force (T,3) N and ground moment about the origin (T,3) N m of the body."""
-    masses = true_masses()
-    dt = 1.0 / rate_hz
-    g = np.array([0.0, 0.0, GRAVITY])
-    com = np.zeros_like(pts["neck"])
-    force = np.zeros_like(com)
-    moment = np.zeros_like(com)
-    for name, (prox, dist, _, cf, rg) in DEMPSTER.items():
-        m = masses[name]
-        p, d = pts[prox], pts[dist]
-        c = p + cf * (d - p)
-        a = np.gradient(np.gradient(c, dt, axis=0), dt, axis=0)
-        axis = d - p
-        length = float(np.linalg.norm(axis[0]))
-        u = axis / np.linalg.norm(axis, axis=1, keepdims=True)
-        u_dd = np.gradient(np.gradient(u, dt, axis=0), dt, axis=0)
-        f = m * (a + g)
-        com += m * c
-        force += f
-        moment += np.cross(c, f) + m * (rg * length) ** 2 * np.cross(u, u_dd)
-    return com / BODY_MASS_KG, force, moment
+    return segment_dynamics(pts, rate_hz, DEMPSTER, true_masses(), BODY_MASS_KG)
 
 
 def generate_skin(style: Style) -> DemoClip:
