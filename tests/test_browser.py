@@ -5,7 +5,8 @@ and legend, the timeline (slider, Play, speed, seat-off), the sitting frame and 
 dropdowns, weights before any solve, per-marker overrides, COM mode, Step / Solve frame / Solve clip,
 Send to MuJoCo and the simulated robot past the clip's end with its toggle, the compare view, the
 batch results page and opening a rise from it, an upload of a real recording (its warnings in the
-page, the Rise picker), saving and loading sessions, and re-running the identification. After every
+page, the Rise picker), saving and loading sessions, re-running the identification, and the robot
+picker (the G1 on the open clip, solved, then back to the CB). After every
 step the page text is checked for raw codes (``stood_up``, ``QPError``...).
 Screenshots of every step go to ``test-artifacts/browser/<time>/`` (printed at the start).
 """
@@ -508,6 +509,23 @@ def walk(browser, page, shots: Path, studio_url: str) -> None:
     page.get_by_text("Identification finished").first.wait_for(timeout=10_000)
     assert tracked_status() == before, tracked_status()
     page.screenshot(path=shots / "17_identified.png")
+    assert_no_raw_codes(page, "identified")
+
+    # 14. The robot picker: the G1 takes the open clip, its joint count shows, Solve clip works on it.
+    choose(page, "Robot", "g1")
+    wait_status(page, r"robot: G1: 29 joints", 60)
+    page.get_by_text(re.compile(r"Robot:\s*G1: 29 joints")).first.wait_for(timeout=10_000)
+    page.get_by_text("Robot: G1").first.wait_for(timeout=10_000)  # the notification
+    open_tab(page, "IK")
+    page.get_by_role("button", name="Solve clip").click()
+    wait_status(page, r"solved clip: \d+ frames", 120)
+    page.get_by_role("heading", name=re.compile(r"^✓ Feasible|^✗ Infeasible")).wait_for(timeout=10_000)
+    page.wait_for_timeout(500)
+    page.screenshot(path=shots / "18_g1_solved.png")
+    assert_no_raw_codes(page, "g1")
+    open_tab(page, "Robot")
+    choose(page, "Robot", "cb")
+    wait_status(page, r"robot: CB: \d+ joints", 60)
     assert_no_raw_codes(page, "end")
 
 

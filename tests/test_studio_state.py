@@ -648,3 +648,18 @@ def test_the_robot_picker_swaps_the_drawn_robot_and_a_session_of_another_robot_s
     assert app.state.desc.robot_id == "cb" and app.robot_panel.robot.value == "cb"
     assert app.scene._urdf_path == load_robot("cb").urdf_path
     assert app.state.trajectory is not None, "the session's saved results are used"
+
+
+def test_the_studio_opens_on_the_robot_the_command_line_names():
+    from solvers.robot.description import load_robot
+    from studio.app import Studio
+
+    studio = Studio(port=free_port(), robot_id="g1")
+    try:
+        assert studio.ready.wait(60)
+        studio.jobs.wait(60)
+        assert studio.state.desc.robot_id == "g1" and studio.state.retargeter is not None
+        assert studio.scene._urdf_path == load_robot("g1").urdf_path
+        assert studio.robot_panel.robot.value == "g1"
+    finally:
+        studio.stop()
