@@ -174,15 +174,16 @@ def height_path(z_ref: np.ndarray, dt: float, z_max: float, settings: ComPlanSet
     return np.minimum(z, z_max)
 
 
-def _solve_axis(ref: np.ndarray, z: np.ndarray, dt: float, lo: float, hi: float, centre: float,
+def _solve_axis(ref: np.ndarray, h: np.ndarray, dt: float, lo: float, hi: float, centre: float,
                 seat_off: int, settings: ComPlanSettings, fixed: dict[int, float] | None,
                 hard: bool) -> np.ndarray:
-    """One horizontal axis of the QP. Raises RuntimeError when the hard ZMP bounds cannot hold."""
+    """One horizontal axis of the QP, given the COM height ``h`` above the floor (T,). Raises
+    RuntimeError when the hard ZMP bounds cannot hold."""
     import placo
 
     n = len(ref)
-    z_dd = _second_derivative(n, dt) @ z
-    h = (z - 0.0)[:, None]
+    z_dd = _second_derivative(n, dt) @ h
+    h = h[:, None]
     zmp_map = np.eye(n) - (h / (z_dd[:, None] + GRAVITY)) * _second_derivative(n, dt)
     after = np.arange(seat_off, n)
     problem = placo.Problem()
@@ -279,29 +280,27 @@ def plan_com(human_com_m: np.ndarray, rate_hz: float, sitting_frame: int, seat_o
                  else np.asarray(seated_com_m, float))
     scales = tuple(time_scales if time_scales is not None else settings.time_scales)
     tried: list[float] = []
-    best: tuple[np.ndarray, float] | None = None
     for scale in scales:
         tried.append(scale)
         dt = scale / rate_hz
-        com = _plan_at(ref, dt, so, box, centre, z_max, settings, fixed_xyz, hard=True)
+        com = _plan_at(ref, dt, so, box, centre, z_max, robot.floor_z_m, settings, fixed_xyz, hard=True)
         if com is not None:
-            return _finish(com, dt, so, robot, scale, True, "", tried)
-        best = (ref, scale)
+            return _finish(com, dt, so, robot, scale, True, tried)
     scale = scales[-1]
     dt = scale / rate_hz
-    com = _plan_at(ref, dt, so, box, centre, z_max, settings, fixed_xyz, hard=False)
+    com = _plan_at(ref, dt, so, box, centre, z_max, robot.floor_z_m, settings, fixed_xyz, hard=False)
     assert com is not None
-    plan = _finish(com, dt, so, robot, scale, False, "", tried)
+    plan = _finish(com, dt, so, robot, scale, False, tried)
     worst = int(np.nanargmin(np.where(np.isfinite(plan.zmp_margin_m), plan.zmp_margin_m, np.inf)))
     plan.reason = (f"no COM path keeps the ZMP {settings.zmp_margin_m * 100:.0f} cm inside the soles"
                    f" even {scale:g}x slower: at best it leaves them by "
                    f"{-min(plan.margin_min_m, 0) * 100:.1f} cm at frame {worst}")
-    del best
     return plan
 
 
 def _plan_at(ref: np.ndarray, dt: float, so: int, box: SoleBox, centre: np.ndarray, z_max: float,
-             settings: ComPlanSettings, fixed_xyz: np.ndarray | None, hard: bool) -> np.ndarray | None:
+             floor_z: float, settings: ComPlanSettings, fixed_xyz: np.ndarray | None, hard: bool
+             ) -> np.ndarray | None:
     n = len(ref)
     fixed_z = None if fixed_xyz is None else {i: float(fixed_xyz[i, 2]) for i in range(len(fixed_xyz))}
     z = height_path(ref[:, 2], dt, z_max, settings, fixed_z)
@@ -311,7 +310,8 @@ def _plan_at(ref: np.ndarray, dt: float, so: int, box: SoleBox, centre: np.ndarr
     for axis, (lo, hi, c) in enumerate(bounds):
         fixed = None if fixed_xyz is None else {i: float(fixed_xyz[i, axis]) for i in range(len(fixed_xyz))}
         try:
-            out[:, axis] = _solve_axis(ref[:, axis], z, dt, lo, hi, c, so, settings, fixed, hard)
+            out[:, axis] = _solve_axis(ref[:, axis], z - floor_z, dt, lo, hi, c, so, settings, fixed,
+                                       hard)
         except RuntimeError:
             if hard:
                 return None
@@ -320,12 +320,12 @@ def _plan_at(ref: np.ndarray, dt: float, so: int, box: SoleBox, centre: np.ndarr
 
 
 def _finish(com: np.ndarray, dt: float, so: int, robot: RobotSummary, scale: float, feasible: bool,
-            reason: str, tried: list[float]) -> ComPlan:
+            tried: list[float]) -> ComPlan:
     zmp = cart_table_zmp(com, dt, robot.floor_z_m)
     margin = np.full(len(com), np.nan)
     margin[so:] = robot.soles.signed_margin(zmp[so:])
     return ComPlan(com_target_m=com, zmp_m=zmp, zmp_margin_m=margin, time_scale=scale,
-                   feasible=feasible, reason=reason, tried=list(tried))
+                   feasible=feasible, tried=list(tried))
 
 
 __all__ = ["ComPlan", "ComPlanSettings", "RobotSummary", "SoleBox", "plan_com", "reference_com",

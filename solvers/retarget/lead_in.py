@@ -12,9 +12,12 @@ import dataclasses
 
 import numpy as np
 
-# Seated time before seat-off that a plan gets at least: about the length of the trunk-flexion
-# phase of an unhurried human rise, in which the COM travels from over the seat to over the feet.
-MIN_SEATED_PHASE_S = 1.0
+from solvers.human.events import SEATED_LEAD_S
+
+# Seated time before seat-off that a plan gets at least: the seated stretch that rise splitting
+# keeps too (about the trunk-flexion phase of an unhurried rise, in which the COM travels from over
+# the seat to over the feet).
+MIN_SEATED_PHASE_S = SEATED_LEAD_S
 
 
 def lead_in_needed_s(clip, min_seated_s: float = MIN_SEATED_PHASE_S) -> float:

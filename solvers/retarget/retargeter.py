@@ -401,22 +401,21 @@ class Retargeter:
         # The robot starts every clip in its sitting posture: that is where the plan starts too.
         f_sit = 0
         human = self.com_human_robot
-        first = plan_com(human, self.clip_rate_hz, f_sit, self.seat_off_frame, summary,
-                         self.plan_settings, time_scales=self._time_scales())
-        self._set_time_scale(first.time_scale)
-        reached = self._seated_pass(first.com_target_m)
-        scales = tuple(s for s in self._time_scales() if s >= first.time_scale)
+        scales = self._time_scales()
         plan = plan_com(human, self.clip_rate_hz, f_sit, self.seat_off_frame, summary,
-                        self.plan_settings, seated_com_m=reached[: self.seat_off_frame],
-                        time_scales=scales)
-        if plan.time_scale != first.time_scale:
-            self._set_time_scale(plan.time_scale)
+                        self.plan_settings, time_scales=scales)
+        # Pin the seated phase to what the seat pass reached at the plan's clock; once more if
+        # pinning it asked for a slower clock, since the seat pass depends on it.
+        for _ in range(2):
+            scale = plan.time_scale
+            self._set_time_scale(scale)
             reached = self._seated_pass(plan.com_target_m)
             plan = plan_com(human, self.clip_rate_hz, f_sit, self.seat_off_frame, summary,
                             self.plan_settings, seated_com_m=reached[: self.seat_off_frame],
-                            time_scales=(plan.time_scale,) + tuple(
-                                s for s in scales if s > plan.time_scale))
-            self._set_time_scale(plan.time_scale)
+                            time_scales=tuple(s for s in scales if s >= scale))
+            if plan.time_scale == scale:
+                break
+        self._set_time_scale(plan.time_scale)
         self.robot.state.q = self.q_sit.copy()
         self.robot.update_kinematics()
         self._apply_com_mode(self.settings.com_mode)

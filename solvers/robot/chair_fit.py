@@ -106,8 +106,8 @@ def settled_posture(desc: RobotDescription, seat_height_m: float) -> SittingPost
 
     posture = desc.sitting_posture()
     q = reposed_sitting_q(desc, seat_height_m)
-    front_shift = 0.0
-    return settle_on_chair(desc, q, seat_height_m, posture.seat_front_x_m + front_shift)
+    # The soles stay where they were, so the seat's front edge stays too.
+    return settle_on_chair(desc, q, seat_height_m, posture.seat_front_x_m)
 
 
 def posture_for_seat(desc: RobotDescription, seat_height_m: float) -> SittingPosture:
