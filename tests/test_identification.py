@@ -22,6 +22,7 @@ from solvers.robot.identification import (
     run_identification,
     write_identified_urdf,
 )
+from solvers.robot.identification.collection import _place_standing
 
 SMALL_N = 36
 REQUIRED_KEYS = {"n_postures", "n_eval", "rms_identified_m", "rms_cad_m", "total_mass_identified_kg",
@@ -63,7 +64,7 @@ def test_regressor_with_true_parameters_equals_mujoco_gravity_exactly(cb, geomet
                               rng.uniform(-1.5, 0.2, 8), rng.uniform(-0.3, 1.0, 8)])
     k = gravity_regressor(geometry, angles, float(np.linalg.norm(model.opt.gravity)))
     for a, k_i in zip(angles, k):
-        ident._place_standing(model, data, geometry, a, pairs)
+        _place_standing(model, data, geometry, a, pairs)
         data.qvel[:] = 0.0
         mujoco.mj_forward(model, data)
         g = data.qfrc_bias
