@@ -30,7 +30,7 @@ def run_rise(args: tuple[str, str | None, int | None, list[float], list[float], 
     clip_path, mot, rise, scales, gains, delays = args
     from solvers.human.clip import load_clip
     from solvers.errors import InputError
-    from solvers.retarget.retargeter import retarget_clip
+    from solvers.pipeline import retarget_clip
     from solvers.robot.description import load_robot
     from solvers.settings import SimSettings
     from solvers.sim.playback import simulate

@@ -48,7 +48,7 @@ def pick_trajectory(desc, path: Path | None) -> tuple[RobotTrajectory, str]:
         return RobotTrajectory.from_arrays(dict(np.load(path))), str(path)
     if NATURAL.exists() and desc.identified_urdf_path.exists():
         try:
-            from solvers.retarget.retargeter import retarget_clip
+            from solvers.pipeline import retarget_clip
 
             return retarget_clip(NATURAL).result.trajectory, str(NATURAL.relative_to(PROJECT_ROOT))
         except ImportError:

@@ -14,12 +14,8 @@ from typing import Any, Callable, Iterable
 from solvers.errors import InputError
 from solvers.robot.description import DEFAULT_ROBOT
 
-CLIP_SUFFIXES = (".c3d", ".trc")
-MODELS: dict[str, dict[str, str]] = {
-    "identified": {"mass_model": "identified", "com_mode": "3d"},
-    "cad": {"mass_model": "cad", "com_mode": "3d"},
-    "markers": {"mass_model": "identified", "com_mode": "off"},
-}
+from solvers.paths import CLIP_SUFFIXES
+from solvers.pipeline import ARMS as MODELS
 
 
 @dataclass(frozen=True)
@@ -85,41 +81,35 @@ def _row(clip: str, rise: int | None, model: str | None, **values: Any) -> dict[
 
 def run_job(job: RiseJob) -> list[dict[str, Any]]:
     """Retarget and simulate one rise under each arm. Errors become rows, never exceptions."""
+    from solvers.pipeline import place_robot, prepare_rise, run_arms
     from solvers.human.clip import load_clip
-    from solvers.retarget.retargeter import retarget_clip
     from solvers.robot.description import load_robot
-    from solvers.settings import AlignmentSettings, IKSettings, SimSettings
-    from solvers.sim.playback import simulate
+    from solvers.settings import AlignmentSettings, SimSettings
 
-    rows: list[dict[str, Any]] = []
-    time_scale: float | None = None
     order = sorted(job.models, key=lambda m: m != "identified")
-    try:
-        clip = load_clip(job.clip, mot_path=job.mot)
-        desc = load_robot(job.robot)
-    except InputError as exc:
-        return [_row(job.clip, job.rise, m, error=str(exc)) for m in order]
     names = {f.name for f in dataclasses.fields(SimSettings)}
     sim_settings = SimSettings(**{k: v for k, v in job.sim.items() if k in names})
-    for model in order:
-        try:
-            ik = IKSettings(**MODELS[model])
-            out = retarget_clip(clip, robot=desc, ik_settings=ik, rise_index=job.rise,
-                                time_scale=time_scale,
-                                alignment_settings=AlignmentSettings(chair_height_m=job.chair_height_m))
-            result = out.result
-            if model == "identified":
-                time_scale = result.time_scale
-            sim = simulate(desc, result.trajectory, sim_settings).summary()
-            rows.append(_row(
-                job.clip, job.rise, model, feasible=result.feasible if result.plan_feasible is not None
-                else None, time_scale=result.time_scale,
-                planned_margin_min_m=result.planned_margin_min_m, lead_in_s=result.lead_in_s,
-                seat_off_s=sim.get("seat_off_s"), stood_up=sim.get("stood_up"), fell=sim.get("fell"),
-                cop_inside_1cm_fraction=sim.get("cop_inside_1cm_fraction"),
-                chair_height_m=result.chair_height_m, verdict=result.verdict()))
-        except InputError as exc:
-            rows.append(_row(job.clip, job.rise, model, error=str(exc)))
+    try:
+        desc = load_robot(job.robot)
+        # One rise and one placement serve every arm: they depend on neither the mass model nor
+        # the COM task.
+        rise = prepare_rise(load_clip(job.clip, mot_path=job.mot), job.rise)
+        placement = place_robot(rise, desc, AlignmentSettings(chair_height_m=job.chair_height_m))
+    except InputError as exc:
+        return [_row(job.clip, job.rise, m, error=str(exc)) for m in order]
+    rows: list[dict[str, Any]] = []
+    for model, arm in run_arms(rise, placement, desc, sim_settings, tuple(order)).items():
+        if arm.error is not None or arm.output is None or arm.sim is None:
+            rows.append(_row(job.clip, job.rise, model, error=arm.error))
+            continue
+        result, sim = arm.output.result, arm.sim.summary()
+        rows.append(_row(
+            job.clip, job.rise, model, feasible=result.feasible if result.plan_feasible is not None
+            else None, time_scale=result.time_scale,
+            planned_margin_min_m=result.planned_margin_min_m, lead_in_s=result.lead_in_s,
+            seat_off_s=sim.get("seat_off_s"), stood_up=sim.get("stood_up"), fell=sim.get("fell"),
+            cop_inside_1cm_fraction=sim.get("cop_inside_1cm_fraction"),
+            chair_height_m=result.chair_height_m, verdict=result.verdict()))
     return rows
 
 

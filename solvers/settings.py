@@ -11,6 +11,8 @@ from solvers.human.landmarks import GROUPS
 
 ComMode = Literal["3d", "sagittal", "off"]
 COM_MODES: tuple[str, ...] = ("3d", "sagittal", "off")
+# The mass models the IK may plan with (the simulation's "true" model is never one of them).
+MASS_MODELS: tuple[str, ...] = ("identified", "cad")
 MassModelName = Literal["identified", "cad"]
 
 DEFAULT_GROUP_WEIGHTS: dict[str, float] = {

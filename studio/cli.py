@@ -29,6 +29,7 @@ COMMANDS: tuple[str, ...] = (
     "ablation",
     "batch",
     "export",
+    "sessions",
 )
 
 Handler = Callable[[argparse.Namespace], dict[str, Any]]

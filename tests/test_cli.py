@@ -173,7 +173,7 @@ def test_export_recomputes_when_the_sidecar_is_missing(tmp_path: Path) -> None:
     _require_pipeline()
     clip = round_trip_clip()
     assert clip is not None, "no clip to retarget"
-    from solvers.retarget.retargeter import retarget_clip
+    from solvers.pipeline import retarget_clip
     from solvers.settings import AlignmentSettings, IKSettings, SimSettings
 
     # CAD: 'sts-studio identify' may rewrite the identified URDF between the two retargets.

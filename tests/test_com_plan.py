@@ -98,7 +98,7 @@ def test_no_plan_constant_names_a_clip(source):
 @pytest.fixture(scope="module")
 def asym_rise(real_data):
     """A real rise the plan's settings were never chosen on (the asymmetric labval recording)."""
-    from solvers.retarget.retargeter import retarget_clip
+    from solvers.pipeline import retarget_clip
 
     return retarget_clip(real_data / "labval_sts_asym_5cycles.trc", rise_index=2)
 
@@ -132,7 +132,7 @@ def test_the_identified_robot_stands_on_a_real_rise_it_was_not_tuned_on(asym_ris
 
 
 def test_a_crop_that_starts_at_seat_off_gets_a_seated_lead_in(real_data):
-    from solvers.retarget.retargeter import retarget_clip
+    from solvers.pipeline import retarget_clip
 
     out = retarget_clip(real_data / "vaila_sts_rise.c3d")
     assert out.result.lead_in_s >= 0.9
@@ -143,7 +143,7 @@ def test_a_crop_that_starts_at_seat_off_gets_a_seated_lead_in(real_data):
 
 
 def test_markers_only_runs_no_com_pass(real_data):
-    from solvers.retarget.retargeter import retarget_clip
+    from solvers.pipeline import retarget_clip
     from solvers.settings import IKSettings
 
     out = retarget_clip(real_data / "labval_sts_5cycles.trc", rise_index=0,

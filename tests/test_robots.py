@@ -129,7 +129,7 @@ def test_g1_identification_beats_cad():
 
 @pytest.mark.slow
 def test_g1_session_records_the_robot(tmp_path):
-    from solvers.retarget.retargeter import retarget_clip
+    from solvers.pipeline import retarget_clip
     from solvers.session.files import load_session, save_session, session_from_retarget
     from solvers.settings import IKSettings
 
@@ -185,7 +185,7 @@ def third_robot(directory: Path):
 def test_a_third_robot_runs_the_pipeline_from_its_description_alone(tmp_path):
     from solvers.robot.build import build_robot, hold_sitting
     from solvers.human.clip import load_clip
-    from solvers.retarget.retargeter import retarget_clip
+    from solvers.pipeline import retarget_clip
     from solvers.settings import AlignmentSettings, IKSettings
 
     desc = third_robot(tmp_path / "third")

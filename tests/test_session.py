@@ -14,6 +14,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from solvers.errors import SessionError
+from solvers.pipeline import recompute
 from solvers.robot.description import PROJECT_ROOT
 from solvers.settings import AlignmentSettings, IKSettings, SimSettings
 from solvers.trajectory import RobotTrajectory
@@ -132,7 +133,8 @@ def test_clip_inside_project_is_stored_relative() -> None:
 
 def _require_retarget() -> None:
     """The retargeter ships with the project: an import error or a missing clip fails, never skips."""
-    from solvers.retarget.retargeter import retarget_clip  # noqa: F401
+    import solvers.pipeline  # noqa: F401
+    import solvers.retarget.retargeter  # noqa: F401
 
     assert round_trip_clip() is not None, f"neither {NATURAL} nor {REAL_RISE} exists"
 
@@ -140,7 +142,7 @@ def _require_retarget() -> None:
 @pytest.mark.slow
 def test_retarget_save_load_rerun_matches_within_1e9(tmp_path: Path) -> None:
     _require_retarget()
-    from solvers.retarget.retargeter import retarget_clip
+    from solvers.pipeline import retarget_clip
 
     # The round trip is about the file, not the mass model. CAD, because 'sts-studio identify' may
     # rewrite the identified URDF while this runs (the session would then rightly ask to recompute).
@@ -152,11 +154,11 @@ def test_retarget_save_load_rerun_matches_within_1e9(tmp_path: Path) -> None:
     loaded = S.load_session(path)
     assert not loaded.needs_recompute, loaded.warnings
     assert_same_trajectory(session.trajectory, loaded.trajectory, tol=0.0)
-    rerun = S.recompute(S.load_session(path))  # headless, from the JSON (saved alignment reused)
+    rerun = recompute(S.load_session(path))  # headless, from the JSON (saved alignment reused)
     worst = assert_same_trajectory(session.trajectory, rerun.trajectory, tol=1e-9)
     fresh = S.load_session(path)
     fresh.alignment = None  # and from the settings alone, the alignment recomputed too
-    worst = max(worst, assert_same_trajectory(session.trajectory, S.recompute(fresh).trajectory, tol=1e-9))
+    worst = max(worst, assert_same_trajectory(session.trajectory, recompute(fresh).trajectory, tol=1e-9))
     print(f"round-trip max |difference| = {worst:.3g}")
 
 
@@ -732,8 +734,9 @@ def test_sitting_frame_beyond_the_clip_is_refused_before_retargeting(tmp_path: P
 
     s = S.load_session(_example_copy(tmp_path, edit))
     assert s.needs_recompute  # no sidecar beside the copy
-    with pytest.raises(SessionError, match=rf"{section}\.sitting_frame: frame 99999 is beyond the clip, which has 300"):
-        S.recompute(s)
+    # Frames count the rise as planned: the natural clip's 300 plus its 4-frame seated lead-in.
+    with pytest.raises(SessionError, match=rf"{section}\.sitting_frame: frame 99999 is beyond the clip, which has 304"):
+        recompute(s)
 
 
 def test_clip_path_naming_another_recording_recomputes_the_alignment_with_a_warning(tmp_path: Path) -> None:

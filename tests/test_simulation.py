@@ -113,11 +113,11 @@ def squat_rise_result(desc, squat_rise) -> SimResult:
 def natural_trajectory():
     """The natural built-in clip retargeted once per session (identified model, COM hard)."""
     # The clip and the identified model ship with the project; without them the suite must fail.
-    from solvers.retarget import retargeter as retarget
+    from solvers.pipeline import retarget_clip
 
     assert NATURAL_CLIP.exists(), f"built-in clip {NATURAL_CLIP} is missing"
     assert load_robot("cb").identified_urdf_path.exists(), "the shipped identified mass model is missing"
-    return retarget.retarget_clip(NATURAL_CLIP).result.trajectory
+    return retarget_clip(NATURAL_CLIP).result.trajectory
 
 
 def sitting_hold(desc, seconds: float = 0.6) -> RobotTrajectory:

@@ -15,6 +15,8 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
+
+from solvers.paths import ASSETS_DIR, PROJECT_ROOT
 from typing import Callable
 
 import numpy as np
@@ -22,8 +24,7 @@ import numpy as np
 from solvers.errors import InputError
 from solvers.robot.spec import RobotSpec
 
-PROJECT_ROOT = Path(__file__).resolve().parents[2]
-ASSETS = PROJECT_ROOT / "assets"
+ASSETS = ASSETS_DIR
 
 
 @dataclass(frozen=True)

@@ -33,18 +33,13 @@ import numpy as np
 
 from solvers.jsonable import to_jsonable
 from solvers.errors import InputError, SessionError
-from solvers.robot.description import DEFAULT_ROBOT, PROJECT_ROOT, ROBOTS
-from solvers.settings import COM_MODES, AlignmentSettings, IKSettings, SimSettings
+from solvers.paths import ASSETS_DIR, CLIP_SUFFIXES, MOT_SUFFIXES, PROJECT_ROOT, SESSIONS_DIR
+from solvers.robot.description import DEFAULT_ROBOT, ROBOTS
+from solvers.settings import COM_MODES, MASS_MODELS, AlignmentSettings, IKSettings, SimSettings
 from solvers.trajectory import RobotTrajectory, read_npz, validate_trajectory
 
 SCHEMA_VERSION = 1
-SESSIONS_DIR = PROJECT_ROOT / "sessions"
-DEFAULT_ALLOWED_ROOTS: tuple[Path, ...] = (PROJECT_ROOT / "sessions", PROJECT_ROOT / "assets")
-MASS_MODELS: tuple[str, ...] = ("identified", "cad")
-BUILTIN_CLIPS: dict[str, str] = {
-    "natural": "assets/clips/sts_natural.c3d",
-    "elderly": "assets/clips/sts_elderly.c3d",
-}
+DEFAULT_ALLOWED_ROOTS: tuple[Path, ...] = (SESSIONS_DIR, ASSETS_DIR)
 
 # A session JSON is a few kB; refusing big files keeps a hostile file from eating memory.
 MAX_SESSION_BYTES = 4_000_000
@@ -182,8 +177,6 @@ def clip_ref(path: str | Path) -> str:
     return str(real)
 
 
-CLIP_SUFFIXES = (".c3d", ".trc")
-MOT_SUFFIXES = (".mot",)
 
 
 def resolve_clip_path(ref: str, field_name: str = "clip.path",
@@ -908,11 +901,11 @@ def session_from_retarget(output: Any, clip_path: str | Path, robot_id: str = DE
         sim_settings=sim_settings or SimSettings(),
         name=name,
     )
-    _fill_from_output(session, output)
+    fill_from_output(session, output)
     return session
 
 
-def _fill_from_output(session: Session, output: Any) -> None:
+def fill_from_output(session: Session, output: Any) -> None:
     result = output.result
     session.trajectory = result.trajectory
     session.diagnostics = {k: np.asarray(v) for k, v in (result.diagnostics() or {}).items()
@@ -946,39 +939,19 @@ def attach_sim_result(session: Session, sim_result: Any) -> Session:
     return session
 
 
+def refresh_hashes(session: Session) -> None:
+    """Record the hashes of the files the session's results were just computed from."""
+    session.clip_sha256 = sha256_file(resolve_clip_path(session.clip_path))
+    if session.mot_path:
+        session.mot_sha256 = sha256_file(resolve_clip_path(session.mot_path, "clip.mot_path", MOT_SUFFIXES))
+
+
 def load_session_clip(session: Session) -> Any:
     """The session's clip as :func:`solvers.human.clip.load_clip` reads it."""
     from solvers.human.clip import load_clip
 
     mot = resolve_clip_path(session.mot_path, "clip.mot_path", MOT_SUFFIXES) if session.mot_path else None
     return load_clip(resolve_clip_path(session.clip_path), mot_path=mot)
-
-
-def recompute(session: Session, progress: Any = None) -> Session:
-    """Re-run the retarget from the session's settings (the JSON alone is enough) and fill its arrays.
-
-    The CLI and the studio both call this, so a re-run headless is the same computation as the
-    original one.
-    """
-    from solvers.retarget.retargeter import retarget_clip
-
-    clip = load_session_clip(session)
-    if session.rise_index is not None:
-        clip = clip.select_rise(session.rise_index)
-    check_frames_against_clip(session, int(clip.n_frames))
-    output = retarget_clip(
-        clip,
-        robot_id=session.robot_id,
-        alignment_settings=session.alignment_settings,
-        ik_settings=session.ik_settings,
-        progress=progress,
-        alignment=saved_alignment(session),
-    )
-    _fill_from_output(session, output)
-    session.clip_sha256 = sha256_file(resolve_clip_path(session.clip_path))
-    if session.mot_path:
-        session.mot_sha256 = sha256_file(resolve_clip_path(session.mot_path, "clip.mot_path", MOT_SUFFIXES))
-    return session
 
 
 def saved_alignment(session: Session) -> Any:
@@ -1000,101 +973,3 @@ def saved_alignment(session: Session) -> Any:
     from solvers.retarget.alignment import Alignment
 
     return Alignment.from_json(d)
-
-
-def ensure_computed(session: Session, progress: Any = None) -> Session:
-    """Recompute only if loading found the arrays missing or stale."""
-    if session.needs_recompute or session.trajectory is None:
-        recompute(session, progress=progress)
-    return session
-
-
-def simulate_session(session: Session, progress: Any = None) -> Any:
-    """Play the session's trajectory on the true robot with its sim settings; store the traces.
-
-    Returns the ``SimResult``. Recomputes the trajectory first if it is missing or stale.
-    """
-    from solvers.robot.description import load_robot
-    from solvers.sim.playback import simulate
-
-    ensure_computed(session)
-    result = simulate(load_robot(session.robot_id), session.trajectory, session.sim_settings, progress=progress)
-    attach_sim_result(session, result)
-    return result
-
-
-def write_example_sessions(out_dir: str | Path | None = None, progress_factory: Callable[[str], Any] | None = None,
-                           with_simulation: bool = True) -> list[Path]:
-    """Retarget (and simulate) each built-in clip with default settings; save ``sessions/example_<style>.json``.
-
-    Clips that are not generated yet are skipped. Returns the session files written.
-    """
-    from solvers.retarget.retargeter import retarget_clip
-    from solvers.robot.description import load_robot
-
-    # The examples show the paper's method, which plans with the identified mass model.
-    identified = load_robot(DEFAULT_ROBOT).identified_urdf_path
-    if not identified.exists():
-        raise InputError(f"no identified model at {identified}; run 'sts-studio identify' before "
-                         "writing the example sessions")
-    folder = Path(out_dir) if out_dir is not None else SESSIONS_DIR
-    written = []
-    for style, ref in BUILTIN_CLIPS.items():
-        clip_file = PROJECT_ROOT / ref
-        if not clip_file.exists():
-            continue
-        progress = progress_factory(f"retarget {style}") if progress_factory else None
-        align, ik, sim = AlignmentSettings(), IKSettings(), SimSettings()
-        output = retarget_clip(clip_file, robot_id=DEFAULT_ROBOT, alignment_settings=align, ik_settings=ik,
-                               progress=progress)
-        session = session_from_retarget(output, clip_file, DEFAULT_ROBOT, align, ik, sim, name=f"example_{style}")
-        if with_simulation:
-            simulate_session(session, progress_factory(f"simulate {style}") if progress_factory else None)
-        written.append(save_session(session, folder / f"example_{style}.json"))
-    return written
-
-
-def _tqdm_progress(desc: str) -> Callable[[int, int], None]:
-    """A ``progress(done, total)`` callback drawing a tqdm bar on stderr."""
-    import sys
-
-    from tqdm import tqdm
-
-    bar = tqdm(desc=desc, file=sys.stderr, mininterval=0.5, unit="frame", leave=False)
-
-    def progress(done: int, total: int) -> None:
-        bar.total = total
-        bar.n = done
-        bar.refresh()
-        if done >= total:
-            bar.close()
-
-    return progress
-
-
-def _main(argv: list[str] | None = None) -> int:
-    import argparse
-
-    parser = argparse.ArgumentParser(prog="python -m solvers.session.files",
-                                     description="Session file tools.")
-    parser.add_argument("--write-examples", action="store_true",
-                        help="retarget the built-in clips and write sessions/example_*.json")
-    parser.add_argument("--check", metavar="SESSION", help="load and validate a session file")
-    args = parser.parse_args(argv)
-    try:
-        if args.write_examples:
-            for p in write_example_sessions(progress_factory=_tqdm_progress):
-                print(p)
-        if args.check:
-            s = load_session(args.check)
-            for w in s.warnings:
-                print("warning:", w)
-            print(f"{args.check}: ok ({'needs recompute' if s.needs_recompute else 'results loaded'})")
-    except InputError as exc:
-        print(f"error: {exc}")
-        return 2
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(_main())

@@ -14,41 +14,45 @@ from solvers.errors import InputError
 PROGRESS_MININTERVAL_S = 0.5
 
 
-def progress_bar(desc: str, total: int | None = None, unit: str = "frame") -> Any:
-    """A tqdm bar on stderr (also when stderr is not a terminal, so logs show how far it got)."""
-    from tqdm import tqdm
-
-    return tqdm(total=total, desc=desc, unit=unit, file=sys.stderr, mininterval=PROGRESS_MININTERVAL_S,
-                dynamic_ncols=True, leave=False)
-
-
 class Progress:
-    """A progress callback for solvers: ``progress(done, total)``, or ``progress.update(n)``.
+    """The one progress bar of the CLI: a tqdm bar on stderr, as a solver's ``progress(done, total)``
+    callback (frames, or simulated seconds with ``unit="sim s"``).
 
-    The bar is created on first use, so a solver that reports nothing prints nothing.
+    The bar is created on first use, so a solver that reports nothing prints nothing; with
+    ``enabled=False`` it never draws. It draws also when stderr is not a terminal, so logs show how
+    far a run got.
     """
 
-    def __init__(self, desc: str, unit: str = "frame") -> None:
-        self.desc, self.unit = desc, unit
+    def __init__(self, desc: str, unit: str = "frame", enabled: bool = True) -> None:
+        self.desc, self.unit, self.enabled = desc, unit, enabled
         self._bar: Any = None
 
-    def _ensure(self, total: int | None) -> Any:
+    def _ensure(self, total: float | None) -> Any:
         if self._bar is None:
-            self._bar = progress_bar(self.desc, total, self.unit)
+            from tqdm import tqdm
+
+            # Whole frames count as integers; simulated time shows two decimals.
+            fmt = None if self.unit == "frame" else \
+                "{desc}: {percentage:3.0f}%|{bar}| {n:.2f}/{total:.2f} " + self.unit
+            self._bar = tqdm(total=total, desc=self.desc, unit=self.unit, file=sys.stderr,
+                             mininterval=PROGRESS_MININTERVAL_S, dynamic_ncols=True, leave=False,
+                             bar_format=fmt)
         elif total is not None and self._bar.total != total:
             self._bar.total = total
         return self._bar
 
-    def __call__(self, done: int | float, total: int | None = None, *_: Any, **__: Any) -> None:
-        bar = self._ensure(None if total is None else int(total))
-        bar.n = int(done)
+    def _count(self, value: float) -> float:
+        return int(value) if self.unit == "frame" else round(float(value), 3)
+
+    def __call__(self, done: int | float, total: int | float | None = None, *_: Any, **__: Any) -> None:
+        if not self.enabled:
+            return
+        bar = self._ensure(None if total is None else self._count(total))
+        bar.n = self._count(done)
         if bar.total is not None and bar.n >= bar.total:
             bar.refresh()  # always draw the final state, whatever mininterval says
         else:
             bar.update(0)
-
-    def update(self, n: int = 1) -> None:
-        self._ensure(None).update(n)
 
     def close(self) -> None:
         if self._bar is not None:
@@ -102,7 +106,7 @@ def load_computed_session(text: str | Path) -> tuple[Any, bool]:
 
     Returns ``(session, recomputed)``. The file is not rewritten: saving is the caller's choice.
     """
-    from solvers.session.files import ensure_computed
+    from solvers.pipeline import ensure_computed
 
     kind, value = load_session_or_clip(text)
     if kind != "session":

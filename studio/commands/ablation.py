@@ -15,12 +15,11 @@ from pathlib import Path
 from typing import Any
 
 from solvers.errors import InputError
-from solvers.robot.description import DEFAULT_ROBOT, PROJECT_ROOT, load_robot
+from solvers.paths import BUILTIN_CLIPS, PROJECT_ROOT
+from solvers.robot.description import DEFAULT_ROBOT, load_robot
 from solvers.settings import IKSettings, SimSettings
 from studio.cli import add_json_flag
 
-BUILTIN_CLIPS: tuple[Path, ...] = (PROJECT_ROOT / "assets" / "clips" / "sts_natural.c3d",
-                                   PROJECT_ROOT / "assets" / "clips" / "sts_elderly.c3d")
 SETTINGS: tuple[tuple[str, IKSettings], ...] = (
     ("identified", IKSettings(mass_model="identified", com_mode="3d")),
     ("cad", IKSettings(mass_model="cad", com_mode="3d")),
@@ -82,7 +81,7 @@ def _format_table(rows: list[dict[str, Any]]) -> str:
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
 
-    clips = list(args.clip) if args.clip else list(BUILTIN_CLIPS)
+    clips = list(args.clip) if args.clip else [PROJECT_ROOT / ref for ref in BUILTIN_CLIPS.values()]
     missing = [str(c) for c in clips if not c.exists()]
     if missing:
         raise InputError(f"clip(s) not found: {', '.join(missing)}")
@@ -116,27 +115,23 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
 def _run_settings(clip: Path, desc, variants: list[tuple[str, SimSettings]],
                   args: argparse.Namespace) -> list[dict[str, Any]]:
     """Retarget ``clip`` for ``desc`` under each IK setting and simulate every variant."""
-    from solvers.retarget.retargeter import retarget_clip  # noqa: PLC0415
+    from solvers.pipeline import retarget_clip  # noqa: PLC0415
     from solvers.sim.playback import simulate  # noqa: PLC0415
     from studio.commands._common import Progress  # noqa: PLC0415
-    from studio.commands.simulate import tqdm_progress  # noqa: PLC0415
 
     rows: list[dict[str, Any]] = []
     for setting_name, ik in SETTINGS:
-        with Progress(f"retarget {clip.stem} {setting_name}") as progress:
-            out = retarget_clip(clip, robot=desc, ik_settings=replace(ik),
-                                progress=None if args.no_progress else progress)
+        with Progress(f"retarget {clip.stem} {setting_name}", enabled=not args.no_progress) as bar:
+            out = retarget_clip(clip, robot=desc, ik_settings=replace(ik), progress=bar)
         traj = out.result.trajectory
         try:
             planned_zmp_margin = out.result.summary().get("zmp_margin_min_m")
         except Exception:  # noqa: BLE001 - informative only
             planned_zmp_margin = None
         for variant, sim_settings in variants:
-            update, close = tqdm_progress(f"{clip.stem} {setting_name} {variant}", not args.no_progress)
-            try:
-                result = simulate(desc, traj, sim_settings, progress=update)
-            finally:
-                close()
+            with Progress(f"{clip.stem} {setting_name} {variant}", unit="sim s",
+                          enabled=not args.no_progress) as bar:
+                result = simulate(desc, traj, sim_settings, progress=bar)
             row = {"clip": clip.stem, "setting": setting_name, "variant": variant,
                    "mass_model": ik.mass_model, "com_mode": ik.com_mode,
                    "time_scale": sim_settings.time_scale}

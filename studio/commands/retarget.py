@@ -43,7 +43,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
-    from solvers.retarget.retargeter import retarget_clip
+    from solvers.pipeline import retarget_clip
     from solvers.session.files import save_session, session_from_retarget
 
     clip_path = resolve_input_path(args.clip, "clip")

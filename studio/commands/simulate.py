@@ -11,13 +11,12 @@ from typing import Any
 import numpy as np
 
 from solvers.errors import InputError
+from solvers.paths import CLIP_SUFFIXES
 from solvers.robot.description import DEFAULT_ROBOT, load_robot
 from solvers.settings import COM_MODES, IKSettings, SimSettings
 from solvers.trajectory import RobotTrajectory
 from studio.cli import add_json_flag
-from studio.commands._common import resolve_input_path
-
-CLIP_SUFFIXES = (".c3d", ".trc")
+from studio.commands._common import Progress, resolve_input_path
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -97,12 +96,10 @@ def load_trajectory(path: Path, ik_settings: IKSettings | None, robot_id: str | 
             print(f"warning: {warning}", file=sys.stderr)
         if ik_settings is None:
             # Recompute with the session's own saved alignment, as the studio would.
-            from contextlib import nullcontext
+            from solvers.pipeline import ensure_computed  # noqa: PLC0415
 
-            from studio.commands._common import Progress
-
-            with Progress(f"retarget {sess.name}") if progress else nullcontext() as bar:
-                session_mod.ensure_computed(sess, progress=bar)
+            with Progress(f"retarget {sess.name}", enabled=progress) as bar:
+                ensure_computed(sess, progress=bar)
             return sess.trajectory, rid, sess.sim_settings, dict(sess.retarget_summary or {})
         clip = session_mod.load_session_clip(sess)
         out = _retarget(clip, rid, sess.alignment_settings, ik, progress,
@@ -129,44 +126,11 @@ def _summary(out) -> dict:
 
 def _retarget(clip, robot_id: str, alignment_settings, ik_settings: IKSettings, progress: bool,
               rise_index: int | None = None):
-    from solvers.retarget.retargeter import retarget_clip  # noqa: PLC0415 - heavy import, only when needed
-    name = clip if isinstance(clip, (str, Path)) else getattr(clip, "name", "clip")
-    print(f"retargeting {name} (mass model {ik_settings.mass_model}, COM {ik_settings.com_mode})",
-          file=sys.stderr)
-    bar = None
-    update = None
-    if progress:
-        from tqdm import tqdm
+    from solvers.pipeline import retarget_clip  # noqa: PLC0415 - heavy import, only when needed
 
-        bar = tqdm(total=1, desc="retarget", unit="frame", file=sys.stderr, leave=False)
-
-        def update(done: int, total: int) -> None:
-            bar.total = total
-            bar.n = done
-            bar.refresh()
-    try:
+    with Progress("retarget", enabled=progress) as bar:
         return retarget_clip(clip, robot_id=robot_id, alignment_settings=alignment_settings,
-                             ik_settings=ik_settings, rise_index=rise_index, progress=update)
-    finally:
-        if bar is not None:
-            bar.close()
-
-
-def tqdm_progress(desc: str, enabled: bool = True):
-    """A progress(done_s, total_s) callback drawing a tqdm bar on stderr, and a closer."""
-    if not enabled:
-        return None, lambda: None
-    from tqdm import tqdm
-
-    bar = tqdm(total=1.0, desc=desc, unit="sim s", file=sys.stderr, leave=False,
-               bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.2f}/{total:.2f} sim s")
-
-    def update(done_s: float, total_s: float) -> None:
-        bar.total = round(total_s, 3)
-        bar.n = round(done_s, 3)
-        bar.refresh()
-
-    return update, bar.close
+                             ik_settings=ik_settings, rise_index=rise_index, progress=bar)
 
 
 def sim_settings_from_args(args: argparse.Namespace, base: SimSettings | None) -> SimSettings:
@@ -220,11 +184,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
                                                         rise_index=args.rise, mot_path=mot)
     settings = sim_settings_from_args(args, session_sim)
     desc = load_robot(robot_id)
-    update, close = tqdm_progress("simulate", not args.no_progress)
-    try:
-        result = simulate(desc, traj, settings, progress=update, cancel=threading.Event())
-    finally:
-        close()
+    with Progress("simulate", unit="sim s", enabled=not args.no_progress) as bar:
+        result = simulate(desc, traj, settings, progress=bar, cancel=threading.Event())
     out: dict[str, Any] = result.summary()
     if plan.get("verdict"):
         # What the plan promised, next to what the simulation found.

@@ -1,0 +1,487 @@
+"""The one place that chains the pipeline's steps for one recording on one robot.
+
+    recording -> rise (the clip as planned, the human COM) -> placement (the robot on the plan's
+    chair, the alignment) -> retarget (COM plan and IK) -> simulation
+
+Each step is a function of what comes before it and of its own settings. ``Pipeline`` keeps each
+step's result until a setting upstream of it changes: every ``set_*`` clears only what lies
+downstream, so a weight change never re-fits the human and a new scale never reloads the clip.
+The free functions are the same steps without the cache, for one-shot callers (CLI, tests).
+
+``run_arms`` runs the paper's ablation (identified COM, CAD COM, markers only) on one rise and
+placement; the CLI's ``batch``, the studio's compare view and its batch tab all use it, so the
+arms are planned on the same chair and the same alignment and differ only in what they say.
+
+Heavy libraries (placo, pinocchio, MuJoCo) load inside the functions that use them: importing
+this module costs nothing, so the studio and the CLI parser can name its types.
+"""
+from __future__ import annotations
+
+import dataclasses
+import logging
+import threading
+from dataclasses import dataclass, field
+from functools import cached_property
+from pathlib import Path
+from typing import TYPE_CHECKING, Callable
+
+import numpy as np
+
+from solvers.errors import InputError
+from solvers.robot.description import DEFAULT_ROBOT, RobotDescription, load_robot
+from solvers.settings import AlignmentSettings, IKSettings, SimSettings
+
+if TYPE_CHECKING:
+    from solvers.human.clip import Clip
+    from solvers.human.segment_model import HumanEstimate
+    from solvers.retarget.alignment import Alignment
+    from solvers.retarget.retargeter import Retargeter, RetargetResult
+    from solvers.session.files import Session
+    from solvers.sim.playback import SimResult
+
+Progress = Callable[[float, float], None]
+log = logging.getLogger(__name__)
+
+# A seat-off this early means the recording starts as the person leaves the seat.
+EARLY_SEAT_OFF_S = 0.05
+# Past this the robot sits on the human's chair, scaled, instead of its own. Closer than this the
+# settle on a re-posed chair moves the seat about as much as it would gain.
+CHAIR_MISMATCH_TOLERANCE_M = 0.01
+# The human's chair, scaled, is used within this fraction of the robot's own seat height. Beyond
+# it the re-posed legs leave the range a seat is sat on (thighs far from level: a perch or a
+# squat), which no demonstration asks for; a child on an adult chair scales to a bar stool.
+CHAIR_RANGE_FRACTION = 0.2
+
+# The paper's ablation: what each arm changes against the identified-COM plan.
+ARMS: dict[str, dict[str, str]] = {
+    "identified": {"mass_model": "identified", "com_mode": "3d"},
+    "cad": {"mass_model": "cad", "com_mode": "3d"},
+    "markers": {"mass_model": "identified", "com_mode": "off"},
+}
+
+
+# ----------------------------------------------------------------------------------------------
+# The steps
+
+
+@dataclass(frozen=True)
+class Recording:
+    """A recording as loaded, and how many rises it holds (counted when first asked)."""
+
+    clip: Clip
+    path: Path | None = None
+    mot_path: Path | None = None
+
+    @cached_property
+    def n_rises(self) -> int:
+        from solvers.human.events import split_rises
+
+        try:
+            return max(1, len(split_rises(self.clip)))
+        except InputError:
+            return 1
+
+    def check_rise(self, rise_index: int | None) -> int | None:
+        """The rise index a request means: None for a single-rise recording, 0 by default."""
+        if self.n_rises <= 1:
+            return None
+        rise_index = 0 if rise_index is None else int(rise_index)
+        if not 0 <= rise_index < self.n_rises:
+            name = self.path.name if self.path is not None else "the recording"
+            raise InputError(f"{name}: rise {rise_index} does not exist (rises 0-{self.n_rises - 1})")
+        return rise_index
+
+
+def load_recording(path: str | Path, mot_path: str | Path | None = None) -> Recording:
+    from solvers.human.clip import load_clip
+
+    mot = None if mot_path is None else Path(mot_path)
+    return Recording(load_clip(path, mot_path=mot), Path(path), mot)
+
+
+@dataclass(frozen=True)
+class Rise:
+    """One rise as the plan uses it (with a seated lead-in if it needed one) and its human COM."""
+
+    clip: Clip
+    human: HumanEstimate
+    rise_index: int | None
+    notes: tuple[str, ...] = ()  # what the user should know about the recording's timing
+
+
+def prepare_rise(full: Clip, rise_index: int | None = None, lead_in: bool = True) -> Rise:
+    """Cut the rise, refuse a clip that holds none, add the lead-in and estimate the human."""
+    from solvers.human.segment_model import estimate_human
+    from solvers.retarget.lead_in import prepared_rise
+
+    clip = full.select_rise(rise_index) if rise_index is not None else full
+    notes = []
+    seat_off = clip.events.get("seat_off")
+    if seat_off is not None and float(seat_off) < EARLY_SEAT_OFF_S:
+        notes.append(f"seat-off detected at {float(seat_off):.2f} s: the recording starts as the person "
+                     "leaves the seat, so there is no measured seated phase")
+    clip = prepared_rise(clip, lead_in)
+    lead = float(clip.events.get("lead_in_s", 0.0))
+    if lead > 0:
+        notes.append(f"a seated lead-in of {lead:.2f} s was added in front of the recording "
+                     "(too little seated time before seat-off to plan the rise)")
+    return Rise(clip, estimate_human(clip), rise_index, tuple(notes))
+
+
+@dataclass(frozen=True)
+class Placement:
+    """The robot sitting on the chair the plan uses, and the human aligned onto it."""
+
+    robot: RobotDescription
+    alignment: Alignment
+
+
+def place_robot(rise: Rise, desc: RobotDescription, settings: AlignmentSettings,
+                alignment: Alignment | None = None) -> Placement:
+    """Seat ``desc`` on the plan's chair and align the human to it.
+
+    The chair is ``settings.chair_height_m`` if given, else the human's seat scaled to the robot
+    (the scale comes from an alignment on the robot's own chair), kept within
+    ``CHAIR_RANGE_FRACTION`` of the robot's own seat. ``alignment`` (e.g. a saved one) is used as
+    it is; it was made on the chair these settings choose.
+    """
+    from solvers.retarget.alignment import align, chair_height_for_robot
+    from solvers.robot.chair_fit import seated_on
+
+    height = settings.chair_height_m
+    on_own_chair: Alignment | None = None
+    if height is None:
+        on_own_chair = align(rise.clip, rise.human, desc, settings)
+        scaled = chair_height_for_robot(rise.clip, rise.human, desc, on_own_chair)
+        own = desc.sitting_posture().seat_height_m
+        height = float(np.clip(scaled, own * (1 - CHAIR_RANGE_FRACTION), own * (1 + CHAIR_RANGE_FRACTION)))
+        if height != scaled:
+            log.warning("the human's chair scaled to the robot is %.3f m; the robot sits on %.3f m, "
+                        "the nearest seat within %d %% of its own %.3f m chair", scaled, height,
+                        round(100 * CHAIR_RANGE_FRACTION), own)
+        extra = {**desc.extra, "human_chair_height_m": scaled}
+        if abs(height - own) < CHAIR_MISMATCH_TOLERANCE_M:
+            seated = dataclasses.replace(desc, extra=extra)
+        else:
+            on_own_chair = None  # the posture changes with the chair, and the alignment with it
+            reposed = seated_on(desc, height)
+            seated = dataclasses.replace(reposed, extra={**reposed.extra, **extra})
+    else:
+        seated = seated_on(desc, height)
+    if alignment is None:
+        alignment = on_own_chair if on_own_chair is not None else align(rise.clip, rise.human, seated,
+                                                                           settings)
+    return Placement(seated, alignment)
+
+
+@dataclass
+class RetargetOutput:
+    clip: Clip
+    human: HumanEstimate
+    alignment: Alignment
+    result: RetargetResult
+    retargeter: Retargeter
+
+
+def identified_or_cad(desc: RobotDescription, ik_settings: IKSettings) -> tuple[IKSettings, str | None]:
+    """The settings the IK can run on this checkout, and a note if it had to fall back to CAD."""
+    if ik_settings.mass_model == "identified" and not desc.identified_urdf_path.exists():
+        note = ("no identified mass model yet: the IK plans with the CAD model; run the "
+                "identification in the Robot tab (or `sts-studio identify`)")
+        return dataclasses.replace(ik_settings, mass_model="cad"), note
+    return ik_settings, None
+
+
+def new_retargeter(rise: Rise, placement: Placement, ik_settings: IKSettings | None = None,
+                   time_scale: float | None = None) -> Retargeter:
+    from solvers.retarget.retargeter import Retargeter
+
+    return Retargeter(rise.clip, rise.human, placement.robot, placement.alignment, ik_settings,
+                      time_scale=time_scale)
+
+
+def retarget(rise: Rise, placement: Placement, ik_settings: IKSettings | None = None,
+             time_scale: float | None = None, progress: Progress | None = None,
+             cancel: threading.Event | None = None) -> RetargetOutput:
+    """Plan the COM and solve every frame. ``time_scale`` None lets the plan pick the smallest
+    feasible slow-down."""
+    retargeter = new_retargeter(rise, placement, ik_settings, time_scale)
+    result = retargeter.solve_clip(progress=progress, cancel=cancel)
+    return RetargetOutput(rise.clip, rise.human, placement.alignment, result, retargeter)
+
+
+def retarget_clip(clip_or_path: Clip | str | Path, robot_id: str = DEFAULT_ROBOT,
+                  alignment_settings: AlignmentSettings | None = None,
+                  ik_settings: IKSettings | None = None, rise_index: int | None = None,
+                  progress: Progress | None = None, cancel: threading.Event | None = None,
+                  alignment: Alignment | None = None, robot: RobotDescription | None = None,
+                  time_scale: float | None = None, lead_in: bool = True) -> RetargetOutput:
+    """Every step up to the retarget, in one call.
+
+    ``robot`` overrides ``robot_id`` with a description built elsewhere (e.g. a robot variant).
+    ``lead_in`` adds a seated lead-in when the clip has too little seated time before seat-off."""
+    from solvers.human.clip import load_clip
+
+    full = load_clip(clip_or_path) if isinstance(clip_or_path, (str, Path)) else clip_or_path
+    rise = prepare_rise(full, rise_index, lead_in)
+    desc = load_robot(robot_id) if robot is None else robot
+    placement = place_robot(rise, desc, alignment_settings or AlignmentSettings(), alignment)
+    return retarget(rise, placement, ik_settings, time_scale, progress, cancel)
+
+
+def simulate(desc: RobotDescription, result: RetargetResult, settings: SimSettings,
+             progress: Progress | None = None, cancel: threading.Event | None = None) -> SimResult:
+    """Play a retarget's trajectory on the true robot (``desc`` as loaded, its own chair height
+    is taken from the trajectory)."""
+    from solvers.sim.playback import simulate as play
+
+    return play(desc, result.trajectory, settings, progress=progress, cancel=cancel)
+
+
+# ----------------------------------------------------------------------------------------------
+# The ablation's arms
+
+
+@dataclass
+class ArmOutcome:
+    """One arm: its retarget and what the simulation did (``error`` instead when it failed)."""
+
+    name: str
+    output: RetargetOutput | None = None
+    sim: SimResult | None = None
+    error: str | None = None
+
+
+def run_arms(rise: Rise, placement: Placement, desc: RobotDescription, sim_settings: SimSettings,
+             arms: tuple[str, ...] = tuple(ARMS), progress: Progress | None = None,
+             cancel: threading.Event | None = None) -> dict[str, ArmOutcome]:
+    """Plan and simulate each arm on one rise and placement.
+
+    The identified arm goes first; its time scale is then used by the others, so the arms differ
+    only in the mass model or the COM task. Bad input becomes the arm's ``error``; a cancel
+    returns what finished.
+    """
+    order = sorted(arms, key=lambda a: a != "identified")
+    out: dict[str, ArmOutcome] = {}
+    time_scale: float | None = None
+    for k, name in enumerate(order):
+        if cancel is not None and cancel.is_set():
+            break
+
+        def part(share0: float, share: float, k: int = k) -> Progress:
+            def report(done: float, total: float) -> None:
+                if progress is not None:
+                    progress(k + share0 + share * (done / total if total else 0.0), len(order))
+            return report
+
+        try:
+            ik = IKSettings(**ARMS[name])
+            output = retarget(rise, placement, ik, time_scale, progress=part(0.0, 0.4), cancel=cancel)
+            if name == "identified":
+                time_scale = output.result.time_scale
+            if cancel is not None and cancel.is_set():
+                break
+            sim = simulate(desc, output.result, sim_settings, progress=part(0.4, 0.6), cancel=cancel)
+            out[name] = ArmOutcome(name, output, sim)
+        except InputError as exc:
+            out[name] = ArmOutcome(name, error=str(exc))
+    return out
+
+
+# ----------------------------------------------------------------------------------------------
+# The cached chain
+
+
+@dataclass
+class Pipeline:
+    """One recording on one robot, each step computed on demand and kept until its inputs change.
+
+    Settings go in through the ``set_*`` methods; results come out of the ``*_`` accessors, which
+    compute what is missing. ``generation`` counts changes upstream of the IK, so a long job that
+    started on an older chain can tell that its result no longer applies.
+    """
+
+    robot: RobotDescription
+    recording: Recording | None = None
+    rise_index: int | None = None
+    alignment_settings: AlignmentSettings = field(default_factory=AlignmentSettings)
+    ik_settings: IKSettings = field(default_factory=IKSettings)
+    sim_settings: SimSettings = field(default_factory=SimSettings)
+    generation: int = 0
+    _rise: Rise | None = None
+    _placement: Placement | None = None
+    _saved_alignment: Alignment | None = None
+    notes: list[str] = field(default_factory=list)  # notes of the current placement and IK set-up
+
+    # Settings ------------------------------------------------------------------------------
+    def open(self, recording: Recording, rise_index: int | None = None,
+             rise: Rise | None = None) -> None:
+        """A new recording: everything downstream goes. ``rise`` is the prepared rise if the caller
+        already made it (so a bad file fails before anything here changes)."""
+        rise_index = recording.check_rise(rise_index)
+        self.recording, self.rise_index = recording, rise_index
+        self._rise = rise
+        self._clear_placement()
+
+    def set_rise(self, rise_index: int, rise: Rise | None = None) -> None:
+        if self.recording is None:
+            raise InputError("open a recording first")
+        if self.recording.n_rises <= 1:
+            raise InputError("this recording holds a single rise")
+        self.rise_index = self.recording.check_rise(rise_index)
+        self._rise = rise
+        self._clear_placement()
+
+    def set_robot(self, desc: RobotDescription) -> None:
+        self.robot = desc
+        self._clear_placement()
+
+    def set_alignment_settings(self, settings: AlignmentSettings,
+                               saved: Alignment | None = None) -> None:
+        """New alignment settings; ``saved`` is an alignment made with them (a session's)."""
+        self.alignment_settings = settings
+        self._clear_placement()
+        self._saved_alignment = saved
+
+    def _clear_placement(self) -> None:
+        self.generation += 1
+        self._placement = None
+        self._saved_alignment = None
+        self.notes = []
+
+    # Results -------------------------------------------------------------------------------
+    @property
+    def has_recording(self) -> bool:
+        return self.recording is not None
+
+    def rise(self) -> Rise:
+        if self.recording is None:
+            raise InputError("open a recording first")
+        if self._rise is None:
+            self._rise = prepare_rise(self.recording.clip, self.rise_index)
+        return self._rise
+
+    def placement(self) -> Placement:
+        if self._placement is None:
+            self._placement = place_robot(self.rise(), self.robot, self.alignment_settings,
+                                          self._saved_alignment)
+        return self._placement
+
+    def ik_ready_settings(self) -> IKSettings:
+        """The IK settings as this checkout can run them (CAD until an identification exists);
+        a fallback is noted once in ``notes``."""
+        settings, note = identified_or_cad(self.robot, self.ik_settings)
+        if note is not None:
+            self.ik_settings = settings
+            if note not in self.notes:
+                self.notes.append(note)
+        return settings
+
+    def new_retargeter(self, time_scale: float | None = None) -> Retargeter:
+        return new_retargeter(self.rise(), self.placement(), self.ik_ready_settings(), time_scale)
+
+    def retarget(self, progress: Progress | None = None, cancel: threading.Event | None = None,
+                 time_scale: float | None = None) -> RetargetOutput:
+        return retarget(self.rise(), self.placement(), self.ik_ready_settings(), time_scale,
+                        progress, cancel)
+
+    def run_arms(self, arms: tuple[str, ...] = tuple(ARMS), progress: Progress | None = None,
+                 cancel: threading.Event | None = None) -> dict[str, ArmOutcome]:
+        return run_arms(self.rise(), self.placement(), self.robot, self.sim_settings, arms,
+                        progress, cancel)
+
+
+# ----------------------------------------------------------------------------------------------
+# Sessions: a saved run, re-run
+
+
+def session_pipeline(session: Session) -> Pipeline:
+    """A pipeline set up from a session's settings (the JSON alone is enough), its saved alignment
+    reused so a re-run reproduces the saved run."""
+    from solvers.session.files import load_session_clip, saved_alignment
+
+    clip = load_session_clip(session)
+    recording = Recording(clip)
+    pipe = Pipeline(load_robot(session.robot_id), ik_settings=session.ik_settings,
+                    sim_settings=session.sim_settings)
+    # As the run that made it: a rise index cuts that rise (``Clip.select_rise`` refuses a bad one).
+    pipe.recording, pipe.rise_index = recording, session.rise_index
+    pipe.set_alignment_settings(session.alignment_settings, saved_alignment(session))
+    return pipe
+
+
+def recompute(session: Session, progress: Progress | None = None) -> Session:
+    """Re-run the retarget from the session's settings and fill its arrays.
+
+    The CLI and the studio both call this, so a re-run headless is the same computation as the
+    original one.
+    """
+    from solvers.session.files import check_frames_against_clip, fill_from_output, refresh_hashes
+
+    pipe = session_pipeline(session)
+    # Saved frame indices (the sitting frame) count frames of the rise as planned.
+    check_frames_against_clip(session, int(pipe.rise().clip.n_frames))
+    # The session's own IK settings, never a fallback: its results must be what it says.
+    output = retarget(pipe.rise(), pipe.placement(), session.ik_settings, progress=progress)
+    fill_from_output(session, output)
+    refresh_hashes(session)
+    return session
+
+
+def ensure_computed(session: Session, progress: Progress | None = None) -> Session:
+    """Recompute only if loading found the arrays missing or stale."""
+    if session.needs_recompute or session.trajectory is None:
+        recompute(session, progress=progress)
+    return session
+
+
+def simulate_session(session: Session, progress: Progress | None = None) -> SimResult:
+    """Play the session's trajectory on the true robot with its sim settings; store the traces.
+
+    Recomputes the trajectory first if it is missing or stale.
+    """
+    from solvers.session.files import attach_sim_result
+    from solvers.sim.playback import simulate as play
+
+    ensure_computed(session)
+    result = play(load_robot(session.robot_id), session.trajectory, session.sim_settings,
+                  progress=progress)
+    attach_sim_result(session, result)
+    return result
+
+
+def write_example_sessions(out_dir: str | Path | None = None,
+                           progress_factory: Callable[[str], Progress | None] | None = None,
+                           with_simulation: bool = True) -> list[Path]:
+    """Retarget (and simulate) each built-in clip with default settings; save
+    ``sessions/example_<style>.json``. Clips that are not generated yet are skipped."""
+    from solvers.paths import BUILTIN_CLIPS, PROJECT_ROOT, SESSIONS_DIR
+    from solvers.session.files import save_session, session_from_retarget
+
+    # The examples show the paper's method, which plans with the identified mass model.
+    identified = load_robot(DEFAULT_ROBOT).identified_urdf_path
+    if not identified.exists():
+        raise InputError(f"no identified model at {identified}; run 'sts-studio identify' before "
+                         "writing the example sessions")
+    folder = Path(out_dir) if out_dir is not None else SESSIONS_DIR
+    written = []
+    for style, ref in BUILTIN_CLIPS.items():
+        clip_file = PROJECT_ROOT / ref
+        if not clip_file.exists():
+            continue
+        progress = progress_factory(f"retarget {style}") if progress_factory else None
+        align, ik, sim = AlignmentSettings(), IKSettings(), SimSettings()
+        output = retarget_clip(clip_file, robot_id=DEFAULT_ROBOT, alignment_settings=align,
+                               ik_settings=ik, progress=progress)
+        session = session_from_retarget(output, clip_file, DEFAULT_ROBOT, align, ik, sim,
+                                        name=f"example_{style}")
+        if with_simulation:
+            simulate_session(session, progress_factory(f"simulate {style}") if progress_factory else None)
+        written.append(save_session(session, folder / f"example_{style}.json"))
+    return written
+
+
+__all__ = ["ARMS", "ArmOutcome", "Pipeline", "Placement", "Recording", "RetargetOutput", "Rise",
+           "ensure_computed", "identified_or_cad", "load_recording", "new_retargeter",
+           "place_robot", "prepare_rise", "recompute", "retarget", "retarget_clip",
+           "run_arms", "session_pipeline", "simulate", "simulate_session", "write_example_sessions"]
