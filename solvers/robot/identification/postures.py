@@ -17,7 +17,7 @@ from solvers.robot.identification.five_link import (
     five_link_geometry,
 )
 
-# Paper: 88 postures, 9 for evaluation.
+# As many as the paper recorded.
 DEFAULT_N_POSTURES = 88
 
 

@@ -26,7 +26,7 @@ from solvers.robot.identification.five_link import (
 from solvers.robot.identification.postures import DEFAULT_N_POSTURES, plan_postures
 from solvers.robot.identification.recording import SensorNoise, StaticRecording
 
-EVAL_FRACTION = 0.1
+EVAL_FRACTION = 0.1  # the paper held out 9 of its 88 postures
 
 
 @dataclass
