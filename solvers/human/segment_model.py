@@ -41,6 +41,7 @@ from solvers.constants import GRAVITY_M_S2
 from solvers.human.clip import MAX_MARKER_COORD_M, Clip, cop_from_wrench
 from solvers.errors import InputError
 from solvers.filters import savgol_filter
+from solvers.least_squares import bounded_least_squares
 
 log = logging.getLogger(__name__)
 
@@ -516,6 +517,13 @@ class ScaleFit:
     com_offset_m: np.ndarray = field(default_factory=lambda: np.zeros(2))  # (2,) horizontal shift
 
 
+def _group_sums(values: np.ndarray, weights: np.ndarray, gi: np.ndarray, n_groups: int) -> np.ndarray:
+    """(G, ...) per group: the sum over its segments of ``weights`` (S,) times ``values`` (S, ...)."""
+    out = np.zeros((n_groups,) + values.shape[1:])
+    np.add.at(out, gi, weights.reshape((-1,) + (1,) * (values.ndim - 1)) * values)
+    return out
+
+
 def fit_mass_scale(terms: SegmentTerms, mass_kg: float, cop_meas: np.ndarray, mask: np.ndarray,
                    segments: tuple[Segment, ...] = DE_LEVA, regularisation: float = 0.01,
                    force_meas_n: np.ndarray | None = None, newton_mask: np.ndarray | None = None,
@@ -535,44 +543,76 @@ def fit_mass_scale(terms: SegmentTerms, mass_kg: float, cop_meas: np.ndarray, ma
     and so the model COM by a near-constant amount that no mass factor can represent (symmetric
     groups cannot move it sideways at all); without the shift the factors bend to absorb it. A
     shift moves the simulated COP by the same amount and leaves the Newton residual unchanged.
+
+    The ground wrench is linear in the segment masses, so per-group sums of the segment terms give
+    the residual and its exact Jacobian in closed form, and the dozen-variable problem is solved by
+    :func:`solvers.least_squares.bounded_least_squares` (scipy.optimize costs more to import
+    than the whole fit).
     """
-    groups, _ = _group_index(segments)
+    groups, gi = _group_index(segments)
+    n_groups = len(groups)
     n = int(mask.sum())
-    sub = SegmentTerms(terms.com[:, mask], terms.force[:, mask], terms.moment[:, mask], terms.names)
+    fractions = np.array([s.mass_fraction for s in segments])
+    fraction_sums = _group_sums(fractions, np.ones(len(segments)), gi, n_groups)  # (G,)
+    # Ground force and moment per unit of each group's factor on the COP frames (G,n,3).
+    force_g = _group_sums(terms.force[:, mask], fractions, gi, n_groups)
+    moment_g = _group_sums(terms.moment[:, mask], fractions, gi, n_groups)
     target = cop_meas[mask, :2]
     lam = regularisation * np.sqrt(n)
     use_newton = force_meas_n is not None and newton_mask is not None and newton_mask.any()
     if use_newton:
-        f_terms = terms.force[:, newton_mask]
-        f_meas = force_meas_n[newton_mask]
+        newton_g = _group_sums(terms.force[:, newton_mask], fractions, gi, n_groups).reshape(n_groups, -1)
+        f_meas = force_meas_n[newton_mask].ravel()
         f_weight = FORCE_RESIDUAL_WEIGHT_M / (mass_kg * GRAVITY)
-    n_groups = len(groups)
+    i_total = n_groups if fit_total_mass else None
+    n_x = n_groups + int(fit_total_mass) + (2 if fit_offset else 0)
 
-    def residual(x: np.ndarray) -> np.ndarray:
-        total = x[n_groups] if fit_total_mass else 1.0
+    def residual_and_jacobian(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        s = x[:n_groups]
+        # The COP is a ratio of two mass-linear sums: the mass normalisation cancels.
+        f_z = np.einsum("g,gt->t", s, force_g[:, :, 2])
+        m_x = np.einsum("g,gt->t", s, moment_g[:, :, 0])
+        m_y = np.einsum("g,gt->t", s, moment_g[:, :, 1])
+        cop = np.stack([-m_y / f_z, m_x / f_z], axis=1)
+        d_cop = np.stack([-moment_g[:, :, 1] - cop[:, 0] * force_g[:, :, 2],
+                          moment_g[:, :, 0] - cop[:, 1] * force_g[:, :, 2]], axis=2) / f_z[:, None]
         shift = x[-2:] if fit_offset else np.zeros(2)
-        masses = segment_masses(mass_kg * total, x[:n_groups], segments)
-        _, cop = com_and_cop(sub, masses)
-        parts = [(cop[:, :2] + shift - target).ravel()]
+        parts = [(cop + shift - target).ravel()]
+        jac_cop = np.zeros((2 * n, n_x))
+        jac_cop[:, :n_groups] = d_cop.reshape(n_groups, -1).T
+        if fit_offset:
+            jac_cop[0::2, -2] = 1.0
+            jac_cop[1::2, -1] = 1.0
+        jacs = [jac_cop]
         if use_newton:
-            r = (masses[:, None, None] * f_terms).sum(0) - f_meas
-            parts.append(f_weight * r.ravel())
-        parts.append(lam * (x[:n_groups] - 1.0))
-        return np.concatenate(parts)
+            total = x[i_total] if i_total is not None else 1.0
+            norm = float(s @ fraction_sums)
+            summed = np.einsum("g,gk->k", s, newton_g)
+            per_kg = mass_kg / norm
+            parts.append(f_weight * (per_kg * total * summed - f_meas))
+            jac_newton = np.zeros((summed.size, n_x))
+            jac_newton[:, :n_groups] = (f_weight * per_kg * total) * (
+                newton_g - np.outer(fraction_sums, summed) / norm).T
+            if i_total is not None:
+                jac_newton[:, i_total] = f_weight * per_kg * summed
+            jacs.append(jac_newton)
+        parts.append(lam * (s - 1.0))
+        jac_reg = np.zeros((n_groups, n_x))
+        jac_reg[:, :n_groups] = lam * np.eye(n_groups)
+        jacs.append(jac_reg)
+        return np.concatenate(parts), np.vstack(jacs)
 
     lo = [MASS_SCALE_BOUNDS[0]] * n_groups + ([TOTAL_MASS_SCALE_BOUNDS[0]] if fit_total_mass else [])
     hi = [MASS_SCALE_BOUNDS[1]] * n_groups + ([TOTAL_MASS_SCALE_BOUNDS[1]] if fit_total_mass else [])
     if fit_offset:
         lo += [-COM_OFFSET_BOUND_M] * 2
         hi += [COM_OFFSET_BOUND_M] * 2
-    x0 = np.ones(len(lo))
+    x0 = np.ones(n_x)
     if fit_offset:
         x0[-2:] = 0.0
-    from scipy.optimize import least_squares  # 0.3 s to import; only the mass fit needs it
-
-    res = least_squares(residual, x0, bounds=(lo, hi), x_scale=0.1, method="trf")
-    return ScaleFit(factors=res.x[:n_groups], total_mass_factor=float(res.x[n_groups]) if fit_total_mass else 1.0,
-                    com_offset_m=res.x[-2:].copy() if fit_offset else np.zeros(2))
+    x = bounded_least_squares(residual_and_jacobian, x0, np.array(lo), np.array(hi))
+    return ScaleFit(factors=x[:n_groups], total_mass_factor=float(x[i_total]) if i_total is not None else 1.0,
+                    com_offset_m=x[-2:].copy() if fit_offset else np.zeros(2))
 
 
 def factors_at_bounds(fit: ScaleFit, groups: list[str]) -> list[str]:

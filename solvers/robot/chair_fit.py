@@ -42,8 +42,8 @@ def reposed_sitting_q(desc: RobotDescription, seat_height_m: float) -> np.ndarra
     reach that seat with the feet flat.
     """
     import pinocchio as pin
-    from scipy.optimize import least_squares
 
+    from solvers.least_squares import bounded_least_squares
     from solvers.retarget.alignment import sitting_q
 
     posture = desc.sitting_posture()
@@ -79,15 +79,31 @@ def reposed_sitting_q(desc: RobotDescription, seat_height_m: float) -> np.ndarra
         return np.asarray(res)
 
     x0 = np.zeros(1 + len(idx[0]))
-    sol = least_squares(residual, x0, xtol=1e-12, ftol=1e-12)
-    q = pose(sol.x)
+    unbounded = np.full(len(x0), np.inf)
+    x = bounded_least_squares(functools.partial(_with_central_jacobian, residual), x0, -unbounded, unbounded)
+    q = pose(x)
     lo, hi = model.lowerPositionLimit, model.upperPositionLimit
     joints = np.concatenate(idx)
-    if np.max(np.abs(residual(sol.x))) > 2e-3 or np.any(q[joints] < lo[joints]) or \
+    if np.max(np.abs(residual(x))) > 2e-3 or np.any(q[joints] < lo[joints]) or \
             np.any(q[joints] > hi[joints]):
         raise InputError(f"robot {desc.robot_id!r} cannot sit on a {seat_height_m:.3f} m seat with "
                          f"its feet flat (its own chair is {posture.seat_height_m:.3f} m)")
     return q
+
+
+# Step of the central differences (m, rad): their error, about step^2 times the third derivative
+# of the kinematics, stays far below the 1e-10 the least squares converges to.
+JACOBIAN_STEP = 1e-6
+
+
+def _with_central_jacobian(residual, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    r = residual(x)
+    jac = np.empty((len(r), len(x)))
+    for k in range(len(x)):
+        dx = np.zeros_like(x)
+        dx[k] = JACOBIAN_STEP
+        jac[:, k] = (residual(x + dx) - residual(x - dx)) / (2.0 * JACOBIAN_STEP)
+    return r, jac
 
 
 @functools.lru_cache(maxsize=16)
