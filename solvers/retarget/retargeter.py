@@ -1,25 +1,21 @@
-"""placo IK retargeting (paper section III, step 4): the human COM is HARD, the markers are SOFT.
+"""placo IK retargeting (paper section III, step 4): feet and COM HARD, markers SOFT.
 
-Tasks on a floating-base ``placo.KinematicsSolver`` of the IK mass model (identified by default):
-- both soles: HARD 6-D frame tasks where the robot's feet stand;
-- the COM: HARD (mode ``3d``), x and z HARD with y soft (``sagittal``), or off;
-- the seat contact (the seat pad's front edge, about which the pelvis pivots as it tilts forward):
-  HARD until seat-off, then released along a geometric weight ramp, then one-sided (it only pushes
-  the buttock back up if it dips to the seat);
-- a soft pull on the pelvis toward its sitting tilt, carried through seat-off;
-- each marker: a SOFT position task on its link point, with its own weight;
-- joint limits, velocity limits from the clip rate, and regularisation toward the previous frame.
+A floating-base ``placo.KinematicsSolver`` on the IK mass model (identified by default), with one
+task object per concern, each in its module under solvers/retarget/tasks/: ``feet`` (HARD soles),
+``com`` (per-axis COM; modes 3d, sagittal, off), ``seat`` (HARD until seat-off, then released and
+one-sided), ``pelvis`` (soft pull toward the sitting tilt), ``markers`` (SOFT, weighted from
+``IKSettings``) and ``regularization``; plus joint limits and velocity limits from the clip rate.
 
-The COM target is built in two passes (DESIGN.md). A human-like COM path during trunk flexion is
-not consistent with the pelvis staying on the seat, so a seat-aware first pass (seat as planned, COM
-soft toward the scaled human COM, started from the robot's own seated COM and moved forward to the
-ankle by seat-off) fixes the seated-phase COM. After the release the target blends into the scaled
-human COM, anchored near mid-foot when standing, never goes down off the seat, and is smoothed to
-the second derivative before it becomes hard. The seat phase is then solved again with the COM hard,
-warm-started from the first pass, which keeps the QP feasible.
+The COM target is solvers.retarget.com_plan.plan_com: ZMP-feasible, on the slowest clock it
+needs. Its seated phase must be reachable with the pelvis on the seat, so ``Retargeter`` tracks
+a first plan SOFT through the seat phase, re-plans with the seated COM pinned to what that pass
+reached, then solves frame by frame with the COM HARD, warm-started from the previous frame (the
+seated frames take the seat pass's poses). A frame the hard COM cannot meet is retried with the
+COM soft and flagged.
 """
 from __future__ import annotations
 
+import copy
 import dataclasses
 import logging
 import threading
@@ -37,28 +33,24 @@ from solvers.retarget.alignment import Alignment, align, sitting_q
 from solvers.retarget.com_plan import ComPlan, ComPlanSettings, RobotSummary, SoleBox, plan_com
 from solvers.errors import InputError, SolverError
 from solvers.geometry import signed_distance_inside
-from solvers.filters import butter_lowpass, filtfilt, savgol_filter
+from solvers.filters import savgol_filter
 from solvers.human.landmarks import GROUPS, LANDMARK_GROUP
 from solvers.retarget.lead_in import prepared_rise
-from solvers.quat import slerp_matrices, xyzw_to_wxyz
+from solvers.retarget.tasks.com import SEATED_PASS_WEIGHT, ComTask, hard_axes
+from solvers.retarget.tasks.feet import FeetTask
+from solvers.retarget.tasks.markers import MarkerTasks, lowpass_markers, marker_validity
+from solvers.retarget.tasks.pelvis import PelvisTiltTask
+from solvers.retarget.tasks.regularization import RegularizationTask
+from solvers.retarget.tasks.seat import SEAT_FRAME, SeatTask, release_weight
+from solvers.quat import xyzw_to_wxyz
 from solvers.robot.description import DEFAULT_ROBOT, RobotDescription, load_robot
 from solvers.settings import COM_MODES, AlignmentSettings, IKSettings
 from solvers.trajectory import RobotTrajectory
 
 G = GRAVITY_M_S2
-SEAT_FRAME = "seat_contact"
-PASS1_COM_X_WEIGHT = 1e4
-SEAT_SOFT_WEIGHT = 1e4
-RETRY_COM_WEIGHT = 1e4
 SEAT_PHASE_MARGIN_S = 0.15
-SEAT_PUSH_BAND_M = 0.002
-SEAT_PUSH_MEMORY = 0.99  # per solver iteration: the push fades over about 0.3 s
-SEAT_RELEASE_FLOOR = 1e-4  # the release ramp ends at SEAT_SOFT_WEIGHT * this
-PELVIS_TILT_WEIGHT = 10.0
 FIRST_SOLVE_VELOCITY_SHARE = 0.8
-MARKER_LOWPASS_HZ = 6.0  # the usual cut-off for sit-to-stand kinematics
 LIMIT_TOLERANCE_RAD = 1e-3
-DISTAL_REGULARIZATION_GAIN = 10.0
 
 Progress = Callable[[int, int], None]
 log = logging.getLogger(__name__)
@@ -206,9 +198,10 @@ class Retargeter:
                  settings: IKSettings | None = None, plan_settings: ComPlanSettings | None = None,
                  time_scale: float | None = None):
         """``time_scale`` None lets the COM plan choose the smallest feasible slow-down; a number
-        fixes it."""
+        fixes it. ``settings`` is copied: the live API changes the retargeter's own settings,
+        never the caller's."""
         self.clip, self.human, self.desc, self.alignment = clip, human, desc, alignment
-        self.settings = IKSettings() if settings is None else settings
+        self.settings = IKSettings() if settings is None else copy.deepcopy(settings)
         self.plan_settings = ComPlanSettings() if plan_settings is None else plan_settings
         if self.settings.com_mode not in COM_MODES:
             raise InputError(f"unknown COM mode {self.settings.com_mode!r}; expected one of {COM_MODES}")
@@ -221,12 +214,10 @@ class Retargeter:
         self.n_frames = int(clip.n_frames)
         self._lock = threading.RLock()
         self.posture = desc.sitting_posture()
-        self._release_weight: float | None = None
-        self._push = 0.0
-        self._pelvis_cache: dict[tuple[int, bytes], np.ndarray] = {}
         self._build_solver()
         self._map_targets()
         self.seat_off_frame = self._seat_off_frame()
+        self.pelvis.set_rise(self.seat_off_frame, self._end_of_rise_frame(), self.n_frames)
         self._set_time_scale(self.time_scale)
         self.plan: ComPlan | None = None
         self._plan_key: tuple | None = None
@@ -259,47 +250,26 @@ class Retargeter:
         solver.enable_velocity_limits(True)
         solver.dt = 1.0 / self.rate_hz
         self.solver = solver
-        self.feet = []
-        for frame in self.desc.sole_frames:
-            task = solver.add_frame_task(frame, self.robot.get_T_world_frame(frame))
-            task.configure(frame, "hard", 1.0)
-            self.feet.append(task)
-        com0 = self.robot.com_world().copy()
-        self.com_tasks = {}
-        for axis in "xyz":
-            task = solver.add_com_task(com0)
-            task.mask.set_axises(axis)
-            self.com_tasks[axis] = task
-        seat0 = self.robot.get_T_world_frame(SEAT_FRAME)[:3, 3].copy()
-        self.seat_centre0 = seat0
-        self.pelvis_pitch0 = self._pelvis_pitch()
-        self.seat_task = solver.add_position_task(SEAT_FRAME, seat0)
-        self.seat_task.configure("seat", "hard", 1.0)
-        self.marker_tasks: dict[str, placo.PositionTask] = {}
-        for label, frame in self.marker_frames.items():
-            task = solver.add_position_task(frame, self.robot.get_T_world_frame(frame)[:3, 3])
-            self.marker_tasks[label] = task
-        # The pelvis is the cheapest lever for the seated COM: without a pull toward its sitting
-        # tilt it rolls far forward on the seat and snaps back upright right after the release,
-        # a motion joint PD cannot follow. Keep it near the sitting tilt; the waist flexes instead.
-        self.pelvis_R_sit = self.robot.get_T_world_frame(self.desc.root_link)[:3, :3].copy()
-        self.pelvis_R_seat_off: np.ndarray | None = None
-        self.pelvis_task = solver.add_orientation_task(self.desc.root_link, self.pelvis_R_sit)
-        self.pelvis_task.configure("pelvis_tilt", "soft", PELVIS_TILT_WEIGHT)
-        self.reg_task = solver.add_regularization_task(self.settings.regularization)
-        # Light distal joints (arms, wrists, neck) are the cheapest way to nudge the hard COM by a
-        # millimetre, and with a uniform regularisation they thrash at their velocity limits.
-        # Weight their motion by how little mass they carry, so the trunk and legs move the COM.
-        for name in self.joint_names:
-            if name in self.desc.distal_joints:
-                self.reg_task.set_joint_weight(name, DISTAL_REGULARIZATION_GAIN)
-        self._apply_marker_weights()
-        self._apply_com_mode(self.settings.com_mode)
+        groups = {label: self._group_of(label) for label in self.marker_frames}
+        self.feet = FeetTask(solver, self.robot, self.desc.sole_frames)
+        self.com = ComTask(solver, self.robot.com_world().copy())
+        self.seat = SeatTask(solver, self.robot, self.desc.root_link, self.desc.seat_contact_radius_m)
+        self.markers = MarkerTasks(solver, self.robot, self.marker_frames, groups)
+        self.pelvis = PelvisTiltTask(solver, self.robot, self.desc.root_link)
+        self.regularization = RegularizationTask(solver, self.settings.regularization)
+        self.regularization.configure(self.joint_names, self.desc.distal_joints)
+        self.markers.configure(self.settings)
+        self.com.configure(self.settings.com_mode)
         self.total_mass_kg = float(self.robot.total_mass())
 
-    def _pelvis_pitch(self) -> float:
-        rot = self.robot.get_T_world_frame(self.desc.root_link)[:3, :3]
-        return float(np.arctan2(rot[0, 2], rot[2, 2]))
+    @property
+    def marker_tasks(self) -> dict[str, placo.PositionTask]:
+        return self.markers.tasks
+
+    @property
+    def marker_weights(self) -> dict[str, float]:
+        """Each marker's weight as ``settings`` gives it (read-only: change it with ``set_weight``)."""
+        return self.markers.weights(self.settings)
 
     def _group_of(self, label: str) -> str:
         column = self.clip.labels.index(label)
@@ -308,38 +278,17 @@ class Retargeter:
                 return LANDMARK_GROUP.get(landmark, "trunk")
         return "trunk"
 
-    def _apply_marker_weights(self) -> None:
-        self.marker_weights = {}
-        self._configured_weight: dict[str, float] = {}
-        for label, task in self.marker_tasks.items():
-            w = self.settings.weight_of(label, self._group_of(label))
-            self.marker_weights[label] = w
-            task.configure(label, "soft", w)
-            self._configured_weight[label] = w
-
-    def _apply_com_mode(self, mode: str, retry: bool = False) -> None:
-        for axis, task in self.com_tasks.items():
-            if retry:
-                task.configure(f"com_{axis}", "soft", RETRY_COM_WEIGHT if mode != "off" else 0.0)
-            elif mode == "3d" or (mode == "sagittal" and axis != "y"):
-                task.configure(f"com_{axis}", "hard", 1.0)
-            elif mode == "sagittal":
-                task.configure(f"com_{axis}", "soft", 1.0)
-            else:
-                task.configure(f"com_{axis}", "soft", 0.0)
-
     def hard_com_axes(self) -> list[int]:
-        mode = self.settings.com_mode
-        return [0, 1, 2] if mode == "3d" else [0, 2] if mode == "sagittal" else []
+        return hard_axes(self.settings.com_mode)
 
     # ------------------------------------------------------------------ targets
     def _map_targets(self) -> None:
         labels = list(self.marker_tasks)
         cols = [self.clip.labels.index(lb) for lb in labels]
         self.marker_labels = labels
-        self.marker_valid = np.asarray(self.clip.valid[:, cols], bool) & np.all(
-            np.isfinite(self.clip.markers[:, cols, :]), axis=2)
-        raw = self.alignment.human_to_robot(self.clip.markers[:, cols, :])
+        points = self.clip.markers[:, cols, :]
+        self.marker_valid = marker_validity(self.clip.valid[:, cols], points)
+        raw = self.alignment.human_to_robot(points)
         self.marker_targets = lowpass_markers(raw, self.marker_valid, self.clip_rate_hz)
         self.com_human_robot = self.alignment.human_to_robot(self.human.com_m)
 
@@ -354,21 +303,7 @@ class Retargeter:
 
     def seat_weight(self, frame: int) -> float | None:
         """None while the seat is HARD; then the soft weight of the smooth release."""
-        if frame < self.seat_off_frame:
-            return None
-        u = (frame - self.seat_off_frame) / self._release_frames()
-        if u >= 1.0:
-            return 0.0
-        # Geometric ramp: the seat loses authority over the other tasks evenly across the window
-        # rather than in the last frame or two, where a linear ramp crosses their weights.
-        return SEAT_SOFT_WEIGHT * SEAT_RELEASE_FLOOR ** _quintic(u)
-
-    def _seat_target(self) -> np.ndarray:
-        # Rolling without slipping: the contact centre moves forward by radius x tilt change.
-        tilt = self._pelvis_pitch() - self.pelvis_pitch0
-        target = self.seat_centre0.copy()
-        target[0] += self.desc.seat_contact_radius_m * tilt
-        return target
+        return release_weight(frame, self.seat_off_frame, self._release_frames())
 
     def _robot_max_com_z(self) -> float:
         """COM height of the IK model standing straight with the feet where they are."""
@@ -418,7 +353,7 @@ class Retargeter:
         self._set_time_scale(plan.time_scale)
         self.robot.state.q = self.q_sit.copy()
         self.robot.update_kinematics()
-        self._apply_com_mode(self.settings.com_mode)
+        self.com.configure(self.settings.com_mode)
         return plan
 
     def _settings_key(self) -> tuple:
@@ -466,11 +401,10 @@ class Retargeter:
         last = self._seat_phase_end()
         reached = np.zeros((last + 1, 3))
         self.q_seated = np.zeros((last + 1, self.robot.model.nq))
-        for axis, task in self.com_tasks.items():
-            task.configure(f"com_{axis}", "soft", PASS1_COM_X_WEIGHT)
+        self.com.configure_soft(SEATED_PASS_WEIGHT)
         self.robot.state.q = self.q_sit.copy()
         self.robot.update_kinematics()
-        self._push = 0.0
+        self.seat.reset()
         for f in range(last + 1):
             self._set_frame_targets(f, com_target[f])
             if f > 0:  # frame 0 is the sitting posture itself
@@ -478,9 +412,8 @@ class Retargeter:
             reached[f] = self.robot.com_world()
             self.q_seated[f] = self.robot.state.q
             if f == self.seat_off_frame:
-                self.pelvis_R_seat_off = self.robot.get_T_world_frame(self.desc.root_link)[:3, :3].copy()
-        self._pelvis_cache.clear()
-        self._push = 0.0
+                self.pelvis.record_seat_off()
+        self.seat.reset()
         return reached
 
     def _end_of_rise_frame(self) -> int:
@@ -489,66 +422,11 @@ class Retargeter:
             return self.n_frames - 1
         return int(np.clip(round(t * self.clip_rate_hz), self.seat_off_frame + 1, self.n_frames - 1))
 
-    def _pelvis_target(self, frame: int) -> np.ndarray:
-        """Sitting tilt while seated; after seat-off, from the tilt reached at seat-off back to the
-        sitting tilt over the rise, so releasing the seat does not snap the pelvis upright."""
-        if frame <= self.seat_off_frame or self.pelvis_R_seat_off is None:
-            return self.pelvis_R_sit
-        seat_off_bytes = self.pelvis_R_seat_off.tobytes()
-        key = (frame, seat_off_bytes)
-        if key not in self._pelvis_cache:
-            # All rise frames in one batch: one rotation interpolation per frame cost more than
-            # the frame's QP solve.
-            start = self.seat_off_frame
-            end = max(self._end_of_rise_frame(), start + 1)
-            frames = range(start + 1, self.n_frames)
-            u = np.array([_quintic((f - start) / (end - start)) for f in frames])
-            targets = slerp_matrices(self.pelvis_R_seat_off, self.pelvis_R_sit, u)
-            self._pelvis_cache.update(((f, seat_off_bytes), r) for f, r in zip(frames, targets))
-        return self._pelvis_cache[key]
-
-    def _set_frame_targets(self, frame: int, com: np.ndarray, seat_hard: bool | None = None) -> None:
-        self.pelvis_task.R_world_frame = self._pelvis_target(frame)
-        for task in self.com_tasks.values():
-            task.target_world = com
-        for k, label in enumerate(self.marker_labels):
-            task = self.marker_tasks[label]
-            # A missing marker pulls nowhere.
-            weight = self.marker_weights[label] if self.marker_valid[frame, k] else 0.0
-            if weight:
-                task.target_world = self.marker_targets[frame, k]
-            if self._configured_weight.get(label) != weight:
-                task.configure(label, "soft", weight)
-                self._configured_weight[label] = weight
-        weight = None if seat_hard else self.seat_weight(frame)
-        self._release_weight = weight
-        if weight is None:
-            self.seat_task.target_world = self._seat_target()
-            self.seat_task.configure("seat", "hard", 1.0)
-            return
-        self._release_weight = weight
-        self._update_one_sided_seat()
-
-    def _update_one_sided_seat(self) -> None:
-        """Released (or being released), the seat is one-sided: it pushes the buttock back up when
-        it comes within ``SEAT_PUSH_BAND_M`` of the seat surface, with a weight that grows smoothly
-        with depth, and otherwise fades out along the release ramp. Re-evaluated every solver
-        iteration (an active set), since a once-per-frame switch makes the hips chatter."""
-        weight = self._release_weight
-        here = self.robot.get_T_world_frame(SEAT_FRAME)[:3, 3]
-        floor_z = self.seat_centre0[2] + SEAT_PUSH_BAND_M
-        depth = floor_z - here[2]
-        push = SEAT_SOFT_WEIGHT * _quintic(depth / (2.0 * SEAT_PUSH_BAND_M)) if depth > 0.0 else 0.0
-        # The push decays over a few frames instead of vanishing as soon as the buttock is clear:
-        # on/off pushing from frame to frame is a period-2 oscillation of the pelvis.
-        push = max(push, SEAT_PUSH_MEMORY * self._push)
-        self._push = push
-        if push > weight:
-            self.seat_task.target_world = np.array([here[0], here[1], max(floor_z, here[2])])
-            self.seat_task.configure("seat", "soft", push)
-        else:
-            self.seat_task.target_world = self._seat_target()
-            self.seat_task.configure("seat", "soft", weight)
+    def _set_frame_targets(self, frame: int, com: np.ndarray) -> None:
+        self.pelvis.set_target(frame)
+        self.com.set_target(com)
+        self.markers.set_targets(self.marker_targets[frame], self.marker_valid[frame], self.settings)
+        self.seat.set_target(self.seat_weight(frame))
 
     def _solve_once(self) -> None:
         self.solver.solve(True)
@@ -559,8 +437,8 @@ class Retargeter:
         velocity budget is shared out: most to the first solve, which does the frame's motion,
         the rest to the refining solves. The joint speeds then hold per frame."""
         for k in range(n):
-            if k > 0 and self._release_weight is not None:
-                self._update_one_sided_seat()
+            if k > 0 and self.seat.released:
+                self.seat.update_one_sided()
             share = 1.0 if n == 1 else (FIRST_SOLVE_VELOCITY_SHARE if k == 0
                                          else (1.0 - FIRST_SOLVE_VELOCITY_SHARE) / (n - 1))
             self.solver.dt = share / self.rate_hz
@@ -598,14 +476,22 @@ class Retargeter:
                 self.settings.marker_weights[marker_or_group] = float(weight)
             else:
                 raise InputError(f"{marker_or_group!r} is neither a marker group {GROUPS} nor a marker")
-            self._apply_marker_weights()
+            self.markers.configure(self.settings)
+
+    def clear_marker_weight(self, label: str) -> None:
+        """Drop ``label``'s own weight: its group's weight applies again. No rebuild."""
+        if label not in self.marker_tasks:
+            raise InputError(f"{label!r} is not a marker of this clip")
+        with self._lock:
+            self.settings.marker_weights.pop(label, None)
+            self.markers.configure(self.settings)
 
     def set_com_mode(self, mode: str) -> None:
         if mode not in COM_MODES:
             raise InputError(f"unknown COM mode {mode!r}; expected one of {COM_MODES}")
         with self._lock:
+            self.com.configure(mode)
             self.settings.com_mode = mode  # type: ignore[assignment]
-            self._apply_com_mode(mode)
 
     def _warm_start(self, frame: int) -> None:
         # From the previous frame, so that the per-frame velocity limits hold along the clip.
@@ -617,7 +503,7 @@ class Retargeter:
             self.robot.state.q = self.q_sit.copy()
         self.robot.update_kinematics()
         if frame == 0:
-            self._push = 0.0
+            self.seat.reset()
 
     def step(self, frame: int) -> FrameReport:
         """One solver iteration at ``frame`` from the current configuration."""
@@ -654,8 +540,8 @@ class Retargeter:
                 report = self._measure(frame)
             else:
                 report = self._solve_frame_from(frame, q_start)
-            if frame == self.seat_off_frame and self.pelvis_R_seat_off is None:
-                self.pelvis_R_seat_off = self.robot.get_T_world_frame(self.desc.root_link)[:3, :3].copy()
+            if frame == self.seat_off_frame and self.pelvis.R_seat_off is None:
+                self.pelvis.record_seat_off()
             self.q_frames[frame] = self.robot.state.q.copy()
             self.solved[frame] = True
             self.reports[frame] = report
@@ -676,7 +562,7 @@ class Retargeter:
         # Infeasible: retry from the warm start with the COM soft at a high weight, and flag it.
         self.robot.state.q = q_start.copy()
         self.robot.update_kinematics()
-        self._apply_com_mode(self.settings.com_mode, retry=True)
+        self.com.configure(self.settings.com_mode, retry=True)
         try:
             self._iterate(self.settings.iterations)
         except RuntimeError as exc:
@@ -684,7 +570,7 @@ class Retargeter:
             self.robot.update_kinematics()
             message += f"; retry failed ({exc}), kept the previous pose"
         finally:
-            self._apply_com_mode(self.settings.com_mode)
+            self.com.configure(self.settings.com_mode)
         report = self._measure(frame)
         report.flagged, report.retried = True, True
         report.message = message + "; retried with the COM soft"
@@ -806,31 +692,6 @@ class Retargeter:
     def _check_frame(self, frame: int) -> None:
         if not 0 <= frame < self.n_frames:
             raise InputError(f"frame {frame} is outside the clip (0..{self.n_frames - 1})")
-
-
-def lowpass_markers(points: np.ndarray, valid: np.ndarray, rate_hz: float,
-                    cutoff_hz: float = MARKER_LOWPASS_HZ) -> np.ndarray:
-    """Zero-lag 4th-order Butterworth on each marker (T,M,3); invalid samples are bridged by linear
-    interpolation for the filter only and stay flagged invalid."""
-    out = points.copy()
-    # filtfilt needs more samples than its padding, 3 * (order + 1).
-    if points.shape[0] < 16 or cutoff_hz >= 0.45 * rate_hz:
-        return out
-    b, a = butter_lowpass(4, cutoff_hz / (0.5 * rate_hz))
-    t = np.arange(points.shape[0])
-    kept = [m for m in range(points.shape[1]) if valid[:, m].sum() >= 2]
-    if not kept:
-        return out
-    filled = np.stack([np.stack([np.interp(t, t[valid[:, m]], points[valid[:, m], m, k]) for k in range(3)],
-                                axis=1) for m in kept], axis=1)
-    # One pass over all markers at once: the numpy filter loops over samples, not channels.
-    out[:, kept] = filtfilt(b, a, filled, axis=0)
-    return out
-
-
-def _quintic(u: float) -> float:
-    u = min(max(u, 0.0), 1.0)
-    return u**3 * (10 - 15 * u + 6 * u * u)
 
 
 def planned_zmp(model: pin.Model, q: np.ndarray, rate_hz: float) -> np.ndarray:
