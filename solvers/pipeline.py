@@ -183,15 +183,6 @@ class RetargetOutput:
     retargeter: Retargeter
 
 
-def identified_or_cad(desc: RobotDescription, ik_settings: IKSettings) -> tuple[IKSettings, str | None]:
-    """The settings the IK can run on this checkout, and a note if it had to fall back to CAD."""
-    if ik_settings.mass_model == "identified" and not desc.identified_urdf_path.exists():
-        note = ("no identified mass model yet: the IK plans with the CAD model; run the "
-                "identification in the Robot tab (or `sts-studio identify`)")
-        return dataclasses.replace(ik_settings, mass_model="cad"), note
-    return ik_settings, None
-
-
 def new_retargeter(rise: Rise, placement: Placement, ik_settings: IKSettings | None = None,
                    time_scale: float | None = None) -> Retargeter:
     from solvers.retarget.retargeter import Retargeter
@@ -296,9 +287,9 @@ def run_arms(rise: Rise, placement: Placement, desc: RobotDescription, sim_setti
 class Pipeline:
     """One recording on one robot, each step computed on demand and kept until its inputs change.
 
-    Settings go in through the ``set_*`` methods; results come out of the ``*_`` accessors, which
-    compute what is missing. ``generation`` counts changes upstream of the IK, so a long job that
-    started on an older chain can tell that its result no longer applies.
+    Settings go in through the ``set_*`` methods, each clearing only what lies downstream of it;
+    ``rise()`` and ``placement()`` compute what is missing, ``cached_rise`` and ``cached_placement``
+    only look. The IK and the simulation are cheap to rebuild from these and are not cached here.
     """
 
     robot: RobotDescription
@@ -307,19 +298,17 @@ class Pipeline:
     alignment_settings: AlignmentSettings = field(default_factory=AlignmentSettings)
     ik_settings: IKSettings = field(default_factory=IKSettings)
     sim_settings: SimSettings = field(default_factory=SimSettings)
-    generation: int = 0
     _rise: Rise | None = None
     _placement: Placement | None = None
     _saved_alignment: Alignment | None = None
-    notes: list[str] = field(default_factory=list)  # notes of the current placement and IK set-up
 
     # Settings ------------------------------------------------------------------------------
     def open(self, recording: Recording, rise_index: int | None = None,
              rise: Rise | None = None) -> None:
         """A new recording: everything downstream goes. ``rise`` is the prepared rise if the caller
         already made it (so a bad file fails before anything here changes)."""
-        rise_index = recording.check_rise(rise_index)
-        self.recording, self.rise_index = recording, rise_index
+        self.rise_index = recording.check_rise(rise_index)
+        self.recording = recording
         self._rise = rise
         self._clear_placement()
 
@@ -343,16 +332,27 @@ class Pipeline:
         self._clear_placement()
         self._saved_alignment = saved
 
+    def set_identified_model(self, urdf: Path) -> None:
+        """Plan with a newly identified mass model: the chair and the alignment do not change."""
+        # An absolute file name replaces the directory in RobotDescription's path join.
+        name = str(Path(urdf).resolve())
+        self.robot = dataclasses.replace(self.robot, identified_urdf_file=name)
+        if self._placement is not None:
+            seated = dataclasses.replace(self._placement.robot, identified_urdf_file=name)
+            self._placement = Placement(seated, self._placement.alignment)
+
     def _clear_placement(self) -> None:
-        self.generation += 1
         self._placement = None
         self._saved_alignment = None
-        self.notes = []
 
     # Results -------------------------------------------------------------------------------
     @property
-    def has_recording(self) -> bool:
-        return self.recording is not None
+    def cached_rise(self) -> Rise | None:
+        return self._rise
+
+    @property
+    def cached_placement(self) -> Placement | None:
+        return self._placement
 
     def rise(self) -> Rise:
         if self.recording is None:
@@ -367,23 +367,12 @@ class Pipeline:
                                           self._saved_alignment)
         return self._placement
 
-    def ik_ready_settings(self) -> IKSettings:
-        """The IK settings as this checkout can run them (CAD until an identification exists);
-        a fallback is noted once in ``notes``."""
-        settings, note = identified_or_cad(self.robot, self.ik_settings)
-        if note is not None:
-            self.ik_settings = settings
-            if note not in self.notes:
-                self.notes.append(note)
-        return settings
-
     def new_retargeter(self, time_scale: float | None = None) -> Retargeter:
-        return new_retargeter(self.rise(), self.placement(), self.ik_ready_settings(), time_scale)
+        return new_retargeter(self.rise(), self.placement(), self.ik_settings, time_scale)
 
     def retarget(self, progress: Progress | None = None, cancel: threading.Event | None = None,
                  time_scale: float | None = None) -> RetargetOutput:
-        return retarget(self.rise(), self.placement(), self.ik_ready_settings(), time_scale,
-                        progress, cancel)
+        return retarget(self.rise(), self.placement(), self.ik_settings, time_scale, progress, cancel)
 
     def run_arms(self, arms: tuple[str, ...] = tuple(ARMS), progress: Progress | None = None,
                  cancel: threading.Event | None = None) -> dict[str, ArmOutcome]:
@@ -421,8 +410,7 @@ def recompute(session: Session, progress: Progress | None = None) -> Session:
     pipe = session_pipeline(session)
     # Saved frame indices (the sitting frame) count frames of the rise as planned.
     check_frames_against_clip(session, int(pipe.rise().clip.n_frames))
-    # The session's own IK settings, never a fallback: its results must be what it says.
-    output = retarget(pipe.rise(), pipe.placement(), session.ik_settings, progress=progress)
+    output = pipe.retarget(progress=progress)
     fill_from_output(session, output)
     refresh_hashes(session)
     return session
@@ -482,6 +470,6 @@ def write_example_sessions(out_dir: str | Path | None = None,
 
 
 __all__ = ["ARMS", "ArmOutcome", "Pipeline", "Placement", "Recording", "RetargetOutput", "Rise",
-           "ensure_computed", "identified_or_cad", "load_recording", "new_retargeter",
+           "ensure_computed", "load_recording", "new_retargeter",
            "place_robot", "prepare_rise", "recompute", "retarget", "retarget_clip",
            "run_arms", "session_pipeline", "simulate", "simulate_session", "write_example_sessions"]

@@ -1,83 +1,60 @@
-"""The one session every browser tab shares, and what must be recomputed when a setting changes.
+"""The one session every browser tab shares: the pipeline's settings and results, and what the page
+shows of them.
 
-Data flows one way: clip -> human -> alignment -> IK (retargeter, trajectory) -> simulation. Each
-setter here changes one setting and clears only what lies downstream of it, so changing the scale
-rebuilds the alignment and the retargeter but never reloads the clip or re-fits the human.
+State flows one way: settings -> pipeline (``solvers.pipeline.Pipeline``, which caches each step and
+clears only what lies downstream of a change) -> results (IK, trajectory, simulation) -> view
+(``studio.frame_view``). The panels call the public methods here and read the results; they never
+reach into the pipeline.
 
-Every mutation happens under ``lock``. Long work (``solve_clip``, ``simulate``, ``identify``) does
-not hold the lock while it computes: it works on the objects it was given and commits its result
-only if nothing upstream changed meanwhile (``generation``). While the retargeter is busy solving
-the clip, interactive IK calls refuse with a message instead of racing it.
+Every mutation happens under ``lock``. Long work (``solve_clip``, ``simulate``, ``compare``,
+``identify``) does not hold the lock while it computes: it works on the objects it was given and
+commits its result only if nothing upstream changed meanwhile (``generation``). While the
+retargeter is busy solving the clip, interactive IK calls refuse with a message instead of racing it.
 
 No numerics live here: every computation is a call into ``solvers/``.
 """
 from __future__ import annotations
 
-import hashlib
 import logging
 import re
-import shutil
-import tempfile
 import threading
-import weakref
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any, Callable
+from typing import TYPE_CHECKING, Any, Callable
 
 import numpy as np
 
-from solvers.errors import InputError, SolverError
-from solvers.robot.description import PROJECT_ROOT, RobotDescription, load_robot
+from solvers.errors import InputError
+from solvers.paths import ASSETS_DIR, CLIPS_DIR, SESSIONS_DIR, USER_DIR
+from solvers.pipeline import ARMS, Pipeline, Placement, Recording, Rise
+from solvers.robot.description import RobotDescription, load_robot
 from solvers.settings import AlignmentSettings, IKSettings, SimSettings
+from studio.frame_view import FrameView, ViewSources, frame_view
+from studio.uploads import MAX_UPLOAD_BYTES, Uploads
+
+if TYPE_CHECKING:
+    from solvers.human.clip import Clip
+    from solvers.human.segment_model import HumanEstimate
+    from solvers.retarget.alignment import Alignment
+    from solvers.retarget.retargeter import FrameReport, Retargeter, RetargetResult
+    from solvers.robot.spec import SittingPosture
+    from solvers.session.files import Session
+    from solvers.sim.playback import SimResult
+    from solvers.trajectory import RobotTrajectory
 
 log = logging.getLogger(__name__)
 
-ASSETS_DIR = PROJECT_ROOT / "assets"
-SESSIONS_DIR = PROJECT_ROOT / "sessions"
-CLIPS_DIR = ASSETS_DIR / "clips"
 DEFAULT_CLIP = CLIPS_DIR / "sts_natural.c3d"
-# What the studio writes on the user's behalf lives here (gitignored), never in assets/: the shipped
-# robot files change only through `sts-studio build-robot` / `sts-studio identify`.
-USER_DIR = SESSIONS_DIR / "user"
-# Uploads kept for saved sessions, one file per content (name-<sha256 prefix>.ext).
-SAVED_CLIPS_DIR = SESSIONS_DIR / "clips"
 # Sessions that ship with the project open read-only: saving one writes a copy.
 EXAMPLE_SESSION_RE = re.compile(r"^example_[A-Za-z0-9_-]+\.json$")
-# A motion-capture file of a single rise is a few MB; 50 MB leaves room for long multi-rise sessions.
-MAX_UPLOAD_BYTES = 50 * 1024 * 1024
-UPLOAD_SUFFIXES = (".c3d", ".trc", ".mot")
+# What the page may show: the two the IK plans with, and the simulation's true model.
 MASS_MODELS = ("identified", "cad", "true")
 
 Progress = Callable[[float, float], None]
 
-
-@dataclass
-class FrameView:
-    """Everything the scene draws at one frame, already in the robot's world frame (m).
-
-    Human arrays are mapped through the alignment (the overlay layout); the side-by-side layout only
-    shifts the human's parent node.
-    """
-
-    frame: int
-    time_s: float
-    markers: np.ndarray | None = None  # (M,3)
-    marker_groups: list[str] = field(default_factory=list)
-    skeleton: np.ndarray | None = None  # (E,2,3)
-    human_com: np.ndarray | None = None  # (3,)
-    cops: list[tuple[np.ndarray, np.ndarray]] = field(default_factory=list)  # (cop (3,), force_n (3,))
-    base_pos: np.ndarray | None = None
-    base_quat_wxyz: np.ndarray | None = None
-    joints_rad: dict[str, float] = field(default_factory=dict)
-    virtual_markers: np.ndarray | None = None
-    marker_targets: np.ndarray | None = None
-    com_planned: np.ndarray | None = None
-    zmp: np.ndarray | None = None
-    ghost: tuple[np.ndarray, np.ndarray, dict[str, float]] | None = None  # the simulated robot
-    # The compare view's robots: arm name -> (base pos, base quat wxyz, joints) at this time.
-    compare: dict[str, tuple[np.ndarray, np.ndarray, dict[str, float]]] = field(default_factory=dict)
-    sim_time_s: float | None = None  # the simulation's clock at this timeline position
-    past_clip_end: bool = False  # the human and the plan hold their last frame
+__all__ = ["ASSETS_DIR", "CLIPS_DIR", "DEFAULT_CLIP", "SESSIONS_DIR", "USER_DIR", "MAX_UPLOAD_BYTES",
+           "MASS_MODELS", "ClipSummary", "CompareArm", "FrameView", "StudioState", "builtin_clips",
+           "robot_label", "saved_sessions"]
 
 
 @dataclass
@@ -97,8 +74,6 @@ class ClipSummary:
 # than a person that size (the CB robot is about an adult's size).
 PLAUSIBLE_SCALE = (0.7, 1.45)
 ARM_LABELS = {"identified": "identified COM", "cad": "CAD COM", "markers": "markers only (COM off)"}
-# A seat-off this early means the recording starts as the person leaves the seat.
-EARLY_SEAT_OFF_S = 0.05
 
 
 @dataclass
@@ -123,52 +98,32 @@ class StudioState:
 
         route_mujoco_log()  # MuJoCo warnings to the server log, not a MUJOCO_LOG.TXT in the cwd
         self.lock = threading.RLock()
-        self.desc: RobotDescription = load_robot(robot_id)
-        self.posture = self.desc.sitting_posture()
-        # The robot on the chair the plan uses (the human's, scaled, unless the settings say).
-        self.plan_desc: RobotDescription = self.desc
-        if upload_dir is None:
-            upload_dir = Path(tempfile.mkdtemp(prefix="sts-studio-uploads-"))
-            # Our own temp folder goes with us: on close(), or at exit if nobody closed us.
-            self._remove_uploads = weakref.finalize(self, shutil.rmtree, upload_dir, True)
-        else:
-            self._remove_uploads = None
-        self.upload_dir = upload_dir
-        self.uploaded: set[Path] = set()
-
-        # Settings: what a session file saves.
+        # Settings and the cached steps up to the placement (rise, human, chair, alignment).
+        self.pipeline = Pipeline(load_robot(robot_id))
+        self.uploads = Uploads(upload_dir)
         self.clip_path: Path | None = None
         self.mot_path: Path | None = None
-        self.rise_index: int | None = None
-        self.alignment_settings = AlignmentSettings()
-        self.ik_settings = IKSettings()
-        self.sim_settings = SimSettings()
 
-        # Computed from the settings, in pipeline order.
-        self.full_clip: Any = None  # the recording as loaded
-        self.n_rises = 0
-        self.clip: Any = None  # the rise being retargeted
-        self.human: Any = None
-        self.alignment: Any = None
-        self.retargeter: Any = None
-        self.trajectory: Any = None  # RobotTrajectory
+        # Results downstream of the pipeline's placement.
+        self.retargeter: Retargeter | None = None
+        self.trajectory: RobotTrajectory | None = None
         self.diagnostics: dict[str, np.ndarray] = {}
         self.retarget_summary: dict | None = None
         self.support_polygon: np.ndarray | None = None
-        self.sim_result: Any = None
+        self.sim_result: SimResult | None = None
         self.sim_traces: dict[str, np.ndarray] = {}
         self.sim_summary: dict | None = None
-        self.identification: Any = None
-        self.last_report: Any = None  # FrameReport of the last interactive solve
-        # What solvers/ logged while loading this clip / solving it (shown in the page).
-        self.clip_notes: list[str] = []
-        self._recording_notes: list[str] = []  # the clip's own notes, without the alignment's
-        self.solve_notes: list[str] = []
+        self.identification: Any = None  # IdentificationResult of a run in this session
+        self.last_report: FrameReport | None = None  # the last interactive solve
         self.compare_arms: dict[str, CompareArm] = {}
         self.compare_generation = -1
         self.batch_rows: list[dict] = []
-        # What the user has done, for the first-run guide.
-        self.sitting_frame_checked = False
+
+        # What the page says about them.
+        self.clip_notes: list[str] = []  # what solvers/ logged loading this clip, shown in the page
+        self._recording_notes: list[str] = []  # the clip's own notes, without the alignment's
+        self.solve_notes: list[str] = []
+        self.sitting_frame_checked = False  # for the first-run guide
         self.warnings: list[str] = []  # things the user should know, drained by the app
         self.errors: list[str] = []  # failures the user must see (drained as error notifications)
         self.ik_error: str | None = None  # why the IK could not be built on this alignment
@@ -186,6 +141,82 @@ class StudioState:
         self.retargeter_busy = False
 
     # ------------------------------------------------------------------------------------------
+    # The pipeline's settings and cached steps, read-only (change them through the setters)
+
+    @property
+    def desc(self) -> RobotDescription:
+        return self.pipeline.robot
+
+    @property
+    def alignment_settings(self) -> AlignmentSettings:
+        return self.pipeline.alignment_settings
+
+    @property
+    def ik_settings(self) -> IKSettings:
+        return self.pipeline.ik_settings
+
+    @property
+    def sim_settings(self) -> SimSettings:
+        return self.pipeline.sim_settings
+
+    @sim_settings.setter
+    def sim_settings(self, settings: SimSettings) -> None:
+        # Only the next simulation reads these: nothing computed goes stale.
+        self.pipeline.sim_settings = settings
+
+    @property
+    def rise_index(self) -> int | None:
+        return self.pipeline.rise_index
+
+    @property
+    def full_clip(self) -> Clip | None:
+        rec = self.pipeline.recording
+        return None if rec is None else rec.clip
+
+    @property
+    def n_rises(self) -> int:
+        rec = self.pipeline.recording
+        return 0 if rec is None else rec.n_rises
+
+    @property
+    def _rise(self) -> Rise | None:
+        return self.pipeline.cached_rise
+
+    @property
+    def clip(self) -> Clip | None:
+        """The rise being retargeted, as the plan uses it."""
+        return None if self._rise is None else self._rise.clip
+
+    @property
+    def human(self) -> HumanEstimate | None:
+        return None if self._rise is None else self._rise.human
+
+    @property
+    def _placement(self) -> Placement | None:
+        return self.pipeline.cached_placement
+
+    @property
+    def plan_desc(self) -> RobotDescription:
+        """The robot on the chair the plan uses (the human's, scaled, unless the settings say)."""
+        return self.desc if self._placement is None else self._placement.robot
+
+    @property
+    def posture(self) -> SittingPosture:
+        return self.plan_desc.sitting_posture()
+
+    @property
+    def alignment(self) -> Alignment | None:
+        return None if self._placement is None else self._placement.alignment
+
+    @property
+    def upload_dir(self) -> Path:
+        return self.uploads.folder
+
+    @property
+    def uploaded(self) -> set[Path]:
+        return self.uploads.files
+
+    # ------------------------------------------------------------------------------------------
     # Queries
 
     @property
@@ -201,6 +232,9 @@ class StudioState:
         """The clip frame the IK acts on: past the clip's end the timeline holds the last frame."""
         return min(self.frame, self.n_frames - 1)
 
+    def _live_compare(self) -> dict[str, CompareArm]:
+        return self.compare_arms if self.compare_generation == self.generation else {}
+
     def _sim_clock(self) -> tuple[np.ndarray, float] | None:
         """The simulation's time at each clip frame (s, from 0) and its step past the clip's end."""
         t = self.trajectory
@@ -208,13 +242,13 @@ class StudioState:
             time_s = np.asarray(t.time_s, float)
         else:
             # The compare arms share one clock (the identified arm's time scale).
-            arm = next((a for a in self.compare_arms.values() if len(a.trajectory_time_s) > 1), None)
-            if arm is None or self.compare_generation != self.generation:
+            arm = next((a for a in self._live_compare().values() if len(a.trajectory_time_s) > 1), None)
+            if arm is None:
                 return None
             time_s = arm.trajectory_time_s
         if len(time_s) < 2:
             return None
-        scale = float(getattr(self.sim_settings, "time_scale", 1.0) or 1.0)
+        scale = float(self.sim_settings.time_scale or 1.0)
         clock = (time_s - float(time_s[0])) * scale
         return clock, float(np.median(np.diff(clock)))
 
@@ -231,8 +265,7 @@ class StudioState:
     def sim_end_s(self) -> float | None:
         """The last simulated instant of the simulation or of any compare arm."""
         ends = []
-        arms = list(self.compare_arms.values()) if self.compare_generation == self.generation else []
-        for tr in [self.sim_traces] + [a.sim_traces for a in arms]:
+        for tr in [self.sim_traces] + [a.sim_traces for a in self._live_compare().values()]:
             rt = tr.get("replay_time_s") if tr else None
             if rt is not None and len(rt):
                 ends.append(float(np.asarray(rt)[-1]))
@@ -275,9 +308,14 @@ class StudioState:
         by_col = {col: LANDMARK_GROUP.get(lm, "") for lm, col in self.clip.landmarks.items()}
         return [by_col.get(i, "") for i in range(len(self.clip.labels))]
 
+    def _group_of(self, label: str) -> str:
+        if self.clip is None or label not in self.clip.labels:
+            return ""
+        return self.marker_groups()[self.clip.labels.index(label)]
+
     def marker_links(self) -> dict[str, str]:
         """Marker label -> robot link, as the alignment uses it (defaults plus user overrides)."""
-        if self.alignment is not None and getattr(self.alignment, "marker_links", None):
+        if self.alignment is not None and self.alignment.marker_links:
             return dict(self.alignment.marker_links)
         if self.clip is None:
             return {}
@@ -293,45 +331,22 @@ class StudioState:
         return sorted(set(self.desc.landmark_to_link.values()) | {self.desc.root_link})
 
     # ------------------------------------------------------------------------------------------
-    # Clip
+    # Files the browser names
 
     def check_path(self, path: str | Path) -> Path:
         """A path the browser named, refused unless inside sessions/, assets/ or an upload."""
-        from solvers.session.files import is_allowed_path
-
-        p = Path(path)
-        if not p.is_absolute():
-            p = PROJECT_ROOT / p
-        if p.resolve() in {u.resolve() for u in self.uploaded}:
-            return p
-        if not is_allowed_path(p, (SESSIONS_DIR, ASSETS_DIR, self.upload_dir)):
-            raise InputError(f"{path}: outside sessions/ and assets/; refused")
-        return p
+        return self.uploads.check_path(path)
 
     def accept_upload(self, name: str, content: bytes) -> Path:
         """Store an uploaded file in the upload folder and return its path (validates name and size)."""
-        safe = Path(name).name  # drop any folders the browser sent
-        if not safe or safe.startswith("."):
-            raise InputError(f"upload {name!r}: not a usable file name")
-        if Path(safe).suffix.lower() not in UPLOAD_SUFFIXES:
-            raise InputError(f"upload {safe}: expected a .c3d, .trc or .mot file")
-        if len(content) > MAX_UPLOAD_BYTES:
-            raise InputError(f"upload {safe}: {len(content) / 1e6:.1f} MB is over the "
-                             f"{MAX_UPLOAD_BYTES / 1e6:.0f} MB limit")
-        if not content:
-            raise InputError(f"upload {safe}: the file is empty")
-        # One folder per content: a second upload of the same name never replaces the clip in use.
-        target = self.upload_dir / hashlib.sha256(content).hexdigest()[:16] / safe
-        target.parent.mkdir(parents=True, exist_ok=True)
-        target.write_bytes(content)
-        self.uploaded.add(target)
-        return target
+        return self.uploads.accept(name, content)
 
     def close(self) -> None:
         """Delete the upload folder this state created (saved sessions keep their own copies)."""
-        if self._remove_uploads is not None:
-            self._remove_uploads()
-        self.uploaded.clear()
+        self.uploads.close()
+
+    # ------------------------------------------------------------------------------------------
+    # Clip
 
     def load_clip(self, path: Path, mot_path: Path | None = None, rise_index: int | None = None,
                   progress: Progress | None = None, from_session: bool = False) -> None:
@@ -341,37 +356,24 @@ class StudioState:
         the current session as it was. A clip opened on its own starts from the default settings
         (a session's settings are applied by ``load`` afterwards).
         """
-        from solvers.human.clip import load_clip
+        from solvers.pipeline import load_recording, prepare_rise
         from studio.log_capture import captured_warnings
 
         report = progress or (lambda d, t: None)
         report(0, 4)
         with captured_warnings() as notes:
-            full = load_clip(path, mot_path=mot_path)
-            n_rises = _count_rises(full)
-            if n_rises > 1:
-                rise_index = 0 if rise_index is None else rise_index
-                if not 0 <= rise_index < n_rises:
-                    raise InputError(f"{Path(path).name}: rise {rise_index} does not exist "
-                                     f"(rises 0-{n_rises - 1})")
-            else:
-                rise_index = None
-            clip, human, early = _prepare(full, rise_index)
+            recording = load_recording(path, mot_path)
+            rise_index = recording.check_rise(rise_index)
+            rise = prepare_rise(recording.clip, rise_index)
         report(2, 4)
         with self.lock:
             reset = not from_session and (self.ik_settings.to_json() != IKSettings().to_json())
-            self.full_clip, self.n_rises, self.clip = full, n_rises, clip
-            self.clip_path, self.mot_path, self.rise_index = Path(path), mot_path, rise_index
-            self.human = human
-            self.alignment_settings = AlignmentSettings()
+            self.pipeline.open(recording, rise_index, rise)
+            self.clip_path, self.mot_path = Path(path), mot_path
+            self.pipeline.set_alignment_settings(AlignmentSettings())
             if not from_session:
-                self.ik_settings = IKSettings()
-            self.frame = 0
-            self.last_report = None
-            self.sitting_frame_checked = False
-            self.clip_notes = list(notes) + early
-            self._recording_notes = list(self.clip_notes)
-            self._invalidate_alignment()
+                self.pipeline.ik_settings = IKSettings()
+            self._new_rise_notes(list(notes) + list(rise.notes))
         self._rebuild_with_notes()
         with self.lock:
             # A freshly opened clip is a new, untouched session: nothing to save yet.
@@ -383,24 +385,29 @@ class StudioState:
         report(4, 4)
 
     def select_rise(self, rise_index: int) -> None:
+        from solvers.pipeline import prepare_rise
         from studio.log_capture import captured_warnings
 
-        if self.full_clip is None or self.n_rises <= 1:
+        recording: Recording | None = self.pipeline.recording
+        if recording is None or recording.n_rises <= 1:
             raise InputError("this recording holds a single rise")
-        if not 0 <= rise_index < self.n_rises:
-            raise InputError(f"rise {rise_index} does not exist (rises 0-{self.n_rises - 1})")
+        rise_index = recording.check_rise(rise_index)
         with captured_warnings() as notes:
-            clip, human, early = _prepare(self.full_clip, rise_index)
+            rise = prepare_rise(recording.clip, rise_index)
         with self.lock:
-            self.clip, self.rise_index, self.human = clip, rise_index, human
-            self.frame = 0
-            self.last_report = None
-            self.sitting_frame_checked = False
-            self.clip_notes = list(notes) + early
-            self._recording_notes = list(self.clip_notes)
-            self.alignment_settings = AlignmentSettings()
-            self._invalidate_alignment()
+            self.pipeline.set_rise(rise_index, rise)
+            self.pipeline.set_alignment_settings(AlignmentSettings())
+            self._new_rise_notes(list(notes) + list(rise.notes))
         self._rebuild_with_notes()
+
+    def _new_rise_notes(self, notes: list[str]) -> None:
+        """A new rise is on screen (under ``lock``): back to its first frame, with its notes."""
+        self.frame = 0
+        self.last_report = None
+        self.sitting_frame_checked = False
+        self.clip_notes = notes
+        self._recording_notes = list(notes)
+        self._invalidate_alignment()
 
     def _rebuild_with_notes(self) -> None:
         """Rebuild the alignment, keeping what it logs (e.g. the chair-height clamp) with the clip."""
@@ -414,8 +421,7 @@ class StudioState:
             self.clip_notes = self.clip_notes + [n for n in extra if n not in self.clip_notes]
 
     def _alignment_notes(self) -> list[str]:
-        a = self.alignment
-        scale = getattr(a, "scale", None) if a is not None else None
+        scale = None if self.alignment is None else self.alignment.scale
         if isinstance(scale, (int, float)) and not PLAUSIBLE_SCALE[0] <= scale <= PLAUSIBLE_SCALE[1]:
             return [f"the robot-to-human scale is {scale:.2f}, outside the usual "
                     f"{PLAUSIBLE_SCALE[0]:.2f}-{PLAUSIBLE_SCALE[1]:.2f}: check the leg markers, or set the "
@@ -440,7 +446,6 @@ class StudioState:
 
     def _invalidate_alignment(self) -> None:
         self.generation += 1
-        self.alignment = None
         self.retargeter = None
         self._invalidate_trajectory()
 
@@ -453,27 +458,34 @@ class StudioState:
         self.sim_result, self.sim_traces, self.sim_summary = None, {}, None
 
     def rebuild_alignment(self) -> None:
-        """Align the human to the robot's sitting posture and rebuild the retargeter on it."""
+        """Seat the robot on the plan's chair, align the human to it and rebuild the retargeter."""
         with self.lock:
-            if self.clip is None or self.human is None:
+            if self.clip is None:
                 return
             if self.retargeter_busy:
                 raise InputError("the clip is being solved; cancel it before changing the alignment")
             self._invalidate_alignment()
-            from solvers.retarget.alignment import align
-            from solvers.retarget.retargeter import robot_on_chair
-
-            self.plan_desc = robot_on_chair(self.clip, self.human, self.desc, self.alignment_settings)
-            self.posture = self.plan_desc.sitting_posture()
-            self.alignment = align(self.clip, self.human, self.plan_desc, self.alignment_settings)
+            self.pipeline.placement()
             self.retargeter = self._make_retargeter()
             self.dirty = True
 
-    def _make_retargeter(self) -> Any:
+    def _change_alignment(self, **changes: Any) -> None:
+        with self.lock:
+            if self.retargeter_busy:
+                raise InputError("the clip is being solved; cancel it before changing the alignment")
+            self.pipeline.set_alignment_settings(replace(self.alignment_settings, **changes))
+        self.rebuild_alignment()
+
+    def _make_retargeter(self) -> Retargeter | None:
         """Build the IK on the current alignment; a failure is an error the user sees, and leaves
         the studio usable without the IK (``ik_error`` says why)."""
+        if self.ik_settings.mass_model == "identified" and not self.desc.identified_urdf_path.exists():
+            # The studio must open on a fresh checkout; plan with CAD until an identification runs.
+            self.warnings.append("no identified mass model yet: the IK plans with the CAD model; "
+                                 "run the identification in the Robot tab")
+            self.pipeline.ik_settings = replace(self.ik_settings, mass_model="cad")
         try:
-            retargeter = self._new_retargeter()
+            retargeter = self.pipeline.new_retargeter()
         except InputError:
             raise
         except Exception as exc:  # noqa: BLE001 - e.g. placo's QPError on an impossible alignment
@@ -487,21 +499,11 @@ class StudioState:
         self.ik_error = None
         return retargeter
 
-    def _new_retargeter(self) -> Any:
-        from solvers.retarget.retargeter import Retargeter
-
-        if self.ik_settings.mass_model == "identified" and not self.desc.identified_urdf_path.exists():
-            # The studio must open on a fresh checkout; plan with CAD until an identification runs.
-            self.warnings.append("no identified mass model yet: the IK plans with the CAD model; "
-                                 "run the identification in the Robot tab")
-            self.ik_settings.mass_model = "cad"
-        return Retargeter(self.clip, self.human, self.plan_desc, self.alignment, self.ik_settings)
-
     def set_sitting_frame(self, frame: int | None) -> None:
         with self.lock:
-            self.alignment_settings.sitting_frame = None if frame is None else min(int(frame), self.n_frames - 1)
             self.sitting_frame_checked = True
-        self.rebuild_alignment()
+            frame = None if frame is None else min(int(frame), self.n_frames - 1)
+        self._change_alignment(sitting_frame=frame)
 
     def confirm_sitting_frame(self) -> None:
         """The user looked at the automatic sitting frame and keeps it (the guide's first step)."""
@@ -509,26 +511,20 @@ class StudioState:
             self.sitting_frame_checked = True
 
     def set_scale(self, scale: float | None) -> None:
-        with self.lock:
-            self.alignment_settings.scale = None if scale is None else float(scale)
-        self.rebuild_alignment()
+        self._change_alignment(scale=None if scale is None else float(scale))
 
     def set_heading(self, heading_rad: float) -> None:
-        with self.lock:
-            self.alignment_settings.heading_rad = float(heading_rad)
-        self.rebuild_alignment()
+        self._change_alignment(heading_rad=float(heading_rad))
 
     def set_marker_link(self, label: str, link: str) -> None:
         if link not in self.robot_links():
             raise InputError(f"{link!r} is not a link of robot {self.desc.robot_id}")
-        with self.lock:
-            self.alignment_settings.marker_links[label] = link
-        self.rebuild_alignment()
+        self._change_alignment(marker_links={**self.alignment_settings.marker_links, label: link})
 
     # ------------------------------------------------------------------------------------------
-    # IK
+    # IK: the settings change here first, then go to the live solver
 
-    def _ready_retargeter(self) -> Any:
+    def _ready_retargeter(self) -> Retargeter:
         if self.retargeter_busy:
             raise InputError("the clip is being solved; the setting applies when it finishes")
         if self.retargeter is None:
@@ -536,7 +532,12 @@ class StudioState:
             raise InputError(f"the IK is not ready{why}")
         return self.retargeter
 
-    def set_weight(self, key: str, weight: float) -> Any:
+    def _resolve_here(self, r: Retargeter) -> FrameReport:
+        self._warm_up(r, self.ik_frame)
+        self.last_report = r.solve_frame(self.ik_frame)
+        return self.last_report
+
+    def set_weight(self, key: str, weight: float) -> FrameReport:
         """Set a group's (or one marker's) weight and re-solve the current frame.
 
         The weight is stored even while the clip is being solved, and applied after.
@@ -544,43 +545,28 @@ class StudioState:
         from solvers.human.landmarks import GROUPS
 
         with self.lock:
+            s = self.ik_settings
             if key in GROUPS:
-                self.ik_settings.group_weights[key] = float(weight)
+                s.group_weights = {**s.group_weights, key: float(weight)}
             else:
-                self.ik_settings.marker_weights[key] = float(weight)
+                s.marker_weights = {**s.marker_weights, key: float(weight)}
             self.dirty = True
             self._mark_trajectory_stale()
             r = self._ready_retargeter()
             r.set_weight(key, float(weight))
-            self._warm_up(r, self.ik_frame)
-            self.last_report = r.solve_frame(self.ik_frame)
-            return self.last_report
+            return self._resolve_here(r)
 
-    def clear_marker_weight(self, label: str) -> Any:
+    def clear_marker_weight(self, label: str) -> FrameReport:
+        """Drop a marker's own weight: its group's weight applies again."""
         with self.lock:
-            self.ik_settings.marker_weights.pop(label, None)
-            group = self.ik_settings.group_weights
-            # The retargeter has no "unset": give the marker its group's weight back.
-            from solvers.human.landmarks import LANDMARK_GROUP
-
-            lm = {self.clip.labels[c]: l for l, c in self.clip.landmarks.items()}.get(label) if self.clip else None
-            g = LANDMARK_GROUP.get(lm, "") if lm else ""
-            r = self._ready_retargeter()
-            # The retargeter has no "unset" and may share the settings object: drop the override
-            # there too, then re-apply the group's weight (which re-weights every marker of it).
-            r.settings.marker_weights.pop(label, None)
-            if g in group:
-                r.set_weight(g, float(group[g]))
-            else:
-                r.set_weight(label, 1.0)
-                r.settings.marker_weights.pop(label, None)
-            self.ik_settings.marker_weights.pop(label, None)
+            s = self.ik_settings
+            s.marker_weights = {k: v for k, v in s.marker_weights.items() if k != label}
             self.dirty = True
-            self._warm_up(r, self.ik_frame)
-            self.last_report = r.solve_frame(self.ik_frame)
-            return self.last_report
+            r = self._ready_retargeter()
+            r.clear_marker_weight(label)
+            return self._resolve_here(r)
 
-    def set_com_mode(self, mode: str) -> Any:
+    def set_com_mode(self, mode: str) -> FrameReport:
         with self.lock:
             self.ik_settings.com_mode = mode  # type: ignore[assignment]
             self.dirty = True
@@ -589,12 +575,8 @@ class StudioState:
             r.set_com_mode(mode)
             # Frames solved under the old mode hold a COM far from the new target: warm-starting
             # from them made the hard COM infeasible. Re-solve from the start (once, ~0.1 s).
-            solved = getattr(r, "solved", None)
-            if solved is not None:
-                solved[:] = False
-            self._warm_up(r, self.ik_frame)
-            self.last_report = r.solve_frame(self.ik_frame)
-            return self.last_report
+            r.solved[:] = False
+            return self._resolve_here(r)
 
     def set_iterations(self, n: int) -> None:
         with self.lock:
@@ -623,32 +605,28 @@ class StudioState:
         if self.retarget_summary is not None:
             self.retarget_summary = {**self.retarget_summary, "stale": True}
 
-    def step(self) -> Any:
+    def step(self) -> FrameReport:
         with self.lock:
             self.last_report = self._ready_retargeter().step(self.ik_frame)
             return self.last_report
 
-    def solve_frame(self) -> Any:
+    def solve_frame(self) -> FrameReport:
         with self.lock:
-            r = self._ready_retargeter()
-            self._warm_up(r, self.ik_frame)
-            self.last_report = r.solve_frame(self.ik_frame)
-            return self.last_report
+            return self._resolve_here(self._ready_retargeter())
 
     @staticmethod
-    def _warm_up(r: Any, frame: int) -> None:
+    def _warm_up(r: Retargeter, frame: int) -> None:
         """Solve the frames before ``frame`` that are not solved yet: the IK warm-starts from the
         previous frame, and a cold start far into the rise (from the sitting pose) cannot meet the
         hard COM and feet at once. Done once; later changes at this frame are warm."""
-        solved = getattr(r, "solved", None)
-        if solved is None or frame <= 0 or bool(solved[frame - 1]):
+        if frame <= 0 or bool(r.solved[frame - 1]):
             return
-        done = np.flatnonzero(np.asarray(solved[:frame], bool))
+        done = np.flatnonzero(np.asarray(r.solved[:frame], bool))
         start = int(done[-1]) + 1 if done.size else 0
         for f in range(start, frame):
             r.solve_frame(f)
 
-    def solve_clip(self, progress: Progress, cancel: threading.Event) -> Any:
+    def solve_clip(self, progress: Progress, cancel: threading.Event) -> RetargetResult | None:
         """Solve every frame (runs in a job thread, without the lock)."""
         with self.lock:
             r = self._ready_retargeter()
@@ -664,15 +642,15 @@ class StudioState:
                 self.retargeter_busy = False
                 # Weights set while solving were stored but not sent to the busy solver.
                 self._apply_settings_to(r)
-        if cancel.is_set() or getattr(result, "cancelled", False):
+        if cancel.is_set() or result.cancelled:
             return None
         with self.lock:
             if generation != self.generation:
                 raise InputError("the alignment changed while solving; solve the clip again")
             self.trajectory = result.trajectory
-            self.diagnostics = {k: np.asarray(v) for k, v in (result.diagnostics() or {}).items()}
+            self.diagnostics = {k: np.asarray(v) for k, v in result.diagnostics().items()}
             self.retarget_summary = dict(result.summary())
-            self.support_polygon = getattr(result, "support_polygon", None)
+            self.support_polygon = result.support_polygon
             self._invalidate_sim()
             self.results_refused = None
             self.last_report = None
@@ -680,12 +658,17 @@ class StudioState:
             self.dirty = True
         return result
 
-    def _apply_settings_to(self, r: Any) -> None:
+    def _apply_settings_to(self, r: Retargeter) -> None:
+        """Bring the live solver to the settings (the settings are the one source of the weights)."""
         for group, w in self.ik_settings.group_weights.items():
             r.set_weight(group, float(w))
+        for label in list(r.settings.marker_weights):
+            if label not in self.ik_settings.marker_weights:
+                r.clear_marker_weight(label)
         for label, w in self.ik_settings.marker_weights.items():
             r.set_weight(label, float(w))
         r.set_com_mode(self.ik_settings.com_mode)
+        r.settings.iterations = self.ik_settings.iterations
 
     def flagged_frames(self) -> np.ndarray:
         if self.trajectory is None or self.trajectory.flagged is None:
@@ -693,82 +676,60 @@ class StudioState:
         return np.flatnonzero(np.asarray(self.trajectory.flagged, bool))
 
     # ------------------------------------------------------------------------------------------
-    # Simulation and identification
+    # Simulation, compare, batch and identification (jobs)
 
-    def simulate(self, progress: Progress, cancel: threading.Event) -> Any:
+    def simulate(self, progress: Progress, cancel: threading.Event) -> SimResult | None:
         from solvers.sim.playback import simulate
 
         with self.lock:
             if self.trajectory is None:
                 raise InputError("solve the clip first: there is no trajectory to send to MuJoCo")
             trajectory, settings, generation = self.trajectory, self.sim_settings, self.generation
+            desc = self.desc
         # The session's chair (fixed or free) at the height the plan sat on, as `sts-studio
         # simulate` plays the same session.
-        result = simulate(self.desc, trajectory, settings, progress=progress, cancel=cancel)
+        result = simulate(desc, trajectory, settings, progress=progress, cancel=cancel)
         if cancel.is_set():
             return None
-        from solvers.session.files import Session, attach_sim_result
-
-        holder = attach_sim_result(Session(clip_path=""), result)
+        traces, summary = _sim_arrays(result)
         with self.lock:
             if generation != self.generation or trajectory is not self.trajectory:
                 raise InputError("the trajectory changed while simulating; send it again")
             self.sim_result = result
-            self.sim_traces, self.sim_summary = holder.sim_traces, holder.sim_summary
+            self.sim_traces, self.sim_summary = traces, summary
             self.dirty = True
         return result
 
     def compare(self, progress: Progress, cancel: threading.Event) -> dict[str, CompareArm]:
         """Identified, CAD and markers-only, each planned and simulated on this rise (a job).
 
-        As ``sts-studio batch`` runs them: the identified arm first, the others at its time scale,
-        so the arms differ only in the mass model or the COM task. Alignment settings are the
-        session's, so all three sit on the same chair and share the timeline.
+        As ``sts-studio batch`` runs them (``solvers.pipeline.run_arms``): on this rise, chair and
+        alignment, the identified arm first and the others at its time scale, so the arms differ
+        only in the mass model or the COM task and share the timeline.
         """
-        from solvers.batch import MODELS
-        from solvers.retarget.retargeter import retarget_clip
-        from solvers.sim.playback import simulate
+        from solvers.pipeline import run_arms
 
         with self.lock:
-            if self.full_clip is None:
+            rise, placement = self._rise, self._placement
+            if rise is None or placement is None:
                 raise InputError("open a clip first: there is nothing to compare")
-            full, rise, desc = self.full_clip, self.rise_index, self.desc
-            align_settings = AlignmentSettings.from_json(self.alignment_settings.to_json())
-            sim_settings, generation = self.sim_settings, self.generation
+            desc, sim_settings, generation = self.desc, self.sim_settings, self.generation
+        outcomes = run_arms(rise, placement, desc, sim_settings, tuple(ARMS), progress, cancel)
+        if cancel.is_set():
+            return {}
         arms: dict[str, CompareArm] = {}
-        time_scale: float | None = None
-        order = sorted(MODELS, key=lambda m: m != "identified")
-        for k, name in enumerate(order):
-            if cancel.is_set():
-                return {}
-
-            def part(done: float, total: float, k: int = k) -> None:
-                progress(k + (done / total if total else 0.0), len(order))
-
-            try:
-                out = retarget_clip(full, robot=desc, ik_settings=IKSettings(**MODELS[name]),
-                                    rise_index=rise, time_scale=time_scale,
-                                    alignment_settings=align_settings, cancel=cancel,
-                                    progress=lambda d, t: part(0.4 * d / max(t, 1), 1.0))
-                if cancel.is_set():
-                    return {}
-                result = out.result
-                if name == "identified":
-                    time_scale = result.time_scale
-                sim = simulate(desc, result.trajectory, sim_settings, cancel=cancel,
-                               progress=lambda d, t: part(0.4 + 0.6 * d / max(t, 1e-9), 1.0))
-                if cancel.is_set():
-                    return {}
-                from solvers.session.files import Session, attach_sim_result
-
-                holder = attach_sim_result(Session(clip_path=""), sim)
-                arms[name] = CompareArm(
-                    name=name, label=ARM_LABELS[name], retarget_summary=dict(result.summary()),
-                    sim_summary=dict(holder.sim_summary or {}), sim_traces=holder.sim_traces,
-                    trajectory_time_s=np.asarray(result.trajectory.time_s, float),
-                    joint_names=list(result.trajectory.joint_names))
-            except InputError as exc:
-                arms[name] = CompareArm(name, ARM_LABELS[name], {}, {}, {}, np.zeros(0), [], error=str(exc))
+        for name, arm in outcomes.items():
+            if arm.output is None or arm.sim is None:
+                arms[name] = CompareArm(name, ARM_LABELS[name], {}, {}, {}, np.zeros(0), [],
+                                        error=arm.error or "not run")
+                continue
+            result = arm.output.result
+            traces, summary = _sim_arrays(arm.sim)
+            arms[name] = CompareArm(
+                name=name, label=ARM_LABELS[name], retarget_summary=dict(result.summary()),
+                sim_summary=dict(summary or {}), sim_traces=traces,
+                trajectory_time_s=np.asarray(result.trajectory.time_s, float),
+                joint_names=list(result.trajectory.joint_names))
         with self.lock:
             if generation != self.generation:
                 raise InputError("the clip or alignment changed while comparing; compare again")
@@ -783,18 +744,17 @@ class StudioState:
 
     def run_batch(self, paths: list[Path], progress: Progress, cancel: threading.Event) -> list[dict]:
         """Every rise of every recording in ``paths`` through the three arms (``sts-studio batch``)."""
-        from solvers.batch import MODELS, RiseJob, find_recordings, plan_jobs, run_job
+        from solvers.batch import find_recordings, plan_jobs, run_job
 
         recordings = find_recordings(paths)
         if not recordings:
             raise InputError("no .c3d or .trc recordings to run")
-        jobs, rows = plan_jobs(recordings, tuple(MODELS), self.desc.robot_id, {})
+        jobs, rows = plan_jobs(recordings, tuple(ARMS), self.desc.robot_id, {})
         for k, job in enumerate(jobs):
             if cancel.is_set():
                 return []
             progress(k, len(jobs))
-            rows += run_job(RiseJob(job.clip, job.mot, job.rise, job.models, job.robot, job.sim,
-                                    job.chair_height_m))
+            rows += run_job(job)
         progress(len(jobs), len(jobs))
         with self.lock:
             self.batch_rows = rows
@@ -809,19 +769,19 @@ class StudioState:
         The shipped ``assets/robots/<id>/`` files are never written here (they are tracked and the
         example sessions record their hash); ``sts-studio identify`` is the explicit way to change them.
         """
-        from solvers.robot.identification import run_identification, write_identification_json, write_identified_urdf
+        from solvers.robot.identification import (run_identification, write_identification_json,
+                                                  write_identified_urdf)
 
-        result = run_identification(self.desc, progress=progress, cancel=cancel)
+        desc = self.desc
+        result = run_identification(desc, progress=progress, cancel=cancel)
         if cancel.is_set():
             return None
         folder = self.user_robot_dir()
-        urdf = write_identified_urdf(self.desc, result, folder / self.desc.identified_urdf_path.name)
-        write_identification_json(self.desc, result, folder / "identification.json")
+        urdf = write_identified_urdf(desc, result, folder / desc.identified_urdf_path.name)
+        write_identification_json(desc, result, folder / "identification.json")
         with self.lock:
-            # An absolute file name replaces the directory in RobotDescription's path join.
-            self.desc = replace(self.desc, identified_urdf_file=str(urdf.resolve()))
-            # The IK plans on the robot re-seated on this clip's chair: give that one the model too.
-            self.plan_desc = replace(self.plan_desc, identified_urdf_file=str(urdf.resolve()))
+            # The chair and the alignment stay; the IK plans with the new model.
+            self.pipeline.set_identified_model(urdf)
             self.identification = result
             if self.ik_settings.mass_model == "identified" and self.alignment is not None:
                 self.generation += 1
@@ -858,35 +818,35 @@ class StudioState:
                 return False
             if self.retargeter_busy:
                 raise InputError("the clip is being solved; cancel it before changing the robot")
-            old = (self.desc, self.plan_desc, self.posture, self.alignment_settings,
-                   IKSettings.from_json(self.ik_settings.to_json()), self.identification)
+            old = (self.desc, self.alignment_settings, IKSettings.from_json(self.ik_settings.to_json()),
+                   self.identification)
         report(0, 3)
         desc = load_robot(robot_id)
-        posture = desc.sitting_posture()
         report(1, 3)
         try:
             with self.lock:
-                self._use_robot(desc, posture)
+                self._use_robot(desc)
                 if self.clip is not None:
                     self.clip_notes = list(self._recording_notes)
                     # Links, scale and chair height of one robot mean nothing on another.
-                    self.alignment_settings = AlignmentSettings(
+                    self.pipeline.set_alignment_settings(AlignmentSettings(
                         sitting_frame=self.alignment_settings.sitting_frame,
-                        heading_rad=self.alignment_settings.heading_rad)
+                        heading_rad=self.alignment_settings.heading_rad))
                     self._rebuild_with_notes()
         except BaseException:
             with self.lock:
-                (self.desc, self.plan_desc, self.posture, self.alignment_settings, self.ik_settings,
-                 self.identification) = old
+                self._use_robot(old[0])
+                self.pipeline.set_alignment_settings(old[1])
+                self.pipeline.ik_settings, self.identification = old[2], old[3]
                 if self.clip is not None:
                     self._rebuild_with_notes()
             raise
         report(3, 3)
         return True
 
-    def _use_robot(self, desc: RobotDescription, posture: Any) -> None:
+    def _use_robot(self, desc: RobotDescription) -> None:
         """Swap the robot and drop what was computed on the old one (under ``lock``)."""
-        self.desc, self.plan_desc, self.posture = desc, desc, posture
+        self.pipeline.set_robot(desc)
         self.identification = None
         self.compare_arms, self.compare_generation = {}, -1
         self.last_report = None
@@ -894,23 +854,23 @@ class StudioState:
         self.dirty = True
 
     def robot_summary(self) -> str:
-        """The robot in words: its id, joint count and mass model file, for the page."""
-        names = self.retargeter.joint_names if self.retargeter is not None and hasattr(
-            self.retargeter, "joint_names") else None
-        n = len(names) if names is not None else len(self.posture.joints_rad)
+        """The robot in words: its id and joint count, for the page."""
+        r = self.retargeter
+        n = len(r.joint_names) if r is not None else len(self.posture.joints_rad)
         return f"{robot_label(self.desc.robot_id)}: {n} joints"
 
     # ------------------------------------------------------------------------------------------
     # Sessions
 
-    def to_session(self, name: str = "") -> Any:
+    def to_session(self, name: str = "") -> Session:
+        from solvers.jsonable import to_jsonable
         from solvers.session.files import Session, clip_ref, sha256_file
 
         with self.lock:
             if self.clip_path is None:
                 raise InputError("there is nothing to save: no clip is loaded")
-            clip_file = self._persistent_clip_path(self.clip_path)
-            mot = self._persistent_clip_path(self.mot_path) if self.mot_path else None
+            clip_file = self.uploads.persistent(self.clip_path)
+            mot = self.uploads.persistent(self.mot_path) if self.mot_path else None
             try:
                 model_sha = sha256_file(self.desc.urdf_for(self.ik_settings.mass_model))
             except (InputError, OSError):
@@ -921,29 +881,12 @@ class StudioState:
                 mot_sha256=sha256_file(mot) if mot else "",
                 robot_id=self.desc.robot_id, robot_model_sha256=model_sha,
                 alignment_settings=AlignmentSettings.from_json(self.alignment_settings.to_json()),
-                alignment=_plain_alignment(self.alignment),
+                alignment=None if self.alignment is None else to_jsonable(self.alignment.to_json()),
                 ik_settings=IKSettings.from_json(self.ik_settings.to_json()),
                 sim_settings=SimSettings.from_json(self.sim_settings.to_json()),
                 name=name, trajectory=self.trajectory, diagnostics=dict(self.diagnostics),
                 sim_traces=dict(self.sim_traces), sim_summary=self.sim_summary,
                 retarget_summary=self.retarget_summary)
-
-    def _persistent_clip_path(self, path: Path) -> Path:
-        # An upload lives in a temp folder that dies with the server; a saved session must keep
-        # pointing at its clip, so uploads are copied next to the sessions first. The copy is named
-        # by content: an upload of the same name must never change an older session's clip.
-        if path.resolve() in {u.resolve() for u in self.uploaded}:
-            from solvers.session.files import sha256_file
-
-            digest = sha256_file(path)[:16]
-            keep = SAVED_CLIPS_DIR / f"{path.stem}-{digest}{path.suffix}"
-            keep.parent.mkdir(parents=True, exist_ok=True)
-            if not keep.exists() or sha256_file(keep)[:16] != digest:
-                tmp = keep.with_name(f".{keep.name}.tmp")
-                shutil.copyfile(path, tmp)
-                tmp.replace(keep)
-            return keep
-        return path
 
     def is_example(self, path: Path) -> bool:
         """A session that ships with the project (``sessions/example_*.json``)."""
@@ -973,9 +916,8 @@ class StudioState:
 
     def load(self, path: Path, progress: Progress | None = None) -> list[str]:
         """Load a session file: settings first, then the clip, then the saved arrays if valid."""
-        from solvers.session.files import load_session, resolve_clip_path
-
-        from solvers.session.files import check_frames_against_clip
+        from solvers.session.files import (check_frames_against_clip, load_session,
+                                           resolve_clip_path, saved_alignment)
 
         path = self.check_path(path)
         session = load_session(path, allowed_roots=(SESSIONS_DIR, ASSETS_DIR))
@@ -984,32 +926,29 @@ class StudioState:
         switched_from = None
         if session.robot_id != self.desc.robot_id:
             desc = load_robot(session.robot_id)
-            posture = desc.sitting_posture()
             with self.lock:
                 if self.retargeter_busy:
                     raise InputError("the clip is being solved; cancel it before loading a session")
-                switched_from = (self.desc, self.plan_desc, self.posture, self.identification)
-                self._use_robot(desc, posture)
+                switched_from = (self.desc, self.identification)
+                self._use_robot(desc)
         try:
             self.load_clip(clip_file, mot, session.rise_index, progress=progress, from_session=True)
             check_frames_against_clip(session, self.n_frames)
         except BaseException:
             if switched_from is not None:
                 with self.lock:
-                    self._use_robot(*switched_from[:3])
-                    self.identification = switched_from[3]
+                    self._use_robot(switched_from[0])
+                    self.identification = switched_from[1]
                     if self.clip is not None:
                         self._rebuild_with_notes()
             raise
         with self.lock:
-            self.alignment_settings = session.alignment_settings
-            self.ik_settings = session.ik_settings
-            self.sim_settings = session.sim_settings
+            self.pipeline.set_alignment_settings(session.alignment_settings, saved_alignment(session))
+            self.pipeline.ik_settings = session.ik_settings
+            self.pipeline.sim_settings = session.sim_settings
         self._rebuild_with_notes()
         warnings = list(session.warnings)
         with self.lock:
-            if self.retargeter is not None:
-                self._apply_settings_to(self.retargeter)
             if session.trajectory is not None and not session.needs_recompute:
                 self.trajectory = session.trajectory
                 self.diagnostics = dict(session.diagnostics)
@@ -1041,90 +980,16 @@ class StudioState:
         """What to draw at ``frame`` (default: the current frame)."""
         with self.lock:
             f = self.frame if frame is None else int(frame)
-            cf = min(f, self.n_frames - 1)
-            view = FrameView(frame=cf, time_s=cf / self.rate_hz, past_clip_end=f > cf)
-            view.sim_time_s = self.sim_time_at(f)
-            self._human_view(view)
-            self._robot_view(view)
-            self._ghost_view(view)
-            return view
-
-    def _to_robot(self, points: np.ndarray) -> np.ndarray:
-        if self.alignment is None:
-            return points
-        return np.asarray(self.alignment.human_to_robot(points), float)
-
-    def _human_view(self, view: FrameView) -> None:
-        clip, f = self.clip, view.frame
-        if clip is None:
-            return
-        f = min(f, clip.n_frames - 1)
-        view.markers = self._to_robot(clip.markers[f])
-        view.marker_groups = self.marker_groups()
-        human = self.human
-        if human is not None:
-            view.human_com = self._to_robot(human.com_m[f][None])[0]
-            centres = human.joint_centres
-            edges = [(a, b) for a, b in human.skeleton_edges if a in centres and b in centres]
-            if edges:
-                pts = np.array([[centres[a][f], centres[b][f]] for a, b in edges]).reshape(-1, 3)
-                view.skeleton = self._to_robot(pts).reshape(-1, 2, 3)
-        for plate in clip.plates:
-            i = int(round(view.time_s * plate.rate_hz))
-            if 0 <= i < plate.n_samples and np.all(np.isfinite(plate.cop_m[i])):
-                cop = self._to_robot(plate.cop_m[i][None])[0]
-                force = plate.force_n[i]
-                if self.alignment is not None and hasattr(self.alignment, "human_to_robot"):
-                    # Map the force as a direction: the difference of two mapped points.
-                    tip = self._to_robot((plate.cop_m[i] + force * 1e-3)[None])[0]
-                    force = (tip - cop) * 1e3
-                view.cops.append((cop, force))
-
-    def _robot_view(self, view: FrameView) -> None:
-        f = view.frame
-        r = None if self.retargeter_busy else self.retargeter
-        t = self.trajectory
-        # The live solver's pose wins where it has solved this frame (a weight change, a Step);
-        # otherwise the solved trajectory (e.g. loaded from a session); otherwise the sitting pose.
-        live = r is not None and self._solver_has(r, f)
-        if not live and t is not None and f < t.n_frames:
-            view.base_pos, view.base_quat_wxyz = t.base_pos_m[f], t.base_quat_wxyz[f]
-            view.joints_rad = dict(zip(t.joint_names, t.joints_rad[f]))
-            view.com_planned = t.com_planned_m[f]
-        elif r is not None:
-            try:
-                view.base_pos, view.base_quat_wxyz, view.joints_rad = r.robot_pose(f)
-            except (InputError, SolverError, IndexError) as exc:
-                log.debug("no robot pose at frame %d: %s", f, exc)
-        if r is not None:
-            try:
-                view.com_planned = np.asarray(r.com_target_at(f))
-                virtual, targets, _ = r.marker_points(f)
-                view.virtual_markers, view.marker_targets = np.asarray(virtual), np.asarray(targets)
-            except (InputError, SolverError, IndexError) as exc:
-                log.debug("no marker points at frame %d: %s", f, exc)
-        if t is not None and t.zmp_m is not None and f < len(t.zmp_m):
-            view.zmp = t.zmp_m[f]
-        if view.base_pos is None:
             p = self.posture
-            view.base_pos, view.base_quat_wxyz = np.asarray(p.base_pos_m), np.asarray(p.base_quat_wxyz)
-            view.joints_rad = dict(p.joints_rad)
-
-    def _solver_has(self, r: Any, f: int) -> bool:
-        if self.last_report is not None and getattr(self.last_report, "frame", None) == f:
-            return True
-        solved = getattr(r, "solved", None)
-        return solved is not None and 0 <= f < len(solved) and bool(solved[f])
-
-    def _ghost_view(self, view: FrameView) -> None:
-        t = view.sim_time_s if view.sim_time_s is not None else view.time_s
-        fallback = list(self.trajectory.joint_names) if self.trajectory is not None else []
-        view.ghost = _replay_pose(self.sim_traces, t, fallback)
-        if self.compare_generation == self.generation:
-            for name, arm in self.compare_arms.items():
-                pose = _replay_pose(arm.sim_traces, t, arm.joint_names)
-                if pose is not None:
-                    view.compare[name] = pose
+            src = ViewSources(
+                clip=self.clip, human=self.human, alignment=self.alignment,
+                retargeter=None if self.retargeter_busy else self.retargeter,
+                live_frame=None if self.last_report is None else self.last_report.frame,
+                trajectory=self.trajectory,
+                sitting_pose=(np.asarray(p.base_pos_m), np.asarray(p.base_quat_wxyz), dict(p.joints_rad)),
+                marker_groups=self.marker_groups(), sim_traces=self.sim_traces,
+                compare={n: (a.sim_traces, a.joint_names) for n, a in self._live_compare().items()})
+            return frame_view(src, f, self.n_frames, self.rate_hz, self.sim_time_at(f))
 
     def set_frame(self, frame: int) -> int:
         with self.lock:
@@ -1132,59 +997,12 @@ class StudioState:
             return self.frame
 
 
-def _replay_pose(tr: dict, t: float, fallback_names: list[str]
-                 ) -> tuple[np.ndarray, np.ndarray, dict[str, float]] | None:
-    """The replayed robot at simulation time ``t`` (the last pose once the replay has ended)."""
-    if not tr or "replay_time_s" not in tr or "replay_joints_rad" not in tr:
-        return None
-    times = np.asarray(tr["replay_time_s"], float)
-    if not len(times):
-        return None
-    names = [str(n) for n in tr.get("replay_joint_names", tr.get("joint_names", []))] or fallback_names
-    i = int(np.clip(np.searchsorted(times, t - 1e-9), 0, len(times) - 1))
-    return (tr["replay_base_pos_m"][i], tr["replay_base_quat_wxyz"][i],
-            dict(zip(names, tr["replay_joints_rad"][i])))
+def _sim_arrays(result: SimResult) -> tuple[dict[str, np.ndarray], dict | None]:
+    """A simulation's traces and summary as a session stores them (and the page reads them)."""
+    from solvers.session.files import Session, attach_sim_result
 
-
-def _prepare(full: Any, rise_index: int | None) -> tuple[Any, Any, list[str]]:
-    """The rise as the pipeline plans it, its human model, and notes on a seat-off at the start."""
-    from solvers.retarget.lead_in import prepared_rise
-
-    clip = full.select_rise(rise_index) if rise_index is not None else full
-    notes = []
-    seat_off = clip.events.get("seat_off")
-    if seat_off is not None and float(seat_off) < EARLY_SEAT_OFF_S:
-        notes.append(f"seat-off detected at {float(seat_off):.2f} s: the recording starts as the person "
-                     "leaves the seat, so there is no measured seated phase")
-    clip = prepared_rise(clip)
-    lead = float(clip.events.get("lead_in_s", 0.0))
-    if lead > 0:
-        notes.append(f"a seated lead-in of {lead:.2f} s was added in front of the recording "
-                     "(too little seated time before seat-off to plan the rise)")
-    return clip, _estimate_human(clip), notes
-
-
-def _count_rises(clip: Any) -> int:
-    from solvers.human.events import split_rises
-
-    try:
-        return max(1, len(split_rises(clip)))
-    except InputError:
-        return 1
-
-
-def _estimate_human(clip: Any) -> Any:
-    from solvers.human.segment_model import estimate_human
-
-    return estimate_human(clip)
-
-
-def _plain_alignment(alignment: Any) -> dict | None:
-    if alignment is None or not hasattr(alignment, "to_json"):
-        return None
-    from solvers.jsonable import to_jsonable
-
-    return to_jsonable(alignment.to_json())
+    holder = attach_sim_result(Session(clip_path=""), result)
+    return holder.sim_traces, holder.sim_summary
 
 
 def robot_label(robot_id: str) -> str:
