@@ -49,11 +49,14 @@ class MarkerTasks:
 
     def set_targets(self, targets: np.ndarray, valid: np.ndarray, settings: IKSettings) -> None:
         """One frame: ``targets`` (M,3) world points, ``valid`` (M,) which markers are seen."""
-        for k, seen in enumerate(valid.tolist()):
-            weight = settings.weight_of(self.labels[k], self.groups[k]) if seen else 0.0
+        configured, tasks, weight_of = self._configured, self._task_list, settings.weight_of
+        for k, (label, group, seen) in enumerate(zip(self.labels, self.groups, valid.tolist())):
+            weight = weight_of(label, group) if seen else 0.0
             if weight:
-                self._task_list[k].target_world = targets[k]
-            self._configure(k, weight)
+                tasks[k].target_world = targets[k]
+            if configured[k] != weight:  # inline: this loop runs for every marker of every frame
+                tasks[k].configure(label, "soft", weight)
+                configured[k] = weight
 
 
 def marker_validity(valid: np.ndarray, points: np.ndarray) -> np.ndarray:
