@@ -16,12 +16,10 @@ COM soft and flagged.
 from __future__ import annotations
 
 import copy
-import dataclasses
 import logging
 import threading
 import time
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Callable
 
 import numpy as np
@@ -29,13 +27,12 @@ import pinocchio as pin
 import placo
 
 from solvers.constants import GRAVITY_M_S2
-from solvers.retarget.alignment import Alignment, align, sitting_q
+from solvers.retarget.alignment import Alignment, sitting_q
 from solvers.retarget.com_plan import ComPlan, ComPlanSettings, RobotSummary, SoleBox, plan_com
 from solvers.errors import InputError, SolverError
 from solvers.geometry import signed_distance_inside
 from solvers.filters import savgol_filter
 from solvers.human.landmarks import GROUPS, LANDMARK_GROUP
-from solvers.retarget.lead_in import prepared_rise
 from solvers.retarget.tasks.com import SEATED_PASS_WEIGHT, ComTask, hard_axes
 from solvers.retarget.tasks.feet import FeetTask
 from solvers.retarget.tasks.markers import MarkerTasks, lowpass_markers, marker_validity
@@ -43,8 +40,8 @@ from solvers.retarget.tasks.pelvis import PelvisTiltTask
 from solvers.retarget.tasks.regularization import RegularizationTask
 from solvers.retarget.tasks.seat import SEAT_FRAME, SeatTask, release_weight
 from solvers.quat import xyzw_to_wxyz
-from solvers.robot.description import DEFAULT_ROBOT, RobotDescription, load_robot
-from solvers.settings import COM_MODES, AlignmentSettings, IKSettings
+from solvers.robot.description import RobotDescription
+from solvers.settings import COM_MODES, IKSettings
 from solvers.trajectory import RobotTrajectory
 
 G = GRAVITY_M_S2
@@ -723,77 +720,5 @@ def planned_zmp(model: pin.Model, q: np.ndarray, rate_hz: float) -> np.ndarray:
     return np.stack([px, py, np.zeros(n)], axis=1)
 
 
-# Past this the robot sits on the human's chair, scaled, instead of its own. Closer than this the
-# settle on a re-posed chair moves the seat about as much as it would gain.
-CHAIR_MISMATCH_TOLERANCE_M = 0.01
-# The human's chair, scaled, is used within this fraction of the robot's own seat height. Beyond
-# it the re-posed legs leave the range a seat is sat on (thighs far from level: a perch or a
-# squat), which no demonstration asks for; a child on an adult chair scales to a bar stool.
-CHAIR_RANGE_FRACTION = 0.2
-
-
-def robot_on_chair(clip, human, desc: RobotDescription, settings: AlignmentSettings
-                   ) -> RobotDescription:
-    """``desc`` sitting on the chair the plan should use: ``settings.chair_height_m`` if given,
-    else the human's seat height scaled to the robot (solvers.retarget.alignment.human_seat_height_m)."""
-    from solvers.robot.chair_fit import seated_on
-
-    height = settings.chair_height_m
-    if height is None:
-        from solvers.retarget.alignment import chair_height_for_robot
-
-        first = align(clip, human, desc, settings)
-        scaled = chair_height_for_robot(clip, human, desc, first)
-        own = desc.sitting_posture().seat_height_m
-        height = float(np.clip(scaled, own * (1 - CHAIR_RANGE_FRACTION), own * (1 + CHAIR_RANGE_FRACTION)))
-        if height != scaled:
-            log.warning("the human's chair scaled to the robot is %.3f m; the robot sits on %.3f m, "
-                        "the nearest seat within %d %% of its own %.3f m chair", scaled, height,
-                        round(100 * CHAIR_RANGE_FRACTION), own)
-        if abs(height - own) < CHAIR_MISMATCH_TOLERANCE_M:
-            return dataclasses.replace(desc, extra={**desc.extra, "human_chair_height_m": scaled})
-        seated = seated_on(desc, height)
-        return dataclasses.replace(seated, extra={**seated.extra, "human_chair_height_m": scaled})
-    return seated_on(desc, height)
-
-
-@dataclass
-class RetargetOutput:
-    clip: object
-    human: object
-    alignment: Alignment
-    result: RetargetResult
-    retargeter: Retargeter
-
-
-def retarget_clip(clip_or_path, robot_id: str = DEFAULT_ROBOT, alignment_settings: AlignmentSettings | None = None,
-                  ik_settings: IKSettings | None = None, rise_index: int | None = None,
-                  progress: Progress | None = None, cancel: threading.Event | None = None,
-                  alignment: Alignment | None = None, robot: RobotDescription | None = None,
-                  time_scale: float | None = None, lead_in: bool = True) -> RetargetOutput:
-    """Headless pipeline: read the clip, estimate the human COM, align, and solve every frame.
-
-    ``robot`` overrides ``robot_id`` with a description built elsewhere (e.g. a robot variant).
-    ``time_scale`` None lets the COM plan pick the smallest feasible slow-down. ``lead_in`` adds a
-    seated lead-in when the clip has too little seated time before seat-off (solvers.retarget.lead_in)."""
-    from solvers.human.clip import load_clip
-    from solvers.human.segment_model import estimate_human
-
-    clip = load_clip(clip_or_path) if isinstance(clip_or_path, (str, Path)) else clip_or_path
-    if rise_index is not None:
-        clip = clip.select_rise(rise_index)
-    clip = prepared_rise(clip, lead_in)
-    human = estimate_human(clip)
-    desc = load_robot(robot_id) if robot is None else robot
-    settings = alignment_settings or AlignmentSettings()
-    # A saved alignment was made on the chair these settings choose, so the robot sits there too.
-    desc = robot_on_chair(clip, human, desc, settings)
-    if alignment is None:
-        alignment = align(clip, human, desc, settings)
-    retargeter = Retargeter(clip, human, desc, alignment, ik_settings, time_scale=time_scale)
-    result = retargeter.solve_clip(progress=progress, cancel=cancel)
-    return RetargetOutput(clip, human, alignment, result, retargeter)
-
-
-__all__ = ["Retargeter", "RetargetResult", "FrameReport", "RetargetOutput", "retarget_clip",
-           "planned_zmp", "signed_distance_inside", "augmented_urdf", "SolverError"]
+__all__ = ["Retargeter", "RetargetResult", "FrameReport", "planned_zmp", "signed_distance_inside",
+           "augmented_urdf", "SolverError"]
