@@ -141,6 +141,55 @@ def _second_derivative(n: int, dt: float) -> np.ndarray:
     return d2 / dt**2
 
 
+def _banded_gram(coeffs: np.ndarray, first_col: np.ndarray, n: int) -> np.ndarray:
+    """(n,n) ``B^T B`` of a banded B whose row r holds ``coeffs[r, a]`` at column ``first_col[r] + a``.
+
+    Summed band by band: the dense product costs O(n^3) and, on a loaded machine, waits on the BLAS
+    thread pool for longer than the whole plan takes otherwise.
+    """
+    out = np.zeros((n, n))
+    width = coeffs.shape[1]
+    for a in range(width):
+        for b in range(width):
+            out[first_col + a, first_col + b] += coeffs[:, a] * coeffs[:, b]
+    return out
+
+
+def _banded_transpose_times(coeffs: np.ndarray, first_col: np.ndarray, n: int, v: np.ndarray) -> np.ndarray:
+    """(n,) ``B^T v`` of the banded B of :func:`_banded_gram`."""
+    out = np.zeros(n)
+    for a in range(coeffs.shape[1]):
+        out[first_col + a] += coeffs[:, a] * v
+    return out
+
+
+def _jerk_band(n: int, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Band of the third difference over ``dt**3`` (rows as :func:`_difference` (n, 3))."""
+    row = np.array([-1.0, 3.0, -3.0, 1.0]) / dt**3
+    return np.tile(row, (n - 3, 1)), np.arange(n - 3)
+
+
+def _second_difference_of(x: np.ndarray, dt: float) -> np.ndarray:
+    """``_second_derivative(n, dt) @ x`` without the dense matrix."""
+    out = np.zeros_like(x, dtype=float)
+    out[1:-1] = (x[:-2] - 2.0 * x[1:-1] + x[2:]) / dt**2
+    return out
+
+
+def _first_difference_of(x: np.ndarray, dt: float) -> np.ndarray:
+    """``_first_derivative(n, dt) @ x`` without the dense matrix."""
+    out = np.zeros_like(x, dtype=float)
+    out[1:-1] = 0.5 * (x[2:] - x[:-2]) / dt
+    return out
+
+
+def _rest_rows(n: int, pinned: set[int]) -> list[tuple[int, int]]:
+    """At rest at both ends: the first and last three samples equal; a pair that is pinned already
+    needs no equation."""
+    return [(i, j) for i, j in ((0, 1), (1, 2), (n - 1, n - 2), (n - 2, n - 3))
+            if not (i in pinned and j in pinned)]
+
+
 def height_path(z_ref: np.ndarray, dt: float, z_max: float, settings: ComPlanSettings,
                 fixed: dict[int, float] | None = None) -> np.ndarray:
     """Jerk-regularised fit of the COM height, at rest at both ends, below ``z_max``.
@@ -151,16 +200,14 @@ def height_path(z_ref: np.ndarray, dt: float, z_max: float, settings: ComPlanSet
     z_ref = np.minimum(z_ref, z_max)
     if n < 8:
         return z_ref.copy()
-    d3 = _difference(n, 3) / dt**3
-    hess = np.eye(n) + settings.height_jerk_weight * d3.T @ d3
+    hess = np.eye(n) + settings.height_jerk_weight * _banded_gram(*_jerk_band(n, dt), n)
     grad = z_ref.copy()
-    # At rest at both ends: the first and last three samples equal, through a stiff penalty.
-    pairs = [(i, j) for i, j in ((0, 1), (1, 2), (n - 1, n - 2), (n - 2, n - 3))
-             if not (fixed and i in fixed and j in fixed)]
-    rest = np.zeros((len(pairs), n))
-    for k, (i, j) in enumerate(pairs):
-        rest[k, i], rest[k, j] = 1.0, -1.0
-    hess += 1e8 * rest.T @ rest
+    # At rest at both ends through a stiff penalty.
+    for i, j in _rest_rows(n, set(fixed or ())):
+        hess[i, i] += 1e8
+        hess[j, j] += 1e8
+        hess[i, j] -= 1e8
+        hess[j, i] -= 1e8
     if not fixed:
         z = np.linalg.solve(hess, grad)
     else:
@@ -174,11 +221,106 @@ def height_path(z_ref: np.ndarray, dt: float, z_max: float, settings: ComPlanSet
     return np.minimum(z, z_max)
 
 
+@dataclass(frozen=True)
+class _AxisEqualities:
+    """The axis QP's hard equations ``rows x = rhs`` besides the pinned frames ``fixed``."""
+
+    rows: np.ndarray  # (m,n)
+    rhs: np.ndarray  # (m,)
+    fixed: dict[int, float]
+
+
+def _axis_equalities(n: int, seat_off: int, fixed: dict[int, float] | None) -> _AxisEqualities:
+    pinned = dict(fixed or {})
+    rows: list[np.ndarray] = []
+    rhs: list[float] = []
+    for i, j in _rest_rows(n, set(pinned)):
+        r = np.zeros(n)
+        r[i], r[j] = 1.0, -1.0
+        rows.append(r)
+        rhs.append(0.0)
+    if len(pinned) >= 3 and max(pinned) + 1 == seat_off < n:
+        # The COM leaves the seat with the velocity and acceleration the seated phase gave it:
+        # the first free frame continues the pinned path with zero jerk.
+        s0 = seat_off
+        r = np.zeros(n)
+        r[s0] = 1.0
+        rows.append(r)
+        rhs.append(3 * pinned[s0 - 1] - 3 * pinned[s0 - 2] + pinned[s0 - 3])
+    return _AxisEqualities(np.array(rows).reshape(len(rows), n), np.array(rhs), pinned)
+
+
+def _equality_qp(hess: np.ndarray, grad: np.ndarray, eq: _AxisEqualities) -> np.ndarray:
+    """argmin ``0.5 x'Hx + g'x`` subject to ``eq``: pinned frames eliminated, the rest by KKT."""
+    n = len(grad)
+    pinned = np.array(sorted(eq.fixed), dtype=int)
+    free = np.setdiff1d(np.arange(n), pinned)
+    x = np.zeros(n)
+    x[pinned] = [eq.fixed[i] for i in pinned]
+    g_free = grad[free] + hess[np.ix_(free, pinned)] @ x[pinned]
+    e_free = eq.rows[:, free]
+    e_rhs = eq.rhs - eq.rows[:, pinned] @ x[pinned]
+    nf, m = len(free), len(e_rhs)
+    kkt = np.zeros((nf + m, nf + m))
+    kkt[:nf, :nf] = hess[np.ix_(free, free)]
+    kkt[:nf, nf:] = e_free.T
+    kkt[nf:, :nf] = e_free
+    x[free] = np.linalg.solve(kkt, np.concatenate([-g_free, e_rhs]))[:nf]
+    return x
+
+
+# The fast path counts the hard bounds as inactive only this far inside them (m): closer, the QP
+# solver decides.
+INACTIVE_BOUND_MARGIN_M = 1e-9
+
+
 def _solve_axis(ref: np.ndarray, h: np.ndarray, dt: float, lo: float, hi: float, centre: float,
                 seat_off: int, settings: ComPlanSettings, fixed: dict[int, float] | None,
                 hard: bool) -> np.ndarray:
     """One horizontal axis of the QP, given the COM height ``h`` above the floor (T,). Raises
-    RuntimeError when the hard ZMP bounds cannot hold."""
+    RuntimeError when the hard ZMP bounds cannot hold.
+
+    The costs and equations alone make a banded linear system. When its solution keeps the ZMP
+    and the capture point strictly inside the bounds, it is the QP's unique optimum; placo's QP,
+    five to twenty times slower at these sizes, runs only when a bound binds (the centring cost
+    keeps the ZMP well inside the soles on the clips the plan was tuned on).
+    """
+    import placo
+
+    n = len(ref)
+    after = np.arange(seat_off, n)
+    z_dd = _second_difference_of(h, dt)
+    lean = h / (z_dd + GRAVITY)
+    omega = np.sqrt(GRAVITY / np.maximum(h, 1e-3))
+    # placo's QP adds this Tikhonov term; the fast path adds the same so both have one optimum.
+    regularisation = placo.Problem().regularization
+    hess = (1.0 + regularisation) * np.eye(n) + settings.jerk_weight * _banded_gram(*_jerk_band(n, dt), n)
+    grad = -np.asarray(ref, float)
+    if after.size:
+        # ZMP row i: x_i - lean_i (x_{i-1} - 2 x_i + x_{i+1}) / dt^2, with no second difference
+        # at the ends. The band is laid out over one padding column each side, cut off after.
+        c = np.where((after > 0) & (after < n - 1), lean[after] / dt**2, 0.0)
+        band = np.stack([-c, 1.0 + 2.0 * c, -c], axis=1)
+        # Best effort when no time scale is feasible: the bounds become a stiff centring cost, so
+        # the returned plan shows how far outside the soles the ZMP has to go.
+        weight = settings.zmp_centre_weight + (0.0 if hard else 1e3)
+        hess += weight * _banded_gram(band, after, n + 2)[1:-1, 1:-1]
+        grad -= weight * centre * _banded_transpose_times(band, after, n + 2, np.ones(after.size))[1:-1]
+    eq = _axis_equalities(n, seat_off, fixed)
+    x = _equality_qp(hess, grad, eq)
+    if not hard or not after.size:
+        return x
+    zmp = (x - lean * _second_difference_of(x, dt))[after]
+    capture = (x + _first_difference_of(x, dt) / omega)[after]
+    inside = np.concatenate([zmp, capture])
+    if np.all(inside > lo + INACTIVE_BOUND_MARGIN_M) and np.all(inside < hi - INACTIVE_BOUND_MARGIN_M):
+        return x
+    return _solve_axis_qp(ref, h, dt, lo, hi, centre, seat_off, settings, eq)
+
+
+def _solve_axis_qp(ref: np.ndarray, h: np.ndarray, dt: float, lo: float, hi: float, centre: float,
+                   seat_off: int, settings: ComPlanSettings, eq: _AxisEqualities) -> np.ndarray:
+    """The axis QP with its hard ZMP and capture-point bounds, solved by placo."""
     import placo
 
     n = len(ref)
@@ -193,55 +335,32 @@ def _solve_axis(ref: np.ndarray, h: np.ndarray, dt: float, lo: float, hi: float,
     jerk.A = _difference(n, 3) / dt**3
     jerk.b = np.zeros(n - 3)
     problem.add_constraint(jerk == np.zeros(n - 3)).configure("soft", settings.jerk_weight)
-    if after.size:
-        zmp = placo.Expression()
-        zmp.A = zmp_map[after]
-        zmp.b = np.zeros(after.size)
-        problem.add_constraint(zmp == np.full(after.size, centre)).configure(
-            "soft", settings.zmp_centre_weight)
-        # The capture point x + x'/omega stays inside too: off the seat the robot must always be
-        # able to come to rest over its feet, since joint PD cannot carry momentum the way a
-        # person does through seat-off.
-        omega = np.sqrt(GRAVITY / np.maximum(h[:, 0], 1e-3))
-        capture = placo.Expression()
-        capture.A = (np.eye(n) + _first_derivative(n, dt) / omega[:, None])[after]
-        capture.b = np.zeros(after.size)
-        if hard:
-            problem.add_constraint(zmp <= np.full(after.size, hi))
-            problem.add_constraint(zmp >= np.full(after.size, lo))
-            problem.add_constraint(capture <= np.full(after.size, hi))
-            problem.add_constraint(capture >= np.full(after.size, lo))
-        else:
-            # Best effort when no time scale is feasible: the bounds become stiff costs so the
-            # returned plan shows how far outside the soles the ZMP has to go.
-            problem.add_constraint(zmp == np.full(after.size, centre)).configure("soft", 1e3)
-    pinned = set(fixed or ())
-    # At rest at both ends; a pair that is pinned already needs no second equation.
-    rest_rows = [(i, j) for i, j in ((0, 1), (1, 2), (n - 1, n - 2), (n - 2, n - 3))
-                 if not (i in pinned and j in pinned)]
-    rest_a = np.zeros((len(rest_rows), n))
-    for k, (i, j) in enumerate(rest_rows):
-        rest_a[k, i], rest_a[k, j] = 1.0, -1.0
-    rest = placo.Expression()
-    rest.A = rest_a
-    rest.b = np.zeros(len(rest_rows))
-    problem.add_constraint(rest == np.zeros(len(rest_rows)))
-    if fixed and len(fixed) >= 3 and max(fixed) + 1 == seat_off < n:
-        # The COM leaves the seat with the velocity and acceleration the seated phase gave it:
-        # the first free frame continues the pinned path with zero jerk.
-        s0 = seat_off
-        cont_a = np.zeros((1, n))
-        cont_a[0, s0] = 1.0
-        cont = placo.Expression()
-        cont.A = cont_a
-        cont.b = np.array([-(3 * fixed[s0 - 1] - 3 * fixed[s0 - 2] + fixed[s0 - 3])])
-        problem.add_constraint(cont == np.zeros(1))
-    if fixed:
-        idx = np.array(sorted(fixed))
+    zmp = placo.Expression()
+    zmp.A = zmp_map[after]
+    zmp.b = np.zeros(after.size)
+    problem.add_constraint(zmp == np.full(after.size, centre)).configure("soft", settings.zmp_centre_weight)
+    # The capture point x + x'/omega stays inside too: off the seat the robot must always be able
+    # to come to rest over its feet, since joint PD cannot carry momentum the way a person does
+    # through seat-off.
+    omega = np.sqrt(GRAVITY / np.maximum(h[:, 0], 1e-3))
+    capture = placo.Expression()
+    capture.A = (np.eye(n) + _first_derivative(n, dt) / omega[:, None])[after]
+    capture.b = np.zeros(after.size)
+    problem.add_constraint(zmp <= np.full(after.size, hi))
+    problem.add_constraint(zmp >= np.full(after.size, lo))
+    problem.add_constraint(capture <= np.full(after.size, hi))
+    problem.add_constraint(capture >= np.full(after.size, lo))
+    if len(eq.rhs):
+        rows = placo.Expression()
+        rows.A = eq.rows
+        rows.b = np.zeros(len(eq.rhs))
+        problem.add_constraint(rows == eq.rhs)
+    if eq.fixed:
+        idx = np.array(sorted(eq.fixed))
         pin_expr = placo.Expression()
         pin_expr.A = np.eye(n)[idx]
         pin_expr.b = np.zeros(idx.size)
-        problem.add_constraint(pin_expr == np.array([fixed[i] for i in idx]))
+        problem.add_constraint(pin_expr == np.array([eq.fixed[i] for i in idx]))
     problem.solve()
     return np.asarray(x.value, float).copy()
 
