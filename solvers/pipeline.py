@@ -36,7 +36,7 @@ if TYPE_CHECKING:
     from solvers.human.segment_model import HumanEstimate
     from solvers.retarget.alignment import Alignment
     from solvers.retarget.retargeter import Retargeter, RetargetResult
-    from solvers.session.files import Session
+    from solvers.session.model import Session
     from solvers.sim.playback import SimResult
 
 Progress = Callable[[float, float], None]
@@ -405,7 +405,9 @@ def recompute(session: Session, progress: Progress | None = None) -> Session:
     The CLI and the studio both call this, so a re-run headless is the same computation as the
     original one.
     """
-    from solvers.session.files import check_frames_against_clip, fill_from_output, refresh_hashes
+    from solvers.session.files import refresh_hashes
+    from solvers.session.results import fill_from_output
+    from solvers.session.validation import check_frames_against_clip
 
     pipe = session_pipeline(session)
     # Saved frame indices (the sitting frame) count frames of the rise as planned.
@@ -428,7 +430,7 @@ def simulate_session(session: Session, progress: Progress | None = None) -> SimR
 
     Recomputes the trajectory first if it is missing or stale.
     """
-    from solvers.session.files import attach_sim_result
+    from solvers.session.results import attach_sim_result
     from solvers.sim.playback import simulate as play
 
     ensure_computed(session)
@@ -444,7 +446,8 @@ def write_example_sessions(out_dir: str | Path | None = None,
     """Retarget (and simulate) each built-in clip with default settings; save
     ``sessions/example_<style>.json``. Clips that are not generated yet are skipped."""
     from solvers.paths import BUILTIN_CLIPS, PROJECT_ROOT, SESSIONS_DIR
-    from solvers.session.files import save_session, session_from_retarget
+    from solvers.session.files import save_session
+    from solvers.session.results import session_from_retarget
 
     # The examples show the paper's method, which plans with the identified mass model.
     identified = load_robot(DEFAULT_ROBOT).identified_urdf_path

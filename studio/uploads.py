@@ -55,7 +55,7 @@ class Uploads:
 
     def check_path(self, path: str | Path) -> Path:
         """A path the browser named, refused unless inside sessions/, assets/ or an upload."""
-        from solvers.session.files import is_allowed_path
+        from solvers.session.paths import is_allowed_path
 
         p = Path(path)
         if not p.is_absolute():
@@ -72,7 +72,7 @@ class Uploads:
         of the same name never changes an older session's clip."""
         if not self.holds(path):
             return path
-        from solvers.session.files import sha256_file
+        from solvers.session.paths import sha256_file
 
         digest = sha256_file(path)[:16]
         keep = SAVED_CLIPS_DIR / f"{path.stem}-{digest}{path.suffix}"

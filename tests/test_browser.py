@@ -74,7 +74,7 @@ def write_nan_session() -> Path:
 
     import numpy as np
 
-    from solvers.session.files import sha256_file
+    from solvers.session.paths import sha256_file
 
     src = ROOT / "sessions" / "example_natural.json"
     path = ROOT / "sessions" / f"{NAN_SESSION}.json"

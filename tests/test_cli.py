@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from solvers.session import files as S
+from solvers.session import files, results
 from solvers.robot.description import PROJECT_ROOT
 from studio.cli import COMMANDS, main
 
@@ -62,7 +62,7 @@ def test_build_robot_json_keeps_stdout_to_one_line(tmp_path: Path) -> None:
 def saved_session(tmp_path: Path) -> Path:
     clip = tmp_path / "clip.c3d"
     clip.write_bytes(b"a clip" * 100)
-    return S.save_session(make_session(clip), tmp_path / "s.json")
+    return files.save_session(make_session(clip), tmp_path / "s.json")
 
 
 def test_export_csv_has_named_columns_at_clip_rate(saved_session: Path, tmp_path: Path) -> None:
@@ -154,7 +154,7 @@ def test_retarget_then_simulate_session_json() -> None:
         proc = run_cli("retarget", "assets/clips/sts_natural.c3d", "--session", name, "--json", timeout=600)
         assert proc.returncode == 0, proc.stderr[-3000:]
         only_json_line(proc.stdout)
-        loaded = S.load_session(PROJECT_ROOT / name)
+        loaded = files.load_session(PROJECT_ROOT / name)
         assert loaded.trajectory is not None and not loaded.needs_recompute, loaded.warnings
         proc = run_cli("simulate", name, "--json", timeout=600)
         assert proc.returncode == 0, proc.stderr[-3000:]
@@ -179,7 +179,8 @@ def test_export_recomputes_when_the_sidecar_is_missing(tmp_path: Path) -> None:
     # CAD: 'sts-studio identify' may rewrite the identified URDF between the two retargets.
     align, ik = AlignmentSettings(), IKSettings(mass_model="cad")
     out = retarget_clip(clip, alignment_settings=align, ik_settings=ik)
-    path = S.save_session(S.session_from_retarget(out, clip, "cb", align, ik, SimSettings()), tmp_path / "r.json")
+    session = results.session_from_retarget(out, clip, "cb", align, ik, SimSettings())
+    path = files.save_session(session, tmp_path / "r.json")
     path.with_suffix(".npz").unlink()
     csv_out = tmp_path / "r.csv"
     proc = run_cli("export", str(path), "--format", "csv", "--out", str(csv_out), "--json")
@@ -198,7 +199,7 @@ def test_export_refuses_nan_rows_with_exit_2(saved_session: Path, tmp_path: Path
                                              monkeypatch: pytest.MonkeyPatch) -> None:
     from studio.commands import _common
 
-    session = S.load_session(saved_session)
+    session = files.load_session(saved_session)
     session.trajectory.joints_rad[7, 1] = np.nan  # as an IK that lost a frame would leave it
     monkeypatch.setattr(_common, "load_computed_session", lambda text: (session, False))
     out = tmp_path / "x.csv"
@@ -250,7 +251,7 @@ def test_simulating_a_session_that_needs_recomputing_recomputes_it(tmp_path: Pat
 
     path = _example_copy(tmp_path)
     _needs_recompute(path, how)
-    assert S.load_session(path).needs_recompute
+    assert files.load_session(path).needs_recompute
     traj, robot_id, sim_settings, summary = load_trajectory(path, None, None, progress=True)
     assert robot_id == "cb" and traj.n_frames > 100 and sim_settings is not None
     traj.validate()

@@ -130,7 +130,8 @@ def test_g1_identification_beats_cad():
 @pytest.mark.slow
 def test_g1_session_records_the_robot(tmp_path):
     from solvers.pipeline import retarget_clip
-    from solvers.session.files import load_session, save_session, session_from_retarget
+    from solvers.session.files import load_session, save_session
+    from solvers.session.results import session_from_retarget
     from solvers.settings import IKSettings
 
     clip = PROJECT_ROOT / "assets" / "clips" / "sts_natural.c3d"

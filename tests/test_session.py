@@ -18,7 +18,7 @@ from solvers.pipeline import recompute
 from solvers.robot.description import PROJECT_ROOT
 from solvers.settings import AlignmentSettings, IKSettings, SimSettings
 from solvers.trajectory import RobotTrajectory
-from solvers.session import files as S
+from solvers.session import files, model, paths, results, validation
 
 NATURAL = PROJECT_ROOT / "assets" / "clips" / "sts_natural.c3d"
 # A real recording of one rise, used for the round trip when the built-in clip is not generated.
@@ -58,10 +58,10 @@ def clip_file(tmp_path: Path) -> Path:
     return p
 
 
-def make_session(clip: Path, with_arrays: bool = True) -> S.Session:
-    s = S.Session(
+def make_session(clip: Path, with_arrays: bool = True) -> model.Session:
+    s = model.Session(
         clip_path=str(clip),
-        clip_sha256=S.sha256_file(clip),
+        clip_sha256=paths.sha256_file(clip),
         rise_index=0,
         robot_id="cb",
         alignment_settings=AlignmentSettings(sitting_frame=12, scale=0.93, heading_rad=0.1,
@@ -101,8 +101,8 @@ def assert_same_trajectory(a: RobotTrajectory, b: RobotTrajectory, tol: float = 
 
 def test_save_load_round_trip_is_bit_exact(tmp_path: Path, clip_file: Path) -> None:
     s = make_session(clip_file)
-    path = S.save_session(s, tmp_path / "a.json")
-    loaded = S.load_session(path)
+    path = files.save_session(s, tmp_path / "a.json")
+    loaded = files.load_session(path)
     assert loaded.warnings == []
     assert not loaded.needs_recompute
     assert_same_trajectory(s.trajectory, loaded.trajectory, tol=0.0)
@@ -117,18 +117,18 @@ def test_save_load_round_trip_is_bit_exact(tmp_path: Path, clip_file: Path) -> N
 
 
 def test_session_json_is_human_readable(tmp_path: Path, clip_file: Path) -> None:
-    path = S.save_session(make_session(clip_file), tmp_path / "a.json")
+    path = files.save_session(make_session(clip_file), tmp_path / "a.json")
     text = path.read_text()
     assert text.count("\n") > 20  # indented, one field a line
     doc = json.loads(text)
-    assert doc["schema_version"] == S.SCHEMA_VERSION
+    assert doc["schema_version"] == model.SCHEMA_VERSION
     assert doc["ik_settings"]["iterations"] == 5
-    assert doc["results"]["sidecar_sha256"] == S.sha256_file(tmp_path / "a.npz")
+    assert doc["results"]["sidecar_sha256"] == paths.sha256_file(tmp_path / "a.npz")
 
 
 def test_clip_inside_project_is_stored_relative() -> None:
-    assert S.clip_ref(PROJECT_ROOT / "assets" / "clips" / "x.c3d") == "assets/clips/x.c3d"
-    assert S.clip_ref("/tmp/x.c3d").startswith("/")
+    assert paths.clip_ref(PROJECT_ROOT / "assets" / "clips" / "x.c3d") == "assets/clips/x.c3d"
+    assert paths.clip_ref("/tmp/x.c3d").startswith("/")
 
 
 def _require_retarget() -> None:
@@ -149,14 +149,14 @@ def test_retarget_save_load_rerun_matches_within_1e9(tmp_path: Path) -> None:
     align, ik = AlignmentSettings(), IKSettings(mass_model="cad")
     clip = round_trip_clip()
     out = retarget_clip(clip, robot_id="cb", alignment_settings=align, ik_settings=ik)
-    session = S.session_from_retarget(out, clip, "cb", align, ik, SimSettings(), name="rt")
-    path = S.save_session(session, tmp_path / "rt.json")
-    loaded = S.load_session(path)
+    session = results.session_from_retarget(out, clip, "cb", align, ik, SimSettings(), name="rt")
+    path = files.save_session(session, tmp_path / "rt.json")
+    loaded = files.load_session(path)
     assert not loaded.needs_recompute, loaded.warnings
     assert_same_trajectory(session.trajectory, loaded.trajectory, tol=0.0)
-    rerun = recompute(S.load_session(path))  # headless, from the JSON (saved alignment reused)
+    rerun = recompute(files.load_session(path))  # headless, from the JSON (saved alignment reused)
     worst = assert_same_trajectory(session.trajectory, rerun.trajectory, tol=1e-9)
-    fresh = S.load_session(path)
+    fresh = files.load_session(path)
     fresh.alignment = None  # and from the settings alone, the alignment recomputed too
     worst = max(worst, assert_same_trajectory(session.trajectory, recompute(fresh).trajectory, tol=1e-9))
     print(f"round-trip max |difference| = {worst:.3g}")
@@ -199,22 +199,22 @@ def test_bad_field_is_named_in_the_error(clip_file: Path, mutate, field: str) ->
     doc = _doc(clip_file)
     mutate(doc)
     with pytest.raises(SessionError) as err:
-        S.session_from_json(doc)
+        validation.session_from_json(doc)
     assert str(err.value).startswith(field + ":"), str(err.value)
 
 
 def test_newer_schema_version_says_so(clip_file: Path) -> None:
     doc = _doc(clip_file)
-    doc["schema_version"] = S.SCHEMA_VERSION + 1
+    doc["schema_version"] = model.SCHEMA_VERSION + 1
     with pytest.raises(SessionError, match="newer sts-studio"):
-        S.session_from_json(doc)
+        validation.session_from_json(doc)
 
 
 def test_missing_clip_gives_the_path_looked_for(tmp_path: Path, clip_file: Path) -> None:
     doc = _doc(clip_file)
     doc["clip"]["path"] = str(tmp_path / "gone.c3d")
     with pytest.raises(SessionError, match="looked for .*gone.c3d"):
-        S.session_from_json(doc)
+        validation.session_from_json(doc)
 
 
 @pytest.mark.parametrize("ref", ["../../etc/passwd", "../../../../../../etc/shadow.c3d", "/etc/passwd",
@@ -223,31 +223,31 @@ def test_clip_path_tricks_are_refused(clip_file: Path, ref: str) -> None:
     doc = _doc(clip_file)
     doc["clip"]["path"] = ref
     with pytest.raises(SessionError, match="clip.path"):
-        S.session_from_json(doc)
+        validation.session_from_json(doc)
 
 
 def test_is_allowed_path_resolves_dots_and_symlinks(tmp_path: Path) -> None:
-    assert S.is_allowed_path(PROJECT_ROOT / "sessions" / "x.json")
-    assert S.is_allowed_path("sessions/x.json")
-    assert not S.is_allowed_path("sessions/../../etc/passwd")
-    assert not S.is_allowed_path("/etc/passwd")
+    assert paths.is_allowed_path(PROJECT_ROOT / "sessions" / "x.json")
+    assert paths.is_allowed_path("sessions/x.json")
+    assert not paths.is_allowed_path("sessions/../../etc/passwd")
+    assert not paths.is_allowed_path("/etc/passwd")
     link = tmp_path / "link"
     link.symlink_to("/etc")
-    assert not S.is_allowed_path(link / "passwd", roots=[tmp_path])
-    assert S.is_allowed_path(tmp_path / "a.json", roots=[tmp_path])
+    assert not paths.is_allowed_path(link / "passwd", roots=[tmp_path])
+    assert paths.is_allowed_path(tmp_path / "a.json", roots=[tmp_path])
 
 
 def test_load_refuses_session_outside_allowed_roots(tmp_path: Path, clip_file: Path) -> None:
-    path = S.save_session(make_session(clip_file), tmp_path / "a.json")
+    path = files.save_session(make_session(clip_file), tmp_path / "a.json")
     with pytest.raises(SessionError, match="outside the allowed folders"):
-        S.load_session(path, allowed_roots=[PROJECT_ROOT / "sessions"])
-    assert S.load_session(path, allowed_roots=[tmp_path]).trajectory is not None
+        files.load_session(path, allowed_roots=[PROJECT_ROOT / "sessions"])
+    assert files.load_session(path, allowed_roots=[tmp_path]).trajectory is not None
 
 
 def test_missing_settings_fields_take_defaults_with_a_warning(clip_file: Path) -> None:
     doc = _doc(clip_file)
     del doc["ik_settings"]["iterations"]
-    s, _ = S.session_from_json(doc)
+    s, _ = validation.session_from_json(doc)
     assert s.ik_settings.iterations == IKSettings().iterations
     assert any("ik_settings" in w and "iterations" in w for w in s.warnings)
 
@@ -257,43 +257,43 @@ def test_missing_settings_fields_take_defaults_with_a_warning(clip_file: Path) -
 
 
 def test_changed_clip_is_a_warning_not_an_error(tmp_path: Path, clip_file: Path) -> None:
-    path = S.save_session(make_session(clip_file), tmp_path / "a.json")
+    path = files.save_session(make_session(clip_file), tmp_path / "a.json")
     clip_file.write_bytes(b"edited")
-    s = S.load_session(path)
+    s = files.load_session(path)
     assert any("clip.sha256" in w for w in s.warnings)
     assert s.needs_recompute
     assert s.trajectory is not None  # still showable
 
 
 def test_missing_sidecar_sets_needs_recompute(tmp_path: Path, clip_file: Path) -> None:
-    path = S.save_session(make_session(clip_file), tmp_path / "a.json")
+    path = files.save_session(make_session(clip_file), tmp_path / "a.json")
     (tmp_path / "a.npz").unlink()
-    s = S.load_session(path)
+    s = files.load_session(path)
     assert s.needs_recompute and s.trajectory is None
     assert any("missing" in w for w in s.warnings)
 
 
 @pytest.mark.parametrize("payload", [b"garbage", b""])
 def test_foreign_or_corrupt_sidecar_sets_needs_recompute(tmp_path: Path, clip_file: Path, payload: bytes) -> None:
-    path = S.save_session(make_session(clip_file), tmp_path / "a.json")
+    path = files.save_session(make_session(clip_file), tmp_path / "a.json")
     (tmp_path / "a.npz").write_bytes(payload)
-    s = S.load_session(path)
+    s = files.load_session(path)
     assert s.needs_recompute and s.trajectory is None
 
 
 def test_inconsistent_sidecar_with_matching_hash_sets_needs_recompute(tmp_path: Path, clip_file: Path) -> None:
     s = make_session(clip_file)
     s.trajectory.joints_rad = s.trajectory.joints_rad[:, :2]  # fewer columns than joint names
-    path = S.save_session(s, tmp_path / "a.json")
-    loaded = S.load_session(path)
+    path = files.save_session(s, tmp_path / "a.json")
+    loaded = files.load_session(path)
     assert loaded.needs_recompute and loaded.trajectory is None
     assert any("inconsistent" in w for w in loaded.warnings)
 
 
 def test_session_without_results_needs_recompute(tmp_path: Path, clip_file: Path) -> None:
-    path = S.save_session(make_session(clip_file, with_arrays=False), tmp_path / "a.json")
+    path = files.save_session(make_session(clip_file, with_arrays=False), tmp_path / "a.json")
     assert not (tmp_path / "a.npz").exists()
-    assert S.load_session(path).needs_recompute
+    assert files.load_session(path).needs_recompute
 
 
 # ---------------------------------------------------------------------------------------------
@@ -302,12 +302,12 @@ def test_session_without_results_needs_recompute(tmp_path: Path, clip_file: Path
 
 def test_second_save_keeps_previous_as_bak(tmp_path: Path, clip_file: Path) -> None:
     s = make_session(clip_file)
-    path = S.save_session(s, tmp_path / "a.json")
+    path = files.save_session(s, tmp_path / "a.json")
     first = path.read_text()
     s.ik_settings.iterations = 7
-    S.save_session(s, path)
+    files.save_session(s, path)
     assert (tmp_path / "a.bak").read_text() == first
-    assert S.load_session(path).ik_settings.iterations == 7
+    assert files.load_session(path).ik_settings.iterations == 7
     assert json.loads((tmp_path / "a.bak").read_text())["ik_settings"]["iterations"] == 5
 
 
@@ -315,7 +315,7 @@ def test_second_save_keeps_previous_as_bak(tmp_path: Path, clip_file: Path) -> N
 def test_save_killed_halfway_leaves_previous_file_loadable(tmp_path: Path, clip_file: Path,
                                                            monkeypatch: pytest.MonkeyPatch, fail_on_call: int) -> None:
     s = make_session(clip_file)
-    path = S.save_session(s, tmp_path / "a.json")
+    path = files.save_session(s, tmp_path / "a.json")
     before = path.read_bytes()
     s.ik_settings.iterations = 9
     s.trajectory.joints_rad = s.trajectory.joints_rad + 1.0
@@ -328,12 +328,12 @@ def test_save_killed_halfway_leaves_previous_file_loadable(tmp_path: Path, clip_
             raise OSError("simulated power cut")
         return real_replace(src, dst)
 
-    monkeypatch.setattr(S.os, "replace", dying_replace)
+    monkeypatch.setattr(files.os, "replace", dying_replace)
     with pytest.raises(OSError, match="power cut"):
-        S.save_session(s, path)
-    monkeypatch.setattr(S.os, "replace", real_replace)
+        files.save_session(s, path)
+    monkeypatch.setattr(files.os, "replace", real_replace)
     assert path.read_bytes() == before
-    loaded = S.load_session(path)
+    loaded = files.load_session(path)
     assert loaded.ik_settings.iterations == 5
     assert not [p for p in tmp_path.iterdir() if p.name.endswith(".tmp")], "temporary files left behind"
     if loaded.trajectory is not None:  # when the old sidecar survived, it is the old one
@@ -343,24 +343,24 @@ def test_save_killed_halfway_leaves_previous_file_loadable(tmp_path: Path, clip_
 def test_save_killed_during_write_leaves_previous_file_intact(tmp_path: Path, clip_file: Path,
                                                               monkeypatch: pytest.MonkeyPatch) -> None:
     s = make_session(clip_file)
-    path = S.save_session(s, tmp_path / "a.json")
+    path = files.save_session(s, tmp_path / "a.json")
     before = path.read_bytes()
     real_dumps = json.dumps
 
     def half_written(*a, **k):  # the JSON text fails while being produced
         raise RuntimeError("killed")
 
-    monkeypatch.setattr(S.json, "dumps", half_written)
+    monkeypatch.setattr(files.json, "dumps", half_written)
     with pytest.raises(RuntimeError):
-        S.save_session(s, path)
-    monkeypatch.setattr(S.json, "dumps", real_dumps)
+        files.save_session(s, path)
+    monkeypatch.setattr(files.json, "dumps", real_dumps)
     assert path.read_bytes() == before
-    assert S.load_session(path).name == "synthetic"
+    assert files.load_session(path).name == "synthetic"
 
 
 def test_write_error_in_the_middle_of_the_file(tmp_path: Path, clip_file: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     s = make_session(clip_file)
-    path = S.save_session(s, tmp_path / "a.json")
+    path = files.save_session(s, tmp_path / "a.json")
     before = path.read_bytes()
     real_fdopen = os.fdopen
 
@@ -381,13 +381,13 @@ def test_write_error_in_the_middle_of_the_file(tmp_path: Path, clip_file: Path, 
         def __exit__(self, *exc):
             self.f.close()
 
-    monkeypatch.setattr(S.os, "fdopen", lambda fd, mode: HalfFile(real_fdopen(fd, mode)))
+    monkeypatch.setattr(files.os, "fdopen", lambda fd, mode: HalfFile(real_fdopen(fd, mode)))
     s.name = "second"
     with pytest.raises(OSError, match="disk full"):
-        S.save_session(s, path)
-    monkeypatch.setattr(S.os, "fdopen", real_fdopen)
+        files.save_session(s, path)
+    monkeypatch.setattr(files.os, "fdopen", real_fdopen)
     assert path.read_bytes() == before
-    assert S.load_session(path).trajectory is not None
+    assert files.load_session(path).trajectory is not None
 
 
 # ---------------------------------------------------------------------------------------------
@@ -420,12 +420,12 @@ def _paths(d, prefix=()):
 
 def _check_only_session_error(doc) -> None:
     try:
-        s, _ = S.session_from_json(doc)
+        s, _ = validation.session_from_json(doc)
     except SessionError as exc:
         assert str(exc).strip(), "SessionError without a message"
         assert "\n" not in str(exc)
     else:
-        assert isinstance(s, S.Session)
+        assert isinstance(s, model.Session)
 
 
 FUZZ = settings(max_examples=int(os.environ.get("STS_FUZZ_EXAMPLES", "200")), deadline=None, suppress_health_check=[HealthCheck.too_slow,
@@ -449,10 +449,10 @@ _BASE_DOC = make_session(_BASE_CLIP, with_arrays=False).to_json()
 def test_fuzz_mutated_valid_session_raises_only_session_error(data) -> None:
     doc = json.loads(json.dumps(_BASE_DOC))
     for _ in range(data.draw(st.integers(1, 3))):
-        paths = [p for p in _paths(doc) if p]
-        if not paths:
+        field_paths = [p for p in _paths(doc) if p]
+        if not field_paths:
             break
-        where = data.draw(st.sampled_from(paths))
+        where = data.draw(st.sampled_from(field_paths))
         parent = doc
         for k in where[:-1]:
             parent = parent[k]
@@ -475,7 +475,7 @@ def test_fuzz_session_file_bytes_raise_only_session_error(text) -> None:
     path = _BASE_DIR / "fuzz.json"
     path.write_bytes(text if isinstance(text, bytes) else text.encode("utf-8", "surrogatepass"))
     try:
-        S.load_session(path)
+        files.load_session(path)
     except SessionError as exc:
         assert str(exc).strip()
 
@@ -491,7 +491,7 @@ def test_fuzz_clip_path_tricks(ref) -> None:
 def test_fuzz_loader_session_path_tricks() -> None:
     for bad in ["../../etc/passwd", "/etc/passwd", "", "\x00", "/nonexistent/x.json", 3, None]:
         with pytest.raises(SessionError):
-            S.load_session(bad, allowed_roots=[PROJECT_ROOT / "sessions"])
+            files.load_session(bad, allowed_roots=[PROJECT_ROOT / "sessions"])
 
 
 def teardown_module() -> None:
@@ -500,8 +500,8 @@ def teardown_module() -> None:
 
 
 def test_saved_files_are_not_private(tmp_path: Path, clip_file: Path) -> None:
-    path = S.save_session(make_session(clip_file), tmp_path / "a.json")
-    assert path.stat().st_mode & 0o044 == 0o044 & ~S._umask()
+    path = files.save_session(make_session(clip_file), tmp_path / "a.json")
+    assert path.stat().st_mode & 0o044 == 0o044 & ~files._umask()
 
 
 finite_json = st.recursive(
@@ -515,17 +515,17 @@ finite_json = st.recursive(
 @settings(max_examples=200, deadline=None)
 @given(doc=finite_json)
 def test_readable_json_writer_round_trips_exactly(doc) -> None:
-    assert json.loads(S.dumps_readable(doc)) == doc
+    assert json.loads(files.dumps_readable(doc)) == doc
 
 
 def test_changed_robot_model_is_a_warning_with_recompute(tmp_path: Path, clip_file: Path) -> None:
     s = make_session(clip_file)  # mass model 'cad'
-    s.robot_model_sha256 = S.robot_model_sha256("cb", "cad")
-    path = S.save_session(s, tmp_path / "a.json")
-    assert S.load_session(path).warnings == []
+    s.robot_model_sha256 = paths.robot_model_sha256("cb", "cad")
+    path = files.save_session(s, tmp_path / "a.json")
+    assert files.load_session(path).warnings == []
     s.robot_model_sha256 = "0" * 64
-    S.save_session(s, path)
-    loaded = S.load_session(path)
+    files.save_session(s, path)
+    loaded = files.load_session(path)
     assert loaded.needs_recompute and any("robot.model_sha256" in w for w in loaded.warnings)
 
 
@@ -535,11 +535,11 @@ def test_changed_robot_model_is_a_warning_with_recompute(tmp_path: Path, clip_fi
 
 def _session_with_sidecar(folder: Path, clip: Path, arrays: dict[str, np.ndarray], name: str = "a") -> Path:
     """A session whose JSON records the sha256 of exactly these sidecar arrays (a consistent pair)."""
-    path = S.save_session(make_session(clip), folder / f"{name}.json")
+    path = files.save_session(make_session(clip), folder / f"{name}.json")
     side = path.with_suffix(".npz")
     np.savez(side, **arrays)
     doc = json.loads(path.read_text())
-    doc["results"]["sidecar_sha256"] = S.sha256_file(side)
+    doc["results"]["sidecar_sha256"] = paths.sha256_file(side)
     path.write_text(json.dumps(doc))
     return path
 
@@ -574,7 +574,7 @@ def _corrupt(arrays: dict[str, np.ndarray], key: str, kind: str) -> dict[str, np
 def test_sidecar_with_nan_or_bad_quaternion_is_not_trusted(tmp_path: Path, clip_file: Path, key: str,
                                                             kind: str, named: str) -> None:
     path = _session_with_sidecar(tmp_path, clip_file, _corrupt(_valid_arrays(clip_file), key, kind))
-    s = S.load_session(path)
+    s = files.load_session(path)
     assert s.needs_recompute and s.trajectory is None
     assert any(named in w and "frame" in w for w in s.warnings), s.warnings
 
@@ -601,15 +601,15 @@ def test_sidecar_declaring_more_than_the_limit_is_refused_before_loading(
     monkeypatch.setattr(T, "MAX_NPZ_BYTES", 1_000_000)
     arrays = _valid_arrays(clip_file)
     arrays["sim_padding"] = np.zeros(4_000_000 // 8)  # compresses to a few kB: a small zip bomb
-    path = S.save_session(make_session(clip_file), tmp_path / "a.json")
+    path = files.save_session(make_session(clip_file), tmp_path / "a.json")
     side = path.with_suffix(".npz")
     np.savez_compressed(side, **arrays)
     assert side.stat().st_size < 100_000
     assert sum(i.file_size for i in zipfile.ZipFile(side).infolist()) > 4_000_000
     doc = json.loads(path.read_text())
-    doc["results"]["sidecar_sha256"] = S.sha256_file(side)
+    doc["results"]["sidecar_sha256"] = paths.sha256_file(side)
     path.write_text(json.dumps(doc))
-    s = S.load_session(path)
+    s = files.load_session(path)
     assert s.trajectory is None and any("limit" in w for w in s.warnings), s.warnings
 
 
@@ -692,7 +692,7 @@ def test_fuzz_sidecar_arrays_raise_only_session_error(data) -> None:
             break
     try:
         path = _session_with_sidecar(_SIDECAR_DIR, _SIDECAR_CLIP, arrays, "fuzz")
-        s = S.load_session(path)
+        s = files.load_session(path)
     except SessionError as exc:
         assert str(exc).strip() and "\n" not in str(exc)
         return
@@ -710,12 +710,12 @@ def test_fuzz_sidecar_arrays_raise_only_session_error(data) -> None:
 @pytest.mark.parametrize("section", ["alignment_settings", "alignment"])
 def test_marker_link_the_robot_does_not_have_is_refused_naming_it(tmp_path: Path, clip_file: Path,
                                                                   section: str) -> None:
-    path = S.save_session(make_session(clip_file), tmp_path / "a.json")
+    path = files.save_session(make_session(clip_file), tmp_path / "a.json")
     doc = json.loads(path.read_text())
     doc[section]["marker_links"]["LKNE"] = "l_tentacle"
     path.write_text(json.dumps(doc))
     with pytest.raises(SessionError, match=rf"{section}\.marker_links\.LKNE: 'l_tentacle' is not a link"):
-        S.load_session(path)
+        files.load_session(path)
 
 
 def _example_copy(folder: Path, edit) -> Path:
@@ -732,7 +732,7 @@ def test_sitting_frame_beyond_the_clip_is_refused_before_retargeting(tmp_path: P
         doc["alignment_settings"]["sitting_frame"] = doc["alignment"]["sitting_frame"]
         doc[section]["sitting_frame"] = 99999
 
-    s = S.load_session(_example_copy(tmp_path, edit))
+    s = files.load_session(_example_copy(tmp_path, edit))
     assert s.needs_recompute  # no sidecar beside the copy
     # Frames count the rise as planned: the natural clip's 300 plus its 4-frame seated lead-in.
     with pytest.raises(SessionError, match=rf"{section}\.sitting_frame: frame 99999 is beyond the clip, which has 304"):
@@ -742,22 +742,22 @@ def test_sitting_frame_beyond_the_clip_is_refused_before_retargeting(tmp_path: P
 def test_clip_path_naming_another_recording_recomputes_the_alignment_with_a_warning(tmp_path: Path) -> None:
     """Chosen: a warning and a recompute (the user pointed the settings at another recording on
     purpose, or re-exported it); the old recording's sitting frame and offsets are not reused."""
-    s = S.load_session(_example_copy(tmp_path, lambda d: d["clip"].update(path="assets/clips/sts_elderly.c3d")))
+    s = files.load_session(_example_copy(tmp_path, lambda d: d["clip"].update(path="assets/clips/sts_elderly.c3d")))
     assert s.needs_recompute and s.alignment is None
     assert any("clip.sha256" in w and "not the recording" in w for w in s.warnings), s.warnings
-    assert S.saved_alignment(s) is None
+    assert files.saved_alignment(s) is None
 
 
 def test_a_changed_mot_is_noticed_like_a_changed_clip(tmp_path: Path, clip_file: Path) -> None:
     mot = tmp_path / "forces.mot"
     mot.write_bytes(b"forces v1")
     s = make_session(clip_file)
-    s.mot_path, s.mot_sha256 = str(mot), S.sha256_file(mot)
-    path = S.save_session(s, tmp_path / "a.json")
-    assert json.loads(path.read_text())["clip"]["mot_sha256"] == S.sha256_file(mot)
-    assert not S.load_session(path).needs_recompute
+    s.mot_path, s.mot_sha256 = str(mot), paths.sha256_file(mot)
+    path = files.save_session(s, tmp_path / "a.json")
+    assert json.loads(path.read_text())["clip"]["mot_sha256"] == paths.sha256_file(mot)
+    assert not files.load_session(path).needs_recompute
     mot.write_bytes(b"forces v2")
-    loaded = S.load_session(path)
+    loaded = files.load_session(path)
     assert loaded.needs_recompute and any("clip.mot.sha256" in w for w in loaded.warnings), loaded.warnings
 
 
@@ -777,15 +777,15 @@ def test_next_save_removes_the_temp_files_a_killed_save_left(tmp_path: Path, cli
     stale_npz, stale_json = _orphan(tmp_path, "a.npz", 3600), _orphan(tmp_path, "a.json", 3600)
     live = _orphan(tmp_path, "a.npz", 0)  # a save in progress elsewhere: not ours to delete
     other = _orphan(tmp_path, "b.npz", 3600)  # another session's
-    S.save_session(make_session(clip_file), tmp_path / "a.json")
+    files.save_session(make_session(clip_file), tmp_path / "a.json")
     assert not stale_npz.exists() and not stale_json.exists()
     assert live.exists() and other.exists()
 
 
 def test_loading_removes_stale_temp_files_of_the_session(tmp_path: Path, clip_file: Path) -> None:
-    path = S.save_session(make_session(clip_file), tmp_path / "a.json")
+    path = files.save_session(make_session(clip_file), tmp_path / "a.json")
     stale = _orphan(tmp_path, "a.npz", 3600)
-    assert not S.load_session(path).needs_recompute
+    assert not files.load_session(path).needs_recompute
     assert not stale.exists()
 
 
@@ -797,5 +797,5 @@ def test_a_failing_write_leaves_no_temp_file(tmp_path: Path, clip_file: Path) ->
     folder = tmp_path / "out"
     folder.mkdir()
     with pytest.raises(KeyboardInterrupt):
-        S._atomic_write(folder / "x.npz", boom)
+        files.atomic_write(folder / "x.npz", boom)
     assert list(folder.iterdir()) == []

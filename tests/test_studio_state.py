@@ -368,7 +368,8 @@ def test_an_example_session_opens_read_only_and_save_writes_a_copy(app):
 
 
 def test_uploads_of_the_same_name_never_overwrite_each_other(tmp_path):
-    from solvers.session.files import load_session, resolve_clip_path
+    from solvers.session.files import load_session
+    from solvers.session.paths import resolve_clip_path
 
     state = StudioState(upload_dir=tmp_path / "uploads")
     clip = DEFAULT_CLIP.read_bytes()
@@ -412,7 +413,7 @@ def test_the_upload_folder_is_deleted_when_the_studio_stops():
 def test_a_session_with_a_nan_sidecar_cannot_reach_mujoco_and_the_server_survives(app):
     import json
 
-    from solvers.session.files import sha256_file
+    from solvers.session.paths import sha256_file
 
     src = SESSIONS_DIR / "example_natural.json"
     path = SESSIONS_DIR / f"{SESSION_NAME}.json"

@@ -515,9 +515,9 @@ def write_npz(path: Path, names: list[str], table: np.ndarray, joint_names: list
 
 
 def _atomic_bytes(path: Path, data: bytes) -> None:
-    from solvers.session.files import _atomic_write
+    from solvers.session.files import atomic_write
 
-    _atomic_write(path, lambda f: f.write(data))
+    atomic_write(path, lambda f: f.write(data))
 
 
 # ----------------------------------------------------------------------------------------------

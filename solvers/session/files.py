@@ -37,6 +37,12 @@ from solvers.session.validation import (
 )
 from solvers.trajectory import RobotTrajectory, read_npz
 
+# Re-exported for studio/state.py until it imports them from the modules that hold them (it also
+# takes Session, sha256_file and resolve_clip_path from here, which this module uses itself).
+from solvers.session.paths import clip_ref  # noqa: F401
+from solvers.session.results import attach_sim_result  # noqa: F401
+from solvers.session.validation import check_frames_against_clip  # noqa: F401
+
 # ----------------------------------------------------------------------------------------------
 # Sidecar
 
@@ -296,10 +302,3 @@ def saved_alignment(session: Session) -> Any:
 
     return Alignment.from_json(d)
 
-
-# Temporary, until the importers name the new modules (next commit).
-from solvers.session.model import SCHEMA_VERSION  # noqa: E402,F401
-from solvers.session.paths import clip_ref, robot_model_sha256  # noqa: E402,F401
-from solvers.session.results import attach_sim_result, fill_from_output, session_from_retarget  # noqa: E402,F401
-from solvers.session.validation import check_frames_against_clip  # noqa: E402,F401
-_atomic_write = atomic_write

@@ -44,7 +44,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
     from solvers.pipeline import retarget_clip
-    from solvers.session.files import save_session, session_from_retarget
+    from solvers.session.files import save_session
+    from solvers.session.results import session_from_retarget
 
     clip_path = resolve_input_path(args.clip, "clip")
     mot = None if args.mot is None else resolve_input_path(args.mot, "force file")
