@@ -1,6 +1,6 @@
 """User-editable settings of each pipeline step: plain data that a session file saves.
 
-Each dataclass has ``to_json()`` / ``from_json()``; validation of ranges lives in ``solvers.session.files``.
+Each dataclass has ``to_json()`` / ``from_json()``; validation of ranges lives in ``solvers.session.validation``.
 """
 from __future__ import annotations
 

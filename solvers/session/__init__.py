@@ -1,1 +1,1 @@
-"""Sessions (model, validation, atomic files) and exports."""
+"""Sessions (model, paths and hashes, validation, results, atomic files) and exports."""
