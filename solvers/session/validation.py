@@ -5,7 +5,8 @@ and its dotted field name, and raises :class:`SessionError` naming that field; t
 sections are checked against their dataclasses (:data:`IK_SETTINGS_RULES` and friends), and the
 sidecar's arrays are checked before they can reach MuJoCo, placo or viser. What validation finds the
 user may go on with (a changed clip or robot model) becomes a warning and ``needs_recompute``.
-Kept apart from :mod:`.files` so the rules can be read, and tested, without any file I/O around them.
+Kept apart from :mod:`.files`, which reads and writes the files: this module only decides whether
+what was read may be used, so the rules read (and are tested) on plain dicts.
 """
 from __future__ import annotations
 
