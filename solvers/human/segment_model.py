@@ -315,23 +315,25 @@ class SegmentTerms:
 def segment_terms(jc: dict[str, np.ndarray], rate_hz: float,
                   segments: tuple[Segment, ...] = DE_LEVA) -> SegmentTerms:
     """COM, acceleration and angular-momentum-rate terms of each segment (per kg of segment)."""
-    coms, forces, moments = [], [], []
     g = np.array([0.0, 0.0, GRAVITY])
-    for s in segments:
-        p, d = jc[s.proximal], jc[s.distal]
-        c = p + s.com_fraction * (d - p)
-        c_s = _sg(c, rate_hz)
-        a = _sg(c, rate_hz, deriv=2)
-        axis = d - p
-        length = float(np.nanmedian(np.linalg.norm(axis, axis=1)))
-        u = _unit(_sg(axis, rate_hz))
-        u_dd = _sg(_unit(axis), rate_hz, deriv=2)
-        hdot = (s.gyration * length) ** 2 * np.cross(u, u_dd)
-        f = a + g
-        coms.append(c_s)
-        forces.append(f)
-        moments.append(np.cross(c_s, f) + hdot)
-    return SegmentTerms(np.stack(coms), np.stack(forces), np.stack(moments), [s.name for s in segments])
+    # All segments go through each filter at once, as (T,S,3): the filter treats every column
+    # alike, and one call instead of one per segment saves most of the estimate's time.
+    prox = np.stack([jc[s.proximal] for s in segments], axis=1)
+    dist = np.stack([jc[s.distal] for s in segments], axis=1)
+    frac = np.array([s.com_fraction for s in segments])[None, :, None]
+    c = prox + frac * (dist - prox)
+    c_s = _sg(c, rate_hz)
+    a = _sg(c, rate_hz, deriv=2)
+    axis = dist - prox
+    length = np.nanmedian(np.linalg.norm(axis, axis=2), axis=0)  # (S,)
+    u = _unit(_sg(axis, rate_hz))
+    u_dd = _sg(_unit(axis), rate_hz, deriv=2)
+    inertia = (np.array([s.gyration for s in segments]) * length) ** 2
+    hdot = inertia[None, :, None] * np.cross(u, u_dd)
+    f = a + g
+    moments = np.cross(c_s, f) + hdot
+    return SegmentTerms(np.moveaxis(c_s, 1, 0).copy(), np.moveaxis(f, 1, 0).copy(),
+                        np.moveaxis(moments, 1, 0).copy(), [s.name for s in segments])
 
 
 def com_and_cop(terms: SegmentTerms, masses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
