@@ -3,8 +3,9 @@
     python benchmarks/startup.py [--repeats 5]
 
 Prints the median of each (s) and the time beyond `python -c "import numpy, placo, mujoco"` in the
-same run. Goals: `--help` <= 0.3 s; `retarget` <= 0.8 s and `simulate SESSION` <= 0.5 s beyond
-the bare import.
+same run. The commands take turns within each repeat, so a load that comes and goes on a shared
+machine lands on all of them alike rather than on whichever ran then. Goals: `--help` <= 0.3 s;
+`retarget` <= 0.8 s and `simulate SESSION` <= 0.5 s beyond the bare import.
 """
 from __future__ import annotations
 
@@ -29,10 +30,6 @@ def wall(cmd: list[str]) -> float:
     return elapsed
 
 
-def median(cmd: list[str], repeats: int) -> float:
-    return statistics.median(wall(cmd) for _ in range(repeats))
-
-
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--repeats", type=int, default=5)
@@ -48,7 +45,11 @@ def main(argv: list[str] | None = None) -> int:
             ("sts-studio retarget natural", cli + ["retarget", str(CLIP), "--json"]),
             ("sts-studio simulate SESSION", cli + ["simulate", str(session), "--json", "--no-progress"]),
         ]
-        times = {label: median(cmd, args.repeats) for label, cmd in rows}
+        runs: dict[str, list[float]] = {label: [] for label, _ in rows}
+        for _ in range(args.repeats):
+            for label, cmd in rows:
+                runs[label].append(wall(cmd))
+        times = {label: statistics.median(r) for label, r in runs.items()}
     bare = times[rows[0][0]]
     print(f"{'command':40s} {'median s':>9s} {'beyond import s':>16s}")
     for label, _ in rows:
