@@ -8,7 +8,7 @@ Scene tree::
     /floor, /chair                 static
     /human                         moved by the layout (side by side or overlaid)
         /markers /skeleton /com /cop
-    /robot/base                    the floating base; ViserUrdf hangs under it
+    /robot/base                    the floating base; UrdfView hangs under it
     /ik/virtual /ik/targets /ik/residuals /ik/com_planned
     /stability/support /stability/zmp /stability/zmp_path
     /sim                           the MuJoCo replay, a solid robot on its own chair, beside the
@@ -22,12 +22,13 @@ from __future__ import annotations
 import logging
 from pathlib import Path
 
+from functools import lru_cache
+
 import numpy as np
-import trimesh
 import viser
-from viser.extras import ViserUrdf
 
 from studio.state import FrameView
+from studio.urdf_view import UrdfModel, UrdfView, icosphere, read_urdf
 
 log = logging.getLogger(__name__)
 
@@ -71,19 +72,19 @@ class SceneView:
         self._n_markers = -1
         self._build_static(posture)
         self.robot_base = self.scene.add_frame("/robot/base", show_axes=False)
-        self.robot = ViserUrdf(server, urdf_path, root_node_name="/robot/base")
+        self.robot = UrdfView(server, _model(urdf_path), root_node_name="/robot/base")
         self._joint_names = list(self.robot.get_actuated_joint_names())
         self._posture = posture
         self.sim_place = "beside"
         self.sim_root = self.scene.add_frame("/sim", show_axes=False, visible=False)
         self.ghost_base = self.scene.add_frame("/sim/base", show_axes=False)
-        self.ghost: ViserUrdf | None = None
+        self.ghost: UrdfView | None = None
         self.sim_chair = self._add_chair("/sim/chair", posture)
         self.sim_label = self.scene.add_label("/sim/label", "MuJoCo",
                                               position=(0.0, 0.0, LABEL_HEIGHT_M))
         self.compare_roots: dict[str, viser.FrameHandle] = {}
         self.compare_bases: dict[str, viser.FrameHandle] = {}
-        self.compare_robots: dict[str, ViserUrdf] = {}
+        self.compare_robots: dict[str, UrdfView] = {}
         self.compare_labels: dict[str, viser.LabelHandle] = {}
         self.show_compare = True
         self._urdf_path = urdf_path
@@ -122,8 +123,7 @@ class SceneView:
 
     def _build_dynamic(self) -> None:
         s = self.scene
-        sphere = trimesh.creation.icosphere(subdivisions=1, radius=MARKER_RADIUS_M)
-        self._sphere = sphere
+        self._sphere = icosphere(1, MARKER_RADIUS_M)
         self.markers: viser.BatchedMeshHandle | None = None
         self.skeleton = s.add_line_segments("/human/skeleton", np.zeros((1, 2, 3)), (71, 85, 105),
                                             thickness=4.0, thickness_units="screen", visible=False)
@@ -181,8 +181,8 @@ class SceneView:
         """Swap the drawn model (e.g. the identified URDF after an identification run)."""
         if urdf_path == self._urdf_path:
             return
-        _remove_urdf(self.robot)
-        self.robot = ViserUrdf(self.server, urdf_path, root_node_name="/robot/base")
+        self.robot.remove()
+        self.robot = UrdfView(self.server, _model(urdf_path), root_node_name="/robot/base")
         self._joint_names = list(self.robot.get_actuated_joint_names())
         self._urdf_path = urdf_path
 
@@ -192,7 +192,7 @@ class SceneView:
         with self.server.atomic():
             self.set_robot_urdf(urdf_path)
             if self.ghost is not None:
-                _remove_urdf(self.ghost)
+                self.ghost.remove()
                 self.ghost = None  # rebuilt from the new URDF when a simulation is shown
             self.set_compare({})
             self.set_chair(posture)
@@ -208,7 +208,7 @@ class SceneView:
         self._place_sim()
 
     def _cfg(self, joints: dict[str, float]) -> np.ndarray:
-        # ViserUrdf wants its own joint order; everything else names joints, so map by name.
+        # UrdfView wants its own joint order; everything else names joints, so map by name.
         return np.array([float(joints.get(n, 0.0)) for n in self._joint_names])
 
     # ------------------------------------------------------------------------------------------
@@ -233,7 +233,7 @@ class SceneView:
             colours = np.array([GROUP_COLOURS.get(g, GROUP_COLOURS[""]) for g in v.marker_groups]
                                or [GROUP_COLOURS[""]] * len(pts), dtype=np.uint8)
             self.markers = self.scene.add_batched_meshes_simple(
-                "/human/markers", self._sphere.vertices, self._sphere.faces,
+                "/human/markers", *self._sphere,
                 batched_wxyzs=np.tile([1.0, 0, 0, 0], (len(pts), 1)), batched_positions=pts,
                 batched_colors=colours, lod="off", cast_shadow=False)
             self._n_markers = len(pts)
@@ -316,7 +316,7 @@ class SceneView:
             return
         if self.ghost is None:
             # Built on first use: most sessions never simulate, and it doubles the mesh traffic.
-            self.ghost = ViserUrdf(self.server, self._urdf_path, root_node_name="/sim/base",
+            self.ghost = UrdfView(self.server, _model(self._urdf_path), root_node_name="/sim/base",
                                    mesh_color_override=SIM_ROBOT_RGB)
         pos, quat, joints = v.ghost
         self.ghost_base.position = tuple(np.asarray(pos, float))
@@ -341,7 +341,7 @@ class SceneView:
                 self.compare_roots[name] = root
                 self._add_chair(f"/compare/{name}/chair", self._posture)
                 self.compare_bases[name] = self.scene.add_frame(f"/compare/{name}/base", show_axes=False)
-                self.compare_robots[name] = ViserUrdf(self.server, self._urdf_path,
+                self.compare_robots[name] = UrdfView(self.server, _model(self._urdf_path),
                                                       root_node_name=f"/compare/{name}/base",
                                                       mesh_color_override=ARM_RGB.get(name, SIM_ROBOT_RGB))
                 self.compare_labels[name] = self.scene.add_label(f"/compare/{name}/label", text,
@@ -371,11 +371,7 @@ class SceneView:
             h.visible = False
 
 
-def _remove_urdf(robot: ViserUrdf) -> None:
-    # ViserUrdf removes each link frame and then its meshes, which went with the frame; viser
-    # warns once per mesh about those, which says nothing.
-    import warnings
-
-    with warnings.catch_warnings():
-        warnings.filterwarnings("ignore", message="Attempted to remove already removed node")
-        robot.remove()
+@lru_cache(maxsize=8)
+def _model(urdf_path: Path) -> UrdfModel:
+    # The plan, the simulation and the compare robots draw one file: read its meshes once.
+    return read_urdf(urdf_path)

@@ -1,0 +1,95 @@
+"""The studio's own URDF drawer against yourdfpy (what viser's ViserUrdf drew with)."""
+from __future__ import annotations
+
+import json
+import struct
+from functools import partial
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from solvers.errors import InputError
+from solvers.robot.description import load_robot
+from studio.urdf_view import glb_bytes, link_poses, read_mesh, read_urdf
+
+
+def _yourdfpy(path: Path):
+    yourdfpy = pytest.importorskip("yourdfpy")
+    return yourdfpy.URDF.load(path, build_scene_graph=True, load_meshes=True,
+                              filename_handler=partial(yourdfpy.filename_handler_magic, dir=path.parent))
+
+
+@pytest.mark.parametrize("robot_id", ["cb", "g1"])
+def test_links_are_posed_and_shaped_as_yourdfpy_does(robot_id):
+    path = load_robot(robot_id).urdf_path
+    ref = _yourdfpy(path)
+    model = read_urdf(path)
+    assert model.actuated_joint_names == tuple(ref.actuated_joint_names)
+    rng = np.random.default_rng(0)
+    cfg = rng.uniform(-0.8, 0.8, len(ref.actuated_joint_names))
+    ref.update_cfg(cfg)
+    poses = link_poses(model, dict(zip(model.actuated_joint_names, cfg)))
+    scene = ref.scene
+    ref_points: dict[str, list[np.ndarray]] = {}
+    for geom_name, mesh in scene.geometry.items():
+        link = scene.graph.transforms.parents[geom_name]
+        T = scene.graph.get(geom_name)[0]  # world <- geometry at this configuration
+        ref_points.setdefault(link, []).append(mesh.vertices @ T[:3, :3].T + T[:3, 3])
+    assert set(ref_points) == set(model.meshes)
+    for link, mesh in model.meshes.items():
+        T = poses[link]
+        ours = mesh.vertices @ T[:3, :3].T + T[:3, 3]
+        theirs = np.concatenate(ref_points[link])
+        assert len(ours) == len(theirs), link
+        np.testing.assert_allclose(np.sort(ours, axis=0), np.sort(theirs, axis=0), atol=1e-5, err_msg=link)
+        assert len(mesh.faces) == sum(len(scene.geometry[g].faces) for g in scene.geometry
+                                      if scene.graph.transforms.parents[g] == link)
+
+
+def test_g1_colours_come_from_its_named_materials():
+    model = read_urdf(load_robot("g1").urdf_path)
+    colours = {tuple(np.unique(m.colors, axis=0)[0]) for m in model.meshes.values()}
+    assert colours == {(51, 51, 51, 255), (178, 178, 178, 255)}
+    assert read_urdf(load_robot("cb").urdf_path).meshes["torso"].colors is None
+
+
+def test_glb_holds_the_mesh():
+    mesh = read_urdf(load_robot("cb").urdf_path).meshes["torso"]
+    data = glb_bytes(mesh)
+    magic, version, total = struct.unpack_from("<4sII", data)
+    assert (magic, version, total) == (b"glTF", 2, len(data))
+    n_json = struct.unpack_from("<I", data, 12)[0]
+    doc = json.loads(data[20:20 + n_json])
+    prim = doc["meshes"][0]["primitives"][0]
+    assert doc["accessors"][prim["indices"]]["count"] == mesh.faces.size
+    assert doc["accessors"][prim["attributes"]["POSITION"]]["count"] == len(mesh.vertices)
+    assert "COLOR_0" not in prim["attributes"] and "materials" not in doc
+    trimesh = pytest.importorskip("trimesh")
+    import io
+
+    back = trimesh.load(io.BytesIO(data), file_type="glb", force="mesh", process=False)
+    np.testing.assert_allclose(np.sort(back.vertices, axis=0), np.sort(mesh.vertices, axis=0), atol=1e-6)
+
+
+def test_ascii_stl_reads_like_binary(tmp_path):
+    v, f = read_mesh(load_robot("cb").urdf_path.parent / "meshes" / "pelvis.stl")
+    lines = ["solid s"]
+    for tri in f:
+        lines += ["facet normal 0 0 0", "outer loop", *[f"vertex {x:.9g} {y:.9g} {z:.9g}" for x, y, z in v[tri]],
+                  "endloop", "endfacet"]
+    (tmp_path / "a.stl").write_text("\n".join(lines + ["endsolid s"]))
+    v2, f2 = read_mesh(tmp_path / "a.stl")
+    np.testing.assert_allclose(v2[f2], v[f], atol=1e-6)
+
+
+def test_bad_urdf_names_the_file(tmp_path):
+    bad = tmp_path / "bad.urdf"
+    bad.write_text("<robot><link name='a'/><link name='b'/></robot>")
+    with pytest.raises(InputError, match="bad.urdf.*one root link"):
+        read_urdf(bad)
+    missing = tmp_path / "m.urdf"
+    missing.write_text("<robot><link name='a'><visual><geometry><mesh filename='package://x/none.stl'/>"
+                       "</geometry></visual></link></robot>")
+    with pytest.raises(InputError, match="m.urdf.*none.stl.*not found"):
+        read_urdf(missing)
