@@ -12,9 +12,11 @@ behind them serialises on one lock, so two tabs see one session and cannot corru
 """
 from __future__ import annotations
 
+import functools
 import logging
 import threading
 import time
+import zipfile
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any, Callable
@@ -48,6 +50,35 @@ SCENE_LEGEND = """\
 - **blue outline** on the floor: the feet's support polygon · **small sphere**: planned ZMP (green inside, red outside) · **grey line**: the ZMP path
 """
 
+def share_icon_archive() -> None:
+    """Read viser's icons from one open archive.
+
+    viser opens its icon zip (about 80 000 entries) afresh for every icon it has not served yet,
+    about 20 ms each: 0.3-0.8 s of the studio's start for its 19 icons. Its lookup function is
+    swapped, where viser has it, for one that keeps the archive open; same icons, same text.
+    """
+    import viser._gui_api as gui_api
+    import viser._gui_handles as gui_handles
+    import viser._icons as icons
+
+    original = getattr(icons, "svg_from_icon", None)
+    archive_path = getattr(icons, "ICONS_DIR", None)
+    if original is None or archive_path is None or getattr(original, "shared_archive", False):
+        return
+    archive = zipfile.ZipFile(archive_path / "tabler-icons.zip")
+    lock = threading.Lock()
+
+    @functools.lru_cache(maxsize=None)
+    def svg_from_icon(icon_name: str) -> str:
+        with lock:
+            return archive.read(f"{icon_name}.svg").decode("utf-8")
+
+    svg_from_icon.shared_archive = True  # type: ignore[attr-defined]
+    for module in (icons, gui_api, gui_handles):
+        if getattr(module, "svg_from_icon", None) is original:
+            module.svg_from_icon = svg_from_icon
+
+
 class Studio:
     """The running application. ``Studio(...).serve_forever()`` or use it from a test."""
 
@@ -60,6 +91,7 @@ class Studio:
             # viser moves to the next port when one is taken: a race with another program.
             self.server.stop()
             raise InputError(f"--port {port}: already in use on {host}; pick another with --port")
+        share_icon_archive()
         self.server.gui.configure_theme(control_width="large", brand_color=BRAND, show_share_button=False)
         self.server.gui.main_panel.dock_right()
         # Shadow maps of five robots and their chairs cost seconds on a software renderer before
