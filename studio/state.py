@@ -38,7 +38,7 @@ if TYPE_CHECKING:
     from solvers.retarget.alignment import Alignment
     from solvers.retarget.retargeter import FrameReport, Retargeter, RetargetResult
     from solvers.robot.spec import SittingPosture
-    from solvers.session.files import Session
+    from solvers.session.model import Session
     from solvers.sim.playback import SimResult
     from solvers.trajectory import RobotTrajectory
 
@@ -864,7 +864,8 @@ class StudioState:
 
     def to_session(self, name: str = "") -> Session:
         from solvers.jsonable import to_jsonable
-        from solvers.session.files import Session, clip_ref, sha256_file
+        from solvers.session.model import Session
+        from solvers.session.paths import clip_ref, sha256_file
 
         with self.lock:
             if self.clip_path is None:
@@ -916,8 +917,9 @@ class StudioState:
 
     def load(self, path: Path, progress: Progress | None = None) -> list[str]:
         """Load a session file: settings first, then the clip, then the saved arrays if valid."""
-        from solvers.session.files import (check_frames_against_clip, load_session,
-                                           resolve_clip_path, saved_alignment)
+        from solvers.session.files import load_session, saved_alignment
+        from solvers.session.paths import resolve_clip_path
+        from solvers.session.validation import check_frames_against_clip
 
         path = self.check_path(path)
         session = load_session(path, allowed_roots=(SESSIONS_DIR, ASSETS_DIR))
@@ -999,7 +1001,8 @@ class StudioState:
 
 def _sim_arrays(result: SimResult) -> tuple[dict[str, np.ndarray], dict | None]:
     """A simulation's traces and summary as a session stores them (and the page reads them)."""
-    from solvers.session.files import Session, attach_sim_result
+    from solvers.session.model import Session
+    from solvers.session.results import attach_sim_result
 
     holder = attach_sim_result(Session(clip_path=""), result)
     return holder.sim_traces, holder.sim_summary

@@ -37,11 +37,6 @@ from solvers.session.validation import (
 )
 from solvers.trajectory import RobotTrajectory, read_npz
 
-# Re-exported for studio/state.py until it imports them from the modules that hold them (it also
-# takes Session, sha256_file and resolve_clip_path from here, which this module uses itself).
-from solvers.session.paths import clip_ref  # noqa: F401
-from solvers.session.results import attach_sim_result  # noqa: F401
-from solvers.session.validation import check_frames_against_clip  # noqa: F401
 
 # ----------------------------------------------------------------------------------------------
 # Sidecar

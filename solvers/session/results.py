@@ -58,17 +58,14 @@ def fill_from_output(session: Session, output: Any) -> None:
 
 def attach_sim_result(session: Session, sim_result: Any) -> Session:
     """Store a ``SimResult``'s numpy arrays (``sim_*`` in the sidecar) and its summary."""
-    if hasattr(sim_result, "arrays"):
-        traces = dict(sim_result.arrays())
-    else:
-        traces = {}
-        for f in dataclasses.fields(sim_result):
-            value = getattr(sim_result, f.name)
-            # Arrays, plus name lists (joint_names) that say what an array's columns are.
-            if isinstance(value, np.ndarray):
-                traces[f.name] = value
-            elif isinstance(value, list) and value and all(isinstance(v, str) for v in value):
-                traces[f.name] = np.asarray(value)
+    traces: dict[str, np.ndarray] = {}
+    for f in dataclasses.fields(sim_result):
+        value = getattr(sim_result, f.name)
+        # Arrays, plus name lists (joint_names) that say what an array's columns are.
+        if isinstance(value, np.ndarray):
+            traces[f.name] = value
+        elif isinstance(value, list) and value and all(isinstance(v, str) for v in value):
+            traces[f.name] = np.asarray(value)
     session.sim_traces = {k[len(SIM_PREFIX):] if k.startswith(SIM_PREFIX) else k: np.asarray(v)
                           for k, v in traces.items()}
     summary = sim_result.summary() if hasattr(sim_result, "summary") else None
