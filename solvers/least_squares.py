@@ -24,12 +24,15 @@ def bounded_least_squares(residual_and_jacobian: ResidualAndJacobian, x0: np.nda
 
     ``residual_and_jacobian(x)`` returns ``r`` (N,) and its Jacobian (N,V). A variable at a bound
     whose gradient points out of the box is held there for the step; the others take the damped
-    Gauss-Newton step, clipped into the box. For a few variables the normal equations are small,
-    and einsum keeps the products off the BLAS thread pool, whose start-up dominates at this size
-    on a busy machine.
+    Gauss-Newton step, clipped into the box; a step that does not lower the cost is retried with
+    more damping. Raises ValueError when the start point gives non-finite residuals, as scipy does.
+    For a few variables the normal equations are small, and einsum keeps the products off the BLAS
+    thread pool, whose start-up dominates at this size on a busy machine.
     """
     x = np.clip(np.asarray(x0, float), lo, hi)
     r, jac = residual_and_jacobian(x)
+    if not (np.all(np.isfinite(r)) and np.all(np.isfinite(jac))):
+        raise ValueError("the residuals or their Jacobian are not finite at the start point")
     cost = float(r @ r)
     damping = 1e-3
     for _ in range(max_iterations):

@@ -44,3 +44,11 @@ def test_start_outside_the_box_is_clipped_into_it():
     b = np.array([3.0, -3.0])
     x = bounded_least_squares(_linear(a, b), np.array([10.0, 10.0]), np.array([-1.0, -1.0]), np.array([1.0, 1.0]))
     assert x == pytest.approx([1.0, -1.0])
+
+
+def test_non_finite_residuals_at_the_start_are_refused():
+    def fun(x):
+        return np.array([np.nan, x[0]]), np.ones((2, 1))
+
+    with pytest.raises(ValueError, match="not finite"):
+        bounded_least_squares(fun, np.zeros(1), np.array([-1.0]), np.array([1.0]))
