@@ -14,7 +14,7 @@ import pytest
 
 from solvers.session import export as E
 from solvers.errors import InputError
-from solvers.quat import yaw_quat_wxyz
+from solvers.quat import quat_wxyz_to_matrix, yaw_quat_wxyz
 from solvers.robot.description import PROJECT_ROOT
 from solvers.session.files import load_session
 from solvers.trajectory import RobotTrajectory
@@ -118,7 +118,7 @@ def test_gmr_local_body_pos_is_fk_in_the_root_frame(example, kin, tmp_path: Path
     root = back.extra["link_body_list"].index(kin.body_names[0])
     np.testing.assert_allclose(local[:, root], 0.0, atol=1e-12)
     # world = R(root_rot) * local + root_pos, so root_rot really is the root's xyzw orientation.
-    rot = E.body_rotation(back.root_quat_wxyz)
+    rot = quat_wxyz_to_matrix(back.root_quat_wxyz)
     world = np.einsum("tij,tbj->tbi", rot, local) + back.root_pos_m[:, None, :]
     np.testing.assert_allclose(world, reference_bodies(traj, kin, np.arange(0, traj.n_frames, 2)), atol=1e-9)
 

@@ -29,7 +29,8 @@ from typing import Any
 import numpy as np
 
 from solvers.errors import InputError
-from solvers.quat import matrix_to_quat_wxyz, quat_wxyz_to_matrix, wxyz_to_xyzw, xyzw_to_wxyz
+from solvers.quat import (angular_velocity_world, matrix_to_quat_wxyz, sign_continuous, slerp_wxyz, wxyz_to_xyzw,
+                          xyzw_to_wxyz)
 from solvers.trajectory import RobotTrajectory, validate_trajectory
 
 FORMATS = ("csv", "npz", "gmr", "beyondmimic", "mjlab")
@@ -89,38 +90,6 @@ def checked_trajectory(trajectory: RobotTrajectory, what: str) -> RobotTrajector
     """Refuse what a tracker would choke on far from here: NaN/inf rows, bad quaternions, no frames."""
     validate_trajectory(trajectory, what)  # names the array and the first frame holding NaN/inf
     return trajectory
-
-
-def sign_continuous(quats: np.ndarray) -> np.ndarray:
-    """Flip quaternions (..., T, 4) along T so consecutive ones have a non-negative dot product.
-
-    q and -q are the same rotation; a flip between frames makes slerp and finite differences take
-    the long way round (a 2*pi spin in one frame).
-    """
-    q = np.array(quats, dtype=float, copy=True)
-    for k in range(1, q.shape[-2]):
-        dots = np.sum(q[..., k, :] * q[..., k - 1, :], axis=-1)
-        q[..., k, :] *= np.where(dots < 0.0, -1.0, 1.0)[..., None]
-    return q
-
-
-def slerp_wxyz(q0: np.ndarray, q1: np.ndarray, alpha: np.ndarray) -> np.ndarray:
-    """Spherical interpolation of unit quaternions (N, 4) at fractions ``alpha`` (N,), shortest arc."""
-    q0 = np.asarray(q0, float)
-    q1 = np.asarray(q1, float)
-    alpha = np.asarray(alpha, float)[:, None]
-    dot = np.sum(q0 * q1, axis=1, keepdims=True)
-    q1 = np.where(dot < 0.0, -q1, q1)
-    dot = np.clip(np.abs(dot), -1.0, 1.0)
-    theta = np.arccos(dot)
-    sin_theta = np.sin(theta)
-    # Below ~1e-6 rad apart the slerp weights are 0/0; the chord is exact to round-off there.
-    near = sin_theta < 1e-9
-    safe = np.where(near, 1.0, sin_theta)
-    w0 = np.where(near, 1.0 - alpha, np.sin((1.0 - alpha) * theta) / safe)
-    w1 = np.where(near, alpha, np.sin(alpha * theta) / safe)
-    out = w0 * q0 + w1 * q1
-    return out / np.linalg.norm(out, axis=1, keepdims=True)
 
 
 def resample_times(time_s: np.ndarray, fps: float) -> np.ndarray:
@@ -278,70 +247,10 @@ def robot_kinematics(robot_id: str) -> RobotKinematics:
     return kinematics_of_urdf(load_robot(robot_id).urdf_for("cad"))
 
 
-# ----------------------------------------------------------------------------------------------
-# Angular velocity from consecutive quaternions
-
-
-def quat_multiply_wxyz(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Hamilton product a * b of (..., 4) wxyz quaternions."""
-    aw, ax, ay, az = np.moveaxis(np.asarray(a, float), -1, 0)
-    bw, bx, by, bz = np.moveaxis(np.asarray(b, float), -1, 0)
-    return np.stack([
-        aw * bw - ax * bx - ay * by - az * bz,
-        aw * bx + ax * bw + ay * bz - az * by,
-        aw * by - ax * bz + ay * bw + az * bx,
-        aw * bz + ax * by - ay * bx + az * bw,
-    ], axis=-1)
-
-
-def quat_conjugate_wxyz(q: np.ndarray) -> np.ndarray:
-    q = np.asarray(q, float)
-    return np.concatenate([q[..., :1], -q[..., 1:]], axis=-1)
-
-
-def rotation_vector_wxyz(q: np.ndarray) -> np.ndarray:
-    """The rotation vector (axis * angle, rad) of unit quaternions (..., 4), angle in [0, pi]."""
-    q = np.asarray(q, float)
-    q = np.where(q[..., :1] < 0.0, -q, q)
-    v = q[..., 1:]
-    s = np.linalg.norm(v, axis=-1, keepdims=True)
-    w = np.clip(q[..., :1], 0.0, 1.0)
-    angle = 2.0 * np.arctan2(s, w)
-    # angle / sin(angle / 2) -> 2 / w as the rotation vanishes.
-    scale = np.where(s > 1e-12, angle / np.where(s > 1e-12, s, 1.0), 2.0 / np.maximum(w, 1e-12))
-    return scale * v
-
-
-def angular_velocity_world(quat_wxyz: np.ndarray, dt_s: float) -> np.ndarray:
-    """World-frame angular velocity (..., T, 3) in rad/s of orientations (..., T, 4) sampled every dt.
-
-    Central differences inside, one-sided at the ends, like :func:`numpy.gradient` on positions:
-    R(t + dt) = exp(w dt) R(t), so w is the rotation vector of q(t + h) q(t - h)^-1 over 2h.
-    """
-    q = np.asarray(quat_wxyz, float)
-    n = q.shape[-2]
-    out = np.zeros(q.shape[:-1] + (3,))
-    if n < 2 or dt_s <= 0.0:
-        return out
-    ahead = np.concatenate([q[..., 1:, :], q[..., -1:, :]], axis=-2)
-    behind = np.concatenate([q[..., :1, :], q[..., :-1, :]], axis=-2)
-    span = np.full(n, 2.0 * dt_s)
-    span[0] = span[-1] = dt_s
-    delta = quat_multiply_wxyz(ahead, quat_conjugate_wxyz(behind))
-    return rotation_vector_wxyz(delta) / span[:, None]
-
-
 def _gradient(values: np.ndarray, dt_s: float) -> np.ndarray:
     if values.shape[0] < 2 or dt_s <= 0.0:
         return np.zeros_like(values)
     return np.gradient(values, dt_s, axis=0)
-
-
-def _matrices_to_quats_wxyz(rot: np.ndarray) -> np.ndarray:
-    """(T, B, 3, 3) -> (T, B, 4) wxyz, sign-continuous along T for each body."""
-    flat = rot.reshape(-1, 3, 3)
-    quats = np.array([matrix_to_quat_wxyz(r) for r in flat]).reshape(rot.shape[:-2] + (4,))
-    return np.swapaxes(sign_continuous(np.swapaxes(quats, 0, 1)), 0, 1)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -384,7 +293,8 @@ def mjlab_motion(motion: Motion, kin: RobotKinematics, what: str = "export") -> 
     dof = tracker_joints(motion, kin, what)
     dt = motion.dt_s
     body_pos, body_rot = kin.body_poses(motion.base_pos_m, motion.base_quat_wxyz, dof)
-    body_quat = _matrices_to_quats_wxyz(body_rot)
+    # Sign-continuous along time for each body, so the finite-difference angular velocity stays short.
+    body_quat = np.swapaxes(sign_continuous(np.swapaxes(matrix_to_quat_wxyz(body_rot), 0, 1)), 0, 1)
     fps = motion.fps if motion.fps is not None else 1.0 / dt
     return {
         # BeyondMimic's writer stores the rate as a one-element array; its loader reads it so.
@@ -575,10 +485,3 @@ def rebuild_world_bodies(read: TrackerMotion, kin: RobotKinematics) -> np.ndarra
     """World body positions (T, B, 3) a tracker's FK makes of a file's root pose and joints."""
     pos, _ = kin.body_poses(read.root_pos_m, read.root_quat_wxyz, read.dof_pos_rad)
     return pos
-
-
-def body_rotation(quat_wxyz: np.ndarray) -> np.ndarray:
-    """Rotation matrices (..., 3, 3) of wxyz quaternions (..., 4)."""
-    q = np.asarray(quat_wxyz, float)
-    flat = q.reshape(-1, 4)
-    return np.array([quat_wxyz_to_matrix(x) for x in flat]).reshape(q.shape[:-1] + (3, 3))
