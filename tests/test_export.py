@@ -12,10 +12,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from solvers.session import export as E
 from solvers.errors import InputError
 from solvers.quat import quat_wxyz_to_matrix, yaw_quat_wxyz
 from solvers.robot.description import PROJECT_ROOT
+from solvers.session.export import DEFAULT_TRACKER_FPS, FORMATS, export_trajectory
+from solvers.session.export.kinematics import RobotKinematics, kinematics_of_urdf, robot_kinematics
+from solvers.session.export.motion import resample
+from solvers.session.export.trackers import TrackerMotion, read_beyondmimic, read_gmr, read_mjlab, rebuild_world_bodies
 from solvers.session.files import load_session
 from solvers.trajectory import RobotTrajectory
 from studio.cli import main
@@ -33,8 +36,8 @@ def example() -> tuple[RobotTrajectory, str]:
 
 
 @pytest.fixture(scope="module")
-def kin(example: tuple[RobotTrajectory, str]) -> E.RobotKinematics:
-    return E.robot_kinematics(example[1])
+def kin(example: tuple[RobotTrajectory, str]) -> RobotKinematics:
+    return robot_kinematics(example[1])
 
 
 def copy_of(traj: RobotTrajectory, **changes: object) -> RobotTrajectory:
@@ -45,15 +48,15 @@ def copy_of(traj: RobotTrajectory, **changes: object) -> RobotTrajectory:
     return RobotTrajectory(**fields)  # type: ignore[arg-type]
 
 
-def read_back(fmt: str, path: Path, fps: float, kin: E.RobotKinematics) -> E.TrackerMotion:
+def read_back(fmt: str, path: Path, fps: float, kin: RobotKinematics) -> TrackerMotion:
     if fmt == "gmr":
-        return E.read_gmr(path)
+        return read_gmr(path)
     if fmt == "beyondmimic":
-        return E.read_beyondmimic(path, fps, kin.n_joints)
-    return E.read_mjlab(path)
+        return read_beyondmimic(path, fps, kin.n_joints)
+    return read_mjlab(path)
 
 
-def reference_bodies(traj: RobotTrajectory, kin: E.RobotKinematics, frames: np.ndarray) -> np.ndarray:
+def reference_bodies(traj: RobotTrajectory, kin: RobotKinematics, frames: np.ndarray) -> np.ndarray:
     """World body positions by FK of the original trajectory's own frames."""
     dof = kin.joints_in_robot_order(traj.joint_names, traj.joints_rad, "reference")
     pos, _ = kin.body_poses(traj.base_pos_m[frames], traj.base_quat_wxyz[frames], dof[frames])
@@ -78,10 +81,10 @@ def test_round_trip_replays_fk_to_the_original_bodies_within_1mm(fmt: str, examp
     traj, robot = example
     assert traj.rate_hz == pytest.approx(100.0)
     out = tmp_path / f"motion.{fmt}"
-    E.export_trajectory(traj, robot, fmt, out, fps=50)
+    export_trajectory(traj, robot, fmt, out, fps=50)
     back = read_back(fmt, out, 50, kin)
     assert back.fps == 50
-    rebuilt = E.rebuild_world_bodies(back, kin)
+    rebuilt = rebuild_world_bodies(back, kin)
     # At 50 fps every exported frame is an original 100 Hz frame: FK must agree there.
     ref = reference_bodies(traj, kin, np.arange(0, traj.n_frames, 2))
     assert rebuilt.shape == ref.shape
@@ -94,8 +97,8 @@ def test_round_trip_replays_fk_to_the_original_bodies_within_1mm(fmt: str, examp
 def test_round_trip_at_30fps_between_original_frames(fmt: str, example, kin, tmp_path: Path) -> None:
     traj, robot = example
     out = tmp_path / f"motion30.{fmt}"
-    E.export_trajectory(traj, robot, fmt, out, fps=30)
-    rebuilt = E.rebuild_world_bodies(read_back(fmt, out, 30, kin), kin)
+    export_trajectory(traj, robot, fmt, out, fps=30)
+    rebuilt = rebuild_world_bodies(read_back(fmt, out, 30, kin), kin)
     t_out = traj.time_s[0] + np.arange(rebuilt.shape[0]) / 30.0
     # Every third 30 fps frame is on the 100 Hz grid (0.1 s); the others lie between two original
     # frames, where FK of the interpolated pose stays within 1 mm of the blend of the two FKs.
@@ -111,8 +114,8 @@ def test_round_trip_at_30fps_between_original_frames(fmt: str, example, kin, tmp
 def test_gmr_local_body_pos_is_fk_in_the_root_frame(example, kin, tmp_path: Path) -> None:
     traj, robot = example
     out = tmp_path / "m.pkl"
-    E.export_trajectory(traj, robot, "gmr", out, fps=50)
-    back = E.read_gmr(out)
+    export_trajectory(traj, robot, "gmr", out, fps=50)
+    back = read_gmr(out)
     local = back.extra["local_body_pos"]
     assert back.extra["link_body_list"] == list(kin.body_names)
     root = back.extra["link_body_list"].index(kin.body_names[0])
@@ -126,7 +129,7 @@ def test_gmr_local_body_pos_is_fk_in_the_root_frame(example, kin, tmp_path: Path
 def test_gmr_pickle_loads_with_plain_pickle_and_numpy_only(example, kin, tmp_path: Path) -> None:
     traj, robot = example
     out = tmp_path / "motion.pkl"
-    E.export_trajectory(traj, robot, "gmr", out, fps=30)
+    export_trajectory(traj, robot, "gmr", out, fps=30)
     script = (
         "import json, pickle, sys\n"
         "import numpy as np\n"
@@ -156,7 +159,7 @@ def test_gmr_pickle_loads_with_plain_pickle_and_numpy_only(example, kin, tmp_pat
 def test_beyondmimic_csv_has_7_plus_n_columns_no_header_and_robot_joint_order(example, kin, tmp_path: Path) -> None:
     traj, robot = example
     out = tmp_path / "motion.csv"
-    result = E.export_trajectory(traj, robot, "beyondmimic", out, fps=50)
+    result = export_trajectory(traj, robot, "beyondmimic", out, fps=50)
     lines = out.read_text().splitlines()
     rows = [line.split(",") for line in lines]
     assert {len(r) for r in rows} == {7 + kin.n_joints} and result.columns == 7 + kin.n_joints
@@ -175,8 +178,8 @@ def test_joints_are_mapped_by_name_not_by_column(fmt: str, example, tmp_path: Pa
     order = np.random.default_rng(1).permutation(len(traj.joint_names))
     shuffled = copy_of(traj, joint_names=[traj.joint_names[i] for i in order], joints_rad=traj.joints_rad[:, order])
     a, b = tmp_path / f"a.{fmt}", tmp_path / f"b.{fmt}"
-    E.export_trajectory(traj, robot, fmt, a, fps=50)
-    E.export_trajectory(shuffled, robot, fmt, b, fps=50)
+    export_trajectory(traj, robot, fmt, a, fps=50)
+    export_trajectory(shuffled, robot, fmt, b, fps=50)
     assert a.read_bytes() == b.read_bytes()
 
 
@@ -184,7 +187,7 @@ def test_a_trajectory_without_every_robot_joint_is_refused(example, tmp_path: Pa
     traj, robot = example
     dropped = copy_of(traj, joint_names=traj.joint_names[1:], joints_rad=traj.joints_rad[:, 1:])
     with pytest.raises(InputError, match=traj.joint_names[0]):
-        E.export_trajectory(dropped, robot, "gmr", tmp_path / "x.pkl")
+        export_trajectory(dropped, robot, "gmr", tmp_path / "x.pkl")
     assert not (tmp_path / "x.pkl").exists()
 
 
@@ -195,15 +198,15 @@ def test_a_trajectory_without_every_robot_joint_is_refused(example, tmp_path: Pa
 def test_resampling_frame_counts_and_unit_quaternions(example) -> None:
     traj, _ = example
     assert np.allclose(np.diff(traj.time_s), 0.01)  # the example is at 100 Hz
-    at50 = E.resample(traj, 50)
-    at30 = E.resample(traj, 30)
+    at50 = resample(traj, 50)
+    at30 = resample(traj, 30)
     assert at50.n_frames == (traj.n_frames - 1) // 2 + 1  # every other frame, the first included
     assert at30.n_frames == math.floor((traj.n_frames - 1) / 100 * 30 + 1e-9) + 1
     first201 = copy_of(traj, **{k: getattr(traj, k)[:201] for k in
                                 ("time_s", "joints_rad", "base_pos_m", "base_quat_wxyz", "com_planned_m",
                                  "com_ik_m", "flagged", "zmp_m", "com_human_m")})
-    assert E.resample(first201, 50).n_frames == 101  # half the frames + 1: 2.00 s lands on the grid
-    assert E.resample(first201, 30).n_frames == 61
+    assert resample(first201, 50).n_frames == 101  # half the frames + 1: 2.00 s lands on the grid
+    assert resample(first201, 30).n_frames == 61
     for m in (at50, at30):
         np.testing.assert_allclose(np.diff(m.time_s), 1.0 / m.fps, atol=1e-12)
         np.testing.assert_allclose(np.linalg.norm(m.base_quat_wxyz, axis=1), 1.0, atol=1e-12)
@@ -213,7 +216,7 @@ def test_resampling_frame_counts_and_unit_quaternions(example) -> None:
 def test_resampling_follows_the_time_stamps_of_a_slowed_plan(example) -> None:
     traj, _ = example
     slow = copy_of(traj, time_s=traj.time_s * 1.5)  # the plan played 1.5x slower
-    m = E.resample(slow, 50)
+    m = resample(slow, 50)
     # On the slowed clock, not frame / clip rate.
     assert m.n_frames == math.floor((traj.time_s[-1] - traj.time_s[0]) * 1.5 * 50 + 1e-9) + 1
     k = traj.joint_names.index("l_knee")
@@ -226,13 +229,13 @@ def test_slerp_is_sign_continuous_through_flipped_quaternions(example, kin, tmp_
     flipped = traj.base_quat_wxyz.copy()
     flipped[1::2] *= -1.0  # q and -q: the same orientation, as a solver may hand them out
     other = copy_of(traj, base_quat_wxyz=flipped)
-    m = E.resample(other, 30)
+    m = resample(other, 30)
     assert np.all(np.sum(m.base_quat_wxyz[1:] * m.base_quat_wxyz[:-1], axis=1) > 0.99)
     np.testing.assert_allclose(np.linalg.norm(m.base_quat_wxyz, axis=1), 1.0, atol=1e-12)
     a, b = tmp_path / "a.npz", tmp_path / "b.npz"
-    E.export_trajectory(traj, robot, "mjlab", a, fps=30)
-    E.export_trajectory(other, robot, "mjlab", b, fps=30)
-    ra, rb = E.read_mjlab(a), E.read_mjlab(b)
+    export_trajectory(traj, robot, "mjlab", a, fps=30)
+    export_trajectory(other, robot, "mjlab", b, fps=30)
+    ra, rb = read_mjlab(a), read_mjlab(b)
     np.testing.assert_allclose(rb.extra["body_pos_w"], ra.extra["body_pos_w"], atol=1e-9)
     np.testing.assert_allclose(rb.extra["body_ang_vel_w"], ra.extra["body_ang_vel_w"], atol=1e-6)
 
@@ -253,10 +256,10 @@ def test_mjlab_velocities_of_a_known_motion(example, kin, tmp_path: Path) -> Non
     )
     bending = copy_of(traj, joints_rad=traj.joints_rad[0] + joint_rate * t[:, None])
     out, bent = tmp_path / "m.npz", tmp_path / "bent.npz"
-    E.export_trajectory(moving, robot, "mjlab", out, fps=50)
-    E.export_trajectory(bending, robot, "mjlab", bent, fps=50)
-    np.testing.assert_allclose(E.read_mjlab(bent).extra["joint_vel"], joint_rate, atol=1e-9)
-    d = E.read_mjlab(out).extra
+    export_trajectory(moving, robot, "mjlab", out, fps=50)
+    export_trajectory(bending, robot, "mjlab", bent, fps=50)
+    np.testing.assert_allclose(read_mjlab(bent).extra["joint_vel"], joint_rate, atol=1e-9)
+    d = read_mjlab(out).extra
     assert d["fps"].tolist() == [50]
     assert list(d["joint_names"]) == list(kin.joint_names) and list(d["body_names"]) == list(kin.body_names)
     T, B = frames_at(moving, 50), len(kin.body_names)
@@ -283,7 +286,7 @@ def test_fk_of_a_two_link_urdf_matches_geometry(tmp_path: Path) -> None:
   <joint name="spin" type="continuous"><parent link="arm"/><child link="tip"/><origin xyz="0.5 0 0"/>
     <axis xyz="1 0 0"/></joint>
 </robot>""")
-    kin = E.kinematics_of_urdf(urdf)
+    kin = kinematics_of_urdf(urdf)
     assert kin.joint_names == ("swing", "spin") and kin.body_names == ("base", "arm", "tip")
     n = 11
     t = np.arange(n) / 10.0
@@ -294,8 +297,8 @@ def test_fk_of_a_two_link_urdf_matches_geometry(tmp_path: Path) -> None:
         com_planned_m=np.zeros((n, 3)), com_ik_m=np.zeros((n, 3)), seat_off_s=float("nan"),
     )
     out = tmp_path / "p.npz"
-    E.export_trajectory(traj, "unused", "mjlab", out, fps=10, kinematics=kin)
-    d = E.read_mjlab(out).extra
+    export_trajectory(traj, "unused", "mjlab", out, fps=10, kinematics=kin)
+    d = read_mjlab(out).extra
     # The tip sits 0.5 m along the arm, which pitches about +Y by `swing` (x forward, z down-going).
     tip = np.column_stack([0.1 + 0.5 * np.cos(swing), np.full(n, 0.2), 1.0 - 0.5 * np.sin(swing)])
     np.testing.assert_allclose(d["body_pos_w"][:, 2], tip, atol=1e-12)
@@ -322,7 +325,7 @@ def test_cli_exports_every_format_and_leaves_the_example_unchanged(tmp_path: Pat
         assert main(argv + (["--fps", fps] if fps else [])) == 0
         result = json.loads(capsys.readouterr().out.splitlines()[-1])
         assert result["format"] == fmt and result["frames"] == frames and out.is_file()
-        assert result["fps"] == (float(fps) if fps else E.DEFAULT_TRACKER_FPS)
+        assert result["fps"] == (float(fps) if fps else DEFAULT_TRACKER_FPS)
     assert (sha(EXAMPLE), sha(npz), sorted(p.name for p in EXAMPLE.parent.iterdir())) == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["motion_beyondmimic", "motion_gmr", "motion_mjlab"]
 
@@ -345,7 +348,7 @@ def test_a_nan_trajectory_is_refused_and_nothing_written(fmt: str, example, tmp_
     bad.base_pos_m[12, 2] = np.nan
     out = tmp_path / "x.out"
     with pytest.raises(InputError, match="base_pos_m at frame 12"):
-        E.export_trajectory(bad, robot, fmt, out)
+        export_trajectory(bad, robot, fmt, out)
     assert list(tmp_path.iterdir()) == []
 
 
@@ -356,7 +359,7 @@ def test_help_states_the_quaternion_order_of_every_format(capsys) -> None:
     current = None
     for line in capsys.readouterr().out.splitlines():
         word = line.split()[0] if line.startswith("  ") and not line.startswith("   ") and line.strip() else None
-        if word in E.FORMATS:
+        if word in FORMATS:
             current = word
             entries[current] = ""
         elif not line.startswith("   "):
@@ -364,7 +367,7 @@ def test_help_states_the_quaternion_order_of_every_format(capsys) -> None:
         if current is not None:
             entries[current] += " " + line.strip()
     orders = {"csv": "wxyz", "npz": "wxyz", "gmr": "xyzw", "beyondmimic": "xyzw", "mjlab": "wxyz"}
-    assert set(entries) == set(E.FORMATS)
+    assert set(entries) == set(FORMATS)
     for fmt, order in orders.items():
         assert f"[{order}]" in entries[fmt], (fmt, entries[fmt])
 
@@ -382,4 +385,4 @@ def test_csv_at_a_requested_fps_is_resampled_and_pkl_means_gmr(tmp_path: Path, c
     pkl = tmp_path / "m.pkl"
     assert main(["export", str(EXAMPLE), "--out", str(pkl), "--json"]) == 0
     assert json.loads(capsys.readouterr().out.splitlines()[-1])["format"] == "gmr"
-    assert E.read_gmr(pkl).fps == E.DEFAULT_TRACKER_FPS
+    assert read_gmr(pkl).fps == DEFAULT_TRACKER_FPS

@@ -26,7 +26,8 @@ own clock: joints linearly, the root orientation by slerp; velocities are finite
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    from solvers.session.export import DEFAULT_TRACKER_FPS, FORMATS, MAX_FPS
+    from solvers.session.export import DEFAULT_TRACKER_FPS, FORMATS
+    from solvers.session.export.motion import MAX_FPS
 
     p = sub.add_parser(
         "export",
@@ -53,7 +54,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
-    from solvers.session.export import FORMATS, SUFFIX_FORMATS, check_fps, export_trajectory
+    from solvers.session.export import FORMATS, SUFFIX_FORMATS, export_trajectory
+    from solvers.session.export.motion import check_fps
     from studio.commands._common import load_computed_session
 
     out: Path = args.out.expanduser()
