@@ -11,6 +11,8 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from solvers.quat import quat_wxyz_to_matrix, tilt_from_vertical_rad
+
 ON_CHAIR = "still on or leaning on the chair"
 
 
@@ -26,12 +28,7 @@ class SimOutcome:
 
 def _tilt_and_lean(quat_wxyz: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Tilt of the body z axis from vertical (rad), and its forward (+x) component."""
-    q = np.asarray(quat_wxyz, float)
-    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
-    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    zx = 2 * (x * z + w * y)
-    zz = 1 - 2 * (x * x + y * y)
-    return np.arccos(np.clip(zz, -1.0, 1.0)), zx
+    return tilt_from_vertical_rad(quat_wxyz), quat_wxyz_to_matrix(quat_wxyz)[..., 0, 2]
 
 
 def fall_time_and_direction(traces: Mapping[str, Any], duration_s: float | None

@@ -26,7 +26,7 @@ import mujoco
 import numpy as np
 from mujoco import rollout
 
-from solvers.quat import quat_wxyz_to_matrix
+from solvers.quat import quat_wxyz_to_matrix, tilt_from_vertical_rad
 from solvers.geometry import signed_distance_inside
 from solvers.constants import GRAVITY_M_S2
 from solvers.errors import InputError
@@ -428,13 +428,6 @@ def _settle(model: mujoco.MjModel, data: mujoco.MjData, scene: SimScene, qpos: n
 # Post-processing (vectorised over samples)
 
 
-def _tilt_rad(quat_wxyz: np.ndarray) -> np.ndarray:
-    """Angle between the body's z axis and world z, (N,)."""
-    q = quat_wxyz / np.linalg.norm(quat_wxyz, axis=-1, keepdims=True)
-    r22 = 1 - 2 * (q[..., 1] ** 2 + q[..., 2] ** 2)
-    return np.arccos(np.clip(r22, -1.0, 1.0))
-
-
 def foot_cops(force_site: np.ndarray, torque_site: np.ndarray, site_pos: np.ndarray,
               site_quat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Per-foot COP (N,3) on the sole plane and normal force (N,) from a sole F/T sensor.
@@ -622,7 +615,7 @@ def _detect_fall(base_qpos: np.ndarray, floor_contacts: np.ndarray,
 
     ``base_qpos`` (n,7) root position and wxyz quaternion; the tilt bound is absolute.
     """
-    tilt = _tilt_rad(base_qpos[:, 3:7])
+    tilt = tilt_from_vertical_rad(base_qpos[:, 3:7])
     bad_tilt = tilt > FALL_TILT_RAD
     bad_height = base_qpos[:, 2] < FALL_MIN_BASE_HEIGHT_M
     on_floor = floor_contacts > 0.5 if floor_contacts.size else np.zeros((len(tilt), 0), bool)
@@ -775,8 +768,8 @@ def _standing_at_end(desc: RobotDescription, scene: SimScene, traj: RobotTraject
     sl = slice(-w, None)
     r = scene.root_qpos
     off_seat = bool(np.all(chair_force[sl] < SEAT_OFF_FORCE_N)) and not bool(np.any(chair_touch[sl] > 0.5))
-    plan_tilt = float(_tilt_rad(traj.base_quat_wxyz[-1:])[0])
-    upright = bool(np.all(np.abs(_tilt_rad(qpos[sl, r + 3:r + 7]) - plan_tilt) < STAND_TILT_TOL_RAD))
+    plan_tilt = float(tilt_from_vertical_rad(traj.base_quat_wxyz[-1:])[0])
+    upright = bool(np.all(np.abs(tilt_from_vertical_rad(qpos[sl, r + 3:r + 7]) - plan_tilt) < STAND_TILT_TOL_RAD))
     high = bool(abs(com[-1, 2] - traj.com_planned_m[-1, 2]) < STAND_COM_HEIGHT_TOL_M)
     speed = np.linalg.norm(com[-1, :2] - com[-w, :2]) / (w * dt)
     still = bool(speed < STAND_COM_SPEED_MPS)
