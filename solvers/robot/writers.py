@@ -11,6 +11,7 @@ from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
+from solvers.quat import xyzw_to_wxyz
 from solvers.robot.spec import Geom, Inertial, LinkSpec, MassModel, RobotSpec
 
 # Contact bits: the floor has contype 1, the chair contype 2. A robot geom's conaffinity says what
@@ -46,8 +47,7 @@ def _quat_attr(rpy) -> str:
         return ""
     from scipy.spatial.transform import Rotation
 
-    x, y, z, w = Rotation.from_euler("xyz", rpy).as_quat()
-    return f' quat="{_v((w, x, y, z))}"'
+    return f' quat="{_v(xyzw_to_wxyz(Rotation.from_euler("xyz", rpy).as_quat()))}"'
 
 
 # ---------------------------------------------------------------- meshes

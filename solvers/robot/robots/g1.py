@@ -29,6 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from solvers.errors import InputError
+from solvers.quat import xyzw_to_wxyz
 from solvers.robot.spec import Inertial, RobotSpec
 
 ROBOT_ID = "g1"
@@ -233,8 +234,7 @@ def _principal(inertia: np.ndarray) -> tuple[list[float], list[float]]:
     moments, axes = np.linalg.eigh(inertia)
     if np.linalg.det(axes) < 0:
         axes[:, 0] = -axes[:, 0]
-    x, y, z, w = Rotation.from_matrix(axes).as_quat()
-    return [float(v) for v in moments], [float(w), float(x), float(y), float(z)]
+    return [float(v) for v in moments], [float(v) for v in xyzw_to_wxyz(Rotation.from_matrix(axes).as_quat())]
 
 
 def mj_spec(mass_model: str = "true"):
@@ -255,8 +255,7 @@ def mj_spec(mass_model: str = "true"):
             raise InputError(f"the G1 MJCF has no body {name!r} of its URDF")
         if name != ROOT_LINK:
             body.pos = pos
-            x, y, z, w = Rotation.from_matrix(rot).as_quat()
-            body.quat = [w, x, y, z]
+            body.quat = list(xyzw_to_wxyz(Rotation.from_matrix(rot).as_quat()))
             joint = tree.link(name).joint
             for j in body.joints:
                 j.axis = list(joint.axis)  # type: ignore[union-attr]
