@@ -1,15 +1,23 @@
 """Studio latency, measured in Debian's Chromium (Playwright) against a real ``sts-studio serve``.
 
 Prints:
+- ``chromium_launch_s``: launching Chromium and opening a tab. It happens before the studio starts
+  and is not part of any other figure;
 - ``server_listening_s``: process start to the port answering HTTP;
-- ``page_open_to_robot_meshes_s``: page navigation to the websocket message carrying the robot's
-  meshes, and ``page_open_to_first_robot_frame_s``: to the first animation frame drawn after it;
+- ``page_open_to_websocket_s``: page navigation to viser's client opening its websocket (loading
+  and starting viser's own page bundle, WebGL, the default environment map);
+- ``page_open_to_robot_meshes_s``: page navigation to the last of the robot's link meshes arriving
+  (every link with a visual in the URDF, counted by name), and
+  ``page_open_to_first_robot_frame_s``: to the second animation frame after it;
+- ``server_ready_s``: process start to the server having loaded the clip, fitted the human,
+  aligned and built the IK (from its log, measured from ``Studio()``, plus the imports before it);
 - ``process_start_to_ready_page_s``: ``sts-studio serve`` started to the page showing "ready"
-  (clip loaded, human fitted, aligned, IK built) in a browser opened as soon as the port answered;
+  with every robot link mesh received and two animation frames drawn after both, in a browser
+  opened as soon as the port answered. This is the start-up figure the target applies to;
 - ``weight_to_pose_ms``: a weight slider step (one key press) leaving the page, to the first
   websocket message moving the robot's joints arriving back (median, p90, max over N steps);
-- ``process_start_to_robot_drawn_s``: ``sts-studio serve`` started to the first animation frame
-  after the robot's meshes arrived;
+- ``process_start_to_robot_drawn_s``: ``sts-studio serve`` started to the second animation frame
+  after the robot's meshes arrived (the page may not say "ready" yet);
 - ``idle_round_trip_ms``: a small HTTP request from the page to the same server while it is idle
   (median, p90, max), the baseline every other figure is measured against in the same run;
 - ``compare_view_s``: the Compare button clicked to the page showing all three outcomes (natural clip);
@@ -26,6 +34,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import shutil
 import socket
 import statistics
@@ -40,6 +49,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 CHROMIUM_ARGS = ["--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--no-sandbox"]
 ROBOT_NODE = b"/robot/base/"
+ROBOT_ROOT = "/robot/base/"
+MESH_TYPES = ("GlbMessage", "MeshMessage")
 WEIGHT_FRAME = 150  # natural clip: after seat-off (frame 100), mid-rise
 
 
@@ -74,6 +85,30 @@ def _decoded(payload) -> bytes:
         return data
 
 
+def _messages(payload) -> list[dict]:
+    import msgspec
+
+    try:
+        out = msgspec.msgpack.decode(_decoded(payload))
+    except msgspec.DecodeError:
+        return []
+    return out.get("messages", []) if isinstance(out, dict) else []
+
+
+def robot_mesh_names(payload) -> list[str]:
+    """Names of meshes under the planned robot's node in one server message."""
+    return [m["name"] for m in _messages(payload) if isinstance(m, dict) and m.get("type") in MESH_TYPES
+            and str(m.get("name", "")).startswith(ROBOT_ROOT)]
+
+
+def expected_robot_meshes() -> int:
+    """Links with a visual in the default robot's URDF: each is one mesh in the page."""
+    from solvers.robot.description import DEFAULT_ROBOT, load_robot
+    from studio.urdf_view import read_urdf
+
+    return len(read_urdf(load_robot(DEFAULT_ROBOT).urdf_path).meshes)
+
+
 def percentile(xs: list[float], q: float) -> float:
     s = sorted(xs)
     return s[min(len(s) - 1, int(round(q * (len(s) - 1))))]
@@ -86,39 +121,75 @@ def browser_figures(steps: int) -> dict:
     if chromium is None:
         raise SystemExit("chromium not found (apt-get install chromium)")
     out: dict = {}
+    n_meshes = expected_robot_meshes()
     with sync_playwright() as p:
         # The browser is up first, so the start-up figure is the studio's, not Chromium's launch.
+        t_launch = time.perf_counter()
         browser = p.chromium.launch(executable_path=chromium, args=CHROMIUM_ARGS)
         page = browser.new_page(viewport={"width": 1400, "height": 900})
+        out["chromium_launch_s"] = time.perf_counter() - t_launch
         port = free_port()
+        log_lines: list[str] = []
         t_process_start = time.perf_counter()
         proc = subprocess.Popen([sys.executable, "-m", "studio", "serve", "--port", str(port)], cwd=ROOT,
-                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                                stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
                                 env={**os.environ, "PYTHONUNBUFFERED": "1"})
+        reader = threading.Thread(target=lambda: log_lines.extend(proc.stderr), daemon=True)
+        reader.start()
         try:
             wait_http(port)
             out["server_listening_s"] = time.perf_counter() - t_process_start
-            out.update(_drive(page, port, steps, t_process_start))
+            out.update(_drive(page, port, steps, t_process_start, n_meshes))
         finally:
             proc.terminate()
             proc.wait(10)
         browser.close()
+        reader.join(5)
+    out.update(_server_log_figures(log_lines))
     return out
 
 
-def _drive(page, port: int, steps: int, t_process_start: float) -> dict:
+def _server_log_figures(lines: list[str]) -> dict:
+    """The server's own start-up phases, from its log (seconds after ``Studio()`` began)."""
+    out: dict = {}
+    for line in lines:
+        if m := re.search(r"studio up in ([0-9.]+) s", line):
+            out["server_studio_up_s"] = float(m.group(1))
+        if m := re.search(r"ready: .* ([0-9.]+) s after start", line):
+            out["server_ready_after_studio_s"] = float(m.group(1))
+        if m := re.search(r"process age ([0-9.]+) s", line):
+            out["server_ready_s"] = float(m.group(1))
+        if m := re.search(r"imports done ([0-9.]+) s after the process started", line):
+            out["server_imports_s"] = float(m.group(1))
+    return out
+
+
+TWO_FRAMES = "() => new Promise(r => requestAnimationFrame(() => requestAnimationFrame(r)))"
+
+
+def _drive(page, port: int, steps: int, t_process_start: float, n_meshes: int) -> dict:
     out: dict = {}
     if True:
         lock = threading.Lock()
         sent: list[float] = []
         robot_msgs: list[float] = []
+        meshes: dict[str, float] = {}
+        ws_open: list[float] = []
 
         def on_ws(ws) -> None:
+            ws_open.append(time.perf_counter())
             ws.on("framesent", lambda payload: _log(sent, payload, None))
-            ws.on("framereceived", lambda payload: _log(robot_msgs, payload, ROBOT_NODE))
+            ws.on("framereceived", on_received)
 
-        def _log(store: list[float], payload, needle: bytes | None) -> None:
+        def on_received(payload) -> None:
             t = time.perf_counter()
+            _log(robot_msgs, payload, ROBOT_NODE, t)
+            if len(meshes) < n_meshes:
+                for name in robot_mesh_names(payload):
+                    meshes.setdefault(name, t)
+
+        def _log(store: list[float], payload, needle: bytes | None, t: float | None = None) -> None:
+            t = time.perf_counter() if t is None else t
             if needle is None or needle in _decoded(payload):
                 with lock:
                     store.append(t)
@@ -126,18 +197,22 @@ def _drive(page, port: int, steps: int, t_process_start: float) -> dict:
         page.on("websocket", on_ws)
         t0 = time.perf_counter()
         page.goto(f"http://127.0.0.1:{port}")
-        while not robot_msgs:
+        while len(meshes) < n_meshes:
             page.wait_for_timeout(5)
             if time.perf_counter() - t0 > 30:
-                raise TimeoutError("no robot mesh message arrived")
-        out["page_open_to_robot_meshes_s"] = robot_msgs[0] - t0
+                raise TimeoutError(f"{len(meshes)} of the robot's {n_meshes} link meshes arrived")
+        out["page_open_to_websocket_s"] = ws_open[0] - t0
+        out["robot_meshes"] = f"{len(meshes)} / {n_meshes}"
+        out["page_open_to_robot_meshes_s"] = max(meshes.values()) - t0
         # Two animation frames after the meshes arrived: the renderer has drawn them.
-        page.evaluate("() => new Promise(r => requestAnimationFrame(() => requestAnimationFrame(r)))")
+        page.evaluate(TWO_FRAMES)
         out["page_open_to_first_robot_frame_s"] = time.perf_counter() - t0
         out["process_start_to_robot_drawn_s"] = time.perf_counter() - t_process_start
 
         page.locator("p", has_text="ready").first.wait_for(timeout=30_000)
         out["page_open_to_ready_status_s"] = time.perf_counter() - t0
+        # Ready and drawn: two frames after both the status and every robot mesh are in the page.
+        page.evaluate(TWO_FRAMES)
         out["process_start_to_ready_page_s"] = time.perf_counter() - t_process_start
         page.wait_for_timeout(300)
         rtt = page.evaluate("""async (n) => {
@@ -231,7 +306,8 @@ def main() -> int:
     idle = figures["idle_round_trip_ms"]["median"]
     figures["weight_to_pose_minus_idle_ms"] = figures["weight_to_pose_ms"]["median"] - idle
     figures["robot_drawn_minus_idle_s"] = figures["process_start_to_robot_drawn_s"] - idle / 1000.0
-    figures["meets_startup_target"] = figures["process_start_to_robot_drawn_s"] <= 3.0
+    figures["ready_page_minus_idle_s"] = figures["process_start_to_ready_page_s"] - idle / 1000.0
+    figures["meets_startup_target"] = figures["process_start_to_ready_page_s"] <= 3.0
     figures["meets_compare_target"] = figures["compare_view_s"] <= 10.0
 
     if args.json:

@@ -85,6 +85,9 @@ class Studio:
     def __init__(self, host: str = "127.0.0.1", port: int = 8080, session_path: Path | None = None,
                  clip_path: Path | None = None, robot_id: str = DEFAULT_ROBOT) -> None:
         t0 = self._t0 = time.monotonic()
+        age = process_age_s()
+        if age is not None:
+            log.info("studio: imports done %.2f s after the process started", age)
         check_port_free(host, port)
         self.server = viser.ViserServer(host=host, port=port, label="Sit-to-stand studio", verbose=False)
         if self.server.get_port() != port:
@@ -370,8 +373,9 @@ class Studio:
                 for note in self.state.clip_notes:
                     self.notify(None, f"Note on {name}", note, "warn")
                 if not self.ready.is_set():
-                    log.info("ready: %s loaded, aligned and IK built %.2f s after start", name,
-                             time.monotonic() - self._t0)
+                    log.info("ready: %s loaded, aligned and IK built %.2f s after start "
+                             "(process age %.2f s)", name, time.monotonic() - self._t0,
+                             process_age_s() or float("nan"))
                 self.ready.set()
             elif not self.ready.is_set() and self.state.clip is None:
                 self.set_status(f"no clip loaded ({error}); pick one in the Clip tab")
@@ -448,6 +452,20 @@ class Studio:
         self.server.stop()
         self.jobs.wait(10)
         self.state.close()
+
+
+def process_age_s() -> float | None:
+    """Seconds since this process started (Linux; None elsewhere), for the start-up breakdown."""
+    import os
+
+    try:
+        with open("/proc/self/stat") as f:
+            start_ticks = int(f.read().rsplit(")", 1)[1].split()[19])
+        with open("/proc/uptime") as f:
+            uptime_s = float(f.read().split()[0])
+    except (OSError, ValueError, IndexError):
+        return None
+    return uptime_s - start_ticks / os.sysconf("SC_CLK_TCK")
 
 
 def check_port_free(host: str, port: int) -> None:
