@@ -22,7 +22,10 @@ Prints:
   (median, p90, max), the baseline every other figure is measured against in the same run;
 - ``compare_view_s``: the Compare button clicked to the page showing all three outcomes (natural clip);
 - ``server_weight_to_pose_ms``: the same path inside the server only (set_weight + redraw), no
-  network, for the breakdown.
+  network, for the breakdown;
+- with ``--floor``, ``bare_viser_ready_page_s`` and ``bare_viser_robot_ready_page_s``: the same
+  start-up figure for a bare viser server showing one "ready" line, without and with the robot's
+  meshes. They are what viser's page costs on this machine before the studio adds anything.
 
 Targets (issues 8 and 15): weight change to updated robot pose <= 50 ms median; the page ready with
 the robot drawn <= 3 s after the process starts; the compare view <= 10 s after one click.
@@ -146,6 +149,55 @@ def browser_figures(steps: int) -> dict:
         browser.close()
         reader.join(5)
     out.update(_server_log_figures(log_lines))
+    return out
+
+
+BARE_SERVER = """
+import sys, time
+import viser
+server = viser.ViserServer(port=int(sys.argv[1]), verbose=False)
+if sys.argv[2] == "robot":
+    from solvers.robot.description import DEFAULT_ROBOT, load_robot
+    from studio.urdf_view import UrdfView
+    server.scene.add_frame("/robot/base", show_axes=False)
+    UrdfView(server, load_robot(DEFAULT_ROBOT).urdf_path, root_node_name="/robot/base")
+server.gui.add_markdown("**Status:** ready")
+time.sleep(120)
+"""
+
+
+def floor_figures() -> dict:
+    """The start-up figure for a bare viser page, with and without the robot (same browser set-up)."""
+    from playwright.sync_api import sync_playwright
+
+    out: dict = {}
+    n_meshes = expected_robot_meshes()
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=shutil.which("chromium"), args=CHROMIUM_ARGS)
+        for variant, key in (("plain", "bare_viser_ready_page_s"), ("robot", "bare_viser_robot_ready_page_s")):
+            page = browser.new_page(viewport={"width": 1400, "height": 900})
+            meshes: set[str] = set()
+            page.on("websocket", lambda ws: ws.on("framereceived",
+                                                  lambda payload: meshes.update(robot_mesh_names(payload))))
+            port = free_port()
+            t_start = time.perf_counter()
+            proc = subprocess.Popen([sys.executable, "-c", BARE_SERVER, str(port), variant], cwd=ROOT,
+                                    stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+            try:
+                wait_http(port)
+                page.goto(f"http://127.0.0.1:{port}")
+                page.locator("p", has_text="ready").first.wait_for(timeout=30_000)
+                while variant == "robot" and len(meshes) < n_meshes:
+                    page.wait_for_timeout(5)
+                    if time.perf_counter() - t_start > 30:
+                        raise TimeoutError("the bare server's robot meshes did not arrive")
+                page.evaluate(TWO_FRAMES)
+                out[key] = time.perf_counter() - t_start
+            finally:
+                proc.terminate()
+                proc.wait(10)
+                page.close()
+        browser.close()
     return out
 
 
@@ -297,9 +349,13 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--steps", type=int, default=30)
     ap.add_argument("--json", action="store_true")
+    ap.add_argument("--floor", action="store_true",
+                    help="also time a bare viser page (with and without the robot) on this machine")
     args = ap.parse_args()
 
     figures = browser_figures(args.steps)
+    if args.floor:
+        figures.update(floor_figures())
     figures.update(server_figures(args.steps))
     figures["target_weight_to_pose_ms"] = 50.0
     figures["meets_target"] = figures["weight_to_pose_ms"]["median"] <= 50.0
