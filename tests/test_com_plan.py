@@ -61,6 +61,22 @@ def test_pinned_seated_frames_hold_exactly():
     np.testing.assert_allclose(plan.com_target_m[:100], seated, atol=1e-8)
 
 
+def test_the_com_never_sinks_after_seat_off_even_when_the_seated_pass_was_sinking():
+    """The seat pass can end leaning forward with the COM still going down; continued smoothly,
+    that sink ran 5 cm past seat-off and sat the robot back on the seat edge (vaila on a 0.58 m
+    chair fell that way while the plan said feasible)."""
+    human = human_rise(3.0, seat_off_s=1.0)
+    first = plan_com(human, RATE_HZ, 0, 100, ROBOT)
+    seated = first.com_target_m[:100].copy()
+    # The last 0.3 s on the seat: the COM goes 3 cm down, faster and faster.
+    seated[70:, 2] -= 0.03 * np.linspace(0.0, 1.0, 30) ** 2
+    plan = plan_com(human, RATE_HZ, 0, 100, ROBOT, seated_com_m=seated)
+    z = plan.com_target_m[:, 2]
+    np.testing.assert_allclose(plan.com_target_m[:100], seated, atol=1e-8)
+    assert np.diff(z[99:]).min() >= -1e-7
+    assert plan.feasible and z[-1] > z[99] + 0.1  # and it still stands up
+
+
 def test_the_smallest_feasible_slow_down_is_chosen():
     """A seated phase that ends fast toward the toes (the seat-aware pass reached it) cannot be
     stopped inside the soles at full speed; slower it can, and the first such scale is returned."""
@@ -140,6 +156,22 @@ def test_a_crop_that_starts_at_seat_off_gets_a_seated_lead_in(real_data):
     bare = retarget_clip(real_data / "vaila_sts_rise.c3d", lead_in=False)
     assert not bare.result.feasible
     assert bare.result.verdict().startswith("infeasible: ")
+
+
+@pytest.mark.slow
+def test_a_child_on_a_chair_scaled_far_above_the_robots_own_stands_up(real_data):
+    """vaila's seat scaled by the leg-length ratio is 0.58 m, half again the robot's own chair;
+    no band around the robot's chair is needed for the plan to be true there."""
+    from solvers.pipeline import retarget_clip, simulate
+    from solvers.robot.description import load_robot
+    from solvers.settings import SimSettings
+
+    out = retarget_clip(real_data / "vaila_sts_rise.c3d")
+    assert out.result.chair_height_m == pytest.approx(out.result.human_chair_height_m, abs=1e-3)
+    assert out.result.chair_height_m > 1.4 * load_robot("cb").sitting_posture().seat_height_m
+    assert out.result.feasible, out.result.verdict()
+    sim = simulate(load_robot("cb"), out.result, SimSettings())
+    assert sim.stood_up and not sim.fell, sim.summary()
 
 
 def test_markers_only_runs_no_com_pass(real_data):

@@ -191,10 +191,15 @@ def _rest_rows(n: int, pinned: set[int]) -> list[tuple[int, int]]:
 
 
 def height_path(z_ref: np.ndarray, dt: float, z_max: float, settings: ComPlanSettings,
-                fixed: dict[int, float] | None = None) -> np.ndarray:
-    """Jerk-regularised fit of the COM height, at rest at both ends, below ``z_max``.
+                fixed: dict[int, float] | None = None, seat_off: int | None = None) -> np.ndarray:
+    """Jerk-regularised fit of the COM height, at rest at both ends, below ``z_max``, and never
+    going down from ``seat_off`` on.
 
-    ``fixed`` pins frames to given heights (for the seated phase the IK could reach).
+    ``fixed`` pins frames to given heights (for the seated phase the IK could reach). Off the seat
+    nothing holds the buttock up: a COM that sinks sits the robot back down on the seat edge, and
+    the jolt of that second contact tips it forward. The seated pass often ends leaning forward
+    with the COM still sinking, and a jerk-smooth continuation of that would carry the sink past
+    seat-off, so the rise is held to a height that only grows.
     """
     n = len(z_ref)
     z_ref = np.minimum(z_ref, z_max)
@@ -218,7 +223,42 @@ def height_path(z_ref: np.ndarray, dt: float, z_max: float, settings: ComPlanSet
         z[pinned] = [fixed[i] for i in pinned]
         rhs = grad[free] - hess[np.ix_(free, pinned)] @ z[pinned]
         z[free] = np.linalg.solve(hess[np.ix_(free, free)], rhs)
+    if seat_off is not None and 0 < seat_off < n and \
+            np.any(np.diff(z[seat_off - 1:]) < -HEIGHT_DESCENT_TOLERANCE_M):
+        z = _rising_height_qp(z_ref, hess, fixed or {}, seat_off)
     return np.minimum(z, z_max)
+
+
+# A sink smaller than this after seat-off is rounding, not a motion.
+HEIGHT_DESCENT_TOLERANCE_M = 1e-6
+
+
+def _rising_height_qp(z_ref: np.ndarray, hess: np.ndarray, fixed: dict[int, float],
+                      seat_off: int) -> np.ndarray:
+    """The height fit of :func:`height_path` with ``z[k+1] >= z[k]`` from the last seated frame on."""
+    import placo
+
+    n = len(z_ref)
+    problem = placo.Problem()
+    z = problem.add_variable(n)
+    # 0.5 z'Hz - z_ref'z as a least-squares cost: H = L L' (H is positive definite).
+    chol = np.linalg.cholesky(hess)
+    cost = placo.Expression()
+    cost.A = chol.T
+    cost.b = np.zeros(n)
+    problem.add_constraint(cost == np.linalg.solve(chol, z_ref)).configure("soft", 1.0)
+    rise = placo.Expression()
+    rise.A = _difference(n, 1)[seat_off - 1:]
+    rise.b = np.zeros(n - seat_off)
+    problem.add_constraint(rise >= np.zeros(n - seat_off))
+    if fixed:
+        idx = np.array(sorted(fixed))
+        pinned = placo.Expression()
+        pinned.A = np.eye(n)[idx]
+        pinned.b = np.zeros(idx.size)
+        problem.add_constraint(pinned == np.array([fixed[i] for i in idx]))
+    problem.solve()
+    return np.asarray(z.value, float).copy()
 
 
 @dataclass(frozen=True)
@@ -422,7 +462,7 @@ def _plan_at(ref: np.ndarray, dt: float, so: int, box: SoleBox, centre: np.ndarr
              ) -> np.ndarray | None:
     n = len(ref)
     fixed_z = None if fixed_xyz is None else {i: float(fixed_xyz[i, 2]) for i in range(len(fixed_xyz))}
-    z = height_path(ref[:, 2], dt, z_max, settings, fixed_z)
+    z = height_path(ref[:, 2], dt, z_max, settings, fixed_z, seat_off=so)
     out = np.zeros((n, 3))
     out[:, 2] = z
     bounds = ((box.x_min, box.x_max, centre[0]), (box.y_min, box.y_max, centre[1]))
