@@ -25,8 +25,6 @@ from functools import cached_property
 from pathlib import Path
 from typing import TYPE_CHECKING, Callable
 
-import numpy as np
-
 from solvers.errors import InputError
 from solvers.robot.description import DEFAULT_ROBOT, RobotDescription, load_robot
 from solvers.settings import AlignmentSettings, IKSettings, SimSettings
@@ -47,10 +45,6 @@ EARLY_SEAT_OFF_S = 0.05
 # Past this the robot sits on the human's chair, scaled, instead of its own. Closer than this the
 # settle on a re-posed chair moves the seat about as much as it would gain.
 CHAIR_MISMATCH_TOLERANCE_M = 0.01
-# The human's chair, scaled, is used within this fraction of the robot's own seat height. Beyond
-# it the re-posed legs leave the range a seat is sat on (thighs far from level: a perch or a
-# squat), which no demonstration asks for; a child on an adult chair scales to a bar stool.
-CHAIR_RANGE_FRACTION = 0.2
 
 # The paper's ablation: what each arm changes against the identified-COM plan.
 ARMS: dict[str, dict[str, str]] = {
@@ -141,12 +135,12 @@ def place_robot(rise: Rise, desc: RobotDescription, settings: AlignmentSettings,
     """Seat ``desc`` on the plan's chair and align the human to it.
 
     The chair is ``settings.chair_height_m`` if given, else the human's seat scaled to the robot
-    (the scale comes from an alignment on the robot's own chair), kept within
-    ``CHAIR_RANGE_FRACTION`` of the robot's own seat. ``alignment`` (e.g. a saved one) is used as
-    it is; it was made on the chair these settings choose.
+    (the scale comes from an alignment on the robot's own chair); where the robot's legs cannot
+    reach that seat with the feet flat, the reachable seat nearest to it. ``alignment`` (e.g. a
+    saved one) is used as it is; it was made on the chair these settings choose.
     """
     from solvers.retarget.alignment import align, chair_height_for_robot
-    from solvers.robot.chair_fit import seated_on
+    from solvers.robot.chair_fit import nearest_reachable_seat, seated_on
 
     height = settings.chair_height_m
     on_own_chair: Alignment | None = None
@@ -154,11 +148,11 @@ def place_robot(rise: Rise, desc: RobotDescription, settings: AlignmentSettings,
         on_own_chair = align(rise.clip, rise.human, desc, settings)
         scaled = chair_height_for_robot(rise.clip, rise.human, desc, on_own_chair)
         own = desc.sitting_posture().seat_height_m
-        height = float(np.clip(scaled, own * (1 - CHAIR_RANGE_FRACTION), own * (1 + CHAIR_RANGE_FRACTION)))
-        if height != scaled:
-            log.warning("the human's chair scaled to the robot is %.3f m; the robot sits on %.3f m, "
-                        "the nearest seat within %d %% of its own %.3f m chair", scaled, height,
-                        round(100 * CHAIR_RANGE_FRACTION), own)
+        height = nearest_reachable_seat(desc, scaled)
+        if abs(height - scaled) > 1e-9:
+            log.warning("the human's chair scaled to the robot is %.3f m, which the robot's legs "
+                        "cannot reach with the feet flat; the robot sits on %.3f m (its own chair "
+                        "is %.3f m)", scaled, height, own)
         extra = {**desc.extra, "human_chair_height_m": scaled}
         if abs(height - own) < CHAIR_MISMATCH_TOLERANCE_M:
             seated = dataclasses.replace(desc, extra=extra)

@@ -26,7 +26,7 @@ import numpy as np
 
 from solvers.errors import InputError
 from solvers.paths import ASSETS_DIR, CLIPS_DIR, SESSIONS_DIR, USER_DIR
-from solvers.pipeline import ARMS, Pipeline, Placement, Recording, Rise
+from solvers.pipeline import ARMS, CHAIR_MISMATCH_TOLERANCE_M, Pipeline, Placement, Recording, Rise
 from solvers.robot.description import RobotDescription, load_robot
 from solvers.settings import AlignmentSettings, IKSettings, SimSettings
 from studio.frame_view import FrameView, ViewSources, frame_view
@@ -421,12 +421,18 @@ class StudioState:
             self.clip_notes = self.clip_notes + [n for n in extra if n not in self.clip_notes]
 
     def _alignment_notes(self) -> list[str]:
+        notes = []
         scale = None if self.alignment is None else self.alignment.scale
         if isinstance(scale, (int, float)) and not PLAUSIBLE_SCALE[0] <= scale <= PLAUSIBLE_SCALE[1]:
-            return [f"the robot-to-human scale is {scale:.2f}, outside the usual "
-                    f"{PLAUSIBLE_SCALE[0]:.2f}-{PLAUSIBLE_SCALE[1]:.2f}: check the leg markers, or set the "
-                    "scale by hand in the Align tab"]
-        return []
+            notes.append(f"the robot-to-human scale is {scale:.2f}, outside the usual "
+                         f"{PLAUSIBLE_SCALE[0]:.2f}-{PLAUSIBLE_SCALE[1]:.2f}: check the leg markers, or set "
+                         "the scale by hand in the Align tab")
+        seat, own = self.posture.seat_height_m, self.desc.sitting_posture().seat_height_m
+        if self._placement is not None and abs(seat - own) >= CHAIR_MISMATCH_TOLERANCE_M:
+            whose = "the human's chair scaled to it" if self.alignment_settings.chair_height_m is None \
+                else "as set in the Align tab"
+            notes.append(f"the robot sits on a {seat:.3f} m seat, {whose} (its own chair is {own:.3f} m)")
+        return notes
 
     def human_note(self) -> str:
         """Whether the human model's segment scaling can be trusted, in words."""
@@ -515,6 +521,12 @@ class StudioState:
 
     def set_heading(self, heading_rad: float) -> None:
         self._change_alignment(heading_rad=float(heading_rad))
+
+    def set_chair_height(self, seat_height_m: float | None) -> None:
+        """The seat the robot sits on (m); None: the human's, scaled to the robot."""
+        if seat_height_m is not None and not (np.isfinite(seat_height_m) and 0.15 <= seat_height_m <= 1.2):
+            raise InputError(f"the seat height must be between 0.15 and 1.2 m, got {seat_height_m!r}")
+        self._change_alignment(chair_height_m=None if seat_height_m is None else float(seat_height_m))
 
     def set_marker_link(self, label: str, link: str) -> None:
         if link not in self.robot_links():

@@ -227,7 +227,7 @@ def test_traces_have_consistent_shapes(desc, squat_rise_result):
     assert k == pytest.approx(r.duration_s * RATE_HZ, abs=1)
     assert r.replay_joints_rad.shape == (k, len(r.joint_names))
     assert r.replay_base_quat_wxyz.shape == (k, 4)
-    assert set(r.summary()) == {"stood_up", "fell", "fall_reason", "seat_off_s", "com_track_rms_m",
+    assert set(r.summary()) == {"stood_up", "fell", "fall_reason", "fall_s", "seat_off_s", "com_track_rms_m",
                                 "cop_com_rms_m", "min_margin_m", "cop_inside_1cm_fraction",
                                 "realtime_factor", "duration_s", "not_standing_reason"}
     # The FK estimate with the true geometry is close to MuJoCo's COM up to the mass model error.

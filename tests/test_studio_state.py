@@ -580,7 +580,8 @@ def test_a_crop_that_starts_at_seat_off_says_so_with_its_scale_and_chair(real_da
     notes = " | ".join(state.clip_notes)
     assert "seat-off detected at 0.00 s" in notes
     assert "scale is 1.91" in notes  # a child's recording: implausible for this robot
-    assert "chair scaled to the robot" in notes  # the chair-height clamp, logged by the retarget
+    # The scaled seat (0.58 m) is higher than the robot's own chair: the page says which it sits on.
+    assert "the robot sits on a 0.58" in notes and "the human's chair scaled to it" in notes
     assert "not trusted" in state.human_note()
 
 
@@ -664,3 +665,19 @@ def test_the_studio_opens_on_the_robot_the_command_line_names():
         assert studio.robot_panel.robot.value == "g1"
     finally:
         studio.stop()
+
+
+def test_the_chair_height_can_be_set_and_given_back_to_the_human():
+    state = StudioState()
+    state.load_clip(DEFAULT_CLIP)
+    human_seat = state.posture.seat_height_m
+    clip, human = state.clip, state.human
+    state.set_chair_height(0.45)
+    assert state.posture.seat_height_m == pytest.approx(0.45, abs=2e-3)
+    assert state.retargeter is not None and state.alignment_settings.chair_height_m == 0.45
+    assert state.clip is clip and state.human is human  # upstream of the chair: kept
+    with pytest.raises(InputError, match="between 0.15 and 1.2 m"):
+        state.set_chair_height(2.0)
+    state.set_chair_height(None)
+    assert state.posture.seat_height_m == pytest.approx(human_seat)
+    state.close()

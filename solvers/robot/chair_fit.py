@@ -106,6 +106,33 @@ def _with_central_jacobian(residual, x: np.ndarray) -> tuple[np.ndarray, np.ndar
     return r, jac
 
 
+def can_sit_on(desc: RobotDescription, seat_height_m: float) -> bool:
+    """Whether the legs reach a seat ``seat_height_m`` high with the feet flat, within joint limits."""
+    try:
+        reposed_sitting_q(desc, seat_height_m)
+    except InputError:
+        return False
+    return True
+
+
+# How close the search below gets to the seat the legs can just reach (m).
+REACHABLE_SEAT_TOLERANCE_M = 1e-3
+
+
+def nearest_reachable_seat(desc: RobotDescription, seat_height_m: float) -> float:
+    """``seat_height_m`` if the robot can sit there, else the reachable seat height nearest to it
+    on the way to the robot's own chair (found by bisection: reach shrinks monotonically as the
+    seat moves away from the height the legs were built around)."""
+    own = desc.sitting_posture().seat_height_m
+    if can_sit_on(desc, seat_height_m):
+        return float(seat_height_m)
+    near, far = own, float(seat_height_m)  # near is reachable, far is not
+    while abs(far - near) > REACHABLE_SEAT_TOLERANCE_M:
+        mid = 0.5 * (near + far)
+        near, far = (mid, far) if can_sit_on(desc, mid) else (near, mid)
+    return near
+
+
 @functools.lru_cache(maxsize=16)
 def _posture_cached(robot_id: str, directory: str, seat_mm: int) -> SittingPosture:
     from solvers.robot.description import load_robot
@@ -149,4 +176,5 @@ def seated_on(desc: RobotDescription, seat_height_m: float | None) -> RobotDescr
     return desc if posture is desc.sitting_posture() else desc.with_sitting(posture)
 
 
-__all__ = ["leg_pitch_joints", "reposed_sitting_q", "settled_posture", "posture_for_seat", "seated_on"]
+__all__ = ["leg_pitch_joints", "reposed_sitting_q", "settled_posture", "posture_for_seat", "seated_on",
+           "can_sit_on", "nearest_reachable_seat"]

@@ -31,28 +31,25 @@ def _tilt_and_lean(quat_wxyz: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return tilt_from_vertical_rad(quat_wxyz), quat_wxyz_to_matrix(quat_wxyz)[..., 0, 2]
 
 
-def fall_time_and_direction(traces: Mapping[str, Any], duration_s: float | None
-                            ) -> tuple[float | None, str | None]:
-    """When the replayed base first went out of bounds, and whether it went forwards or backwards."""
+def fall_time_and_direction(traces: Mapping[str, Any], duration_s: float | None,
+                            fall_s: float | None = None) -> tuple[float | None, str | None]:
+    """When the robot fell (``fall_s`` as the simulation detected it, else the first replayed tilt
+    out of bounds), and whether it went forwards or backwards."""
     # Imported here: solvers.sim.playback loads MuJoCo, which the studio's start-up does not need.
-    from solvers.sim.playback import AFTER_FALL_S, FALL_MIN_BASE_HEIGHT_M, FALL_TILT_RAD
+    from solvers.sim.playback import AFTER_FALL_S, FALL_TILT_RAD
 
     t = traces.get("replay_time_s")
     quat = traces.get("replay_base_quat_wxyz")
-    pos = traces.get("replay_base_pos_m")
+    # Without a detected time (older sessions), a body touched the floor or the base dropped
+    # first, and the simulation ran on AFTER_FALL_S past that instant.
+    fallback = None if duration_s is None else max(0.0, float(duration_s) - AFTER_FALL_S)
     if t is None or quat is None or len(t) == 0:
-        fall_s = None if duration_s is None else max(0.0, float(duration_s) - AFTER_FALL_S)
-        return fall_s, None
+        return (fall_s if fall_s is not None else fallback), None
     t, quat = np.asarray(t, float), np.asarray(quat, float)
     tilt, lean = _tilt_and_lean(quat)
-    bad = tilt > FALL_TILT_RAD
-    if pos is not None and len(pos) == len(t):
-        bad |= np.asarray(pos, float)[:, 2] < FALL_MIN_BASE_HEIGHT_M
-    if bad.any():
-        fall_s = float(t[int(np.argmax(bad))])
-    else:
-        # A body touched the floor first: the simulation ran on AFTER_FALL_S past that instant.
-        fall_s = None if duration_s is None else max(0.0, float(duration_s) - AFTER_FALL_S)
+    if fall_s is None:
+        bad = tilt > FALL_TILT_RAD
+        fall_s = float(t[int(np.argmax(bad))]) if bad.any() else fallback
     # The last replayed pose shows where the fall went; the base's z axis leans that way.
     direction = "forwards" if lean[-1] > 0 else "backwards"
     return fall_s, direction
@@ -73,7 +70,7 @@ def sim_outcome(summary: Mapping[str, Any] | None, traces: Mapping[str, Any] | N
         details += cop_lines(s)
         return SimOutcome("stood", "Stood up", details)
     if s.get("fell"):
-        fall_s, direction = fall_time_and_direction(tr, s.get("duration_s"))
+        fall_s, direction = fall_time_and_direction(tr, s.get("duration_s"), s.get("fall_s"))
         why = str(s.get("fall_reason") or "lost balance")
         head = "Fell" + (f" {direction}" if direction else "")
         head += f" at {fall_s:.2f} s" if fall_s is not None else ""

@@ -31,7 +31,7 @@ from solvers.geometry import signed_distance_inside
 from solvers.constants import GRAVITY_M_S2
 from solvers.errors import InputError
 from solvers.robot.joint_map import JointMap
-from solvers.sim.scene import Chair, add_chair, load_robot_spec
+from solvers.sim.scene import Chair, add_chair
 from solvers.robot.writers import FLOOR_BIT
 from solvers.robot.description import RobotDescription, SittingPosture
 from solvers.settings import IKSettings, SimSettings
@@ -54,7 +54,6 @@ FOOT_LOADED_FRACTION = 0.05  # a foot carries at least this share of body weight
 # the pelvis forward by up to about 0.85 rad, so the bound sits well above that. It is absolute, not
 # relative to the plan: a plan's pelvis orientation may jump at the seat release.
 FALL_TILT_RAD = 1.2
-FALL_MIN_BASE_HEIGHT_M = 0.30  # below the seat: off the chair and down
 # Standing: pelvis tilt within this of the plan's final pelvis tilt. Relative, because a plan may
 # end with the pelvis pitched (a person standing with a forward lean).
 STAND_TILT_TOL_RAD = 0.3
@@ -127,6 +126,7 @@ class SimResult:
             "stood_up": bool(self.stood_up),
             "fell": bool(self.fell),
             "fall_reason": self.fall_reason,
+            "fall_s": _opt(self.fall_s),
             "seat_off_s": _opt(self.seat_off_s),
             "com_track_rms_m": float(self.com_track_rms_m),
             "cop_com_rms_m": _opt(self.cop_com_rms_m),
@@ -357,6 +357,16 @@ class _Targets:
     clip_s: float  # trajectory duration on the sim clock (time_scale applied)
 
 
+def chair_for(desc: RobotDescription, trajectory: RobotTrajectory, settings: SimSettings) -> Chair:
+    """The chair the plan was made on (which may be the human's, scaled to the robot), fixed or
+    free as the settings say; the robot's own where the trajectory does not record one."""
+    chair = chair_from_posture(desc.sitting_posture(), fixed=settings.chair_fixed)
+    if trajectory.chair_seat_height_m is not None and trajectory.chair_front_x_m is not None:
+        chair = replace(chair, seat_height_m=trajectory.chair_seat_height_m,
+                        front_x_m=trajectory.chair_front_x_m)
+    return chair
+
+
 def _joint_tables(model: mujoco.MjModel, names: list[str]) -> tuple[np.ndarray, np.ndarray]:
     qidx, aidx = [], []
     for n in names:
@@ -544,11 +554,7 @@ def simulate(desc: RobotDescription, trajectory: RobotTrajectory, settings: SimS
         raise InputError(f"time_scale must be positive, got {settings.time_scale}")
     _validate_feedback_settings(settings)
     if chair is None:
-        chair = chair_from_posture(desc.sitting_posture(), fixed=settings.chair_fixed)
-        if trajectory.chair_seat_height_m is not None and trajectory.chair_front_x_m is not None:
-            # The chair the plan was made on, which may be the human's, scaled to the robot.
-            chair = replace(chair, seat_height_m=trajectory.chair_seat_height_m,
-                            front_x_m=trajectory.chair_front_x_m)
+        chair = chair_for(desc, trajectory, settings)
     scene = build_sim_scene(desc, chair)
     model = scene.model
     apply_gains(model, settings)
@@ -596,7 +602,8 @@ def simulate(desc: RobotDescription, trajectory: RobotTrajectory, settings: SimS
             _step_feedback(model, data, feedback, done, k1, states, sens, state_spec)
         if fall_idx is None:
             fall_idx, fall_reason = _detect_fall(states[done:k1, qpos_off + r:qpos_off + r + 7],
-                                                 sens[done:k1][:, floor_cols], scene.floor_contact_bodies)
+                                                 sens[done:k1][:, floor_cols], scene.floor_contact_bodies,
+                                                 chair.seat_height_m)
             if fall_idx is not None:
                 fall_idx += done
                 stop_at = min(n, fall_idx + int(round(AFTER_FALL_S / dt)))
@@ -609,15 +616,17 @@ def simulate(desc: RobotDescription, trajectory: RobotTrajectory, settings: SimS
                     fall_idx, fall_reason, cancelled, wall)
 
 
-def _detect_fall(base_qpos: np.ndarray, floor_contacts: np.ndarray,
-                 bodies: tuple[str, ...]) -> tuple[int | None, str]:
+def _detect_fall(base_qpos: np.ndarray, floor_contacts: np.ndarray, bodies: tuple[str, ...],
+                 seat_height_m: float) -> tuple[int | None, str]:
     """First sample (within a chunk) where the base is out of bounds or a non-foot body is on the floor.
 
-    ``base_qpos`` (n,7) root position and wxyz quaternion; the tilt bound is absolute.
+    ``base_qpos`` (n,7) root position and wxyz quaternion; the tilt bound is absolute. A base below
+    the top of the seat has left the chair and gone down (seated, it rides above the seat by the
+    buttock's depth, whatever the chair's height).
     """
     tilt = tilt_from_vertical_rad(base_qpos[:, 3:7])
     bad_tilt = tilt > FALL_TILT_RAD
-    bad_height = base_qpos[:, 2] < FALL_MIN_BASE_HEIGHT_M
+    bad_height = base_qpos[:, 2] < seat_height_m
     on_floor = floor_contacts > 0.5 if floor_contacts.size else np.zeros((len(tilt), 0), bool)
     bad = bad_tilt | bad_height | on_floor.any(axis=1)
     if not bad.any():

@@ -1,5 +1,5 @@
-"""Alignment: the sitting frame, scale, heading, the layout of human and robot, and which robot
-link each marker rides on. Every change rebuilds the alignment and the solver, nothing upstream."""
+"""Alignment: the sitting frame, scale, heading, the chair the robot sits on, the layout of human
+and robot, and which robot link each marker rides on. Every change rebuilds the alignment and the solver, nothing upstream."""
 from __future__ import annotations
 
 import math
@@ -26,6 +26,10 @@ class AlignmentPanel:
         self.auto_scale = gui.add_checkbox("Auto scale", True, hint="robot-to-human leg length ratio")
         self.scale = gui.add_number("Scale", 1.0, min=0.2, max=5.0, step=0.01, disabled=True)
         self.heading = gui.add_slider("Heading (deg)", min=-180.0, max=180.0, step=1.0, initial_value=0.0)
+        self.human_chair = gui.add_checkbox("Human's chair", True,
+                                            hint="on: the robot sits on the human's seat, scaled to it; "
+                                            "off: on the seat height below")
+        self.chair_height = gui.add_number("Seat height (m)", 0.4, min=0.15, max=1.2, step=0.005, disabled=True)
         self.overlay = gui.add_checkbox("Overlay robot on human", False,
                                         hint="off: side by side (the default); on: for checking the alignment")
         self.gap = gui.add_slider("Side-by-side gap (m)", min=0.3, max=2.0, step=0.05, initial_value=app.scene.gap_m)
@@ -39,6 +43,8 @@ class AlignmentPanel:
         self.confirm_frame.on_click(lambda e: self._confirm(e.client))
         self.auto_scale.on_update(lambda e: self._on_scale(e.client))
         self.scale.on_update(lambda e: self._on_scale(e.client))
+        self.human_chair.on_update(lambda e: self._on_chair(e.client))
+        self.chair_height.on_update(lambda e: self._on_chair(e.client))
         self._heading_debounce = Debouncer()
         self.heading.on_update(lambda e: self._syncing or self._heading_debounce.call(
             lambda: self._apply(e.client, "Set heading",
@@ -64,6 +70,13 @@ class AlignmentPanel:
         self.scale.disabled = bool(self.auto_scale.value)
         value = None if self.auto_scale.value else float(self.scale.value)
         self._apply(client, "Set scale", lambda: self.app.state.set_scale(value))
+
+    def _on_chair(self, client: viser.ClientHandle | None) -> None:
+        if self._syncing:
+            return
+        self.chair_height.disabled = bool(self.human_chair.value)
+        value = None if self.human_chair.value else float(self.chair_height.value)
+        self._apply(client, "Set chair", lambda: self.app.state.set_chair_height(value))
 
     def _apply(self, client: viser.ClientHandle | None, action: str, change) -> None:
         def run() -> None:
@@ -110,6 +123,9 @@ class AlignmentPanel:
                     self.scale.value = round(scale, 3)
             self.auto_scale.value = s.scale is None
             self.scale.disabled = s.scale is None
+            self.human_chair.value = s.chair_height_m is None
+            self.chair_height.disabled = s.chair_height_m is None
+            self.chair_height.value = round(float(state.posture.seat_height_m), 3)
             self.heading.value = round(math.degrees(s.heading_rad))
             self._build_link_table()
             links = state.marker_links()
