@@ -41,3 +41,15 @@ def test_reposed_seat_lands_on_the_new_height_with_the_soles_flat_where_they_wer
 def test_a_seat_the_legs_cannot_reach_with_flat_feet_is_refused(desc):
     with pytest.raises(InputError, match="cannot sit"):
         reposed_sitting_q(desc, 1.0)
+
+
+def test_a_seat_the_legs_cannot_reach_becomes_the_nearest_one_they_can():
+    from solvers.robot.chair_fit import REACHABLE_SEAT_TOLERANCE_M, can_sit_on, nearest_reachable_seat
+    from solvers.robot.description import load_robot
+
+    desc = load_robot("cb")
+    assert nearest_reachable_seat(desc, 0.5) == 0.5  # reachable: kept as it is
+    assert not can_sit_on(desc, 1.1)
+    top = nearest_reachable_seat(desc, 1.1)
+    assert desc.sitting_posture().seat_height_m < top < 1.1 and can_sit_on(desc, top)
+    assert not can_sit_on(desc, top + 2 * REACHABLE_SEAT_TOLERANCE_M)
