@@ -40,6 +40,9 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         bars: list[Progress] = []
 
         def bar(desc: str) -> Progress:
+            # One bar at a time: the step before this one has finished.
+            for b in bars:
+                b.close()
             bars.append(Progress(desc))
             return bars[-1]
 
