@@ -28,7 +28,7 @@ import numpy as np
 import viser
 
 from studio.state import FrameView
-from studio.urdf_view import UrdfModel, UrdfView, icosphere, read_urdf
+from studio.urdf_view import UrdfModel, UrdfView, read_urdf
 
 log = logging.getLogger(__name__)
 
@@ -50,6 +50,7 @@ SUPPORT_COLOUR = (30, 64, 175)
 # Force arrows: 1 m of arrow per 1000 N keeps body-weight arrows about knee high.
 FORCE_SCALE_M_PER_N = 1e-3
 MARKER_RADIUS_M = 0.014
+MARKER_SUBDIVISIONS = 2
 # The simulated robot is solid and clearly not the planned one (the plan is the URDF's own grey).
 SIM_ROBOT_RGB = (0.96, 0.55, 0.10)
 # The compare view's robots, coloured as in the plots (identified blue, CAD orange, markers purple).
@@ -69,7 +70,6 @@ class SceneView:
         self.layout = "side"
         # At 0.8 m the robot's arms reached into the human figure during the rise.
         self.gap_m = 1.0
-        self._n_markers = -1
         self._build_static(posture)
         self.robot_base = self.scene.add_frame("/robot/base", show_axes=False)
         self.robot = UrdfView(server, _model(urdf_path), root_node_name="/robot/base")
@@ -123,8 +123,8 @@ class SceneView:
 
     def _build_dynamic(self) -> None:
         s = self.scene
-        self._sphere = icosphere(1, MARKER_RADIUS_M)
-        self.markers: viser.BatchedMeshHandle | None = None
+        self.markers: list[viser.IcosphereHandle] = []
+        self._marker_groups: tuple[str, ...] | None = None
         self.skeleton = s.add_line_segments("/human/skeleton", np.zeros((1, 2, 3)), (71, 85, 105),
                                             thickness=4.0, thickness_units="screen", visible=False)
         self.human_com = s.add_icosphere("/human/com", radius=0.035, color=HUMAN_COM, visible=False)
@@ -226,20 +226,24 @@ class SceneView:
         if v.markers is None:
             return
         ok = np.all(np.isfinite(v.markers), axis=1)
-        pts = np.where(ok[:, None], v.markers, 0.0)
-        if self.markers is None or self._n_markers != len(pts):
-            if self.markers is not None:
-                self.markers.remove()
-            colours = np.array([GROUP_COLOURS.get(g, GROUP_COLOURS[""]) for g in v.marker_groups]
-                               or [GROUP_COLOURS[""]] * len(pts), dtype=np.uint8)
-            self.markers = self.scene.add_batched_meshes_simple(
-                "/human/markers", *self._sphere,
-                batched_wxyzs=np.tile([1.0, 0, 0, 0], (len(pts), 1)), batched_positions=pts,
-                batched_colors=colours, lod="off", cast_shadow=False)
-            self._n_markers = len(pts)
-        self.markers.batched_positions = pts.astype(np.float32)
-        # A missing marker shrinks to nothing rather than sitting at the origin.
-        self.markers.batched_scales = ok.astype(np.float32)
+        groups = tuple(v.marker_groups) if len(v.marker_groups) == len(v.markers) else ("",) * len(v.markers)
+        if groups != self._marker_groups:
+            for h in self.markers:
+                h.remove()
+            # One sphere each, in the material the COM spheres use: an instanced batch costs the
+            # page two more shader programs (plain and per-instance colour), each compiled twice
+            # (before and after the environment map), which is seconds on a software renderer.
+            self.markers = [self.scene.add_icosphere(f"/human/markers/{k}", radius=MARKER_RADIUS_M,
+                                                     color=GROUP_COLOURS.get(g, GROUP_COLOURS[""]),
+                                                     subdivisions=MARKER_SUBDIVISIONS, cast_shadow=False,
+                                                     visible=False)
+                            for k, g in enumerate(groups)]
+            self._marker_groups = groups
+        for h, p, good in zip(self.markers, v.markers, ok):
+            # A missing marker is hidden rather than sitting at the origin.
+            if good:
+                h.position = (float(p[0]), float(p[1]), float(p[2]))
+            h.visible = bool(good)
         if v.skeleton is not None and len(v.skeleton):
             seg = v.skeleton[np.all(np.isfinite(v.skeleton), axis=(1, 2))]
             if len(seg):
