@@ -65,18 +65,20 @@ class AlignmentPanel:
         self.gap.disabled = bool(self.overlay.value)
 
     def _on_scale(self, client: viser.ClientHandle | None) -> None:
-        if self._syncing:
-            return
-        self.scale.disabled = bool(self.auto_scale.value)
-        value = None if self.auto_scale.value else float(self.scale.value)
-        self._apply(client, "Set scale", lambda: self.app.state.set_scale(value))
+        self._on_automatic_or_number(client, self.auto_scale, self.scale, "Set scale", self.app.state.set_scale)
 
     def _on_chair(self, client: viser.ClientHandle | None) -> None:
+        self._on_automatic_or_number(client, self.human_chair, self.chair_height, "Set chair",
+                                     self.app.state.set_chair_height)
+
+    def _on_automatic_or_number(self, client: viser.ClientHandle | None, automatic: viser.GuiCheckboxHandle,
+                                number: viser.GuiNumberHandle, action: str, setter) -> None:
+        """A setting that is either derived (the checkbox) or the number typed beside it."""
         if self._syncing:
             return
-        self.chair_height.disabled = bool(self.human_chair.value)
-        value = None if self.human_chair.value else float(self.chair_height.value)
-        self._apply(client, "Set chair", lambda: self.app.state.set_chair_height(value))
+        number.disabled = bool(automatic.value)
+        value = None if automatic.value else float(number.value)
+        self._apply(client, action, lambda: setter(value))
 
     def _apply(self, client: viser.ClientHandle | None, action: str, change) -> None:
         def run() -> None:
