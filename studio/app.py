@@ -142,23 +142,41 @@ class Studio:
         tabs = gui.add_tab_group()
         with tabs.add_tab("Clip", viser.Icon.FILE_IMPORT):
             self.clip_panel = clip.ClipPanel(self)
-        with tabs.add_tab("Align", viser.Icon.ARROWS_MOVE):
-            self.alignment_panel = alignment.AlignmentPanel(self)
-        with tabs.add_tab("IK", viser.Icon.ADJUSTMENTS):
-            self.ik_panel = ik.IKPanel(self)
-        with tabs.add_tab("Sim", viser.Icon.PLAYER_PLAY):
-            self.sim_panel = simulation.SimulationPanel(self)
-        with tabs.add_tab("Compare", viser.Icon.LAYOUT_COLUMNS):
-            self.compare_panel = compare.ComparePanel(self)
-        with tabs.add_tab("Batch", viser.Icon.TABLE):
-            self.batch_panel = batch.BatchPanel(self)
-        with tabs.add_tab("Robot", viser.Icon.ROBOT):
-            self.robot_panel = robot_model.RobotModelPanel(self)
-        with tabs.add_tab("Session", viser.Icon.DEVICE_FLOPPY):
-            self.session_panel = session.SessionPanel(self)
-        self.panels = [self.timeline, self.clip_panel, self.alignment_panel, self.ik_panel,
-                       self.sim_panel, self.compare_panel, self.batch_panel, self.robot_panel,
-                       self.session_panel]
+        # The other tabs are hidden on load. Their panels (plots, tables, many controls) are built
+        # once the first clip is ready, so the page's first render is the status, the timeline,
+        # the Clip tab and the scene; on a software renderer every hidden control delays it.
+        self._deferred_tabs: list[tuple[Any, str, Callable[[Studio], Any]]] = [
+            (tabs.add_tab("Align", viser.Icon.ARROWS_MOVE), "alignment_panel", alignment.AlignmentPanel),
+            (tabs.add_tab("IK", viser.Icon.ADJUSTMENTS), "ik_panel", ik.IKPanel),
+            (tabs.add_tab("Sim", viser.Icon.PLAYER_PLAY), "sim_panel", simulation.SimulationPanel),
+            (tabs.add_tab("Compare", viser.Icon.LAYOUT_COLUMNS), "compare_panel", compare.ComparePanel),
+            (tabs.add_tab("Batch", viser.Icon.TABLE), "batch_panel", batch.BatchPanel),
+            (tabs.add_tab("Robot", viser.Icon.ROBOT), "robot_panel", robot_model.RobotModelPanel),
+            (tabs.add_tab("Session", viser.Icon.DEVICE_FLOPPY), "session_panel", session.SessionPanel),
+        ]
+        self.panels = [self.timeline, self.clip_panel]
+
+    def _build_deferred_panels(self) -> None:
+        """Fill the tabs that were hidden on load, then show them the current session."""
+        built = []
+        pending, self._deferred_tabs = self._deferred_tabs, []
+        for tab, attr, make in pending:
+            with tab:
+                panel = make(self)
+            setattr(self, attr, panel)
+            built.append(panel)
+        self.panels = self.panels + built
+        for p in built:
+            try:
+                p.refresh()
+            except Exception:  # noqa: BLE001
+                log.exception("refreshing %s failed", type(p).__name__)
+
+    def _set_ready(self) -> None:
+        """The first clip or session is in (or failed): finish the GUI, then say so."""
+        if self._deferred_tabs:
+            self._build_deferred_panels()
+        self.ready.set()
 
     def _on_client_connect(self, client: viser.ClientHandle) -> None:
         self.drain_warnings()
@@ -376,10 +394,10 @@ class Studio:
                     log.info("ready: %s loaded, aligned and IK built %.2f s after start "
                              "(process age %.2f s)", name, time.monotonic() - self._t0,
                              process_age_s() or float("nan"))
-                self.ready.set()
+                self._set_ready()
             elif not self.ready.is_set() and self.state.clip is None:
                 self.set_status(f"no clip loaded ({error}); pick one in the Clip tab")
-                self.ready.set()
+                self._set_ready()
 
         self.set_status(f"loading {name}…")
         self.run_job(f"Loading {name}", work, client, done)
@@ -389,7 +407,7 @@ class Studio:
             return self.state.load(path, progress=progress)
 
         def done(warnings: Any, error: BaseException | None) -> None:
-            self.ready.set()
+            self._set_ready()
             if error is not None:
                 return
             for w in warnings or []:

@@ -41,7 +41,9 @@ class TimelinePanel:
         self.app.state.set_frame(int(self.frame.value))
         self.update_text()
         self.app.redraw()
-        self.app.ik_panel.on_frame_changed()
+        ik = getattr(self.app, "ik_panel", None)  # built once the first clip is in
+        if ik is not None:
+            ik.on_frame_changed()
 
     def update_text(self) -> None:
         """Where the timeline is, in the clip and in the simulation (the slider's marks do not
