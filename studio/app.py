@@ -387,7 +387,7 @@ class Studio:
 
         def done(_: Any, error: BaseException | None) -> None:
             if error is None:
-                self._after_pipeline_change(f"ready · {name} · the robot sits until you Solve clip")
+                self.after_pipeline_change(f"ready · {name} · the robot sits until you Solve clip")
                 for note in self.state.clip_notes:
                     self.notify(None, f"Note on {name}", note, "warn")
                 if not self.ready.is_set():
@@ -412,7 +412,7 @@ class Studio:
                 return
             for w in warnings or []:
                 self.notify(client, "Session loaded with a warning", w, "warn")
-            self._after_pipeline_change(f"loaded session {path.name}")
+            self.after_pipeline_change(f"loaded session {path.name}")
             self.notify(client, "Session loaded", path.name, "ok")
 
         self.set_status(f"loading session {path.name}…")
@@ -436,7 +436,7 @@ class Studio:
                 return
             clip = self.state.clip_summary()
             kept = f" · {clip.name} kept, the robot sits until you Solve clip" if clip else ""
-            self._after_pipeline_change(f"robot: {self.state.robot_summary()}{kept}")
+            self.after_pipeline_change(f"robot: {self.state.robot_summary()}{kept}")
             self.notify(None, f"Robot: {new}", f"switched from {old}; the alignment and IK were "
                         "rebuilt, solve the clip again", "ok")
 
@@ -447,7 +447,8 @@ class Studio:
         if self.scene.desc.robot_id != self.state.desc.robot_id:
             self.scene.set_robot(self._robot_urdf(), self.state.posture, self.state.desc)
 
-    def _after_pipeline_change(self, status: str) -> None:
+    def after_pipeline_change(self, status: str) -> None:
+        """Redraw everything after the clip, rise, session or robot changed."""
         self._sync_robot_drawing()
         self.timeline.reset_range()
         self.set_status(status)

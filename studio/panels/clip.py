@@ -91,7 +91,7 @@ class ClipPanel:
             state.select_rise(index)
 
         self.app.run_job(f"Selecting rise {index}", work, client,
-                         lambda _, err: err is None and self.app._after_pipeline_change(
+                         lambda _, err: err is None and self.app.after_pipeline_change(
                              f"ready · rise {index} (--rise {index}) · the robot sits until you Solve clip"))
 
     def refresh(self) -> None:
