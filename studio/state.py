@@ -416,9 +416,13 @@ class StudioState:
         with captured_warnings() as notes:
             self.rebuild_alignment()
         with self.lock:
-            extra = [n for n in notes if n not in self.clip_notes]
-            extra += self._alignment_notes()
-            self.clip_notes = self.clip_notes + [n for n in extra if n not in self.clip_notes]
+            # The recording's own notes, then what this alignment says now (not what an earlier
+            # alignment of the same clip said).
+            fresh = list(self._recording_notes)
+            for n in list(notes) + self._alignment_notes():
+                if n not in fresh:
+                    fresh.append(n)
+            self.clip_notes = fresh
 
     def _alignment_notes(self) -> list[str]:
         notes = []
@@ -480,7 +484,7 @@ class StudioState:
             if self.retargeter_busy:
                 raise InputError("the clip is being solved; cancel it before changing the alignment")
             self.pipeline.set_alignment_settings(replace(self.alignment_settings, **changes))
-        self.rebuild_alignment()
+        self._rebuild_with_notes()
 
     def _make_retargeter(self) -> Retargeter | None:
         """Build the IK on the current alignment; a failure is an error the user sees, and leaves

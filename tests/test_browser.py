@@ -295,6 +295,15 @@ def walk(browser, page, shots: Path, studio_url: str) -> None:
     wait_status(page, rf"(?i)link {re.escape(label.strip())}: alignment rebuilt")
     page.screenshot(path=shots / "03_sitting_frame_marker_link.png")
     folder(page, "Marker → link")
+    # The seat the robot sits on: typed, then given back to the human's chair, scaled.
+    human_seat = float(number_input(page, "Seat height (m)").first.input_value())
+    page.get_by_text("Human's chair", exact=True).click()
+    page.get_by_text(re.compile(r"seat\s*\d\.\d{3} m\s*\(set here\)")).wait_for(timeout=20_000)
+    set_number(page, "Seat height (m)", 0.45)
+    page.get_by_text(re.compile(r"seat\s*0\.45\d m\s*\(set here\)")).wait_for(timeout=20_000)
+    page.screenshot(path=shots / "03b_chair_045.png")
+    page.get_by_text("Human's chair", exact=True).click()
+    page.get_by_text(re.compile(rf"seat\s*{human_seat:.3f} m\s*\(the human's, scaled\)")).wait_for(timeout=20_000)
     assert_no_raw_codes(page, "align")
 
     # 4. IK before any Solve clip: a weight change far into the rise is solved in plain words.

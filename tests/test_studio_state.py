@@ -676,6 +676,9 @@ def test_the_chair_height_can_be_set_and_given_back_to_the_human():
     assert state.posture.seat_height_m == pytest.approx(0.45, abs=2e-3)
     assert state.retargeter is not None and state.alignment_settings.chair_height_m == 0.45
     assert state.clip is clip and state.human is human  # upstream of the chair: kept
+    notes = " | ".join(state.clip_notes)
+    assert "sits on a 0.450 m seat, as set in the Align tab" in notes
+    assert f"{human_seat:.3f} m seat" not in notes  # the earlier chair's note is gone
     with pytest.raises(InputError, match="between 0.15 and 1.2 m"):
         state.set_chair_height(2.0)
     state.set_chair_height(None)

@@ -42,9 +42,11 @@ class AlignmentPanel:
                                                        lambda: app.state.set_sitting_frame(None)))
         self.confirm_frame.on_click(lambda e: self._confirm(e.client))
         self.auto_scale.on_update(lambda e: self._on_scale(e.client))
-        self.scale.on_update(lambda e: self._on_scale(e.client))
+        # Typed numbers apply once the typing stops: "0.45" passes through "0" on its way.
+        self._typing = Debouncer(0.6)
+        self.scale.on_update(lambda e: self._syncing or self._typing.call(lambda: self._on_scale(e.client)))
         self.human_chair.on_update(lambda e: self._on_chair(e.client))
-        self.chair_height.on_update(lambda e: self._on_chair(e.client))
+        self.chair_height.on_update(lambda e: self._syncing or self._typing.call(lambda: self._on_chair(e.client)))
         self._heading_debounce = Debouncer()
         self.heading.on_update(lambda e: self._syncing or self._heading_debounce.call(
             lambda: self._apply(e.client, "Set heading",
@@ -119,8 +121,10 @@ class AlignmentPanel:
                 frame = getattr(a, "sitting_frame", s.sitting_frame)
                 how = "automatic" if s.sitting_frame is None else "chosen"
                 scale = float(getattr(a, "scale", s.scale or 1.0))
+                seat = "the human's, scaled" if s.chair_height_m is None else "set here"
                 self.info.content = (f"Sitting frame **{frame}** ({how}) · scale **{scale:.3f}** · "
-                                     f"heading **{math.degrees(getattr(a, 'heading_rad', s.heading_rad)):.0f}°**")
+                                     f"heading **{math.degrees(getattr(a, 'heading_rad', s.heading_rad)):.0f}°** · "
+                                     f"seat **{state.posture.seat_height_m:.3f} m** ({seat})")
                 if s.scale is None:
                     self.scale.value = round(scale, 3)
             self.auto_scale.value = s.scale is None
