@@ -29,31 +29,25 @@ class SimulationPanel:
             "Simulated robot", tuple(SIM_PLACE_LABELS.values()), initial_value=SIM_PLACE_LABELS["beside"],
             hint="the MuJoCo replay (solid orange) beside the planned robot on its own chair, on top "
                  "of it, or hidden; the timeline runs on past the clip to the simulation's end")
-        self.com_plot = gui.add_uplot(
-            data=NO_DATA,
-            series=(uplot.Series(label="t (s)"),
-                    uplot.Series(label="human COM", stroke="#dc2626", width=2),
-                    uplot.Series(label="planned COM", stroke="#16a34a", width=2),
-                    uplot.Series(label="simulated COM", stroke="#2563eb", width=2),
-                    uplot.Series(label="foot COP", stroke="#64748b", width=1),
-                    uplot.Series(label="heel", stroke="#1e40af", dash=(6.0, 4.0), width=1),
-                    uplot.Series(label="toe", stroke="#1e40af", dash=(2.0, 3.0), width=1),
-                    uplot.Series(label="seat-off", stroke="#0f172a", width=0,
-                                 points=uplot.Series_Points(show=True, size=10.0, fill="#0f172a"))),
-            title="COM and COP x (m) against simulated time (s)",
-            scales={"x": uplot.Scale(time=False, auto=True), "y": uplot.Scale(auto=True)},
-            legend=uplot.Legend(show=True), aspect=0.9)
+        self.com_plot = _line_plot(
+            gui, NO_DATA, "COM and COP x (m) against simulated time (s)", 0.9,
+            (uplot.Series(label="t (s)"),
+             uplot.Series(label="human COM", stroke="#dc2626", width=2),
+             uplot.Series(label="planned COM", stroke="#16a34a", width=2),
+             uplot.Series(label="simulated COM", stroke="#2563eb", width=2),
+             uplot.Series(label="foot COP", stroke="#64748b", width=1),
+             uplot.Series(label="heel", stroke="#1e40af", dash=(6.0, 4.0), width=1),
+             uplot.Series(label="toe", stroke="#1e40af", dash=(2.0, 3.0), width=1),
+             uplot.Series(label="seat-off", stroke="#0f172a", width=0,
+                          points=uplot.Series_Points(show=True, size=10.0, fill="#0f172a"))))
         self.com_caption = gui.add_markdown(
             "_Fig. 6: x is forward. The foot COP runs along the heel or toe line (dashed) when the "
             "feet are about to roll: it cannot leave the feet, so it rides their edge._")
-        self.path_plot = gui.add_uplot(
-            data=(np.zeros(2), np.zeros(2), np.zeros(2)),
-            series=(uplot.Series(label="COM x (m)"),
-                    uplot.Series(label="identified", stroke="#2563eb", width=2, spanGaps=True),
-                    uplot.Series(label="CAD", stroke="#f97316", width=2, spanGaps=True)),
-            title="Sagittal COM path, z against x (m)",
-            scales={"x": uplot.Scale(time=False, auto=True), "y": uplot.Scale(auto=True)},
-            legend=uplot.Legend(show=True), aspect=1.0)
+        self.path_plot = _line_plot(
+            gui, (np.zeros(2), np.zeros(2), np.zeros(2)), "Sagittal COM path, z against x (m)", 1.0,
+            (uplot.Series(label="COM x (m)"),
+             uplot.Series(label="identified", stroke="#2563eb", width=2, spanGaps=True),
+             uplot.Series(label="CAD", stroke="#f97316", width=2, spanGaps=True)))
         self.path_caption = gui.add_markdown(
             "_Fig. 7: the simulated robot's COM as the identified (blue) and the CAD (orange) mass "
             "models compute it from the same joint angles._")
@@ -168,3 +162,8 @@ def _sagittal_paths(ident: Any, cad: Any) -> tuple[np.ndarray, ...]:
     return (x, za, zb)
 
 
+def _line_plot(gui, data: tuple, title: str, aspect: float, series: tuple) -> Any:
+    """A uPlot with numeric (not time) axes that scale to the data, and its legend shown."""
+    return gui.add_uplot(data=data, series=series, title=title,
+                         scales={"x": uplot.Scale(time=False, auto=True), "y": uplot.Scale(auto=True)},
+                         legend=uplot.Legend(show=True), aspect=aspect)
