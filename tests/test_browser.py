@@ -288,11 +288,17 @@ def walk(browser, page, shots: Path, studio_url: str) -> None:
     assert "✓ done: 1. check the sitting frame" in page_text(page)
     folder(page, "Marker → link")
     page.wait_for_timeout(300)
-    link_box = page.locator("xpath=//*[normalize-space(text())='Marker → link']/following::input[1]").first
-    label = link_box.evaluate("e => e.closest('.mantine-Flex-root').querySelector('label').textContent")
+    choose(page, "Marker to link", "RASI")
+    page.wait_for_timeout(300)
+    link_box = text_input(page, "Robot link").first
+    current = link_box.input_value()
     link_box.click()
-    page.get_by_role("option").nth(1).click()
-    wait_status(page, rf"(?i)link {re.escape(label.strip())}: alignment rebuilt")
+    options = page.get_by_role("option")
+    other = next(i for i in range(options.count()) if options.nth(i).inner_text().strip() != current)
+    new_link = options.nth(other).inner_text().strip()
+    options.nth(other).click()
+    wait_status(page, r"(?i)link RASI: alignment rebuilt")
+    page.get_by_text(re.compile(rf"Moved:\s*RASI\s*→\s*{re.escape(new_link)}")).wait_for(timeout=10_000)
     page.screenshot(path=shots / "03_sitting_frame_marker_link.png")
     folder(page, "Marker → link")
     # The seat the robot sits on: typed, then given back to the human's chair, scaled.

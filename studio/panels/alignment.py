@@ -12,6 +12,8 @@ from studio.debounce import Debouncer
 if TYPE_CHECKING:
     from studio.app import Studio
 
+NO_MARKER = "—"
+
 
 class AlignmentPanel:
     def __init__(self, app: Studio) -> None:
@@ -33,8 +35,13 @@ class AlignmentPanel:
         self.overlay = gui.add_checkbox("Overlay robot on human", False,
                                         hint="off: side by side (the default); on: for checking the alignment")
         self.gap = gui.add_slider("Side-by-side gap (m)", min=0.3, max=2.0, step=0.05, initial_value=app.scene.gap_m)
+        # One marker picker and one link picker, not a dropdown per marker: forty dropdowns cost the
+        # page seconds to build and are hard to read.
         self.links_folder = gui.add_folder("Marker → link", expand_by_default=False)
-        self.link_dropdowns: dict[str, viser.GuiDropdownHandle] = {}
+        with self.links_folder:
+            self.link_marker = gui.add_dropdown("Marker to link", (NO_MARKER,), hint="the marker whose robot link to set")
+            self.link_choice = gui.add_dropdown("Robot link", (NO_MARKER,), hint="the robot link this marker rides on")
+            self.link_note = gui.add_markdown("_every marker on its default link_")
 
         self.use_frame.on_click(lambda e: self._apply(e.client, "Set sitting frame",
                                                       lambda: app.state.set_sitting_frame(app.state.frame)))
@@ -51,6 +58,8 @@ class AlignmentPanel:
         self.heading.on_update(lambda e: self._syncing or self._heading_debounce.call(
             lambda: self._apply(e.client, "Set heading",
                                 lambda: app.state.set_heading(math.radians(self.heading.value)))))
+        self.link_marker.on_update(lambda e: self._syncing or self._show_link())
+        self.link_choice.on_update(lambda e: self._on_link(e.client))
         self.overlay.on_update(lambda e: self._layout())
         self.gap.on_update(lambda e: self._layout())
 
@@ -90,25 +99,36 @@ class AlignmentPanel:
 
         self.app.guarded(action, run, client)
 
-    def _on_link(self, label: str, dropdown: viser.GuiDropdownHandle, client) -> None:
-        if self._syncing:
+    def _on_link(self, client: viser.ClientHandle | None) -> None:
+        label, link = self.link_marker.value, self.link_choice.value
+        if self._syncing or label == NO_MARKER or self.app.state.marker_links().get(label) == link:
             return
-        self._apply(client, f"Link {label}", lambda: self.app.state.set_marker_link(label, dropdown.value))
+        self._apply(client, f"Link {label}", lambda: self.app.state.set_marker_link(label, link))
 
-    def _build_link_table(self) -> None:
-        links = self.app.state.marker_links()
-        options = tuple(self.app.state.robot_links())
-        if set(links) == set(self.link_dropdowns):
-            return
-        for d in self.link_dropdowns.values():
-            d.remove()
-        self.link_dropdowns = {}
-        with self.links_folder:
-            for label in sorted(links):
-                d = self.app.server.gui.add_dropdown(label, options, initial_value=links[label]
-                                                     if links[label] in options else options[0])
-                d.on_update(lambda e, label=label, d=d: self._on_link(label, d, e.client))
-                self.link_dropdowns[label] = d
+    def _show_link(self) -> None:
+        """The link picker shows the picked marker's link."""
+        link = self.app.state.marker_links().get(self.link_marker.value)
+        if link is not None and link in self.link_choice.options:
+            was, self._syncing = self._syncing, True
+            try:
+                self.link_choice.value = link
+            finally:
+                self._syncing = was
+
+    def _sync_links(self) -> None:
+        state = self.app.state
+        links = state.marker_links()
+        markers = tuple(sorted(links)) or (NO_MARKER,)
+        if tuple(self.link_marker.options) != markers:
+            self.link_marker.options = markers
+            self.link_marker.value = markers[0]
+        options = tuple(state.robot_links()) or (NO_MARKER,)
+        if tuple(self.link_choice.options) != options:
+            self.link_choice.options = options
+        self._show_link()
+        moved = state.alignment_settings.marker_links
+        self.link_note.content = ("_every marker on its default link_" if not moved else
+                                  "Moved: " + ", ".join(f"**{m}** → {l}" for m, l in sorted(moved.items())))
 
     def refresh(self) -> None:
         state = self.app.state
@@ -133,10 +153,6 @@ class AlignmentPanel:
             self.chair_height.disabled = s.chair_height_m is None
             self.chair_height.value = round(float(state.posture.seat_height_m), 3)
             self.heading.value = round(math.degrees(s.heading_rad))
-            self._build_link_table()
-            links = state.marker_links()
-            for label, d in self.link_dropdowns.items():
-                if label in links and links[label] in d.options:
-                    d.value = links[label]
+            self._sync_links()
         finally:
             self._syncing = False
