@@ -50,7 +50,6 @@ SUPPORT_COLOUR = (30, 64, 175)
 # Force arrows: 1 m of arrow per 1000 N keeps body-weight arrows about knee high.
 FORCE_SCALE_M_PER_N = 1e-3
 MARKER_RADIUS_M = 0.014
-MARKER_SUBDIVISIONS = 2
 # The simulated robot is solid and clearly not the planned one (the plan is the URDF's own grey).
 SIM_ROBOT_RGB = (0.96, 0.55, 0.10)
 # The compare view's robots, coloured as in the plots (identified blue, CAD orange, markers purple).
@@ -123,7 +122,10 @@ class SceneView:
 
     def _build_dynamic(self) -> None:
         s = self.scene
-        self.markers: list[viser.IcosphereHandle] = []
+        # One point cloud, coloured by segment: a mesh per marker is forty more scene nodes for the
+        # page to build, and an instanced batch two more shader programs to compile.
+        self.markers = s.add_point_cloud("/human/markers", np.zeros((1, 3)), GROUP_COLOURS[""],
+                                         point_size=2 * MARKER_RADIUS_M, point_shape="circle", visible=False)
         self._marker_groups: tuple[str, ...] | None = None
         self.skeleton = s.add_line_segments("/human/skeleton", np.zeros((1, 2, 3)), (71, 85, 105),
                                             thickness=4.0, thickness_units="screen", visible=False)
@@ -228,22 +230,13 @@ class SceneView:
         ok = np.all(np.isfinite(v.markers), axis=1)
         groups = tuple(v.marker_groups) if len(v.marker_groups) == len(v.markers) else ("",) * len(v.markers)
         if groups != self._marker_groups:
-            for h in self.markers:
-                h.remove()
-            # One sphere each, in the material the COM spheres use: an instanced batch costs the
-            # page two more shader programs (plain and per-instance colour), each compiled twice
-            # (before and after the environment map), which is seconds on a software renderer.
-            self.markers = [self.scene.add_icosphere(f"/human/markers/{k}", radius=MARKER_RADIUS_M,
-                                                     color=GROUP_COLOURS.get(g, GROUP_COLOURS[""]),
-                                                     subdivisions=MARKER_SUBDIVISIONS, cast_shadow=False,
-                                                     visible=False)
-                            for k, g in enumerate(groups)]
+            self._marker_rgb = np.array([GROUP_COLOURS.get(g, GROUP_COLOURS[""]) for g in groups], np.uint8)
             self._marker_groups = groups
-        for h, p, good in zip(self.markers, v.markers, ok):
-            # A missing marker is hidden rather than sitting at the origin.
-            if good:
-                h.position = (float(p[0]), float(p[1]), float(p[2]))
-            h.visible = bool(good)
+        # A missing marker is left out rather than drawn at the origin.
+        if ok.any():
+            self.markers.points = np.asarray(v.markers[ok], np.float32)
+            self.markers.colors = self._marker_rgb[ok]
+        self.markers.visible = bool(ok.any())
         if v.skeleton is not None and len(v.skeleton):
             seg = v.skeleton[np.all(np.isfinite(v.skeleton), axis=(1, 2))]
             if len(seg):
