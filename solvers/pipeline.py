@@ -368,11 +368,6 @@ class Pipeline:
                  time_scale: float | None = None) -> RetargetOutput:
         return retarget(self.rise(), self.placement(), self.ik_settings, time_scale, progress, cancel)
 
-    def run_arms(self, arms: tuple[str, ...] = tuple(ARMS), progress: Progress | None = None,
-                 cancel: threading.Event | None = None) -> dict[str, ArmOutcome]:
-        return run_arms(self.rise(), self.placement(), self.robot, self.sim_settings, arms,
-                        progress, cancel)
-
 
 # ----------------------------------------------------------------------------------------------
 # Sessions: a saved run, re-run

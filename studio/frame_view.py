@@ -7,11 +7,18 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from solvers.errors import InputError, SolverError
+
+if TYPE_CHECKING:
+    from solvers.human.clip import Clip
+    from solvers.human.segment_model import HumanEstimate
+    from solvers.retarget.alignment import Alignment
+    from solvers.retarget.retargeter import Retargeter
+    from solvers.trajectory import RobotTrajectory
 
 log = logging.getLogger(__name__)
 
@@ -51,12 +58,12 @@ class FrameView:
 class ViewSources:
     """The results a frame view is drawn from (any of them may be missing)."""
 
-    clip: Any = None  # solvers.human.clip.Clip
-    human: Any = None  # solvers.human.segment_model.HumanEstimate
-    alignment: Any = None  # solvers.retarget.alignment.Alignment
-    retargeter: Any = None  # the live IK (None while it solves the clip)
+    clip: Clip | None = None
+    human: HumanEstimate | None = None
+    alignment: Alignment | None = None
+    retargeter: Retargeter | None = None  # the live IK (None while it solves the clip)
     live_frame: int | None = None  # the frame of the last interactive solve
-    trajectory: Any = None  # solvers.trajectory.RobotTrajectory
+    trajectory: RobotTrajectory | None = None
     sitting_pose: Pose | None = None
     marker_groups: list[str] = field(default_factory=list)
     sim_traces: dict[str, np.ndarray] = field(default_factory=dict)

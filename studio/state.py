@@ -47,13 +47,11 @@ log = logging.getLogger(__name__)
 DEFAULT_CLIP = CLIPS_DIR / "sts_natural.c3d"
 # Sessions that ship with the project open read-only: saving one writes a copy.
 EXAMPLE_SESSION_RE = re.compile(r"^example_[A-Za-z0-9_-]+\.json$")
-# What the page may show: the two the IK plans with, and the simulation's true model.
-MASS_MODELS = ("identified", "cad", "true")
 
 Progress = Callable[[float, float], None]
 
 __all__ = ["ASSETS_DIR", "CLIPS_DIR", "DEFAULT_CLIP", "SESSIONS_DIR", "USER_DIR", "MAX_UPLOAD_BYTES",
-           "MASS_MODELS", "ClipSummary", "CompareArm", "FrameView", "StudioState", "builtin_clips",
+           "ClipSummary", "CompareArm", "FrameView", "StudioState", "builtin_clips",
            "robot_label", "saved_sessions"]
 
 
@@ -307,11 +305,6 @@ class StudioState:
             return []
         by_col = {col: LANDMARK_GROUP.get(lm, "") for lm, col in self.clip.landmarks.items()}
         return [by_col.get(i, "") for i in range(len(self.clip.labels))]
-
-    def _group_of(self, label: str) -> str:
-        if self.clip is None or label not in self.clip.labels:
-            return ""
-        return self.marker_groups()[self.clip.labels.index(label)]
 
     def marker_links(self) -> dict[str, str]:
         """Marker label -> robot link, as the alignment uses it (defaults plus user overrides)."""
@@ -695,6 +688,7 @@ class StudioState:
     # Simulation, compare, batch and identification (jobs)
 
     def simulate(self, progress: Progress, cancel: threading.Event) -> SimResult | None:
+        from solvers.session.results import sim_arrays
         from solvers.sim.playback import simulate
 
         with self.lock:
@@ -707,7 +701,7 @@ class StudioState:
         result = simulate(desc, trajectory, settings, progress=progress, cancel=cancel)
         if cancel.is_set():
             return None
-        traces, summary = _sim_arrays(result)
+        traces, summary = sim_arrays(result)
         with self.lock:
             if generation != self.generation or trajectory is not self.trajectory:
                 raise InputError("the trajectory changed while simulating; send it again")
@@ -724,6 +718,7 @@ class StudioState:
         only in the mass model or the COM task and share the timeline.
         """
         from solvers.pipeline import run_arms
+        from solvers.session.results import sim_arrays
 
         with self.lock:
             rise, placement = self._rise, self._placement
@@ -740,7 +735,7 @@ class StudioState:
                                         error=arm.error or "not run")
                 continue
             result = arm.output.result
-            traces, summary = _sim_arrays(arm.sim)
+            traces, summary = sim_arrays(arm.sim)
             arms[name] = CompareArm(
                 name=name, label=ARM_LABELS[name], retarget_summary=dict(result.summary()),
                 sim_summary=dict(summary or {}), sim_traces=traces,
@@ -1013,15 +1008,6 @@ class StudioState:
         with self.lock:
             self.frame = int(np.clip(frame, 0, self.timeline_frames - 1))
             return self.frame
-
-
-def _sim_arrays(result: SimResult) -> tuple[dict[str, np.ndarray], dict | None]:
-    """A simulation's traces and summary as a session stores them (and the page reads them)."""
-    from solvers.session.model import Session
-    from solvers.session.results import attach_sim_result
-
-    holder = attach_sim_result(Session(clip_path=""), result)
-    return holder.sim_traces, holder.sim_summary
 
 
 def robot_label(robot_id: str) -> str:

@@ -56,8 +56,9 @@ def fill_from_output(session: Session, output: Any) -> None:
     session.needs_recompute = False
 
 
-def attach_sim_result(session: Session, sim_result: Any) -> Session:
-    """Store a ``SimResult``'s numpy arrays (``sim_*`` in the sidecar) and its summary."""
+def sim_arrays(sim_result: Any) -> tuple[dict[str, np.ndarray], dict | None]:
+    """A ``SimResult``'s numpy arrays (names without the sidecar's ``sim_`` prefix) and its summary,
+    as a session stores them."""
     traces: dict[str, np.ndarray] = {}
     for f in dataclasses.fields(sim_result):
         value = getattr(sim_result, f.name)
@@ -66,9 +67,13 @@ def attach_sim_result(session: Session, sim_result: Any) -> Session:
             traces[f.name] = value
         elif isinstance(value, list) and value and all(isinstance(v, str) for v in value):
             traces[f.name] = np.asarray(value)
-    session.sim_traces = {k[len(SIM_PREFIX):] if k.startswith(SIM_PREFIX) else k: np.asarray(v)
-                          for k, v in traces.items()}
+    traces = {k[len(SIM_PREFIX):] if k.startswith(SIM_PREFIX) else k: np.asarray(v) for k, v in traces.items()}
     summary = sim_result.summary() if hasattr(sim_result, "summary") else None
-    session.sim_summary = to_jsonable(summary) if summary is not None else None
+    return traces, (to_jsonable(summary) if summary is not None else None)
+
+
+def attach_sim_result(session: Session, sim_result: Any) -> Session:
+    """Store a ``SimResult``'s numpy arrays (``sim_*`` in the sidecar) and its summary."""
+    session.sim_traces, session.sim_summary = sim_arrays(sim_result)
     return session
 
