@@ -100,6 +100,12 @@ class Studio:
         # Shadow maps of five robots and their chairs cost seconds on a software renderer before
         # the first frame; the grid and the chairs carry the depth cues.
         self.server.scene.configure_default_lights(True, cast_shadow=False)
+        # No environment map: with one the page filters an HDR image and then compiles every lit
+        # material a second time (five more shader programs, each 0.1-0.4 s on a software
+        # renderer, counted with a linkProgram hook). A sky/ground light fills the shadowed sides.
+        self.server.scene.configure_environment_map(None)
+        self.server.scene.add_light_hemisphere("/lights/sky", sky_color=(255, 255, 255),
+                                               ground_color=(120, 110, 100), intensity=1.6)
         # Front-left, slightly above, close enough that the human, the planned robot and the
         # simulated robot beside it fill the view.
         cam = self.server.initial_camera

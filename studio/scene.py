@@ -113,8 +113,10 @@ class SceneView:
         s = self.scene
         h, d, w = posture.seat_height_m, posture.seat_depth_m, posture.seat_width_m
         front = posture.seat_front_x_m
+        # Opaque and flat-shaded, like the robot's links: one shader program for all of them (a
+        # translucent seat was one more to compile before the first frame).
         parts = [s.add_box(f"{prefix}/seat", color=(161, 98, 7), dimensions=(d, w, 0.04),
-                           position=(front - d / 2, 0.0, h - 0.02), opacity=0.85)]
+                           position=(front - d / 2, 0.0, h - 0.02))]
         for i, (dx, dy) in enumerate(((0.02, 1), (0.02, -1), (d - 0.02, 1), (d - 0.02, -1))):
             parts.append(s.add_box(f"{prefix}/leg{i}", color=(120, 72, 6), dimensions=(0.03, 0.03, h - 0.04),
                                    position=(front - dx, dy * (w / 2 - 0.02), (h - 0.04) / 2)))
@@ -129,7 +131,9 @@ class SceneView:
         self._marker_groups: tuple[str, ...] | None = None
         self.skeleton = s.add_line_segments("/human/skeleton", np.zeros((1, 2, 3)), (71, 85, 105),
                                             thickness=4.0, thickness_units="screen", visible=False)
-        self.human_com = s.add_icosphere("/human/com", radius=0.035, color=HUMAN_COM, visible=False)
+        # Spheres flat-shaded like the robot's links and the chairs, so they share their shader.
+        self.human_com = s.add_icosphere("/human/com", radius=0.035, color=HUMAN_COM, visible=False,
+                                         flat_shading=True)
         self.cop = s.add_point_cloud("/human/cop", np.zeros((1, 3)), COP_COLOUR, point_size=0.04,
                                      point_shape="circle", visible=False)
         self.forces = s.add_line_segments("/human/forces", np.zeros((1, 2, 3)), FORCE_COLOUR,
@@ -141,13 +145,14 @@ class SceneView:
         self.residuals = s.add_line_segments("/ik/residuals", np.zeros((1, 2, 3)), RESIDUAL_COLOUR,
                                              thickness=2.0, thickness_units="screen", visible=False)
         self.com_planned = s.add_icosphere("/ik/com_planned", radius=0.035, color=PLANNED_COM,
-                                           visible=False)
+                                           visible=False, flat_shading=True)
         self.com_planned_floor = s.add_point_cloud("/ik/com_planned_floor", np.zeros((1, 3)),
                                                    PLANNED_COM, point_size=0.03, point_shape="circle",
                                                    visible=False)
         self.support = s.add_line_segments("/stability/support", np.zeros((1, 2, 3)), SUPPORT_COLOUR,
                                            thickness=3.0, thickness_units="screen", visible=False)
-        self.zmp = s.add_icosphere("/stability/zmp", radius=0.02, color=ZMP_INSIDE, visible=False)
+        self.zmp = s.add_icosphere("/stability/zmp", radius=0.02, color=ZMP_INSIDE, visible=False,
+                                   flat_shading=True)
         self.zmp_path = s.add_line_segments("/stability/zmp_path", np.zeros((1, 2, 3)), (100, 116, 139),
                                             thickness=2.0, thickness_units="screen", visible=False)
 

@@ -322,7 +322,11 @@ def glb_bytes(mesh: LinkMesh) -> bytes:
         attributes["COLOR_0"] = add(cols.tobytes(), {"componentType": 5121, "normalized": True,
                                                      "type": "VEC4", "count": len(cols)})
     doc = {"asset": {"version": "2.0"}, "scene": 0, "scenes": [{"nodes": [0]}], "nodes": [{"mesh": 0}],
-           "meshes": [{"primitives": [{"attributes": attributes, "indices": indices, "mode": 4}]}],
+           "meshes": [{"primitives": [{"attributes": attributes, "indices": indices, "mode": 4,
+                                       "material": 0}]}],
+           # glTF's default material is a rough metal, which is black without an environment map
+           # (the studio has none: it costs seconds of shader work on a software renderer).
+           "materials": [{"pbrMetallicRoughness": {"metallicFactor": 0.0, "roughnessFactor": 0.8}}],
            "accessors": accessors, "bufferViews": views, "buffers": [{"byteLength": offset}]}
     js = json.dumps(doc, separators=(",", ":")).encode()
     js += b" " * ((-len(js)) % 4)
@@ -391,8 +395,9 @@ class UrdfView:
             if mesh_color_override is None:
                 self._meshes.append(scene.add_glb(name, glb_bytes(mesh)))
             else:
+                # Flat-shaded, as the page draws the GLB links: the same shader program.
                 self._meshes.append(scene.add_mesh_simple(name, mesh.vertices, mesh.faces,
-                                                          color=mesh_color_override))
+                                                          color=mesh_color_override, flat_shading=True))
         self._actuated = self.model.actuated_joint_names
         self._moving = [(k, j) for k, j in enumerate(self.model.joints) if j.kind in _MOVING]
 

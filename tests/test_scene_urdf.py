@@ -64,7 +64,9 @@ def test_glb_holds_the_mesh():
     prim = doc["meshes"][0]["primitives"][0]
     assert doc["accessors"][prim["indices"]]["count"] == mesh.faces.size
     assert doc["accessors"][prim["attributes"]["POSITION"]]["count"] == len(mesh.vertices)
-    assert "COLOR_0" not in prim["attributes"] and "materials" not in doc
+    assert "COLOR_0" not in prim["attributes"]
+    # Not glTF's default material (a metal): with no environment map in the page a metal is black.
+    assert doc["materials"][prim["material"]]["pbrMetallicRoughness"]["metallicFactor"] == 0.0
     trimesh = pytest.importorskip("trimesh")
     import io
 
