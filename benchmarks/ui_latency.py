@@ -8,16 +8,18 @@ Prints:
   and starting viser's own page bundle, WebGL, the default environment map);
 - ``page_open_to_robot_meshes_s``: page navigation to the last of the robot's link meshes arriving
   (every link with a visual in the URDF, counted by name), and
-  ``page_open_to_first_robot_frame_s``: to the second animation frame after it;
+  ``page_open_to_first_robot_frame_s``: to the first animation frame after one in which the page
+  issued a WebGL draw call for every one of those meshes (matched by index count). A mesh message
+  arriving is not the mesh drawn: the page still decodes it and compiles its shaders;
 - ``server_ready_s``: process start to the server having loaded the clip, fitted the human,
   aligned and built the IK (from its log, measured from ``Studio()``, plus the imports before it);
 - ``process_start_to_ready_page_s``: ``sts-studio serve`` started to the page showing "ready"
-  with every robot link mesh received and two animation frames drawn after both, in a browser
-  opened as soon as the port answered. This is the start-up figure the target applies to;
+  (two animation frames after the text is in the page) with every robot link mesh drawn, in a
+  browser opened as soon as the port answered. This is the start-up figure the target applies to;
 - ``weight_to_pose_ms``: a weight slider step (one key press) leaving the page, to the first
   websocket message moving the robot's joints arriving back (median, p90, max over N steps);
-- ``process_start_to_robot_drawn_s``: ``sts-studio serve`` started to the second animation frame
-  after the robot's meshes arrived (the page may not say "ready" yet);
+- ``process_start_to_robot_drawn_s``: ``sts-studio serve`` started to the robot drawn, as above
+  (the page may not say "ready" yet);
 - ``idle_round_trip_ms``: a small HTTP request from the page to the same server while it is idle
   (median, p90, max), the baseline every other figure is measured against in the same run;
 - ``compare_view_s``: the Compare button clicked to the page showing all three outcomes (natural clip);
@@ -25,7 +27,8 @@ Prints:
   network, for the breakdown;
 - with ``--floor``, ``bare_viser_ready_page_s`` and ``bare_viser_robot_ready_page_s``: the same
   start-up figure for a bare viser server showing one "ready" line, without and with the robot's
-  meshes. They are what viser's page costs on this machine before the studio adds anything.
+  meshes drawn (same criterion). They are what viser's page costs on this machine before the
+  studio adds anything; ``studio_over_bare_robot_s`` is the difference in the same run.
 
 Targets (issues 8 and 15): weight change to updated robot pose <= 50 ms median; the page ready with
 the robot drawn <= 3 s after the process starts; the compare view <= 10 s after one click.
@@ -127,13 +130,14 @@ def browser_figures(steps: int) -> dict:
     n_meshes = expected_robot_meshes()
     with sync_playwright() as p:
         # The browser is up first, so the start-up figure is the studio's, not Chromium's launch.
-        t_launch = time.perf_counter()
+        t_launch = time.time()
         browser = p.chromium.launch(executable_path=chromium, args=CHROMIUM_ARGS)
         page = browser.new_page(viewport={"width": 1400, "height": 900})
-        out["chromium_launch_s"] = time.perf_counter() - t_launch
+        page.add_init_script(DRAW_HOOK)
+        out["chromium_launch_s"] = time.time() - t_launch
         port = free_port()
         log_lines: list[str] = []
-        t_process_start = time.perf_counter()
+        t_process_start = time.time()
         proc = subprocess.Popen([sys.executable, "-m", "studio", "serve", "--port", str(port)], cwd=ROOT,
                                 stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
                                 env={**os.environ, "PYTHONUNBUFFERED": "1"})
@@ -141,7 +145,7 @@ def browser_figures(steps: int) -> dict:
         reader.start()
         try:
             wait_http(port)
-            out["server_listening_s"] = time.perf_counter() - t_process_start
+            out["server_listening_s"] = time.time() - t_process_start
             out.update(_drive(page, port, steps, t_process_start, n_meshes))
         finally:
             proc.terminate()
@@ -171,33 +175,31 @@ def floor_figures() -> dict:
     from playwright.sync_api import sync_playwright
 
     out: dict = {}
-    n_meshes = expected_robot_meshes()
+    expected = expected_index_counts()
     with sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=shutil.which("chromium"), args=CHROMIUM_ARGS)
         for variant, key in (("plain", "bare_viser_ready_page_s"), ("robot", "bare_viser_robot_ready_page_s")):
+            # A fresh browser each time, as for the studio: Chromium keeps compiled shaders
+            # between pages of one browser.
+            browser = p.chromium.launch(executable_path=shutil.which("chromium"), args=CHROMIUM_ARGS)
             page = browser.new_page(viewport={"width": 1400, "height": 900})
-            meshes: set[str] = set()
-            page.on("websocket", lambda ws: ws.on("framereceived",
-                                                  lambda payload: meshes.update(robot_mesh_names(payload))))
+            page.add_init_script(DRAW_HOOK)
             port = free_port()
-            t_start = time.perf_counter()
+            t_start = time.time()
             proc = subprocess.Popen([sys.executable, "-c", BARE_SERVER, str(port), variant], cwd=ROOT,
                                     stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
             try:
                 wait_http(port)
                 page.goto(f"http://127.0.0.1:{port}")
                 page.locator("p", has_text="ready").first.wait_for(timeout=30_000)
-                while variant == "robot" and len(meshes) < n_meshes:
-                    page.wait_for_timeout(5)
-                    if time.perf_counter() - t_start > 30:
-                        raise TimeoutError("the bare server's robot meshes did not arrive")
                 page.evaluate(TWO_FRAMES)
-                out[key] = time.perf_counter() - t_start
+                t_ready = time.time()
+                t_drawn = wait_robot_drawn(page, expected) if variant == "robot" else t_ready
+                out[key] = max(t_ready, t_drawn) - t_start
             finally:
                 proc.terminate()
                 proc.wait(10)
                 page.close()
-        browser.close()
+                browser.close()
     return out
 
 
@@ -218,6 +220,58 @@ def _server_log_figures(lines: list[str]) -> dict:
 
 TWO_FRAMES = "() => new Promise(r => requestAnimationFrame(() => requestAnimationFrame(r)))"
 
+# Records, per animation frame, the index count of every drawElements call the page made in the
+# frame before it (epoch ms of the frame, counts). A link mesh is one indexed draw of
+# 3 x its triangles; shadows are off, so each visible mesh is drawn once per frame.
+DRAW_HOOK = """
+(() => {
+  const frames = window.__sts_frames = [];
+  let current = [];
+  for (const C of [WebGLRenderingContext, WebGL2RenderingContext]) {
+    const draw = C.prototype.drawElements;
+    C.prototype.drawElements = function (mode, count, type, offset) {
+      current.push(count);
+      return draw.call(this, mode, count, type, offset);
+    };
+  }
+  const tick = () => {
+    if (current.length) frames.push([performance.timeOrigin + performance.now(), current]);
+    current = [];
+    if (frames.length < 2000) requestAnimationFrame(tick);
+  };
+  requestAnimationFrame(tick);
+})();
+"""
+
+# The epoch time (s) of the first frame whose draw calls include every expected index count.
+FIRST_FRAME_WITH = """(expected) => {
+  for (const [t, counts] of window.__sts_frames || []) {
+    const left = new Map();
+    for (const c of expected) left.set(c, (left.get(c) || 0) + 1);
+    for (const c of counts) if (left.has(c)) left.set(c, left.get(c) - 1);
+    if ([...left.values()].every(v => v <= 0)) return t / 1000;
+  }
+  return null;
+}"""
+
+
+def expected_index_counts() -> list[int]:
+    """One drawElements index count per robot link mesh (3 x its triangles)."""
+    from solvers.robot.description import DEFAULT_ROBOT, load_robot
+    from studio.urdf_view import read_urdf
+
+    return [int(m.faces.size) for m in read_urdf(load_robot(DEFAULT_ROBOT).urdf_path).meshes.values()]
+
+
+def wait_robot_drawn(page, expected: list[int], timeout_s: float = 30.0) -> float:
+    """Epoch time (s) of the first frame after the one that drew every robot mesh."""
+    t0 = time.time()
+    while (t := page.evaluate(FIRST_FRAME_WITH, expected)) is None:
+        if time.time() - t0 > timeout_s:
+            raise TimeoutError("the robot's meshes were never all drawn in one frame")
+        page.wait_for_timeout(10)
+    return float(t)
+
 
 def _drive(page, port: int, steps: int, t_process_start: float, n_meshes: int) -> dict:
     out: dict = {}
@@ -229,43 +283,43 @@ def _drive(page, port: int, steps: int, t_process_start: float, n_meshes: int) -
         ws_open: list[float] = []
 
         def on_ws(ws) -> None:
-            ws_open.append(time.perf_counter())
+            ws_open.append(time.time())
             ws.on("framesent", lambda payload: _log(sent, payload, None))
             ws.on("framereceived", on_received)
 
         def on_received(payload) -> None:
-            t = time.perf_counter()
+            t = time.time()
             _log(robot_msgs, payload, ROBOT_NODE, t)
             if len(meshes) < n_meshes:
                 for name in robot_mesh_names(payload):
                     meshes.setdefault(name, t)
 
         def _log(store: list[float], payload, needle: bytes | None, t: float | None = None) -> None:
-            t = time.perf_counter() if t is None else t
+            t = time.time() if t is None else t
             if needle is None or needle in _decoded(payload):
                 with lock:
                     store.append(t)
 
         page.on("websocket", on_ws)
-        t0 = time.perf_counter()
+        t0 = time.time()
         page.goto(f"http://127.0.0.1:{port}")
         while len(meshes) < n_meshes:
             page.wait_for_timeout(5)
-            if time.perf_counter() - t0 > 30:
+            if time.time() - t0 > 30:
                 raise TimeoutError(f"{len(meshes)} of the robot's {n_meshes} link meshes arrived")
         out["page_open_to_websocket_s"] = ws_open[0] - t0
         out["robot_meshes"] = f"{len(meshes)} / {n_meshes}"
         out["page_open_to_robot_meshes_s"] = max(meshes.values()) - t0
-        # Two animation frames after the meshes arrived: the renderer has drawn them.
-        page.evaluate(TWO_FRAMES)
-        out["page_open_to_first_robot_frame_s"] = time.perf_counter() - t0
-        out["process_start_to_robot_drawn_s"] = time.perf_counter() - t_process_start
+        # The frame after one that drew every link mesh (times are epoch seconds, as the page's).
+        t_drawn = wait_robot_drawn(page, expected_index_counts())
+        out["page_open_to_first_robot_frame_s"] = t_drawn - t0
+        out["process_start_to_robot_drawn_s"] = t_drawn - t_process_start
 
         page.locator("p", has_text="ready").first.wait_for(timeout=30_000)
-        out["page_open_to_ready_status_s"] = time.perf_counter() - t0
-        # Ready and drawn: two frames after both the status and every robot mesh are in the page.
+        out["page_open_to_ready_status_s"] = time.time() - t0
+        # Ready and drawn: two frames after the status is in the page, and the robot drawn.
         page.evaluate(TWO_FRAMES)
-        out["process_start_to_ready_page_s"] = time.perf_counter() - t_process_start
+        out["process_start_to_ready_page_s"] = max(time.time(), t_drawn) - t_process_start
         page.wait_for_timeout(300)
         rtt = page.evaluate("""async (n) => {
             const out = [];
@@ -297,7 +351,7 @@ def _drive(page, port: int, steps: int, t_process_start: float, n_meshes: int) -
                 sent.clear()
                 robot_msgs.clear()
             thumb.press("ArrowRight" if i % 2 == 0 else "ArrowLeft")
-            t_wait = time.perf_counter()
+            t_wait = time.time()
             while True:
                 with lock:
                     ready = bool(sent) and any(t > sent[0] for t in robot_msgs)
@@ -306,7 +360,7 @@ def _drive(page, port: int, steps: int, t_process_start: float, n_meshes: int) -
                         first_pose = next(t for t in robot_msgs if t > first_sent)
                 if ready:
                     break
-                if time.perf_counter() - t_wait > 5:
+                if time.time() - t_wait > 5:
                     raise TimeoutError("no robot pose update after a weight change")
                 page.wait_for_timeout(1)
             latencies.append(1000 * (first_pose - first_sent))
@@ -316,10 +370,10 @@ def _drive(page, port: int, steps: int, t_process_start: float, n_meshes: int) -
                                     "n": len(latencies)}
         page.get_by_role("tab", name="Compare").click()
         page.wait_for_timeout(300)
-        t_click = time.perf_counter()
+        t_click = time.time()
         page.get_by_role("button", name="Compare identified / CAD / markers-only").click()
         page.locator("p", has_text="compared in").first.wait_for(timeout=60_000)
-        out["compare_view_s"] = time.perf_counter() - t_click
+        out["compare_view_s"] = time.time() - t_click
         out["compare_status"] = page.locator("p", has_text="compared in").first.inner_text()
     return out
 
@@ -364,6 +418,9 @@ def main() -> int:
     figures["robot_drawn_minus_idle_s"] = figures["process_start_to_robot_drawn_s"] - idle / 1000.0
     figures["ready_page_minus_idle_s"] = figures["process_start_to_ready_page_s"] - idle / 1000.0
     figures["meets_startup_target"] = figures["process_start_to_ready_page_s"] <= 3.0
+    if "bare_viser_robot_ready_page_s" in figures:
+        figures["studio_over_bare_robot_s"] = (figures["process_start_to_ready_page_s"]
+                                               - figures["bare_viser_robot_ready_page_s"])
     figures["meets_compare_target"] = figures["compare_view_s"] <= 10.0
 
     if args.json:
