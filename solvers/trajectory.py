@@ -60,7 +60,11 @@ class RobotTrajectory:
 
     @property
     def rate_hz(self) -> float:
-        return float(1.0 / np.median(np.diff(self.time_s))) if self.n_frames > 1 else 0.0
+        """Frames per second (Hz), to 9 significant digits: time stamps k / rate carry rounding
+        noise near 1e-13 in their differences, which printed 100 Hz as 99.99999999999991."""
+        if self.n_frames < 2:
+            return 0.0
+        return float(f"{1.0 / np.median(np.diff(self.time_s)):.9g}")
 
     def validate(self, what: str = "trajectory") -> None:
         """Raise :class:`InputError` unless MuJoCo and placo can take this (see validate_trajectory)."""

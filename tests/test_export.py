@@ -386,3 +386,17 @@ def test_csv_at_a_requested_fps_is_resampled_and_pkl_means_gmr(tmp_path: Path, c
     assert main(["export", str(EXAMPLE), "--out", str(pkl), "--json"]) == 0
     assert json.loads(capsys.readouterr().out.splitlines()[-1])["format"] == "gmr"
     assert read_gmr(pkl).fps == DEFAULT_TRACKER_FPS
+
+
+
+def test_rate_is_the_clip_rate_not_its_rounding_noise() -> None:
+    from solvers.trajectory import RobotTrajectory
+
+    t = np.arange(304) / 100.0
+    assert 1.0 / np.median(np.diff(t)) != 100.0  # what a report printed as 99.99999999999991
+    traj = RobotTrajectory(time_s=t, joint_names=["j"], joints_rad=np.zeros((304, 1)),
+                           base_pos_m=np.zeros((304, 3)), base_quat_wxyz=np.tile([1.0, 0, 0, 0], (304, 1)),
+                           com_planned_m=np.zeros((304, 3)), com_ik_m=np.zeros((304, 3)), seat_off_s=1.0)
+    assert traj.rate_hz == 100.0
+    traj.time_s = np.arange(304) / 29.97
+    assert traj.rate_hz == 29.97
