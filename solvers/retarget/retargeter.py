@@ -39,6 +39,7 @@ from solvers.retarget.tasks.markers import MarkerTasks, lowpass_markers, marker_
 from solvers.retarget.tasks.pelvis import PelvisTiltTask
 from solvers.retarget.tasks.regularization import RegularizationTask
 from solvers.retarget.tasks.seat import SEAT_FRAME, SeatTask, release_weight
+from solvers.retarget.tipping import TipCheck, tipping_check
 from solvers.quat import xyzw_to_wxyz
 from solvers.robot.description import RobotDescription
 from solvers.settings import COM_MODES, IKSettings
@@ -91,12 +92,19 @@ class RetargetResult:
     joint_speed_ratio_max: float = float("nan")  # planned joint speed / URDF limit, worst frame
     chair_height_m: float | None = None  # the seat the robot plans on
     human_chair_height_m: float | None = None  # the human's seat scaled to the robot, if estimated
+    # The pivot model on the solved IK's multibody ZMP (solvers.retarget.tipping); None: not run.
+    tip: TipCheck | None = None
+
+    @property
+    def tips_over(self) -> bool:
+        return self.tip is not None and self.tip.tips_over
 
     @property
     def feasible(self) -> bool:
-        """The plan keeps the ZMP inside the soles, and the IK met it on every frame."""
+        """The plan keeps the ZMP inside the soles, the IK met it on every frame within the
+        joint speed limits, and the whole-body motion the IK found does not tip the robot over."""
         return bool(self.plan_feasible) and not self.flagged_frames and \
-            self.joint_speed_ratio_max <= 1.0 + 1e-6
+            self.joint_speed_ratio_max <= 1.0 + 1e-6 and not self.tips_over
 
     def verdict(self) -> str:
         """One line a user reads before simulating."""
@@ -112,8 +120,11 @@ class RetargetResult:
         if self.flagged_frames:
             return (f"infeasible: the IK could not meet the COM plan on {len(self.flagged_frames)} "
                     f"frame(s), first at frame {self.flagged_frames[0]}")
-        return (f"infeasible: planned joint speeds reach {self.joint_speed_ratio_max:.2f}x the "
-                f"velocity limits")
+        if self.joint_speed_ratio_max > 1.0 + 1e-6:
+            return (f"infeasible: planned joint speeds reach {self.joint_speed_ratio_max:.2f}x the "
+                    f"velocity limits")
+        assert self.tip is not None
+        return f"infeasible: {self.tip.reason()}"
 
     @property
     def flagged_frames(self) -> list[int]:
@@ -159,6 +170,10 @@ class RetargetResult:
             "chair_height_m": self.chair_height_m,
             "human_chair_height_m": self.human_chair_height_m,
             "joint_speed_ratio_max": float(self.joint_speed_ratio_max),
+            "tips_over": self.tips_over,
+            "tip_angle_max_rad": float("nan") if self.tip is None else float(self.tip.angle_max_rad),
+            "tip_over_s": None if self.tip is None else self.tip.tip_over_s,
+            "tip_edge": None if self.tip is None or not self.tip.angle_max_rad else self.tip.edge,
             "cancelled": self.cancelled,
         }
 
@@ -598,6 +613,10 @@ class Retargeter:
         reports = [r for r in self.reports[:n] if r is not None]
         traj = self.trajectory(n)
         margin, polygon = self.zmp_preview(traj)
+        tip = None
+        if traj.zmp_m is not None and n >= 7:
+            tip = tipping_check(self.robot.model, self.q_frames[:n], self.rate_hz, traj.zmp_m, polygon,
+                                self.seat_off_frame + self._release_frames())
         plan = self.plan
         return RetargetResult(
             trajectory=traj, reports=reports, zmp_margin_m=margin, support_polygon=polygon,
@@ -608,7 +627,7 @@ class Retargeter:
             lead_in_s=float(self.clip.events.get("lead_in_s", 0.0)),
             joint_speed_ratio_max=self.joint_speed_ratio(n),
             chair_height_m=float(self.posture.seat_height_m),
-            human_chair_height_m=self.desc.extra.get("human_chair_height_m"))
+            human_chair_height_m=self.desc.extra.get("human_chair_height_m"), tip=tip)
 
     def joint_speed_ratio(self, n: int | None = None) -> float:
         """Largest planned joint speed over its URDF velocity limit, over the first ``n`` frames."""

@@ -1,0 +1,170 @@
+"""Does the planned motion tip the robot over the edge of its feet? A check on the solved IK, before
+any simulation.
+
+The COM plan keeps the cart-table ZMP inside the soles, but the IK realises the COM with whole-body
+rotation whose angular momentum moves the multibody ZMP (``planned_zmp``) elsewhere. Where that ZMP
+leaves the soles the floor cannot supply the moment the motion needs: the feet roll onto their edge
+and the whole robot pivots about it while the joint PD keeps tracking the posture (nothing in a
+joint-PD playback pushes the base back). A short excursion only lifts the heels a little and the
+feet land flat again; a long one carries the COM over the edge.
+
+The model, per horizontal axis: the robot is one rigid body that pivots by ``theta`` about the
+sole edge (the support polygon's extreme along that axis). With the floor's normal force
+``F = m (z'' + g)`` at the edge instead of at the ZMP ``p`` the motion needs, and gravity's lever
+shrinking by ``z theta`` as it tips,
+
+    I_edge theta'' = F (edge - p) + F z theta,   I_edge = I_G + m ((c - edge)^2 + z^2),
+
+with ``I_G`` the centroidal inertia about the pivot's axis. ``theta`` starts when the ZMP needs to be
+outside (the feet stay flat while it is inside) and ends, with an inelastic landing, when it comes
+back to zero. The robot tips over when the COM passes over the edge (``theta > (c - edge) / z``), or
+when the plan ends at rest with the divergent component of the static pivot past that angle. Every
+quantity is the plan's own or the robot's (mass, inertia, soles): nothing is fitted to a clip.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from solvers.constants import GRAVITY_M_S2
+from solvers.filters import savgol_filter
+
+# Integration steps per plan frame: the pivot's time constant sqrt(I / (m g z)) is ~0.3 s on a
+# standing humanoid, so ten steps per 10 ms frame resolve it with room to spare.
+SUBSTEPS_PER_FRAME = 10
+DERIVATIVE_WINDOW_S = 0.10  # the same Savitzky-Golay window as planned_zmp
+
+# (axis of the ZMP/COM coordinate, index of the centroidal inertia's pivot axis, edge names)
+_AXES = ((0, 1, ("heels", "toes")), (1, 0, ("right edges", "left edges")))
+
+
+@dataclass(frozen=True)
+class TipCheck:
+    """What the pivot model says about one plan. Times on the trajectory's clock (s)."""
+
+    tips_over: bool
+    edge: str = ""  # which sole edges the robot pivots on the most ("heels", "toes", ...)
+    tip_over_s: float | None = None  # when the COM passes over that edge (None: it does not)
+    angle_max_rad: float = 0.0  # largest pivot angle reached while the plan runs
+    outside_max_m: float = 0.0  # furthest the multibody ZMP needs to be outside the soles
+    outside_s: float | None = None  # when it is that far outside
+
+    def reason(self) -> str:
+        """Why the robot falls, in words ("" when it does not tip over)."""
+        if not self.tips_over:
+            return ""
+        when = "when the plan ends" if self.tip_over_s is None else f"at {self.tip_over_s:.2f} s"
+        return (f"likely to fall: the planned whole-body motion needs the floor to push "
+                f"{self.outside_max_m * 100:.1f} cm beyond the {self.edge} at {self.outside_s:.2f} s, "
+                f"so the robot pivots on its {self.edge} and its COM passes over them {when}")
+
+
+def tipping_check(model: pin.Model, q: np.ndarray, rate_hz: float, zmp: np.ndarray,
+                  polygon: np.ndarray, start: int) -> TipCheck:
+    """Run the pivot model over frames ``start``.. of the solved IK ``q`` (T, nq).
+
+    ``zmp`` (T,3) is the multibody ZMP on the floor (z = 0, world m) of the same frames and
+    ``polygon`` (K,2) the support polygon of the feet. Frames before ``start`` (on the seat, or in
+    its release) are not checked: the seat carries part of the weight there.
+    """
+    n = q.shape[0]
+    if n < 7 or start >= n:
+        return TipCheck(tips_over=False)
+    dt = 1.0 / rate_hz
+    data = model.createData()
+    mass = float(pin.computeTotalMass(model))
+    com = np.zeros((n, 3))
+    inertia = np.zeros((n, 3, 3))
+    zero_v = np.zeros(model.nv)
+    for f in range(n):
+        pin.ccrba(model, data, q[f], zero_v)
+        com[f] = data.com[0]
+        inertia[f] = data.Ig.inertia
+    window = max(5, int(round(DERIVATIVE_WINDOW_S * rate_hz)) | 1)
+    cdd = savgol_filter(com, window, 3, deriv=2, delta=dt, axis=0, mode="interp")
+    normal = mass * (cdd[:, 2] + GRAVITY_M_S2)
+    worst: TipCheck | None = None
+    for axis, pivot_axis, names in _AXES:
+        check = _pivot_axis(zmp[:, axis], com[:, axis], com[:, 2], normal, inertia[:, pivot_axis, pivot_axis],
+                            mass, float(polygon[:, axis].min()), float(polygon[:, axis].max()), start, dt,
+                            names)
+        if worst is None or _rank(check) > _rank(worst):
+            worst = check
+    assert worst is not None
+    return worst
+
+
+def _rank(check: TipCheck) -> tuple[bool, float, float]:
+    return (check.tips_over, check.angle_max_rad, check.outside_max_m)
+
+
+def _pivot_axis(p: np.ndarray, c: np.ndarray, z: np.ndarray, normal: np.ndarray, inertia_g: np.ndarray,
+                mass: float, low: float, high: float, start: int, dt: float,
+                names: tuple[str, str]) -> TipCheck:
+    """The pivot model along one horizontal axis. ``theta`` > 0 pivots on the ``low`` edge (heels,
+    right edges), < 0 on the ``high`` one; the feet are flat at 0."""
+    n = p.shape[0]
+    h = dt / SUBSTEPS_PER_FRAME
+    theta = omega = 0.0
+    angle_max = 0.0
+    tip_over_s: float | None = None
+    outside = np.maximum(low - p[start:], p[start:] - high)
+    outside = np.where(np.isfinite(outside), outside, -np.inf)
+    k_out = int(np.argmax(outside))
+    outside_max = float(max(outside[k_out], 0.0))
+    side_of_max = 0 if p[start + k_out] < low else 1
+    sides_used = [0.0, 0.0]
+    for f in range(start, n):
+        force, pf, height = float(normal[f]), float(p[f]), float(z[f])
+        if not (np.isfinite(pf) and force > 0 and height > 0):
+            continue  # no floor force to pivot on: the body's own momentum carries it
+        for _ in range(SUBSTEPS_PER_FRAME):
+            if theta == 0.0:
+                if pf < low:
+                    sign, edge = 1.0, low
+                elif pf > high:
+                    sign, edge = -1.0, high
+                else:
+                    continue
+            else:
+                sign, edge = (1.0, low) if theta > 0 else (-1.0, high)
+            lever = sign * (c[f] - edge)
+            i_edge = inertia_g[f] + mass * ((c[f] - edge) ** 2 + height ** 2)
+            # Positive: pivoting further out, in the pivot's own sense.
+            moment = sign * force * (edge - pf) + force * height * abs(theta)
+            omega += sign * moment / i_edge * h
+            new_theta = theta + omega * h
+            if new_theta * sign <= 0.0 and theta != 0.0:
+                theta = omega = 0.0  # the sole lands flat; the floor stops it
+                continue
+            theta = new_theta
+            if tip_over_s is None and abs(theta) > max(lever, 0.0) / height:
+                tip_over_s = f * dt
+        if theta != 0.0:
+            sides_used[0 if theta > 0 else 1] += dt
+        angle_max = max(angle_max, abs(theta))
+    tips = tip_over_s is not None or _diverges_at_rest(theta, omega, c[-1], z[-1], inertia_g[-1], mass,
+                                                       low, high)
+    side = int(np.argmax(sides_used)) if max(sides_used) > 0 else side_of_max
+    return TipCheck(tips_over=bool(tips), edge=names[side], tip_over_s=tip_over_s,
+                    angle_max_rad=float(angle_max), outside_max_m=outside_max,
+                    outside_s=float((start + k_out) * dt))
+
+
+def _diverges_at_rest(theta: float, omega: float, c: float, z: float, inertia_g: float, mass: float,
+                      low: float, high: float) -> bool:
+    """After a plan that ends at rest, a body pivoting on an edge is an inverted pendulum about it:
+    linearised, theta'' = lam^2 (theta - theta_over). It goes over iff its divergent component
+    theta + omega / lam is past theta_over (the angle that puts the COM above the edge)."""
+    if theta == 0.0 or z <= 0:
+        return False
+    sign, edge = (1.0, low) if theta > 0 else (-1.0, high)
+    i_edge = inertia_g + mass * ((c - edge) ** 2 + z ** 2)
+    lam = np.sqrt(mass * GRAVITY_M_S2 * z / i_edge)
+    theta_over = max(sign * (c - edge), 0.0) / z
+    return bool(sign * theta + sign * omega / lam > theta_over)
+
+
+__all__ = ["TipCheck", "tipping_check"]
