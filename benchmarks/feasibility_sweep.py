@@ -45,13 +45,17 @@ def run_rise(args: tuple[str, str | None, int | None, list[float], list[float], 
             except InputError as exc:
                 rows.append({"clip": clip_path, "rise": rise, "time_scale": scale, "error": str(exc)})
                 continue
-            feasible = out.result.feasible
+            res = out.result
+            feasible = res.feasible
+            but_for_tipping = bool(res.plan_feasible) and not res.flagged_frames and \
+                res.joint_speed_ratio_max <= 1.0 + 1e-6
             for gain in gains:
                 for delay in delays:
                     s = simulate(desc, out.result.trajectory,
                                  SimSettings(gain_scale=gain, delay_ms=delay)).summary()
                     rows.append({"clip": Path(clip_path).name, "rise": rise, "time_scale": scale,
                                  "lead_in": lead_in, "gain_scale": gain, "delay_ms": delay, "feasible": feasible,
+                                 "tips_over": res.tips_over, "feasible_but_for_tipping": but_for_tipping,
                                  "stood_up": bool(s["stood_up"]), "fell": bool(s["fell"])})
     return rows
 
@@ -92,6 +96,7 @@ def main(argv: list[str] | None = None) -> int:
     feasible = [r for r in ran if r["feasible"]]
     infeasible = [r for r in ran if not r["feasible"]]
     stood = sum(r["stood_up"] for r in feasible)
+    tipped = [r for r in infeasible if r["tips_over"] and r["feasible_but_for_tipping"]]
     summary = {
         "runs": len(ran),
         "feasible_runs": len(feasible),
@@ -99,11 +104,16 @@ def main(argv: list[str] | None = None) -> int:
         "feasible_stood_fraction": stood / len(feasible) if feasible else None,
         "infeasible_runs": len(infeasible),
         "infeasible_not_standing": sum(not r["stood_up"] for r in infeasible),
+        # Plans only the pivot model refuses (the verdict said feasible before it existed).
+        "tipping_refused_runs": len(tipped),
+        "tipping_refused_stood": sum(r["stood_up"] for r in tipped),
         "refused_recordings": [e["clip"] for e in refused],
     }
     print(f"feasible plans stood in {stood}/{len(feasible)} runs"
           + (f" ({100 * stood / len(feasible):.0f} %)" if feasible else ""))
     print(f"infeasible plans did not stand in {summary['infeasible_not_standing']}/{len(infeasible)} runs")
+    print(f"infeasible only because the robot would tip over its sole edges: {len(tipped)} runs, "
+          f"{summary['tipping_refused_stood']} of which stood")
     if args.json:
         print(json.dumps({"summary": summary, "runs": rows}))
     return 0
