@@ -7,7 +7,7 @@ condition, how many feasible plans stood and how many infeasible ones fell; the 
 is the share of feasible plans that stood (goal >= 90 %).
 
     python benchmarks/feasibility_sweep.py [PATH ...] [--time-scales 0.7,0.85,1.0]
-        [--gains 0.75,1.0,1.5] [--delays 0,5] [--jobs 2] [--json]
+        [--gains 0.75,1.0,1.5] [--delays 0,5] [--jobs 2] [--chair-height H] [--json]
 """
 from __future__ import annotations
 
@@ -25,14 +25,14 @@ def _floats(text: str) -> list[float]:
     return [float(x) for x in text.split(",") if x.strip()]
 
 
-def run_rise(args: tuple[str, str | None, int | None, list[float], list[float], list[float]]
+def run_rise(args: tuple[str, str | None, int | None, list[float], list[float], list[float], float | None]
              ) -> list[dict]:
-    clip_path, mot, rise, scales, gains, delays = args
+    clip_path, mot, rise, scales, gains, delays, chair_height_m = args
     from solvers.human.clip import load_clip
     from solvers.errors import InputError
     from solvers.pipeline import retarget_clip
     from solvers.robot.description import load_robot
-    from solvers.settings import SimSettings
+    from solvers.settings import AlignmentSettings, SimSettings
     from solvers.sim.playback import simulate
 
     desc = load_robot("cb")
@@ -41,7 +41,8 @@ def run_rise(args: tuple[str, str | None, int | None, list[float], list[float], 
     for scale in scales:
         for lead_in in (True, False):
             try:
-                out = retarget_clip(clip, robot=desc, rise_index=rise, time_scale=scale, lead_in=lead_in)
+                out = retarget_clip(clip, robot=desc, rise_index=rise, time_scale=scale, lead_in=lead_in,
+                                    alignment_settings=AlignmentSettings(chair_height_m=chair_height_m))
             except InputError as exc:
                 rows.append({"clip": clip_path, "rise": rise, "time_scale": scale, "error": str(exc)})
                 continue
@@ -67,6 +68,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--gains", default="0.75,1.0,1.5")
     ap.add_argument("--delays", default="0,5")
     ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--chair-height", type=float, default=None,
+                    help="seat height of the robot's chair, m (default: the human's, scaled)")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
 
@@ -74,7 +77,7 @@ def main(argv: list[str] | None = None) -> int:
 
     jobs, refused = plan_jobs(find_recordings(args.paths), ("identified",), "cb", {})
     scales, gains, delays = _floats(args.time_scales), _floats(args.gains), _floats(args.delays)
-    work = [(j.clip, j.mot, j.rise, scales, gains, delays) for j in jobs]
+    work = [(j.clip, j.mot, j.rise, scales, gains, delays, args.chair_height) for j in jobs]
     rows: list[dict] = []
     with ProcessPoolExecutor(max_workers=max(1, args.jobs)) as pool:
         for k, part in enumerate(pool.map(run_rise, work), start=1):
