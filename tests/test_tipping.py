@@ -43,12 +43,13 @@ def test_a_zmp_held_behind_the_heels_tips_the_robot_over_when_the_pivot_says() -
     check = tipping_check(one_body(), standing_still(n), RATE_HZ, zmp, POLYGON, start=0)
     assert check.tips_over and check.edge == "heels"
     assert check.outside_max_m == pytest.approx(outside)
-    # A constant push d beyond the edge: theta = (d / z)(cosh(lam t) - 1), lam^2 = m g z / I_edge;
-    # the COM (a ahead of the edge) is over it when cosh(lam t) = 1 + a / d.
+    # A constant push d beyond the edge: theta = (d / z)(cosh(lam t) - 1), lam^2 = m g z / I_edge,
+    # so the divergent component theta + theta' / lam = (d / z)(exp(lam t) - 1) passes the
+    # COM-over-edge angle a / z (the COM a ahead of the edge) when exp(lam t) = 1 + a / d.
     lever = -HEEL_X_M
     i_edge = INERTIA_KGM2[1, 1] + MASS_KG * (lever**2 + COM_HEIGHT_M**2)
     lam = np.sqrt(MASS_KG * 9.81 * COM_HEIGHT_M / i_edge)
-    expected_s = first / RATE_HZ + np.arccosh(1 + lever / outside) / lam
+    expected_s = first / RATE_HZ + np.log(1 + lever / outside) / lam
     assert check.tip_over_s == pytest.approx(expected_s, abs=2.0 / RATE_HZ)
     assert "heels" in check.reason() and "likely to fall" in check.reason()
 
@@ -109,3 +110,23 @@ def test_a_plan_whose_feet_stay_flat_stays_feasible() -> None:
                               outside_s=1.0))
     assert result.feasible and result.verdict().startswith("feasible")
     assert result.summary()["tips_over"] is False
+
+
+def test_a_rise_that_tips_at_its_own_speed_is_planned_slower_until_it_does_not(real_data) -> None:
+    """labval rise 2 on a 0.16 m chair: at 1x the IK's whole-body motion pivots the robot over its
+    heels (it fell backward in MuJoCo); the retargeter re-plans slower and says why."""
+    from solvers.pipeline import retarget_clip
+    from solvers.settings import AlignmentSettings
+
+    clip = real_data / "labval_sts_5cycles.trc"
+    low = AlignmentSettings(chair_height_m=0.16)
+    own_speed = retarget_clip(clip, alignment_settings=low, rise_index=2, time_scale=1.0).result
+    assert own_speed.tips_over and not own_speed.feasible
+    assert "likely to fall" in own_speed.verdict() and "heels" in own_speed.verdict()
+
+    chosen = retarget_clip(clip, alignment_settings=low, rise_index=2).result
+    assert chosen.feasible and not chosen.tips_over and chosen.time_scale > 1.0
+    assert chosen.tipped_at[0] == (1.0, "heels")
+    assert all(scale < chosen.time_scale for scale, _ in chosen.tipped_at)
+    assert "tips the robot over its heels" in chosen.verdict()
+    assert chosen.summary()["tipped_at_time_scales"][0] == 1.0

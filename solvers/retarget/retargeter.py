@@ -94,6 +94,9 @@ class RetargetResult:
     human_chair_height_m: float | None = None  # the human's seat scaled to the robot, if estimated
     # The pivot model on the solved IK's multibody ZMP (solvers.retarget.tipping); None: not run.
     tip: TipCheck | None = None
+    # The faster plans that were solved and refused because the robot tipped over (time scale,
+    # the edge it tipped on), fastest first; empty when the first plan solved was kept.
+    tipped_at: tuple[tuple[float, str], ...] = ()
 
     @property
     def tips_over(self) -> bool:
@@ -113,8 +116,14 @@ class RetargetResult:
         if self.feasible:
             slow = "at the demonstration's speed" if self.time_scale == 1.0 else \
                 f"{self.time_scale:g}x slower than the demonstration"
+            why = ""
+            if self.tipped_at:
+                scales = [f"{scale:g}x" for scale, _ in self.tipped_at]
+                faster = scales[0] if len(scales) == 1 else f"{', '.join(scales[:-1])} and {scales[-1]}"
+                why = (f" (at {faster} the whole-body motion tips the robot over its "
+                       f"{self.tipped_at[-1][1]})")
             return (f"feasible {slow}: planned ZMP at least {self.planned_margin_min_m * 100:.1f} cm "
-                    f"inside the feet after seat-off")
+                    f"inside the feet after seat-off{why}")
         if not self.plan_feasible:
             return f"infeasible: {self.plan_reason}"
         if self.flagged_frames:
@@ -174,6 +183,7 @@ class RetargetResult:
             "tip_angle_max_rad": float("nan") if self.tip is None else float(self.tip.angle_max_rad),
             "tip_over_s": None if self.tip is None else self.tip.tip_over_s,
             "tip_edge": None if self.tip is None or not self.tip.angle_max_rad else self.tip.edge,
+            "tipped_at_time_scales": [scale for scale, _ in self.tipped_at],
             "cancelled": self.cancelled,
         }
 
@@ -233,6 +243,9 @@ class Retargeter:
         self._set_time_scale(self.time_scale)
         self.plan: ComPlan | None = None
         self._plan_key: tuple | None = None
+        # Plans at this time scale or faster tipped the robot over when solved (None: none did).
+        self._tipped_scale: float | None = None
+        self._tipped_at: tuple[tuple[float, str], ...] = ()
         self._ensure_plan()
         self.q_frames = np.tile(self.q_sit, (self.n_frames, 1))
         self.solved = np.zeros(self.n_frames, dtype=bool)
@@ -392,7 +405,18 @@ class Retargeter:
     def _time_scales(self) -> tuple[float, ...]:
         if self.fixed_time_scale is not None:
             return (float(self.fixed_time_scale),)
-        return self.plan_settings.time_scales
+        if self._tipped_scale is None:
+            return self.plan_settings.time_scales
+        return tuple(s for s in self.plan_settings.time_scales if s > self._tipped_scale + 1e-9)
+
+    def _slower_plan_may_help(self, result: RetargetResult) -> bool:
+        """The solved plan tips over, and a slower one the plan may choose exists: a slower rise
+        needs less angular momentum, so less floor moment beyond the feet."""
+        if self.fixed_time_scale is not None or self.settings.com_mode == "off" or not result.tips_over:
+            return False
+        if not result.plan_feasible or result.flagged_frames:
+            return False
+        return any(s > result.time_scale + 1e-9 for s in self.plan_settings.time_scales)
 
     def _set_time_scale(self, scale: float) -> None:
         """Play the clip ``scale`` times slower: same frames, a slower clock (and velocity limits
@@ -590,22 +614,39 @@ class Retargeter:
 
     def solve_clip(self, progress: Progress | None = None, cancel: threading.Event | None = None
                    ) -> RetargetResult:
-        """Solve every frame in order. ``cancel`` stops early; solved frames are kept."""
+        """Solve every frame in order. ``cancel`` stops early; solved frames are kept.
+
+        Unless the time scale is fixed, a solved plan that tips the robot over (the pivot model of
+        ``solvers.retarget.tipping``) is re-planned at the next slower time scale and solved again,
+        until one does not tip or none is left. Each pass starts from the demonstration's speed.
+        """
+        with self._lock:
+            if self._tipped_scale is not None:
+                self._tipped_scale, self._tipped_at, self._plan_key = None, (), None
+            while True:
+                result = self._solve_pass(progress, cancel)
+                if result.cancelled or not self._slower_plan_may_help(result):
+                    return result
+                assert result.tip is not None
+                self._tipped_scale = result.time_scale
+                self._tipped_at = self._tipped_at + ((result.time_scale, result.tip.edge),)
+                self._plan_key = None
+
+    def _solve_pass(self, progress: Progress | None, cancel: threading.Event | None) -> RetargetResult:
+        self._ensure_plan()
         t0 = time.perf_counter()
         cancelled = False
-        with self._lock:
-            self._ensure_plan()
-            self.solved[:] = False
-            done = 0
-            for f in range(self.n_frames):
-                if cancel is not None and cancel.is_set():
-                    cancelled = True
-                    break
-                self.solve_frame(f)
-                done += 1
-                if progress is not None and (f % 10 == 0 or f == self.n_frames - 1):
-                    progress(f + 1, self.n_frames)
-            elapsed = time.perf_counter() - t0
+        self.solved[:] = False
+        done = 0
+        for f in range(self.n_frames):
+            if cancel is not None and cancel.is_set():
+                cancelled = True
+                break
+            self.solve_frame(f)
+            done += 1
+            if progress is not None and (f % 10 == 0 or f == self.n_frames - 1):
+                progress(f + 1, self.n_frames)
+        elapsed = time.perf_counter() - t0
         return self.result(fps=done / max(elapsed, 1e-9), cancelled=cancelled)
 
     def result(self, fps: float = float("nan"), cancelled: bool = False) -> RetargetResult:
@@ -627,7 +668,8 @@ class Retargeter:
             lead_in_s=float(self.clip.events.get("lead_in_s", 0.0)),
             joint_speed_ratio_max=self.joint_speed_ratio(n),
             chair_height_m=float(self.posture.seat_height_m),
-            human_chair_height_m=self.desc.extra.get("human_chair_height_m"), tip=tip)
+            human_chair_height_m=self.desc.extra.get("human_chair_height_m"), tip=tip,
+            tipped_at=self._tipped_at)
 
     def joint_speed_ratio(self, n: int | None = None) -> float:
         """Largest planned joint speed over its URDF velocity limit, over the first ``n`` frames."""

@@ -17,9 +17,12 @@ shrinking by ``z theta`` as it tips,
 
 with ``I_G`` the centroidal inertia about the pivot's axis. ``theta`` starts when the ZMP needs to be
 outside (the feet stay flat while it is inside) and ends, with an inelastic landing, when it comes
-back to zero. The robot tips over when the COM passes over the edge (``theta > (c - edge) / z``), or
-when the plan ends at rest with the divergent component of the static pivot past that angle. Every
-quantity is the plan's own or the robot's (mass, inertia, soles): nothing is fitted to a clip.
+back to zero. Pivoting, the robot is an inverted pendulum about the edge, ``lam = sqrt(F z / I_edge)``:
+it tips over once the divergent component ``theta + theta' / lam`` passes the angle that puts the
+COM above the edge, ``(c - edge) / z``. From there the floor, pushing at the edge, cannot stop it,
+and a joint PD tracking the plan does not pull the ZMP back inside; waiting for the COM itself to
+pass the edge called MuJoCo falls (pivots of 0.12-0.13 rad on a 0.16 m chair) safe. Every quantity
+is the plan's own or the robot's (mass, inertia, soles): nothing is fitted to a clip.
 """
 from __future__ import annotations
 
@@ -46,7 +49,7 @@ class TipCheck:
 
     tips_over: bool
     edge: str = ""  # which sole edges the robot pivots on the most ("heels", "toes", ...)
-    tip_over_s: float | None = None  # when the COM passes over that edge (None: it does not)
+    tip_over_s: float | None = None  # from when nothing stops the pivot (None: it does not tip)
     angle_max_rad: float = 0.0  # largest pivot angle reached while the plan runs
     outside_max_m: float = 0.0  # furthest the multibody ZMP needs to be outside the soles
     outside_s: float | None = None  # when it is that far outside
@@ -55,10 +58,9 @@ class TipCheck:
         """Why the robot falls, in words ("" when it does not tip over)."""
         if not self.tips_over:
             return ""
-        when = "when the plan ends" if self.tip_over_s is None else f"at {self.tip_over_s:.2f} s"
         return (f"likely to fall: the planned whole-body motion needs the floor to push "
                 f"{self.outside_max_m * 100:.1f} cm beyond the {self.edge} at {self.outside_s:.2f} s, "
-                f"so the robot pivots on its {self.edge} and its COM passes over them {when}")
+                f"so the robot pivots on its {self.edge} and cannot stop from {self.tip_over_s:.2f} s")
 
 
 def tipping_check(model: pin.Model, q: np.ndarray, rate_hz: float, zmp: np.ndarray,
@@ -140,31 +142,21 @@ def _pivot_axis(p: np.ndarray, c: np.ndarray, z: np.ndarray, normal: np.ndarray,
                 theta = omega = 0.0  # the sole lands flat; the floor stops it
                 continue
             theta = new_theta
-            if tip_over_s is None and abs(theta) > max(lever, 0.0) / height:
+            # Over once the pivot's divergent component passes the angle that puts the COM above
+            # the edge: from there, with the floor pushing at the edge, nothing brings it back
+            # unless the motion itself pulls the ZMP inside again, which a joint PD busy tracking
+            # the plan does not do (MuJoCo falls started at pivots below the COM-over-edge angle).
+            lam = np.sqrt(force * height / i_edge)
+            if tip_over_s is None and abs(theta) + sign * omega / lam > max(lever, 0.0) / height:
                 tip_over_s = f * dt
         if theta != 0.0:
             sides_used[0 if theta > 0 else 1] += dt
         angle_max = max(angle_max, abs(theta))
-    tips = tip_over_s is not None or _diverges_at_rest(theta, omega, c[-1], z[-1], inertia_g[-1], mass,
-                                                       low, high)
+    tips = tip_over_s is not None
     side = int(np.argmax(sides_used)) if max(sides_used) > 0 else side_of_max
     return TipCheck(tips_over=bool(tips), edge=names[side], tip_over_s=tip_over_s,
                     angle_max_rad=float(angle_max), outside_max_m=outside_max,
                     outside_s=float((start + k_out) * dt))
-
-
-def _diverges_at_rest(theta: float, omega: float, c: float, z: float, inertia_g: float, mass: float,
-                      low: float, high: float) -> bool:
-    """After a plan that ends at rest, a body pivoting on an edge is an inverted pendulum about it:
-    linearised, theta'' = lam^2 (theta - theta_over). It goes over iff its divergent component
-    theta + omega / lam is past theta_over (the angle that puts the COM above the edge)."""
-    if theta == 0.0 or z <= 0:
-        return False
-    sign, edge = (1.0, low) if theta > 0 else (-1.0, high)
-    i_edge = inertia_g + mass * ((c - edge) ** 2 + z ** 2)
-    lam = np.sqrt(mass * GRAVITY_M_S2 * z / i_edge)
-    theta_over = max(sign * (c - edge), 0.0) / z
-    return bool(sign * theta + sign * omega / lam > theta_over)
 
 
 __all__ = ["TipCheck", "tipping_check"]
