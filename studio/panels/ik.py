@@ -233,10 +233,21 @@ class IKPanel:
         if ex.worst_m >= 0:
             where = f"the planned multibody ZMP stays at least {_cm(ex.worst_m)} inside the feet from seat-off on"
         else:
-            tf = ex.worst_frame / state.rate_hz if ex.worst_frame is not None else float("nan")
+            # On the plan's own clock: a plan slowed down has more time per clip frame.
+            times = np.asarray(t.time_s, float)
+            k = min(int(ex.worst_frame or 0), len(times) - 1)
+            tf = float(times[k])
+            in_release = tf <= float(times[min(seat, len(times) - 1)]) + state.ik_settings.seat_release_s
+            when = ("in the seat-release window, while the seat still carries weight" if in_release
+                    else "after the seat release, with the whole weight on the feet")
             where = (f"the planned multibody ZMP leaves the feet by up to {_cm(-ex.worst_m)} after "
-                     f"seat-off (worst at frame {ex.worst_frame}, {tf:.2f} s; {ex.frames_outside} frames "
-                     "outside), mostly in the seat-release window")
+                     f"seat-off (worst at frame {ex.worst_frame}, {tf:.2f} s, {when}; "
+                     f"{ex.frames_outside} frames outside)")
+        angle, edge = s.get("tip_angle_max_rad"), s.get("tip_edge")
+        if ex.worst_m < 0 and not s.get("tips_over") and isinstance(angle, float) and angle > 0 and edge:
+            deg = np.degrees(angle)
+            size = f"at most {deg:.1f}°" if deg >= 0.1 else "less than 0.1°"
+            where += f"; there the feet pivot on their {edge} by {size} and land flat again (the tipping check)"
         if s.get("verdict", "").startswith("no COM plan"):
             where += "; with the COM task off nothing plans the balance, so any stand is luck, not the plan"
         return f"**{head or 'Solved'}**  \n{where[:1].upper() + where[1:]}.  \n{legend}"
