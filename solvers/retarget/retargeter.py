@@ -39,6 +39,7 @@ from solvers.retarget.tasks.markers import MarkerTasks, lowpass_markers, marker_
 from solvers.retarget.tasks.pelvis import PelvisTiltTask
 from solvers.retarget.tasks.regularization import RegularizationTask
 from solvers.retarget.tasks.seat import SEAT_FRAME, SeatTask, release_weight
+from solvers.retarget.floor_clearance import FloorClearance, floor_clearance
 from solvers.retarget.tipping import TipCheck, tipping_check
 from solvers.quat import xyzw_to_wxyz
 from solvers.robot.description import RobotDescription
@@ -97,6 +98,13 @@ class RetargetResult:
     # The faster plans that were solved and refused because the robot tipped over (time scale,
     # the edge it tipped on), fastest first; empty when the first plan solved was kept.
     tipped_at: tuple[tuple[float, str], ...] = ()
+    # The lowest any non-sole body of the solved motion comes to the floor, on the true robot's
+    # collision geometry (solvers.retarget.floor_clearance); None: not checked.
+    floor: FloorClearance | None = None
+
+    @property
+    def into_floor(self) -> bool:
+        return self.floor is not None and self.floor.into_floor
 
     @property
     def tips_over(self) -> bool:
@@ -105,9 +113,10 @@ class RetargetResult:
     @property
     def feasible(self) -> bool:
         """The plan keeps the ZMP inside the soles, the IK met it on every frame within the
-        joint speed limits, and the whole-body motion the IK found does not tip the robot over."""
+        joint speed limits, and the whole-body motion the IK found neither goes into the floor nor
+        tips the robot over."""
         return bool(self.plan_feasible) and not self.flagged_frames and \
-            self.joint_speed_ratio_max <= 1.0 + 1e-6 and not self.tips_over
+            self.joint_speed_ratio_max <= 1.0 + 1e-6 and not self.into_floor and not self.tips_over
 
     def verdict(self) -> str:
         """One line a user reads before simulating."""
@@ -132,6 +141,9 @@ class RetargetResult:
         if self.joint_speed_ratio_max > 1.0 + 1e-6:
             return (f"infeasible: planned joint speeds reach {self.joint_speed_ratio_max:.2f}x the "
                     f"velocity limits")
+        if self.into_floor:
+            assert self.floor is not None
+            return f"infeasible: {self.floor.reason()}"
         assert self.tip is not None
         return f"infeasible: {self.tip.reason()}"
 
@@ -184,6 +196,8 @@ class RetargetResult:
             "tip_over_s": None if self.tip is None else self.tip.tip_over_s,
             "tip_edge": None if self.tip is None or not self.tip.angle_max_rad else self.tip.edge,
             "tipped_at_time_scales": [scale for scale, _ in self.tipped_at],
+            "floor_clearance_min_m": None if self.floor is None else float(self.floor.min_m),
+            "floor_clearance_body": None if self.floor is None else (self.floor.body or None),
             "cancelled": self.cancelled,
         }
 
@@ -414,8 +428,8 @@ class Retargeter:
         needs less angular momentum, so less floor moment beyond the feet."""
         if self.fixed_time_scale is not None or self.settings.com_mode == "off" or not result.tips_over:
             return False
-        if not result.plan_feasible or result.flagged_frames:
-            return False
+        if not result.plan_feasible or result.flagged_frames or result.into_floor:
+            return False  # a slower clock changes none of these
         return any(s > result.time_scale + 1e-9 for s in self.plan_settings.time_scales)
 
     def _set_time_scale(self, scale: float) -> None:
@@ -669,7 +683,7 @@ class Retargeter:
             joint_speed_ratio_max=self.joint_speed_ratio(n),
             chair_height_m=float(self.posture.seat_height_m),
             human_chair_height_m=self.desc.extra.get("human_chair_height_m"), tip=tip,
-            tipped_at=self._tipped_at)
+            tipped_at=self._tipped_at, floor=floor_clearance(self.desc, traj) if n else None)
 
     def joint_speed_ratio(self, n: int | None = None) -> float:
         """Largest planned joint speed over its URDF velocity limit, over the first ``n`` frames."""

@@ -164,7 +164,7 @@ class SimScene:
     robot_mass_kg: float
 
 
-def _robot_floor_bodies(spec: mujoco.MjSpec, foot_bodies: tuple[str, ...]) -> list[str]:
+def robot_floor_bodies(spec: mujoco.MjSpec, foot_bodies: tuple[str, ...]) -> list[str]:
     """Bodies with a geom that can touch the floor, except the soles."""
     names = []
     for body in spec.bodies:
@@ -191,7 +191,7 @@ def build_sim_scene(desc: RobotDescription, chair: Chair) -> SimScene:
                         objtype=mujoco.mjtObj.mjOBJ_SITE, objname=site)
         spec.add_sensor(name=f"{site}_quat", type=mujoco.mjtSensor.mjSENS_FRAMEQUAT,
                         objtype=mujoco.mjtObj.mjOBJ_SITE, objname=site)
-    floor_bodies = _robot_floor_bodies(spec, tuple(desc.sole_frames))
+    floor_bodies = robot_floor_bodies(spec, tuple(desc.sole_frames))
     for body in floor_bodies:
         # data="found" (bit 0), reduce none, one match: 1 if the body touches the floor.
         spec.add_sensor(name=f"floor_touch_{body}", type=mujoco.mjtSensor.mjSENS_CONTACT,
@@ -367,7 +367,7 @@ def chair_for(desc: RobotDescription, trajectory: RobotTrajectory, settings: Sim
     return chair
 
 
-def _joint_tables(model: mujoco.MjModel, names: list[str]) -> tuple[np.ndarray, np.ndarray]:
+def joint_tables(model: mujoco.MjModel, names: list[str]) -> tuple[np.ndarray, np.ndarray]:
     qidx, aidx = [], []
     for n in names:
         j = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, n)
@@ -386,7 +386,7 @@ def _targets(model: mujoco.MjModel, traj: RobotTrajectory, qpos0: np.ndarray, ti
     clip_s = float(t_traj[-1])
     n = int(round((clip_s + hold_s) / dt))
     t_step = np.arange(n) * dt
-    qidx, aidx = _joint_tables(model, traj.joint_names)
+    qidx, aidx = joint_tables(model, traj.joint_names)
     # Unlisted actuators hold their initial angle.
     base = np.zeros(model.nu)
     for a in range(model.nu):
@@ -411,7 +411,7 @@ def _initial_qpos(model: mujoco.MjModel, scene: SimScene, traj: RobotTrajectory)
     r = scene.root_qpos
     qpos[r:r + 3] = traj.base_pos_m[0]
     qpos[r + 3:r + 7] = traj.base_quat_wxyz[0] / np.linalg.norm(traj.base_quat_wxyz[0])
-    qidx, _ = _joint_tables(model, traj.joint_names)
+    qidx, _ = joint_tables(model, traj.joint_names)
     qpos[qidx] = traj.joints_rad[0]
     return qpos
 
