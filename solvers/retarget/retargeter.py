@@ -632,7 +632,8 @@ class Retargeter:
 
         Unless the time scale is fixed, a solved plan that tips the robot over (the pivot model of
         ``solvers.retarget.tipping``) is re-planned at the next slower time scale and solved again,
-        until one does not tip or none is left. Each pass starts from the demonstration's speed.
+        until one does not tip or none is left. Every call starts again from the fastest plan the
+        COM plan allows: the weights may have changed since the last one.
         """
         with self._lock:
             if self._tipped_scale is not None:
