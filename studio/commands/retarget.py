@@ -18,8 +18,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         "retarget",
         help="align a clip to the robot's sitting posture and solve the IK (COM hard, markers soft)",
         description="Reads a clip, estimates the human COM, aligns the sitting frame onto the robot and "
-        "solves placo IK frame by frame. Prints frames, fps, COM error, marker RMS, flagged frames "
-        "and the planned ZMP margin after seat-off.",
+        "solves placo IK frame by frame. Prints frames, fps, COM error, marker RMS, flagged frames, "
+        "the planned ZMP margin after seat-off and the verdict: the solved motion is also checked "
+        "for tipping the robot over its sole edges (then planned slower) and for going into the floor.",
         epilog="examples:\n"
         "  sts-studio retarget assets/clips/sts_natural.c3d --json\n"
         "  sts-studio retarget assets/clips/sts_natural.c3d --session sessions/tmp.json --json\n"
