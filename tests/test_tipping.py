@@ -6,6 +6,7 @@ import pinocchio as pin
 import pytest
 
 from solvers.retarget.retargeter import RetargetResult
+from solvers.retarget.centroidal import centroidal_path
 from solvers.retarget.tipping import TipCheck, tipping_check
 from solvers.trajectory import RobotTrajectory
 
@@ -40,7 +41,7 @@ def zmp_with_excursion(n: int, x_m: float, first: int, frames: int) -> np.ndarra
 def test_a_zmp_held_behind_the_heels_tips_the_robot_over_when_the_pivot_says() -> None:
     n, first, outside = 200, 20, 0.05
     zmp = zmp_with_excursion(n, HEEL_X_M - outside, first, n - first)
-    check = tipping_check(one_body(), standing_still(n), RATE_HZ, zmp, POLYGON, start=0)
+    check = tipping_check(centroidal_path(one_body(), standing_still(n), RATE_HZ), zmp, POLYGON, start=0)
     assert check.tips_over and check.edge == "heels"
     assert check.outside_max_m == pytest.approx(outside)
     # A constant push d beyond the edge: theta = (d / z)(cosh(lam t) - 1), lam^2 = m g z / I_edge,
@@ -57,14 +58,15 @@ def test_a_zmp_held_behind_the_heels_tips_the_robot_over_when_the_pivot_says() -
 def test_a_short_excursion_lifts_the_heels_and_the_feet_land_flat_again() -> None:
     n = 200
     zmp = zmp_with_excursion(n, HEEL_X_M - 0.05, 20, 5)
-    check = tipping_check(one_body(), standing_still(n), RATE_HZ, zmp, POLYGON, start=0)
+    check = tipping_check(centroidal_path(one_body(), standing_still(n), RATE_HZ), zmp, POLYGON, start=0)
     assert not check.tips_over and check.reason() == ""
     assert 0.0 < check.angle_max_rad < np.radians(2.0)
 
 
 def test_a_zmp_inside_the_soles_never_pivots() -> None:
     n = 100
-    check = tipping_check(one_body(), standing_still(n), RATE_HZ, np.zeros((n, 3)), POLYGON, start=0)
+    path = centroidal_path(one_body(), standing_still(n), RATE_HZ)
+    check = tipping_check(path, np.zeros((n, 3)), POLYGON, start=0)
     assert not check.tips_over and check.angle_max_rad == 0.0 and check.outside_max_m == 0.0
 
 
@@ -72,14 +74,15 @@ def test_frames_before_the_start_are_on_the_seat_and_not_checked() -> None:
     n, first = 200, 20
     zmp = zmp_with_excursion(n, HEEL_X_M - 0.05, first, 100)
     q = standing_still(n)
-    assert tipping_check(one_body(), q, RATE_HZ, zmp, POLYGON, start=0).tips_over
-    assert not tipping_check(one_body(), q, RATE_HZ, zmp, POLYGON, start=first + 100).tips_over
+    assert tipping_check(centroidal_path(one_body(), q, RATE_HZ), zmp, POLYGON, start=0).tips_over
+    assert not tipping_check(centroidal_path(one_body(), q, RATE_HZ), zmp, POLYGON,
+                             start=first + 100).tips_over
 
 
 def test_pushing_past_the_toes_tips_it_forward() -> None:
     n = 200
     zmp = zmp_with_excursion(n, TOE_X_M + 0.05, 20, n - 20)
-    check = tipping_check(one_body(), standing_still(n), RATE_HZ, zmp, POLYGON, start=0)
+    check = tipping_check(centroidal_path(one_body(), standing_still(n), RATE_HZ), zmp, POLYGON, start=0)
     assert check.tips_over and check.edge == "toes"
 
 

@@ -16,6 +16,7 @@ import mujoco
 import numpy as np
 
 from solvers.robot.description import RobotDescription
+from solvers.sim.playback import joint_tables, robot_floor_bodies
 from solvers.trajectory import RobotTrajectory
 
 # Farther than this from the floor a geom is "clear" without its exact distance (m): mj_geomDistance
@@ -47,15 +48,12 @@ class _FloorScene:
     """The robot's MJCF compiled once, with the geoms that may touch the floor."""
 
     def __init__(self, desc: RobotDescription) -> None:
-        from solvers.sim.playback import joint_tables, robot_floor_bodies
-
         spec = desc.mj_spec()
         bodies = set(robot_floor_bodies(spec, tuple(desc.sole_frames)))
         self.model = spec.compile()  # read-only from here: each check makes its own MjData
         self.floor = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_GEOM, "floor")
         self.geoms = [g for g in range(self.model.ngeom)
                       if self.model.body(int(self.model.geom_bodyid[g])).name in bodies]
-        self._joint_tables = joint_tables
         root = self.model.body(desc.root_link).id
         self.root_qpos = next(int(self.model.jnt_qposadr[j]) for j in range(self.model.njnt)
                               if self.model.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE
@@ -66,7 +64,7 @@ class _FloorScene:
         d = mujoco.MjData(m)
         if self.floor < 0 or not self.geoms or traj.n_frames == 0:
             return FloorClearance(SEARCH_DISTANCE_M)
-        qidx, _ = self._joint_tables(m, traj.joint_names)
+        qidx, _ = joint_tables(m, traj.joint_names)
         r = self.root_qpos
         best, body, when = SEARCH_DISTANCE_M, "", None
         fromto = np.zeros(6)

@@ -26,12 +26,10 @@ import numpy as np
 import pinocchio as pin
 import placo
 
-from solvers.constants import GRAVITY_M_S2
 from solvers.retarget.alignment import Alignment, sitting_q
 from solvers.retarget.com_plan import ComPlan, ComPlanSettings, RobotSummary, SoleBox, plan_com
 from solvers.errors import InputError, SolverError
 from solvers.geometry import signed_distance_inside
-from solvers.filters import savgol_filter
 from solvers.human.landmarks import GROUPS, LANDMARK_GROUP
 from solvers.retarget.tasks.com import SEATED_PASS_WEIGHT, ComTask, hard_axes
 from solvers.retarget.tasks.feet import FeetTask
@@ -39,6 +37,7 @@ from solvers.retarget.tasks.markers import MarkerTasks, lowpass_markers, marker_
 from solvers.retarget.tasks.pelvis import PelvisTiltTask
 from solvers.retarget.tasks.regularization import RegularizationTask
 from solvers.retarget.tasks.seat import SEAT_FRAME, SeatTask, release_weight
+from solvers.retarget.centroidal import CentroidalPath, centroidal_path
 from solvers.retarget.floor_clearance import FloorClearance, floor_clearance
 from solvers.retarget.tipping import TipCheck, tipping_check
 from solvers.quat import xyzw_to_wxyz
@@ -46,7 +45,6 @@ from solvers.robot.description import RobotDescription
 from solvers.settings import COM_MODES, IKSettings
 from solvers.trajectory import RobotTrajectory
 
-G = GRAVITY_M_S2
 SEAT_PHASE_MARGIN_S = 0.15
 FIRST_SOLVE_VELOCITY_SHARE = 0.8
 LIMIT_TOLERANCE_RAD = 1e-3
@@ -668,11 +666,10 @@ class Retargeter:
         n = int(np.argmin(self.solved)) if not self.solved.all() else self.n_frames
         reports = [r for r in self.reports[:n] if r is not None]
         traj = self.trajectory(n)
-        margin, polygon = self.zmp_preview(traj)
-        tip = None
-        if traj.zmp_m is not None and n >= 7:
-            tip = tipping_check(self.robot.model, self.q_frames[:n], self.rate_hz, traj.zmp_m, polygon,
-                                self.seat_off_frame + self._release_frames())
+        path = centroidal_path(self.robot.model, self.q_frames[:n], self.rate_hz) if n >= 7 else None
+        margin, polygon = self.zmp_preview(traj, path)
+        tip = None if path is None or traj.zmp_m is None else \
+            tipping_check(path, traj.zmp_m, polygon, self.seat_off_frame + self._release_frames())
         plan = self.plan
         return RetargetResult(
             trajectory=traj, reports=reports, zmp_margin_m=margin, support_polygon=polygon,
@@ -715,16 +712,18 @@ class Retargeter:
             chair_seat_height_m=self.posture.seat_height_m, chair_front_x_m=self.posture.seat_front_x_m,
         )
 
-    def zmp_preview(self, traj: RobotTrajectory) -> tuple[np.ndarray, np.ndarray]:
-        """Planned multibody ZMP on the IK mass model and its signed margin inside the feet."""
+    def zmp_preview(self, traj: RobotTrajectory,
+                    path: CentroidalPath | None) -> tuple[np.ndarray, np.ndarray]:
+        """Planned multibody ZMP on the IK mass model (``path``, None for under 7 frames) and its
+        signed margin inside the feet."""
         soles = np.array([self.robot.get_T_world_frame(f)[:3, 3] for f in self.desc.sole_frames])
         polygon = self.desc.support_polygon(soles)
         n = traj.n_frames
         margin = np.full(n, np.nan)
-        if n < 7:
+        if path is None:
             traj.zmp_m = np.full((n, 3), np.nan)
             return margin, polygon
-        zmp = planned_zmp(self.robot.model, self.q_frames[:n], self.rate_hz)
+        zmp = path.zmp_m()
         traj.zmp_m = zmp
         start = self.seat_off_frame + self._release_frames()
         for f in range(min(start, n), n):
@@ -768,32 +767,9 @@ class Retargeter:
 
 
 def planned_zmp(model: pin.Model, q: np.ndarray, rate_hz: float) -> np.ndarray:
-    """(T,3) multibody ZMP on the floor (z=0) from COM acceleration and centroidal angular momentum.
-
-    p_x = c_x - (c_z m c''_x + L'_y) / (m (c''_z + g)),  p_y = c_y - (c_z m c''_y - L'_x) / (m (c''_z + g)),
-    with L the angular momentum about the COM. Derivatives by Savitzky-Golay over ~100 ms.
-    """
-    data = model.createData()
-    dt = 1.0 / rate_hz
-    n = q.shape[0]
-    v = np.zeros((n, model.nv))
-    for f in range(n):
-        a, b = max(f - 1, 0), min(f + 1, n - 1)
-        v[f] = pin.difference(model, q[a], q[b]) / ((b - a) * dt)
-    com = np.zeros((n, 3))
-    ang = np.zeros((n, 3))
-    for f in range(n):
-        pin.computeCentroidalMomentum(model, data, q[f], v[f])
-        com[f] = data.com[0]
-        ang[f] = data.hg.angular
-    mass = float(pin.computeTotalMass(model))
-    window = max(5, int(round(0.10 * rate_hz)) | 1)
-    cdd = savgol_filter(com, window, 3, deriv=2, delta=dt, axis=0, mode="interp")
-    ldot = savgol_filter(ang, window, 3, deriv=1, delta=dt, axis=0, mode="interp")
-    fz = mass * (cdd[:, 2] + G)
-    px = com[:, 0] - (com[:, 2] * mass * cdd[:, 0] + ldot[:, 1]) / fz
-    py = com[:, 1] - (com[:, 2] * mass * cdd[:, 1] - ldot[:, 0]) / fz
-    return np.stack([px, py, np.zeros(n)], axis=1)
+    """(T,3) multibody ZMP on the floor (z=0) from COM acceleration and centroidal angular momentum
+    (``CentroidalPath.zmp_m``)."""
+    return centroidal_path(model, q, rate_hz).zmp_m()
 
 
 __all__ = ["Retargeter", "RetargetResult", "FrameReport", "planned_zmp", "signed_distance_inside",

@@ -29,15 +29,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import pinocchio as pin
 
-from solvers.constants import GRAVITY_M_S2
-from solvers.filters import savgol_filter
+from solvers.retarget.centroidal import CentroidalPath
 
 # Integration steps per plan frame: the pivot's time constant sqrt(I / (m g z)) is ~0.3 s on a
 # standing humanoid, so ten steps per 10 ms frame resolve it with room to spare.
 SUBSTEPS_PER_FRAME = 10
-DERIVATIVE_WINDOW_S = 0.10  # the same Savitzky-Golay window as planned_zmp
 
 # (axis of the ZMP/COM coordinate, index of the centroidal inertia's pivot axis, edge names)
 _AXES = ((0, 1, ("heels", "toes")), (1, 0, ("right edges", "left edges")))
@@ -63,35 +60,23 @@ class TipCheck:
                 f"so the robot pivots on its {self.edge} and cannot stop from {self.tip_over_s:.2f} s")
 
 
-def tipping_check(model: pin.Model, q: np.ndarray, rate_hz: float, zmp: np.ndarray,
-                  polygon: np.ndarray, start: int) -> TipCheck:
-    """Run the pivot model over frames ``start``.. of the solved IK ``q`` (T, nq).
+def tipping_check(path: CentroidalPath, zmp: np.ndarray, polygon: np.ndarray, start: int) -> TipCheck:
+    """Run the pivot model over frames ``start``.. of a solved IK motion's centroidal ``path``.
 
     ``zmp`` (T,3) is the multibody ZMP on the floor (z = 0, world m) of the same frames and
     ``polygon`` (K,2) the support polygon of the feet. Frames before ``start`` (on the seat, or in
     its release) are not checked: the seat carries part of the weight there.
     """
-    n = q.shape[0]
+    n = path.com_m.shape[0]
     if n < 7 or start >= n:
         return TipCheck(tips_over=False)
-    dt = 1.0 / rate_hz
-    data = model.createData()
-    mass = float(pin.computeTotalMass(model))
-    com = np.zeros((n, 3))
-    inertia = np.zeros((n, 3, 3))
-    zero_v = np.zeros(model.nv)
-    for f in range(n):
-        pin.ccrba(model, data, q[f], zero_v)
-        com[f] = data.com[0]
-        inertia[f] = data.Ig.inertia
-    window = max(5, int(round(DERIVATIVE_WINDOW_S * rate_hz)) | 1)
-    cdd = savgol_filter(com, window, 3, deriv=2, delta=dt, axis=0, mode="interp")
-    normal = mass * (cdd[:, 2] + GRAVITY_M_S2)
+    com, normal = path.com_m, path.normal_force_n
     worst: TipCheck | None = None
     for axis, pivot_axis, names in _AXES:
-        check = _pivot_axis(zmp[:, axis], com[:, axis], com[:, 2], normal, inertia[:, pivot_axis, pivot_axis],
-                            mass, float(polygon[:, axis].min()), float(polygon[:, axis].max()), start, dt,
-                            names)
+        check = _pivot_axis(zmp[:, axis], com[:, axis], com[:, 2], normal,
+                            path.inertia_kgm2[:, pivot_axis, pivot_axis], path.mass_kg,
+                            float(polygon[:, axis].min()), float(polygon[:, axis].max()), start,
+                            1.0 / path.rate_hz, names)
         if worst is None or _rank(check) > _rank(worst):
             worst = check
     assert worst is not None
