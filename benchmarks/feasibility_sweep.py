@@ -12,6 +12,7 @@ is the share of feasible plans that stood (goal >= 90 %).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 from concurrent.futures import ProcessPoolExecutor
@@ -48,8 +49,8 @@ def run_rise(args: tuple[str, str | None, int | None, list[float], list[float], 
                 continue
             res = out.result
             feasible = res.feasible
-            but_for_tipping = bool(res.plan_feasible) and not res.flagged_frames and \
-                res.joint_speed_ratio_max <= 1.0 + 1e-6
+            # The same verdict with the pivot model's answer left out.
+            but_for_tipping = dataclasses.replace(res, tip=None).feasible
             for gain in gains:
                 for delay in delays:
                     s = simulate(desc, out.result.trajectory,
