@@ -12,31 +12,27 @@ behind them serialises on one lock, so two tabs see one session and cannot corru
 """
 from __future__ import annotations
 
-import functools
 import logging
 import threading
 import time
-import zipfile
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any, Callable
 
 import viser
 
-from solvers.errors import InputError, StudioError
+from solvers.errors import StudioError
 from studio.jobs import Job, JobRunner
 from studio.words import plain_error
 from studio.scene import SceneView
+from studio.server import open_server, process_age_s
 from solvers.robot.description import DEFAULT_ROBOT
 from studio.state import DEFAULT_CLIP, StudioState, robot_label
 
 log = logging.getLogger(__name__)
 
-BRAND = (30, 64, 175)
 # The human stands at +gap, the plan at 0 and the simulated robot at -gap (y, m).
 DEFAULT_GAP_M = 1.0
-CAMERA_POSITION = (2.75, -1.0, 1.4)
-CAMERA_LOOK_AT = (-0.15, -0.1, 0.7)
 
 SCENE_LEGEND = """\
 **Scene legend**
@@ -50,66 +46,31 @@ SCENE_LEGEND = """\
 - **blue outline** on the floor: the feet's support polygon · **small sphere**: planned ZMP (green inside, red outside) · **grey line**: the ZMP path
 """
 
-def share_icon_archive() -> None:
-    """Read viser's icons from one open archive.
-
-    viser opens its icon zip (about 80 000 entries) afresh for every icon it has not served yet,
-    about 20 ms each: 0.3-0.8 s of the studio's start for its 19 icons. Its lookup function is
-    swapped, where viser has it, for one that keeps the archive open; same icons, same text.
-    """
-    import viser._gui_api as gui_api
-    import viser._gui_handles as gui_handles
-    import viser._icons as icons
-
-    original = getattr(icons, "svg_from_icon", None)
-    archive_path = getattr(icons, "ICONS_DIR", None)
-    if original is None or archive_path is None or getattr(original, "shared_archive", False):
-        return
-    archive = zipfile.ZipFile(archive_path / "tabler-icons.zip")
-    lock = threading.Lock()
-
-    @functools.lru_cache(maxsize=None)
-    def svg_from_icon(icon_name: str) -> str:
-        with lock:
-            return archive.read(f"{icon_name}.svg").decode("utf-8")
-
-    svg_from_icon.shared_archive = True  # type: ignore[attr-defined]
-    for module in (icons, gui_api, gui_handles):
-        if getattr(module, "svg_from_icon", None) is original:
-            module.svg_from_icon = svg_from_icon
-
-
 class Studio:
     """The running application. ``Studio(...).serve_forever()`` or use it from a test."""
 
     def __init__(self, host: str = "127.0.0.1", port: int = 8080, session_path: Path | None = None,
-                 clip_path: Path | None = None, robot_id: str = DEFAULT_ROBOT) -> None:
+                 clip_path: Path | None = None, robot_id: str = DEFAULT_ROBOT,
+                 server: viser.ViserServer | None = None) -> None:
+        """``server``: one already listening (``studio.server.open_server``), or None to open
+        one on ``host:port``. The studio stops it when it stops, or when it fails to start."""
         t0 = self._t0 = time.monotonic()
         age = process_age_s()
         if age is not None:
             log.info("studio: imports done %.2f s after the process started", age)
-        check_port_free(host, port)
-        self.server = viser.ViserServer(host=host, port=port, label="Sit-to-stand studio", verbose=False)
-        if self.server.get_port() != port:
-            # viser moves to the next port when one is taken: a race with another program.
+        self.server = open_server(host, port) if server is None else server
+        try:
+            self._start(robot_id)
+        except BaseException:
             self.server.stop()
-            raise InputError(f"--port {port}: already in use on {host}; pick another with --port")
-        share_icon_archive()
-        self.server.gui.configure_theme(control_width="large", brand_color=BRAND, show_share_button=False)
-        self.server.gui.main_panel.dock_right()
-        # Shadow maps of five robots and their chairs cost seconds on a software renderer before
-        # the first frame; the grid and the chairs carry the depth cues.
-        self.server.scene.configure_default_lights(True, cast_shadow=False)
-        # No environment map: with one the page filters an HDR image and then compiles every lit
-        # material a second time (five more shader programs, each 0.1-0.4 s on a software
-        # renderer, counted with a linkProgram hook). A sky/ground light fills the shadowed sides.
-        self.server.scene.configure_environment_map(None)
-        self.server.scene.add_light_hemisphere("/lights/sky", sky_color=(255, 255, 255),
-                                               ground_color=(120, 110, 100), intensity=1.6)
-        # Front-left, slightly above, close enough that the human, the planned robot and the
-        # simulated robot beside it fill the view.
-        cam = self.server.initial_camera
-        cam.position, cam.look_at, cam.up = CAMERA_POSITION, CAMERA_LOOK_AT, (0.0, 0.0, 1.0)
+            raise
+        self.startup_s = time.monotonic() - t0
+        log.info("studio up in %.2f s on http://%s:%d", self.startup_s, host, self.server.get_port())
+        self.playback = threading.Thread(target=self._playback_loop, name="playback", daemon=True)
+        self.playback.start()
+        self._initial_load(session_path, clip_path)
+
+    def _start(self, robot_id: str) -> None:
         self.state = StudioState(robot_id)
         self.jobs = JobRunner(self._on_job_progress, self._on_job_finish)
         self._saver = ThreadPoolExecutor(1, thread_name_prefix="save")
@@ -120,12 +81,6 @@ class Studio:
         self.scene = SceneView(self.server, self._robot_urdf(), self.state.posture, self.state.desc)
         self._build_gui()
         self.server.on_client_connect(self._on_client_connect)
-        self.startup_s = time.monotonic() - t0
-        log.info("studio up in %.2f s on http://%s:%d", self.startup_s, host, self.server.get_port())
-
-        self.playback = threading.Thread(target=self._playback_loop, name="playback", daemon=True)
-        self.playback.start()
-        self._initial_load(session_path, clip_path)
 
     # ------------------------------------------------------------------------------------------
     # GUI
@@ -477,35 +432,6 @@ class Studio:
         self.server.stop()
         self.jobs.wait(10)
         self.state.close()
-
-
-def process_age_s() -> float | None:
-    """Seconds since this process started (Linux; None elsewhere), for the start-up breakdown."""
-    import os
-
-    try:
-        with open("/proc/self/stat") as f:
-            start_ticks = int(f.read().rsplit(")", 1)[1].split()[19])
-        with open("/proc/uptime") as f:
-            uptime_s = float(f.read().split()[0])
-    except (OSError, ValueError, IndexError):
-        return None
-    return uptime_s - start_ticks / os.sysconf("SC_CLK_TCK")
-
-
-def check_port_free(host: str, port: int) -> None:
-    """A taken port is an error that names it: viser would silently serve on the next one."""
-    import socket
-
-    family = socket.AF_INET6 if ":" in host else socket.AF_INET
-    with socket.socket(family, socket.SOCK_STREAM) as s:
-        # As the server binds (asyncio sets SO_REUSEADDR): only a listening socket blocks it.
-        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        try:
-            s.bind((host, port))
-        except OSError as exc:
-            raise InputError(f"--port {port}: already in use on {host} ({exc.strerror}); "
-                             "pick another with --port") from None
 
 
 def _short(path: Path) -> str:

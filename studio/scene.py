@@ -7,7 +7,7 @@ Scene tree::
 
     /floor, /chair                 static
     /human                         moved by the layout (side by side or overlaid)
-        /markers /skeleton /com /cop
+        /markers/<group> /skeleton /com /cop
     /robot/base                    the floating base; UrdfView hangs under it
     /ik/virtual /ik/targets /ik/residuals /ik/com_planned
     /stability/support /stability/zmp /stability/zmp_path
@@ -124,11 +124,14 @@ class SceneView:
 
     def _build_dynamic(self) -> None:
         s = self.scene
-        # One point cloud, coloured by segment: a mesh per marker is forty more scene nodes for the
-        # page to build, and an instanced batch two more shader programs to compile.
-        self.markers = s.add_point_cloud("/human/markers", np.zeros((1, 3)), GROUP_COLOURS[""],
-                                         point_size=2 * MARKER_RADIUS_M, point_shape="circle", visible=False)
-        self._marker_groups: tuple[str, ...] | None = None
+        # One single-coloured point cloud per segment group: a mesh per marker is forty more scene
+        # nodes for the page to build, an instanced batch two more shader programs to compile, and
+        # per-point colours one more (every other cloud here has one colour).
+        s.add_frame("/human/markers", show_axes=False)
+        self.markers = {g: s.add_point_cloud(f"/human/markers/{g or 'other'}", np.zeros((1, 3)), rgb,
+                                             point_size=2 * MARKER_RADIUS_M, point_shape="circle",
+                                             visible=False)
+                        for g, rgb in GROUP_COLOURS.items()}
         self.skeleton = s.add_line_segments("/human/skeleton", np.zeros((1, 2, 3)), (71, 85, 105),
                                             thickness=4.0, thickness_units="screen", visible=False)
         # Spheres flat-shaded like the robot's links and the chairs, so they share their shader.
@@ -232,16 +235,15 @@ class SceneView:
     def _draw_human(self, v: FrameView) -> None:
         if v.markers is None:
             return
-        ok = np.all(np.isfinite(v.markers), axis=1)
-        groups = tuple(v.marker_groups) if len(v.marker_groups) == len(v.markers) else ("",) * len(v.markers)
-        if groups != self._marker_groups:
-            self._marker_rgb = np.array([GROUP_COLOURS.get(g, GROUP_COLOURS[""]) for g in groups], np.uint8)
-            self._marker_groups = groups
         # A missing marker is left out rather than drawn at the origin.
-        if ok.any():
-            self.markers.points = np.asarray(v.markers[ok], np.float32)
-            self.markers.colors = self._marker_rgb[ok]
-        self.markers.visible = bool(ok.any())
+        ok = np.all(np.isfinite(v.markers), axis=1)
+        groups = (np.array([g if g in GROUP_COLOURS else "" for g in v.marker_groups])
+                  if len(v.marker_groups) == len(v.markers) else np.full(len(v.markers), ""))
+        for g, cloud in self.markers.items():
+            here = ok & (groups == g)
+            if here.any():
+                cloud.points = np.asarray(v.markers[here], np.float32)
+            cloud.visible = bool(here.any())
         if v.skeleton is not None and len(v.skeleton):
             seg = v.skeleton[np.all(np.isfinite(v.skeleton), axis=(1, 2))]
             if len(seg):

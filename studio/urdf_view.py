@@ -297,6 +297,15 @@ def icosphere(subdivisions: int, radius: float) -> tuple[np.ndarray, np.ndarray]
 # GLB, as trimesh exported these meshes
 
 
+def uniform_rgba(mesh: LinkMesh) -> np.ndarray | None:
+    """The link's one colour (RGBA, uint8; white when the URDF gives none), or None if its parts
+    have different colours."""
+    if mesh.colors is None or len(mesh.colors) == 0:
+        return np.full(4, 255, np.uint8)
+    first = mesh.colors[0]
+    return np.asarray(first, np.uint8) if bool(np.all(mesh.colors == first)) else None
+
+
 def glb_bytes(mesh: LinkMesh) -> bytes:
     """A one-mesh glTF binary: indices, positions and optional normalised RGBA vertex colours."""
     views, accessors, chunks, offset = [], [], [], 0
@@ -392,12 +401,18 @@ class UrdfView:
         self._meshes: list[viser.SceneNodeHandle] = []
         for link, mesh in self.model.meshes.items():
             name = f"{node[link]}/{link}.visual"
-            if mesh_color_override is None:
+            rgba = uniform_rgba(mesh) if mesh_color_override is None else None
+            if mesh_color_override is None and rgba is None:
+                # Parts of different colours: per-vertex colours, which only the glTF path carries.
                 self._meshes.append(scene.add_glb(name, glb_bytes(mesh)))
-            else:
-                # Flat-shaded, as the page draws the GLB links: the same shader program.
-                self._meshes.append(scene.add_mesh_simple(name, mesh.vertices, mesh.faces,
-                                                          color=mesh_color_override, flat_shading=True))
+                continue
+            # One colour: a plain mesh. The page builds it directly, where each glTF is a parse
+            # of its own (0.2-0.3 s of the first robot frame for 34 links on a software
+            # renderer). Flat-shaded, as the glTF links are drawn: the same shader program.
+            color = mesh_color_override if mesh_color_override is not None else tuple(int(c) for c in rgba[:3])
+            opacity = None if rgba is None or rgba[3] == 255 else float(rgba[3]) / 255.0
+            self._meshes.append(scene.add_mesh_simple(name, mesh.vertices, mesh.faces, color=color,
+                                                      opacity=opacity, flat_shading=True))
         self._actuated = self.model.actuated_joint_names
         self._moving = [(k, j) for k, j in enumerate(self.model.joints) if j.kind in _MOVING]
 

@@ -116,3 +116,19 @@ def test_the_cli_parser_loads_no_heavy_library():
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True,
                          timeout=60, check=True).stdout.strip()
     assert out == "", f"loaded at parse time: {out}"
+
+
+def test_the_server_opens_before_the_solvers_import():
+    """`sts-studio serve` listens first (studio.server needs only viser), so a browser loads
+    viser's page while the simulator, the IK and the first clip load."""
+    import subprocess
+    import sys
+
+    code = ("import sys\nimport studio.server\n"
+            "print(','.join(m for m in ('mujoco', 'scipy', 'placo', 'pinocchio', 'trimesh', 'studio.app', "
+            "'solvers.pipeline') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True,
+                         timeout=60, check=True).stdout.strip()
+    assert out == "", f"loaded before the server listens: {out}"
+    serve = (ROOT / "studio" / "commands" / "serve.py").read_text()
+    assert serve.index("open_server(") < serve.index("from studio.app import Studio")

@@ -95,3 +95,43 @@ def test_bad_urdf_names_the_file(tmp_path):
                        "</geometry></visual></link></robot>")
     with pytest.raises(InputError, match="m.urdf.*none.stl.*not found"):
         read_urdf(missing)
+
+
+def test_one_colour_links_are_plain_meshes_and_mixed_ones_glb():
+    from studio.urdf_view import LinkMesh, UrdfView, uniform_rgba
+
+    v = np.zeros((6, 3), np.float32)
+    f = np.array([[0, 1, 2], [3, 4, 5]], np.uint32)
+    grey = np.tile(np.array([178, 178, 178, 255], np.uint8), (6, 1))
+    mixed = grey.copy()
+    mixed[3:] = (51, 51, 51, 128)
+    assert uniform_rgba(LinkMesh(v, f, None)).tolist() == [255, 255, 255, 255]
+    assert uniform_rgba(LinkMesh(v, f, grey)).tolist() == [178, 178, 178, 255]
+    assert uniform_rgba(LinkMesh(v, f, mixed)) is None
+
+    calls: list[tuple[str, dict]] = []
+
+    class Scene:
+        def add_frame(self, name, **kw):
+            return object()
+
+        def add_glb(self, name, data, **kw):
+            calls.append(("glb", {"name": name}))
+
+        def add_mesh_simple(self, name, vertices, faces, **kw):
+            calls.append(("simple", {"name": name, **kw}))
+
+    class Server:
+        scene = Scene()
+
+    model = read_urdf(load_robot("g1").urdf_path)
+    links = list(model.meshes)
+    model.meshes[links[0]] = LinkMesh(v, f, mixed)
+    UrdfView(Server(), model, root_node_name="/r")
+    kinds = {c[1]["name"].rsplit("/", 1)[1]: c for c in calls}
+    assert kinds[f"{links[0]}.visual"][0] == "glb"
+    simple = [c for c in calls if c[0] == "simple"]
+    assert len(simple) == len(links) - 1
+    # G1's two named materials, as the URDF gives them, opaque, and flat-shaded like the glTF links.
+    assert {c[1]["color"] for c in simple} == {(51, 51, 51), (178, 178, 178)}
+    assert all(c[1]["opacity"] is None and c[1]["flat_shading"] for c in simple)

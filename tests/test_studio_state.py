@@ -538,7 +538,7 @@ def test_opening_a_clip_starts_from_the_default_settings_at_frame_zero():
 
 
 def test_a_busy_port_is_an_error_not_a_silent_move():
-    from studio.app import check_port_free
+    from studio.server import check_port_free
 
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))

@@ -67,10 +67,18 @@ def run(args: argparse.Namespace) -> dict[str, Any] | None:
     if not is_loopback(args.host):
         print(f"WARNING: serving on {args.host}: anyone who can reach this machine on port {args.port} "
               "can drive the studio and read and write its sessions/ folder.", file=sys.stderr)
-    from studio.app import Studio
+    # Listen before the solvers import: a browser spends about two seconds loading viser's own
+    # page, which then overlaps the imports and the first clip's load.
+    from studio.server import open_server
 
+    server = open_server(args.host, args.port)
+    try:
+        from studio.app import Studio
+    except BaseException:
+        server.stop()
+        raise
     studio = Studio(host=args.host, port=args.port, session_path=args.session, clip_path=args.clip,
-                    robot_id=robot_id)
+                    robot_id=robot_id, server=server)
     url_host = "127.0.0.1" if args.host in ("0.0.0.0", "::") else args.host
     print(f"sts-studio: serving on http://{url_host}:{studio.server.get_port()} "
           f"(up in {studio.startup_s:.2f} s; Ctrl-C to stop)", file=sys.stderr, flush=True)

@@ -46,7 +46,7 @@ class ComparePanel:
             self._frame_default()
 
     def _frame_default(self) -> None:
-        from studio.app import CAMERA_LOOK_AT, CAMERA_POSITION
+        from studio.server import CAMERA_LOOK_AT, CAMERA_POSITION
 
         self._set_cameras(CAMERA_LOOK_AT, CAMERA_POSITION)
 
