@@ -222,7 +222,8 @@ class Studio:
         return job
 
     def _on_job_progress(self, job: Job) -> None:
-        self.job_label.content = f"**{job.name}…** {100 * job.fraction:.0f} %"
+        note = f" {job.note} ·" if job.note else ""
+        self.job_label.content = f"**{job.name}…**{note} {100 * job.fraction:.0f} %"
         self.job_progress.value = 100.0 * job.fraction
         for h in (self.job_label, self.job_progress, self.cancel_button):
             h.visible = True

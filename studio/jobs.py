@@ -24,6 +24,7 @@ class Job:
     name: str
     cancel: threading.Event = field(default_factory=threading.Event)
     fraction: float = 0.0
+    note: str = ""  # what the job is doing now, when a bare percentage would mislead
     started_s: float = field(default_factory=time.monotonic)
     thread: threading.Thread | None = None
 
@@ -77,17 +78,7 @@ class JobRunner:
             job.thread.join(timeout_s)
 
     def _run(self, job: Job, fn: JobFn, on_success: Callable[[Any], None] | None) -> None:
-        last_report = [0.0]
-
-        def progress(done: float, total: float) -> None:
-            job.fraction = float(done) / float(total) if total else 0.0
-            now = time.monotonic()
-            if now - last_report[0] >= self.PROGRESS_INTERVAL_S:
-                last_report[0] = now
-                try:
-                    self._on_progress(job)
-                except Exception:  # noqa: BLE001 - a drawing error must not kill the job
-                    log.exception("progress report failed")
+        progress = JobProgress(job, self._on_progress, self.PROGRESS_INTERVAL_S)
 
         result: Any = None
         error: BaseException | None = None
@@ -109,6 +100,31 @@ class JobRunner:
                 log.exception("job finish handler failed")
             with self._lock:
                 self.current = None
+
+
+class JobProgress:
+    """A job's ``progress(done, total)``, reported at a bounded rate; ``set_note`` says what it is
+    doing now (a second solving pass restarts at 0 %, and says why) and reports at once."""
+
+    def __init__(self, job: Job, report: Callable[[Job], None], interval_s: float) -> None:
+        self._job, self._report, self._interval_s = job, report, interval_s
+        self._last = 0.0
+
+    def __call__(self, done: float, total: float) -> None:
+        self._job.fraction = float(done) / float(total) if total else 0.0
+        if time.monotonic() - self._last >= self._interval_s:
+            self._send()
+
+    def set_note(self, text: str) -> None:
+        self._job.note, self._job.fraction = text, 0.0
+        self._send()
+
+    def _send(self) -> None:
+        self._last = time.monotonic()
+        try:
+            self._report(self._job)
+        except Exception:  # noqa: BLE001 - a drawing error must not kill the job
+            log.exception("progress report failed")
 
 
 def _is_user_error(exc: BaseException) -> bool:

@@ -645,7 +645,9 @@ class StudioState:
 
         try:
             with captured_warnings() as notes:
-                result = r.solve_clip(progress=progress, cancel=cancel)
+                # A re-planning pass restarts the bar; the job's note says why.
+                result = r.solve_clip(progress=progress, cancel=cancel,
+                                      on_replan=getattr(progress, "set_note", None))
         finally:
             with self.lock:
                 self.retargeter_busy = False

@@ -184,6 +184,28 @@ def test_only_one_long_job_runs_at_a_time(app):
     assert any(title == "Busy" for title, _, _ in app.notes)
 
 
+def test_a_job_note_stands_beside_its_restarted_bar(app):
+    """A second solving pass restarts the bar at 0 %; the label says why instead of a silent jump."""
+    seen: list[str] = []
+    gate = threading.Event()
+
+    def two_passes(progress, cancel):
+        progress(9, 10)
+        progress.set_note("pass 2: at the demonstration's speed the robot tips over its heels")
+        seen.append(app.job_label.content)
+        gate.wait(10)
+
+    app.run_job("Solving clip", two_passes)
+    for _ in range(200):
+        if seen:
+            break
+        time.sleep(0.01)
+    gate.set()
+    wait_idle(app)
+    assert seen == ["**Solving clip…** pass 2: at the demonstration's speed the robot tips over its "
+                    "heels · 0 %"]
+
+
 def test_a_cancelled_job_reports_and_commits_nothing(app):
     def slow(progress, cancel):
         for i in range(100):

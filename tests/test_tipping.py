@@ -115,7 +115,7 @@ def test_a_plan_whose_feet_stay_flat_stays_feasible() -> None:
     assert result.summary()["tips_over"] is False
 
 
-def test_a_rise_that_tips_at_its_own_speed_is_planned_slower_until_it_does_not(real_data) -> None:
+def test_a_rise_that_tips_at_its_own_speed_is_planned_slower_until_it_does_not(real_data, caplog) -> None:
     """labval rise 2 on a 0.16 m chair: at 1x the IK's whole-body motion pivots the robot over its
     heels (it fell backward in MuJoCo); the retargeter re-plans slower and says why."""
     from solvers.pipeline import retarget_clip
@@ -127,7 +127,13 @@ def test_a_rise_that_tips_at_its_own_speed_is_planned_slower_until_it_does_not(r
     assert own_speed.tips_over and not own_speed.feasible
     assert "likely to fall" in own_speed.verdict() and "heels" in own_speed.verdict()
 
-    chosen = retarget_clip(clip, alignment_settings=low, rise_index=2).result
+    with caplog.at_level("INFO", logger="solvers.retarget.retargeter"):
+        chosen = retarget_clip(clip, alignment_settings=low, rise_index=2).result
+    # Each further pass says why it started (the studio shows it beside its restarted bar).
+    passes = [r.getMessage() for r in caplog.records if "solve clip: pass" in r.getMessage()]
+    assert len(passes) == len(chosen.tipped_at)
+    assert passes[0] == ("solve clip: pass 2: at the demonstration's speed the robot tips over its "
+                         "heels; solving a slower plan")
     assert chosen.feasible and not chosen.tips_over and chosen.time_scale > 1.0
     assert chosen.tipped_at[0] == (1.0, "heels")
     assert all(scale < chosen.time_scale for scale, _ in chosen.tipped_at)

@@ -624,14 +624,15 @@ class Retargeter:
         report.message = message + "; retried with the COM soft"
         return report
 
-    def solve_clip(self, progress: Progress | None = None, cancel: threading.Event | None = None
-                   ) -> RetargetResult:
+    def solve_clip(self, progress: Progress | None = None, cancel: threading.Event | None = None,
+                   on_replan: Callable[[str], None] | None = None) -> RetargetResult:
         """Solve every frame in order. ``cancel`` stops early; solved frames are kept.
 
         Unless the time scale is fixed, a solved plan that tips the robot over (the pivot model of
         ``solvers.retarget.tipping``) is re-planned at the next slower time scale and solved again,
         until one does not tip or none is left. Every call starts again from the fastest plan the
-        COM plan allows: the weights may have changed since the last one.
+        COM plan allows: the weights may have changed since the last one. Each further pass
+        starts ``progress`` again from 0; ``on_replan`` gets one line saying why, first.
         """
         with self._lock:
             if self._tipped_scale is not None:
@@ -644,6 +645,13 @@ class Retargeter:
                 self._tipped_scale = result.time_scale
                 self._tipped_at = self._tipped_at + ((result.time_scale, result.tip.edge),)
                 self._plan_key = None
+                slow = "the demonstration's speed" if result.time_scale == 1.0 else \
+                    f"{result.time_scale:g}x slower"
+                note = (f"pass {len(self._tipped_at) + 1}: at {slow} the robot tips over its "
+                        f"{result.tip.edge}; solving a slower plan")
+                log.info("solve clip: %s", note)
+                if on_replan is not None:
+                    on_replan(note)
 
     def _solve_pass(self, progress: Progress | None, cancel: threading.Event | None) -> RetargetResult:
         self._ensure_plan()
