@@ -28,7 +28,10 @@ Prints:
 - with ``--floor``, ``bare_viser_ready_page_s`` and ``bare_viser_robot_ready_page_s``: the same
   start-up figure for a bare viser server showing one "ready" line, without and with the robot's
   meshes drawn (same criterion). They are what viser's page costs on this machine before the
-  studio adds anything; ``studio_over_bare_robot_s`` is the difference in the same run.
+  studio adds anything; ``studio_over_bare_robot_s`` is the difference in the same run. Also the
+  page's own share, navigation to ready with the robot drawn: ``bare_viser_robot_page_s`` and
+  ``studio_page_after_server_ready_s`` (the studio opened once its server has loaded the clip, so
+  no server work competes with the page); ``studio_page_over_bare_s`` is their difference.
 
 Targets (issues 8 and 15): weight change to updated robot pose <= 50 ms median; the page ready with
 the robot drawn <= 3 s after the process starts; the compare view <= 10 s after one click.
@@ -171,13 +174,18 @@ time.sleep(120)
 
 
 def floor_figures() -> dict:
-    """The start-up figure for a bare viser page, with and without the robot (same browser set-up)."""
+    """The start-up figure for a bare viser page, with and without the robot (same browser set-up),
+    and the page's own share: navigation to ready, for the bare robot page and for the studio
+    opened only once its server has loaded the clip (no server work left to compete with)."""
     from playwright.sync_api import sync_playwright
 
     out: dict = {}
     expected = expected_index_counts()
+    variants = (("plain", "bare_viser_ready_page_s", None), ("robot", "bare_viser_robot_ready_page_s",
+                                                               "bare_viser_robot_page_s"),
+                ("studio", None, "studio_page_after_server_ready_s"))
     with sync_playwright() as p:
-        for variant, key in (("plain", "bare_viser_ready_page_s"), ("robot", "bare_viser_robot_ready_page_s")):
+        for variant, key, page_key in variants:
             # A fresh browser each time, as for the studio: Chromium keeps compiled shaders
             # between pages of one browser.
             browser = p.chromium.launch(executable_path=shutil.which("chromium"), args=CHROMIUM_ARGS)
@@ -185,21 +193,36 @@ def floor_figures() -> dict:
             page.add_init_script(DRAW_HOOK)
             port = free_port()
             t_start = time.time()
-            proc = subprocess.Popen([sys.executable, "-c", BARE_SERVER, str(port), variant], cwd=ROOT,
-                                    stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+            cmd = ([sys.executable, "-m", "studio", "serve", "--port", str(port)] if variant == "studio"
+                   else [sys.executable, "-c", BARE_SERVER, str(port), variant])
+            proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+            log_lines: list[str] = []
+            reader = threading.Thread(target=lambda: log_lines.extend(proc.stderr), daemon=True)
+            reader.start()
             try:
                 wait_http(port)
+                if variant == "studio":
+                    while not any("ready:" in line for line in log_lines):
+                        if time.time() - t_start > 60:
+                            raise TimeoutError("the studio never logged ready")
+                        time.sleep(0.05)
+                    time.sleep(0.5)
+                t_goto = time.time()
                 page.goto(f"http://127.0.0.1:{port}")
                 page.locator("p", has_text="ready").first.wait_for(timeout=30_000)
                 page.evaluate(TWO_FRAMES)
                 t_ready = time.time()
-                t_drawn = wait_robot_drawn(page, expected) if variant == "robot" else t_ready
-                out[key] = max(t_ready, t_drawn) - t_start
+                t_drawn = wait_robot_drawn(page, expected) if variant != "plain" else t_ready
+                if key is not None:
+                    out[key] = max(t_ready, t_drawn) - t_start
+                if page_key is not None:
+                    out[page_key] = max(t_ready, t_drawn) - t_goto
             finally:
                 proc.terminate()
                 proc.wait(10)
                 page.close()
                 browser.close()
+                reader.join(5)
     return out
 
 
@@ -418,6 +441,9 @@ def main() -> int:
     figures["robot_drawn_minus_idle_s"] = figures["process_start_to_robot_drawn_s"] - idle / 1000.0
     figures["ready_page_minus_idle_s"] = figures["process_start_to_ready_page_s"] - idle / 1000.0
     figures["meets_startup_target"] = figures["process_start_to_ready_page_s"] <= 3.0
+    if "studio_page_after_server_ready_s" in figures:
+        figures["studio_page_over_bare_s"] = (figures["studio_page_after_server_ready_s"]
+                                              - figures["bare_viser_robot_page_s"])
     if "bare_viser_robot_ready_page_s" in figures:
         figures["studio_over_bare_robot_s"] = (figures["process_start_to_ready_page_s"]
                                                - figures["bare_viser_robot_ready_page_s"])

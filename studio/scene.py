@@ -132,6 +132,7 @@ class SceneView:
                                              point_size=2 * MARKER_RADIUS_M, point_shape="circle",
                                              visible=False)
                         for g, rgb in GROUP_COLOURS.items()}
+        self._marker_points: dict[str, np.ndarray] = {}
         self.skeleton = s.add_line_segments("/human/skeleton", np.zeros((1, 2, 3)), (71, 85, 105),
                                             thickness=4.0, thickness_units="screen", visible=False)
         # Spheres flat-shaded like the robot's links and the chairs, so they share their shader.
@@ -241,9 +242,12 @@ class SceneView:
                   if len(v.marker_groups) == len(v.markers) else np.full(len(v.markers), ""))
         for g, cloud in self.markers.items():
             here = ok & (groups == g)
-            if here.any():
-                cloud.points = np.asarray(v.markers[here], np.float32)
-            cloud.visible = bool(here.any())
+            pts = np.asarray(v.markers[here], np.float32)
+            # A redraw of the same frame (a weight change) sends nothing for the human.
+            if len(pts) and not np.array_equal(pts, self._marker_points.get(g)):
+                cloud.points = pts
+                self._marker_points[g] = pts
+            cloud.visible = bool(len(pts))
         if v.skeleton is not None and len(v.skeleton):
             seg = v.skeleton[np.all(np.isfinite(v.skeleton), axis=(1, 2))]
             if len(seg):
