@@ -237,3 +237,12 @@ def _check_member_header(zf: zipfile.ZipFile, info: zipfile.ZipInfo, label: str)
     if nbytes > info.file_size:
         raise InputError(f"{label}: {info.filename} claims {nbytes} bytes but stores {info.file_size}; "
                          "the file is corrupt")
+
+
+def pace(time_scale: float) -> str:
+    """How fast a plan of this time scale (its duration over the demonstration's) plays, in words."""
+    if abs(time_scale - 1.0) < 1e-9:
+        return "at the demonstration's speed"
+    if time_scale > 1.0:
+        return f"{time_scale:g}x slower than the demonstration"
+    return f"{1.0 / time_scale:.3g}x faster than the demonstration"

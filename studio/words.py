@@ -8,6 +8,8 @@ from __future__ import annotations
 import re
 from typing import Any, Mapping
 
+from solvers.trajectory import pace
+
 # Exception and flag names that mean nothing to a user, and what to say instead.
 _SOLVER_FAILURE = re.compile(r"solver failed \((?:\w*Error|\w*Exception)[^)]*\)(?:\)|)?", re.I)
 _QP_WORDS = re.compile(r"\b(QPError|Infeasible QP|hard inequality constraints)\b", re.I)
@@ -55,7 +57,7 @@ def plan_verdict(summary: Mapping[str, Any] | None) -> tuple[str, list[str]]:
     ts = s.get("time_scale")
     if isinstance(ts, (int, float)):
         lines.append("time scale **1.00x** (the demonstration's own speed)" if abs(ts - 1.0) < 1e-9
-                     else f"time scale **{ts:.2f}x**: played {ts:.2f} times slower than the demonstration")
+                     else f"time scale **{ts:.2f}x**: played {pace(ts)}")
     lead = s.get("lead_in_s")
     if isinstance(lead, (int, float)) and lead > 0:
         lines.append(f"seated lead-in of {lead:.2f} s added before the recording")

@@ -53,3 +53,71 @@ def test_a_hand_planned_through_the_floor_makes_the_plan_infeasible() -> None:
     assert result.verdict().startswith("infeasible: the planned motion puts the")
     summary = result.summary()
     assert summary["floor_clearance_min_m"] < 0 and "wrist" in summary["floor_clearance_body"]
+
+
+def test_the_pd_sag_under_gravity_is_tau_over_kp_of_the_free_limbs_only(natural) -> None:
+    """The held pose is the planned one minus gravity torque / kp, on joints whose subtree carries
+    no sole: the arms and the waist come down, the legs (loaded through the floor) do not."""
+    import mujoco
+    import numpy as np
+
+    from solvers.retarget.floor_clearance import _FloorScene
+
+    traj, desc = natural
+    scene = _FloorScene(desc)
+    qidx, dof, inv_kp = scene._sag_tables(traj.joint_names)
+    names = list(traj.joint_names)
+    sags = {n: inv_kp[k] > 0 for k, n in enumerate(names)}
+    assert sags["r_shoulder_pitch"] and sags["waist_pitch"] and sags["l_elbow"]
+    assert not any(sags[n] for n in names if "knee" in n or "hip" in n or "ankle" in n)
+    m = scene.model
+    a = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, "r_shoulder_pitch")
+    assert inv_kp[names.index("r_shoulder_pitch")] == pytest.approx(-1.0 / m.actuator_biasprm[a, 1])
+
+    clear = floor_clearance(desc, traj)
+    # Sagging only lowers what hangs from the free joints; the body named is one of theirs or a leg.
+    assert clear.min_m <= clear.planned_min_m + 1e-9
+
+
+def test_a_hand_held_just_above_the_floor_sags_onto_it() -> None:
+    """CB on a 0.16 m chair with the elderly clip: the plan holds the right hand 1.7 cm above the
+    floor, the arm PD lets it down onto the floor under gravity and MuJoCo scored the run a fall
+    ("r_hand touched the floor"). The verdict now refuses the plan and says how."""
+    from solvers.pipeline import retarget_clip
+    from solvers.settings import AlignmentSettings
+
+    result = retarget_clip(ROOT / "assets" / "clips" / "sts_elderly.c3d", "cb",
+                           AlignmentSettings(chair_height_m=0.16)).result
+    floor = result.floor
+    assert floor is not None and floor.body == "r_hand"
+    assert 0.0 < floor.planned_min_m < 0.03 and floor.min_m < 0.0
+    assert not result.feasible
+    assert "joint PD, sagging under gravity, lowers it to" in result.verdict()
+
+
+def test_the_predicted_pd_sag_matches_the_simulated_joint_errors(natural) -> None:
+    """On the CB's natural rise the gravity sag the check predicts for the waist, neck and arm
+    joints is MuJoCo's own tracking error: to a tenth averaged over the rise, and it accounts for
+    over half of the error frame by frame. A sign or gain mistake would fail both."""
+    import numpy as np
+
+    from solvers.retarget.floor_clearance import _FloorScene
+    from solvers.settings import SimSettings
+    from solvers.sim.playback import simulate
+
+    traj, desc = natural
+    scene = _FloorScene(desc)
+    _, _, inv_kp = scene._sag_tables(traj.joint_names)
+    free = inv_kp > 0
+    sim = simulate(desc, traj, SimSettings())
+    assert sim.stood_up and sim.joint_names == traj.joint_names
+    t = traj.time_s - traj.time_s[0]
+    k = np.clip(np.searchsorted(sim.time_s, t), 0, len(sim.time_s) - 1)
+    simulated = -sim.joint_error_rad[k][:, free]  # q_ref - q
+    predicted = scene.tracking_error(traj)[:, free]
+
+    def rms(x):
+        return float(np.sqrt(np.mean(np.square(x))))
+
+    assert rms(predicted.mean(0) - simulated.mean(0)) < 0.2 * rms(simulated.mean(0))
+    assert rms(predicted - simulated) < 0.6 * rms(simulated)

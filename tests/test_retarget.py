@@ -109,3 +109,15 @@ def test_signed_distance_inside_a_square():
     square = np.array([[0, 0], [1, 0], [1, 1], [0, 1]], float)
     assert signed_distance_inside(square, np.array([0.5, 0.5])) == pytest.approx(0.5)
     assert signed_distance_inside(square, np.array([1.5, 0.5])) == pytest.approx(-0.5)
+
+
+def test_a_time_scale_is_said_the_right_way_round() -> None:
+    """A time scale is the plan's duration over the demonstration's: below 1 it is faster."""
+    from solvers.trajectory import pace
+    from studio.words import plan_verdict
+
+    assert pace(1.0) == "at the demonstration's speed"
+    assert pace(1.4) == "1.4x slower than the demonstration"
+    assert pace(0.85) == "1.18x faster than the demonstration"
+    _, lines = plan_verdict({"verdict": "feasible", "feasible": True, "time_scale": 0.85})
+    assert "time scale **0.85x**: played 1.18x faster than the demonstration" in lines

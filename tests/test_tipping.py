@@ -132,7 +132,7 @@ def test_a_rise_that_tips_at_its_own_speed_is_planned_slower_until_it_does_not(r
     # Each further pass says why it started (the studio shows it beside its restarted bar).
     passes = [r.getMessage() for r in caplog.records if "solve clip: pass" in r.getMessage()]
     assert len(passes) == len(chosen.tipped_at)
-    assert passes[0] == ("solve clip: pass 2: at the demonstration's speed the robot tips over its "
+    assert passes[0] == ("solve clip: pass 2: at the demonstration's speed, the robot tips over its "
                          "heels; solving a slower plan")
     assert chosen.feasible and not chosen.tips_over and chosen.time_scale > 1.0
     assert chosen.tipped_at[0] == (1.0, "heels")

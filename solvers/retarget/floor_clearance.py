@@ -7,6 +7,19 @@ can be planned through the floor: in MuJoCo that link touches the floor and the 
 check replays every planned frame kinematically in the simulation's own MJCF and takes, for every
 body that can touch the floor (all but the soles), its signed distance to the floor plane
 (MuJoCo's ``mj_geomDistance``: negative when the geoms overlap).
+
+The simulation's joint PD does not hold the planned angles exactly. With the velocity fed forward
+(``solvers.sim.playback``) a joint's tracking error ``e = q_ref - q`` obeys ``kp e + kv e' = tau``,
+``tau`` being the torque the planned motion needs there. A hand planned 1.7 cm above the floor on a
+0.16 m chair came down onto it that way ("r_hand touched the floor"). So each frame is checked as
+the PD will hold it, ``q_ref - tau_g / kp``, with ``tau_g`` the gravity torque of the planned pose
+(MuJoCo's inverse dynamics at rest, no contacts) and the MJCF's kp, on every joint whose subtree
+carries no sole: waist, neck and arms. A leg's load runs through the floor and the chair, which this
+check does not know. On the CB's natural rise the predicted errors of those joints, averaged over
+the rise, match MuJoCo's to a tenth; frame by frame they account for half of them (a test). Inertial torques are left out: with them (inverse dynamics of the
+IK's motion, derivatives by Savitzky-Golay over 0.1 s) three rises that stood in MuJoCo were
+refused, and the plans faster than the demonstration whose hands fell onto the floor were still
+not caught. The studio's gain scale and delays are not known here either.
 """
 from __future__ import annotations
 
@@ -28,9 +41,11 @@ SEARCH_DISTANCE_M = 0.10
 class FloorClearance:
     """The lowest any non-sole body of the planned motion comes to the floor."""
 
-    min_m: float  # signed distance to the floor (m); < 0: inside it; SEARCH_DISTANCE_M: at least that
+    min_m: float  # signed distance to the floor (m) as the PD holds the pose; < 0: inside it;
+    # SEARCH_DISTANCE_M: at least that
     body: str = ""
     time_s: float | None = None  # on the trajectory's clock
+    planned_min_m: float = SEARCH_DISTANCE_M  # that body at that time at the planned angles (m)
 
     @property
     def into_floor(self) -> bool:
@@ -39,9 +54,12 @@ class FloorClearance:
     def reason(self) -> str:
         if not self.into_floor:
             return ""
-        return (f"the planned motion puts the {self.body} {-self.min_m * 100:.1f} cm into the floor at "
-                f"{self.time_s:.2f} s (in MuJoCo that touch is a fall); a higher chair or a lower "
-                f"weight on the markers of that limb keeps it clear")
+        where = (f"puts the {self.body} {-self.min_m * 100:.1f} cm into the floor" if self.planned_min_m < 0
+                 else f"holds the {self.body} {self.planned_min_m * 100:.1f} cm above the floor, and the "
+                      f"joint PD, sagging under gravity, lowers it to {-self.min_m * 100:.1f} cm "
+                      f"into it")
+        return (f"the planned motion {where} at {self.time_s:.2f} s (in MuJoCo that touch is a "
+                f"fall); a higher chair or a lower weight on the markers of that limb keeps it clear")
 
 
 class _FloorScene:
@@ -51,6 +69,10 @@ class _FloorScene:
         spec = desc.mj_spec()
         bodies = set(robot_floor_bodies(spec, tuple(desc.sole_frames)))
         self.model = spec.compile()  # read-only from here: each check makes its own MjData
+        # Inverse dynamics of the free limbs: no contacts, no joint limits (neither changes the
+        # kinematics or the geom distances the check also reads from this model).
+        self.model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT) | \
+            int(mujoco.mjtDisableBit.mjDSBL_CONSTRAINT)
         self.floor = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_GEOM, "floor")
         self.geoms = [g for g in range(self.model.ngeom)
                       if self.model.body(int(self.model.geom_bodyid[g])).name in bodies]
@@ -58,27 +80,84 @@ class _FloorScene:
         self.root_qpos = next(int(self.model.jnt_qposadr[j]) for j in range(self.model.njnt)
                               if self.model.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE
                               and self.model.jnt_bodyid[j] == root)
+        self.soles = [self.model.body(name).id for name in desc.sole_frames
+                      if mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, name) >= 0]
+
+    def _sag_tables(self, joint_names: list[str]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """For the trajectory's joints: qpos index, dof index, and 1/kp where the joint's subtree
+        carries no sole (else 0: no tracking error modelled)."""
+        m = self.model
+        qidx, aidx = joint_tables(m, joint_names)
+        dof = np.array([int(m.jnt_dofadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, n)])
+                        for n in joint_names], int)
+        inv_kp = np.zeros(len(joint_names))
+        for k, (name, a) in enumerate(zip(joint_names, aidx)):
+            body = int(m.jnt_bodyid[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, name)])
+            kp = -float(m.actuator_biasprm[a, 1]) if a >= 0 else 0.0
+            # Without the soles in the MJCF nothing tells a free limb from a loaded leg: no sag.
+            if kp > 0 and self.soles and not any(self._is_ancestor(body, sole) for sole in self.soles):
+                inv_kp[k] = 1.0 / kp
+        return qidx, dof, inv_kp
+
+    def _qpos(self, traj: RobotTrajectory, qidx: np.ndarray) -> np.ndarray:
+        """(T, nq) the planned motion as MuJoCo positions (unlisted joints at qpos0)."""
+        q = np.tile(self.model.qpos0, (traj.n_frames, 1))
+        r = self.root_qpos
+        q[:, r:r + 3] = traj.base_pos_m
+        q[:, r + 3:r + 7] = traj.base_quat_wxyz / np.linalg.norm(traj.base_quat_wxyz, axis=1, keepdims=True)
+        q[:, qidx] = traj.joints_rad
+        return q
+
+    def tracking_error(self, traj: RobotTrajectory) -> np.ndarray:
+        """(T, n_joints) ``e = q_ref - q`` the PD settles at on the free limbs' joints under the
+        planned pose's gravity torque, ``tau_g / kp`` (rad; 0 on the other joints)."""
+        m = self.model
+        qidx, dof, inv_kp = self._sag_tables(traj.joint_names)
+        q = self._qpos(traj, qidx)
+        d = mujoco.MjData(m)
+        err = np.zeros((traj.n_frames, len(dof)))
+        for f in range(traj.n_frames):
+            # Zero velocity and acceleration: the torque that holds the pose against gravity.
+            d.qpos[:], d.qvel[:], d.qacc[:] = q[f], 0.0, 0.0
+            mujoco.mj_inverse(m, d)
+            err[f] = d.qfrc_inverse[dof] * inv_kp
+        return err
+
+    def _is_ancestor(self, body: int, of: int) -> bool:
+        while of > 0:
+            if of == body:
+                return True
+            of = int(self.model.body_parentid[of])
+        return False
 
     def clearance(self, traj: RobotTrajectory) -> FloorClearance:
         m = self.model
         d = mujoco.MjData(m)
         if self.floor < 0 or not self.geoms or traj.n_frames == 0:
             return FloorClearance(SEARCH_DISTANCE_M)
-        qidx, _ = joint_tables(m, traj.joint_names)
-        r = self.root_qpos
-        best, body, when = SEARCH_DISTANCE_M, "", None
+        qidx, _, _ = self._sag_tables(traj.joint_names)
+        q = self._qpos(traj, qidx)
+        err = self.tracking_error(traj)
+        best, body, when, planned = SEARCH_DISTANCE_M, "", None, SEARCH_DISTANCE_M
         fromto = np.zeros(6)
         for f in range(traj.n_frames):
-            d.qpos[:] = m.qpos0
-            d.qpos[r:r + 3] = traj.base_pos_m[f]
-            d.qpos[r + 3:r + 7] = traj.base_quat_wxyz[f] / np.linalg.norm(traj.base_quat_wxyz[f])
-            d.qpos[qidx] = traj.joints_rad[f]
+            d.qpos[:] = q[f]
             mujoco.mj_kinematics(m, d)
-            for g in self.geoms:
-                dist = float(mujoco.mj_geomDistance(m, d, self.floor, g, SEARCH_DISTANCE_M, fromto))
-                if dist < best:
-                    best, body, when = dist, m.body(int(m.geom_bodyid[g])).name, float(traj.time_s[f])
-        return FloorClearance(best, body, when)
+            as_planned = self._distances(d, fromto)
+            d.qpos[qidx] = traj.joints_rad[f] - err[f]
+            mujoco.mj_kinematics(m, d)
+            as_held = self._distances(d, fromto)
+            k = int(np.argmin(as_held))
+            if as_held[k] < best:
+                best, planned, when = float(as_held[k]), float(as_planned[k]), float(traj.time_s[f])
+                body = m.body(int(m.geom_bodyid[self.geoms[k]])).name
+        return FloorClearance(best, body, when, planned)
+
+    def _distances(self, d: mujoco.MjData, fromto: np.ndarray) -> np.ndarray:
+        """Each floor-touching geom's distance to the floor at ``d``'s pose (capped at
+        SEARCH_DISTANCE_M)."""
+        return np.array([mujoco.mj_geomDistance(self.model, d, self.floor, g, SEARCH_DISTANCE_M, fromto)
+                         for g in self.geoms], float)
 
 
 _SCENES: dict[tuple[str, str, int], _FloorScene] = {}

@@ -43,7 +43,7 @@ from solvers.retarget.tipping import TipCheck, tipping_check
 from solvers.quat import xyzw_to_wxyz
 from solvers.robot.description import RobotDescription
 from solvers.settings import COM_MODES, IKSettings
-from solvers.trajectory import RobotTrajectory
+from solvers.trajectory import RobotTrajectory, pace
 
 SEAT_PHASE_MARGIN_S = 0.15
 FIRST_SOLVE_VELOCITY_SHARE = 0.8
@@ -121,8 +121,7 @@ class RetargetResult:
         if self.plan_feasible is None:
             return "no COM plan (markers only): nothing guarantees balance"
         if self.feasible:
-            slow = "at the demonstration's speed" if self.time_scale == 1.0 else \
-                f"{self.time_scale:g}x slower than the demonstration"
+            slow = pace(self.time_scale)
             why = ""
             if self.tipped_at:
                 scales = [f"{scale:g}x" for scale, _ in self.tipped_at]
@@ -196,6 +195,8 @@ class RetargetResult:
             "tipped_at_time_scales": [scale for scale, _ in self.tipped_at],
             "floor_clearance_min_m": None if self.floor is None else float(self.floor.min_m),
             "floor_clearance_body": None if self.floor is None else (self.floor.body or None),
+            # The same body at the same time at the planned angles, before the PD's gravity sag.
+            "floor_clearance_planned_m": None if self.floor is None else float(self.floor.planned_min_m),
             "cancelled": self.cancelled,
         }
 
@@ -645,10 +646,8 @@ class Retargeter:
                 self._tipped_scale = result.time_scale
                 self._tipped_at = self._tipped_at + ((result.time_scale, result.tip.edge),)
                 self._plan_key = None
-                slow = "the demonstration's speed" if result.time_scale == 1.0 else \
-                    f"{result.time_scale:g}x slower"
-                note = (f"pass {len(self._tipped_at) + 1}: at {slow} the robot tips over its "
-                        f"{result.tip.edge}; solving a slower plan")
+                note = (f"pass {len(self._tipped_at) + 1}: {pace(result.time_scale)}, the robot tips "
+                        f"over its {result.tip.edge}; solving a slower plan")
                 log.info("solve clip: %s", note)
                 if on_replan is not None:
                     on_replan(note)
