@@ -105,30 +105,30 @@ def test_the_circle_check_sees_a_circle():
     assert find_circle({"a": {"b"}, "b": {"c"}, "c": set()}) is None
 
 
-def test_the_cli_parser_loads_no_heavy_library():
-    """`sts-studio --help` (and the parsing of every command) imports no simulator, solver or UI."""
+def loaded_by(setup: str, modules: tuple[str, ...]) -> list[str]:
+    """Which of ``modules`` a fresh interpreter has imported after running ``setup``."""
     import subprocess
     import sys
 
-    code = ("import sys\nfrom studio.cli import build_parser\nbuild_parser()\n"
-            "print(','.join(m for m in ('mujoco', 'scipy', 'placo', 'pinocchio', 'trimesh', 'viser') "
-            "if m in sys.modules))")
+    code = f"import sys\n{setup}\nprint(','.join(m for m in {modules!r} if m in sys.modules))"
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True,
                          timeout=60, check=True).stdout.strip()
-    assert out == "", f"loaded at parse time: {out}"
+    return [m for m in out.split(",") if m]
+
+
+HEAVY = ("mujoco", "scipy", "placo", "pinocchio", "trimesh")
+
+
+def test_the_cli_parser_loads_no_heavy_library():
+    """`sts-studio --help` (and the parsing of every command) imports no simulator, solver or UI."""
+    out = loaded_by("from studio.cli import build_parser\nbuild_parser()", HEAVY + ("viser",))
+    assert out == [], f"loaded at parse time: {out}"
 
 
 def test_the_server_opens_before_the_solvers_import():
     """`sts-studio serve` listens first (studio.server needs only viser), so a browser loads
     viser's page while the simulator, the IK and the first clip load."""
-    import subprocess
-    import sys
-
-    code = ("import sys\nimport studio.server\n"
-            "print(','.join(m for m in ('mujoco', 'scipy', 'placo', 'pinocchio', 'trimesh', 'studio.app', "
-            "'solvers.pipeline') if m in sys.modules))")
-    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True,
-                         timeout=60, check=True).stdout.strip()
-    assert out == "", f"loaded before the server listens: {out}"
+    out = loaded_by("import studio.server", HEAVY + ("studio.app", "solvers.pipeline"))
+    assert out == [], f"loaded before the server listens: {out}"
     serve = (ROOT / "studio" / "commands" / "serve.py").read_text()
     assert serve.index("open_server(") < serve.index("from studio.app import Studio")
