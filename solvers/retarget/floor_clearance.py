@@ -111,17 +111,17 @@ class _FloorScene:
     def tracking_error(self, traj: RobotTrajectory) -> np.ndarray:
         """(T, n_joints) ``e = q_ref - q`` the PD settles at on the free limbs' joints under the
         planned pose's gravity torque, ``tau_g / kp`` (rad; 0 on the other joints)."""
-        m = self.model
         qidx, dof, inv_kp = self._sag_tables(traj.joint_names)
         q = self._qpos(traj, qidx)
-        d = mujoco.MjData(m)
-        err = np.zeros((traj.n_frames, len(dof)))
-        for f in range(traj.n_frames):
-            # Zero velocity and acceleration: the torque that holds the pose against gravity.
-            d.qpos[:], d.qvel[:], d.qacc[:] = q[f], 0.0, 0.0
-            mujoco.mj_inverse(m, d)
-            err[f] = d.qfrc_inverse[dof] * inv_kp
-        return err
+        d = mujoco.MjData(self.model)
+        return np.array([self._held_error(d, q[f], dof, inv_kp) for f in range(traj.n_frames)])
+
+    def _held_error(self, d: mujoco.MjData, q: np.ndarray, dof: np.ndarray, inv_kp: np.ndarray) -> np.ndarray:
+        """``tau_g / kp`` at the pose ``q`` (zero velocity and acceleration: the torque that holds
+        it against gravity); leaves ``d`` posed at ``q``."""
+        d.qpos[:], d.qvel[:], d.qacc[:] = q, 0.0, 0.0
+        mujoco.mj_inverse(self.model, d)
+        return d.qfrc_inverse[dof] * inv_kp
 
     def _is_ancestor(self, body: int, of: int) -> bool:
         while of > 0:
@@ -135,16 +135,14 @@ class _FloorScene:
         d = mujoco.MjData(m)
         if self.floor < 0 or not self.geoms or traj.n_frames == 0:
             return FloorClearance(SEARCH_DISTANCE_M)
-        qidx, _, _ = self._sag_tables(traj.joint_names)
+        qidx, dof, inv_kp = self._sag_tables(traj.joint_names)
         q = self._qpos(traj, qidx)
-        err = self.tracking_error(traj)
         best, body, when, planned = SEARCH_DISTANCE_M, "", None, SEARCH_DISTANCE_M
         fromto = np.zeros(6)
         for f in range(traj.n_frames):
-            d.qpos[:] = q[f]
-            mujoco.mj_kinematics(m, d)
+            err = self._held_error(d, q[f], dof, inv_kp)  # also poses d at the planned angles
             as_planned = self._distances(d, fromto)
-            d.qpos[qidx] = traj.joints_rad[f] - err[f]
+            d.qpos[qidx] = traj.joints_rad[f] - err
             mujoco.mj_kinematics(m, d)
             as_held = self._distances(d, fromto)
             k = int(np.argmin(as_held))

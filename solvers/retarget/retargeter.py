@@ -773,11 +773,5 @@ class Retargeter:
             raise InputError(f"frame {frame} is outside the clip (0..{self.n_frames - 1})")
 
 
-def planned_zmp(model: pin.Model, q: np.ndarray, rate_hz: float) -> np.ndarray:
-    """(T,3) multibody ZMP on the floor (z=0) from COM acceleration and centroidal angular momentum
-    (``CentroidalPath.zmp_m``)."""
-    return centroidal_path(model, q, rate_hz).zmp_m()
-
-
-__all__ = ["Retargeter", "RetargetResult", "FrameReport", "planned_zmp", "signed_distance_inside",
+__all__ = ["Retargeter", "RetargetResult", "FrameReport", "signed_distance_inside",
            "augmented_urdf", "SolverError"]

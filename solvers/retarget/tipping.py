@@ -2,7 +2,7 @@
 any simulation.
 
 The COM plan keeps the cart-table ZMP inside the soles, but the IK realises the COM with whole-body
-rotation whose angular momentum moves the multibody ZMP (``planned_zmp``) elsewhere. Where that ZMP
+rotation whose angular momentum moves the multibody ZMP (``CentroidalPath.zmp_m``) elsewhere. Where that ZMP
 leaves the soles the floor cannot supply the moment the motion needs: the feet roll onto their edge
 and the whole robot pivots about it while the joint PD keeps tracking the posture (nothing in a
 joint-PD playback pushes the base back). A short excursion only lifts the heels a little and the
