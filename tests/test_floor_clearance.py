@@ -80,19 +80,28 @@ def test_the_pd_sag_under_gravity_is_tau_over_kp_of_the_free_limbs_only(natural)
 
 
 def test_a_hand_held_just_above_the_floor_sags_onto_it() -> None:
-    """CB on a 0.16 m chair with the elderly clip: the plan holds the right hand 1.7 cm above the
-    floor, the arm PD lets it down onto the floor under gravity and MuJoCo scored the run a fall
-    ("r_hand touched the floor"). The verdict now refuses the plan and says how."""
+    """CB on a 0.16 m chair with the elderly clip, the plan lifted so that its lowest body is
+    planned 1.5 cm above the floor: the arm PD, sagging under gravity, lets that hand down onto
+    the floor (as MuJoCo did, "r_hand touched the floor", with a hand planned 1.7 cm above it).
+    The sag does not depend on where the plan sits: lifting it lifts every body alike. The
+    unlifted plan is refused either way (how far into the floor its hand is planned differs
+    between CPUs: the IK's last digits steer which hand comes lowest)."""
     from solvers.pipeline import retarget_clip
     from solvers.settings import AlignmentSettings
 
-    result = retarget_clip(ROOT / "assets" / "clips" / "sts_elderly.c3d", "cb",
-                           AlignmentSettings(chair_height_m=0.16)).result
+    desc = load_robot("cb")
+    result = retarget_clip(ROOT / "assets" / "clips" / "sts_elderly.c3d", robot=desc,
+                           alignment_settings=AlignmentSettings(chair_height_m=0.16)).result
     floor = result.floor
-    assert floor is not None and floor.body == "r_hand"
-    assert 0.0 < floor.planned_min_m < 0.03 and floor.min_m < 0.0
-    assert not result.feasible
-    assert "joint PD, sagging under gravity, lowers it to" in result.verdict()
+    assert floor is not None and floor.into_floor and not result.feasible
+    assert floor.body in ("r_hand", "l_hand")
+
+    lifted = copy.deepcopy(result.trajectory)
+    lifted.base_pos_m[:, 2] += 0.015 - floor.planned_min_m
+    held = floor_clearance(desc, lifted)
+    assert 0.0 < held.planned_min_m <= 0.015 + 1e-6 and held.body in ("r_hand", "l_hand")
+    assert held.into_floor and held.min_m < held.planned_min_m - 0.02
+    assert "joint PD, sagging under gravity, lowers it to" in held.reason()
 
 
 def test_the_predicted_pd_sag_matches_the_simulated_joint_errors(natural) -> None:
@@ -121,3 +130,36 @@ def test_the_predicted_pd_sag_matches_the_simulated_joint_errors(natural) -> Non
 
     assert rms(predicted.mean(0) - simulated.mean(0)) < 0.2 * rms(simulated.mean(0))
     assert rms(predicted - simulated) < 0.6 * rms(simulated)
+
+
+def test_only_geoms_that_collide_with_the_floor_are_measured() -> None:
+    """The G1's visual meshes (contype and conaffinity 0) pass through the floor without a contact,
+    so the check must not count them; every geom it measures is one MuJoCo's contact filter pairs
+    with the floor (either direction of contype & conaffinity)."""
+    from solvers.retarget.floor_clearance import _FloorScene
+
+    for robot in ("cb", "g1"):
+        scene = _FloorScene(load_robot(robot))
+        m, floor = scene.model, scene.floor
+        assert scene.geoms
+        for g in scene.geoms:
+            assert (m.geom_contype[floor] & m.geom_conaffinity[g]) or (m.geom_contype[g] & m.geom_conaffinity[floor])
+    g1 = _FloorScene(load_robot("g1")).model
+    visual = [g for g in range(g1.ngeom) if g1.geom_contype[g] == 0 and g1.geom_conaffinity[g] == 0]
+    assert visual and not set(visual) & set(_FloorScene(load_robot("g1")).geoms)
+
+
+@pytest.mark.slow
+def test_a_visual_mesh_through_the_floor_does_not_refuse_a_plan_that_stands() -> None:
+    """G1 on a 0.20 m chair with the elderly skin-marker clip: the wrist's visual mesh went 5.6 cm
+    into the floor and the plan was refused, yet MuJoCo (which collides only the collision
+    geoms) stood it up. Measured on the collision geoms, the plan is feasible and it stands."""
+    from solvers.pipeline import retarget_clip
+    from solvers.settings import AlignmentSettings, SimSettings
+    from solvers.sim.playback import simulate
+
+    desc = load_robot("g1")
+    result = retarget_clip(ROOT / "assets" / "clips" / "sts_elderly_skin.c3d", robot=desc,
+                           alignment_settings=AlignmentSettings(chair_height_m=0.20)).result
+    assert not result.into_floor and result.feasible, result.verdict()
+    assert simulate(desc, result.trajectory, SimSettings()).stood_up

@@ -29,7 +29,7 @@ import mujoco
 import numpy as np
 
 from solvers.robot.description import RobotDescription
-from solvers.sim.playback import joint_tables, robot_floor_bodies
+from solvers.sim.playback import joint_tables, robot_floor_bodies, touches_floor
 from solvers.trajectory import RobotTrajectory
 
 # Farther than this from the floor a geom is "clear" without its exact distance (m): mj_geomDistance
@@ -74,8 +74,11 @@ class _FloorScene:
         self.model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT) | \
             int(mujoco.mjtDisableBit.mjDSBL_CONSTRAINT)
         self.floor = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_GEOM, "floor")
+        # Only the geoms MuJoCo collides with the floor: a visual mesh (the G1's) may pass through
+        # it without a contact, and the simulation's floor-touch sensors would not see it either.
         self.geoms = [g for g in range(self.model.ngeom)
-                      if self.model.body(int(self.model.geom_bodyid[g])).name in bodies]
+                      if self.model.body(int(self.model.geom_bodyid[g])).name in bodies
+                      and touches_floor(self.model.geom_conaffinity[g])]
         root = self.model.body(desc.root_link).id
         self.root_qpos = next(int(self.model.jnt_qposadr[j]) for j in range(self.model.njnt)
                               if self.model.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE

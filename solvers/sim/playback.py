@@ -164,13 +164,19 @@ class SimScene:
     robot_mass_kg: float
 
 
+def touches_floor(conaffinity: int) -> bool:
+    """Whether a robot geom with this conaffinity collides with the floor (whose contype is
+    FLOOR_BIT): visual geoms, and those that only meet the chair, do not."""
+    return bool(int(conaffinity) & FLOOR_BIT)
+
+
 def robot_floor_bodies(spec: mujoco.MjSpec, foot_bodies: tuple[str, ...]) -> list[str]:
     """Bodies with a geom that can touch the floor, except the soles."""
     names = []
     for body in spec.bodies:
         if body.name in foot_bodies or body.name in ("world", "chair"):
             continue
-        if any(int(g.conaffinity) & FLOOR_BIT for g in body.geoms):
+        if any(touches_floor(g.conaffinity) for g in body.geoms):
             names.append(body.name)
     return names
 
