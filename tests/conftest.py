@@ -20,3 +20,14 @@ def cb():
     from solvers.robot.description import load_robot
 
     return load_robot("cb")
+
+
+@pytest.fixture(scope="session")
+def natural_session_plan():
+    """The shipped natural-rise session's solved trajectory and its robot, for checks of a plan."""
+    from solvers.robot.description import load_robot
+    from solvers.session.files import load_session
+
+    session = load_session(ROOT / "sessions" / "example_natural.json")
+    assert session.trajectory is not None, session.warnings
+    return session.trajectory, load_robot(session.robot_id)

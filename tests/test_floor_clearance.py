@@ -8,28 +8,20 @@ import pytest
 
 from solvers.retarget.floor_clearance import SEARCH_DISTANCE_M, floor_clearance
 from solvers.robot.description import load_robot
-from solvers.session.files import load_session
 
 ROOT = Path(__file__).resolve().parents[1]
-EXAMPLE = ROOT / "sessions" / "example_natural.json"
 
 
-@pytest.fixture(scope="module")
-def natural():
-    session = load_session(EXAMPLE)
-    assert session.trajectory is not None, session.warnings
-    return session.trajectory, load_robot(session.robot_id)
 
-
-def test_the_shipped_rise_stays_clear_of_the_floor(natural) -> None:
-    traj, desc = natural
+def test_the_shipped_rise_stays_clear_of_the_floor(natural_session_plan) -> None:
+    traj, desc = natural_session_plan
     clear = floor_clearance(desc, traj)
     assert not clear.into_floor and clear.reason() == ""
     assert 0.0 < clear.min_m <= SEARCH_DISTANCE_M and clear.body
 
 
-def test_a_robot_lowered_into_the_floor_is_caught_with_the_body_and_time(natural) -> None:
-    traj, desc = natural
+def test_a_robot_lowered_into_the_floor_is_caught_with_the_body_and_time(natural_session_plan) -> None:
+    traj, desc = natural_session_plan
     sunk = copy.deepcopy(traj)
     last = sunk.n_frames - 1
     sunk.base_pos_m[last:, 2] -= 0.3  # the soles do not count, everything else does
@@ -55,7 +47,7 @@ def test_a_hand_planned_through_the_floor_makes_the_plan_infeasible() -> None:
     assert summary["floor_clearance_min_m"] < 0 and "wrist" in summary["floor_clearance_body"]
 
 
-def test_the_pd_sag_under_gravity_is_tau_over_kp_of_the_free_limbs_only(natural) -> None:
+def test_the_pd_sag_under_gravity_is_tau_over_kp_of_the_free_limbs_only(natural_session_plan) -> None:
     """The held pose is the planned one minus gravity torque / kp, on joints whose subtree carries
     no sole: the arms and the waist come down, the legs (loaded through the floor) do not."""
     import mujoco
@@ -63,7 +55,7 @@ def test_the_pd_sag_under_gravity_is_tau_over_kp_of_the_free_limbs_only(natural)
 
     from solvers.retarget.floor_clearance import _FloorScene
 
-    traj, desc = natural
+    traj, desc = natural_session_plan
     scene = _FloorScene(desc)
     qidx, dof, inv_kp = scene._sag_tables(traj.joint_names)
     names = list(traj.joint_names)
@@ -104,7 +96,7 @@ def test_a_hand_held_just_above_the_floor_sags_onto_it() -> None:
     assert "joint PD, sagging under gravity, lowers it to" in held.reason()
 
 
-def test_the_predicted_pd_sag_matches_the_simulated_joint_errors(natural) -> None:
+def test_the_predicted_pd_sag_matches_the_simulated_joint_errors(natural_session_plan) -> None:
     """On the CB's natural rise the gravity sag the check predicts for the waist, neck and arm
     joints is MuJoCo's own tracking error: to a tenth averaged over the rise, and it accounts for
     over half of the error frame by frame. A sign or gain mistake would fail both."""
@@ -114,7 +106,7 @@ def test_the_predicted_pd_sag_matches_the_simulated_joint_errors(natural) -> Non
     from solvers.settings import SimSettings
     from solvers.sim.playback import simulate
 
-    traj, desc = natural
+    traj, desc = natural_session_plan
     scene = _FloorScene(desc)
     _, _, inv_kp = scene._sag_tables(traj.joint_names)
     free = inv_kp > 0

@@ -19,7 +19,9 @@ check does not know. On the CB's natural rise the predicted errors of those join
 the rise, match MuJoCo's to a tenth; frame by frame they account for half of them (a test). Inertial torques are left out: with them (inverse dynamics of the
 IK's motion, derivatives by Savitzky-Golay over 0.1 s) three rises that stood in MuJoCo were
 refused, and the plans faster than the demonstration whose hands fell onto the floor were still
-not caught. The studio's gain scale and delays are not known here either.
+not caught. Those dynamics are the held-feet replay's (``solvers.retarget.held_feet``: the plan
+played in MuJoCo under the PD with the soles welded), which runs after this check passes. The
+studio's gain scale and delays are not known here either.
 """
 from __future__ import annotations
 

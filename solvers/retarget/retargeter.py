@@ -19,7 +19,7 @@ import copy
 import logging
 import threading
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Callable
 
 import numpy as np
@@ -39,6 +39,7 @@ from solvers.retarget.tasks.regularization import RegularizationTask
 from solvers.retarget.tasks.seat import SEAT_FRAME, SeatTask, release_weight
 from solvers.retarget.centroidal import CentroidalPath, centroidal_path
 from solvers.retarget.floor_clearance import FloorClearance, floor_clearance
+from solvers.retarget.held_feet import HeldFeetReplay, held_feet_replay
 from solvers.retarget.tipping import TipCheck, tipping_check
 from solvers.quat import xyzw_to_wxyz
 from solvers.robot.description import RobotDescription
@@ -99,10 +100,26 @@ class RetargetResult:
     # The lowest any non-sole body of the solved motion comes to the floor, on the true robot's
     # collision geometry (solvers.retarget.floor_clearance); None: not checked.
     floor: FloorClearance | None = None
+    # The plan played under the joint PD with the feet welded (solvers.retarget.held_feet); None:
+    # not run (another check had already refused the plan).
+    held: HeldFeetReplay | None = None
+    # The faster plans refused because the PD could not follow them with the feet held (time
+    # scale, what happened), fastest first.
+    held_fell_at: tuple[tuple[float, str], ...] = ()
 
     @property
     def into_floor(self) -> bool:
         return self.floor is not None and self.floor.into_floor
+
+    @property
+    def falls_held(self) -> bool:
+        return self.held is not None and self.held.falls
+
+    @property
+    def statically_feasible(self) -> bool:
+        """Every check but the held-feet replay passes (the replay only runs then)."""
+        return bool(self.plan_feasible) and not self.flagged_frames and \
+            self.joint_speed_ratio_max <= 1.0 + 1e-6 and not self.into_floor and not self.tips_over
 
     @property
     def tips_over(self) -> bool:
@@ -111,10 +128,9 @@ class RetargetResult:
     @property
     def feasible(self) -> bool:
         """The plan keeps the ZMP inside the soles, the IK met it on every frame within the
-        joint speed limits, and the whole-body motion the IK found neither goes into the floor nor
-        tips the robot over."""
-        return bool(self.plan_feasible) and not self.flagged_frames and \
-            self.joint_speed_ratio_max <= 1.0 + 1e-6 and not self.into_floor and not self.tips_over
+        joint speed limits, the whole-body motion the IK found neither goes into the floor nor
+        tips the robot over, and the joint PD can follow it."""
+        return self.statically_feasible and not self.falls_held
 
     def verdict(self) -> str:
         """One line a user reads before simulating."""
@@ -122,12 +138,14 @@ class RetargetResult:
             return "no COM plan (markers only): nothing guarantees balance"
         if self.feasible:
             slow = pace(self.time_scale)
-            why = ""
+            refused = []
             if self.tipped_at:
-                scales = [f"{scale:g}x" for scale, _ in self.tipped_at]
-                faster = scales[0] if len(scales) == 1 else f"{', '.join(scales[:-1])} and {scales[-1]}"
-                why = (f" (at {faster} the whole-body motion tips the robot over its "
-                       f"{self.tipped_at[-1][1]})")
+                refused.append(f"at {_listed(self.tipped_at)} the whole-body motion tips the robot "
+                               f"over its {self.tipped_at[-1][1]}")
+            if self.held_fell_at:
+                refused.append(f"at {_listed(self.held_fell_at)} the joint PD lags the motion: with "
+                               f"the feet held, the {self.held_fell_at[-1][1]}")
+            why = f" ({'; '.join(refused)})" if refused else ""
             return (f"feasible {slow}: planned ZMP at least {self.planned_margin_min_m * 100:.1f} cm "
                     f"inside the feet after seat-off{why}")
         if not self.plan_feasible:
@@ -141,8 +159,11 @@ class RetargetResult:
         if self.into_floor:
             assert self.floor is not None
             return f"infeasible: {self.floor.reason()}"
-        assert self.tip is not None
-        return f"infeasible: {self.tip.reason()}"
+        if self.tips_over:
+            assert self.tip is not None
+            return f"infeasible: {self.tip.reason()}"
+        assert self.held is not None
+        return f"infeasible: {self.held.reason()}"
 
     @property
     def flagged_frames(self) -> list[int]:
@@ -197,8 +218,17 @@ class RetargetResult:
             "floor_clearance_body": None if self.floor is None else (self.floor.body or None),
             # The same body at the same time at the planned angles, before the PD's gravity sag.
             "floor_clearance_planned_m": None if self.floor is None else float(self.floor.planned_min_m),
+            "held_feet_fall_s": None if self.held is None else self.held.fall_s,
+            "held_feet_fall": None if self.held is None else (self.held.what or None),
+            "held_fell_at_time_scales": [scale for scale, _ in self.held_fell_at],
             "cancelled": self.cancelled,
         }
+
+
+def _listed(at: tuple[tuple[float, str], ...]) -> str:
+    """The time scales of refused passes, "1x" or "1x, 1.2x and 1.4x"."""
+    scales = [f"{scale:g}x" for scale, _ in at]
+    return scales[0] if len(scales) == 1 else f"{', '.join(scales[:-1])} and {scales[-1]}"
 
 
 def augmented_urdf(urdf: str, alignment: Alignment, desc: RobotDescription) -> tuple[str, dict[str, str]]:
@@ -256,9 +286,11 @@ class Retargeter:
         self._set_time_scale(self.time_scale)
         self.plan: ComPlan | None = None
         self._plan_key: tuple | None = None
-        # Plans at this time scale or faster tipped the robot over when solved (None: none did).
-        self._tipped_scale: float | None = None
+        # Plans at this time scale or faster were refused when solved, because they tipped the robot
+        # over or the PD could not follow them with the feet held (None: none was).
+        self._refused_scale: float | None = None
         self._tipped_at: tuple[tuple[float, str], ...] = ()
+        self._held_fell_at: tuple[tuple[float, str], ...] = ()
         self._ensure_plan()
         self.q_frames = np.tile(self.q_sit, (self.n_frames, 1))
         self.solved = np.zeros(self.n_frames, dtype=bool)
@@ -418,14 +450,17 @@ class Retargeter:
     def _time_scales(self) -> tuple[float, ...]:
         if self.fixed_time_scale is not None:
             return (float(self.fixed_time_scale),)
-        if self._tipped_scale is None:
+        if self._refused_scale is None:
             return self.plan_settings.time_scales
-        return tuple(s for s in self.plan_settings.time_scales if s > self._tipped_scale + 1e-9)
+        return tuple(s for s in self.plan_settings.time_scales if s > self._refused_scale + 1e-9)
 
     def _slower_plan_may_help(self, result: RetargetResult) -> bool:
-        """The solved plan tips over, and a slower one the plan may choose exists: a slower rise
-        needs less angular momentum, so less floor moment beyond the feet."""
-        if self.fixed_time_scale is not None or self.settings.com_mode == "off" or not result.tips_over:
+        """The solved plan tips over, or the joint PD cannot follow it with the feet held, and a
+        slower one the plan may choose exists: a slower rise needs less angular momentum, so less
+        floor moment beyond the feet, and slower swings, which the PD lags less."""
+        if self.fixed_time_scale is not None or self.settings.com_mode == "off":
+            return False
+        if not (result.tips_over or result.falls_held):
             return False
         if not result.plan_feasible or result.flagged_frames or result.into_floor:
             return False  # a slower clock changes none of these
@@ -630,24 +665,32 @@ class Retargeter:
         """Solve every frame in order. ``cancel`` stops early; solved frames are kept.
 
         Unless the time scale is fixed, a solved plan that tips the robot over (the pivot model of
-        ``solvers.retarget.tipping``) is re-planned at the next slower time scale and solved again,
+        ``solvers.retarget.tipping``) or that the joint PD cannot follow with the feet held
+        (``solvers.retarget.held_feet``) is re-planned at the next slower time scale and solved again,
         until one does not tip or none is left. Every call starts again from the fastest plan the
         COM plan allows: the weights may have changed since the last one. Each further pass
         starts ``progress`` again from 0; ``on_replan`` gets one line saying why, first.
         """
         with self._lock:
-            if self._tipped_scale is not None:
-                self._tipped_scale, self._tipped_at, self._plan_key = None, (), None
+            if self._refused_scale is not None:
+                self._refused_scale, self._tipped_at, self._held_fell_at = None, (), ()
+                self._plan_key = None
             while True:
                 result = self._solve_pass(progress, cancel)
                 if result.cancelled or not self._slower_plan_may_help(result):
                     return result
-                assert result.tip is not None
-                self._tipped_scale = result.time_scale
-                self._tipped_at = self._tipped_at + ((result.time_scale, result.tip.edge),)
+                self._refused_scale = result.time_scale
                 self._plan_key = None
-                note = (f"pass {len(self._tipped_at) + 1}: {pace(result.time_scale)}, the robot tips "
-                        f"over its {result.tip.edge}; solving a slower plan")
+                if result.tips_over:
+                    assert result.tip is not None
+                    self._tipped_at = self._tipped_at + ((result.time_scale, result.tip.edge),)
+                    why = f"the robot tips over its {result.tip.edge}"
+                else:
+                    assert result.held is not None
+                    self._held_fell_at = self._held_fell_at + ((result.time_scale, result.held.what),)
+                    why = f"the joint PD lags the motion and the {result.held.what}"
+                passes = len(self._tipped_at) + len(self._held_fell_at) + 1
+                note = f"pass {passes}: {pace(result.time_scale)}, {why}; solving a slower plan"
                 log.info("solve clip: %s", note)
                 if on_replan is not None:
                     on_replan(note)
@@ -678,7 +721,7 @@ class Retargeter:
         tip = None if path is None or traj.zmp_m is None else \
             tipping_check(path, traj.zmp_m, polygon, self.seat_off_frame + self._release_frames())
         plan = self.plan
-        return RetargetResult(
+        result = RetargetResult(
             trajectory=traj, reports=reports, zmp_margin_m=margin, support_polygon=polygon,
             seat_off_frame=self.seat_off_frame, fps=fps, cancelled=cancelled,
             time_scale=self.time_scale, plan_feasible=None if plan is None else plan.feasible,
@@ -688,7 +731,11 @@ class Retargeter:
             joint_speed_ratio_max=self.joint_speed_ratio(n),
             chair_height_m=float(self.posture.seat_height_m),
             human_chair_height_m=self.desc.extra.get("human_chair_height_m"), tip=tip,
-            tipped_at=self._tipped_at, floor=floor_clearance(self.desc, traj) if n else None)
+            tipped_at=self._tipped_at, floor=floor_clearance(self.desc, traj) if n else None,
+            held_fell_at=self._held_fell_at)
+        if n >= 2 and not cancelled and result.statically_feasible:
+            result = replace(result, held=held_feet_replay(self.desc, traj))
+        return result
 
     def joint_speed_ratio(self, n: int | None = None) -> float:
         """Largest planned joint speed over its URDF velocity limit, over the first ``n`` frames."""

@@ -162,6 +162,7 @@ class SimScene:
     sensor: dict[str, slice]  # sensor name -> slice of sensordata
     floor_contact_bodies: tuple[str, ...]
     robot_mass_kg: float
+    held_soles: tuple[tuple[int, int, int], ...] = ()  # (equality, sole site, world site) per held sole
 
 
 def touches_floor(conaffinity: int) -> bool:
@@ -181,10 +182,22 @@ def robot_floor_bodies(spec: mujoco.MjSpec, foot_bodies: tuple[str, ...]) -> lis
     return names
 
 
-def build_sim_scene(desc: RobotDescription, chair: Chair) -> SimScene:
-    """Compile robot MJCF + chair + the extra sensors the recording uses."""
+def build_sim_scene(desc: RobotDescription, chair: Chair, hold_feet: bool = False) -> SimScene:
+    """Compile robot MJCF + chair + the extra sensors the recording uses.
+
+    ``hold_feet``: each sole site also gets a weld to a world site, off until ``_hold_soles``
+    places the world sites where the soles rest after settling and switches the welds on."""
     spec = desc.mj_spec()
     add_chair(spec, chair)
+    if hold_feet:
+        for site in desc.sole_sites:
+            spec.worldbody.add_site(name=f"held_{site}")
+            weld = spec.add_equality(name=f"hold_{site}", type=mujoco.mjtEq.mjEQ_WELD,
+                                     objtype=mujoco.mjtObj.mjOBJ_SITE, name1=site, name2=f"held_{site}")
+            # data = anchor (3), relative pose (position 3, wxyz 4), torque scale: the frames meet.
+            # Left at zero, the compiler would take the relative pose from qpos0 instead.
+            weld.data[:11] = [0, 0, 0, 0, 0, 0, 1, 0, 0, 0, 1]
+            weld.active = False
     chair_body = spec.body("chair")
     # The touch zone straddles the seat top, so it sees every robot-seat contact and nothing else.
     chair_body.add_site(name="seat_touch_zone", type=mujoco.mjtGeom.mjGEOM_BOX,
@@ -221,7 +234,23 @@ def build_sim_scene(desc: RobotDescription, chair: Chair) -> SimScene:
             root = int(model.jnt_qposadr[j])
     pelvis = model.body(desc.root_link).id
     mass = float(model.body_subtreemass[pelvis])
-    return SimScene(model, chair, root, sensors, tuple(floor_bodies), mass)
+    held = tuple((model.equality(f"hold_{site}").id, model.site(site).id, model.site(f"held_{site}").id)
+                 for site in desc.sole_sites) if hold_feet else ()
+    return SimScene(model, chair, root, sensors, tuple(floor_bodies), mass, held)
+
+
+def _hold_soles(model: mujoco.MjModel, data: mujoco.MjData, scene: SimScene) -> None:
+    """Weld each held sole to the floor where it rests now (the site welds make the frames meet)."""
+    for eq, sole, world in scene.held_soles:
+        model.site_sameframe[world] = 0  # compiled at the world origin, so flagged as its frame
+        model.site_pos[world] = data.site_xpos[sole]
+        mujoco.mju_mat2Quat(model.site_quat[world], data.site_xmat[sole])
+        # On in the model too: a rollout starts each chunk from the physics state only, and takes
+        # eq_active from the model's default.
+        model.eq_active0[eq] = 1
+        data.eq_active[eq] = 1
+    if scene.held_soles:
+        mujoco.mj_forward(model, data)
 
 
 def apply_gains(model: mujoco.MjModel, settings: SimSettings) -> None:
@@ -553,6 +582,45 @@ def simulate(desc: RobotDescription, trajectory: RobotTrajectory, settings: SimS
     seconds; setting ``cancel`` stops the run after the current chunk (the result then has
     ``cancelled=True`` and the traces up to that point).
     """
+    run = _play(desc, trajectory, settings, chair, progress, cancel)
+    return _analyse(desc, trajectory, settings, run.scene, run.targets, run.states, run.sens,
+                    run.initial_qpos, run.qpos_off, run.fall_idx, run.fall_reason, run.cancelled, run.wall_s)
+
+
+def held_feet_fall(desc: RobotDescription, trajectory: RobotTrajectory,
+                   settings: SimSettings = SimSettings()) -> tuple[float | None, str]:
+    """The simulation with both soles welded to the floor where they rest after settling: when
+    (s on the simulation's clock) and how it first falls, or (None, "").
+
+    Welded, the robot cannot tip or slip, which the balance checks judge; what is left is whether
+    the joint PD can follow the planned motion: a fast swing that the PD lags and overshoots puts
+    a hand on the floor, weak legs let the pelvis down. Same scene, chair, gains and commands as
+    ``simulate``; no traces are analysed."""
+    run = _play(desc, trajectory, settings, None, None, None, hold_feet=True, after_fall_s=0.0)
+    if run.fall_idx is None:
+        return None, ""
+    return run.fall_idx * float(run.scene.model.opt.timestep), run.fall_reason
+
+
+@dataclass
+class _Run:
+    scene: SimScene
+    targets: _Targets
+    states: np.ndarray
+    sens: np.ndarray
+    initial_qpos: np.ndarray
+    qpos_off: int
+    fall_idx: int | None
+    fall_reason: str
+    cancelled: bool
+    wall_s: float
+
+
+def _play(desc: RobotDescription, trajectory: RobotTrajectory, settings: SimSettings, chair: Chair | None,
+          progress: ProgressFn | None, cancel: threading.Event | None, hold_feet: bool = False,
+          after_fall_s: float = AFTER_FALL_S) -> _Run:
+    """Settle, then roll the PD out over the trajectory in chunks, stopping ``after_fall_s`` after
+    the first fall."""
     trajectory.validate()  # MuJoCo segfaults on NaN joints or a zero quaternion
     if trajectory.n_frames < 2:
         raise InputError("the trajectory needs at least two frames to simulate")
@@ -561,7 +629,7 @@ def simulate(desc: RobotDescription, trajectory: RobotTrajectory, settings: SimS
     _validate_feedback_settings(settings)
     if chair is None:
         chair = chair_for(desc, trajectory, settings)
-    scene = build_sim_scene(desc, chair)
+    scene = build_sim_scene(desc, chair, hold_feet)
     model = scene.model
     apply_gains(model, settings)
     data = mujoco.MjData(model)
@@ -570,6 +638,7 @@ def simulate(desc: RobotDescription, trajectory: RobotTrajectory, settings: SimS
     qpos0 = _initial_qpos(model, scene, trajectory)
     tg = _targets(model, trajectory, qpos0, float(settings.time_scale), float(settings.hold_s))
     _settle(model, data, scene, qpos0, tg.qref[0])
+    _hold_soles(model, data, scene)
 
     n = tg.ctrl.shape[0]
     state_spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
@@ -612,14 +681,13 @@ def simulate(desc: RobotDescription, trajectory: RobotTrajectory, settings: SimS
                                                  chair.seat_height_m)
             if fall_idx is not None:
                 fall_idx += done
-                stop_at = min(n, fall_idx + int(round(AFTER_FALL_S / dt)))
+                stop_at = min(n, fall_idx + int(round(after_fall_s / dt)))
         done = k1
         if progress is not None:
             progress(done * dt, total_s)
     wall = time.perf_counter() - t_wall
-    states, sens = states[:done], sens[:done]
-    return _analyse(desc, trajectory, settings, scene, tg, states, sens, initial_qpos, qpos_off,
-                    fall_idx, fall_reason, cancelled, wall)
+    return _Run(scene, tg, states[:done], sens[:done], initial_qpos, qpos_off, fall_idx, fall_reason,
+                cancelled, wall)
 
 
 def _detect_fall(base_qpos: np.ndarray, floor_contacts: np.ndarray, bodies: tuple[str, ...],

@@ -1,0 +1,55 @@
+"""Can the joint PD follow the planned motion? The plan played on the true robot with its feet held.
+
+The balance checks (the COM plan's ZMP, the pivot model of ``tipping``) judge whether the floor can
+carry the motion; the floor check (``floor_clearance``) whether the planned poses, sagged under
+gravity, stay clear of the floor. Neither sees the limbs' dynamics: a plan faster than the
+demonstration on a 0.16 m chair swung the CB's hand from 0.47 m down to 0.19 m above the floor in
+0.17 s, planned 8 cm clear of it; the arm and waist PD lag such a swing and overshoot it, and in
+MuJoCo the hand came down onto the floor, a fall the static checks called feasible.
+
+So the plan is also played in the simulation itself, with the same scene, chair, gains and
+commands, but with both soles welded to the floor where they rest after settling
+(``solvers.sim.playback.held_feet_fall``). Welded, the robot cannot tip or slip: what can still
+go wrong is the PD failing the motion, a hand or elbow reaching the floor, or the legs letting
+the pelvis down. It costs one rollout without the analysis, 0.1-0.3 s per clip. It runs with the
+default simulation settings; a user's gain scale and delays are the simulation's to judge.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from solvers.robot.description import RobotDescription
+from solvers.settings import SimSettings
+from solvers.sim.playback import held_feet_fall
+from solvers.trajectory import RobotTrajectory
+
+
+@dataclass(frozen=True)
+class HeldFeetReplay:
+    """What the joint PD did to the planned motion with the feet welded to the floor."""
+
+    fall_s: float | None = None  # on the trajectory's clock; None: it followed the motion
+    what: str = ""  # the simulation's words: "r_hand touched the floor", "base dropped to 0.20 m"
+
+    @property
+    def falls(self) -> bool:
+        return self.fall_s is not None
+
+    def reason(self) -> str:
+        if not self.falls:
+            return ""
+        return (f"the joint PD cannot follow the planned motion: played with the feet held in "
+                f"place, the {self.what} at {self.fall_s:.2f} s (in MuJoCo that is a fall); a "
+                f"slower rise, a higher chair or a lower weight on that limb's markers avoids it")
+
+
+def held_feet_replay(desc: RobotDescription, traj: RobotTrajectory) -> HeldFeetReplay:
+    """Play ``traj`` under the default joint PD with both soles welded (see the module docstring)."""
+    settings = SimSettings()
+    fall_s, what = held_feet_fall(desc, traj, settings)
+    if fall_s is None:
+        return HeldFeetReplay()
+    return HeldFeetReplay(float(traj.time_s[0]) + fall_s / float(settings.time_scale), what)
+
+
+__all__ = ["HeldFeetReplay", "held_feet_replay"]

@@ -1,0 +1,93 @@
+"""The held-feet replay (solvers.retarget.held_feet, solvers.sim.playback.held_feet_fall): the plan
+played under the joint PD with both soles welded to the floor, so that only what the PD does to
+the limbs can fail."""
+from __future__ import annotations
+
+import copy
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from solvers.retarget.held_feet import HeldFeetReplay, held_feet_replay
+from solvers.robot.description import load_robot
+from solvers.settings import SimSettings
+from solvers.sim.playback import _play
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+
+def _sole_travel_m(run, desc) -> float:
+    s = run.scene.sensor
+    return max(float(np.abs(run.sens[:, s[f"{site}_pos"]] - run.sens[0, s[f"{site}_pos"]]).max())
+               for site in desc.sole_sites)
+
+
+def test_the_welds_hold_the_soles_where_a_lean_drags_them_off(natural_session_plan) -> None:
+    """Ankles pitched 0.6 rad forward over the last frames: free, the robot goes over its toes and
+    its soles travel; held, they stay put (the welds meet the sole sites where they settled)."""
+    traj, desc = natural_session_plan
+    lean = copy.deepcopy(traj)
+    ramp = np.clip((np.arange(lean.n_frames) - (lean.n_frames - 60)) / 40, 0.0, 1.0)
+    for joint in ("l_ankle_pitch", "r_ankle_pitch"):
+        lean.joints_rad[:, lean.joint_names.index(joint)] += 0.6 * ramp
+    free = _play(desc, lean, SimSettings(), None, None, None)
+    held = _play(desc, lean, SimSettings(), None, None, None, hold_feet=True)
+    assert _sole_travel_m(free, desc) > 0.05
+    assert _sole_travel_m(held, desc) < 0.005
+    # The plain rise is the same with or without the welds: they only carry what the floor would.
+    plain = _play(desc, traj, SimSettings(), None, None, None, hold_feet=True)
+    assert plain.fall_idx is None and _sole_travel_m(plain, desc) < 0.002
+
+
+def test_the_shipped_rise_is_followed_and_stays_feasible(natural_session_plan) -> None:
+    traj, desc = natural_session_plan
+    replay = held_feet_replay(desc, traj)
+    assert not replay.falls and replay.reason() == ""
+
+
+def test_a_fast_swing_the_pd_overshoots_onto_the_floor_is_refused_before_the_simulation() -> None:
+    """CB, elderly skin-marker clip, 1.43x faster than the demonstration, on a 0.16 m chair: the
+    plan swings the right hand 28 cm down in 0.17 s, planned 8 cm above the floor and 3 cm after
+    the static sag, so the static checks pass. The arm PD overshoots the swing and MuJoCo scores
+    "r_hand touched the floor". The held replay says the same first, at the same moment."""
+    from solvers.pipeline import retarget_clip
+    from solvers.settings import AlignmentSettings
+    from solvers.sim.playback import simulate
+
+    desc = load_robot("cb")
+    result = retarget_clip(ROOT / "assets" / "clips" / "sts_elderly_skin.c3d", robot=desc,
+                           alignment_settings=AlignmentSettings(chair_height_m=0.16),
+                           time_scale=0.7, lead_in=True).result
+    assert result.statically_feasible and result.floor is not None and result.floor.min_m > 0
+    assert result.falls_held and not result.feasible
+    assert result.held is not None and "hand touched the floor" in result.held.what
+    assert result.verdict().startswith("infeasible: the joint PD cannot follow the planned motion")
+    summary = result.summary()
+    assert summary["held_feet_fall"] == result.held.what and not summary["feasible"]
+
+    sim = simulate(desc, result.trajectory, SimSettings())
+    assert sim.fell and sim.fall_reason == result.held.what
+    t0 = float(result.trajectory.time_s[0])
+    assert abs((t0 + sim.fall_s) - result.held.fall_s) < 0.1
+
+
+def test_a_plan_the_pd_cannot_follow_is_planned_slower() -> None:
+    """The held replay refusing a plan re-plans it slower, as tipping does; not when the time
+    scale is fixed, nor when the plan fails a check a slower clock does not change."""
+    from solvers.pipeline import retarget_clip
+
+    out = retarget_clip(ROOT / "assets" / "clips" / "sts_natural.c3d", "cb")
+    rt, result = out.retargeter, out.result
+    assert result.feasible and result.held is not None and not result.held.falls
+    fell = dataclasses.replace(result, held=HeldFeetReplay(1.2, "r_hand touched the floor"))
+    assert fell.statically_feasible and not fell.feasible
+    assert "the joint PD cannot follow" in fell.verdict() and "r_hand touched the floor at 1.20 s" in fell.verdict()
+    slower = [s for s in rt.plan_settings.time_scales if s > fell.time_scale + 1e-9]
+    assert slower and rt._slower_plan_may_help(fell)
+    assert not rt._slower_plan_may_help(dataclasses.replace(fell, plan_feasible=False))
+    assert not rt._slower_plan_may_help(result)
+    rt.fixed_time_scale = fell.time_scale
+    assert not rt._slower_plan_may_help(fell)
