@@ -32,6 +32,8 @@ Prints:
   page's own share, navigation to ready with the robot drawn: ``bare_viser_robot_page_s`` and
   ``studio_page_after_server_ready_s`` (the studio opened once its server has loaded the clip, so
   no server work competes with the page); ``studio_page_over_bare_s`` is their difference.
+  ``bare_viser_meets_startup_target`` says whether even the bare page meets the start-up target
+  here: when it does not, no viser application can on this machine.
 
 Targets (issues 8 and 15): weight change to updated robot pose <= 50 ms median; the page ready with
 the robot drawn <= 3 s after the process starts; the compare view <= 10 s after one click.
@@ -441,6 +443,11 @@ def main() -> int:
     figures["robot_drawn_minus_idle_s"] = figures["process_start_to_robot_drawn_s"] - idle / 1000.0
     figures["ready_page_minus_idle_s"] = figures["process_start_to_ready_page_s"] - idle / 1000.0
     figures["meets_startup_target"] = figures["process_start_to_ready_page_s"] <= 3.0
+    if "bare_viser_ready_page_s" in figures:
+        # Whether any viser page could meet the start-up target on this machine: a bare server
+        # with one line of text, then with the robot as well.
+        figures["bare_viser_meets_startup_target"] = figures["bare_viser_ready_page_s"] <= 3.0
+        figures["bare_viser_robot_meets_startup_target"] = figures["bare_viser_robot_ready_page_s"] <= 3.0
     if "studio_page_after_server_ready_s" in figures:
         figures["studio_page_over_bare_s"] = (figures["studio_page_after_server_ready_s"]
                                               - figures["bare_viser_robot_page_s"])
