@@ -24,6 +24,7 @@ import viser
 from viser import transforms as tf
 
 from solvers.errors import InputError
+from solvers.quat import matrix_to_quat_wxyz, quat_multiply_wxyz
 
 CYLINDER_SECTIONS = 32  # trimesh's default, so primitives look as they did
 SPHERE_SUBDIVISIONS = 3
@@ -382,6 +383,37 @@ def link_poses(model: UrdfModel, q: dict[str, float]) -> dict[str, np.ndarray]:
     return poses
 
 
+@dataclass
+class _JointFrames:
+    """The scene frames of one kind of moving joint, with what posing them needs."""
+
+    frames: list[int]  # index into UrdfView._frames
+    names: list[str]
+    axes: np.ndarray  # (n, 3): the joint axis, in the joint frame for turning joints and in the
+    # parent link's frame (the origin's rotation applied) for sliding ones
+    origin_wxyz: np.ndarray  # (n, 4)
+    origin_xyz: np.ndarray  # (n, 3)
+    sent: np.ndarray | None = None  # what the frames were last given (wxyz or position rows)
+
+    @staticmethod
+    def of(model: UrdfModel, kinds: tuple[str, ...]) -> _JointFrames:
+        picked = [(k, j) for k, j in enumerate(model.joints) if j.kind in kinds]
+        origins = [j.origin for _, j in picked]
+        slide = kinds == ("prismatic",)
+        axes = [(T[:3, :3] @ j.axis) if slide else j.axis for T, (_, j) in zip(origins, picked)]
+        return _JointFrames([k for k, _ in picked], [j.name for _, j in picked],
+                            np.array(axes, float).reshape(-1, 3),
+                            matrix_to_quat_wxyz(np.array([T[:3, :3] for T in origins]).reshape(-1, 3, 3)),
+                            np.array([T[:3, 3] for T in origins], float).reshape(-1, 3))
+
+    def changed(self, rows: np.ndarray) -> np.ndarray:
+        """Indices of the rows that differ from what was last sent; remembers ``rows``."""
+        idx = np.arange(len(rows)) if self.sent is None else \
+            np.flatnonzero(np.any(np.abs(rows - self.sent) > 1e-12, axis=1))
+        self.sent = rows
+        return idx
+
+
 class UrdfView:
     """The robot's links under ``root_node_name``: one frame per joint, one mesh per link."""
 
@@ -414,18 +446,32 @@ class UrdfView:
             self._meshes.append(scene.add_mesh_simple(name, mesh.vertices, mesh.faces, color=color,
                                                       opacity=opacity, flat_shading=True))
         self._actuated = self.model.actuated_joint_names
-        self._moving = [(k, j) for k, j in enumerate(self.model.joints) if j.kind in _MOVING]
+        self._turning = _JointFrames.of(self.model, ("revolute", "continuous"))
+        self._sliding = _JointFrames.of(self.model, ("prismatic",))
 
     def get_actuated_joint_names(self) -> tuple[str, ...]:
         return self._actuated
 
     def update_cfg(self, cfg: np.ndarray) -> None:
-        """Joint values in ``get_actuated_joint_names()`` order (rad, m)."""
+        """Joint values in ``get_actuated_joint_names()`` order (rad, m).
+
+        A joint's frame is its origin, then the joint's own motion: a revolute joint only turns it
+        (``origin_wxyz * exp(axis * q)``), a prismatic one only moves it along the axis. All frames
+        are posed at once, and only what changed is sent (on a weight change a redraw is this).
+        """
         values = joint_values(self.model, dict(zip(self._actuated, np.asarray(cfg, float))))
-        for k, j in self._moving:
-            T = joint_transform(j, values[j.name])
-            self._frames[k].wxyz = tf.SO3.from_matrix(T[:3, :3]).wxyz
-            self._frames[k].position = T[:3, 3]
+        t = self._turning
+        if t.frames:
+            half = 0.5 * np.array([values[n] for n in t.names])
+            turn = np.column_stack([np.cos(half), np.sin(half)[:, None] * t.axes])
+            wxyz = quat_multiply_wxyz(t.origin_wxyz, turn)
+            for i in t.changed(wxyz):
+                self._frames[t.frames[i]].wxyz = wxyz[i]
+        m = self._sliding
+        if m.frames:
+            position = m.origin_xyz + np.array([values[n] for n in m.names])[:, None] * m.axes
+            for i in m.changed(position):
+                self._frames[m.frames[i]].position = position[i]
 
     def remove(self) -> None:
         # Children go with their frame.

@@ -135,3 +135,37 @@ def test_one_colour_links_are_plain_meshes_and_mixed_ones_glb():
     # G1's two named materials, as the URDF gives them, opaque, and flat-shaded like the glTF links.
     assert {c[1]["color"] for c in simple} == {(51, 51, 51), (178, 178, 178)}
     assert all(c[1]["opacity"] is None and c[1]["flat_shading"] for c in simple)
+
+
+@pytest.mark.parametrize("robot_id", ["cb", "g1"])
+def test_the_drawn_joint_frames_compose_to_the_link_poses(robot_id):
+    """UrdfView poses every joint frame at once from the joint values (origin, then the joint's
+    own turn or slide); chained down the tree, the frames it sent give ``link_poses``, for a first
+    configuration and for a second one where only some joints moved (only those are re-sent)."""
+    import viser
+    from viser import transforms as tf
+
+    from studio.urdf_view import UrdfView
+
+    path = load_robot(robot_id).urdf_path
+    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    try:
+        view = UrdfView(server, path, root_node_name="/robot")
+        model = view.model
+        rng = np.random.default_rng(1)
+        cfg = rng.uniform(-0.8, 0.8, len(model.actuated_joint_names))
+        for step in range(2):
+            view.update_cfg(cfg)
+            expected = link_poses(model, dict(zip(model.actuated_joint_names, cfg)))
+            drawn = {model.root: np.eye(4)}
+            for k, j in enumerate(model.joints):
+                frame = view._frames[k]
+                local = tf.SE3.from_rotation_and_translation(tf.SO3(np.asarray(frame.wxyz)),
+                                                             np.asarray(frame.position)).as_matrix()
+                drawn[j.child] = drawn[j.parent] @ local
+            for link, T in expected.items():
+                np.testing.assert_allclose(drawn[link], T, atol=1e-9, err_msg=f"{link} at step {step}")
+            cfg = cfg.copy()
+            cfg[::3] += 0.3
+    finally:
+        server.stop()
