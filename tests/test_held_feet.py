@@ -91,3 +91,39 @@ def test_a_plan_the_pd_cannot_follow_is_planned_slower() -> None:
     assert not rt._slower_plan_may_help(result)
     rt.fixed_time_scale = fell.time_scale
     assert not rt._slower_plan_may_help(fell)
+
+
+def _faster(clip, k: float):
+    """The same demonstration played ``1 / k`` times faster: every clock (markers, plates,
+    events) runs at 1 / k."""
+    return dataclasses.replace(clip, rate_hz=clip.rate_hz / k,
+                               plates=[dataclasses.replace(p, rate_hz=p.rate_hz / k) for p in clip.plates],
+                               events={e: v * k for e, v in clip.events.items()})
+
+
+@pytest.mark.slow
+def test_a_faster_demonstration_the_pd_cannot_follow_is_planned_slower_and_then_stands(caplog) -> None:
+    """The elderly skin-marker rise 1.25x faster, on a 0.16 m chair: at its own speed the held
+    replay sees the right hand swung onto the floor, and MuJoCo agrees (that plan falls). The
+    retargeter says so, plans 1.1x slower, and that plan stands."""
+    from solvers.human.clip import load_clip
+    from solvers.pipeline import retarget_clip
+    from solvers.settings import AlignmentSettings
+    from solvers.sim.playback import simulate
+
+    desc = load_robot("cb")
+    clip = _faster(load_clip(ROOT / "assets" / "clips" / "sts_elderly_skin.c3d"), 0.8)
+    low = AlignmentSettings(chair_height_m=0.16)
+    own_speed = retarget_clip(clip, robot=desc, alignment_settings=low, time_scale=1.0).result
+    assert own_speed.falls_held and not own_speed.feasible
+    assert not simulate(desc, own_speed.trajectory, SimSettings()).stood_up
+
+    with caplog.at_level("INFO", logger="solvers.retarget.retargeter"):
+        chosen = retarget_clip(clip, robot=desc, alignment_settings=low).result
+    passes = [r.getMessage() for r in caplog.records if "solve clip: pass" in r.getMessage()]
+    assert passes and passes[0].startswith("solve clip: pass 2: at the demonstration's speed, the joint "
+                                           "PD lags the motion and the ")
+    assert chosen.feasible and chosen.time_scale > 1.0 and chosen.held_fell_at[0][0] == 1.0
+    assert "the joint PD lags the motion: with the feet held" in chosen.verdict()
+    assert chosen.summary()["held_fell_at_time_scales"][0] == 1.0
+    assert simulate(desc, chosen.trajectory, SimSettings()).stood_up
