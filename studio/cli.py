@@ -11,6 +11,7 @@ import argparse
 import importlib
 import json
 import logging
+import os
 import sys
 import traceback
 from typing import Any, Callable
@@ -69,6 +70,9 @@ def emit(result: dict[str, Any], as_json: bool) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    # Nothing here renders with MuJoCo. Without this, importing mujoco loads its GLFW backend,
+    # whose version probe starts a second Python (0.07 s at every start, in every batch worker).
+    os.environ.setdefault("MUJOCO_GL", "disable")
     logging.basicConfig(level=logging.INFO, format="%(message)s", stream=sys.stderr)
     parser = build_parser()
     argv = list(sys.argv[1:] if argv is None else argv)

@@ -125,6 +125,18 @@ def test_the_cli_parser_loads_no_heavy_library():
     assert out == [], f"loaded at parse time: {out}"
 
 
+def test_the_cli_loads_mujoco_without_its_window_backend():
+    """No command renders with MuJoCo; the CLI turns its GL backend off (unless the user chose
+    one), so importing the simulator does not load GLFW, whose version probe starts a process."""
+    unset = "import os\nos.environ.pop('MUJOCO_GL', None)\n"
+    assert "glfw" in loaded_by(unset + "import mujoco", ("glfw",))
+    # A command that fails on its input still went through main(), as every command does.
+    through_cli = (unset + "import contextlib, io\nfrom studio import cli\n"
+                   "with contextlib.redirect_stdout(io.StringIO()):\n    cli.main(['batch', '/nonexistent'])\n"
+                   "import solvers.sim.playback\n")
+    assert loaded_by(through_cli, ("mujoco", "glfw")) == ["mujoco"]
+
+
 def test_the_server_opens_before_the_solvers_import():
     """`sts-studio serve` listens first (studio.server needs only viser), so a browser loads
     viser's page while the simulator, the IK and the first clip load."""
