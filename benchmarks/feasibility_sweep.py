@@ -2,7 +2,9 @@
 
 Each rise is planned at fixed time scales (faster than the demonstration too), with and without
 the seated lead-in (without it, crops that start near seat-off give plans the verdict should
-refuse), then every plan is simulated under each gain and delay. Prints, per
+refuse), then every plan is simulated under each gain and delay, and judged for it (the
+held-feet replay plays with that gain and delay, as the product's verdict does for the
+simulation settings it is given). Prints, per
 condition, how many feasible plans stood and how many infeasible ones fell; the headline figure
 is the share of feasible plans that stood (goal >= 90 %).
 
@@ -32,6 +34,7 @@ def run_rise(args: tuple[str, str | None, int | None, list[float], list[float], 
     from solvers.human.clip import load_clip
     from solvers.errors import InputError
     from solvers.pipeline import retarget_clip
+    from solvers.retarget.held_feet import held_feet_replay
     from solvers.robot.description import load_robot
     from solvers.settings import AlignmentSettings, SimSettings
     from solvers.sim.playback import simulate
@@ -48,13 +51,18 @@ def run_rise(args: tuple[str, str | None, int | None, list[float], list[float], 
                 rows.append({"clip": clip_path, "rise": rise, "time_scale": scale, "error": str(exc)})
                 continue
             res = out.result
-            feasible = res.feasible
-            # The same verdict with the pivot model's answer left out.
-            but_for_tipping = dataclasses.replace(res, tip=None).feasible
             for gain in gains:
                 for delay in delays:
-                    s = simulate(desc, out.result.trajectory,
-                                 SimSettings(gain_scale=gain, delay_ms=delay)).summary()
+                    settings = SimSettings(gain_scale=gain, delay_ms=delay)
+                    # The verdict for the simulation it is played in: the held-feet replay with
+                    # these gains and this delay (what retarget_clip(..., sim_settings=settings)
+                    # says with the time scale fixed, without solving the IK again).
+                    judged = res if not res.statically_feasible else \
+                        dataclasses.replace(res, held=held_feet_replay(desc, res.trajectory, settings))
+                    feasible = judged.feasible
+                    # The same verdict with the pivot model's answer left out.
+                    but_for_tipping = dataclasses.replace(judged, tip=None).feasible
+                    s = simulate(desc, out.result.trajectory, settings).summary()
                     rows.append({"clip": Path(clip_path).name, "rise": rise, "time_scale": scale,
                                  "lead_in": lead_in, "gain_scale": gain, "delay_ms": delay, "feasible": feasible,
                                  "tips_over": res.tips_over, "feasible_but_for_tipping": but_for_tipping,

@@ -178,19 +178,21 @@ class RetargetOutput:
 
 
 def new_retargeter(rise: Rise, placement: Placement, ik_settings: IKSettings | None = None,
-                   time_scale: float | None = None) -> Retargeter:
+                   time_scale: float | None = None, sim_settings: SimSettings | None = None) -> Retargeter:
     from solvers.retarget.retargeter import Retargeter
 
     return Retargeter(rise.clip, rise.human, placement.robot, placement.alignment, ik_settings,
-                      time_scale=time_scale)
+                      time_scale=time_scale, sim_settings=sim_settings)
 
 
 def retarget(rise: Rise, placement: Placement, ik_settings: IKSettings | None = None,
              time_scale: float | None = None, progress: Progress | None = None,
-             cancel: threading.Event | None = None) -> RetargetOutput:
+             cancel: threading.Event | None = None, sim_settings: SimSettings | None = None
+             ) -> RetargetOutput:
     """Plan the COM and solve every frame. ``time_scale`` None lets the plan pick the smallest
-    feasible slow-down."""
-    retargeter = new_retargeter(rise, placement, ik_settings, time_scale)
+    feasible slow-down; ``sim_settings`` is the simulation the verdict judges for (the
+    defaults when None)."""
+    retargeter = new_retargeter(rise, placement, ik_settings, time_scale, sim_settings)
     result = retargeter.solve_clip(progress=progress, cancel=cancel)
     return RetargetOutput(rise.clip, rise.human, placement.alignment, result, retargeter)
 
@@ -200,7 +202,8 @@ def retarget_clip(clip_or_path: Clip | str | Path, robot_id: str = DEFAULT_ROBOT
                   ik_settings: IKSettings | None = None, rise_index: int | None = None,
                   progress: Progress | None = None, cancel: threading.Event | None = None,
                   alignment: Alignment | None = None, robot: RobotDescription | None = None,
-                  time_scale: float | None = None, lead_in: bool = True) -> RetargetOutput:
+                  time_scale: float | None = None, lead_in: bool = True,
+                  sim_settings: SimSettings | None = None) -> RetargetOutput:
     """Every step up to the retarget, in one call.
 
     ``robot`` overrides ``robot_id`` with a description built elsewhere (e.g. a robot variant).
@@ -211,7 +214,7 @@ def retarget_clip(clip_or_path: Clip | str | Path, robot_id: str = DEFAULT_ROBOT
     rise = prepare_rise(full, rise_index, lead_in)
     desc = load_robot(robot_id) if robot is None else robot
     placement = place_robot(rise, desc, alignment_settings or AlignmentSettings(), alignment)
-    return retarget(rise, placement, ik_settings, time_scale, progress, cancel)
+    return retarget(rise, placement, ik_settings, time_scale, progress, cancel, sim_settings)
 
 
 def simulate(desc: RobotDescription, result: RetargetResult, settings: SimSettings,
@@ -243,8 +246,8 @@ def run_arms(rise: Rise, placement: Placement, desc: RobotDescription, sim_setti
     """Plan and simulate each arm on one rise and placement.
 
     The identified arm goes first; its time scale is then used by the others, so the arms differ
-    only in the mass model or the COM task. Bad input becomes the arm's ``error``; a cancel
-    returns what finished.
+    only in the mass model or the COM task. Each verdict is for ``sim_settings``, the simulation
+    it is then played in. Bad input becomes the arm's ``error``; a cancel returns what finished.
     """
     order = sorted(arms, key=lambda a: a != "identified")
     out: dict[str, ArmOutcome] = {}
@@ -261,7 +264,8 @@ def run_arms(rise: Rise, placement: Placement, desc: RobotDescription, sim_setti
 
         try:
             ik = IKSettings(**ARMS[name])
-            output = retarget(rise, placement, ik, time_scale, progress=part(0.0, 0.4), cancel=cancel)
+            output = retarget(rise, placement, ik, time_scale, progress=part(0.0, 0.4), cancel=cancel,
+                              sim_settings=sim_settings)
             if name == "identified":
                 time_scale = output.result.time_scale
             if cancel is not None and cancel.is_set():
@@ -362,11 +366,12 @@ class Pipeline:
         return self._placement
 
     def new_retargeter(self, time_scale: float | None = None) -> Retargeter:
-        return new_retargeter(self.rise(), self.placement(), self.ik_settings, time_scale)
+        return new_retargeter(self.rise(), self.placement(), self.ik_settings, time_scale, self.sim_settings)
 
     def retarget(self, progress: Progress | None = None, cancel: threading.Event | None = None,
                  time_scale: float | None = None) -> RetargetOutput:
-        return retarget(self.rise(), self.placement(), self.ik_settings, time_scale, progress, cancel)
+        return retarget(self.rise(), self.placement(), self.ik_settings, time_scale, progress, cancel,
+                        self.sim_settings)
 
 
 # ----------------------------------------------------------------------------------------------

@@ -159,7 +159,10 @@ class StudioState:
 
     @sim_settings.setter
     def sim_settings(self, settings: SimSettings) -> None:
-        # Only the next simulation reads these: nothing computed goes stale.
+        # The next simulation reads these, and so does the verdict's held-feet replay: a verdict
+        # solved for other settings is stale until the next Solve clip.
+        if settings.to_json() != self.pipeline.sim_settings.to_json():
+            self._mark_trajectory_stale()
         self.pipeline.sim_settings = settings
 
     @property
@@ -639,6 +642,7 @@ class StudioState:
         """Solve every frame (runs in a job thread, without the lock)."""
         with self.lock:
             r = self._ready_retargeter()
+            r.sim_settings = SimSettings.from_json(self.sim_settings.to_json())  # what the verdict is for
             self.retargeter_busy = True
             generation = self.generation
         from studio.log_capture import captured_warnings

@@ -127,3 +127,26 @@ def test_a_faster_demonstration_the_pd_cannot_follow_is_planned_slower_and_then_
     assert "the joint PD lags the motion: with the feet held" in chosen.verdict()
     assert chosen.summary()["held_fell_at_time_scales"][0] == 1.0
     assert simulate(desc, chosen.trajectory, SimSettings()).stood_up
+
+
+@pytest.mark.slow
+def test_the_verdict_is_for_the_simulation_settings_it_is_given() -> None:
+    """CB, elderly clip 1.43x faster, 0.16 m chair: with the default PD the held replay follows
+    the plan and MuJoCo stands it up; with the gains at 0.75 the same swing overshoots onto the
+    floor, the verdict says so with the settings named, and MuJoCo falls that way."""
+    from solvers.pipeline import retarget_clip
+    from solvers.settings import AlignmentSettings
+    from solvers.sim.playback import simulate
+
+    desc = load_robot("cb")
+    args = dict(robot=desc, alignment_settings=AlignmentSettings(chair_height_m=0.16), time_scale=0.7)
+    default = retarget_clip(ROOT / "assets" / "clips" / "sts_elderly.c3d", **args).result
+    assert default.feasible and default.held is not None and default.held.settings == ""
+    assert simulate(desc, default.trajectory, SimSettings()).stood_up
+
+    soft = SimSettings(gain_scale=0.75)
+    weak = retarget_clip(ROOT / "assets" / "clips" / "sts_elderly.c3d", sim_settings=soft, **args).result
+    assert weak.falls_held and not weak.feasible
+    assert "(gain scale 0.75)" in weak.verdict() and "hand touched the floor" in weak.verdict()
+    sim = simulate(desc, weak.trajectory, soft)
+    assert sim.fell and sim.fall_reason == weak.held.what

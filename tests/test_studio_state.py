@@ -96,6 +96,24 @@ def test_a_weight_change_re_solves_the_current_frame(loaded):
     assert view.joints_rad and view.virtual_markers is not None
 
 
+def test_other_simulation_settings_make_a_solved_verdict_stale(loaded):
+    """The verdict's held-feet replay plays the session's simulation settings: after they change,
+    the solved verdict says it is stale until the next Solve clip, which judges the new ones."""
+    from dataclasses import replace
+
+    from solvers.settings import SimSettings
+
+    loaded.retarget_summary = {"verdict": "feasible at the demonstration's speed", "feasible": True}
+    loaded.sim_settings = SimSettings.from_json(loaded.sim_settings.to_json())  # the same: not stale
+    assert "stale" not in loaded.retarget_summary
+    before = loaded.sim_settings
+    try:
+        loaded.sim_settings = replace(before, gain_scale=0.75)
+        assert loaded.retarget_summary["stale"] is True
+    finally:
+        loaded.sim_settings, loaded.retarget_summary = before, None
+
+
 @pytest.mark.parametrize("path", ["/etc/passwd", "sessions/../../etc/passwd", "../shared/DESIGN.md",
                                   "assets/../solvers/robot.py"])
 def test_paths_outside_sessions_and_assets_are_refused(loaded, path):

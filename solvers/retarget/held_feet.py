@@ -11,8 +11,9 @@ So the plan is also played in the simulation itself, with the same scene, chair,
 commands, but with both soles welded to the floor where they rest after settling
 (``solvers.sim.playback.held_feet_fall``). Welded, the robot cannot tip or slip: what can still
 go wrong is the PD failing the motion, a hand or elbow reaching the floor, or the legs letting
-the pelvis down. It costs one rollout without the analysis, 0.1-0.3 s per clip. It runs with the
-default simulation settings; a user's gain scale and delays are the simulation's to judge.
+the pelvis down. It costs one rollout without the analysis, 0.1-0.3 s per clip. It plays with the
+simulation settings the motion is meant for (the studio's Sim tab; the defaults otherwise): a lower
+gain or an actuation delay lets the same swing overshoot further.
 """
 from __future__ import annotations
 
@@ -30,6 +31,7 @@ class HeldFeetReplay:
 
     fall_s: float | None = None  # on the trajectory's clock; None: it followed the motion
     what: str = ""  # the simulation's words: "r_hand touched the floor", "base dropped to 0.20 m"
+    settings: str = ""  # the simulation settings it was played with, when not the defaults
 
     @property
     def falls(self) -> bool:
@@ -38,18 +40,42 @@ class HeldFeetReplay:
     def reason(self) -> str:
         if not self.falls:
             return ""
+        how = f" ({self.settings})" if self.settings else ""
         return (f"the joint PD cannot follow the planned motion: played with the feet held in "
-                f"place, the {self.what} at {self.fall_s:.2f} s (in MuJoCo that is a fall); a "
+                f"place{how}, the {self.what} at {self.fall_s:.2f} s (in MuJoCo that is a fall); a "
                 f"slower rise, a higher chair or a lower weight on that limb's markers avoids it")
 
 
-def held_feet_replay(desc: RobotDescription, traj: RobotTrajectory) -> HeldFeetReplay:
-    """Play ``traj`` under the default joint PD with both soles welded (see the module docstring)."""
-    settings = SimSettings()
+def settings_in_words(settings: SimSettings) -> str:
+    """The settings that change how the PD follows a motion, where they are not the defaults:
+    "gain scale 0.75, 5 ms delay"; "" for the defaults."""
+    default = SimSettings()
+    words = []
+    if settings.gain_scale != default.gain_scale:
+        words.append(f"gain scale {settings.gain_scale:g}")
+    if settings.kp_scale:
+        words.append(f"kp scaled on {len(settings.kp_scale)} joint(s)")
+    if settings.delay_ms != default.delay_ms:
+        words.append(f"{settings.delay_ms:g} ms delay")
+    if settings.noise != default.noise:
+        words.append(f"sensor noise {settings.noise:g}")
+    if settings.time_scale != default.time_scale:
+        words.append(f"played {settings.time_scale:g}x slower")
+    if settings.chair_fixed != default.chair_fixed:
+        words.append("free chair")
+    return ", ".join(words)
+
+
+def held_feet_replay(desc: RobotDescription, traj: RobotTrajectory,
+                     settings: SimSettings | None = None) -> HeldFeetReplay:
+    """Play ``traj`` under the joint PD of ``settings`` (default: the simulation's defaults) with
+    both soles welded (see the module docstring)."""
+    settings = SimSettings() if settings is None else settings
     fall_s, what = held_feet_fall(desc, traj, settings)
     if fall_s is None:
-        return HeldFeetReplay()
-    return HeldFeetReplay(float(traj.time_s[0]) + fall_s / float(settings.time_scale), what)
+        return HeldFeetReplay(settings=settings_in_words(settings))
+    return HeldFeetReplay(float(traj.time_s[0]) + fall_s / float(settings.time_scale), what,
+                          settings_in_words(settings))
 
 
-__all__ = ["HeldFeetReplay", "held_feet_replay"]
+__all__ = ["HeldFeetReplay", "held_feet_replay", "settings_in_words"]

@@ -43,7 +43,7 @@ from solvers.retarget.held_feet import HeldFeetReplay, held_feet_replay
 from solvers.retarget.tipping import TipCheck, tipping_check
 from solvers.quat import xyzw_to_wxyz
 from solvers.robot.description import RobotDescription
-from solvers.settings import COM_MODES, IKSettings
+from solvers.settings import COM_MODES, IKSettings, SimSettings
 from solvers.trajectory import RobotTrajectory, pace
 
 SEAT_PHASE_MARGIN_S = 0.15
@@ -261,12 +261,14 @@ class Retargeter:
 
     def __init__(self, clip, human, desc: RobotDescription, alignment: Alignment,
                  settings: IKSettings | None = None, plan_settings: ComPlanSettings | None = None,
-                 time_scale: float | None = None):
+                 time_scale: float | None = None, sim_settings: SimSettings | None = None):
         """``time_scale`` None lets the COM plan choose the smallest feasible slow-down; a number
         fixes it. ``settings`` is copied: the live API changes the retargeter's own settings,
-        never the caller's."""
+        never the caller's. ``sim_settings``: the simulation the motion is meant for, which the
+        held-feet replay plays it with (``solvers.retarget.held_feet``; default: the defaults)."""
         self.clip, self.human, self.desc, self.alignment = clip, human, desc, alignment
         self.settings = IKSettings() if settings is None else copy.deepcopy(settings)
+        self.sim_settings = SimSettings() if sim_settings is None else copy.deepcopy(sim_settings)
         self.plan_settings = ComPlanSettings() if plan_settings is None else plan_settings
         if self.settings.com_mode not in COM_MODES:
             raise InputError(f"unknown COM mode {self.settings.com_mode!r}; expected one of {COM_MODES}")
@@ -734,7 +736,7 @@ class Retargeter:
             tipped_at=self._tipped_at, floor=floor_clearance(self.desc, traj) if n else None,
             held_fell_at=self._held_fell_at)
         if n >= 2 and not cancelled and result.statically_feasible:
-            result = replace(result, held=held_feet_replay(self.desc, traj))
+            result = replace(result, held=held_feet_replay(self.desc, traj, self.sim_settings))
         return result
 
     def joint_speed_ratio(self, n: int | None = None) -> float:

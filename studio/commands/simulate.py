@@ -6,7 +6,7 @@ import sys
 import threading
 from dataclasses import replace
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
@@ -68,10 +68,13 @@ def add_real_robot_flags(p: argparse.ArgumentParser) -> None:
 
 
 def load_trajectory(path: Path, ik_settings: IKSettings | None, robot_id: str | None,
-                    progress: bool = True, rise_index: int | None = None, mot_path: Path | None = None
+                    progress: bool = True, rise_index: int | None = None, mot_path: Path | None = None,
+                    sim_for: Callable[[SimSettings | None], SimSettings] | None = None
                     ) -> tuple[RobotTrajectory, str, SimSettings | None, dict]:
     """Trajectory to simulate from a clip (retargeted now), a session or a saved trajectory .npz.
 
+    ``sim_for(session settings or None)`` gives the simulation a retarget done here is judged for
+    (its verdict's held-feet replay); the defaults when None.
     Returns (trajectory, robot id, the session's sim settings or None, retarget summary).
     """
     if not path.exists():
@@ -103,7 +106,8 @@ def load_trajectory(path: Path, ik_settings: IKSettings | None, robot_id: str | 
             return sess.trajectory, rid, sess.sim_settings, dict(sess.retarget_summary or {})
         clip = session_mod.load_session_clip(sess)
         out = _retarget(clip, rid, sess.alignment_settings, ik, progress,
-                        rise_index=getattr(sess, "rise_index", None))
+                        rise_index=getattr(sess, "rise_index", None),
+                        sim_settings=None if sim_for is None else sim_for(sess.sim_settings))
         return out.result.trajectory, rid, sess.sim_settings, _summary(out)
     if suffix in CLIP_SUFFIXES:
         rid = robot_id or DEFAULT_ROBOT
@@ -112,7 +116,8 @@ def load_trajectory(path: Path, ik_settings: IKSettings | None, robot_id: str | 
             from solvers.human.clip import load_clip  # noqa: PLC0415
 
             clip = load_clip(path, mot_path=mot_path)
-        out = _retarget(clip, rid, None, ik_settings or IKSettings(), progress, rise_index=rise_index)
+        out = _retarget(clip, rid, None, ik_settings or IKSettings(), progress, rise_index=rise_index,
+                        sim_settings=None if sim_for is None else sim_for(None))
         return out.result.trajectory, rid, None, _summary(out)
     raise InputError(f"cannot simulate {path}: expected a clip (.c3d/.trc), a session (.json) or .npz")
 
@@ -125,12 +130,13 @@ def _summary(out) -> dict:
 
 
 def _retarget(clip, robot_id: str, alignment_settings, ik_settings: IKSettings, progress: bool,
-              rise_index: int | None = None):
+              rise_index: int | None = None, sim_settings: SimSettings | None = None):
     from solvers.pipeline import retarget_clip  # noqa: PLC0415 - heavy import, only when needed
 
     with Progress("retarget", enabled=progress) as bar:
         return retarget_clip(clip, robot_id=robot_id, alignment_settings=alignment_settings,
-                             ik_settings=ik_settings, rise_index=rise_index, progress=bar)
+                             ik_settings=ik_settings, rise_index=rise_index, progress=bar,
+                             sim_settings=sim_settings)
 
 
 def sim_settings_from_args(args: argparse.Namespace, base: SimSettings | None) -> SimSettings:
@@ -180,8 +186,9 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     if (args.rise is not None or args.mot is not None) and args.path.suffix.lower() not in CLIP_SUFFIXES:
         raise InputError("--rise and --mot apply to a clip (.c3d/.trc), not to a session or trajectory")
     mot = None if args.mot is None else resolve_input_path(args.mot, "force file")
-    traj, robot_id, session_sim, plan = load_trajectory(args.path, ik, args.robot, not args.no_progress,
-                                                        rise_index=args.rise, mot_path=mot)
+    traj, robot_id, session_sim, plan = load_trajectory(
+        args.path, ik, args.robot, not args.no_progress, rise_index=args.rise, mot_path=mot,
+        sim_for=lambda base: sim_settings_from_args(args, base))
     settings = sim_settings_from_args(args, session_sim)
     desc = load_robot(robot_id)
     with Progress("simulate", unit="sim s", enabled=not args.no_progress) as bar:
