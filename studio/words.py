@@ -67,6 +67,10 @@ def plan_verdict(summary: Mapping[str, Any] | None) -> tuple[str, list[str]]:
         if isinstance(human_chair, (int, float)) and abs(human_chair - chair) > 0.005:
             text += f" (the human's, scaled, was {100 * human_chair:.1f} cm)"
         lines.append(text)
+    if s.get("held_feet_settings") is not None and ok:
+        # The replay ran (it runs once every other check passed) and the PD followed the motion.
+        played = s.get("held_feet_settings") or "the default PD"
+        lines.append(f"joint PD replay with the feet held ({played}): follows the motion")
     if s.get("stale"):
         lines.append("**settings changed since this solve: press Solve clip again**")
     return head, lines

@@ -121,3 +121,18 @@ def test_a_time_scale_is_said_the_right_way_round() -> None:
     assert pace(0.85) == "1.18x faster than the demonstration"
     _, lines = plan_verdict({"verdict": "feasible", "feasible": True, "time_scale": 0.85})
     assert "time scale **0.85x**: played 1.18x faster than the demonstration" in lines
+
+
+def test_the_verdict_panel_says_the_pd_replay_ran_and_with_what() -> None:
+    from studio.words import plan_verdict
+
+    base = {"verdict": "feasible at the demonstration's speed", "feasible": True, "time_scale": 1.0}
+    _, lines = plan_verdict({**base, "held_feet_fall": None, "held_feet_settings": ""})
+    assert "joint PD replay with the feet held (the default PD): follows the motion" in lines
+    _, lines = plan_verdict({**base, "held_feet_fall": None, "held_feet_settings": "gain scale 0.75"})
+    assert "joint PD replay with the feet held (gain scale 0.75): follows the motion" in lines
+    # Not run (another check refused the plan first), or an older session: no line.
+    assert not any("replay" in line for line in plan_verdict(base)[1])
+    assert not any("replay" in line for line in plan_verdict(
+        {**base, "held_feet_fall": None, "held_feet_settings": None})[1])
+

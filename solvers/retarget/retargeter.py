@@ -220,6 +220,7 @@ class RetargetResult:
             "floor_clearance_planned_m": None if self.floor is None else float(self.floor.planned_min_m),
             "held_feet_fall_s": None if self.held is None else self.held.fall_s,
             "held_feet_fall": None if self.held is None else (self.held.what or None),
+            "held_feet_settings": None if self.held is None else self.held.settings,
             "held_fell_at_time_scales": [scale for scale, _ in self.held_fell_at],
             "cancelled": self.cancelled,
         }
