@@ -363,7 +363,12 @@ def walk(browser, page, shots: Path, studio_url: str) -> None:
     assert "Solve frame at frame" not in page_text(page)
     page.get_by_text(re.compile(r"Solve clip: \d+ frames")).wait_for(timeout=10_000)
     assert "✓ done: 2. Solve clip" in page_text(page)
+    # The natural rise is feasible, so the held-feet PD replay ran, and the panel says so.
+    replay = page.get_by_text("joint PD replay with the feet held (the default PD): follows the motion")
+    replay.wait_for(timeout=10_000)
     page.screenshot(path=shots / "06_solved_verdict.png")
+    replay.scroll_into_view_if_needed()
+    page.screenshot(path=shots / "06b_verdict_lines.png")
     assert_no_raw_codes(page, "solved")
 
     # 6. Send to MuJoCo: the outcome in words, the plots with their legends.
