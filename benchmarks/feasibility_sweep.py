@@ -9,7 +9,7 @@ condition, how many feasible plans stood and how many infeasible ones fell; the 
 is the share of feasible plans that stood (goal >= 90 %).
 
     python benchmarks/feasibility_sweep.py [PATH ...] [--time-scales 0.7,0.85,1.0]
-        [--gains 0.75,1.0,1.5] [--delays 0,5] [--jobs 2] [--chair-height H] [--json]
+        [--gains 0.75,1.0,1.5] [--delays 0,5] [--jobs 2] [--robot ID] [--chair-height H] [--json]
 """
 from __future__ import annotations
 
@@ -28,9 +28,9 @@ def _floats(text: str) -> list[float]:
     return [float(x) for x in text.split(",") if x.strip()]
 
 
-def run_rise(args: tuple[str, str | None, int | None, list[float], list[float], list[float], float | None]
+def run_rise(args: tuple[str, str | None, int | None, list[float], list[float], list[float], float | None, str]
              ) -> list[dict]:
-    clip_path, mot, rise, scales, gains, delays, chair_height_m = args
+    clip_path, mot, rise, scales, gains, delays, chair_height_m, robot_id = args
     from solvers.human.clip import load_clip
     from solvers.errors import InputError
     from solvers.pipeline import retarget_clip
@@ -39,7 +39,7 @@ def run_rise(args: tuple[str, str | None, int | None, list[float], list[float], 
     from solvers.settings import AlignmentSettings, SimSettings
     from solvers.sim.playback import simulate
 
-    desc = load_robot("cb")
+    desc = load_robot(robot_id)
     clip = load_clip(clip_path, mot_path=mot)
     rows = []
     for scale in scales:
@@ -77,6 +77,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--gains", default="0.75,1.0,1.5")
     ap.add_argument("--delays", default="0,5")
     ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--robot", default="cb", help="robot id (default: cb)")
     ap.add_argument("--chair-height", type=float, default=None,
                     help="seat height of the robot's chair, m (default: the human's, scaled)")
     ap.add_argument("--json", action="store_true")
@@ -84,9 +85,9 @@ def main(argv: list[str] | None = None) -> int:
 
     from solvers.batch import find_recordings, plan_jobs
 
-    jobs, refused = plan_jobs(find_recordings(args.paths), ("identified",), "cb", {})
+    jobs, refused = plan_jobs(find_recordings(args.paths), ("identified",), args.robot, {})
     scales, gains, delays = _floats(args.time_scales), _floats(args.gains), _floats(args.delays)
-    work = [(j.clip, j.mot, j.rise, scales, gains, delays, args.chair_height) for j in jobs]
+    work = [(j.clip, j.mot, j.rise, scales, gains, delays, args.chair_height, args.robot) for j in jobs]
     rows: list[dict] = []
     with ProcessPoolExecutor(max_workers=max(1, args.jobs)) as pool:
         for k, part in enumerate(pool.map(run_rise, work), start=1):
