@@ -604,6 +604,8 @@ def held_feet_fall(desc: RobotDescription, trajectory: RobotTrajectory,
 
 @dataclass
 class _Run:
+    """One rollout: its scene and commands, the per-step states and sensors, and the first fall."""
+
     scene: SimScene
     targets: _Targets
     states: np.ndarray
