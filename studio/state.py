@@ -590,6 +590,24 @@ class StudioState:
             r.solved[:] = False
             return self._resolve_here(r)
 
+    def set_sim_controller(self, gain_scale: float | None = None, delay_ms: float | None = None) -> None:
+        """The simulated robot's joint PD: its gain scale and actuation delay (the Sim tab). The
+        verdict's held-feet replay plays them too, so a solved verdict goes stale."""
+        changes: dict[str, float] = {}
+        if gain_scale is not None:
+            if not (np.isfinite(gain_scale) and 0.1 <= gain_scale <= 10.0):
+                raise InputError(f"gain scale must be between 0.1 and 10, got {gain_scale:g}")
+            changes["gain_scale"] = float(gain_scale)
+        if delay_ms is not None:
+            if not (np.isfinite(delay_ms) and 0.0 <= delay_ms <= 50.0):
+                raise InputError(f"actuation delay must be between 0 and 50 ms, got {delay_ms:g}")
+            changes["delay_ms"] = float(delay_ms)
+        with self.lock:
+            new = replace(self.sim_settings, **changes)
+            if new.to_json() != self.sim_settings.to_json():
+                self.sim_settings = new
+                self.dirty = True
+
     def set_iterations(self, n: int) -> None:
         with self.lock:
             self.ik_settings.iterations = int(n)

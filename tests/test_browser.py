@@ -419,6 +419,25 @@ def walk(browser, page, shots: Path, studio_url: str) -> None:
     assert shown > hidden + 1500, (shown, hidden)
     choose(page, "Simulated robot", "beside the plan")
 
+    # The robot controller: another gain makes the solved verdict stale (its PD replay played the
+    # old one); a nonsense value is refused in words and the field shows the setting as it is.
+    folder(page, "Robot controller", inside="Actuation delay (ms)")
+    set_number(page, "Gain scale", 0.75)
+    open_tab(page, "IK")
+    page.get_by_text("settings changed since this solve").wait_for(timeout=10_000)
+    assert "Gain scale failed" not in page_text(page)  # "0.75" passed through "0" while typed
+    page.screenshot(path=shots / "08c_controller_stale_verdict.png")
+    open_tab(page, "Sim")
+    set_number(page, "Actuation delay (ms)", 80)
+    page.get_by_text(re.compile("actuation delay must be between 0 and 50 ms")).first.wait_for(timeout=10_000)
+    set_number(page, "Gain scale", 1)
+    open_tab(page, "IK")
+    page.get_by_role("button", name="Solve clip").click()
+    wait_status(page, r"solved clip: \d+ frames", 120)
+    assert "settings changed since this solve" not in page_text(page)
+    assert_no_raw_codes(page, "controller")
+    open_tab(page, "Sim")
+
     # 7. Compare: three robots, each labelled with its outcome, within 10 s of one click.
     open_tab(page, "Compare")
     t_click = time.monotonic()

@@ -114,6 +114,21 @@ def test_other_simulation_settings_make_a_solved_verdict_stale(loaded):
         loaded.sim_settings, loaded.retarget_summary = before, None
 
 
+def test_the_sim_tab_sets_the_controller_and_refuses_nonsense(loaded):
+    before = loaded.sim_settings
+    try:
+        loaded.retarget_summary = {"verdict": "feasible", "feasible": True}
+        loaded.set_sim_controller(gain_scale=0.75, delay_ms=5.0)
+        assert (loaded.sim_settings.gain_scale, loaded.sim_settings.delay_ms) == (0.75, 5.0)
+        assert loaded.retarget_summary["stale"] is True and loaded.dirty
+        for bad in ({"gain_scale": 0.0}, {"gain_scale": float("nan")}, {"delay_ms": -1.0}, {"delay_ms": 80.0}):
+            with pytest.raises(InputError):
+                loaded.set_sim_controller(**bad)
+        assert (loaded.sim_settings.gain_scale, loaded.sim_settings.delay_ms) == (0.75, 5.0)
+    finally:
+        loaded.sim_settings, loaded.retarget_summary = before, None
+
+
 @pytest.mark.parametrize("path", ["/etc/passwd", "sessions/../../etc/passwd", "../shared/DESIGN.md",
                                   "assets/../solvers/robot.py"])
 def test_paths_outside_sessions_and_assets_are_refused(loaded, path):

@@ -10,6 +10,7 @@ import viser
 from viser import uplot
 
 from solvers.sim.outcome import sim_outcome
+from studio.debounce import Debouncer
 
 if TYPE_CHECKING:
     from studio.app import Studio
@@ -25,6 +26,15 @@ class SimulationPanel:
         self.send = gui.add_button("Send to MuJoCo", icon=viser.Icon.SEND, color="blue",
                                    hint="joint PD playback of the solved trajectory on the true robot")
         self.outcome = gui.add_markdown("_not simulated yet_")
+        settings = app.state.sim_settings
+        self._syncing = False
+        with gui.add_folder("Robot controller", expand_by_default=False):
+            self.gain = gui.add_number(
+                "Gain scale", float(settings.gain_scale), min=0.1, max=10.0, step=0.05,
+                hint="multiplies every joint's kp and kv; the verdict's PD replay plays it too")
+            self.delay = gui.add_number(
+                "Actuation delay (ms)", float(settings.delay_ms), min=0.0, max=50.0, step=0.5,
+                hint="the PD torque applied now was computed this long ago (a real robot's bus)")
         self.sim_place = gui.add_dropdown(
             "Simulated robot", tuple(SIM_PLACE_LABELS.values()), initial_value=SIM_PLACE_LABELS["beside"],
             hint="the MuJoCo replay (solid orange) beside the planned robot on its own chair, on top "
@@ -53,6 +63,18 @@ class SimulationPanel:
             "models compute it from the same joint angles._")
         self.send.on_click(lambda e: self._send(e.client))
         self.sim_place.on_update(lambda e: self._set_place())
+        # Typed numbers apply once the typing stops: "0.75" passes through "0" on its way.
+        self._typing = Debouncer(0.6)
+        self.gain.on_update(lambda e: self._syncing or self._typing.call(lambda: self._set_controller(
+            e.client, "Gain scale", gain_scale=float(self.gain.value))))
+        self.delay.on_update(lambda e: self._syncing or self._typing.call(lambda: self._set_controller(
+            e.client, "Actuation delay", delay_ms=float(self.delay.value))))
+
+    def _set_controller(self, client: viser.ClientHandle | None, what: str, **changes: float) -> None:
+        if self.app.guarded(what, lambda: self.app.state.set_sim_controller(**changes) or True, client):
+            self.app.refresh_all()  # the IK verdict says it is stale
+        else:
+            self._sync_controller()  # refused: show the settings as they are
 
     def _set_place(self) -> None:
         place = next(k for k, v in SIM_PLACE_LABELS.items() if v == self.sim_place.value)
@@ -84,7 +106,17 @@ class SimulationPanel:
 
         self.app.run_job("Simulating", state.simulate, client, done)
 
+    def _sync_controller(self) -> None:
+        settings = self.app.state.sim_settings
+        self._syncing = True
+        try:
+            self.gain.value = float(settings.gain_scale)
+            self.delay.value = float(settings.delay_ms)
+        finally:
+            self._syncing = False
+
     def refresh(self) -> None:
+        self._sync_controller()
         state = self.app.state
         tr, s = state.sim_traces, state.sim_summary
         if not tr or "time_s" not in tr:
