@@ -92,6 +92,25 @@ class SimSettings(_JsonDataclass):
     noise: float = 0.0
     seed: int = 0
 
+    def in_words(self) -> str:
+        """What changes how the PD follows a motion, where it is not the default: "gain scale
+        0.75, 5 ms delay"; "" for the defaults."""
+        default = SimSettings()
+        words = []
+        if self.gain_scale != default.gain_scale:
+            words.append(f"gain scale {self.gain_scale:g}")
+        if self.kp_scale:
+            words.append(f"kp scaled on {len(self.kp_scale)} joint(s)")
+        if self.delay_ms != default.delay_ms:
+            words.append(f"{self.delay_ms:g} ms delay")
+        if self.noise != default.noise:
+            words.append(f"sensor noise {self.noise:g}")
+        if self.time_scale != default.time_scale:
+            words.append(f"played {self.time_scale:g}x slower")
+        if self.chair_fixed != default.chair_fixed:
+            words.append("free chair")
+        return ", ".join(words)
+
 
 
 assert set(DEFAULT_GROUP_WEIGHTS) == set(GROUPS)

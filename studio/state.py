@@ -726,6 +726,7 @@ class StudioState:
         if cancel.is_set():
             return None
         traces, summary = sim_arrays(result)
+        summary = {**summary, "controller": settings.in_words()}  # what this run played
         with self.lock:
             if generation != self.generation or trajectory is not self.trajectory:
                 raise InputError("the trajectory changed while simulating; send it again")

@@ -387,6 +387,7 @@ def walk(browser, page, shots: Path, studio_url: str) -> None:
     for legend in ("simulated COM", "foot COP", "heel", "toe", "identified", "CAD"):
         assert page.get_by_text(legend, exact=True).count() > 0, legend
     assert "✓ done: 3. Send to MuJoCo" in page_text(page)
+    assert "joint PD: the default" in page_text(page)  # the controller this run played
     page.screenshot(path=shots / "07_simulated.png")
 
     # The plot's expand button: the big copy opens, and the in-panel plot keeps the whole run.

@@ -150,3 +150,10 @@ def test_the_verdict_is_for_the_simulation_settings_it_is_given() -> None:
     assert "(gain scale 0.75)" in weak.verdict() and "hand touched the floor" in weak.verdict()
     sim = simulate(desc, weak.trajectory, soft)
     assert sim.fell and sim.fall_reason == weak.held.what
+
+
+def test_simulation_settings_are_named_where_they_differ_from_the_defaults() -> None:
+    assert SimSettings().in_words() == ""
+    assert SimSettings(gain_scale=0.75, delay_ms=5.0).in_words() == "gain scale 0.75, 5 ms delay"
+    assert SimSettings(chair_fixed=False, noise=1.0).in_words() == "sensor noise 1, free chair"
+

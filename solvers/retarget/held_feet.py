@@ -46,26 +46,6 @@ class HeldFeetReplay:
                 f"slower rise, a higher chair or a lower weight on that limb's markers avoids it")
 
 
-def settings_in_words(settings: SimSettings) -> str:
-    """The settings that change how the PD follows a motion, where they are not the defaults:
-    "gain scale 0.75, 5 ms delay"; "" for the defaults."""
-    default = SimSettings()
-    words = []
-    if settings.gain_scale != default.gain_scale:
-        words.append(f"gain scale {settings.gain_scale:g}")
-    if settings.kp_scale:
-        words.append(f"kp scaled on {len(settings.kp_scale)} joint(s)")
-    if settings.delay_ms != default.delay_ms:
-        words.append(f"{settings.delay_ms:g} ms delay")
-    if settings.noise != default.noise:
-        words.append(f"sensor noise {settings.noise:g}")
-    if settings.time_scale != default.time_scale:
-        words.append(f"played {settings.time_scale:g}x slower")
-    if settings.chair_fixed != default.chair_fixed:
-        words.append("free chair")
-    return ", ".join(words)
-
-
 def held_feet_replay(desc: RobotDescription, traj: RobotTrajectory,
                      settings: SimSettings | None = None) -> HeldFeetReplay:
     """Play ``traj`` under the joint PD of ``settings`` (default: the simulation's defaults) with
@@ -73,9 +53,9 @@ def held_feet_replay(desc: RobotDescription, traj: RobotTrajectory,
     settings = SimSettings() if settings is None else settings
     fall_s, what = held_feet_fall(desc, traj, settings)
     if fall_s is None:
-        return HeldFeetReplay(settings=settings_in_words(settings))
+        return HeldFeetReplay(settings=settings.in_words())
     return HeldFeetReplay(float(traj.time_s[0]) + fall_s / float(settings.time_scale), what,
-                          settings_in_words(settings))
+                          settings.in_words())
 
 
-__all__ = ["HeldFeetReplay", "held_feet_replay", "settings_in_words"]
+__all__ = ["HeldFeetReplay", "held_feet_replay"]

@@ -124,9 +124,12 @@ class SimulationPanel:
             self.app.scene.set_sim_label("MuJoCo")
             return
         o = sim_outcome(s, tr)
+        controller = (s or {}).get("controller")
+        played = "" if controller is None else f" · joint PD: {controller or 'the default'}"
         self.outcome.content = (f"### {o.headline}\n" + "".join(f"- {d}\n" for d in o.details) +
                                 f"\nIK mass model: {state.ik_settings.mass_model} · simulated "
-                                f"{float((s or {}).get('duration_s') or 0):.2f} s on the true robot")
+                                f"{float((s or {}).get('duration_s') or 0):.2f} s on the true robot"
+                                f"{played}")
         self.app.scene.set_sim_label(f"MuJoCo: {o.headline}")
         t = np.asarray(tr["time_s"], float)
 
