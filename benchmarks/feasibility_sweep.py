@@ -56,8 +56,10 @@ def run_rise(args: tuple[str, str | None, int | None, list[float], list[float], 
                     settings = SimSettings(gain_scale=gain, delay_ms=delay)
                     # The verdict for the simulation it is played in: the held-feet replay with
                     # these gains and this delay (what retarget_clip(..., sim_settings=settings)
-                    # says with the time scale fixed, without solving the IK again).
-                    judged = res if not res.statically_feasible else \
+                    # says with the time scale fixed, without solving the IK again; res already
+                    # holds the replay at the default settings).
+                    replay_again = res.statically_feasible and settings.to_json() != SimSettings().to_json()
+                    judged = res if not replay_again else \
                         dataclasses.replace(res, held=held_feet_replay(desc, res.trajectory, settings))
                     feasible = judged.feasible
                     # The same verdict with the pivot model's answer left out.

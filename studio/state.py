@@ -590,9 +590,10 @@ class StudioState:
             r.solved[:] = False
             return self._resolve_here(r)
 
-    def set_sim_controller(self, gain_scale: float | None = None, delay_ms: float | None = None) -> None:
+    def set_sim_controller(self, gain_scale: float | None = None, delay_ms: float | None = None) -> SimSettings:
         """The simulated robot's joint PD: its gain scale and actuation delay (the Sim tab). The
-        verdict's held-feet replay plays them too, so a solved verdict goes stale."""
+        verdict's held-feet replay plays them too, so a solved verdict goes stale. Returns the
+        settings now in force."""
         changes: dict[str, float] = {}
         if gain_scale is not None:
             if not (np.isfinite(gain_scale) and 0.1 <= gain_scale <= 10.0):
@@ -607,6 +608,7 @@ class StudioState:
             if new.to_json() != self.sim_settings.to_json():
                 self.sim_settings = new
                 self.dirty = True
+            return self.sim_settings
 
     def set_iterations(self, n: int) -> None:
         with self.lock:

@@ -52,10 +52,8 @@ def held_feet_replay(desc: RobotDescription, traj: RobotTrajectory,
     both soles welded (see the module docstring)."""
     settings = SimSettings() if settings is None else settings
     fall_s, what = held_feet_fall(desc, traj, settings)
-    if fall_s is None:
-        return HeldFeetReplay(settings=settings.in_words())
-    return HeldFeetReplay(float(traj.time_s[0]) + fall_s / float(settings.time_scale), what,
-                          settings.in_words())
+    at = None if fall_s is None else float(traj.time_s[0]) + fall_s / float(settings.time_scale)
+    return HeldFeetReplay(at, what, settings.in_words())
 
 
 __all__ = ["HeldFeetReplay", "held_feet_replay"]

@@ -71,7 +71,7 @@ class SimulationPanel:
             e.client, "Actuation delay", delay_ms=float(self.delay.value))))
 
     def _set_controller(self, client: viser.ClientHandle | None, what: str, **changes: float) -> None:
-        if self.app.guarded(what, lambda: self.app.state.set_sim_controller(**changes) or True, client):
+        if self.app.guarded(what, lambda: self.app.state.set_sim_controller(**changes), client) is not None:
             self.app.refresh_all()  # the IK verdict says it is stale
         else:
             self._sync_controller()  # refused: show the settings as they are
