@@ -39,6 +39,7 @@ if TYPE_CHECKING:
     from solvers.retarget.retargeter import FrameReport, Retargeter, RetargetResult
     from solvers.robot.spec import SittingPosture
     from solvers.session.model import Session
+    from solvers.sim.pd_stability import DelayCheck
     from solvers.sim.playback import SimResult
     from solvers.trajectory import RobotTrajectory
 
@@ -609,6 +610,14 @@ class StudioState:
                 self.sim_settings = new
                 self.dirty = True
             return self.sim_settings
+
+    def pd_check(self) -> DelayCheck:
+        """The simulated robot's joint PD loops under the Sim tab's gain and delay."""
+        from solvers.sim.pd_stability import pd_check
+
+        with self.lock:
+            desc, settings = self.desc, replace(self.sim_settings)
+        return pd_check(desc, settings)
 
     def set_iterations(self, n: int) -> None:
         with self.lock:

@@ -51,9 +51,12 @@ def plan_verdict(summary: Mapping[str, Any] | None) -> tuple[str, list[str]]:
         return "", []
     ok = bool(s.get("feasible"))
     no_plan = verdict.startswith("no COM plan")
-    icon = "⚠" if no_plan else ("✓" if ok else "✗")
+    # The joint PD's delay warning is a caveat on the plan's verdict, on its own line here.
+    pd_warning = str(s.get("pd_warning") or "")
+    verdict = verdict.split(" · but ")[0] if pd_warning else verdict
+    icon = "⚠" if no_plan or (ok and pd_warning) else ("✓" if ok else "✗")
     head = f"{icon} {capitalised(verdict)}"
-    lines = []
+    lines = [f"⚠ **{capitalised(pd_warning)}**"] if pd_warning else []
     ts = s.get("time_scale")
     if isinstance(ts, (int, float)):
         lines.append("time scale **1.00x** (the demonstration's own speed)" if abs(ts - 1.0) < 1e-9

@@ -143,6 +143,15 @@ def wait_status(page, pattern: str, timeout_s: float = 60.0) -> str:
     raise AssertionError(f"status never matched {pattern!r}; last: {text!r}")
 
 
+def solve_clip_again(page) -> None:
+    """Solve clip on a verdict the settings made stale, until the new one replaces it (the status
+    still says "solved clip" from the last solve meanwhile)."""
+    page.get_by_text("settings changed since this solve").first.wait_for(timeout=10_000)
+    page.get_by_role("button", name="Solve clip").click()
+    page.get_by_text("settings changed since this solve").first.wait_for(state="detached", timeout=120_000)
+    wait_status(page, r"solved clip: \d+ frames", 120)
+
+
 def number_input(page, label: str):
     """The number box of a slider or number field, found from its label."""
     return page.locator(f"xpath=//label[normalize-space(text())='{label}']/ancestor::div"
@@ -423,6 +432,9 @@ def walk(browser, page, shots: Path, studio_url: str) -> None:
     # The robot controller: another gain makes the solved verdict stale (its PD replay played the
     # old one); a nonsense value is refused in words and the field shows the setting as it is.
     folder(page, "Robot controller", inside="Actuation delay (ms)")
+    # Each joint's PD loop is judged for the delay as typed: the CB's first to turn unstable is
+    # a wrist, just under 5 ms.
+    page.get_by_text(re.compile(r"stable with delays up to 4\.\d ms \(\w+ is the first")).wait_for(timeout=10_000)
     set_number(page, "Gain scale", 0.75)
     open_tab(page, "IK")
     page.get_by_text("settings changed since this solve").wait_for(timeout=10_000)
@@ -431,11 +443,26 @@ def walk(browser, page, shots: Path, studio_url: str) -> None:
     open_tab(page, "Sim")
     set_number(page, "Actuation delay (ms)", 80)
     page.get_by_text(re.compile("actuation delay must be between 0 and 50 ms")).first.wait_for(timeout=10_000)
+    # An 8 ms delay: the PD line names the unstable loops before any simulation, and so does the
+    # verdict of a solve for it (a caveat: the plan itself is not refused).
+    set_number(page, "Actuation delay (ms)", 8)
+    page.get_by_text(re.compile("joint PD is unstable with a 8 ms delay at gain scale 0.75")).first.wait_for(timeout=10_000)
     set_number(page, "Gain scale", 1)
+    page.get_by_text(re.compile(r"joint PD is unstable with a 8 ms delay: \w+ grows")).first.wait_for(timeout=10_000)
+    # The outcome above is the last run's, of the default PD: it says it is not this one's.
+    page.get_by_text("the robot controller changed since this run: press Send to MuJoCo again").wait_for(timeout=10_000)
+    page.screenshot(path=shots / "08d_pd_unstable_at_8ms.png")
     open_tab(page, "IK")
-    page.get_by_role("button", name="Solve clip").click()
-    wait_status(page, r"solved clip: \d+ frames", 120)
-    assert "settings changed since this solve" not in page_text(page)
+    solve_clip_again(page)
+    page.get_by_text(re.compile("⚠ The joint PD is unstable with a 8 ms delay")).first.wait_for(timeout=10_000)
+    page.screenshot(path=shots / "06c_verdict_pd_caveat.png")
+    open_tab(page, "Sim")
+    set_number(page, "Actuation delay (ms)", 0)
+    page.get_by_text(re.compile(r"stable with delays up to 4\.\d ms")).first.wait_for(timeout=10_000)
+    assert "the robot controller changed since this run" not in page_text(page)  # the default again
+    open_tab(page, "IK")
+    solve_clip_again(page)
+    assert "joint PD is unstable" not in page_text(page)
     assert_no_raw_codes(page, "controller")
     open_tab(page, "Sim")
 

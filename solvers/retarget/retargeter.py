@@ -40,6 +40,7 @@ from solvers.retarget.tasks.seat import SEAT_FRAME, SeatTask, release_weight
 from solvers.retarget.centroidal import CentroidalPath, centroidal_path
 from solvers.retarget.floor_clearance import FloorClearance, floor_clearance
 from solvers.retarget.held_feet import HeldFeetReplay, held_feet_replay
+from solvers.sim.pd_stability import DelayCheck, pd_check
 from solvers.retarget.tipping import TipCheck, tipping_check
 from solvers.quat import xyzw_to_wxyz
 from solvers.robot.description import RobotDescription
@@ -106,6 +107,9 @@ class RetargetResult:
     # The faster plans refused because the PD could not follow them with the feet held (time
     # scale, what happened), fastest first.
     held_fell_at: tuple[tuple[float, str], ...] = ()
+    # Each joint's PD loop under the simulation settings' gains and delay (solvers.sim.pd_stability):
+    # a property of the controller, not of the plan, so it warns and never refuses; None: not run.
+    pd: DelayCheck | None = None
 
     @property
     def into_floor(self) -> bool:
@@ -135,7 +139,7 @@ class RetargetResult:
     def verdict(self) -> str:
         """One line a user reads before simulating."""
         if self.plan_feasible is None:
-            return "no COM plan (markers only): nothing guarantees balance"
+            return f"no COM plan (markers only): nothing guarantees balance{self._pd_caveat()}"
         if self.feasible:
             slow = pace(self.time_scale)
             refused = []
@@ -147,7 +151,7 @@ class RetargetResult:
                                f"the feet held, the {self.held_fell_at[-1][1]}")
             why = f" ({'; '.join(refused)})" if refused else ""
             return (f"feasible {slow}: planned ZMP at least {self.planned_margin_min_m * 100:.1f} cm "
-                    f"inside the feet after seat-off{why}")
+                    f"inside the feet after seat-off{why}{self._pd_caveat()}")
         if not self.plan_feasible:
             return f"infeasible: {self.plan_reason}"
         if self.flagged_frames:
@@ -164,6 +168,11 @@ class RetargetResult:
             return f"infeasible: {self.tip.reason()}"
         assert self.held is not None
         return f"infeasible: {self.held.reason()}"
+
+    def _pd_caveat(self) -> str:
+        """" · but <the unstable PD loops>", or "" when every loop is stable at the delay."""
+        warning = "" if self.pd is None else self.pd.warning()
+        return f" · but {warning}" if warning else ""
 
     @property
     def flagged_frames(self) -> list[int]:
@@ -222,8 +231,17 @@ class RetargetResult:
             "held_feet_fall": None if self.held is None else (self.held.what or None),
             "held_feet_settings": None if self.held is None else self.held.settings,
             "held_fell_at_time_scales": [scale for scale, _ in self.held_fell_at],
+            # The joint PD's delay margin at the simulation's gains, and the loops unstable at its delay.
+            "pd_delay_margin_ms": None if self.pd is None else _finite_or_none(self.pd.margin_s * 1e3),
+            "pd_delay_margin_joint": None if self.pd is None else (self.pd.margin_joint or None),
+            "pd_unstable_joints": [] if self.pd is None else [u.joint for u in self.pd.unstable],
+            "pd_warning": None if self.pd is None else (self.pd.warning() or None),
             "cancelled": self.cancelled,
         }
+
+
+def _finite_or_none(x: float) -> float | None:
+    return float(x) if np.isfinite(x) else None
 
 
 def _listed(at: tuple[tuple[float, str], ...]) -> str:
@@ -738,7 +756,7 @@ class Retargeter:
             held_fell_at=self._held_fell_at)
         if n >= 2 and not cancelled and result.statically_feasible:
             result = replace(result, held=held_feet_replay(self.desc, traj, self.sim_settings))
-        return result
+        return replace(result, pd=pd_check(self.desc, self.sim_settings))
 
     def joint_speed_ratio(self, n: int | None = None) -> float:
         """Largest planned joint speed over its URDF velocity limit, over the first ``n`` frames."""

@@ -11,6 +11,7 @@ from viser import uplot
 
 from solvers.sim.outcome import sim_outcome
 from studio.debounce import Debouncer
+from studio.words import capitalised
 
 if TYPE_CHECKING:
     from studio.app import Studio
@@ -35,6 +36,8 @@ class SimulationPanel:
             self.delay = gui.add_number(
                 "Actuation delay (ms)", float(settings.delay_ms), min=0.0, max=50.0, step=0.5,
                 hint="the PD torque applied now was computed this long ago (a real robot's bus)")
+            # Each joint's PD loop judged for the delay (solvers.sim.pd_stability), as typed.
+            self.pd_line = gui.add_markdown("")
         self.sim_place = gui.add_dropdown(
             "Simulated robot", tuple(SIM_PLACE_LABELS.values()), initial_value=SIM_PLACE_LABELS["beside"],
             hint="the MuJoCo replay (solid orange) beside the planned robot on its own chair, on top "
@@ -115,8 +118,15 @@ class SimulationPanel:
         finally:
             self._syncing = False
 
+    def _refresh_pd_line(self) -> None:
+        check = self.app.state.pd_check()
+        warning = check.warning()
+        self.pd_line.content = (f"⚠ {capitalised(warning)}" if warning else
+                                f"_{capitalised(check.margin_words())}._")
+
     def refresh(self) -> None:
         self._sync_controller()
+        self._refresh_pd_line()
         state = self.app.state
         tr, s = state.sim_traces, state.sim_summary
         if not tr or "time_s" not in tr:
@@ -126,10 +136,13 @@ class SimulationPanel:
         o = sim_outcome(s, tr)
         controller = (s or {}).get("controller")
         played = "" if controller is None else f" · joint PD: {controller or 'the default'}"
+        # A run of another gain or delay than the Sim tab's now: its outcome is not this controller's.
+        stale = controller is not None and controller != state.sim_settings.in_words()
         self.outcome.content = (f"### {o.headline}\n" + "".join(f"- {d}\n" for d in o.details) +
                                 f"\nIK mass model: {state.ik_settings.mass_model} · simulated "
                                 f"{float((s or {}).get('duration_s') or 0):.2f} s on the true robot"
-                                f"{played}")
+                                f"{played}" + ("\n\n**the robot controller changed since this run: "
+                                               "press Send to MuJoCo again**" if stale else ""))
         self.app.scene.set_sim_label(f"MuJoCo: {o.headline}")
         t = np.asarray(tr["time_s"], float)
 
