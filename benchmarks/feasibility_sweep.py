@@ -4,7 +4,7 @@ Each rise is planned at fixed time scales (faster than the demonstration too), w
 the seated lead-in (without it, crops that start near seat-off give plans the verdict should
 refuse), then every plan is simulated under each gain and delay, and judged for it (the
 held-feet replay plays with that gain and delay, as the product's verdict does for the
-simulation settings it is given). Prints, per
+simulation settings it is given; the joint PD's delay check adds its caveat). Prints, per
 condition, how many feasible plans stood and how many infeasible ones fell; the headline figure
 is the share of feasible plans that stood (goal >= 90 %).
 
@@ -37,6 +37,7 @@ def run_rise(args: tuple[str, str | None, int | None, list[float], list[float], 
     from solvers.retarget.held_feet import held_feet_replay
     from solvers.robot.description import load_robot
     from solvers.settings import AlignmentSettings, SimSettings
+    from solvers.sim.pd_stability import pd_check
     from solvers.sim.playback import simulate
 
     desc = load_robot(robot_id)
@@ -65,8 +66,11 @@ def run_rise(args: tuple[str, str | None, int | None, list[float], list[float], 
                     # The same verdict with the pivot model's answer left out.
                     but_for_tipping = dataclasses.replace(judged, tip=None).feasible
                     s = simulate(desc, out.result.trajectory, settings).summary()
+                    # The caveat the verdict carries for this controller (it never refuses).
+                    pd = pd_check(desc, settings)
                     rows.append({"clip": Path(clip_path).name, "rise": rise, "time_scale": scale,
                                  "lead_in": lead_in, "gain_scale": gain, "delay_ms": delay, "feasible": feasible,
+                                 "pd_caveat": bool(pd.unstable), "pd_leg_caveat": bool(pd.unstable_legs),
                                  "tips_over": res.tips_over, "feasible_but_for_tipping": but_for_tipping,
                                  "stood_up": bool(s["stood_up"]), "fell": bool(s["fell"])})
     return rows
@@ -124,11 +128,21 @@ def main(argv: list[str] | None = None) -> int:
         "tipping_refused_stood": sum(r["stood_up"] for r in tipped),
         "refused_recordings": [e["clip"] for e in refused],
     }
+    for key in ("pd_caveat", "pd_leg_caveat"):
+        warned = [r for r in feasible if r[key]]
+        summary[f"{key}_feasible_runs"] = len(warned)
+        summary[f"{key}_feasible_stood"] = sum(r["stood_up"] for r in warned)
+        summary[f"{key}_feasible_fell"] = sum(r["fell"] for r in warned)
     print(f"feasible plans stood in {stood}/{len(feasible)} runs"
           + (f" ({100 * stood / len(feasible):.0f} %)" if feasible else ""))
     print(f"infeasible plans did not stand in {summary['infeasible_not_standing']}/{len(infeasible)} runs")
     print(f"infeasible only because the robot would tip over its sole edges: {len(tipped)} runs, "
           f"{summary['tipping_refused_stood']} of which stood")
+    clean = [r for r in feasible if not r["pd_caveat"]]
+    print(f"feasible with the caveat of an unstable joint PD loop: stood {summary['pd_caveat_feasible_stood']}"
+          f"/{summary['pd_caveat_feasible_runs']} (fell {summary['pd_caveat_feasible_fell']}; a leg loop: stood "
+          f"{summary['pd_leg_caveat_feasible_stood']}/{summary['pd_leg_caveat_feasible_runs']}); without it: "
+          f"stood {sum(r['stood_up'] for r in clean)}/{len(clean)}")
     if args.json:
         print(json.dumps({"summary": summary, "runs": rows}))
     return 0
