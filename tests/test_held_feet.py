@@ -157,3 +157,46 @@ def test_simulation_settings_are_named_where_they_differ_from_the_defaults() -> 
     assert SimSettings(gain_scale=0.75, delay_ms=5.0).in_words() == "gain scale 0.75, 5 ms delay"
     assert SimSettings(chair_fixed=False, noise=1.0).in_words() == "sensor noise 1, free chair"
 
+
+
+def test_a_floor_touch_in_the_rise_is_planned_slower_and_one_while_seated_is_not() -> None:
+    """A slower clock moves the COM path through the rise, so the poses after seat-off; the seated
+    poses are the seated pass's, which it does not move."""
+    from solvers.pipeline import retarget_clip
+    from solvers.retarget.floor_clearance import FloorClearance
+
+    out = retarget_clip(ROOT / "assets" / "clips" / "sts_natural.c3d", "cb")
+    rt, result = out.retargeter, out.result
+    t = result.trajectory.time_s
+    seat_off_s = float(t[result.seat_off_frame])
+    in_rise = dataclasses.replace(result, floor=FloorClearance(-0.005, "r_hand", seat_off_s + 0.3, 0.01))
+    seated = dataclasses.replace(result, floor=FloorClearance(-0.005, "r_hand", seat_off_s - 0.3, 0.01))
+    assert in_rise.into_floor and in_rise.into_floor_after_seat_off and not in_rise.feasible
+    assert seated.into_floor and not seated.into_floor_after_seat_off
+    assert rt._slower_plan_may_help(in_rise)
+    assert not rt._slower_plan_may_help(seated)
+    # The verdict of a slower plan kept after it says what the faster one did.
+    kept = dataclasses.replace(result, floor_at=((1.3, "r_hand"),))
+    assert "at 1.3x the r_hand goes into the floor in the rise" in kept.verdict()
+    assert kept.summary()["floor_at_time_scales"] == [1.3]
+
+
+@pytest.mark.slow
+def test_a_faster_demonstration_is_planned_past_a_floor_touch_in_the_rise_and_stands(caplog) -> None:
+    """The elderly skin-marker rise 1.43x faster, on a 0.16 m chair: the PD cannot follow it at
+    1x, 1.1x or 1.2x (the right hand swung onto the floor with the feet held); at 1.3x the sagged
+    pose puts that hand into the floor after seat-off. That refusal used to end the search with
+    an infeasible verdict; the 1.4x plan after it stands in MuJoCo."""
+    from solvers.human.clip import load_clip
+    from solvers.pipeline import retarget_clip
+    from solvers.settings import AlignmentSettings
+    from solvers.sim.playback import simulate
+
+    desc = load_robot("cb")
+    clip = _faster(load_clip(ROOT / "assets" / "clips" / "sts_elderly_skin.c3d"), 0.7)
+    with caplog.at_level("INFO", logger="solvers.retarget.retargeter"):
+        result = retarget_clip(clip, robot=desc, alignment_settings=AlignmentSettings(chair_height_m=0.16)).result
+    assert result.feasible, result.verdict()
+    assert result.floor_at and "goes into the floor in the rise" in result.verdict()
+    assert any("goes into the floor in the rise; solving a slower plan" in r.message for r in caplog.records)
+    assert simulate(desc, result.trajectory, SimSettings()).stood_up

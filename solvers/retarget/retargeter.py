@@ -107,6 +107,9 @@ class RetargetResult:
     # The faster plans refused because the PD could not follow them with the feet held (time
     # scale, what happened), fastest first.
     held_fell_at: tuple[tuple[float, str], ...] = ()
+    # The faster plans refused because, after seat-off, a body went into the floor as the PD holds
+    # the pose (time scale, the body), fastest first.
+    floor_at: tuple[tuple[float, str], ...] = ()
     # Each joint's PD loop under the simulation settings' gains and delay (solvers.sim.pd_stability):
     # a property of the controller, not of the plan, so it warns and never refuses; None: not run.
     pd: DelayCheck | None = None
@@ -118,6 +121,15 @@ class RetargetResult:
     @property
     def falls_held(self) -> bool:
         return self.held is not None and self.held.falls
+
+    @property
+    def into_floor_after_seat_off(self) -> bool:
+        """The floor touch comes in the rise, whose poses follow the COM plan and so its clock;
+        before seat-off the pose is the seated pass's, which a slower clock does not move."""
+        if not self.into_floor or self.floor is None or self.floor.time_s is None:
+            return False
+        t = self.trajectory.time_s
+        return len(t) > self.seat_off_frame >= 0 and self.floor.time_s >= float(t[self.seat_off_frame])
 
     @property
     def statically_feasible(self) -> bool:
@@ -149,6 +161,9 @@ class RetargetResult:
             if self.held_fell_at:
                 refused.append(f"at {_listed(self.held_fell_at)} the joint PD lags the motion: with "
                                f"the feet held, the {self.held_fell_at[-1][1]}")
+            if self.floor_at:
+                refused.append(f"at {_listed(self.floor_at)} the {self.floor_at[-1][1]} goes into "
+                               f"the floor in the rise")
             why = f" ({'; '.join(refused)})" if refused else ""
             return (f"feasible {slow}: planned ZMP at least {self.planned_margin_min_m * 100:.1f} cm "
                     f"inside the feet after seat-off{why}{self._pd_caveat()}")
@@ -231,6 +246,7 @@ class RetargetResult:
             "held_feet_fall": None if self.held is None else (self.held.what or None),
             "held_feet_settings": None if self.held is None else self.held.settings,
             "held_fell_at_time_scales": [scale for scale, _ in self.held_fell_at],
+            "floor_at_time_scales": [scale for scale, _ in self.floor_at],
             # The joint PD's delay margin at the simulation's gains, and the loops unstable at its delay.
             "pd_delay_margin_ms": None if self.pd is None else _finite_or_none(self.pd.margin_s * 1e3),
             "pd_delay_margin_joint": None if self.pd is None else (self.pd.margin_joint or None),
@@ -312,6 +328,7 @@ class Retargeter:
         self._refused_scale: float | None = None
         self._tipped_at: tuple[tuple[float, str], ...] = ()
         self._held_fell_at: tuple[tuple[float, str], ...] = ()
+        self._floor_at: tuple[tuple[float, str], ...] = ()
         self._ensure_plan()
         self.q_frames = np.tile(self.q_sit, (self.n_frames, 1))
         self.solved = np.zeros(self.n_frames, dtype=bool)
@@ -476,14 +493,16 @@ class Retargeter:
         return tuple(s for s in self.plan_settings.time_scales if s > self._refused_scale + 1e-9)
 
     def _slower_plan_may_help(self, result: RetargetResult) -> bool:
-        """The solved plan tips over, or the joint PD cannot follow it with the feet held, and a
-        slower one the plan may choose exists: a slower rise needs less angular momentum, so less
-        floor moment beyond the feet, and slower swings, which the PD lags less."""
+        """The solved plan tips over, the joint PD cannot follow it with the feet held, or it puts a
+        body into the floor after seat-off, and a slower one the plan may choose exists: a slower
+        rise needs less angular momentum, so less floor moment beyond the feet, slower swings,
+        which the PD lags less, and another COM path through the rise, so other poses."""
         if self.fixed_time_scale is not None or self.settings.com_mode == "off":
             return False
-        if not (result.tips_over or result.falls_held):
+        if not (result.tips_over or result.falls_held or result.into_floor_after_seat_off):
             return False
-        if not result.plan_feasible or result.flagged_frames or result.into_floor:
+        if not result.plan_feasible or result.flagged_frames or \
+                (result.into_floor and not result.into_floor_after_seat_off):
             return False  # a slower clock changes none of these
         return any(s > result.time_scale + 1e-9 for s in self.plan_settings.time_scales)
 
@@ -686,15 +705,16 @@ class Retargeter:
         """Solve every frame in order. ``cancel`` stops early; solved frames are kept.
 
         Unless the time scale is fixed, a solved plan that tips the robot over (the pivot model of
-        ``solvers.retarget.tipping``) or that the joint PD cannot follow with the feet held
-        (``solvers.retarget.held_feet``) is re-planned at the next slower time scale and solved again,
-        until one does not tip or none is left. Every call starts again from the fastest plan the
+        ``solvers.retarget.tipping``), that the joint PD cannot follow with the feet held
+        (``solvers.retarget.held_feet``) or that puts a body into the floor after seat-off
+        (``solvers.retarget.floor_clearance``) is re-planned at the next slower time scale and
+        solved again, until one passes or none is left. Every call starts again from the fastest plan the
         COM plan allows: the weights may have changed since the last one. Each further pass
         starts ``progress`` again from 0; ``on_replan`` gets one line saying why, first.
         """
         with self._lock:
             if self._refused_scale is not None:
-                self._refused_scale, self._tipped_at, self._held_fell_at = None, (), ()
+                self._refused_scale, self._tipped_at, self._held_fell_at, self._floor_at = None, (), (), ()
                 self._plan_key = None
             while True:
                 result = self._solve_pass(progress, cancel)
@@ -702,7 +722,11 @@ class Retargeter:
                     return result
                 self._refused_scale = result.time_scale
                 self._plan_key = None
-                if result.tips_over:
+                if result.into_floor:
+                    assert result.floor is not None
+                    self._floor_at = self._floor_at + ((result.time_scale, result.floor.body),)
+                    why = f"the {result.floor.body} goes into the floor in the rise"
+                elif result.tips_over:
                     assert result.tip is not None
                     self._tipped_at = self._tipped_at + ((result.time_scale, result.tip.edge),)
                     why = f"the robot tips over its {result.tip.edge}"
@@ -710,7 +734,7 @@ class Retargeter:
                     assert result.held is not None
                     self._held_fell_at = self._held_fell_at + ((result.time_scale, result.held.what),)
                     why = f"the joint PD lags the motion and the {result.held.what}"
-                passes = len(self._tipped_at) + len(self._held_fell_at) + 1
+                passes = len(self._tipped_at) + len(self._held_fell_at) + len(self._floor_at) + 1
                 note = f"pass {passes}: {pace(result.time_scale)}, {why}; solving a slower plan"
                 log.info("solve clip: %s", note)
                 if on_replan is not None:
@@ -753,7 +777,7 @@ class Retargeter:
             chair_height_m=float(self.posture.seat_height_m),
             human_chair_height_m=self.desc.extra.get("human_chair_height_m"), tip=tip,
             tipped_at=self._tipped_at, floor=floor_clearance(self.desc, traj) if n else None,
-            held_fell_at=self._held_fell_at)
+            held_fell_at=self._held_fell_at, floor_at=self._floor_at)
         if n >= 2 and not cancelled and result.statically_feasible:
             result = replace(result, held=held_feet_replay(self.desc, traj, self.sim_settings))
         return replace(result, pd=pd_check(self.desc, self.sim_settings))
