@@ -31,7 +31,7 @@ import mujoco
 import numpy as np
 
 from solvers.robot.description import RobotDescription
-from solvers.sim.playback import joint_tables, robot_floor_bodies, touches_floor
+from solvers.sim.playback import joint_tables, robot_floor_bodies, robot_model, touches_floor
 from solvers.trajectory import RobotTrajectory
 
 # Farther than this from the floor a geom is "clear" without its exact distance (m): mj_geomDistance
@@ -68,9 +68,8 @@ class _FloorScene:
     """The robot's MJCF compiled once, with the geoms that may touch the floor."""
 
     def __init__(self, desc: RobotDescription) -> None:
-        spec = desc.mj_spec()
-        bodies = set(robot_floor_bodies(spec, tuple(desc.sole_frames)))
-        self.model = spec.compile()  # read-only from here: each check makes its own MjData
+        bodies = set(robot_floor_bodies(desc.mj_spec(), tuple(desc.sole_frames)))
+        self.model = robot_model(desc)  # read-only from here: each check makes its own MjData
         # Inverse dynamics of the free limbs: no contacts, no joint limits (neither changes the
         # kinematics or the geom distances the check also reads from this model).
         self.model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT) | \
@@ -163,13 +162,12 @@ class _FloorScene:
                          for g in self.geoms], float)
 
 
-_SCENES: dict[tuple[str, str, int], _FloorScene] = {}
+_SCENES: dict[tuple, _FloorScene] = {}
 
 
 def floor_clearance(desc: RobotDescription, traj: RobotTrajectory) -> FloorClearance:
     """The planned motion's lowest non-sole body above the floor (see the module docstring)."""
-    path = desc.mjcf_path
-    key = (desc.robot_id, str(path), path.stat().st_mtime_ns if path.exists() else 0)
+    key = (*desc.mjcf_key(), tuple(desc.sole_frames))
     scene = _SCENES.get(key)
     if scene is None:
         scene = _SCENES[key] = _FloorScene(desc)

@@ -44,6 +44,7 @@ from solvers.sim.pd_stability import DelayCheck, pd_check
 from solvers.retarget.tipping import TipCheck, tipping_check
 from solvers.quat import xyzw_to_wxyz
 from solvers.robot.description import RobotDescription
+from solvers.robot.urdf_spec import kinematic_urdf
 from solvers.settings import COM_MODES, IKSettings, SimSettings
 from solvers.trajectory import RobotTrajectory, pace
 
@@ -338,7 +339,8 @@ class Retargeter:
     # ------------------------------------------------------------------ model and tasks
     def _build_solver(self) -> None:
         urdf_path = self.desc.urdf_for(self.settings.mass_model)
-        text, self.marker_frames = augmented_urdf(urdf_path.read_text(), self.alignment, self.desc)
+        text, self.marker_frames = augmented_urdf(kinematic_urdf(urdf_path.read_text()), self.alignment,
+                                                  self.desc)
         self.robot = placo.RobotWrapper(str(urdf_path.parent), placo.Flags.ignore_collisions, text)
         model = self.robot.model
         self.q_sit = sitting_q(model, self.posture)

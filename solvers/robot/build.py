@@ -14,11 +14,12 @@ import numpy as np
 import pinocchio as pin
 
 from solvers.robot.joint_map import JointMap
-from solvers.sim.scene import Chair, add_chair
+from solvers.sim.scene import Chair
 from solvers.robot.writers import mjcf_string, urdf_string, write_meshes
 from solvers.robot.description import DEFAULT_ROBOT, RobotDescription, SittingPosture
 from solvers.robot.spec import RobotSpec
 from solvers.sim.mujoco_log import route_mujoco_log
+from solvers.sim.playback import build_sim_scene
 
 route_mujoco_log()  # wherever MuJoCo is loaded: its warnings to logging, no MUJOCO_LOG.TXT
 
@@ -123,9 +124,7 @@ def _settle(pin_model: pin.Model, desc: RobotDescription, q0: np.ndarray,
 
 def _settle_on(desc: RobotDescription, chair: Chair, pin_model: pin.Model, q0: np.ndarray
                ) -> tuple[mujoco.MjModel, mujoco.MjData, JointMap]:
-    spec = desc.mj_spec()
-    add_chair(spec, chair)
-    model = spec.compile()
+    model = build_sim_scene(desc, chair).model  # compiled once per chair (the G1's takes 1.8 s)
     data = mujoco.MjData(model)
     jmap = JointMap.build(pin_model, model)
     data.qpos[:] = jmap.pin_to_mj_qpos(q0, nq_mj=model.nq)
@@ -175,9 +174,7 @@ def sitting_scene(desc: RobotDescription, posture: SittingPosture | None = None
     posture = desc.sitting_posture() if posture is None else posture
     chair = Chair(seat_height_m=posture.seat_height_m, front_x_m=posture.seat_front_x_m,
                   depth_m=posture.seat_depth_m, width_m=posture.seat_width_m)
-    spec = desc.mj_spec()
-    add_chair(spec, chair)
-    model = spec.compile()
+    model = build_sim_scene(desc, chair).model
     data = mujoco.MjData(model)
     pin_model = desc.pin_model("cad")
     jmap = JointMap.build(pin_model, model)

@@ -121,6 +121,13 @@ class RobotDescription:
     def mjcf_path(self) -> Path:
         return self.directory / self.mjcf_file
 
+    def mjcf_key(self) -> tuple:
+        """What identifies the true robot's compiled MJCF, for caches of it: the robot, its file
+        and the file's time (a robot rebuilt in place is another model), and its builder."""
+        path = self.mjcf_path
+        return (self.robot_id, str(path), path.stat().st_mtime_ns if path.exists() else 0,
+                self.mjcf_builder)
+
     @property
     def identified_urdf_path(self) -> Path:
         return self.directory / (self.identified_urdf_file or f"{self.robot_id}_identified.urdf")

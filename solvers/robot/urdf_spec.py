@@ -121,6 +121,17 @@ def urdf_with_extra_frames(urdf: str, extra_frames: dict[str, tuple[str, tuple[f
     return head + "".join(parts) + "</robot>" + tail
 
 
+def kinematic_urdf(urdf: str) -> str:
+    """The URDF text without its links' visual and collision shapes: the tree, the joints and the
+    inertials. placo loads every mesh a URDF names (the G1's: 2.1 s against 5 ms without them),
+    and neither the IK nor the COM checks read a shape."""
+    root = ET.fromstring(urdf)
+    for link in root.findall("link"):
+        for shape in link.findall("visual") + link.findall("collision"):
+            link.remove(shape)
+    return ET.tostring(root, encoding="unicode")
+
+
 def urdf_with_inertials(urdf: str, inertials: dict[str, Inertial]) -> str:
     """The URDF text with the given links' inertials replaced (COM and inertia in link axes)."""
     root = ET.fromstring(urdf)

@@ -45,6 +45,7 @@ import numpy as np
 
 from solvers.robot.description import RobotDescription
 from solvers.settings import SimSettings
+from solvers.sim.playback import robot_model
 
 # Delays are searched up to this (s) for the margin; beyond it a loop is called stable "past 50 ms".
 MAX_DELAY_S = 0.05
@@ -257,12 +258,11 @@ _LOOPS_LOCK = threading.Lock()
 
 
 def robot_loops(desc: RobotDescription) -> list[JointLoop]:
-    """The true robot's loops at the MJCF's own gains, compiled once per robot (the G1's MJCF
-    takes about a second to compile)."""
-    key = (desc.robot_id, str(desc.mjcf_path), desc.mjcf_builder)
+    """The true robot's loops at the MJCF's own gains, once per robot."""
+    key = (*desc.mjcf_key(), tuple(desc.sole_sites))
     with _LOOPS_LOCK:
         if key not in _LOOPS:
-            model = desc.mj_spec().compile()
+            model = robot_model(desc)
             soles = tuple(model.body(int(model.site_bodyid[model.site(s).id])).name
                           for s in desc.sole_sites)
             _LOOPS[key] = joint_loops(model, soles)
@@ -273,7 +273,7 @@ def pd_check(desc: RobotDescription, settings: SimSettings) -> DelayCheck:
     """Every joint loop of the simulated robot under ``settings``' gains and delay: the gains scale
     kp and kv together, as ``playback.apply_gains`` does. Kept per robot and settings (a solve asks
     for it after every pass, the studio after every step)."""
-    key = (desc.robot_id, str(desc.mjcf_path), desc.mjcf_builder, float(settings.gain_scale),
+    key = (*desc.mjcf_key(), tuple(desc.sole_sites), float(settings.gain_scale),
            tuple(sorted(settings.kp_scale.items())), float(settings.delay_ms))
     with _LOOPS_LOCK:
         cached = _CHECKS.get(key)

@@ -16,11 +16,12 @@ Frames: world (Z up, X forward, origin on the floor between the ankles). Units: 
 """
 from __future__ import annotations
 
+import copy
 import logging
 import threading
 import time
 from dataclasses import replace, dataclass, field
-from typing import Callable
+from typing import Any, Callable
 
 import mujoco
 import numpy as np
@@ -182,11 +183,45 @@ def robot_floor_bodies(spec: mujoco.MjSpec, foot_bodies: tuple[str, ...]) -> lis
     return names
 
 
+# Compiled models, pristine, by robot (and chair and welds for a scene): the G1's MJCF takes 1.8 s
+# to compile (its meshes) against 0.09 s to copy, and every solve (the floor check, the held-feet
+# replay, the PD check), simulation and compare arm needs one. Callers change their model (gains,
+# welds), so each gets a copy.
+_SCENES: dict[tuple, SimScene] = {}
+_SCENES_LOCK = threading.Lock()
+_SCENES_MAX = 8
+
+
+def _compiled(desc: RobotDescription, what: tuple, compile_it: Callable[[], Any]) -> Any:
+    """``compile_it()`` once per robot and ``what`` (kept pristine: callers get copies)."""
+    key = (*desc.mjcf_key(), tuple(desc.sole_sites), tuple(desc.sole_frames), desc.root_link, *what)
+    with _SCENES_LOCK:
+        kept = _SCENES.get(key)
+    if kept is None:
+        kept = compile_it()
+        with _SCENES_LOCK:
+            if len(_SCENES) >= _SCENES_MAX:
+                _SCENES.pop(next(iter(_SCENES)))  # the oldest
+            _SCENES[key] = kept
+    return kept
+
+
+def robot_model(desc: RobotDescription) -> mujoco.MjModel:
+    """The true robot's MJCF alone, compiled, as a model of the caller's own."""
+    return copy.deepcopy(_compiled(desc, ("robot alone",), lambda: desc.mj_spec().compile()))
+
+
 def build_sim_scene(desc: RobotDescription, chair: Chair, hold_feet: bool = False) -> SimScene:
-    """Compile robot MJCF + chair + the extra sensors the recording uses.
+    """Robot MJCF + chair + the extra sensors the recording uses, as a model of the caller's own.
 
     ``hold_feet``: each sole site also gets a weld to a world site, off until ``_hold_soles``
     places the world sites where the soles rest after settling and switches the welds on."""
+    scene = _compiled(desc, ("scene", chair, bool(hold_feet)),
+                      lambda: _compile_sim_scene(desc, chair, hold_feet))
+    return replace(scene, model=copy.deepcopy(scene.model))
+
+
+def _compile_sim_scene(desc: RobotDescription, chair: Chair, hold_feet: bool) -> SimScene:
     spec = desc.mj_spec()
     add_chair(spec, chair)
     if hold_feet:

@@ -77,7 +77,9 @@ def collect_static_data(desc: RobotDescription, commands: list[PostureCommand],
     """
     import mujoco
 
-    model = desc.mj_spec().compile()
+    from solvers.sim.playback import robot_model
+
+    model = robot_model(desc)
     if model_hook is not None:
         model_hook(model)
     data = mujoco.MjData(model)

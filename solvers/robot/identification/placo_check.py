@@ -20,9 +20,9 @@ def placo_com_check(desc: RobotDescription, params: FiveLinkParams, urdf_path: P
     """|placo COM - 5-link COM| (n, 2) in m (x, z) over random feet-flat postures."""
     import placo
 
-    from solvers.robot.urdf_spec import urdf_with_extra_frames
+    from solvers.robot.urdf_spec import kinematic_urdf, urdf_with_extra_frames
 
-    text = urdf_with_extra_frames(Path(urdf_path).read_text(), desc.extra_frames)
+    text = urdf_with_extra_frames(kinematic_urdf(Path(urdf_path).read_text()), desc.extra_frames)
     robot = placo.RobotWrapper(str(Path(urdf_path).parent), placo.Flags.ignore_collisions, text)
     rng = np.random.default_rng(seed)
     spec = desc.spec()

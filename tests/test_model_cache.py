@@ -1,0 +1,42 @@
+"""Compiled MuJoCo models are kept per robot and chair, and the IK's URDF drops the meshes:
+neither may change what a caller computes."""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pinocchio as pin
+
+from solvers.robot.description import load_robot
+from solvers.robot.urdf_spec import kinematic_urdf
+from solvers.settings import SimSettings
+from solvers.sim.playback import apply_gains, build_sim_scene, chair_from_posture, robot_model
+
+
+def test_each_caller_gets_a_model_of_its_own() -> None:
+    desc = load_robot("cb")
+    chair = chair_from_posture(desc.sitting_posture())
+    first = build_sim_scene(desc, chair)
+    kp = first.model.actuator_gainprm[:, 0].copy()
+    apply_gains(first.model, SimSettings(gain_scale=3.0))
+    second = build_sim_scene(desc, chair)
+    assert second.model is not first.model
+    np.testing.assert_array_equal(second.model.actuator_gainprm[:, 0], kp)
+    assert robot_model(desc) is not robot_model(desc)
+    # Another chair is another scene.
+    low = build_sim_scene(desc, dataclasses.replace(chair, seat_height_m=chair.seat_height_m - 0.05))
+    assert not np.allclose(low.model.geom_pos, second.model.geom_pos)
+
+
+def test_the_ik_urdf_keeps_the_tree_and_the_masses_without_the_shapes() -> None:
+    for robot in ("cb", "g1"):
+        text = load_robot(robot).urdf_for("identified").read_text()
+        bare = kinematic_urdf(text)
+        assert "<visual" in text and "<visual" not in bare and "<collision" not in bare
+        full, kin = (pin.buildModelFromXML(t, pin.JointModelFreeFlyer()) for t in (text, bare))
+        assert kin.nq == full.nq and list(kin.names) == list(full.names)
+        q = pin.neutral(full)
+        q[7:] = np.random.default_rng(0).uniform(-0.3, 0.3, full.nq - 7)
+        d_full, d_kin = full.createData(), kin.createData()
+        np.testing.assert_allclose(pin.centerOfMass(kin, d_kin, q), pin.centerOfMass(full, d_full, q), atol=1e-12)
+        assert pin.computeTotalMass(kin) == pin.computeTotalMass(full)
