@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+import pytest
 import pinocchio as pin
 
 from solvers.robot.description import load_robot
@@ -40,3 +41,35 @@ def test_the_ik_urdf_keeps_the_tree_and_the_masses_without_the_shapes() -> None:
         d_full, d_kin = full.createData(), kin.createData()
         np.testing.assert_allclose(pin.centerOfMass(kin, d_kin, q), pin.centerOfMass(full, d_full, q), atol=1e-12)
         assert pin.computeTotalMass(kin) == pin.computeTotalMass(full)
+
+
+def test_a_fixed_chair_moved_after_compiling_plays_as_one_compiled_there() -> None:
+    """Every fixed chair is one compiled scene, moved to the seat height and front edge asked for:
+    the seated robot drops onto it and settles exactly as on a chair compiled at that height."""
+    import mujoco
+
+    from solvers.robot.build import sitting_scene
+    from solvers.sim.playback import _compile_sim_scene
+
+    desc = load_robot("cb")
+    _, seated, _ = sitting_scene(desc)  # the robot in its stored posture on its own chair
+    own = chair_from_posture(desc.sitting_posture())
+    chair = dataclasses.replace(own, seat_height_m=own.seat_height_m - 0.02, front_x_m=own.front_x_m + 0.01)
+    moved = build_sim_scene(desc, chair).model
+    compiled = _compile_sim_scene(desc, chair, False).model
+    qpos = []
+    for model in (moved, compiled):
+        data = mujoco.MjData(model)
+        data.qpos[:] = seated.qpos
+        data.ctrl[:] = seated.ctrl
+        for _ in range(300):
+            mujoco.mj_step(model, data)
+        assert any(model.geom_bodyid[c.geom[k]] == model.body("chair").id
+                   for c in data.contact[:data.ncon] for k in (0, 1))  # it sits on the seat
+        qpos.append(data.qpos.copy())
+    np.testing.assert_allclose(qpos[0], qpos[1], atol=1e-9)
+    assert abs(qpos[0][2] - seated.qpos[2]) > 0.01  # it dropped onto the lower seat
+    data = mujoco.MjData(moved)
+    mujoco.mj_forward(moved, data)
+    seat = moved.geom("seat").id
+    assert data.geom_xpos[seat][2] + moved.geom_size[seat][2] == pytest.approx(chair.seat_height_m)

@@ -32,7 +32,7 @@ from solvers.geometry import signed_distance_inside
 from solvers.constants import GRAVITY_M_S2
 from solvers.errors import InputError
 from solvers.robot.joint_map import JointMap
-from solvers.sim.scene import Chair, add_chair
+from solvers.sim.scene import Chair, add_chair, place_fixed_chair
 from solvers.robot.writers import FLOOR_BIT
 from solvers.robot.description import RobotDescription, SittingPosture
 from solvers.settings import IKSettings, SimSettings
@@ -190,6 +190,7 @@ def robot_floor_bodies(spec: mujoco.MjSpec, foot_bodies: tuple[str, ...]) -> lis
 _SCENES: dict[tuple, SimScene] = {}
 _SCENES_LOCK = threading.Lock()
 _SCENES_MAX = 8
+FIXED_CHAIR_COMPILED_AT_M = 0.45  # any seat height works: the chair is moved to the one asked for
 
 
 def _compiled(desc: RobotDescription, what: tuple, compile_it: Callable[[], Any]) -> Any:
@@ -216,9 +217,18 @@ def build_sim_scene(desc: RobotDescription, chair: Chair, hold_feet: bool = Fals
 
     ``hold_feet``: each sole site also gets a weld to a world site, off until ``_hold_soles``
     places the world sites where the soles rest after settling and switches the welds on."""
-    scene = _compiled(desc, ("scene", chair, bool(hold_feet)),
-                      lambda: _compile_sim_scene(desc, chair, hold_feet))
-    return replace(scene, model=copy.deepcopy(scene.model))
+    if not chair.fixed:
+        scene = _compiled(desc, ("scene", chair, bool(hold_feet)),
+                          lambda: _compile_sim_scene(desc, chair, hold_feet))
+        return replace(scene, model=copy.deepcopy(scene.model))
+    # Every fixed chair of one depth and width is one compiled scene, moved (the settle tries a
+    # seat height a round, and a G1 scene takes 0.3-1.8 s to compile).
+    base = replace(chair, seat_height_m=FIXED_CHAIR_COMPILED_AT_M, front_x_m=0.0)
+    scene = _compiled(desc, ("scene", base, bool(hold_feet)), lambda: _compile_sim_scene(desc, base, hold_feet))
+    model = copy.deepcopy(scene.model)
+    place_fixed_chair(model, chair)
+    model.site_pos[model.site("seat_touch_zone").id, 2] = chair.seat_height_m
+    return replace(scene, model=model, chair=chair)
 
 
 def _compile_sim_scene(desc: RobotDescription, chair: Chair, hold_feet: bool) -> SimScene:

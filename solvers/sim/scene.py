@@ -32,6 +32,26 @@ class Chair:
         return self.front_x_m - self.depth_m / 2
 
 
+SEAT_THICKNESS_M = 0.04
+
+
+def place_fixed_chair(model: mujoco.MjModel, chair: Chair) -> None:
+    """Move a compiled fixed chair (``add_chair``) to ``chair``'s seat height and front edge, as if
+    compiled there: of a fixed chair only the seat slab collides (with the robot), so its height and
+    the chair's x are all that change; the legs follow for a faithful picture. Depth and width
+    stay as compiled."""
+    if not chair.fixed:
+        raise ValueError("only a fixed chair can be moved after compiling: a free one has a joint")
+    body = model.body("chair").id
+    model.body_pos[body] = [chair.centre_x_m, 0.0, 0.0]
+    model.geom_pos[model.geom("seat").id, 2] = chair.seat_height_m - SEAT_THICKNESS_M / 2
+    leg_h = chair.seat_height_m - SEAT_THICKNESS_M
+    for k in range(4):
+        leg = model.geom(f"chair_leg{k}").id
+        model.geom_size[leg, 2] = leg_h / 2
+        model.geom_pos[leg, 2] = leg_h / 2
+
+
 def load_robot_spec(mjcf_path: Path | str) -> mujoco.MjSpec:
     return mujoco.MjSpec.from_file(str(mjcf_path))
 
@@ -42,7 +62,7 @@ def add_chair(spec: mujoco.MjSpec, chair: Chair) -> None:
     A free-standing chair gets a free joint and legs that rest on the floor; a fixed one is welded
     to the world. The seat top is exactly at ``seat_height_m`` either way.
     """
-    thickness = 0.04
+    thickness = SEAT_THICKNESS_M
     body = spec.worldbody.add_body(name="chair", pos=[chair.centre_x_m, 0.0, 0.0])
     seat = body.add_geom(name="seat", type=mujoco.mjtGeom.mjGEOM_BOX,
                          size=[chair.depth_m / 2, chair.width_m / 2, thickness / 2],
