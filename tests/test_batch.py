@@ -30,6 +30,23 @@ def test_batch_runs_each_rise_and_refuses_what_is_not_a_rise(real_data, tmp_path
     assert vaila["markers"]["time_scale"] == vaila["identified"]["time_scale"]
     assert doc["summary"]["identified"] == {"stood": 1, "total": 1, "feasible": 1}
     assert "labval_static.trc" in proc.stderr  # the table names the refused file
+    assert doc["pd_warning"] is None and "joint PD, every rise" not in proc.stderr
+
+
+def test_batch_names_a_delay_the_joint_pd_cannot_take_once(real_data, tmp_path):
+    """The G1 with a 5 ms delay: the delay check's warning, the robot's and the settings' alone,
+    is said once for the batch (here one recording, a static trial refused as no rise)."""
+    folder = tmp_path / "recs"
+    folder.mkdir()
+    (folder / "labval_static.trc").symlink_to(real_data / "labval_static.trc")
+    proc = subprocess.run([sys.executable, "-m", "studio", "batch", str(folder), "--robot", "g1",
+                           "--delay-ms", "5", "--jobs", "1", "--no-progress", "--json"],
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    doc = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert doc["pd_warning"].startswith("the joint PD is unstable with a 5 ms delay")
+    assert "ankle_roll_joint" in doc["pd_warning"]
+    assert proc.stderr.count("joint PD, every rise: the joint PD is unstable with a 5 ms delay") == 1
 
 
 def test_batch_refuses_an_unknown_model(tmp_path):

@@ -69,4 +69,17 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     summary = summarise(rows, models)
     print("summary: " + ", ".join(f"{m} stood {s['stood']}/{s['total']}" for m, s in summary.items()),
           file=sys.stderr)
-    return {"rises": rows, "summary": summary}
+    # The joint PD's delay check holds for every rise alike (the robot and the settings): once.
+    pd_warning = controller_warning(args.robot, sim)
+    if pd_warning:
+        print(f"joint PD, every rise: {pd_warning}", file=sys.stderr)
+    return {"rises": rows, "summary": summary, "pd_warning": pd_warning or None}
+
+
+def controller_warning(robot_id: str, sim: dict[str, Any]) -> str:
+    """The delay check's warning for this robot under these simulation settings ("" if none)."""
+    from solvers.robot.description import load_robot
+    from solvers.settings import SimSettings
+    from solvers.sim.pd_stability import pd_check
+
+    return pd_check(load_robot(robot_id), SimSettings(**sim)).warning()
