@@ -158,7 +158,12 @@ def test_retarget_then_simulate_session_json() -> None:
         assert loaded.trajectory is not None and not loaded.needs_recompute, loaded.warnings
         proc = run_cli("simulate", name, "--json", timeout=600)
         assert proc.returncode == 0, proc.stderr[-3000:]
-        only_json_line(proc.stdout)
+        assert only_json_line(proc.stdout)["pd_warning"] is None
+        # The session was solved for the default PD; played with an 8 ms delay, the delay check
+        # says what the PD cannot take, whatever the stored verdict.
+        proc = run_cli("simulate", name, "--json", "--delay-ms", "8", "--no-progress", timeout=600)
+        assert proc.returncode == 0, proc.stderr[-3000:]
+        assert only_json_line(proc.stdout)["pd_warning"].startswith("the joint PD is unstable with a 8 ms delay")
         out = Path(PROJECT_ROOT / name).with_suffix(".csv")
         proc = run_cli("export", name, "--format", "csv", "--out", str(out), "--json")
         assert proc.returncode == 0, proc.stderr[-3000:]

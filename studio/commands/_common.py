@@ -141,3 +141,11 @@ def chair_height_from_arg(text: str, robot_id: str) -> float | None:
     if not 0.15 <= value <= 1.2:
         raise InputError(f"--chair-height must be between 0.15 and 1.2 m, got {value}")
     return value
+
+
+def controller_warning(desc: Any, settings: Any) -> str:
+    """The joint PD's delay check for ``desc`` under ``settings`` (a ``SimSettings``): its warning,
+    or "" when every loop is stable at the delay. It holds for every motion alike."""
+    from solvers.sim.pd_stability import pd_check
+
+    return pd_check(desc, settings).warning()

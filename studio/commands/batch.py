@@ -9,7 +9,7 @@ from typing import Any
 from solvers.errors import InputError
 from solvers.robot.description import DEFAULT_ROBOT
 from studio.cli import add_json_flag
-from studio.commands._common import Progress, add_chair_flag, chair_height_from_arg
+from studio.commands._common import Progress, add_chair_flag, chair_height_from_arg, controller_warning
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -70,16 +70,11 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     print("summary: " + ", ".join(f"{m} stood {s['stood']}/{s['total']}" for m, s in summary.items()),
           file=sys.stderr)
     # The joint PD's delay check holds for every rise alike (the robot and the settings): once.
-    pd_warning = controller_warning(args.robot, sim)
+    from solvers.robot.description import load_robot
+    from solvers.settings import SimSettings
+
+    pd_warning = controller_warning(load_robot(args.robot), SimSettings(**sim))
     if pd_warning:
         print(f"joint PD, every rise: {pd_warning}", file=sys.stderr)
     return {"rises": rows, "summary": summary, "pd_warning": pd_warning or None}
 
-
-def controller_warning(robot_id: str, sim: dict[str, Any]) -> str:
-    """The delay check's warning for this robot under these simulation settings ("" if none)."""
-    from solvers.robot.description import load_robot
-    from solvers.settings import SimSettings
-    from solvers.sim.pd_stability import pd_check
-
-    return pd_check(load_robot(robot_id), SimSettings(**sim)).warning()

@@ -16,7 +16,7 @@ from solvers.robot.description import DEFAULT_ROBOT, load_robot
 from solvers.settings import COM_MODES, IKSettings, SimSettings
 from solvers.trajectory import RobotTrajectory
 from studio.cli import add_json_flag
-from studio.commands._common import Progress, resolve_input_path
+from studio.commands._common import Progress, controller_warning, resolve_input_path
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -194,6 +194,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     with Progress("simulate", unit="sim s", enabled=not args.no_progress) as bar:
         result = simulate(desc, traj, settings, progress=bar, cancel=threading.Event())
     out: dict[str, Any] = result.summary()
+    # The delay check for the PD just played: a session's verdict was solved for its own settings.
+    out["pd_warning"] = controller_warning(desc, settings) or None
     if plan.get("verdict"):
         # What the plan promised, next to what the simulation found.
         out["plan"] = {k: plan.get(k) for k in ("feasible", "verdict", "time_scale", "lead_in_s",
