@@ -141,6 +141,8 @@ class UnstableLoop:
 
     def words(self) -> str:
         where = "on an unloaded foot" if self.carries_sole else "on its free link"
+        if math.isinf(self.mode.period_s):  # a real eigenvalue: it drifts off without oscillating
+            return f"{self.joint} drifts off {where}, {self.mode.radius:.4f}x per step"
         return (f"{self.joint} grows {self.mode.growth_per_cycle:.2f}x per "
                 f"{self.mode.period_s * 1e3:.0f} ms cycle {where}")
 
