@@ -56,7 +56,7 @@ def test_a_fixed_chair_moved_after_compiling_plays_as_one_compiled_there() -> No
     own = chair_from_posture(desc.sitting_posture())
     chair = dataclasses.replace(own, seat_height_m=own.seat_height_m - 0.02, front_x_m=own.front_x_m + 0.01)
     moved = build_sim_scene(desc, chair).model
-    compiled = _compile_sim_scene(desc, chair, False).model
+    compiled = _compile_sim_scene(desc, chair).model
     qpos = []
     for model in (moved, compiled):
         data = mujoco.MjData(model)
@@ -73,3 +73,37 @@ def test_a_fixed_chair_moved_after_compiling_plays_as_one_compiled_there() -> No
     mujoco.mj_forward(moved, data)
     seat = moved.geom("seat").id
     assert data.geom_xpos[seat][2] + moved.geom_size[seat][2] == pytest.approx(chair.seat_height_m)
+
+
+def test_the_robot_alone_and_the_held_feet_scene_are_the_plain_robots_dynamics() -> None:
+    """``robot_model`` is the scene with its chair out of reach, and every scene carries the sole
+    welds, off: neither the far chair nor the inactive welds may change the robot's mass matrix,
+    its bias forces or a step of its fall."""
+    import mujoco
+
+    for robot in ("cb", "g1"):
+        desc = load_robot(robot)
+        plain = desc.mj_spec().compile()
+        alone = robot_model(desc)
+        assert alone.nq == plain.nq and alone.nv == plain.nv and alone.nu == plain.nu
+        assert not alone.eq_active0.any()  # the sole welds are there, and off
+        rng = np.random.default_rng(1)
+        qpos = plain.qpos0.copy()
+        qpos[2] += 0.5  # in the air: no contact in either
+        qpos[7:] += rng.uniform(-0.2, 0.2, plain.nq - 7)
+        out = []
+        for model in (plain, alone):
+            data = mujoco.MjData(model)
+            data.qpos[:] = qpos
+            mujoco.mj_forward(model, data)
+            qm = np.zeros((model.nv, model.nv))
+            mujoco.mj_fullM(model, data, qm)
+            for _ in range(20):
+                mujoco.mj_step(model, data)
+            out.append((qm, data.qfrc_bias.copy(), data.qpos.copy()))
+        for a, b in zip(*out):
+            np.testing.assert_allclose(a, b, atol=1e-12)
+        chair = chair_from_posture(desc.sitting_posture())
+        held, free = build_sim_scene(desc, chair, hold_feet=True), build_sim_scene(desc, chair)
+        assert len(held.held_soles) == len(desc.sole_sites) and free.held_soles == ()
+        np.testing.assert_array_equal(held.model.eq_data, free.model.eq_data)

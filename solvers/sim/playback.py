@@ -207,9 +207,15 @@ def _compiled(desc: RobotDescription, what: tuple, compile_it: Callable[[], Any]
     return kept
 
 
+# Where ``robot_model`` puts the chair: out of the robot's reach.
+CHAIR_OUT_OF_REACH_X_M = -100.0
+
+
 def robot_model(desc: RobotDescription) -> mujoco.MjModel:
-    """The true robot's MJCF alone, compiled, as a model of the caller's own."""
-    return copy.deepcopy(_compiled(desc, ("robot alone",), lambda: desc.mj_spec().compile()))
+    """The true robot on its own, as a model of the caller's own: the fixed-chair scene with the
+    chair moved out of reach (a static body, it adds no joint and no inertia to the robot's), so
+    one compiled model serves the checks, the settle and the simulation."""
+    return build_sim_scene(desc, Chair(front_x_m=CHAIR_OUT_OF_REACH_X_M)).model
 
 
 def build_sim_scene(desc: RobotDescription, chair: Chair, hold_feet: bool = False) -> SimScene:
@@ -218,31 +224,31 @@ def build_sim_scene(desc: RobotDescription, chair: Chair, hold_feet: bool = Fals
     ``hold_feet``: each sole site also gets a weld to a world site, off until ``_hold_soles``
     places the world sites where the soles rest after settling and switches the welds on."""
     if not chair.fixed:
-        scene = _compiled(desc, ("scene", chair, bool(hold_feet)),
-                          lambda: _compile_sim_scene(desc, chair, hold_feet))
-        return replace(scene, model=copy.deepcopy(scene.model))
+        scene = _compiled(desc, ("scene", chair), lambda: _compile_sim_scene(desc, chair))
+        return replace(scene, model=copy.deepcopy(scene.model), held_soles=scene.held_soles if hold_feet else ())
     # Every fixed chair of one depth and width is one compiled scene, moved (the settle tries a
     # seat height a round, and a G1 scene takes 0.3-1.8 s to compile).
     base = replace(chair, seat_height_m=FIXED_CHAIR_COMPILED_AT_M, front_x_m=0.0)
-    scene = _compiled(desc, ("scene", base, bool(hold_feet)), lambda: _compile_sim_scene(desc, base, hold_feet))
+    scene = _compiled(desc, ("scene", base), lambda: _compile_sim_scene(desc, base))
     model = copy.deepcopy(scene.model)
     place_fixed_chair(model, chair)
     model.site_pos[model.site("seat_touch_zone").id, 2] = chair.seat_height_m
-    return replace(scene, model=model, chair=chair)
+    return replace(scene, model=model, chair=chair, held_soles=scene.held_soles if hold_feet else ())
 
 
-def _compile_sim_scene(desc: RobotDescription, chair: Chair, hold_feet: bool) -> SimScene:
+def _compile_sim_scene(desc: RobotDescription, chair: Chair) -> SimScene:
+    """Every scene has the sole welds, off: an equality that is off takes no part in the step, so
+    the scenes with and without held feet are one compiled model."""
     spec = desc.mj_spec()
     add_chair(spec, chair)
-    if hold_feet:
-        for site in desc.sole_sites:
-            spec.worldbody.add_site(name=f"held_{site}")
-            weld = spec.add_equality(name=f"hold_{site}", type=mujoco.mjtEq.mjEQ_WELD,
-                                     objtype=mujoco.mjtObj.mjOBJ_SITE, name1=site, name2=f"held_{site}")
-            # data = anchor (3), relative pose (position 3, wxyz 4), torque scale: the frames meet.
-            # Left at zero, the compiler would take the relative pose from qpos0 instead.
-            weld.data[:11] = [0, 0, 0, 0, 0, 0, 1, 0, 0, 0, 1]
-            weld.active = False
+    for site in desc.sole_sites:
+        spec.worldbody.add_site(name=f"held_{site}")
+        weld = spec.add_equality(name=f"hold_{site}", type=mujoco.mjtEq.mjEQ_WELD,
+                                 objtype=mujoco.mjtObj.mjOBJ_SITE, name1=site, name2=f"held_{site}")
+        # data = anchor (3), relative pose (position 3, wxyz 4), torque scale: the frames meet.
+        # Left at zero, the compiler would take the relative pose from qpos0 instead.
+        weld.data[:11] = [0, 0, 0, 0, 0, 0, 1, 0, 0, 0, 1]
+        weld.active = False
     chair_body = spec.body("chair")
     # The touch zone straddles the seat top, so it sees every robot-seat contact and nothing else.
     chair_body.add_site(name="seat_touch_zone", type=mujoco.mjtGeom.mjGEOM_BOX,
@@ -280,7 +286,7 @@ def _compile_sim_scene(desc: RobotDescription, chair: Chair, hold_feet: bool) ->
     pelvis = model.body(desc.root_link).id
     mass = float(model.body_subtreemass[pelvis])
     held = tuple((model.equality(f"hold_{site}").id, model.site(site).id, model.site(f"held_{site}").id)
-                 for site in desc.sole_sites) if hold_feet else ()
+                 for site in desc.sole_sites)
     return SimScene(model, chair, root, sensors, tuple(floor_bodies), mass, held)
 
 
