@@ -44,7 +44,7 @@ from solvers.sim.pd_stability import DelayCheck, pd_check
 from solvers.retarget.tipping import TipCheck, tipping_check
 from solvers.quat import xyzw_to_wxyz
 from solvers.robot.description import RobotDescription
-from solvers.robot.urdf_spec import kinematic_urdf
+from solvers.robot.urdf_spec import kinematic_urdf, urdf_with_extra_frames
 from solvers.settings import COM_MODES, IKSettings, SimSettings
 from solvers.trajectory import RobotTrajectory, pace
 
@@ -273,23 +273,14 @@ def augmented_urdf(urdf: str, alignment: Alignment, desc: RobotDescription) -> t
     Returns the URDF text and the frame name of each marker label.
     """
     frames: dict[str, str] = {}
-    extra = []
+    extra: dict[str, tuple[str, tuple[float, float, float]]] = {}
     for k, (label, offset) in enumerate(sorted(alignment.marker_offsets.items())):
         name = f"marker_{k:03d}"
         frames[label] = name
-        extra.append(_fixed_frame(name, alignment.marker_links[label], offset))
-    extra.append(_fixed_frame(SEAT_FRAME, desc.root_link, np.asarray(desc.seat_contact_centre)))
-    for name, (parent, xyz) in desc.extra_frames.items():
-        extra.append(_fixed_frame(name, parent, np.asarray(xyz, float)))
-    head, tail = urdf.rsplit("</robot>", 1)
-    return head + "".join(extra) + "</robot>" + tail, frames
-
-
-def _fixed_frame(name: str, parent: str, xyz: np.ndarray) -> str:
-    x, y, z = (repr(float(v)) for v in xyz)
-    return (f'  <link name="{name}"/>\n  <joint name="{name}_fixed" type="fixed">'
-            f'<parent link="{parent}"/><child link="{name}"/><origin xyz="{x} {y} {z}" rpy="0 0 0"/>'
-            f"</joint>\n")
+        extra[name] = (alignment.marker_links[label], tuple(np.asarray(offset, float)))
+    extra[SEAT_FRAME] = (desc.root_link, tuple(np.asarray(desc.seat_contact_centre, float)))
+    extra.update(desc.extra_frames)
+    return urdf_with_extra_frames(urdf, extra), frames
 
 
 class Retargeter:
