@@ -154,3 +154,102 @@ def test_every_actuated_hinge_gets_a_loop_and_the_legs_are_the_ones_above_a_sole
         legs = {loop.joint for loop in loops if loop.carries_sole}
         assert all(("knee" in j or "hip" in j or "ankle" in j) for j in legs) and len(legs) == 12
         assert all(loop.inertia_kgm2 > 0 for loop in loops)
+
+
+# ---- The per-joint model against MuJoCo's own linearization of the whole robot on its feet.
+
+def _standing(desc) -> tuple[mujoco.MjModel, mujoco.MjData, np.ndarray]:
+    """The robot's scene (the chair out of reach), standing at qpos0 with the soles on the floor,
+    settled under its own position actuators; the ctrl limits off, as the delayed PD plays."""
+    model = playback.robot_model(desc)
+    model.actuator_ctrllimited[:] = 0
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    soles = [model.site(s).id for s in desc.sole_sites]
+    data.qpos[2] -= float(data.site_xpos[soles, 2].min()) - 0.001
+    ctrl = data.qpos[model.jnt_qposadr[model.actuator_trnid[:, 0]]].copy()
+    data.ctrl[:] = ctrl
+    mujoco.mj_step(model, data, nstep=750)
+    assert np.abs(data.qvel).max() < 1e-2 and data.ncon >= 2  # at rest, on its feet
+    return model, data, ctrl
+
+
+def _whole_body_radius(model: mujoco.MjModel, data: mujoco.MjData, delay_s: float,
+                       delayed: np.ndarray | None = None) -> float:
+    """The largest |eigenvalue| of one step of the whole robot, contacts included, under the
+    delayed PD ``playback._step_feedback`` plays (the control carries the measured state, the
+    torque is the offset buffered ``delay`` earlier, a fraction of a step blended). The step's
+    derivatives are MuJoCo's (``mjd_transitionFD``); the floating base's neutral modes (where
+    it stands on the floor, its heading: eigenvalue 1) are left out. ``delayed`` (nu,) bool: the
+    actuators that get the delay (default all; the others act at once)."""
+    nv, nu = model.nv, model.nu
+    a, b = np.zeros((2 * nv, 2 * nv)), np.zeros((2 * nv, nu))
+    mujoco.mjd_transitionFD(model, data, 1e-6, True, a, b, None, None)
+    dof = model.jnt_dofadr[model.actuator_trnid[:, 0]]
+    ratio = -model.actuator_biasprm[:, 2] / -model.actuator_biasprm[:, 1]
+    measured = np.zeros((nu, 2 * nv))  # q + (kv/kp) q' of each actuated joint
+    measured[np.arange(nu), dof] = 1.0
+    measured[np.arange(nu), nv + dof] = ratio
+    steps = delay_s / model.opt.timestep
+    n = int(math.floor(steps + 1e-9))
+    f = steps - n
+    size = 2 * nv + (n + 1) * nu  # the state, then the offsets o[k-1] .. o[k-n-1]
+
+    def offset(j: int) -> np.ndarray:  # o[k-j] over the augmented state
+        rows = np.zeros((nu, size))
+        if j == 0:
+            rows[:, :2 * nv] = -measured
+        else:
+            rows[:, 2 * nv + (j - 1) * nu:2 * nv + j * nu] = np.eye(nu)
+        return rows
+
+    state = np.eye(2 * nv, size)
+    late = np.ones(nu, bool) if delayed is None else np.asarray(delayed, bool)
+    applied = np.where(late[:, None], (1.0 - f) * offset(n) + f * offset(n + 1), offset(0))
+    ctrl = measured @ state + applied
+    step = np.zeros((size, size))
+    step[:2 * nv] = a @ state + b @ ctrl
+    for j in range(n + 1):
+        step[2 * nv + j * nu:2 * nv + (j + 1) * nu] = offset(j)
+    eig = np.linalg.eigvals(step)
+    return float(np.abs(eig[np.abs(eig - 1.0) > 1e-5]).max())
+
+
+@pytest.mark.parametrize("robot, delay_ms", [("cb", 5.5), ("g1", 5.0)])
+def test_free_links_match_the_whole_robot_and_a_flat_loaded_foot_is_steadier_than_a_free_one(
+        robot: str, delay_ms: float) -> None:
+    """What the module docstring rests on. Linearized whole, standing on both feet (joint dry
+    friction off: it holds a small-signal loop still, see the next test):
+    - the fastest-growing mode is the worst free-link loop of the per-joint model (an arm joint),
+      growing as fast;
+    - with the delay on the leg joints alone, the robot on its feet is stable where the per-joint
+      model's free foot grows: a foot pressed flat on the floor is steadier than one in the air,
+      so a fall needs a foot to lift."""
+    desc = load_robot(robot)
+    model, data, _ = _standing(desc)
+    model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_FRICTIONLOSS)
+    loops = joint_loops(model, _sole_bodies(model, desc))
+    delay_s = delay_ms * 1e-3
+    free = max(loop_mode(loop, delay_s).radius for loop in loops if not loop.carries_sole)
+    assert free > 1.0 and _whole_body_radius(model, data, delay_s) == pytest.approx(free, rel=2e-3)
+    legs = {loop.actuator for loop in loops if loop.carries_sole}
+    on_legs = np.array([model.actuator(a).name in legs for a in range(model.nu)])
+    assert max(loop_mode(loop, delay_s).radius for loop in loops if loop.carries_sole) > 1.0
+    assert _whole_body_radius(model, data, delay_s, delayed=on_legs) < 1.0
+
+
+def test_the_g1s_joint_friction_holds_a_small_oscillation_still() -> None:
+    """Every G1 joint has 0.3 N m of dry friction: linearized with it, the standing robot is
+    stable even with 8 ms of delay, since a small enough oscillation never breaks it loose. So the
+    small-signal picture says nothing of the G1's falls; the per-joint model leaves friction out
+    and describes an oscillation large enough to break loose (the seat-off load transfer is one)."""
+    desc = load_robot("g1")
+    model, data, _ = _standing(desc)
+    assert model.dof_frictionloss[6:].min() > 0
+    assert _whole_body_radius(model, data, 8e-3) < 1.0
+    model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_FRICTIONLOSS)
+    assert _whole_body_radius(model, data, 8e-3) > 1.0
+
+
+def _sole_bodies(model: mujoco.MjModel, desc) -> tuple[str, ...]:
+    return tuple(model.body(int(model.site_bodyid[model.site(s).id])).name for s in desc.sole_sites)

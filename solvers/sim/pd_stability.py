@@ -18,7 +18,15 @@ The check is the loop as the simulation steps it, one joint at a time, on the jo
 That is exact for a link that moves freely: an arm, a hand. For a leg joint it is the case of a foot
 that carries no load. A loaded foot is pressed flat and the contact steadies it, so an unstable leg
 loop is a risk, not a certainty, and how big a risk depends on the feet and the loads, which a
-linear model of one joint does not have. Measured (``sts-studio batch ../shared/data/real
+linear model of one joint does not have. MuJoCo's own linearization of the whole robot standing
+on both feet (``mjd_transitionFD``, contacts included, the delay on the leg actuators only, joint
+dry friction off; ``tests/test_pd_stability.py``) puts numbers on it: the legs on flat feet are
+stable up to 5.5 ms on the G1 (2.6 ms on a free foot) and 5.7 ms on the CB (5.3 ms free), standing
+upright, and with every actuator delayed the fastest mode is the per-joint model's worst arm loop,
+growing as fast to 0.2 %. The G1's falls at 3.5 and 5 ms lie between its two margins: the shake
+starts where a foot lifts, at the seat-off load transfer. (With the G1's 0.3 N m of dry friction per joint in the linearization it is
+stable even at 8 ms: a small oscillation never breaks the joints loose, so small-signal stability
+at stance says nothing of these falls.) Measured (``sts-studio batch ../shared/data/real
 assets/clips --robot R --delay-ms D``, 15 rises):
 
 | robot, delay | first unstable leg loop, growth per cycle | stood | fell |
