@@ -6,7 +6,9 @@ refuse), then every plan is simulated under each gain and delay, and judged for 
 held-feet replay plays with that gain and delay, as the product's verdict does for the
 simulation settings it is given; the joint PD's delay check adds its caveat). Prints, per
 condition, how many feasible plans stood and how many infeasible ones fell; the headline figure
-is the share of feasible plans that stood (goal >= 90 %).
+is the share of feasible plans that stood (goal >= 90 %). The feasible plans that did not stand
+are split into those that fell, those still tipping over as the run ended (the COM outside the
+feet and moving out), and the rest.
 
     python benchmarks/feasibility_sweep.py [PATH ...] [--time-scales 0.7,0.85,1.0]
         [--gains 0.75,1.0,1.5] [--delays 0,5] [--jobs 2] [--robot ID] [--chair-height H] [--json]
@@ -37,6 +39,7 @@ def run_rise(args: tuple[str, str | None, int | None, list[float], list[float], 
     from solvers.retarget.held_feet import held_feet_replay
     from solvers.robot.description import load_robot
     from solvers.settings import AlignmentSettings, SimSettings
+    from solvers.sim.outcome import end_of_run_tipping
     from solvers.sim.pd_stability import pd_check
     from solvers.sim.playback import simulate
 
@@ -72,7 +75,8 @@ def run_rise(args: tuple[str, str | None, int | None, list[float], list[float], 
                                  "lead_in": lead_in, "gain_scale": gain, "delay_ms": delay, "feasible": feasible,
                                  "pd_caveat": bool(pd.unstable), "pd_leg_caveat": bool(pd.unstable_legs),
                                  "tips_over": res.tips_over, "feasible_but_for_tipping": but_for_tipping,
-                                 "stood_up": bool(s["stood_up"]), "fell": bool(s["fell"])})
+                                 "stood_up": bool(s["stood_up"]), "fell": bool(s["fell"]),
+                                 "tipping_at_end": bool(end_of_run_tipping(s))})
     return rows
 
 
@@ -128,6 +132,9 @@ def main(argv: list[str] | None = None) -> int:
         "tipping_refused_stood": sum(r["stood_up"] for r in tipped),
         "refused_recordings": [e["clip"] for e in refused],
     }
+    missed = [r for r in feasible if not r["stood_up"]]
+    summary["feasible_fell"] = sum(r["fell"] for r in missed)
+    summary["feasible_tipping_at_end"] = sum(r["tipping_at_end"] for r in missed)
     for key in ("pd_caveat", "pd_leg_caveat"):
         warned = [r for r in feasible if r[key]]
         summary[f"{key}_feasible_runs"] = len(warned)
@@ -135,6 +142,9 @@ def main(argv: list[str] | None = None) -> int:
         summary[f"{key}_feasible_fell"] = sum(r["fell"] for r in warned)
     print(f"feasible plans stood in {stood}/{len(feasible)} runs"
           + (f" ({100 * stood / len(feasible):.0f} %)" if feasible else ""))
+    print(f"feasible plans that did not stand: {len(missed)}; fell {summary['feasible_fell']}, tipping over as "
+          f"the run ended {summary['feasible_tipping_at_end']}, otherwise not standing "
+          f"{len(missed) - summary['feasible_fell'] - summary['feasible_tipping_at_end']}")
     print(f"infeasible plans did not stand in {summary['infeasible_not_standing']}/{len(infeasible)} runs")
     print(f"infeasible only because the robot would tip over its sole edges: {len(tipped)} runs, "
           f"{summary['tipping_refused_stood']} of which stood")

@@ -170,6 +170,23 @@ def test_com_pushed_behind_the_heels_is_reported_as_a_fall(desc):
     json.dumps(s)
 
 
+def test_a_run_that_ends_while_tipping_over_says_so(desc, squat_rise_result):
+    from solvers.sim.outcome import sim_outcome
+
+    # The COM ends behind the heels; with no standing hold the run stops before the fall.
+    bad = rise_from_squat(desc, com_x_offset_m=-0.12)
+    r = simulate(desc, bad, SimSettings(hold_s=0.0), chair=OUT_OF_THE_WAY_CHAIR)
+    assert not r.fell and not r.stood_up, r.summary()
+    s = r.summary()
+    assert s["end_com_side"] == "behind the heels"
+    assert s["end_com_margin_m"] < -0.05 and s["end_com_outward_speed_mps"] > 0.1, s
+    o = sim_outcome(s)
+    assert o.kind == "not_standing" and "tipping over" in o.headline
+    assert any("behind the heels and moving further out" in d for d in o.details), o.details
+    # A run that stands carries none of it.
+    assert "end_com_margin_m" not in squat_rise_result.summary()
+
+
 def test_cop_stays_inside_both_feet_while_standing_still(desc, squat_rise_result):
     r = squat_rise_result
     t_still = r.time_s > r.duration_s - 0.8

@@ -557,7 +557,16 @@ def test_sim_outcomes_are_words_never_codes():
                          "not_standing_reason": "still on or leaning on the chair, COM too low"})
     assert chair.headline == "Still on or leaning on the chair"
     assert not any("1.20" in d for d in chair.details)  # no seat-off time for a run that did not stand
-    for o in (stood, fell, chair):
+    # Outside the feet and moving out: going over; inside, or coming back in: no such line.
+    base = {"stood_up": False, "fell": False, "seat_off_s": 1.0, "not_standing_reason": "COM still moving"}
+    over = sim_outcome({**base, "end_com_margin_m": -0.031, "end_com_outward_speed_mps": 0.2,
+                        "end_com_side": "in front of the toes"})
+    assert over.headline == "Did not stand up: tipping over as the run ends"
+    assert any("3.1 cm in front of the toes" in d and "20 cm/s" in d for d in over.details), over.details
+    for margin, speed in ((0.02, 0.2), (-0.03, -0.1)):
+        calm = sim_outcome({**base, "end_com_margin_m": margin, "end_com_outward_speed_mps": speed})
+        assert calm.headline == "Did not stand up" and len(calm.details) == 1
+    for o in (stood, fell, chair, over):
         text = o.headline + " ".join(o.details)
         assert "stood_up" not in text and "_" not in text
 

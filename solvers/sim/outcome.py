@@ -88,7 +88,25 @@ def sim_outcome(summary: Mapping[str, Any] | None, traces: Mapping[str, Any] | N
         return SimOutcome("on_chair", "Still on or leaning on the chair", details)
     details = [f"not standing and balanced at the end: {reason}" if reason else
                "not standing and balanced at the end"]
+    tipping = end_of_run_tipping(s)
+    if tipping:
+        details.append(tipping)
+        return SimOutcome("not_standing", "Did not stand up: tipping over as the run ends", details)
     return SimOutcome("not_standing", "Did not stand up", details)
+
+
+def end_of_run_tipping(s: Mapping[str, Any]) -> str:
+    """The line for a run that ends with the COM outside the feet and moving further out ("" else):
+    the robot is going over, but the run stopped before it fell."""
+    margin, speed = s.get("end_com_margin_m"), s.get("end_com_outward_speed_mps")
+    if not (isinstance(margin, (int, float)) and isinstance(speed, (int, float))):
+        return ""
+    if not (margin < 0 and speed > 0):
+        return ""
+    where = str(s.get("end_com_side") or "outside the feet")
+    return (f"as the run ends the COM is {-100 * margin:.1f} cm {where} and moving further out at "
+            f"{100 * speed:.0f} cm/s: the robot is going over, the run stopped before it fell "
+            "(a longer standing hold would show the fall)")
 
 
 def cop_lines(s: Mapping[str, Any]) -> list[str]:

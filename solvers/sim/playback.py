@@ -136,6 +136,8 @@ class SimResult:
             "realtime_factor": float(self.realtime_factor),
             "duration_s": float(self.duration_s),
             "not_standing_reason": str(self.extra.get("not_standing_reason", "")),
+            **{k: self.extra[k] for k in ("end_com_margin_m", "end_com_outward_speed_mps", "end_com_side")
+               if k in self.extra},
         }
 
 
@@ -855,6 +857,8 @@ def _analyse(desc: RobotDescription, traj: RobotTrajectory, settings: SimSetting
                          chair_touch, sole_pos, sole_quat,
                          loaded, dt) if n == tg.ctrl.shape[0] else "run incomplete")
     stood = not_standing == ""
+    end_com = end_of_run_com(desc, com_true, np.stack(sole_pos, 1), np.stack(sole_quat, 1), dt) \
+        if not stood and not fell and not cancelled else None
 
     # Ghost replay at the trajectory rate, continued through the hold.
     rate_dt = float(np.median(np.diff(t_traj)))
@@ -877,7 +881,10 @@ def _analyse(desc: RobotDescription, traj: RobotTrajectory, settings: SimSetting
         wall_s=wall, identified_model=id_name, cancelled=cancelled, com_human_m=com_human,
         cop_inside_1cm_fraction=cop_inside,
         extra={"not_standing_reason": not_standing, "delay_ms": float(settings.delay_ms),
-               "noise": float(settings.noise), "seed": int(settings.seed)},
+               "noise": float(settings.noise), "seed": int(settings.seed),
+               **({} if end_com is None else {"end_com_margin_m": end_com.margin_m,
+                                              "end_com_outward_speed_mps": end_com.outward_speed_mps,
+                                              "end_com_side": end_com.side})},
     )
 
 
@@ -917,3 +924,40 @@ def _standing_at_end(desc: RobotDescription, scene: SimScene, traj: RobotTraject
                                     ("COM too low", high), ("COM still moving", still),
                                     ("a foot unloaded", feet), ("COM outside the feet", inside)) if not ok]
     return ", ".join(failed)
+
+
+@dataclass(frozen=True)
+class EndOfRunCom:
+    """Where the COM's ground projection is as the run ends, against the feet.
+
+    ``margin_m`` is its signed distance inside the support polygon of the feet (< 0 outside),
+    ``outward_speed_mps`` how fast that distance shrinks over the last STAND_WINDOW_S (> 0: moving
+    out), and ``side`` where it is outside: "behind the heels", "in front of the toes" or "beside
+    the feet" ("" when inside)."""
+
+    margin_m: float
+    outward_speed_mps: float
+    side: str
+
+
+def end_of_run_com(desc: RobotDescription, com: np.ndarray, sole_pos: np.ndarray, sole_quat: np.ndarray,
+                   dt: float) -> EndOfRunCom | None:
+    """``com`` (N,3), ``sole_pos`` (N,2,3), ``sole_quat`` (N,2,4) wxyz over the run; both feet are
+    taken as support (the polygon a standing robot has). None for a run shorter than the window."""
+    w = max(2, int(round(STAND_WINDOW_S / dt)))
+    if com.shape[0] < w:
+        return None
+    ends = [-w, -1]
+    m = support_margins(desc, com[ends, :2], sole_pos[ends], sole_quat[ends], np.ones((2, 2), bool))
+    if not np.all(np.isfinite(m)):
+        return None
+    side = ""
+    if m[1] < 0:
+        # The feet's mean heading: forward along the soles' x axis.
+        fwd = quat_wxyz_to_matrix(sole_quat[-1])[:, :2, 0].mean(axis=0)
+        fwd /= max(float(np.linalg.norm(fwd)), 1e-9)
+        along = float(np.dot(com[-1, :2] - sole_pos[-1, :, :2].mean(axis=0), fwd))
+        half = desc.foot_length_m / 2
+        side = "behind the heels" if along < -half else "in front of the toes" if along > half else \
+            "beside the feet"
+    return EndOfRunCom(float(m[1]), float((m[0] - m[1]) / ((w - 1) * dt)), side)
