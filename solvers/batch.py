@@ -74,7 +74,7 @@ def _row(clip: str, rise: int | None, model: str | None, **values: Any) -> dict[
                            "time_scale": None, "planned_margin_min_m": None, "lead_in_s": None,
                            "seat_off_s": None, "stood_up": None, "fell": None,
                            "cop_inside_1cm_fraction": None, "chair_height_m": None,
-                           "verdict": None, "error": None}
+                           "verdict": None, "outcome": None, "error": None}
     row.update(values)
     return row
 
@@ -85,6 +85,7 @@ def run_job(job: RiseJob) -> list[dict[str, Any]]:
     from solvers.human.clip import load_clip
     from solvers.robot.description import load_robot
     from solvers.settings import AlignmentSettings, SimSettings
+    from solvers.sim.outcome import sim_outcome
 
     order = sorted(job.models, key=lambda m: m != "identified")
     names = {f.name for f in dataclasses.fields(SimSettings)}
@@ -109,7 +110,8 @@ def run_job(job: RiseJob) -> list[dict[str, Any]]:
             planned_margin_min_m=result.planned_margin_min_m, lead_in_s=result.lead_in_s,
             seat_off_s=sim.get("seat_off_s"), stood_up=sim.get("stood_up"), fell=sim.get("fell"),
             cop_inside_1cm_fraction=sim.get("cop_inside_1cm_fraction"),
-            chair_height_m=result.chair_height_m, verdict=result.verdict()))
+            chair_height_m=result.chair_height_m, verdict=result.verdict(),
+            outcome=sim_outcome(sim).headline))
     return rows
 
 

@@ -25,6 +25,8 @@ def test_batch_runs_each_rise_and_refuses_what_is_not_a_rise(real_data, tmp_path
     vaila = {r["mass_model"]: r for r in rows if r["clip"].endswith("vaila_sts_rise.c3d")}
     assert set(vaila) == {"identified", "markers"}
     assert vaila["identified"]["feasible"] is True and vaila["identified"]["stood_up"] is True
+    assert vaila["identified"]["outcome"] == "Stood up"  # the simulation's outcome in words
+    assert static[0]["outcome"] is None
     assert vaila["markers"]["feasible"] is None
     # The arms share the identified arm's timing.
     assert vaila["markers"]["time_scale"] == vaila["identified"]["time_scale"]

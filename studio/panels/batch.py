@@ -81,10 +81,8 @@ class BatchPanel:
             plan = "feasible" if r.get("feasible") else ("no plan" if r.get("mass_model") == "markers"
                                                          else "infeasible")
             ts = r.get("time_scale")
-            outcome = sim_outcome({"stood_up": r.get("stood_up"), "fell": r.get("fell"),
-                                   "seat_off_s": r.get("seat_off_s")}).headline
-            if not r.get("stood_up") and not r.get("fell"):
-                outcome = "Did not stand up"
+            outcome = r.get("outcome") or sim_outcome({"stood_up": r.get("stood_up"), "fell": r.get("fell"),
+                                                       "seat_off_s": r.get("seat_off_s")}).headline
             lines.append(f"| {name} | {r['mass_model']} | {capitalised(plan)} | "
                          f"{'–' if ts is None else f'{ts:.2f}x'} | {outcome} |")
         self.table.content = "\n".join(lines)
