@@ -141,6 +141,23 @@ def test_postures_cover_the_paper_ranges_and_stay_symmetric_and_flat(cb):
     assert np.all(span >= 0.85 * paper) and np.all(span <= 1.3 * paper)
 
 
+def test_posture_com_targets_scale_with_the_foot(cb, geometry):
+    """The ankle puts the CAD COM 1-5 cm ahead of mid-foot on the CB's 24 cm foot, and the same
+    share of a shorter foot: on a 10 cm foot a fixed 5 cm would be its toe."""
+    import dataclasses
+
+    cad = ident.cad_params(cb, geometry)
+    for length in (cb.foot_length_m, 0.10):
+        robot = dataclasses.replace(cb, foot_length_m=length)
+        commands = ident.plan_postures(robot, 12, 0)
+        assert len(commands) == 12
+        com_x = ident.five_link_com(cad, np.array([c.angles_rad for c in commands]))[:, 0]
+        scale = length / ident.REFERENCE_FOOT_LENGTH_M
+        lo, hi = (x * scale for x in ident.COM_AHEAD_OF_MID_FOOT_M)
+        assert np.all(com_x >= lo - 1e-9) and np.all(com_x <= hi + 1e-9), (length, com_x)
+        assert hi < length / 2 - ident.COP_MARGIN_M * scale  # inside the COP window that is kept
+
+
 def test_identified_urdf_com_matches_five_link_model_in_placo(cb, small_run, tmp_path):
     path = write_identified_urdf(cb, small_run, tmp_path / "cb_identified.urdf")
     err = ident.placo_com_check(cb, small_run.phi_identified, path, n=20, seed=0)

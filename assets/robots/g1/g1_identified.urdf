@@ -8,9 +8,9 @@
   </material>
   <link name="pelvis">
     <inertial>
-      <origin xyz="-0.005869437 0.0 -0.03540346" rpy="0 0 0" />
-      <mass value="5.674317616" />
-      <inertia ixx="0.015698498958" ixy="0.0" ixz="3.125116e-06" iyy="0.013853043601" iyz="0.0" izz="0.011783770419" />
+      <origin xyz="-0.002739368 0.0 -0.054511367" rpy="0 0 0" />
+      <mass value="5.386388587" />
+      <inertia ixx="0.014901917966" ixy="0.0" ixz="2.96654e-06" iyy="0.013150105617" iyz="0.0" izz="0.011185832517" />
     </inertial>
     <visual>
       <origin xyz="0 0 0" rpy="0 0 0" />
@@ -46,9 +46,9 @@
   </joint>
   <link name="left_hip_pitch_link">
     <inertial>
-      <origin xyz="0.029390787 0.047791 -0.015526656" rpy="0 0 0" />
-      <mass value="1.823191026" />
-      <inertia ixx="0.002445776998" ixy="4.9698837e-05" ixz="-4.6457608e-05" iyy="0.001916781498" iyz="0.00023093753" izz="0.001730275809" />
+      <origin xyz="0.0167427 0.047791 -0.012935708" rpy="0 0 0" />
+      <mass value="2.155389558" />
+      <inertia ixx="0.002891415178" ixy="5.8754323e-05" ixz="-5.4922519e-05" iyy="0.002266032889" iyz="0.000273016011" izz="0.00204554452" />
     </inertial>
     <visual>
       <origin xyz="0 0 0" rpy="0 0 0" />
@@ -127,9 +127,9 @@
   </joint>
   <link name="left_knee_link">
     <inertial>
-      <origin xyz="0.016554661 0.003964 -0.110645115" rpy="0 0 0" />
-      <mass value="2.173839208" />
-      <inertia ixx="0.01274711407" ixy="5.4233463e-05" ixz="-5.0520383e-05" iyy="0.01268860494" iyz="-0.000804050465" izz="0.00170666631" />
+      <origin xyz="-0.000399416 0.003964 -0.090129897" rpy="0 0 0" />
+      <mass value="2.491683619" />
+      <inertia ixx="0.014610912896" ixy="6.2163121e-05" ixz="-5.790714e-05" iyy="0.014543848948" iyz="-0.000921613413" izz="0.001956203785" />
     </inertial>
     <visual>
       <origin xyz="0 0 0" rpy="0 0 0" />
@@ -154,9 +154,9 @@
   </joint>
   <link name="left_ankle_pitch_link">
     <inertial>
-      <origin xyz="-0.002645812 0.0 0.001544785" rpy="0 0 0" />
-      <mass value="0.533496724" />
-      <inertia ixx="6.0559088e-05" ixy="0.0" ixz="-2.0907304e-05" iyy="0.000136257947" iyz="0.0" izz="9.0838631e-05" />
+      <origin xyz="-0.004522951 0.0 0.002210433" rpy="0 0 0" />
+      <mass value="0.372840126" />
+      <inertia ixx="4.2322393e-05" ixy="0.0" ixz="-1.4611302e-05" iyy="9.5225384e-05" iyz="0.0" izz="6.3483589e-05" />
     </inertial>
     <visual>
       <origin xyz="0 0 0" rpy="0 0 0" />
@@ -226,9 +226,9 @@
   </joint>
   <link name="right_hip_pitch_link">
     <inertial>
-      <origin xyz="0.029390787 -0.047791 -0.015526656" rpy="0 0 0" />
-      <mass value="1.823191026" />
-      <inertia ixx="0.002445776998" ixy="-4.9698837e-05" ixz="-4.6457608e-05" iyy="0.001916781498" iyz="-0.00023093753" izz="0.001730275809" />
+      <origin xyz="0.0167427 -0.047791 -0.012935708" rpy="0 0 0" />
+      <mass value="2.155389558" />
+      <inertia ixx="0.002891415178" ixy="-5.8754323e-05" ixz="-5.4922519e-05" iyy="0.002266032889" iyz="-0.000273016011" izz="0.00204554452" />
     </inertial>
     <visual>
       <origin xyz="0 0 0" rpy="0 0 0" />
@@ -307,9 +307,9 @@
   </joint>
   <link name="right_knee_link">
     <inertial>
-      <origin xyz="0.016554661 -0.003964 -0.110645115" rpy="0 0 0" />
-      <mass value="2.173839208" />
-      <inertia ixx="0.01274711407" ixy="-5.4233463e-05" ixz="5.0520383e-05" iyy="0.01268860494" iyz="0.000804050465" izz="0.00170666631" />
+      <origin xyz="-0.000399416 -0.003964 -0.090129897" rpy="0 0 0" />
+      <mass value="2.491683619" />
+      <inertia ixx="0.014610912896" ixy="-6.2163121e-05" ixz="5.790714e-05" iyy="0.014543848948" iyz="0.000921613413" izz="0.001956203785" />
     </inertial>
     <visual>
       <origin xyz="0 0 0" rpy="0 0 0" />
@@ -334,9 +334,9 @@
   </joint>
   <link name="right_ankle_pitch_link">
     <inertial>
-      <origin xyz="-0.002645812 0.0 0.001544785" rpy="0 0 0" />
-      <mass value="0.533496724" />
-      <inertia ixx="6.0559088e-05" ixy="0.0" ixz="-2.0907304e-05" iyy="0.000136257947" iyz="0.0" izz="9.0838631e-05" />
+      <origin xyz="-0.004522951 0.0 0.002210433" rpy="0 0 0" />
+      <mass value="0.372840126" />
+      <inertia ixx="4.2322393e-05" ixy="0.0" ixz="-1.4611302e-05" iyy="9.5225384e-05" iyz="0.0" izz="6.3483589e-05" />
     </inertial>
     <visual>
       <origin xyz="0 0 0" rpy="0 0 0" />
@@ -448,9 +448,9 @@
   </joint>
   <link name="torso_link">
     <inertial>
-      <origin xyz="-0.065608142 0.000346 0.181591055" rpy="0 0 0" />
-      <mass value="9.046506046" />
-      <inertia ixx="0.078789997345" ixy="4.4434623e-05" ixz="-0.00236369992" iyy="0.062730447675" iyz="-2.9886827e-05" izz="0.034227282166" />
+      <origin xyz="-0.079699574 0.000346 0.216462014" rpy="0 0 0" />
+      <mass value="8.34321754" />
+      <inertia ixx="0.07266474863" ixy="4.0980211e-05" ixz="-0.002179942459" iyy="0.057853691653" iyz="-2.7563382e-05" izz="0.031566403588" />
     </inertial>
     <visual>
       <origin xyz="0 0 0" rpy="0 0 0" />

@@ -22,7 +22,7 @@ One concept per module, in the order a run uses them:
 from __future__ import annotations
 
 from solvers.robot.identification.collection import (
-    COM_MARGIN_M,
+    COP_MARGIN_M,
     MIN_FOOT_LOAD_N,
     IdentificationCancelled,
     ProgressFn,
@@ -60,6 +60,8 @@ from solvers.robot.identification.placo_check import placo_com_check
 from solvers.robot.identification.plots import plot_com_over_postures, plot_com_over_trajectory
 from solvers.robot.identification.postures import (
     ANKLE_WINDOW,
+    COM_AHEAD_OF_MID_FOOT_M,
+    REFERENCE_FOOT_LENGTH_M,
     DEFAULT_N_POSTURES,
     KNEE_RANGE,
     TORSO_RANGE,
@@ -70,8 +72,9 @@ from solvers.robot.identification.recording import SensorNoise, StaticRecording
 from solvers.robot.identification.run import EVAL_FRACTION, IdentificationResult, run_identification, split_eval
 
 __all__ = [
-    "ANKLE_WINDOW", "COM_MARGIN_M", "DEFAULT_N_POSTURES", "EVAL_FRACTION", "GRAVITY", "JOINTS",
-    "KNEE_RANGE", "LINKS", "MIN_FOOT_LOAD_N", "N_PARAMS", "ROWS", "TORSO_RANGE",
+    "ANKLE_WINDOW", "COM_AHEAD_OF_MID_FOOT_M", "COP_MARGIN_M", "DEFAULT_N_POSTURES",
+    "EVAL_FRACTION", "GRAVITY", "JOINTS", "KNEE_RANGE", "LINKS", "MIN_FOOT_LOAD_N", "N_PARAMS",
+    "REFERENCE_FOOT_LENGTH_M", "ROWS", "TORSO_RANGE",
     "ChainPose", "FiveLinkGeometry", "FiveLinkParams", "FullModelResult", "IdentificationCancelled",
     "IdentificationResult", "PostureCommand", "ProgressFn", "RidgePrior", "SensorNoise",
     "SettleConfig", "StaticRecording",

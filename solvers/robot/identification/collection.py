@@ -22,7 +22,7 @@ from solvers.robot.identification.five_link import (
     feet_flat_base_pitch,
     five_link_geometry,
 )
-from solvers.robot.identification.postures import PostureCommand
+from solvers.robot.identification.postures import REFERENCE_FOOT_LENGTH_M, PostureCommand
 from solvers.robot.identification.recording import SensorNoise, StaticRecording
 
 ProgressFn = Callable[[int, int], None]
@@ -32,7 +32,9 @@ class IdentificationCancelled(RuntimeError):
     """Raised when the caller's ``cancel`` event is set during data collection."""
 
 
-COM_MARGIN_M = 0.04  # the settled COP must stay this far inside the foot (heel and toe)
+# The settled COP must stay this far inside the reference foot at the heel and at the toe, scaled to
+# the robot's foot length: a fixed 4 cm would leave a foot shorter than 8 cm no room at all.
+COP_MARGIN_M = 0.04
 MIN_FOOT_LOAD_N = 100.0  # both feet together; less means the robot is not standing on them
 
 
@@ -137,7 +139,7 @@ def collect_static_data(desc: RobotDescription, commands: list[PostureCommand],
         if force[2] < MIN_FOOT_LOAD_N:
             continue  # feet unloaded: not a standing posture
         cop_x = -torque[1] / force[2]  # sensor at the sole surface: COP x = -M_y / F_z
-        half = desc.foot_length_m / 2 - COM_MARGIN_M
+        half = desc.foot_length_m / 2 - COP_MARGIN_M * (desc.foot_length_m / REFERENCE_FOOT_LENGTH_M)
         if not -half <= cop_x <= half:
             continue
         rows["q"].append(np.bincount(pair_of, enc) / np.bincount(pair_of))

@@ -33,6 +33,11 @@ class PostureCommand:
 KNEE_RANGE = (0.0, 1.69)
 TORSO_RANGE = (0.0, 0.56)
 ANKLE_WINDOW = (-0.64, -0.06)  # where the balancing ankle may land (dorsiflexion), paper-like span
+# Where the ankle puts the CAD COM ahead of mid-foot: 1-5 cm on a 24 cm foot, scaled to the robot's
+# foot length. The true COM may lie a little behind the CAD one, and a robot with short feet needs
+# a target inside them (5 cm would be the toe of a 10 cm foot).
+REFERENCE_FOOT_LENGTH_M = 0.24
+COM_AHEAD_OF_MID_FOOT_M = (0.01, 0.05)  # on the reference foot
 
 
 def plan_postures(desc: RobotDescription, n: int, seed: int) -> list[PostureCommand]:
@@ -49,6 +54,8 @@ def plan_postures(desc: RobotDescription, n: int, seed: int) -> list[PostureComm
     limits = {j.name: (j.lower, j.upper) for j in spec.joints}
     lim = {k: limits[desc.five_link_joints[k][0]] for k in JOINTS}
     foot_centre_x = 0.0  # sole frame
+    foot_scale = desc.foot_length_m / REFERENCE_FOOT_LENGTH_M
+    ahead_m = tuple(x * foot_scale for x in COM_AHEAD_OF_MID_FOOT_M)
     knees = KNEE_RANGE[0] + (KNEE_RANGE[1] - KNEE_RANGE[0]) * (np.arange(n) + rng.uniform(size=n)) / n
     rng.shuffle(knees)
     out: list[PostureCommand] = []
@@ -60,7 +67,7 @@ def plan_postures(desc: RobotDescription, n: int, seed: int) -> list[PostureComm
             # Deeper squats lean the pelvis further forward (thighs near horizontal).
             pelvis_lean = rng.uniform(-0.05, 0.05) + depth * rng.uniform(0.0, 0.40)
             torso = rng.uniform(*TORSO_RANGE)
-            target_x = foot_centre_x + rng.uniform(0.01, 0.05)
+            target_x = foot_centre_x + rng.uniform(*ahead_m)
             ankle = _balance_ankle(cad, knee, pelvis_lean, torso, target_x,
                                    (max(lim["ankle"][0] + 0.02, ANKLE_WINDOW[0]),
                                     min(lim["ankle"][1] - 0.02, ANKLE_WINDOW[1])))
