@@ -72,6 +72,8 @@ class ClipSummary:
 # Robot-to-human leg-length ratios outside this band mean a marker or model problem more often
 # than a person that size (the CB robot is about an adult's size).
 PLAUSIBLE_SCALE = (0.7, 1.45)
+# The longest standing hold the Sim tab runs (s); a saved session may hold up to 60 s.
+MAX_HOLD_S = 30.0
 ARM_LABELS = {"identified": "identified COM", "cad": "CAD COM", "markers": "markers only (COM off)"}
 
 
@@ -591,11 +593,16 @@ class StudioState:
             r.solved[:] = False
             return self._resolve_here(r)
 
-    def set_sim_controller(self, gain_scale: float | None = None, delay_ms: float | None = None) -> SimSettings:
-        """The simulated robot's joint PD: its gain scale and actuation delay (the Sim tab). The
-        verdict's held-feet replay plays them too, so a solved verdict goes stale. Returns the
-        settings now in force."""
+    def set_sim_controller(self, gain_scale: float | None = None, delay_ms: float | None = None,
+                           hold_s: float | None = None) -> SimSettings:
+        """The simulated robot's joint PD, its gain scale and actuation delay, and the standing hold
+        after the clip (the Sim tab). The verdict's held-feet replay plays them too, so a solved
+        verdict goes stale. Returns the settings now in force."""
         changes: dict[str, float] = {}
+        if hold_s is not None:
+            if not (np.isfinite(hold_s) and 0.0 <= hold_s <= MAX_HOLD_S):
+                raise InputError(f"standing hold must be between 0 and {MAX_HOLD_S:g} s, got {hold_s:g}")
+            changes["hold_s"] = float(hold_s)
         if gain_scale is not None:
             if not (np.isfinite(gain_scale) and 0.1 <= gain_scale <= 10.0):
                 raise InputError(f"gain scale must be between 0.1 and 10, got {gain_scale:g}")

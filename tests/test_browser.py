@@ -466,6 +466,21 @@ def walk(browser, page, shots: Path, studio_url: str) -> None:
     assert_no_raw_codes(page, "controller")
     open_tab(page, "Sim")
 
+    # The standing hold: the simulation runs on that long after the clip's last frame.
+    folder(page, "Robot controller", inside="Standing hold (s)")
+    set_number(page, "Standing hold (s)", 100)
+    page.get_by_text(re.compile("standing hold must be between 0 and 30 s")).first.wait_for(timeout=10_000)
+    set_number(page, "Standing hold (s)", 2)
+    page.wait_for_timeout(1000)  # the typed value applies once typing stops
+    page.get_by_role("button", name="Send to MuJoCo").click()
+    text = wait_status(page, r"simulated: .*\(\d+\.\d+ s simulated\)", 180)
+    longer = float(re.search(r"\((\d+\.\d+) s simulated\)", text).group(1))
+    assert longer == pytest.approx(sim_end + 1.0, abs=0.02), (longer, sim_end)
+    set_number(page, "Standing hold (s)", 1)
+    open_tab(page, "IK")
+    solve_clip_again(page)  # the held-feet replay of the verdict plays the hold too
+    open_tab(page, "Sim")
+
     # 7. Compare: three robots, each labelled with its outcome, within 10 s of one click.
     open_tab(page, "Compare")
     t_click = time.monotonic()

@@ -121,10 +121,14 @@ def test_the_sim_tab_sets_the_controller_and_refuses_nonsense(loaded):
         loaded.set_sim_controller(gain_scale=0.75, delay_ms=5.0)
         assert (loaded.sim_settings.gain_scale, loaded.sim_settings.delay_ms) == (0.75, 5.0)
         assert loaded.retarget_summary["stale"] is True and loaded.dirty
-        for bad in ({"gain_scale": 0.0}, {"gain_scale": float("nan")}, {"delay_ms": -1.0}, {"delay_ms": 80.0}):
+        loaded.set_sim_controller(hold_s=2.5)
+        assert loaded.sim_settings.hold_s == 2.5 and loaded.sim_settings.gain_scale == 0.75
+        for bad in ({"gain_scale": 0.0}, {"gain_scale": float("nan")}, {"delay_ms": -1.0}, {"delay_ms": 80.0},
+                    {"hold_s": -0.5}, {"hold_s": 1e6}, {"hold_s": float("inf")}):
             with pytest.raises(InputError):
                 loaded.set_sim_controller(**bad)
-        assert (loaded.sim_settings.gain_scale, loaded.sim_settings.delay_ms) == (0.75, 5.0)
+        s = loaded.sim_settings
+        assert (s.gain_scale, s.delay_ms, s.hold_s) == (0.75, 5.0, 2.5)
     finally:
         loaded.sim_settings, loaded.retarget_summary = before, None
 
@@ -355,6 +359,30 @@ def test_the_studio_simulates_with_the_sessions_chair(loaded, monkeypatch):
         # No chair override: simulate() takes the seat the trajectory was planned on, as the CLI does,
         # and the session's chair_fixed reaches it.
         assert seen == {"chair_fixed": None, "settings_fixed": fixed}
+
+
+def test_the_sim_tabs_standing_hold_reaches_the_simulation(loaded, monkeypatch):
+    import solvers.sim.playback
+
+    seen = {}
+
+    class Stop(Exception):
+        pass
+
+    def spy(desc, trajectory, settings, chair=None, **kw):
+        seen["hold_s"] = settings.hold_s
+        raise Stop
+
+    before = loaded.sim_settings
+    monkeypatch.setattr(solvers.sim.playback, "simulate", spy)
+    monkeypatch.setattr(loaded, "trajectory", object())
+    try:
+        loaded.set_sim_controller(hold_s=4.0)
+        with pytest.raises(Stop):
+            loaded.simulate(lambda d, t: None, threading.Event())
+        assert seen == {"hold_s": 4.0}
+    finally:
+        loaded.sim_settings, loaded.retarget_summary = before, None
 
 
 def _tracked_status() -> str:

@@ -106,7 +106,7 @@ def end_of_run_tipping(s: Mapping[str, Any]) -> str:
     where = str(s.get("end_com_side") or "outside the feet")
     return (f"as the run ends the COM is {-100 * margin:.1f} cm {where} and moving further out at "
             f"{100 * speed:.0f} cm/s: the robot is going over, the run stopped before it fell "
-            "(a longer standing hold would show the fall)")
+            "(a longer standing hold shows the fall: the Sim tab's Standing hold, or --hold)")
 
 
 def cop_lines(s: Mapping[str, Any]) -> list[str]:

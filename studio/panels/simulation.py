@@ -11,6 +11,7 @@ from viser import uplot
 
 from solvers.sim.outcome import sim_outcome
 from studio.debounce import Debouncer
+from studio.state import MAX_HOLD_S
 from studio.words import capitalised
 
 if TYPE_CHECKING:
@@ -36,6 +37,10 @@ class SimulationPanel:
             self.delay = gui.add_number(
                 "Actuation delay (ms)", float(settings.delay_ms), min=0.0, max=50.0, step=0.5,
                 hint="the PD torque applied now was computed this long ago (a real robot's bus)")
+            self.hold = gui.add_number(
+                "Standing hold (s)", float(settings.hold_s), min=0.0, max=MAX_HOLD_S, step=0.5,
+                hint="how long the simulation runs on after the clip's last frame, holding that pose: "
+                     "long enough to see whether the robot stays up")
             # Each joint's PD loop judged for the delay (solvers.sim.pd_stability), as typed.
             self.pd_line = gui.add_markdown("")
         self.sim_place = gui.add_dropdown(
@@ -72,6 +77,8 @@ class SimulationPanel:
             e.client, "Gain scale", gain_scale=float(self.gain.value))))
         self.delay.on_update(lambda e: self._syncing or self._typing.call(lambda: self._set_controller(
             e.client, "Actuation delay", delay_ms=float(self.delay.value))))
+        self.hold.on_update(lambda e: self._syncing or self._typing.call(lambda: self._set_controller(
+            e.client, "Standing hold", hold_s=float(self.hold.value))))
 
     def _set_controller(self, client: viser.ClientHandle | None, what: str, **changes: float) -> None:
         if self.app.guarded(what, lambda: self.app.state.set_sim_controller(**changes), client) is not None:
@@ -115,6 +122,7 @@ class SimulationPanel:
         try:
             self.gain.value = float(settings.gain_scale)
             self.delay.value = float(settings.delay_ms)
+            self.hold.value = float(settings.hold_s)
         finally:
             self._syncing = False
 
