@@ -291,6 +291,8 @@ def test_cli_simulate_prints_json_and_plots(tmp_path, desc, squat_rise, capsys):
     for key in ("stood_up", "fell", "seat_off_s", "com_track_rms_m", "cop_com_rms_m", "min_margin_m",
                 "realtime_factor", "duration_s"):
         assert key in d
+    # The outcome in the Sim tab's words: a seated hold never stands up.
+    assert d["outcome"] == "Still on or leaning on the chair" and d["outcome_details"], d
     assert (tmp_path / "p_fig6.png").stat().st_size > 1000
     assert (tmp_path / "p_fig7.png").stat().st_size > 1000
 

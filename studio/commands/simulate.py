@@ -14,6 +14,7 @@ from solvers.errors import InputError
 from solvers.paths import CLIP_SUFFIXES
 from solvers.robot.description import DEFAULT_ROBOT, load_robot
 from solvers.settings import COM_MODES, IKSettings, SimSettings
+from solvers.sim.outcome import sim_outcome
 from solvers.trajectory import RobotTrajectory
 from studio.cli import add_json_flag
 from studio.commands._common import Progress, controller_warning, resolve_input_path
@@ -194,6 +195,10 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     with Progress("simulate", unit="sim s", enabled=not args.no_progress) as bar:
         result = simulate(desc, traj, settings, progress=bar, cancel=threading.Event())
     out: dict[str, Any] = result.summary()
+    # What happened, in the words the Sim tab uses (the flags above are for scripts).
+    outcome = sim_outcome(out, {"replay_time_s": result.replay_time_s,
+                                "replay_base_quat_wxyz": result.replay_base_quat_wxyz})
+    out["outcome"], out["outcome_details"] = outcome.headline, outcome.details
     # The delay check for the PD just played: a session's verdict was solved for its own settings.
     out["pd_warning"] = controller_warning(desc, settings) or None
     if plan.get("verdict"):
