@@ -73,6 +73,24 @@ STANCE_AFTER_SEAT_OFF_S = IKSettings().seat_release_s
 MARGIN_SAMPLE_S = 0.01  # margins are evaluated at 100 Hz (a Python loop per sample)
 
 
+@dataclass(frozen=True)
+class EndOfRunCom:
+    """Where the COM's ground projection is as the run ends, against the feet.
+
+    ``margin_m`` is its signed distance inside the support polygon of the feet (< 0 outside),
+    ``outward_speed_mps`` how fast that distance shrinks over the last STAND_WINDOW_S (> 0: moving
+    out), and ``side`` where it is outside: "behind the heels", "in front of the toes" or "beside
+    the feet" ("" when inside)."""
+
+    margin_m: float
+    outward_speed_mps: float
+    side: str
+
+    def summary(self) -> dict:
+        return {"end_com_margin_m": self.margin_m, "end_com_outward_speed_mps": self.outward_speed_mps,
+                "end_com_side": self.side}
+
+
 @dataclass
 class SimResult:
     """Traces (numpy arrays, SI, world frame) and outcomes of one playback.
@@ -119,6 +137,8 @@ class SimResult:
     # Share of the stance (seat-off + seat release to the end, chair unloaded) with the COP at least
     # COP_INSIDE_MARGIN_M inside the loaded feet; None when it fell, never left the seat or was cancelled.
     cop_inside_1cm_fraction: float | None = None
+    # Where the COM is against the feet as a run that neither stood nor fell ends (None otherwise).
+    end_com: EndOfRunCom | None = None
     extra: dict = field(default_factory=dict)
 
     def summary(self) -> dict:
@@ -136,8 +156,7 @@ class SimResult:
             "realtime_factor": float(self.realtime_factor),
             "duration_s": float(self.duration_s),
             "not_standing_reason": str(self.extra.get("not_standing_reason", "")),
-            **{k: self.extra[k] for k in ("end_com_margin_m", "end_com_outward_speed_mps", "end_com_side")
-               if k in self.extra},
+            **({} if self.end_com is None else self.end_com.summary()),
         }
 
 
@@ -879,12 +898,9 @@ def _analyse(desc: RobotDescription, traj: RobotTrajectory, settings: SimSetting
         com_track_rms_m=com_track_rms, cop_com_rms_m=cop_com_rms,
         realtime_factor=float(duration / wall) if wall > 0 else float("inf"), duration_s=duration,
         wall_s=wall, identified_model=id_name, cancelled=cancelled, com_human_m=com_human,
-        cop_inside_1cm_fraction=cop_inside,
+        cop_inside_1cm_fraction=cop_inside, end_com=end_com,
         extra={"not_standing_reason": not_standing, "delay_ms": float(settings.delay_ms),
-               "noise": float(settings.noise), "seed": int(settings.seed),
-               **({} if end_com is None else {"end_com_margin_m": end_com.margin_m,
-                                              "end_com_outward_speed_mps": end_com.outward_speed_mps,
-                                              "end_com_side": end_com.side})},
+               "noise": float(settings.noise), "seed": int(settings.seed)},
     )
 
 
@@ -924,20 +940,6 @@ def _standing_at_end(desc: RobotDescription, scene: SimScene, traj: RobotTraject
                                     ("COM too low", high), ("COM still moving", still),
                                     ("a foot unloaded", feet), ("COM outside the feet", inside)) if not ok]
     return ", ".join(failed)
-
-
-@dataclass(frozen=True)
-class EndOfRunCom:
-    """Where the COM's ground projection is as the run ends, against the feet.
-
-    ``margin_m`` is its signed distance inside the support polygon of the feet (< 0 outside),
-    ``outward_speed_mps`` how fast that distance shrinks over the last STAND_WINDOW_S (> 0: moving
-    out), and ``side`` where it is outside: "behind the heels", "in front of the toes" or "beside
-    the feet" ("" when inside)."""
-
-    margin_m: float
-    outward_speed_mps: float
-    side: str
 
 
 def end_of_run_com(desc: RobotDescription, com: np.ndarray, sole_pos: np.ndarray, sole_quat: np.ndarray,

@@ -9,7 +9,6 @@ from typing import TYPE_CHECKING, Any
 import viser
 
 from solvers.errors import InputError
-from solvers.sim.outcome import sim_outcome
 from studio.state import CLIPS_DIR
 from studio.words import capitalised
 
@@ -81,8 +80,7 @@ class BatchPanel:
             plan = "feasible" if r.get("feasible") else ("no plan" if r.get("mass_model") == "markers"
                                                          else "infeasible")
             ts = r.get("time_scale")
-            outcome = r.get("outcome") or sim_outcome({"stood_up": r.get("stood_up"), "fell": r.get("fell"),
-                                                       "seat_off_s": r.get("seat_off_s")}).headline
+            outcome = r.get("outcome") or "–"  # the simulation's headline, set on every row that ran
             lines.append(f"| {name} | {r['mass_model']} | {capitalised(plan)} | "
                          f"{'–' if ts is None else f'{ts:.2f}x'} | {outcome} |")
         self.table.content = "\n".join(lines)

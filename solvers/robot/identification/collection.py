@@ -22,7 +22,7 @@ from solvers.robot.identification.five_link import (
     feet_flat_base_pitch,
     five_link_geometry,
 )
-from solvers.robot.identification.postures import REFERENCE_FOOT_LENGTH_M, PostureCommand
+from solvers.robot.identification.postures import PostureCommand, foot_scale
 from solvers.robot.identification.recording import SensorNoise, StaticRecording
 
 ProgressFn = Callable[[int, int], None]
@@ -139,7 +139,7 @@ def collect_static_data(desc: RobotDescription, commands: list[PostureCommand],
         if force[2] < MIN_FOOT_LOAD_N:
             continue  # feet unloaded: not a standing posture
         cop_x = -torque[1] / force[2]  # sensor at the sole surface: COP x = -M_y / F_z
-        half = desc.foot_length_m / 2 - COP_MARGIN_M * (desc.foot_length_m / REFERENCE_FOOT_LENGTH_M)
+        half = desc.foot_length_m / 2 - COP_MARGIN_M * foot_scale(desc)
         if not -half <= cop_x <= half:
             continue
         rows["q"].append(np.bincount(pair_of, enc) / np.bincount(pair_of))

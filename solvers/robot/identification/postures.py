@@ -40,6 +40,11 @@ REFERENCE_FOOT_LENGTH_M = 0.24
 COM_AHEAD_OF_MID_FOOT_M = (0.01, 0.05)  # on the reference foot
 
 
+def foot_scale(desc: RobotDescription) -> float:
+    """The robot's foot length over the reference foot's: what the distances set on it scale by."""
+    return desc.foot_length_m / REFERENCE_FOOT_LENGTH_M
+
+
 def plan_postures(desc: RobotDescription, n: int, seed: int) -> list[PostureCommand]:
     """Statically stable symmetric postures, from upright to a deep squat.
 
@@ -54,8 +59,7 @@ def plan_postures(desc: RobotDescription, n: int, seed: int) -> list[PostureComm
     limits = {j.name: (j.lower, j.upper) for j in spec.joints}
     lim = {k: limits[desc.five_link_joints[k][0]] for k in JOINTS}
     foot_centre_x = 0.0  # sole frame
-    foot_scale = desc.foot_length_m / REFERENCE_FOOT_LENGTH_M
-    ahead_m = tuple(x * foot_scale for x in COM_AHEAD_OF_MID_FOOT_M)
+    ahead_m = tuple(x * foot_scale(desc) for x in COM_AHEAD_OF_MID_FOOT_M)
     knees = KNEE_RANGE[0] + (KNEE_RANGE[1] - KNEE_RANGE[0]) * (np.arange(n) + rng.uniform(size=n)) / n
     rng.shuffle(knees)
     out: list[PostureCommand] = []
