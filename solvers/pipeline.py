@@ -108,8 +108,16 @@ def prepare_rise(full: Clip, rise_index: int | None = None, lead_in: bool = True
     from solvers.human.segment_model import estimate_human
     from solvers.retarget.lead_in import prepared_rise
 
-    clip = full.select_rise(rise_index) if rise_index is not None else full
     notes = []
+    if rise_index is None:
+        cut = _only_rise(full)
+        if cut is not None:
+            clip, note = cut
+            notes.append(note)
+        else:
+            clip = full
+    else:
+        clip = full.select_rise(rise_index)
     seat_off = clip.events.get("seat_off")
     if seat_off is not None and float(seat_off) < EARLY_SEAT_OFF_S:
         notes.append(f"seat-off detected at {float(seat_off):.2f} s: the recording starts as the person "
@@ -120,6 +128,36 @@ def prepare_rise(full: Clip, rise_index: int | None = None, lead_in: bool = True
         notes.append(f"a seated lead-in of {lead:.2f} s was added in front of the recording "
                      "(too little seated time before seat-off to plan the rise)")
     return Rise(clip, estimate_human(clip), rise_index, tuple(notes))
+
+
+def _only_rise(full: Clip) -> tuple[Clip, str] | None:
+    """The one rise of a recording that also holds something else (it starts standing and sits
+    down first, or sits down again after it), cut from its own seated phase, and a note saying
+    what was left out; None when the recording is that rise alone. What comes before the rise's
+    seated phase is no part of its plan: a sit-down in front of it asks the plan for a motion
+    the rise does not have."""
+    from solvers.human.events import detect_events, find_rises
+    from solvers.human.phases import label_phases
+
+    spans = find_rises(full)
+    if len(spans) != 1:
+        return None
+    span = spans[0]
+    labels = label_phases(full).labels
+    before = {k for k in labels[: span.start] if k in ("standing", "sitting_down", "rising")}
+    after = {k for k in labels[span.stop:] if k in ("sitting_down", "seated")}
+    if not before and not after:
+        return None
+    left = []
+    if before:
+        left.append(f"0.00-{span.start / full.rate_hz:.2f} s before it "
+                    f"({' and '.join(k.replace('_', ' ') for k in sorted(before))})")
+    if after:
+        left.append(f"{span.stop / full.rate_hz:.2f}-{full.duration_s:.2f} s after it "
+                    f"({' and '.join(k.replace('_', ' ') for k in sorted(after))})")
+    clip = full.trimmed(span.start, span.stop, detect=detect_events)
+    return clip, (f"the recording holds one rise, planned from its own seated phase at "
+                  f"{span.start / full.rate_hz:.2f} s; left out: {'; '.join(left)}")
 
 
 @dataclass(frozen=True)

@@ -235,6 +235,9 @@ def find_rises(clip: Clip) -> list[RiseSpan]:
     if lv.high - lv.low < MIN_RISE_M:
         return []
     ups, downs = _crossings(lv)
+    from solvers.human.phases import classify_lows
+
+    squat_ends = {low.stop for low in classify_lows(clip, lv.height, lv.mid) if low.kind == "squat"}
     still = still_mask(clip)
     speed = pelvis_speed(clip)
     trunk_vx = _smooth(_mean_landmarks(clip, _UPPER)[:, 0], clip.rate_hz, deriv=1)
@@ -250,6 +253,8 @@ def find_rises(clip: Clip) -> list[RiseSpan]:
         # A rise must start from sitting: the piece must reach the low level before the crossing.
         if h[lower:u].min() > lv.low + 0.25 * (lv.high - lv.low):
             continue
+        if u in squat_ends:
+            continue  # nothing but the feet carried the body down there: a squat, not a seat
         seated = np.flatnonzero(still[lower:u] & (h[lower:u] < mid)) + lower
         if len(seated):
             # The rise moves when the trunk flexes (often well before the pelvis does).
@@ -358,6 +363,12 @@ def require_rise(clip: Clip) -> None:
     if find_rises(clip):
         return
     lv = _levels(clip)
+    from solvers.human.phases import classify_lows, squat_reason
+
+    squats = [low for low in classify_lows(clip, lv.height, lv.mid) if low.kind == "squat"] \
+        if lv.high - lv.low >= MIN_RISE_M else []
+    if squats:
+        raise InputError(squat_reason(clip, squats))
     h = lv.height
     h0, h1 = _window_mean(h, clip.rate_hz, True), _window_mean(h, clip.rate_hz, False)
     pelvis = _mean_landmarks(clip, _PELVIS)
