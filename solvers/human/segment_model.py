@@ -48,7 +48,8 @@ log = logging.getLogger(__name__)
 GRAVITY = GRAVITY_M_S2
 # Bounds of the automatic scaling, per segment mass fraction (symmetric segments share a factor).
 MASS_SCALE_BOUNDS = (0.7, 1.3)
-# The total mass from the plates' stillest 0.5 s may be refitted this much against the Newton residual.
+# The total mass from the plates (solvers.human.body_mass) may be refitted this much against the
+# Newton residual.
 TOTAL_MASS_SCALE_BOUNDS = (0.95, 1.05)
 # A factor this close to a bound counts as clamped.
 BOUND_TOLERANCE = 1e-3
@@ -151,6 +152,10 @@ class HumanEstimate:
     mass_scale_fitted: dict[str, float] | None = None  # what the fit returned, applied only if trusted
     total_mass_factor_fitted: float | None = None
     com_offset_m: np.ndarray = field(default_factory=lambda: np.zeros(2))  # horizontal shift applied
+    # What the user should know about the body mass (the warnings logged), and the force-data
+    # measurement behind it (solvers.human.body_mass.BodyMass.to_json()).
+    mass_notes: tuple[str, ...] = ()
+    mass_measurement: dict | None = None
 
 
 # ---------------------------------------------------------------- joint centres
@@ -374,36 +379,6 @@ def measured_cop(clip: Clip) -> tuple[np.ndarray, np.ndarray]:
     cop = cop_from_wrench(f, mo, min_force_n=50.0)
     cop[beyond] = np.nan
     return cop, f[:, 2]
-
-
-def body_mass_from_plates(clip: Clip) -> float | None:
-    """Body mass (kg) from the total vertical plate force in the stillest 0.5 s window.
-
-    Without a chair plate only frames after seat-off count (seated, the chair carries part of the
-    weight).
-    """
-    if not clip.plates:
-        return None
-    force, _, rate = clip.combined_wrench()
-    fz = force[:, 2]
-    start = 0
-    if clip.plate("chair") is None:
-        t0 = clip.events.get("end_of_rise", clip.events.get("seat_off"))
-        if t0 is None:
-            return None
-        start = int(t0 * rate)
-    w = int(0.5 * rate)
-    if len(fz) - start < w // 2:
-        return None
-    w = min(w, len(fz) - start)
-    seg = fz[start:]
-    csum = np.cumsum(np.concatenate([[0.0], seg]))
-    csq = np.cumsum(np.concatenate([[0.0], seg ** 2]))
-    means = (csum[w:] - csum[:-w]) / w
-    var = (csq[w:] - csq[:-w]) / w - means ** 2
-    k = int(np.argmin(var))
-    mass = float(means[k] / GRAVITY)
-    return mass if mass > 5.0 else None
 
 
 # ---------------------------------------------------------------- Newton check (kinetic vs kinematic COM)
@@ -681,9 +656,39 @@ def _check_joint_centres(clip: Clip, jc: dict[str, np.ndarray]) -> None:
                          f"{', '.join(bad)} (coincident or degenerate markers)")
 
 
+def _body_mass(clip: Clip, jc: dict[str, np.ndarray], segments: tuple[Segment, ...],
+               recording: Clip | None) -> tuple[float, str, tuple[str, ...], dict]:
+    """Body mass (kg) from the force data (see :mod:`solvers.human.body_mass`), its source
+    ('plates' or 'default'), the warnings logged about it and the measurement's record.
+
+    ``recording`` is the whole recording ``clip`` was cut from: its rises' standing together measure
+    the mass better than one rise's second of it.
+    """
+    from solvers.human.body_mass import marker_com_m, measure_body_mass, recording_body_mass
+
+    measured = recording_body_mass(recording, segments) if recording is not None else None
+    if measured is None:
+        measured = measure_body_mass(clip, marker_com_m(jc, segments))
+    notes = list(measured.notes)
+    if measured.mass_kg is None:
+        why = "; ".join(notes) or "nothing measurable"
+        notes = [f"no body mass given and none measurable from the force data ({why}); "
+                 f"using {DEFAULT_MASS_KG:.0f} kg"]
+    for note in notes:
+        log.warning("%s", note)
+    if measured.mass_kg is None:
+        return DEFAULT_MASS_KG, "default", tuple(notes), measured.to_json()
+    return measured.mass_kg, "plates", tuple(notes), measured.to_json()
+
+
 def estimate_human(clip: Clip, mass_kg: float | None = None, scale: bool = True,
-                   segments: tuple[Segment, ...] = DE_LEVA) -> HumanEstimate:
+                   segments: tuple[Segment, ...] = DE_LEVA, mass_recording: Clip | None = None
+                   ) -> HumanEstimate:
     """COM, simulated COP and (optionally) COP-fitted segment masses for a clip.
+
+    ``mass_kg`` None measures the body mass from the force data (``F_z = m (g + a_z)`` wherever the
+    seat carries nothing), over ``mass_recording`` if given (the recording ``clip`` was cut from),
+    else over ``clip``; 70 kg where nothing is measurable, with a warning that says why.
 
     COP frames: with a chair plate and a feet plate, the combined COP of both on every loaded frame;
     with feet plates only, frames from seat-off + 0.05 s on (before that the chair carries load
@@ -693,13 +698,12 @@ def estimate_human(clip: Clip, mass_kg: float | None = None, scale: bool = True,
     jc = joint_centres(clip)
     _check_joint_centres(clip, jc)
     terms = segment_terms(jc, clip.rate_hz, segments)
-    source = "argument"
     if mass_kg is None:
-        mass_kg = body_mass_from_plates(clip)
-        source = "plates"
-        if mass_kg is None:
-            mass_kg, source = DEFAULT_MASS_KG, "default"
-            log.warning("no body mass given and none measurable from plates; using %.0f kg", mass_kg)
+        mass_kg, source, mass_notes, measurement = _body_mass(clip, jc, segments, mass_recording)
+    else:
+        from solvers.human.body_mass import given_mass
+
+        source, mass_notes, measurement = "argument", (), given_mass(mass_kg).to_json()
     if mass_kg <= 0:
         raise InputError(f"body mass must be positive, got {mass_kg}")
     t = clip.time_s
@@ -761,6 +765,7 @@ def estimate_human(clip: Clip, mass_kg: float | None = None, scale: bool = True,
         mass_scale_fitted=None if fit is None else {g: float(v) for g, v in zip(groups, fit.factors)},
         total_mass_factor_fitted=None if fit is None else fit.total_mass_factor,
         com_offset_m=offset[:2].copy(),
+        mass_notes=mass_notes, mass_measurement=measurement,
     )
 
 def com_error_rms(com_m: np.ndarray, truth_m: np.ndarray) -> float:

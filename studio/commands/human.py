@@ -27,7 +27,12 @@ residual in % of body weight; com_vs_grf_integral_rms_m compares the COM with th
 integrated twice over 0.75 s of standing. scaling_trusted is false (with scaling_untrusted_reason)
 when a factor sits at its bound or the COP does not improve by 2 %: the model then keeps the de Leva
 masses, mass_scale is null and the rejected factors appear as mass_scale_untrusted.
-A <clip stem>_truth.npz beside the clip adds the COM error.
+Without --mass-kg the body mass comes from the force data: F_z = m (g + a_z), with a_z the marker
+model's COM acceleration, over the frames where the seat carries nothing (chair plate unloaded, or
+the pelvis above mid-way between sitting and standing); mass_measurement holds the fit (static mass
+A/g and inertial mass B of F_z = A + B a_z), and mass_notes why a value was refused or unchecked.
+With --rise the whole recording measures it. A <clip stem>_truth.npz beside the clip adds the COM
+error.
 
 examples:
   sts-studio human assets/clips/sts_natural.c3d --json
@@ -44,7 +49,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("clip", help="a .c3d file, or a .trc file (with --mot for force plates)")
     p.add_argument("--mot", help="OpenSim GRF .mot file to go with a .trc")
-    p.add_argument("--mass-kg", type=float, help="body mass (default: from the plates while standing still)")
+    p.add_argument("--mass-kg", type=float,
+                   help="body mass (default: from the force plates, F_z = m (g + a_z) wherever the seat "
+                        "carries nothing; 70 kg, with a warning saying why, where nothing is measurable)")
     p.add_argument("--marker-set", help="marker-set name (default: best match among assets/markersets)")
     p.add_argument("--rise", type=int, help="analyse only the i-th rise of a multi-cycle recording (0-based)")
     p.add_argument("--no-scale", action="store_true", help="keep de Leva masses (no COP fit)")
@@ -62,9 +69,11 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         raise InputError(f"--mass-kg must be between 5 and 300, got {args.mass_kg}")
     clip = load_clip(args.clip, mot_path=args.mot, marker_set=args.marker_set)
     rises = split_rises(clip)
+    recording = None
     if args.rise is not None:
-        clip = clip.select_rise(args.rise)
-    est = estimate_human(clip, mass_kg=args.mass_kg, scale=not args.no_scale)
+        # One rise keeps under a second of standing: the whole recording measures the mass.
+        recording, clip = clip, clip.select_rise(args.rise)
+    est = estimate_human(clip, mass_kg=args.mass_kg, scale=not args.no_scale, mass_recording=recording)
     out: dict[str, Any] = {
         "clip": str(args.clip),
         "marker_set": clip.marker_set,
@@ -75,6 +84,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         "rises": len(rises),
         "mass_kg": est.mass_kg,
         "mass_source": est.mass_source,
+        "mass_notes": list(est.mass_notes),
+        "mass_measurement": est.mass_measurement,
         "onset_s": clip.events.get("onset"),
         "seat_off_s": clip.events.get("seat_off"),
         "end_of_rise_s": clip.events.get("end_of_rise"),
