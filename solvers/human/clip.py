@@ -326,7 +326,7 @@ def load_clip(path: str | Path, mot_path: str | Path | None = None, marker_set: 
     )
     if fill_gaps:
         fill_marker_gaps(clip)
-    clip = frames.normalise(clip)
+    clip = frames.normalise(clip, force_file=None if mot_path is None else Path(mot_path).name)
     events.assign_plate_roles(clip)
     honour_applied_to(clip)
     merge_feet_plates(clip)

@@ -1,19 +1,23 @@
 """World-frame normalisation: Z up, X forward (direction of rising), Y left, origin on the floor
 midway between the ankles at the first frame.
 
-Up comes from the plates (a ground reaction points up) or, without plates, from the markers (head and
-trunk above the feet), snapped to the nearest file axis. Forward comes from pelvis travel: standing
-pelvis minus seated pelvis for a rise, last minus first frame otherwise, and the pelvis's own
-anterior direction (ASIS ahead of PSIS) if the pelvis barely moves.
+Up comes from the markers (head and trunk above the feet), snapped to the nearest file axis; the
+plates' own up (a ground reaction points up) must agree, or they are turned to match or refused (see
+:mod:`solvers.human.plate_frames`), and their stance COP must lie under the feet. Forward comes from
+pelvis travel: standing pelvis minus seated pelvis for a rise, last minus first frame otherwise, and
+the pelvis's own anterior direction (ASIS ahead of PSIS) if the pelvis barely moves.
 """
 from __future__ import annotations
 
 import logging
+from pathlib import Path
 
 import numpy as np
 
 from solvers.human.clip import Clip
 from solvers.errors import InputError
+from solvers.human.plate_frames import (FeetTrack, Sources, agree_plates_with_markers, check_cop_under_feet,
+                                        plates_up, snap_to_axis)
 
 log = logging.getLogger(__name__)
 
@@ -45,25 +49,48 @@ class _quiet:
         self._w.__exit__(*exc)
 
 
-def snap_to_axis(v: np.ndarray) -> np.ndarray:
-    """The signed coordinate axis nearest to vector v."""
-    e = np.zeros(3)
-    k = int(np.argmax(np.abs(v)))
-    e[k] = np.sign(v[k]) or 1.0
-    return e
-
-
-def up_axis(clip: Clip) -> np.ndarray:
-    """Unit up vector in the clip's current axes."""
-    if clip.plates:
-        total = sum(np.nansum(p.force_n, axis=0) for p in clip.plates)
-        if np.linalg.norm(total) > 0:
-            return snap_to_axis(total)
+def marker_up_axis(clip: Clip) -> np.ndarray:
+    """Unit up vector (the clip's current axes) from the markers: trunk and head above the feet."""
     with _quiet():
         v = np.nanmean(_mean_of(clip, _TOP) - _mean_of(clip, _FEET), axis=0)
     if not np.all(np.isfinite(v)):
         raise InputError(f"{clip.source}: cannot tell which way is up (no valid trunk and foot markers)")
     return snap_to_axis(v)
+
+
+def up_axis(clip: Clip) -> np.ndarray:
+    """Unit up vector in the clip's current axes: the plates' (a ground reaction points up) if they
+    carry a load, else the markers'. :func:`normalise` checks the two against each other."""
+    up = plates_up(clip.plates)
+    return marker_up_axis(clip) if up is None else up
+
+
+def _feet_track(clip: Clip, up: np.ndarray) -> FeetTrack:
+    """Feet centroid and pelvis height (m) along ``up`` in the clip's current axes."""
+    return FeetTrack(feet_m=_mean_of(clip, _FEET), pelvis_height_m=_mean_of(clip, _PELVIS) @ up, up=up,
+                     rate_hz=clip.rate_hz)
+
+
+def _sources(clip: Clip, force_file: str | None) -> Sources:
+    if force_file is not None:
+        return Sources(force_file=force_file, forces="the .mot", markers="the TRC")
+    return Sources(force_file=Path(clip.source).name, forces="the plate data", markers="the recording")
+
+
+def _agreed_up(clip: Clip, sources: Sources) -> np.ndarray:
+    """Up in the clip's current axes; plates whose up disagrees with the markers' are turned to
+    match (clip.plates replaced) or refused. Without usable trunk, foot or pelvis markers the plates'
+    up is taken as it is."""
+    up_p = plates_up(clip.plates)
+    if up_p is None:
+        return marker_up_axis(clip)
+    try:
+        up_m = marker_up_axis(clip)
+        track = _feet_track(clip, up_m)
+    except InputError:
+        return up_p
+    clip.plates = agree_plates_with_markers(clip.plates, track, sources)
+    return up_m
 
 
 def _rotation_taking(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -101,9 +128,15 @@ def forward_direction(pelvis: np.ndarray, clip: Clip) -> np.ndarray:
     return d / np.linalg.norm(d)
 
 
-def normalise(clip: Clip) -> Clip:
-    """Rotate and translate the clip (markers and plates) into the world frame, in place."""
-    up = up_axis(clip)
+def normalise(clip: Clip, force_file: str | None = None) -> Clip:
+    """Rotate and translate the clip (markers and plates) into the world frame, in place.
+
+    ``force_file`` names the separate force file (a TRC's .mot) the plates came from, for messages;
+    None when they came with the markers (a C3D).
+    """
+    sources = _sources(clip, force_file)
+    up = _agreed_up(clip, sources)
+    _check_stance_cop(clip, up, sources)
     r_up = _rotation_taking(up, np.array([0.0, 0.0, 1.0]))
     markers = clip.markers @ r_up.T
     clip.markers = markers
@@ -118,6 +151,19 @@ def normalise(clip: Clip) -> Clip:
     clip.plates = [p.transformed(np.eye(3), -origin) for p in clip.plates]
     _check_handedness(clip)
     return clip
+
+
+def _check_stance_cop(clip: Clip, up: np.ndarray, sources: Sources) -> None:
+    """Refuse plates whose stance COP is not under the feet (the clip's current axes, plates already
+    in the markers' axes, ``up`` their shared up); skipped without markers to tell stance and feet by.
+    Runs before the origin moves, so the COP columns keep the file's values for the diagnosis."""
+    if not clip.plates:
+        return
+    try:
+        track = _feet_track(clip, up)
+    except InputError:
+        return
+    check_cop_under_feet(clip.plates, track, sources)
 
 
 def _origin(clip: Clip) -> np.ndarray:

@@ -12,7 +12,9 @@ read: ``<prefix>force_vx`` / ``<prefix>force_px`` / ``<prefix>torque_x`` (prefix
 side (``r``/``l``) or a foot segment act on the feet and are summed into one feet plate; forces named
 for another segment (e.g. ``pelvis_force_vx``, an assistive device) keep that segment as
 ``applied_to`` and are never the feet plate. Units: N, m, N m; the .mot may declare ``inDegrees``
-but no length unit, so COP coordinates are taken in metres.
+but no length unit, so COP coordinates are taken in metres unless, read beside a TRC, they lie
+farther from the origin than any marker and read as millimetres (see
+:func:`solvers.human.plate_frames.cop_length_scale`).
 """
 from __future__ import annotations
 
@@ -29,6 +31,7 @@ from solvers.human.readers.c3d import RawRecording, length_scale
 from solvers.human.clip import (COP_MIN_FORCE_N, MAX_MARKER_COORD_M, MAX_PLATE_FORCE_N, ForcePlate,
                           check_input_file, check_rate, merge_plates)
 from solvers.errors import InputError
+from solvers.human.plate_frames import cop_length_scale
 
 log = logging.getLogger(__name__)
 
@@ -173,7 +176,7 @@ def read_trc(path: str | Path, mot_path: str | Path | None = None) -> RawRecordi
     if mot_path is not None:
         t0 = float(data[0, 1]) if np.isfinite(data[0, 1]) else 0.0
         plates = read_grf_mot(mot_path, marker_start_s=t0, marker_duration_s=(len(data) - 1) / rate,
-                              marker_file=p.name)
+                              marker_file=p.name, marker_norms_m=np.linalg.norm(xyz[valid], axis=1))
     return RawRecording(markers_m=xyz, labels=labels, valid=valid, rate_hz=rate, plates=plates)
 
 
@@ -248,12 +251,15 @@ def _applied_to(body: str) -> tuple[str, str | None]:
 
 
 def read_grf_mot(path: str | Path, marker_start_s: float | None = None,
-                 marker_duration_s: float | None = None, marker_file: str = "the marker file") -> list[ForcePlate]:
+                 marker_duration_s: float | None = None, marker_file: str = "the marker file",
+                 marker_norms_m: np.ndarray | None = None) -> list[ForcePlate]:
     """Force plates from an OpenSim GRF .mot file (file axes, SI units, ground reaction on the body).
 
     With ``marker_start_s`` and ``marker_duration_s`` (the TRC's first time and length) the .mot
     must cover the markers; rows before the markers start are cut so both start together. NaN,
-    infinite or absurd force samples count as unloaded, with a warning.
+    infinite or absurd force samples count as unloaded, with a warning. With ``marker_norms_m``
+    (the valid markers' distances from the TRC's origin, m) COP columns in millimetres are
+    converted and moments in the COP columns are refused.
     """
     p = check_input_file(path, "force file")
     table = _read_mot_table(p)
@@ -293,20 +299,12 @@ def read_grf_mot(path: str | Path, marker_start_s: float | None = None,
                              f"{marker_start_s:.3f}-{t_end:.3f} s; the force file must cover the markers")
         keep = t >= marker_start_s - 0.5 * step
         data = data[keep]
+    raw = _force_columns(p.name, data, groups)
+    scale = cop_length_scale(np.concatenate([cop for _, _, cop, _ in raw]),
+                             np.concatenate([force for _, force, _, _ in raw]), marker_norms_m, p.name)
     parts: list[tuple[str, str, str | None, np.ndarray, np.ndarray, np.ndarray]] = []
-    for (pre, infix), cols in sorted(groups.items()):
-        body = f"{pre}{infix}".strip("_") or "ground"
-        label = f"{pre}{'force'}{'_' + infix if infix else ''}"
-        if "force_vx" not in cols:
-            continue
-        missing = [k for k in ("force_vy", "force_vz", "force_px", "force_py", "force_pz") if k not in cols]
-        if missing:
-            raise InputError(f"{p.name}: force {label!r} lacks columns {', '.join(missing)}")
-        force = data[:, [cols["force_vx"], cols["force_vy"], cols["force_vz"]]]
-        cop = data[:, [cols["force_px"], cols["force_py"], cols["force_pz"]]]
-        tq = ["torque_x", "torque_y", "torque_z"]
-        torque = data[:, [cols[k] for k in tq]] if all(k in cols for k in tq) else np.zeros_like(force)
-        force, cop, torque = _sanitise(p.name, body, force, cop, torque)
+    for body, force, cop, torque in raw:
+        force, cop, torque = _sanitise(p.name, body, force, scale * cop, torque)
         if np.max(np.linalg.norm(force, axis=1)) < UNLOADED_MOT_PLATE_N:
             log.info("%s: force %s carries no load; dropped", p.name, body)
             continue
@@ -316,6 +314,26 @@ def read_grf_mot(path: str | Path, marker_start_s: float | None = None,
     if not plates:
         log.warning("%s: no force carries a load; the clip is read as markers only", p.name)
     return plates
+
+
+def _force_columns(name: str, data: np.ndarray, groups: dict[tuple[str, str], dict[str, int]]
+                   ) -> list[tuple[str, np.ndarray, np.ndarray, np.ndarray]]:
+    """(body, force N, COP in the file's length unit, torque N m) per force, columns as the file has them."""
+    out = []
+    for (pre, infix), cols in sorted(groups.items()):
+        body = f"{pre}{infix}".strip("_") or "ground"
+        label = f"{pre}{'force'}{'_' + infix if infix else ''}"
+        if "force_vx" not in cols:
+            continue
+        missing = [k for k in ("force_vy", "force_vz", "force_px", "force_py", "force_pz") if k not in cols]
+        if missing:
+            raise InputError(f"{name}: force {label!r} lacks columns {', '.join(missing)}")
+        force = data[:, [cols["force_vx"], cols["force_vy"], cols["force_vz"]]]
+        cop = data[:, [cols["force_px"], cols["force_py"], cols["force_pz"]]]
+        tq = ["torque_x", "torque_y", "torque_z"]
+        torque = data[:, [cols[k] for k in tq]] if all(k in cols for k in tq) else np.zeros_like(force)
+        out.append((body, force, cop, torque))
+    return out
 
 
 def _sanitise(name: str, body: str, force: np.ndarray, cop: np.ndarray,
