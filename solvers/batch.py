@@ -27,6 +27,7 @@ class RiseJob:
     robot: str = DEFAULT_ROBOT
     sim: dict[str, Any] = field(default_factory=dict)
     chair_height_m: float | None = None  # None: the human's chair, scaled
+    mass_kg: float | None = None  # the human's body mass; None: from the recording's force data
 
 
 def find_recordings(paths: Iterable[str | Path]) -> list[tuple[Path, Path | None]]:
@@ -46,7 +47,7 @@ def find_recordings(paths: Iterable[str | Path]) -> list[tuple[Path, Path | None
 
 
 def plan_jobs(recordings: list[tuple[Path, Path | None]], models: tuple[str, ...], robot: str,
-              sim: dict[str, Any], chair_height_m: float | None = None
+              sim: dict[str, Any], chair_height_m: float | None = None, mass_kg: float | None = None
               ) -> tuple[list[RiseJob], list[dict[str, Any]]]:
     """One job per rise; recordings that hold no sit-to-stand become error rows instead."""
     from solvers.human.clip import load_clip
@@ -65,7 +66,7 @@ def plan_jobs(recordings: list[tuple[Path, Path | None]], models: tuple[str, ...
             continue
         indices: list[int | None] = [None] if len(rises) == 1 else list(range(len(rises)))
         jobs += [RiseJob(str(path), None if mot is None else str(mot), i, models, robot, dict(sim),
-                         chair_height_m) for i in indices]
+                         chair_height_m, mass_kg) for i in indices]
     return jobs, errors
 
 
@@ -94,7 +95,7 @@ def run_job(job: RiseJob) -> list[dict[str, Any]]:
         desc = load_robot(job.robot)
         # One rise and one placement serve every arm: they depend on neither the mass model nor
         # the COM task.
-        rise = prepare_rise(load_clip(job.clip, mot_path=job.mot), job.rise)
+        rise = prepare_rise(load_clip(job.clip, mot_path=job.mot), job.rise, mass_kg=job.mass_kg)
         placement = place_robot(rise, desc, AlignmentSettings(chair_height_m=job.chair_height_m))
     except InputError as exc:
         return [_row(job.clip, job.rise, m, error=str(exc)) for m in order]

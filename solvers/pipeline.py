@@ -103,8 +103,12 @@ class Rise:
     notes: tuple[str, ...] = ()  # what the user should know about the recording's timing
 
 
-def prepare_rise(full: Clip, rise_index: int | None = None, lead_in: bool = True) -> Rise:
-    """Cut the rise, refuse a clip that holds none, add the lead-in and estimate the human."""
+def prepare_rise(full: Clip, rise_index: int | None = None, lead_in: bool = True,
+                 mass_kg: float | None = None) -> Rise:
+    """Cut the rise, refuse a clip that holds none, add the lead-in and estimate the human.
+
+    ``mass_kg`` is the person's body mass if the user gives it; None measures it from the force
+    data, over the whole recording when the rise is cut from a longer one."""
     from solvers.human.segment_model import estimate_human
     from solvers.retarget.lead_in import prepared_rise
 
@@ -122,12 +126,14 @@ def prepare_rise(full: Clip, rise_index: int | None = None, lead_in: bool = True
     if seat_off is not None and float(seat_off) < EARLY_SEAT_OFF_S:
         notes.append(f"seat-off detected at {float(seat_off):.2f} s: the recording starts as the person "
                      "leaves the seat, so there is no measured seated phase")
+    cut_from_full = clip is not full
     clip = prepared_rise(clip, lead_in)
     lead = float(clip.events.get("lead_in_s", 0.0))
     if lead > 0:
         notes.append(f"a seated lead-in of {lead:.2f} s was added in front of the recording "
                      "(too little seated time before seat-off to plan the rise)")
-    return Rise(clip, estimate_human(clip), rise_index, tuple(notes))
+    human = estimate_human(clip, mass_kg=mass_kg, mass_recording=full if cut_from_full else None)
+    return Rise(clip, human, rise_index, tuple(notes))
 
 
 def _only_rise(full: Clip) -> tuple[Clip, str] | None:
@@ -241,15 +247,17 @@ def retarget_clip(clip_or_path: Clip | str | Path, robot_id: str = DEFAULT_ROBOT
                   progress: Progress | None = None, cancel: threading.Event | None = None,
                   alignment: Alignment | None = None, robot: RobotDescription | None = None,
                   time_scale: float | None = None, lead_in: bool = True,
-                  sim_settings: SimSettings | None = None) -> RetargetOutput:
+                  sim_settings: SimSettings | None = None, mass_kg: float | None = None
+                  ) -> RetargetOutput:
     """Every step up to the retarget, in one call.
 
     ``robot`` overrides ``robot_id`` with a description built elsewhere (e.g. a robot variant).
-    ``lead_in`` adds a seated lead-in when the clip has too little seated time before seat-off."""
+    ``lead_in`` adds a seated lead-in when the clip has too little seated time before seat-off.
+    ``mass_kg`` is the human's body mass (None: from the force data)."""
     from solvers.human.clip import load_clip
 
     full = load_clip(clip_or_path) if isinstance(clip_or_path, (str, Path)) else clip_or_path
-    rise = prepare_rise(full, rise_index, lead_in)
+    rise = prepare_rise(full, rise_index, lead_in, mass_kg)
     desc = load_robot(robot_id) if robot is None else robot
     placement = place_robot(rise, desc, alignment_settings or AlignmentSettings(), alignment)
     return retarget(rise, placement, ik_settings, time_scale, progress, cancel, sim_settings)
@@ -334,6 +342,7 @@ class Pipeline:
     alignment_settings: AlignmentSettings = field(default_factory=AlignmentSettings)
     ik_settings: IKSettings = field(default_factory=IKSettings)
     sim_settings: SimSettings = field(default_factory=SimSettings)
+    body_mass_kg: float | None = None  # the human's, if the user gave it; None: from the force data
     _rise: Rise | None = None
     _placement: Placement | None = None
     _saved_alignment: Alignment | None = None
@@ -342,9 +351,11 @@ class Pipeline:
     def open(self, recording: Recording, rise_index: int | None = None,
              rise: Rise | None = None) -> None:
         """A new recording: everything downstream goes. ``rise`` is the prepared rise if the caller
-        already made it (so a bad file fails before anything here changes)."""
+        already made it (so a bad file fails before anything here changes). The body mass goes
+        back to the force data's: another recording may be another person."""
         self.rise_index = recording.check_rise(rise_index)
         self.recording = recording
+        self.body_mass_kg = None
         self._rise = rise
         self._clear_placement()
 
@@ -354,6 +365,15 @@ class Pipeline:
         if self.recording.n_rises <= 1:
             raise InputError("this recording holds a single rise")
         self.rise_index = self.recording.check_rise(rise_index)
+        self._rise = rise
+        self._clear_placement()
+
+    def set_body_mass(self, mass_kg: float | None, rise: Rise | None = None) -> None:
+        """The human's body mass (kg; None: from the force data): the human is estimated again.
+        ``rise`` is the rise prepared with it if the caller already made it."""
+        if self.recording is None:
+            raise InputError("open a recording first")
+        self.body_mass_kg = mass_kg
         self._rise = rise
         self._clear_placement()
 
@@ -394,7 +414,7 @@ class Pipeline:
         if self.recording is None:
             raise InputError("open a recording first")
         if self._rise is None:
-            self._rise = prepare_rise(self.recording.clip, self.rise_index)
+            self._rise = prepare_rise(self.recording.clip, self.rise_index, mass_kg=self.body_mass_kg)
         return self._rise
 
     def placement(self) -> Placement:

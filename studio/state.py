@@ -392,12 +392,41 @@ class StudioState:
             raise InputError("this recording holds a single rise")
         rise_index = recording.check_rise(rise_index)
         with captured_warnings() as notes:
-            rise = prepare_rise(recording.clip, rise_index)
+            rise = prepare_rise(recording.clip, rise_index, mass_kg=self.pipeline.body_mass_kg)
         with self.lock:
             self.pipeline.set_rise(rise_index, rise)
             self.pipeline.set_alignment_settings(AlignmentSettings())
             self._new_rise_notes(list(notes) + list(rise.notes))
         self._rebuild_with_notes()
+
+    @property
+    def body_mass_kg(self) -> float | None:
+        """The human's body mass as the user gave it (kg); None: measured from the force data."""
+        return self.pipeline.body_mass_kg
+
+    def set_body_mass(self, mass_kg: float | None) -> bool:
+        """The human's body mass (kg) as the user gives it; None or 0 measures it from the force
+        data. The human is estimated again on the same rise; False if nothing changed."""
+        from solvers.human.body_mass import check_given_mass_kg
+        from solvers.pipeline import prepare_rise
+        from studio.log_capture import captured_warnings
+
+        mass_kg = None if not mass_kg else check_given_mass_kg(mass_kg, "the body mass")
+        recording: Recording | None = self.pipeline.recording
+        if recording is None:
+            raise InputError("open a clip first")
+        with self.lock:
+            if mass_kg == self.pipeline.body_mass_kg:
+                return False
+            if self.retargeter_busy:
+                raise InputError("the clip is being solved; cancel it before changing the body mass")
+        with captured_warnings() as notes:
+            rise = prepare_rise(recording.clip, self.pipeline.rise_index, mass_kg=mass_kg)
+        with self.lock:
+            self.pipeline.set_body_mass(mass_kg, rise)
+            self._new_rise_notes(list(notes) + list(rise.notes))
+        self._rebuild_with_notes()
+        return True
 
     def _new_rise_notes(self, notes: list[str]) -> None:
         """A new rise is on screen (under ``lock``): back to its first frame, with its notes."""
@@ -436,6 +465,20 @@ class StudioState:
                 else "as set in the Align tab"
             notes.append(f"the robot sits on a {seat:.3f} m seat, {whose} (its own chair is {own:.3f} m)")
         return notes
+
+    def body_mass_note(self) -> str:
+        """The human's body mass and where it came from, in words."""
+        h = self.human
+        if h is None:
+            return ""
+        mass, source = float(h.mass_kg), getattr(h, "mass_source", "")
+        if source == "argument":
+            return f"body mass {mass:.1f} kg, as given"
+        if source == "plates":
+            how = (getattr(h, "mass_measurement", None) or {}).get("source")
+            checked = "checked" if how == "force_dynamic" else "not checked"
+            return f"body mass {mass:.1f} kg from the force plates ({checked} against the markers)"
+        return f"body mass {mass:.0f} kg by default: the force data measure none (see the notes)"
 
     def human_note(self) -> str:
         """Whether the human model's segment scaling can be trusted, in words."""

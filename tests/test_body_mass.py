@@ -164,3 +164,46 @@ def test_the_human_command_reports_mass_source_and_notes(sts1, capsys):
     assert out["mass_measurement"]["source"] == "force_dynamic"
     assert out["mass_measurement"]["measured_on"] == "recording"
     assert out["mass_kg"] == pytest.approx(S4_KG, rel=0.05)
+
+
+def test_a_given_body_mass_reaches_the_pipeline_and_the_batch_job(sts1):
+    from solvers.batch import RiseJob
+    from solvers.pipeline import prepare_rise
+
+    rise = prepare_rise(sts1, 3, mass_kg=58.0)
+    assert rise.human.mass_source == "argument" and rise.human.mass_kg == 58.0
+    assert RiseJob("x.trc", None, 3, ("identified",), mass_kg=58.0).mass_kg == 58.0
+    from solvers.errors import InputError
+    from solvers.human.body_mass import check_given_mass_kg
+
+    with pytest.raises(InputError, match="--mass-kg must be between"):
+        check_given_mass_kg(400.0)
+    assert check_given_mass_kg(None) is None
+
+
+def test_the_studio_takes_a_body_mass_and_goes_back_to_the_force_data():
+    from solvers.errors import InputError
+    from studio.state import StudioState
+
+    path = REAL / "labval_sts_5cycles.trc"
+    if not path.exists():
+        pytest.skip(f"{path} is not here")
+    state = StudioState()
+    state.load_clip(path)  # no plates: the default, with the reason in the notes
+    assert any("using 70 kg" in n and "no force plates" in n for n in state.clip_notes)
+    assert "by default" in state.body_mass_note()
+    assert state.set_body_mass(72.0) and not state.set_body_mass(72.0)
+    assert state.human.mass_source == "argument" and state.human.mass_kg == 72.0
+    assert not any("using 70 kg" in n for n in state.clip_notes)
+    assert state.body_mass_note() == "body mass 72.0 kg, as given"
+    state.select_rise(2)
+    assert state.body_mass_kg == 72.0 and state.human.mass_kg == 72.0
+    with pytest.raises(InputError, match="the body mass must be between"):
+        state.set_body_mass(1000.0)
+    assert state.set_body_mass(0.0) and state.body_mass_kg is None
+    assert state.human.mass_source == "default"
+    state.load_clip(REAL / "s4_STS1.trc", mot_path=REAL / "s4_STS1.mot")
+    assert state.body_mass_kg is None
+    assert state.human.mass_kg == pytest.approx(S4_KG, rel=0.05)
+    assert state.body_mass_note() == (f"body mass {state.human.mass_kg:.1f} kg from the force plates "
+                                      "(checked against the markers)")

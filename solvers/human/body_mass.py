@@ -64,6 +64,8 @@ UPRIGHT_PELVIS_OVER_SHANK = 0.8
 # Masses outside this range (kg) are refused. The lower bound admits a small child (the shared vaila
 # recording is a child of about 16 kg) and refuses a seated window read as standing (a few kg).
 PLAUSIBLE_MASS_KG = (10.0, 200.0)
+# A mass the user gives (kg) must lie in this range: wider than the measured one, since the user knows.
+GIVEN_MASS_RANGE_KG = (5.0, 300.0)
 # Residuals beyond this many robust standard deviations (1.4826 MAD) are outliers.
 OUTLIER_SIGMAS = 3.0
 # The seat-free frames must span at least two derivative windows (two independent samples).
@@ -118,6 +120,17 @@ class ForceLineFit:
 def given_mass(mass_kg: float) -> BodyMass:
     """The user's mass (kg) as a :class:`BodyMass`."""
     return BodyMass(float(mass_kg), "argument")
+
+
+def check_given_mass_kg(mass_kg: float | None, what: str = "--mass-kg") -> float | None:
+    """``mass_kg`` (kg) if it lies in :data:`GIVEN_MASS_RANGE_KG` (None stays None: measure it);
+    InputError naming ``what`` otherwise."""
+    if mass_kg is None:
+        return None
+    lo, hi = GIVEN_MASS_RANGE_KG
+    if not (np.isfinite(mass_kg) and lo <= mass_kg <= hi):
+        raise InputError(f"{what} must be between {lo:.0f} and {hi:.0f} kg, got {mass_kg}")
+    return float(mass_kg)
 
 
 def vertical_acceleration(com_m: np.ndarray, rate_hz: float) -> np.ndarray:

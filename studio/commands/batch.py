@@ -29,6 +29,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("paths", nargs="+", help="recordings or folders of recordings")
     p.add_argument("--robot", default=DEFAULT_ROBOT, help="robot id (default: %(default)s)")
+    p.add_argument("--mass-kg", type=float, default=None,
+                   help="body mass of the person in every recording, kg, for one person's recordings "
+                        "(default: each recording's own, from its force plates; else 70 kg)")
     p.add_argument("--models", default="identified",
                    help="comma-separated arms: identified, cad, markers (default: %(default)s)")
     p.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1),
@@ -53,13 +56,16 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         raise InputError(f"unknown model(s) {unknown}; choose from {', '.join(MODELS)}")
     if args.jobs < 1:
         raise InputError("--jobs must be at least 1")
+    from solvers.human.body_mass import check_given_mass_kg
+
+    mass_kg = check_given_mass_kg(args.mass_kg)
     sim = {"gain_scale": args.gain_scale, "delay_ms": args.delay_ms, "noise": args.noise,
            "chair_fixed": not args.chair_free, "hold_s": args.hold}
     recordings = find_recordings(args.paths)
     if not recordings:
         raise InputError("no .c3d or .trc recordings under the given paths")
     chair = chair_height_from_arg(args.chair_height, args.robot)
-    jobs, rows = plan_jobs(recordings, models, args.robot, sim, chair_height_m=chair)
+    jobs, rows = plan_jobs(recordings, models, args.robot, sim, chair_height_m=chair, mass_kg=mass_kg)
     if args.no_progress:
         rows += run_batch(jobs, n_jobs=args.jobs)
     else:

@@ -12,7 +12,6 @@ from typing import Any
 
 import numpy as np
 
-from solvers.errors import InputError
 from studio.cli import add_json_flag
 
 
@@ -61,12 +60,12 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
+    from solvers.human.body_mass import check_given_mass_kg
     from solvers.human.clip import load_clip
     from solvers.human.events import split_rises
     from solvers.human.segment_model import com_error_rms, estimate_human
 
-    if args.mass_kg is not None and not 5.0 <= args.mass_kg <= 300.0:
-        raise InputError(f"--mass-kg must be between 5 and 300, got {args.mass_kg}")
+    check_given_mass_kg(args.mass_kg)
     clip = load_clip(args.clip, mot_path=args.mot, marker_set=args.marker_set)
     rises = split_rises(clip)
     recording = None

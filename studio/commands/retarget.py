@@ -31,6 +31,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--mot", default=None, help="OpenSim GRF .mot file for a TRC clip")
     p.add_argument("--rise", type=int, default=None, help="which rise of a multi-rise recording (0-based)")
     p.add_argument("--robot", default=DEFAULT_ROBOT, help="robot id (default: %(default)s)")
+    p.add_argument("--mass-kg", type=float, default=None,
+                   help="body mass of the person in the clip, kg (default: from the force plates; "
+                        "70 kg, with a warning saying why, where they measure nothing)")
     p.add_argument("--mass-model", choices=("identified", "cad"), default="identified",
                    help="mass model of the IK (default: %(default)s)")
     p.add_argument("--com-mode", choices=COM_MODES, default="3d", help="COM task mode (default: %(default)s)")
@@ -44,10 +47,12 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
+    from solvers.human.body_mass import check_given_mass_kg
     from solvers.pipeline import retarget_clip
     from solvers.session.files import save_session
     from solvers.session.results import session_from_retarget
 
+    mass_kg = check_given_mass_kg(args.mass_kg)
     clip_path = resolve_input_path(args.clip, "clip")
     mot = None if args.mot is None else resolve_input_path(args.mot, "force file")
     align_settings = AlignmentSettings(sitting_frame=args.sitting_frame, scale=args.scale,
@@ -58,13 +63,17 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     clip = load_clip(clip_path, mot_path=mot)
     with Progress("retarget") as progress:
         out = retarget_clip(clip, robot_id=args.robot, alignment_settings=align_settings,
-                            ik_settings=ik_settings, rise_index=args.rise, progress=progress)
+                            ik_settings=ik_settings, rise_index=args.rise, progress=progress,
+                            mass_kg=mass_kg)
     summary = out.result.summary()
     # The verdict comes before any simulation: a plan that cannot work says so here.
     print(("" if out.result.feasible else "warning: ") + out.result.verdict(), file=sys.stderr)
     summary["seat_penetration_max_m"] = out.retargeter.seat_penetration_max_m()
     summary["session"] = None
     if args.session is not None:
+        if mass_kg is not None:
+            print("warning: the session does not keep --mass-kg; re-running it measures the body mass "
+                  "from the force data again", file=sys.stderr)
         session = session_from_retarget(out, clip_path, robot_id=args.robot,
                                         alignment_settings=align_settings, ik_settings=ik_settings,
                                         rise_index=args.rise, mot_path=mot, name=args.session.stem)

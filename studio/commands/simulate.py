@@ -41,6 +41,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--robot", default=None, help=f"robot id (default: the session's, else {DEFAULT_ROBOT})")
     p.add_argument("--rise", type=int, default=None, help="which rise of a multi-rise recording (0-based)")
     p.add_argument("--mot", default=None, help="OpenSim GRF .mot file for a TRC clip")
+    p.add_argument("--mass-kg", type=float, default=None,
+                   help="body mass of the person in the clip, kg (default: from the force plates; "
+                        "70 kg, with a warning saying why, where they measure nothing)")
     p.add_argument("--mass-model", choices=("identified", "cad"), default=None,
                    help="mass model the IK plans the COM with (default: identified)")
     p.add_argument("--com-mode", choices=COM_MODES, default=None,
@@ -70,9 +73,12 @@ def add_real_robot_flags(p: argparse.ArgumentParser) -> None:
 
 def load_trajectory(path: Path, ik_settings: IKSettings | None, robot_id: str | None,
                     progress: bool = True, rise_index: int | None = None, mot_path: Path | None = None,
-                    sim_for: Callable[[SimSettings | None], SimSettings] | None = None
+                    sim_for: Callable[[SimSettings | None], SimSettings] | None = None,
+                    mass_kg: float | None = None
                     ) -> tuple[RobotTrajectory, str, SimSettings | None, dict]:
     """Trajectory to simulate from a clip (retargeted now), a session or a saved trajectory .npz.
+
+    ``mass_kg`` is the human's body mass for a clip (None: from the force data).
 
     ``sim_for(session settings or None)`` gives the simulation a retarget done here is judged for
     (its verdict's held-feet replay); the defaults when None.
@@ -118,7 +124,7 @@ def load_trajectory(path: Path, ik_settings: IKSettings | None, robot_id: str | 
 
             clip = load_clip(path, mot_path=mot_path)
         out = _retarget(clip, rid, None, ik_settings or IKSettings(), progress, rise_index=rise_index,
-                        sim_settings=None if sim_for is None else sim_for(None))
+                        sim_settings=None if sim_for is None else sim_for(None), mass_kg=mass_kg)
         return out.result.trajectory, rid, None, _summary(out)
     raise InputError(f"cannot simulate {path}: expected a clip (.c3d/.trc), a session (.json) or .npz")
 
@@ -131,13 +137,14 @@ def _summary(out) -> dict:
 
 
 def _retarget(clip, robot_id: str, alignment_settings, ik_settings: IKSettings, progress: bool,
-              rise_index: int | None = None, sim_settings: SimSettings | None = None):
+              rise_index: int | None = None, sim_settings: SimSettings | None = None,
+              mass_kg: float | None = None):
     from solvers.pipeline import retarget_clip  # noqa: PLC0415 - heavy import, only when needed
 
     with Progress("retarget", enabled=progress) as bar:
         return retarget_clip(clip, robot_id=robot_id, alignment_settings=alignment_settings,
                              ik_settings=ik_settings, rise_index=rise_index, progress=bar,
-                             sim_settings=sim_settings)
+                             sim_settings=sim_settings, mass_kg=mass_kg)
 
 
 def sim_settings_from_args(args: argparse.Namespace, base: SimSettings | None) -> SimSettings:
@@ -184,12 +191,17 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
             ik.mass_model = args.mass_model
         if args.com_mode is not None:
             ik.com_mode = args.com_mode
-    if (args.rise is not None or args.mot is not None) and args.path.suffix.lower() not in CLIP_SUFFIXES:
-        raise InputError("--rise and --mot apply to a clip (.c3d/.trc), not to a session or trajectory")
+    if ((args.rise is not None or args.mot is not None or args.mass_kg is not None)
+            and args.path.suffix.lower() not in CLIP_SUFFIXES):
+        raise InputError("--rise, --mot and --mass-kg apply to a clip (.c3d/.trc), not to a session or "
+                         "trajectory")
+    from solvers.human.body_mass import check_given_mass_kg  # noqa: PLC0415
+
+    mass_kg = check_given_mass_kg(args.mass_kg)
     mot = None if args.mot is None else resolve_input_path(args.mot, "force file")
     traj, robot_id, session_sim, plan = load_trajectory(
         args.path, ik, args.robot, not args.no_progress, rise_index=args.rise, mot_path=mot,
-        sim_for=lambda base: sim_settings_from_args(args, base))
+        sim_for=lambda base: sim_settings_from_args(args, base), mass_kg=mass_kg)
     settings = sim_settings_from_args(args, session_sim)
     desc = load_robot(robot_id)
     with Progress("simulate", unit="sim s", enabled=not args.no_progress) as bar:

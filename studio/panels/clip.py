@@ -1,5 +1,6 @@
 """Clip: pick a built-in clip or a saved session, upload a C3D/TRC (+ .mot), see what was read,
-and choose one rise of a multi-rise recording."""
+choose one rise of a multi-rise recording and, where the force plates do not weigh the person,
+give the body mass."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -8,6 +9,7 @@ from typing import TYPE_CHECKING
 import viser
 
 from solvers.errors import InputError
+from studio.debounce import Debouncer
 from studio.state import MAX_UPLOAD_BYTES, builtin_clips, saved_sessions
 
 if TYPE_CHECKING:
@@ -32,11 +34,19 @@ class ClipPanel:
         self.rise = gui.add_dropdown("Rise", ("rise 0",), visible=False,
                                      hint="this recording holds several rises; numbered from 0 like "
                                           "the CLI's --rise")
+        self.body_mass = gui.add_number(
+            "Body mass (kg)", 0.0, min=0.0, step=0.1,
+            hint="the person's mass, like the CLI's --mass-kg; 0: measured from the force plates "
+                 "wherever the seat carries nothing")
+        self._syncing = False
+        self._typing = Debouncer(0.6)
 
         self.open.on_click(lambda e: self.app.guarded("Open", lambda: self._open(e.client), e.client))
         self.upload.on_upload(lambda e: self.app.guarded("Upload", lambda: self._uploaded(e.client), e.client))
         self.rise.on_update(lambda e: self.app.guarded("Select rise", lambda: self._select_rise(e.client),
                                                        e.client))
+        self.body_mass.on_update(lambda e: self._syncing or self._typing.call(
+            lambda: self.app.guarded("Set body mass", lambda: self._set_body_mass(e.client), e.client)))
 
     def _sources(self) -> tuple[str, ...]:
         clips = list(builtin_clips())
@@ -94,6 +104,20 @@ class ClipPanel:
                          lambda _, err: err is None and self.app.after_pipeline_change(
                              f"ready · rise {index} (--rise {index}) · the robot sits until you Solve clip"))
 
+    def _set_body_mass(self, client: viser.ClientHandle | None) -> None:
+        state = self.app.state
+        mass = float(self.body_mass.value) or None
+        if state.clip is None or mass == state.body_mass_kg:
+            return
+
+        def work(progress, cancel) -> None:
+            state.set_body_mass(mass)
+
+        how = "from the force data" if mass is None else f"{mass:g} kg"
+        self.app.run_job("Setting the body mass", work, client,
+                         lambda _, err: err is None and self.app.after_pipeline_change(
+                             f"ready · body mass {how} · the human was estimated again"))
+
     def refresh(self) -> None:
         self.source.options = self._sources()
         current = self.app.state.clip_path
@@ -111,11 +135,16 @@ class ClipPanel:
         lead = f"  \nSeated lead-in added: {s.lead_in_s:.2f} s (times include it)" if s.lead_in_s > 0 else ""
         rise = (f"  \nRise **{s.rise_index}** of 0-{s.n_rises - 1} (the CLI's `--rise {s.rise_index}`)"
                 if s.n_rises > 1 else "")
-        human = self.app.state.human_note()
+        notes = [n for n in (self.app.state.body_mass_note(), self.app.state.human_note()) if n]
         self.info.content = (
             f"**{s.name}**  \n{s.rate_hz:.0f} Hz · {s.duration_s:.2f} s · {s.n_markers} markers · "
-            f"{s.n_plates} plates  \nEvents: {events}{lead}{rise}" + (f"  \n{human[:1].upper() + human[1:]}"
-                                                                     if human else ""))
+            f"{s.n_plates} plates  \nEvents: {events}{lead}{rise}"
+            + "".join(f"  \n{n[:1].upper() + n[1:]}" for n in notes))
+        self._syncing = True
+        try:
+            self.body_mass.value = self.app.state.body_mass_kg or 0.0
+        finally:
+            self._syncing = False
         if s.n_rises > 1:
             options = tuple(f"rise {i}" for i in range(s.n_rises))
             self.rise.options = options
