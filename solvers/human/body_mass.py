@@ -53,7 +53,7 @@ MIN_AZ_STD_M_S2 = 0.3
 # window: the smoothing correlates the residual over that span.
 MAX_INERTIAL_SE_FRACTION = 0.05
 # A and B may disagree by this fraction of A/g. The marker model's COM is not the person's: the built-
-# in clips (a non-de-Leva demonstrator) give B/(A/g) = 0.99-1.04, s4_STS1 1.12, s4_squats1 1.11.
+# in clips (a non-de-Leva demonstrator) give B/(A/g) = 0.99-1.04, s4_STS1 1.10, s4_squats1 1.10.
 MAX_INERTIAL_MISMATCH = 0.15
 # A static trial without a chair plate counts as standing where the pelvis markers are above the
 # knees by more than this multiple of the knee height over the ankles (the shank's vertical length):
