@@ -60,12 +60,18 @@ class TipCheck:
                 f"so the robot pivots on its {self.edge} and cannot stop from {self.tip_over_s:.2f} s")
 
 
-def tipping_check(path: CentroidalPath, zmp: np.ndarray, polygon: np.ndarray, start: int) -> TipCheck:
-    """Run the pivot model over frames ``start``.. of a solved IK motion's centroidal ``path``.
+def tipping_check(path: CentroidalPath, zmp: np.ndarray, polygon: np.ndarray, start: int,
+                  toes_from: int = 0) -> TipCheck:
+    """Run the pivot model over frames ``start``.. of a solved IK motion's centroidal ``path``,
+    and over the toe edge from frame ``toes_from`` on.
 
     ``zmp`` (T,3) is the multibody ZMP on the floor (z = 0, world m) of the same frames and
-    ``polygon`` (K,2) the support polygon of the feet. Frames before ``start`` (on the seat, or in
-    its release) are not checked: the seat carries part of the weight there.
+    ``polygon`` (K,2) the support polygon of the feet. Before ``start`` (on the seat, or in its
+    release) the seat carries part of the weight, and a ZMP behind the heels or beside the feet is
+    the seat's to carry. A ZMP beyond the toes is not: the seat lies behind the feet and only
+    pushes up, so no support the robot has can give that moment, seated or not. The G1 tipped
+    forward off the seat before its planned seat-off where that ZMP was 2-8 cm beyond the toes
+    (DESIGN.md, the torque-control trial), a window no check looked at.
     """
     n = path.com_m.shape[0]
     if n < 7 or start >= n:
@@ -76,7 +82,7 @@ def tipping_check(path: CentroidalPath, zmp: np.ndarray, polygon: np.ndarray, st
         check = _pivot_axis(zmp[:, axis], com[:, axis], com[:, 2], normal,
                             path.inertia_kgm2[:, pivot_axis, pivot_axis], path.mass_kg,
                             float(polygon[:, axis].min()), float(polygon[:, axis].max()), start,
-                            1.0 / path.rate_hz, names)
+                            1.0 / path.rate_hz, names, toes_from if axis == 0 else start)
         if worst is None or _rank(check) > _rank(worst):
             worst = check
     assert worst is not None
@@ -89,21 +95,26 @@ def _rank(check: TipCheck) -> tuple[bool, float, float]:
 
 def _pivot_axis(p: np.ndarray, c: np.ndarray, z: np.ndarray, normal: np.ndarray, inertia_g: np.ndarray,
                 mass: float, low: float, high: float, start: int, dt: float,
-                names: tuple[str, str]) -> TipCheck:
+                names: tuple[str, str], high_from: int | None = None) -> TipCheck:
     """The pivot model along one horizontal axis. ``theta`` > 0 pivots on the ``low`` edge (heels,
-    right edges), < 0 on the ``high`` one; the feet are flat at 0."""
+    right edges), < 0 on the ``high`` one; the feet are flat at 0. The ``high`` edge counts from
+    frame ``high_from`` (default ``start``), the ``low`` one from ``start``."""
     n = p.shape[0]
+    high_from = start if high_from is None else min(int(high_from), start)
+    low = np.where(np.arange(n) >= start, low, -np.inf)
     h = dt / SUBSTEPS_PER_FRAME
     theta = omega = 0.0
     angle_max = 0.0
     tip_over_s: float | None = None
-    outside = np.maximum(low - p[start:], p[start:] - high)
+    outside = np.maximum(low[high_from:] - p[high_from:], p[high_from:] - high)
     outside = np.where(np.isfinite(outside), outside, -np.inf)
     k_out = int(np.argmax(outside))
     outside_max = float(max(outside[k_out], 0.0))
-    side_of_max = 0 if p[start + k_out] < low else 1
+    side_of_max = 0 if p[high_from + k_out] < low[high_from + k_out] else 1
     sides_used = [0.0, 0.0]
-    for f in range(start, n):
+    lows = low
+    for f in range(high_from, n):
+        low = float(lows[f])
         force, pf, height = float(normal[f]), float(p[f]), float(z[f])
         if not (np.isfinite(pf) and force > 0 and height > 0):
             continue  # no floor force to pivot on: the body's own momentum carries it
@@ -141,7 +152,7 @@ def _pivot_axis(p: np.ndarray, c: np.ndarray, z: np.ndarray, normal: np.ndarray,
     side = int(np.argmax(sides_used)) if max(sides_used) > 0 else side_of_max
     return TipCheck(tips_over=bool(tips), edge=names[side], tip_over_s=tip_over_s,
                     angle_max_rad=float(angle_max), outside_max_m=outside_max,
-                    outside_s=float((start + k_out) * dt))
+                    outside_s=float((high_from + k_out) * dt))
 
 
 __all__ = ["TipCheck", "tipping_check"]
