@@ -191,6 +191,19 @@ class StudioState:
         """The rise being retargeted, as the plan uses it."""
         return None if self._rise is None else self._rise.clip
 
+    def phases(self):
+        """The motion phases of the rise being retargeted (solvers.human.phases), labelled once
+        per clip; None without a clip."""
+        from solvers.human.phases import label_phases
+
+        clip = self.clip
+        if clip is None:
+            return None
+        kept = getattr(self, "_phases_of", None)
+        if kept is None or kept[0] is not clip:
+            kept = self._phases_of = (clip, label_phases(clip))
+        return kept[1]
+
     @property
     def human(self) -> HumanEstimate | None:
         return None if self._rise is None else self._rise.human

@@ -12,6 +12,10 @@ if TYPE_CHECKING:
 SPEEDS = ("0.1x", "0.25x", "0.5x", "1x", "2x")
 
 
+def _words(kind: str) -> str:
+    return kind.replace("_", " ")
+
+
 class TimelinePanel:
     def __init__(self, app: Studio) -> None:
         self.app = app
@@ -54,6 +58,12 @@ class TimelinePanel:
         seat_text = f" · seat-off at frame {seat}" if seat is not None else ""
         cf = min(f, n - 1)
         text = f"t = {cf / state.rate_hz:.2f} s · frame {cf} / {n - 1}{seat_text}"
+        phases = state.phases()
+        if phases is not None and phases.phases:
+            now = next((p for p in phases.phases if p.start_s <= cf / state.rate_hz < p.end_s),
+                       phases.phases[-1])
+            text += f"  \nphase: **{_words(now.kind)}** · " + " · ".join(
+                f"{_words(p.kind)} {p.start_s:.2f}–{p.end_s:.2f} s" for p in phases.phases)
         sim_t, end = state.sim_time_at(f), state.sim_end_s()
         if end is not None and sim_t is not None:
             text += f"  \nsimulated robot at {min(sim_t, end):.2f} s of {end:.2f} s"
