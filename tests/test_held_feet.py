@@ -182,11 +182,15 @@ def test_a_floor_touch_in_the_rise_is_planned_slower_and_one_while_seated_is_not
 
 
 @pytest.mark.slow
-def test_a_faster_demonstration_is_planned_past_a_floor_touch_in_the_rise_and_stands(caplog) -> None:
-    """The elderly skin-marker rise 1.43x faster, on a 0.16 m chair: the PD cannot follow it at
-    1x, 1.1x or 1.2x (the right hand swung onto the floor with the feet held); at 1.3x the sagged
-    pose puts that hand into the floor after seat-off. That refusal used to end the search with
-    an infeasible verdict; the 1.4x plan after it stands in MuJoCo."""
+def test_the_held_replay_rehearses_on_the_planners_arms_not_the_true_robots() -> None:
+    """The elderly skin-marker rise 1.43x faster, on a 0.16 m chair. The held replay plays on the
+    planner's own model (the identified URDF), whose arms are the CAD ones: the identification
+    lumps the arms into its torso link, and the true robot's upper arms and forearms carry 0.4 and
+    0.3 kg more each. On the true robot's heavier arms the PD overshoots the swing and the right
+    hand reaches the floor, as in MuJoCo; on the planner's it follows. So the verdict calls feasible
+    a plan the simulation drops: what a planner that cannot consult the hardware does not know.
+    (Replayed on the true robot, this rise was refused at 1x, 1.1x and 1.2x, on the floor at 1.3x,
+    and its 1.4x plan stood.)"""
     from solvers.human.clip import load_clip
     from solvers.pipeline import retarget_clip
     from solvers.settings import AlignmentSettings
@@ -194,9 +198,10 @@ def test_a_faster_demonstration_is_planned_past_a_floor_touch_in_the_rise_and_st
 
     desc = load_robot("cb")
     clip = _faster(load_clip(ROOT / "assets" / "clips" / "sts_elderly_skin.c3d"), 0.7)
-    with caplog.at_level("INFO", logger="solvers.retarget.retargeter"):
-        result = retarget_clip(clip, robot=desc, alignment_settings=AlignmentSettings(chair_height_m=0.16)).result
-    assert result.feasible, result.verdict()
-    assert result.floor_at and "goes into the floor in the rise" in result.verdict()
-    assert any("goes into the floor in the rise; solving a slower plan" in r.message for r in caplog.records)
-    assert simulate(desc, result.trajectory, SimSettings()).stood_up
+    out = retarget_clip(clip, robot=desc, alignment_settings=AlignmentSettings(chair_height_m=0.16))
+    result, seated = out.result, out.retargeter.desc
+    assert result.feasible and result.held is not None and not result.held.falls, result.verdict()
+    on_true = held_feet_replay(seated, result.trajectory, SimSettings(), "true")
+    assert on_true.falls and on_true.what == "r_hand touched the floor"
+    sim = simulate(desc, result.trajectory, SimSettings())
+    assert sim.fell and sim.fall_reason == on_true.what

@@ -1,10 +1,12 @@
 """Does the planned motion put part of the robot into the floor? A geometric check of the solved IK
-on the true robot's collision geometry, before any simulation.
+on the robot's collision geometry, before any simulation, in the planner's own model of the robot
+(the MJCF with the plan's mass model, ``solvers.robot.planner_model``; never the simulated true
+robot, which stands in for hardware the planner cannot consult).
 
 The IK keeps the soles on the floor and tracks the markers; nothing in it stops another link from
 going below the floor. On a chair much lower than the robot's own, a hand tracking a low human hand
 can be planned through the floor: in MuJoCo that link touches the floor and the run is a fall. The
-check replays every planned frame kinematically in the simulation's own MJCF and takes, for every
+check replays every planned frame kinematically in that MJCF and takes, for every
 body that can touch the floor (all but the soles), its signed distance to the floor plane
 (MuJoCo's ``mj_geomDistance``: negative when the geoms overlap).
 
@@ -13,8 +15,8 @@ The simulation's joint PD does not hold the planned angles exactly. With the vel
 ``tau`` being the torque the planned motion needs there. A hand planned 1.7 cm above the floor on a
 0.16 m chair came down onto it that way ("r_hand touched the floor"). So each frame is checked as
 the PD will hold it, ``q_ref - tau_g / kp``, with ``tau_g`` the gravity torque of the planned pose
-(MuJoCo's inverse dynamics at rest, no contacts) and the MJCF's kp, on every joint whose subtree
-carries no sole: waist, neck and arms. A leg's load runs through the floor and the chair, which this
+(MuJoCo's inverse dynamics at rest, no contacts, the plan's masses) and the MJCF's kp, on every
+joint whose subtree carries no sole: waist, neck and arms. A leg's load runs through the floor and the chair, which this
 check does not know. On the CB's natural rise the predicted errors of those joints, averaged over
 the rise, match MuJoCo's to a tenth; frame by frame they account for half of them (a test). Inertial torques are left out: with them (inverse dynamics of the
 IK's motion, derivatives by Savitzky-Golay over 0.1 s) three rises that stood in MuJoCo were
@@ -31,6 +33,7 @@ import mujoco
 import numpy as np
 
 from solvers.robot.description import RobotDescription
+from solvers.settings import IKSettings
 from solvers.sim.playback import joint_tables, robot_floor_bodies, robot_model, touches_floor
 from solvers.trajectory import RobotTrajectory
 
@@ -65,11 +68,12 @@ class FloorClearance:
 
 
 class _FloorScene:
-    """The robot's MJCF compiled once, with the geoms that may touch the floor."""
+    """The planner's model of the robot (``mass_model``) compiled once, with the geoms that may
+    touch the floor."""
 
-    def __init__(self, desc: RobotDescription) -> None:
-        bodies = set(robot_floor_bodies(desc.mj_spec(), tuple(desc.sole_frames)))
-        self.model = robot_model(desc)  # read-only from here: each check makes its own MjData
+    def __init__(self, desc: RobotDescription, mass_model: str = IKSettings().mass_model) -> None:
+        bodies = set(robot_floor_bodies(desc.mj_spec(mass_model), tuple(desc.sole_frames)))
+        self.model = robot_model(desc, mass_model)  # read-only from here: each check makes its own MjData
         # Inverse dynamics of the free limbs: no contacts, no joint limits (neither changes the
         # kinematics or the geom distances the check also reads from this model).
         self.model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT) | \
@@ -165,12 +169,14 @@ class _FloorScene:
 _SCENES: dict[tuple, _FloorScene] = {}
 
 
-def floor_clearance(desc: RobotDescription, traj: RobotTrajectory) -> FloorClearance:
-    """The planned motion's lowest non-sole body above the floor (see the module docstring)."""
-    key = (*desc.mjcf_key(), tuple(desc.sole_frames))
+def floor_clearance(desc: RobotDescription, traj: RobotTrajectory,
+                    mass_model: str = IKSettings().mass_model) -> FloorClearance:
+    """The planned motion's lowest non-sole body above the floor, on the planner's robot of
+    ``mass_model`` (the plan's; default the IK's default), see the module docstring."""
+    key = (*desc.mjcf_key(mass_model), tuple(desc.sole_frames), mass_model)
     scene = _SCENES.get(key)
     if scene is None:
-        scene = _SCENES[key] = _FloorScene(desc)
+        scene = _SCENES[key] = _FloorScene(desc, mass_model)
     return scene.clearance(traj)
 
 

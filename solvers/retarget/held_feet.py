@@ -1,4 +1,4 @@
-"""Can the joint PD follow the planned motion? The plan played on the true robot with its feet held.
+"""Can the joint PD follow the planned motion? The plan played on the planner's robot with its feet held.
 
 The balance checks (the COM plan's ZMP, the pivot model of ``tipping``) judge whether the floor can
 carry the motion; the floor check (``floor_clearance``) whether the planned poses, sagged under
@@ -7,11 +7,13 @@ demonstration on a 0.16 m chair swung the CB's hand from 0.47 m down to 0.19 m a
 0.17 s, planned 8 cm clear of it; the arm and waist PD lag such a swing and overshoot it, and in
 MuJoCo the hand came down onto the floor, a fall the static checks called feasible.
 
-So the plan is also played in the simulation itself, with the same scene, chair, gains and
-commands, but with both soles welded to the floor where they rest after settling
-(``solvers.sim.playback.held_feet_fall``). Welded, the robot cannot tip or slip: what can still
-go wrong is the PD failing the motion, a hand or elbow reaching the floor, or the legs letting
-the pelvis down. It costs one rollout without the analysis, 0.1-0.3 s per clip. It plays with the
+So the plan is also played in the simulation's scene, with the same chair, gains and commands,
+but with both soles welded to the floor where they rest after settling
+(``solvers.sim.playback.held_feet_fall``), and on the planner's own model of the robot: the true
+robot's MJCF with the plan's mass model (``solvers.robot.planner_model``), never the simulated
+true robot, which stands in for the hardware the planner cannot rehearse on. Welded, the robot
+cannot tip or slip: what can still go wrong is the PD failing the motion, a hand or elbow
+reaching the floor, or the legs letting the pelvis down. It costs one rollout without the analysis, 0.1-0.3 s per clip. It plays with the
 simulation settings the motion is meant for (the studio's Sim tab; the defaults otherwise): a lower
 gain or an actuation delay lets the same swing overshoot further.
 """
@@ -20,7 +22,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from solvers.robot.description import RobotDescription
-from solvers.settings import SimSettings
+from solvers.settings import IKSettings, SimSettings
 from solvers.sim.playback import held_feet_fall
 from solvers.trajectory import RobotTrajectory
 
@@ -47,11 +49,13 @@ class HeldFeetReplay:
 
 
 def held_feet_replay(desc: RobotDescription, traj: RobotTrajectory,
-                     settings: SimSettings | None = None) -> HeldFeetReplay:
+                     settings: SimSettings | None = None,
+                     mass_model: str = IKSettings().mass_model) -> HeldFeetReplay:
     """Play ``traj`` under the joint PD of ``settings`` (default: the simulation's defaults) with
-    both soles welded (see the module docstring)."""
+    both soles welded, on the planner's robot of ``mass_model`` (the plan's; default the IK's
+    default), see the module docstring."""
     settings = SimSettings() if settings is None else settings
-    fall_s, what = held_feet_fall(desc, traj, settings)
+    fall_s, what = held_feet_fall(desc, traj, settings, mass_model)
     at = None if fall_s is None else float(traj.time_s[0]) + fall_s / float(settings.time_scale)
     return HeldFeetReplay(at, what, settings.in_words())
 

@@ -807,13 +807,15 @@ class Retargeter:
             joint_speed_ratio_max=self.joint_speed_ratio(n),
             chair_height_m=float(self.posture.seat_height_m),
             human_chair_height_m=self.desc.extra.get("human_chair_height_m"), tip=tip,
-            tipped_at=self._tipped_at, floor=floor_clearance(self.desc, traj) if n else None,
+            tipped_at=self._tipped_at,
+            floor=floor_clearance(self.desc, traj, self.settings.mass_model) if n else None,
             held_fell_at=self._held_fell_at, floor_at=self._floor_at,
             required_margin_m=float("nan") if plan is None else self.plan_settings.zmp_margin_m,
             thin_at=self._thin_at)
         if n >= 2 and not cancelled and result.statically_feasible:
-            result = replace(result, held=held_feet_replay(self.desc, traj, self.sim_settings))
-        return replace(result, pd=pd_check(self.desc, self.sim_settings))
+            result = replace(result, held=held_feet_replay(self.desc, traj, self.sim_settings,
+                                                           self.settings.mass_model))
+        return replace(result, pd=pd_check(self.desc, self.sim_settings, self.settings.mass_model))
 
     def joint_speed_ratio(self, n: int | None = None) -> float:
         """Largest planned joint speed over its URDF velocity limit, over the first ``n`` frames."""

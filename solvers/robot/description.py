@@ -98,7 +98,7 @@ class RobotDescription:
     generated: bool = True
     # Massless frames the URDF lacks (name -> (parent link, xyz in m)), added wherever it is loaded.
     extra_frames: dict[str, tuple[str, tuple[float, float, float]]] = field(default_factory=dict)
-    # The true robot's MuJoCo model for a mass model ('cad' or 'true'); None: the MJCF file as is.
+    # The true robot's MuJoCo model (called with 'true'); None: the MJCF file as is.
     mjcf_builder: Callable[[str], object] | None = None
     # Joints commanded before the robot is lowered onto its chair (rad, by name; others at 0).
     sitting_command_rad: dict[str, float] = field(default_factory=dict)
@@ -121,12 +121,18 @@ class RobotDescription:
     def mjcf_path(self) -> Path:
         return self.directory / self.mjcf_file
 
-    def mjcf_key(self) -> tuple:
-        """What identifies the true robot's compiled MJCF, for caches of it: the robot, its file
-        and the file's time (a robot rebuilt in place is another model), and its builder."""
+    def mjcf_key(self, mass_model: str = "true") -> tuple:
+        """What identifies the compiled MJCF of ``mass_model``, for caches of it: the robot, its
+        file and the file's time (a robot rebuilt in place is another model), and its builder;
+        for the planner's models ('identified', 'cad') also the URDF and its time (a robot
+        identified again is another model)."""
         path = self.mjcf_path
-        return (self.robot_id, str(path), path.stat().st_mtime_ns if path.exists() else 0,
-                self.mjcf_builder)
+        key = (self.robot_id, str(path), path.stat().st_mtime_ns if path.exists() else 0,
+               self.mjcf_builder)
+        if mass_model == "true":
+            return key
+        urdf = self.urdf_for(mass_model)
+        return (*key, mass_model, str(urdf), urdf.stat().st_mtime_ns)
 
     @property
     def identified_urdf_path(self) -> Path:
@@ -155,13 +161,22 @@ class RobotDescription:
         return pin.buildModelFromXML(self.urdf_text(mass_model), pin.JointModelFreeFlyer())
 
     def mj_spec(self, mass_model: str = "true"):
-        """A fresh ``mujoco.MjSpec`` of the robot (the simulator's 'true' robot by default)."""
+        """A fresh ``mujoco.MjSpec`` of the robot: the simulator's 'true' robot by default, or the
+        planner's own model of it for a plan's mass model ('identified' or 'cad': the true
+        robot's structure with that URDF's inertials, ``solvers.robot.planner_model``)."""
+        if mass_model == "true":
+            return self.mjcf_structure_spec()
+        from solvers.robot.planner_model import planner_mj_spec
+
+        return planner_mj_spec(self, mass_model)
+
+    def mjcf_structure_spec(self):
+        """The true robot's MJCF as a fresh ``mujoco.MjSpec``. ``mj_spec("true")`` is this robot;
+        the planner's model reads only its structure here and replaces every inertial."""
         import mujoco
 
         if self.mjcf_builder is not None:
-            return self.mjcf_builder(mass_model)
-        if mass_model != "true":
-            raise InputError(f"robot {self.robot_id}: its MJCF carries only the true mass model")
+            return self.mjcf_builder("true")
         return mujoco.MjSpec.from_file(str(self.mjcf_path))
 
     @property

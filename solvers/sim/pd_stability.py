@@ -40,7 +40,11 @@ assets/clips --robot R --delay-ms D``, 15 rises):
 | CB, 8 ms | ankle roll, 2.9x | 7 | 0 |
 
 No growth figure separates the two robots' falls, so the check does not refuse a plan: it names
-every unstable loop in the verdict, before the simulation, as a warning.
+every unstable loop in the verdict, before the simulation, as a warning. (Those figures were
+measured on the true robot's loops.) The verdict's check runs on the planner's own model of the
+robot, the MJCF with the plan's mass model (``pd_check(..., mass_model)``,
+``solvers.robot.planner_model``); with the default 'true' it describes the simulated robot, as
+the simulation's own caveat does.
 """
 from __future__ import annotations
 
@@ -267,28 +271,31 @@ _CHECKS: dict[tuple, DelayCheck] = {}
 _LOOPS_LOCK = threading.Lock()
 
 
-def robot_loops(desc: RobotDescription) -> list[JointLoop]:
-    """The true robot's loops at the MJCF's own gains, once per robot."""
-    key = (*desc.mjcf_key(), tuple(desc.sole_sites))
+def robot_loops(desc: RobotDescription, mass_model: str = "true") -> list[JointLoop]:
+    """The loops of the robot of ``mass_model`` (``playback.robot_model``: 'true' the simulated
+    robot, 'identified' / 'cad' the planner's) at the MJCF's own gains, once per robot and model."""
+    key = (*desc.mjcf_key(mass_model), tuple(desc.sole_sites), mass_model)
     with _LOOPS_LOCK:
         if key not in _LOOPS:
-            model = robot_model(desc)
+            model = robot_model(desc, mass_model)
             soles = tuple(model.body(int(model.site_bodyid[model.site(s).id])).name
                           for s in desc.sole_sites)
             _LOOPS[key] = joint_loops(model, soles)
         return _LOOPS[key]
 
 
-def pd_check(desc: RobotDescription, settings: SimSettings) -> DelayCheck:
-    """Every joint loop of the simulated robot under ``settings``' gains and delay: the gains scale
-    kp and kv together, as ``playback.apply_gains`` does. Kept per robot and settings (a solve asks
-    for it after every pass, the studio after every step)."""
-    key = (*desc.mjcf_key(), tuple(desc.sole_sites), float(settings.gain_scale),
+def pd_check(desc: RobotDescription, settings: SimSettings, mass_model: str = "true") -> DelayCheck:
+    """Every joint loop of the robot of ``mass_model`` under ``settings``' gains and delay: the
+    gains scale kp and kv together, as ``playback.apply_gains`` does. The verdict passes the plan's
+    mass model (the planner's robot); the default 'true' is the simulated robot, the simulation's
+    caveat. Kept per robot, model and settings (a solve asks for it after every pass, the studio
+    after every step)."""
+    key = (*desc.mjcf_key(mass_model), tuple(desc.sole_sites), mass_model, float(settings.gain_scale),
            tuple(sorted(settings.kp_scale.items())), float(settings.delay_ms))
     with _LOOPS_LOCK:
         cached = _CHECKS.get(key)
     if cached is None:
-        cached = _pd_check(desc, settings)
+        cached = _pd_check(desc, settings, mass_model)
         with _LOOPS_LOCK:
             if len(_CHECKS) > 256:  # one per gain and delay tried: a studio session's worth
                 _CHECKS.clear()
@@ -296,9 +303,9 @@ def pd_check(desc: RobotDescription, settings: SimSettings) -> DelayCheck:
     return cached
 
 
-def _pd_check(desc: RobotDescription, settings: SimSettings) -> DelayCheck:
+def _pd_check(desc: RobotDescription, settings: SimSettings, mass_model: str) -> DelayCheck:
     loops = []
-    for loop in robot_loops(desc):
+    for loop in robot_loops(desc, mass_model):
         scale = float(settings.gain_scale) * float(settings.kp_scale.get(loop.actuator, 1.0))
         loops.append(replace(loop, kp=loop.kp * scale, kv=loop.kv * scale))
     gains = replace(settings, delay_ms=0.0, noise=0.0, time_scale=1.0, chair_fixed=True).in_words()

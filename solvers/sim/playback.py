@@ -204,19 +204,21 @@ def robot_floor_bodies(spec: mujoco.MjSpec, foot_bodies: tuple[str, ...]) -> lis
     return names
 
 
-# Compiled models, pristine, by robot (and chair and welds for a scene): the G1's MJCF takes 1.8 s
-# to compile (its meshes) against 0.09 s to copy, and every solve (the floor check, the held-feet
-# replay, the PD check), simulation and compare arm needs one. Callers change their model (gains,
-# welds), so each gets a copy.
+# Compiled models, pristine, by robot and mass model (and chair and welds for a scene): the G1's
+# MJCF takes 1.8 s to compile (its meshes) against 0.09 s to copy, and every solve (the floor
+# check, the held-feet replay, the PD check: the planner's model), simulation and compare arm (the
+# true one) needs one. Callers change their model (gains, welds), so each gets a copy.
 _SCENES: dict[tuple, SimScene] = {}
 _SCENES_LOCK = threading.Lock()
 _SCENES_MAX = 8
 FIXED_CHAIR_COMPILED_AT_M = 0.45  # any seat height works: the chair is moved to the one asked for
 
 
-def _compiled(desc: RobotDescription, what: tuple, compile_it: Callable[[], Any]) -> Any:
-    """``compile_it()`` once per robot and ``what`` (kept pristine: callers get copies)."""
-    key = (*desc.mjcf_key(), tuple(desc.sole_sites), tuple(desc.sole_frames), desc.root_link, *what)
+def _compiled(desc: RobotDescription, what: tuple, compile_it: Callable[[], Any],
+              mass_model: str = "true") -> Any:
+    """``compile_it()`` once per robot, mass model and ``what`` (kept pristine: callers get copies)."""
+    key = (*desc.mjcf_key(mass_model), tuple(desc.sole_sites), tuple(desc.sole_frames), desc.root_link,
+           mass_model, *what)
     with _SCENES_LOCK:
         kept = _SCENES.get(key)
     if kept is None:
@@ -232,35 +234,40 @@ def _compiled(desc: RobotDescription, what: tuple, compile_it: Callable[[], Any]
 CHAIR_OUT_OF_REACH_X_M = -100.0
 
 
-def robot_model(desc: RobotDescription) -> mujoco.MjModel:
-    """The true robot on its own, as a model of the caller's own: the fixed-chair scene with the
-    chair moved out of reach (a static body, it adds no joint and no inertia to the robot's), so
-    one compiled model serves the checks, the settle and the simulation."""
-    return build_sim_scene(desc, Chair(front_x_m=CHAIR_OUT_OF_REACH_X_M)).model
+def robot_model(desc: RobotDescription, mass_model: str = "true") -> mujoco.MjModel:
+    """The robot of ``mass_model`` on its own, as a model of the caller's own: the fixed-chair scene
+    with the chair moved out of reach (a static body, it adds no joint and no inertia to the
+    robot's), so one compiled model per mass model serves the checks, the settle and the
+    simulation. 'true' is the simulated robot; the pre-run checks pass the plan's mass model
+    ('identified' or 'cad': the planner's own model, ``solvers.robot.planner_model``)."""
+    return build_sim_scene(desc, Chair(front_x_m=CHAIR_OUT_OF_REACH_X_M), mass_model=mass_model).model
 
 
-def build_sim_scene(desc: RobotDescription, chair: Chair, hold_feet: bool = False) -> SimScene:
+def build_sim_scene(desc: RobotDescription, chair: Chair, hold_feet: bool = False,
+                    mass_model: str = "true") -> SimScene:
     """Robot MJCF + chair + the extra sensors the recording uses, as a model of the caller's own.
 
     ``hold_feet``: each sole site also gets a weld to a world site, off until ``_hold_soles``
-    places the world sites where the soles rest after settling and switches the welds on."""
+    places the world sites where the soles rest after settling and switches the welds on.
+    ``mass_model``: the robot's masses, as in ``robot_model``."""
     if not chair.fixed:
-        scene = _compiled(desc, ("scene", chair), lambda: _compile_sim_scene(desc, chair))
+        scene = _compiled(desc, ("scene", chair), lambda: _compile_sim_scene(desc, chair, mass_model),
+                          mass_model)
         return replace(scene, model=copy.deepcopy(scene.model), held_soles=scene.held_soles if hold_feet else ())
     # Every fixed chair of one depth and width is one compiled scene, moved (the settle tries a
     # seat height a round, and a G1 scene takes 0.3-1.8 s to compile).
     base = replace(chair, seat_height_m=FIXED_CHAIR_COMPILED_AT_M, front_x_m=0.0)
-    scene = _compiled(desc, ("scene", base), lambda: _compile_sim_scene(desc, base))
+    scene = _compiled(desc, ("scene", base), lambda: _compile_sim_scene(desc, base, mass_model), mass_model)
     model = copy.deepcopy(scene.model)
     place_fixed_chair(model, chair)
     model.site_pos[model.site("seat_touch_zone").id, 2] = chair.seat_height_m
     return replace(scene, model=model, chair=chair, held_soles=scene.held_soles if hold_feet else ())
 
 
-def _compile_sim_scene(desc: RobotDescription, chair: Chair) -> SimScene:
+def _compile_sim_scene(desc: RobotDescription, chair: Chair, mass_model: str = "true") -> SimScene:
     """Every scene has the sole welds, off: an equality that is off takes no part in the step, so
     the scenes with and without held feet are one compiled model."""
-    spec = desc.mj_spec()
+    spec = desc.mj_spec(mass_model)
     add_chair(spec, chair)
     for site in desc.sole_sites:
         spec.worldbody.add_site(name=f"held_{site}")
@@ -659,16 +666,18 @@ def simulate(desc: RobotDescription, trajectory: RobotTrajectory, settings: SimS
                     run.initial_qpos, run.qpos_off, run.fall_idx, run.fall_reason, run.cancelled, run.wall_s)
 
 
-def held_feet_fall(desc: RobotDescription, trajectory: RobotTrajectory,
-                   settings: SimSettings = SimSettings()) -> tuple[float | None, str]:
+def held_feet_fall(desc: RobotDescription, trajectory: RobotTrajectory, settings: SimSettings,
+                   mass_model: str) -> tuple[float | None, str]:
     """The simulation with both soles welded to the floor where they rest after settling: when
     (s on the simulation's clock) and how it first falls, or (None, "").
 
     Welded, the robot cannot tip or slip, which the balance checks judge; what is left is whether
     the joint PD can follow the planned motion: a fast swing that the PD lags and overshoots puts
     a hand on the floor, weak legs let the pelvis down. Same scene, chair, gains and commands as
-    ``simulate``; no traces are analysed."""
-    run = _play(desc, trajectory, settings, None, None, None, hold_feet=True, after_fall_s=0.0)
+    ``simulate``; no traces are analysed. A check before the run, it plays on the planner's own
+    robot, ``mass_model`` ('identified' or 'cad', the plan's), never the true one."""
+    run = _play(desc, trajectory, settings, None, None, None, hold_feet=True, after_fall_s=0.0,
+                mass_model=mass_model)
     if run.fall_idx is None:
         return None, ""
     return run.fall_idx * float(run.scene.model.opt.timestep), run.fall_reason
@@ -692,9 +701,9 @@ class _Run:
 
 def _play(desc: RobotDescription, trajectory: RobotTrajectory, settings: SimSettings, chair: Chair | None,
           progress: ProgressFn | None, cancel: threading.Event | None, hold_feet: bool = False,
-          after_fall_s: float = AFTER_FALL_S) -> _Run:
+          after_fall_s: float = AFTER_FALL_S, mass_model: str = "true") -> _Run:
     """Settle, then roll the PD out over the trajectory in chunks, stopping ``after_fall_s`` after
-    the first fall."""
+    the first fall, on the robot of ``mass_model`` (``robot_model``)."""
     trajectory.validate()  # MuJoCo segfaults on NaN joints or a zero quaternion
     if trajectory.n_frames < 2:
         raise InputError("the trajectory needs at least two frames to simulate")
@@ -703,7 +712,7 @@ def _play(desc: RobotDescription, trajectory: RobotTrajectory, settings: SimSett
     _validate_feedback_settings(settings)
     if chair is None:
         chair = chair_for(desc, trajectory, settings)
-    scene = build_sim_scene(desc, chair, hold_feet)
+    scene = build_sim_scene(desc, chair, hold_feet, mass_model)
     model = scene.model
     apply_gains(model, settings)
     data = mujoco.MjData(model)
