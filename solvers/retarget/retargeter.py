@@ -114,27 +114,6 @@ class RetargetResult:
     # Each joint's PD loop under the simulation settings' gains and delay (solvers.sim.pd_stability):
     # a property of the controller, not of the plan, so it warns and never refuses; None: not run.
     pd: DelayCheck | None = None
-    # The margin the plan keeps its cart-table ZMP inside the soles (ComPlanSettings.zmp_margin_m);
-    # the solved whole-body ZMP is held to the same one (NaN: not judged).
-    required_margin_m: float = float("nan")
-    # The faster plans refused because the solved whole-body ZMP came closer than that to the
-    # soles' edge after the seat release (time scale, its margin in m), fastest first.
-    thin_at: tuple[tuple[float, float], ...] = ()
-
-    @property
-    def whole_body_margin_min_m(self) -> float:
-        """Closest the solved motion's multibody ZMP comes to the soles' edge after the seat
-        release (m, > 0 inside); NaN when not computed."""
-        after = self.zmp_margin_m[np.isfinite(self.zmp_margin_m)]
-        return float(after.min()) if after.size else float("nan")
-
-    @property
-    def thin_margin(self) -> bool:
-        """The IK's whole-body motion keeps its ZMP less far inside the soles than the plan
-        promised for the cart-table one: the angular momentum the IK uses to reach the COM moves
-        the floor's push toward an edge, and a PD-tracked robot then rides that edge."""
-        m = self.whole_body_margin_min_m
-        return bool(np.isfinite(m) and np.isfinite(self.required_margin_m) and m < self.required_margin_m)
 
     @property
     def into_floor(self) -> bool:
@@ -186,16 +165,9 @@ class RetargetResult:
             if self.floor_at:
                 refused.append(f"at {_listed(self.floor_at)} the {self.floor_at[-1][1]} goes into "
                                f"the floor in the rise")
-            if self.thin_at:
-                refused.append(f"at {_listed(self.thin_at)} the whole-body ZMP comes within "
-                               f"{self.thin_at[-1][1] * 100:.1f} cm of the soles' edge")
-            thin = ""
-            if self.thin_margin:
-                thin = (f"; but the whole-body ZMP comes within {self.whole_body_margin_min_m * 100:.1f} "
-                        f"cm of the soles' edge even at the slowest plan: expect the feet to rock")
             why = f" ({'; '.join(refused)})" if refused else ""
             return (f"feasible {slow}: planned ZMP at least {self.planned_margin_min_m * 100:.1f} cm "
-                    f"inside the feet after seat-off{why}{thin}{self._pd_caveat()}")
+                    f"inside the feet after seat-off{why}{self._pd_caveat()}")
         if not self.plan_feasible:
             return f"infeasible: {self.plan_reason}"
         if self.flagged_frames:
@@ -276,8 +248,6 @@ class RetargetResult:
             "held_feet_settings": None if self.held is None else self.held.settings,
             "held_fell_at_time_scales": [scale for scale, _ in self.held_fell_at],
             "floor_at_time_scales": [scale for scale, _ in self.floor_at],
-            "thin_at_time_scales": [scale for scale, _ in self.thin_at],
-            "thin_margin": self.thin_margin,
             # The joint PD's delay margin at the simulation's gains, and the loops unstable at its delay.
             "pd_delay_margin_ms": None if self.pd is None else _finite_or_none(self.pd.margin_s * 1e3),
             "pd_delay_margin_joint": None if self.pd is None else (self.pd.margin_joint or None),
@@ -351,7 +321,6 @@ class Retargeter:
         self._tipped_at: tuple[tuple[float, str], ...] = ()
         self._held_fell_at: tuple[tuple[float, str], ...] = ()
         self._floor_at: tuple[tuple[float, str], ...] = ()
-        self._thin_at: tuple[tuple[float, float], ...] = ()
         self._ensure_plan()
         self.q_frames = np.tile(self.q_sit, (self.n_frames, 1))
         self.solved = np.zeros(self.n_frames, dtype=bool)
@@ -523,8 +492,7 @@ class Retargeter:
         which the PD lags less, and another COM path through the rise, so other poses."""
         if self.fixed_time_scale is not None or self.settings.com_mode == "off":
             return False
-        if not (result.tips_over or result.falls_held or result.into_floor_after_seat_off
-                or result.thin_margin):
+        if not (result.tips_over or result.falls_held or result.into_floor_after_seat_off):
             return False
         if not result.plan_feasible or result.flagged_frames or \
                 (result.into_floor and not result.into_floor_after_seat_off):
@@ -740,7 +708,6 @@ class Retargeter:
         with self._lock:
             if self._refused_scale is not None:
                 self._refused_scale, self._tipped_at, self._held_fell_at, self._floor_at = None, (), (), ()
-                self._thin_at = ()
                 self._plan_key = None
             while True:
                 result = self._solve_pass(progress, cancel)
@@ -756,16 +723,11 @@ class Retargeter:
                     assert result.tip is not None
                     self._tipped_at = self._tipped_at + ((result.time_scale, result.tip.edge),)
                     why = f"the robot tips over its {result.tip.edge}"
-                elif result.falls_held:
+                else:
                     assert result.held is not None
                     self._held_fell_at = self._held_fell_at + ((result.time_scale, result.held.what),)
                     why = f"the joint PD lags the motion and the {result.held.what}"
-                else:
-                    margin = result.whole_body_margin_min_m
-                    self._thin_at = self._thin_at + ((result.time_scale, margin),)
-                    why = f"the whole-body ZMP comes within {margin * 100:.1f} cm of the soles' edge"
-                passes = (len(self._tipped_at) + len(self._held_fell_at) + len(self._floor_at)
-                          + len(self._thin_at) + 1)
+                passes = len(self._tipped_at) + len(self._held_fell_at) + len(self._floor_at) + 1
                 note = f"pass {passes}: {pace(result.time_scale)}, {why}; solving a slower plan"
                 log.info("solve clip: %s", note)
                 if on_replan is not None:
@@ -809,9 +771,7 @@ class Retargeter:
             human_chair_height_m=self.desc.extra.get("human_chair_height_m"), tip=tip,
             tipped_at=self._tipped_at,
             floor=floor_clearance(self.desc, traj, self.settings.mass_model) if n else None,
-            held_fell_at=self._held_fell_at, floor_at=self._floor_at,
-            required_margin_m=float("nan") if plan is None else self.plan_settings.zmp_margin_m,
-            thin_at=self._thin_at)
+            held_fell_at=self._held_fell_at, floor_at=self._floor_at)
         if n >= 2 and not cancelled and result.statically_feasible:
             result = replace(result, held=held_feet_replay(self.desc, traj, self.sim_settings,
                                                            self.settings.mass_model))
