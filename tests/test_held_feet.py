@@ -103,7 +103,7 @@ def _faster(clip, k: float):
 
 @pytest.mark.slow
 def test_a_faster_demonstration_the_pd_cannot_follow_is_planned_slower_and_then_stands(caplog) -> None:
-    """The elderly skin-marker rise 1.25x faster, on a 0.16 m chair: at its own speed the held
+    """The elderly skin-marker rise 1.33x faster, on a 0.16 m chair: at its own speed the held
     replay sees the right hand swung onto the floor, and MuJoCo agrees (that plan falls). The
     retargeter says so, plans 1.1x slower, and that plan stands."""
     from solvers.human.clip import load_clip
@@ -112,7 +112,9 @@ def test_a_faster_demonstration_the_pd_cannot_follow_is_planned_slower_and_then_
     from solvers.sim.playback import simulate
 
     desc = load_robot("cb")
-    clip = _faster(load_clip(ROOT / "assets" / "clips" / "sts_elderly_skin.c3d"), 0.8)
+    # 1.25x faster stood at its own speed once the body mass came from the force data (74.0 kg):
+    # the case sits near a threshold, and 1.33x is where the PD lags the swing again.
+    clip = _faster(load_clip(ROOT / "assets" / "clips" / "sts_elderly_skin.c3d"), 0.75)
     low = AlignmentSettings(chair_height_m=0.16)
     own_speed = retarget_clip(clip, robot=desc, alignment_settings=low, time_scale=1.0).result
     assert own_speed.falls_held and not own_speed.feasible
@@ -131,15 +133,17 @@ def test_a_faster_demonstration_the_pd_cannot_follow_is_planned_slower_and_then_
 
 @pytest.mark.slow
 def test_the_verdict_is_for_the_simulation_settings_it_is_given() -> None:
-    """CB, elderly clip 1.43x faster, 0.16 m chair: with the default PD the held replay follows
+    """CB, elderly clip 1.33x faster, 0.16 m chair: with the default PD the held replay follows
     the plan and MuJoCo stands it up; with the gains at 0.75 the same swing overshoots onto the
-    floor, the verdict says so with the settings named, and MuJoCo falls that way."""
+    floor, the verdict says so with the settings named, and MuJoCo falls that way. (At 1.43x
+    faster, with the body mass measured from the force data, the default PD already drops the
+    hand, and the verdict says so: that rise no longer shows the difference.)"""
     from solvers.pipeline import retarget_clip
     from solvers.settings import AlignmentSettings
     from solvers.sim.playback import simulate
 
     desc = load_robot("cb")
-    args = dict(robot=desc, alignment_settings=AlignmentSettings(chair_height_m=0.16), time_scale=0.7)
+    args = dict(robot=desc, alignment_settings=AlignmentSettings(chair_height_m=0.16), time_scale=0.75)
     default = retarget_clip(ROOT / "assets" / "clips" / "sts_elderly.c3d", **args).result
     assert default.feasible and default.held is not None and default.held.settings == ""
     assert simulate(desc, default.trajectory, SimSettings()).stood_up
