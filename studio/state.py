@@ -35,6 +35,7 @@ from studio.uploads import MAX_UPLOAD_BYTES, Uploads
 if TYPE_CHECKING:
     from solvers.human.clip import Clip
     from solvers.human.segment_model import HumanEstimate
+    from solvers.human.phases import MotionPhases
     from solvers.retarget.alignment import Alignment
     from solvers.retarget.retargeter import FrameReport, Retargeter, RetargetResult
     from solvers.robot.spec import SittingPosture
@@ -119,6 +120,7 @@ class StudioState:
         self.compare_arms: dict[str, CompareArm] = {}
         self.compare_generation = -1
         self.batch_rows: list[dict] = []
+        self._phases_of: tuple[Clip, MotionPhases] | None = None  # the rise and its phases
 
         # What the page says about them.
         self.clip_notes: list[str] = []  # what solvers/ logged loading this clip, shown in the page
@@ -191,7 +193,7 @@ class StudioState:
         """The rise being retargeted, as the plan uses it."""
         return None if self._rise is None else self._rise.clip
 
-    def phases(self):
+    def phases(self) -> MotionPhases | None:
         """The motion phases of the rise being retargeted (solvers.human.phases), labelled once
         per clip; None without a clip."""
         from solvers.human.phases import label_phases
@@ -199,7 +201,7 @@ class StudioState:
         clip = self.clip
         if clip is None:
             return None
-        kept = getattr(self, "_phases_of", None)
+        kept = self._phases_of
         if kept is None or kept[0] is not clip:
             kept = self._phases_of = (clip, label_phases(clip))
         return kept[1]

@@ -78,18 +78,6 @@ class MotionPhases:
     rate_hz: float
     pelvis_range_m: float
 
-    def kind_at(self, frame: int) -> str:
-        return self.labels[frame]
-
-    def low_at(self, frame: int) -> LowStretch | None:
-        for low in self.lows:
-            if low.start <= frame < low.stop:
-                return low
-        return None
-
-    def squats(self) -> list[LowStretch]:
-        return [low for low in self.lows if low.kind == "squat"]
-
     def to_json(self) -> dict:
         return {"phases": [p.to_json() for p in self.phases],
                 "lows": [{"start_s": low.start / self.rate_hz, "end_s": low.stop / self.rate_hz,
@@ -124,7 +112,7 @@ def feet_only_zmp(clip: Clip) -> np.ndarray | None:
     """(T,3) whole-body ZMP on the floor of the marker model (m, world): where the ground reaction
     would act if the feet carried the whole body. None if the model cannot be built."""
     from solvers.errors import InputError
-    from solvers.human.segment_model import DE_LEVA, com_and_cop, joint_centres, segment_masses, segment_terms
+    from solvers.human.segment_model import DE_LEVA, com_and_cop, joint_centres, segment_terms
 
     try:
         jc = joint_centres(clip)
@@ -134,15 +122,8 @@ def feet_only_zmp(clip: Clip) -> np.ndarray | None:
         return None
     terms = segment_terms(jc, clip.rate_hz, DE_LEVA)
     # Segment mass fractions fix the ZMP whatever the total mass is.
-    _, zmp = com_and_cop(terms, segment_masses(1.0, np.ones(len(_groups())), DE_LEVA))
+    _, zmp = com_and_cop(terms, np.array([seg.mass_fraction for seg in DE_LEVA]))
     return zmp
-
-
-def _groups() -> list[str]:
-    from solvers.human.segment_model import DE_LEVA, _group_index
-
-    groups, _ = _group_index(DE_LEVA)
-    return list(groups)
 
 
 def _chair_share(clip: Clip) -> np.ndarray | None:
