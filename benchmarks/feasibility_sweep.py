@@ -70,7 +70,7 @@ def run_rise(args: tuple[str, str | None, int | None, list[float], list[float], 
                     but_for_tipping = dataclasses.replace(judged, tip=None).feasible
                     s = simulate(desc, out.result.trajectory, settings).summary()
                     # The caveat the verdict carries for this controller (it never refuses).
-                    pd = pd_check(desc, settings)
+                    pd = pd_check(desc, settings, "identified")  # the plans' own mass model
                     rows.append({"clip": Path(clip_path).name, "rise": rise, "time_scale": scale,
                                  "lead_in": lead_in, "gain_scale": gain, "delay_ms": delay, "feasible": feasible,
                                  "pd_caveat": bool(pd.unstable), "pd_leg_caveat": bool(pd.unstable_legs),

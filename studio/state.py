@@ -677,12 +677,14 @@ class StudioState:
             return self.sim_settings
 
     def pd_check(self) -> DelayCheck:
-        """The simulated robot's joint PD loops under the Sim tab's gain and delay."""
+        """The joint PD loops under the Sim tab's gain and delay, judged before the run on the
+        planner's model (the IK's mass model), as the verdict's own check is."""
         from solvers.sim.pd_stability import pd_check
 
         with self.lock:
             desc, settings = self.desc, replace(self.sim_settings)
-        return pd_check(desc, settings)
+            mass_model = self.ik_settings.mass_model
+        return pd_check(desc, settings, mass_model)
 
     def set_iterations(self, n: int) -> None:
         with self.lock:

@@ -143,9 +143,12 @@ def chair_height_from_arg(text: str, robot_id: str) -> float | None:
     return value
 
 
-def controller_warning(desc: Any, settings: Any) -> str:
+def controller_warning(desc: Any, settings: Any, mass_model: str | None = None) -> str:
     """The joint PD's delay check for ``desc`` under ``settings`` (a ``SimSettings``): its warning,
-    or "" when every loop is stable at the delay. It holds for every motion alike."""
+    or "" when every loop is stable at the delay. It holds for every motion alike. Said before the
+    run, it judges the planner's model (``mass_model``, default the IK's), never the simulated
+    robot."""
+    from solvers.settings import IKSettings
     from solvers.sim.pd_stability import pd_check
 
-    return pd_check(desc, settings).warning()
+    return pd_check(desc, settings, mass_model or IKSettings().mass_model).warning()

@@ -212,7 +212,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
                                 "replay_base_quat_wxyz": result.replay_base_quat_wxyz})
     out["outcome"], out["outcome_details"] = outcome.headline, outcome.details
     # The delay check for the PD just played: a session's verdict was solved for its own settings.
-    out["pd_warning"] = controller_warning(desc, settings) or None
+    out["pd_warning"] = controller_warning(desc, settings, None if ik is None else ik.mass_model) or None
     if plan.get("verdict"):
         # What the plan promised, next to what the simulation found.
         out["plan"] = {k: plan.get(k) for k in ("feasible", "verdict", "time_scale", "lead_in_s",
