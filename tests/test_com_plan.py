@@ -205,3 +205,22 @@ def test_where_no_clock_is_slow_enough_the_plan_names_the_smallest_set_up_change
                         time_scales=(2.0,)).feasible
     # The seat's answer is the planner's too: either none up to the largest step, or one that plans.
     assert plan.remedy.seat_higher_m is None or "cm higher" in plan.reason
+
+
+def test_the_zmp_never_passes_the_toes_before_seat_off_either():
+    """On the seat the ZMP may lie between the seat and the feet, never beyond the toes: a plan
+    bounded only from seat-off braked the COM in the frames just before it, with the ZMP up to
+    12 cm past the G1's toes where the PD robot had already left the seat (s4_STS1 rise 2)."""
+    human = human_rise(2.5, seat_off_s=0.8, travel_m=0.45)
+    so = 80
+    plan = plan_com(human, RATE_HZ, 0, so, ROBOT)
+    dt = plan.time_scale / RATE_HZ
+    zmp = cart_table_zmp(plan.com_target_m, dt)
+    inner = SOLES.shrunk(ComPlanSettings().zmp_margin_m)
+    assert np.all(zmp[1:so, 0] <= inner.x_max + 1e-6)
+    # The capture point too: the robot may leave the seat there and must be able to stop.
+    vel = np.gradient(plan.com_target_m[:, 0], dt)
+    omega = np.sqrt(9.81 / plan.com_target_m[:, 2])
+    assert np.all((plan.com_target_m[:, 0] + vel / omega)[1:so] <= inner.x_max + 2e-3)
+    # Behind the heels is allowed while seated: the seat carries the weight there.
+    assert zmp[1, 0] < inner.x_min

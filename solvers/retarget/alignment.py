@@ -8,6 +8,7 @@ robot's marker set".
 """
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -138,6 +139,52 @@ def sitting_q(model: pin.Model, posture: SittingPosture) -> np.ndarray:
     return q
 
 
+def levelled_soles(model: pin.Model, q: np.ndarray, sole_frames: Sequence[str],
+                   iterations: int = 6) -> np.ndarray:
+    """``q`` with each sole turned level by the two joints that carry it (ankle pitch and roll).
+
+    A stored sitting posture is what the robot settled to under PD hold, with its ankles bent
+    a little by the load on the feet: on the G1 the soles pitch 0.45 deg toe-down, so heels 1.3 mm
+    up. The feet task holds the soles where the posture has them, so a plan made from it stands
+    on its toe edges, and the joint-PD robot rocks from toes to heels after seat-off. Level
+    soles are what the feet task must hold.
+    """
+    q = np.asarray(q, float).copy()
+    data = model.createData()
+    height_before = _mean_sole_height_m(model, data, q, sole_frames)
+    for frame in sole_frames:
+        fid = model.getFrameId(frame)
+        j_roll = int(model.frames[fid].parentJoint)
+        j_pitch = int(model.parents[j_roll])
+        if j_pitch <= 1:  # no two actuated joints under the sole (the free flyer is joint 1)
+            continue
+        cols = [model.joints[j].idx_v for j in (j_pitch, j_roll)]
+        rows = [model.joints[j].idx_q for j in (j_pitch, j_roll)]
+        for _ in range(iterations):
+            pin.computeJointJacobians(model, data, q)
+            pin.framesForwardKinematics(model, data, q)
+            z_axis = data.oMf[fid].rotation[:, 2]
+            error = np.array([z_axis[0], z_axis[1]])
+            if np.max(np.abs(error)) < 1e-9:
+                break
+            jac = pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)[3:6][:, cols]
+            # The z axis turns as w x z; with z near vertical its tilt changes by (w_y, -w_x).
+            tilt_rate = np.array([jac[1], -jac[0]])
+            step = np.linalg.lstsq(tilt_rate, -error, rcond=None)[0]
+            for r, d in zip(rows, step):
+                q[r] = float(np.clip(q[r] + d, model.lowerPositionLimit[r], model.upperPositionLimit[r]))
+    # Turning about the ankle lifts the sole a little: the whole robot goes down by as much, so
+    # the soles rest on the floor the posture settled on.
+    q[2] -= _mean_sole_height_m(model, data, q, sole_frames) - height_before
+    return q
+
+
+def _mean_sole_height_m(model: pin.Model, data: pin.Data, q: np.ndarray, sole_frames: Sequence[str]
+                        ) -> float:
+    pin.framesForwardKinematics(model, data, q)
+    return float(np.mean([data.oMf[model.getFrameId(f)].translation[2] for f in sole_frames]))
+
+
 def robot_leg_length_m(model: pin.Model, data: pin.Data, q: np.ndarray, desc: RobotDescription) -> float:
     pin.forwardKinematics(model, data, q)
     lengths = []
@@ -165,7 +212,7 @@ def align(clip, human, desc: RobotDescription, settings: AlignmentSettings | Non
     frame = default_sitting_frame(clip, human) if settings.sitting_frame is None else settings.sitting_frame
     if not 0 <= frame < clip.n_frames:
         raise InputError(f"sitting frame {frame} is outside the clip (0..{clip.n_frames - 1})")
-    q = sitting_q(model, desc.sitting_posture())
+    q = levelled_soles(model, sitting_q(model, desc.sitting_posture()), desc.sole_frames)
     scale = settings.scale
     if scale is None:
         scale = robot_leg_length_m(model, data, q, desc) / human_leg_length_m(human, frame)

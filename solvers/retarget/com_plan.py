@@ -10,7 +10,8 @@ construction (the paper's outlook: "additional constraints such as ZMP trajector
   smooth to the jerk);
 - with ``z`` fixed the cart-table ZMP ``p = x - (z - z_floor) x'' / (z'' + g)`` is linear in the
   horizontal COM, so one QP per horizontal axis over the whole rise follows the human COM, keeps
-  the ZMP inside the shrunk sole box after seat-off, pulls it toward the middle of the soles,
+  the ZMP inside the shrunk sole box after seat-off (and, on the seat too, never past the feet's
+  far edge), pulls it toward the middle of the soles,
   keeps the capture point inside it too (the robot can always stop over its feet), penalises
   jerk, and starts and ends at rest;
 - where no plan exists at the human's timing the same QP is solved on a slower clock: the smallest
@@ -306,7 +307,7 @@ def _axis_equalities(n: int, seat_off: int, fixed: dict[int, float] | None) -> _
         r[i], r[j] = 1.0, -1.0
         rows.append(r)
         rhs.append(0.0)
-    if len(pinned) >= 3 and max(pinned) + 1 == seat_off < n:
+    if _continues_seated_path(n, seat_off, pinned):
         # The COM leaves the seat with the velocity and acceleration the seated phase gave it:
         # the first free frame continues the pinned path with zero jerk.
         s0 = seat_off
@@ -315,6 +316,11 @@ def _axis_equalities(n: int, seat_off: int, fixed: dict[int, float] | None) -> _
         rows.append(r)
         rhs.append(3 * pinned[s0 - 1] - 3 * pinned[s0 - 2] + pinned[s0 - 3])
     return _AxisEqualities(np.array(rows).reshape(len(rows), n), np.array(rhs), pinned)
+
+
+def _continues_seated_path(n: int, seat_off: int, fixed: dict[int, float]) -> bool:
+    """Whether the first free frame is fixed too, by continuing the pinned seated path."""
+    return len(fixed) >= 3 and max(fixed) + 1 == seat_off < n
 
 
 def _equality_qp(hess: np.ndarray, grad: np.ndarray, eq: _AxisEqualities) -> np.ndarray:
@@ -343,9 +349,12 @@ INACTIVE_BOUND_MARGIN_M = 1e-9
 
 def _solve_axis(ref: np.ndarray, h: np.ndarray, dt: float, lo: float, hi: float, centre: float,
                 seat_off: int, settings: ComPlanSettings, fixed: dict[int, float] | None,
-                hard: bool) -> np.ndarray:
+                hard: bool, far_side: int = 0) -> np.ndarray:
     """One horizontal axis of the QP, given the COM height ``h`` above the floor (T,). Raises
     RuntimeError when the hard ZMP bounds cannot hold.
+
+    ``far_side`` (+1: ``hi``, -1: ``lo``, 0: neither) is the bound on the far side of the feet
+    from the seat, which holds on the seat too (:func:`_seated_rows`).
 
     The costs and equations alone make a banded linear system. When its solution keeps the ZMP
     and the capture point strictly inside the bounds, it is the QP's unique optimum; placo's QP,
@@ -377,16 +386,40 @@ def _solve_axis(ref: np.ndarray, h: np.ndarray, dt: float, lo: float, hi: float,
     x = _equality_qp(hess, grad, eq)
     if not hard or not after.size:
         return x
-    zmp = (x - lean * _second_difference_of(x, dt))[after]
-    capture = (x + _first_difference_of(x, dt) / omega)[after]
-    inside = np.concatenate([zmp, capture])
-    if np.all(inside > lo + INACTIVE_BOUND_MARGIN_M) and np.all(inside < hi - INACTIVE_BOUND_MARGIN_M):
+    zmp = x - lean * _second_difference_of(x, dt)
+    capture = x + _first_difference_of(x, dt) / omega
+    inside = np.concatenate([zmp[after], capture[after]])
+    seated = _seated_rows(n, seat_off, eq.fixed) if far_side else np.zeros(0, int)
+    beyond = far_side * (np.concatenate([zmp[seated], capture[seated]]) - (hi if far_side > 0 else lo))
+    if np.all(inside > lo + INACTIVE_BOUND_MARGIN_M) and np.all(inside < hi - INACTIVE_BOUND_MARGIN_M) \
+            and np.all(beyond < -INACTIVE_BOUND_MARGIN_M):
         return x
-    return _solve_axis_qp(ref, h, dt, lo, hi, centre, seat_off, settings, eq)
+    return _solve_axis_qp(ref, h, dt, lo, hi, centre, seat_off, settings, eq, far_side)
+
+
+def _seated_rows(n: int, seat_off: int, fixed: dict[int, float]) -> np.ndarray:
+    """The frames before seat-off whose ZMP row has a free sample.
+
+    On the seat the ZMP may lie between the seat and the feet, since the seat carries part of the
+    weight, but never beyond the feet's far edge: nothing is there to push back. A plan bounded
+    only from seat-off can brake the COM in the frames just before it and put the ZMP past the
+    toes there, where a joint-PD robot has already left the seat.
+
+    Frames pinned to what the seated pass reached are left out: that pass tracks the first,
+    bounded plan, and the second difference of its COM is dominated by the IK's frame-to-frame
+    jitter (0.1-1 mm zigzags read as a ZMP tens of cm away on a COM that is at rest).
+    """
+    determined = set(fixed)
+    if _continues_seated_path(n, seat_off, fixed):
+        determined.add(seat_off)
+    rows = [i for i in range(1, min(seat_off, n - 1))
+            if not {i - 1, i, i + 1} <= determined]
+    return np.array(rows, dtype=int)
 
 
 def _solve_axis_qp(ref: np.ndarray, h: np.ndarray, dt: float, lo: float, hi: float, centre: float,
-                   seat_off: int, settings: ComPlanSettings, eq: _AxisEqualities) -> np.ndarray:
+                   seat_off: int, settings: ComPlanSettings, eq: _AxisEqualities,
+                   far_side: int = 0) -> np.ndarray:
     """The axis QP with its hard ZMP and capture-point bounds, solved by placo."""
     import placo
 
@@ -417,6 +450,16 @@ def _solve_axis_qp(ref: np.ndarray, h: np.ndarray, dt: float, lo: float, hi: flo
     problem.add_constraint(zmp >= np.full(after.size, lo))
     problem.add_constraint(capture <= np.full(after.size, hi))
     problem.add_constraint(capture >= np.full(after.size, lo))
+    seated = _seated_rows(n, seat_off, eq.fixed) if far_side else np.zeros(0, int)
+    if seated.size:
+        # On the seat, the far side of the feet only (see _seated_rows).
+        sign = float(far_side)
+        bound = np.full(seated.size, sign * (hi if far_side > 0 else lo))
+        for rows_map in (zmp_map, np.eye(n) + _first_derivative(n, dt) / omega[:, None]):
+            far = placo.Expression()
+            far.A = sign * rows_map[seated]
+            far.b = np.zeros(seated.size)
+            problem.add_constraint(far <= bound)
     if len(eq.rhs):
         rows = placo.Expression()
         rows.A = eq.rows
@@ -459,23 +502,24 @@ def plan_com(human_com_m: np.ndarray, rate_hz: float, sitting_frame: int, seat_o
         raise InputError(f"the clip has {n} frames; a COM plan needs at least 8")
     ref = reference_com(human_com_m, robot, sitting_frame, seat_off_frame)
     so = int(np.clip(seat_off_frame, 1, n - 1))
-    box = robot.soles.shrunk(settings.zmp_margin_m)
-    centre = robot.soles.centre()
     z_max = robot.standing_com_height_max_m - settings.height_below_max_m
     # The robot starts in its sitting posture: the plan starts exactly at its seated COM.
     fixed_xyz = (np.asarray(robot.seated_com_m, float)[None] if seated_com_m is None
                  else np.asarray(seated_com_m, float))
     scales = tuple(time_scales if time_scales is not None else settings.time_scales)
+    forward = forward_axis(robot)
     tried: list[float] = []
     for scale in scales:
         tried.append(scale)
         dt = scale / rate_hz
-        com = _plan_at(ref, dt, so, box, centre, z_max, robot.floor_z_m, settings, fixed_xyz, hard=True)
+        com = _plan_at(ref, dt, so, robot.soles, z_max, robot.floor_z_m, settings, fixed_xyz, hard=True,
+                       forward=forward)
         if com is not None:
             return _finish(com, dt, so, robot, scale, True, tried)
     scale = scales[-1]
     dt = scale / rate_hz
-    com = _plan_at(ref, dt, so, box, centre, z_max, robot.floor_z_m, settings, fixed_xyz, hard=False)
+    com = _plan_at(ref, dt, so, robot.soles, z_max, robot.floor_z_m, settings, fixed_xyz, hard=False,
+                   forward=forward)
     assert com is not None
     plan = _finish(com, dt, so, robot, scale, False, tried)
     worst = int(np.nanargmin(np.where(np.isfinite(plan.zmp_margin_m), plan.zmp_margin_m, np.inf)))
@@ -517,12 +561,13 @@ def what_would_plan(ref: np.ndarray, dt: float, so: int, robot: RobotSummary, se
     def feasible(r: RobotSummary, lift_m: float) -> bool:
         lifted = ref + np.array([0.0, 0.0, lift_m])
         fixed = None if fixed_xyz is None else fixed_xyz + np.array([0.0, 0.0, lift_m])
-        box = r.soles.shrunk(settings.zmp_margin_m)
         z_max = r.standing_com_height_max_m - settings.height_below_max_m
         if lifted[0, 2] >= z_max:
             return False
-        return _plan_at(lifted, dt, so, box, r.soles.centre(), z_max, r.floor_z_m, settings, fixed,
-                        hard=True) is not None
+        return _plan_at(lifted, dt, so, r.soles, z_max, r.floor_z_m, settings, fixed,
+                        hard=True, forward=forward) is not None
+
+    forward = forward_axis(robot)  # the seat stays behind the feet however far they move
 
     back = smallest_step(lambda d: feasible(feet_moved_back(robot, d), 0.0))
     higher = smallest_step(lambda h: feasible(robot, h))
@@ -545,10 +590,13 @@ def smallest_step(works: Callable[[float], bool], steps: tuple[float, ...] = REM
     return steps[hi]
 
 
-def _plan_at(ref: np.ndarray, dt: float, so: int, box: SoleBox, centre: np.ndarray, z_max: float,
-             floor_z: float, settings: ComPlanSettings, fixed_xyz: np.ndarray | None, hard: bool
-             ) -> np.ndarray | None:
+def _plan_at(ref: np.ndarray, dt: float, so: int, soles: SoleBox, z_max: float,
+             floor_z: float, settings: ComPlanSettings, fixed_xyz: np.ndarray | None, hard: bool,
+             forward: tuple[int, float]) -> np.ndarray | None:
+    """The COM plan on one clock (None: the hard bounds cannot hold). ``forward`` is the floor
+    axis and sign from the seat to the feet (:func:`forward_axis`)."""
     n = len(ref)
+    box, centre = soles.shrunk(settings.zmp_margin_m), soles.centre()
     fixed_z = None if fixed_xyz is None else {i: float(fixed_xyz[i, 2]) for i in range(len(fixed_xyz))}
     z = height_path(ref[:, 2], dt, z_max, settings, fixed_z, seat_off=so)
     out = np.zeros((n, 3))
@@ -556,9 +604,10 @@ def _plan_at(ref: np.ndarray, dt: float, so: int, box: SoleBox, centre: np.ndarr
     bounds = ((box.x_min, box.x_max, centre[0]), (box.y_min, box.y_max, centre[1]))
     for axis, (lo, hi, c) in enumerate(bounds):
         fixed = None if fixed_xyz is None else {i: float(fixed_xyz[i, axis]) for i in range(len(fixed_xyz))}
+        far_side = int(forward[1]) if axis == forward[0] else 0
         try:
             out[:, axis] = _solve_axis(ref[:, axis], z - floor_z, dt, lo, hi, c, so, settings, fixed,
-                                       hard)
+                                       hard, far_side)
         except RuntimeError:
             if hard:
                 return None

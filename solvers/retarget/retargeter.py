@@ -26,7 +26,7 @@ import numpy as np
 import pinocchio as pin
 import placo
 
-from solvers.retarget.alignment import Alignment, sitting_q
+from solvers.retarget.alignment import Alignment, levelled_soles, sitting_q
 from solvers.retarget.com_plan import ComPlan, ComPlanSettings, RobotSummary, SoleBox, plan_com
 from solvers.errors import InputError, SolverError
 from solvers.geometry import signed_distance_inside
@@ -361,7 +361,7 @@ class Retargeter:
                                                   self.desc)
         self.robot = placo.RobotWrapper(str(urdf_path.parent), placo.Flags.ignore_collisions, text)
         model = self.robot.model
-        self.q_sit = sitting_q(model, self.posture)
+        self.q_sit = levelled_soles(model, sitting_q(model, self.posture), self.desc.sole_frames)
         self.robot.state.q = self.q_sit.copy()
         self.robot.update_kinematics()
         self.joint_names = list(self.robot.joint_names())
