@@ -31,6 +31,7 @@ COMMANDS: tuple[str, ...] = (
     "batch",
     "export",
     "sessions",
+    "data",
 )
 
 Handler = Callable[[argparse.Namespace], dict[str, Any]]
