@@ -17,11 +17,11 @@ The simulation's joint PD does not hold the planned angles exactly. With the vel
 the PD will hold it, ``q_ref - tau_g / kp``, with ``tau_g`` the gravity torque of the planned pose
 (MuJoCo's inverse dynamics at rest, no contacts, the plan's masses) and the MJCF's kp, on every
 joint whose subtree carries no sole: waist, neck and arms. A leg's load runs through the floor and the chair, which this
-check does not know. On the CB's natural rise the predicted errors of those joints, averaged over
-the rise, match MuJoCo's to a tenth; frame by frame they account for half of them (a test). Inertial torques are left out: with them (inverse dynamics of the
-IK's motion, derivatives by Savitzky-Golay over 0.1 s) three rises that stood in MuJoCo were
-refused, and the plans faster than the demonstration whose hands fell onto the floor were still
-not caught. Those dynamics are the held-feet replay's (``solvers.retarget.held_feet``: the plan
+check does not know. How closely the predicted errors of those joints follow MuJoCo's on the CB's
+natural rise is pinned by a test. Inertial torques are left out: with them (inverse dynamics of
+the IK's motion, derivatives by Savitzky-Golay over 0.1 s) the check refused rises that stood in
+MuJoCo and still missed the fast plans whose hands reached the floor (``benchmarks/
+feasibility_sweep.py`` measures what the verdict predicts). Those dynamics are the held-feet replay's (``solvers.retarget.held_feet``: the plan
 played in MuJoCo under the PD with the soles welded), which runs after this check passes. The
 studio's gain scale and delays are not known here either.
 """

@@ -13,9 +13,9 @@ but with both soles welded to the floor where they rest after settling
 robot's MJCF with the plan's mass model (``solvers.robot.planner_model``), never the simulated
 true robot, which stands in for the hardware the planner cannot rehearse on. Welded, the robot
 cannot tip or slip: what can still go wrong is the PD failing the motion, a hand or elbow
-reaching the floor, or the legs letting the pelvis down. It costs one rollout without the analysis, 0.1-0.3 s per clip. It plays with the
-simulation settings the motion is meant for (the studio's Sim tab; the defaults otherwise): a lower
-gain or an actuation delay lets the same swing overshoot further.
+reaching the floor, or the legs letting the pelvis down. It costs one rollout without the
+analysis. It plays with the simulation settings the motion is meant for (the studio's Sim tab;
+the defaults otherwise): a lower gain or an actuation delay lets the same swing overshoot further.
 """
 from __future__ import annotations
 

@@ -2,9 +2,8 @@
 
 An actuation delay (``SimSettings.delay_ms``) puts dead time in every joint's PD loop. A loop whose
 link is light for its gains oscillates, and past some delay the oscillation grows instead of dying
-out. The G1 showed it first: with a 5 ms delay it stood on none of the 15 rises while every
-verdict said feasible, its ankle-roll joints shaking the feet off the floor. Neither the balance
-checks nor the held-feet replay can see it: they do not play the delay on a foot free to move.
+out. Neither the balance checks nor the held-feet replay can see it: they do not play the delay on
+a foot free to move.
 
 The check is the loop as the simulation steps it, one joint at a time, on the joint's own link:
 - the inertia is the diagonal of the joint-space inertia matrix (armature included), that of the
@@ -18,33 +17,17 @@ The check is the loop as the simulation steps it, one joint at a time, on the jo
 That is exact for a link that moves freely: an arm, a hand. For a leg joint it is the case of a foot
 that carries no load. A loaded foot is pressed flat and the contact steadies it, so an unstable leg
 loop is a risk, not a certainty, and how big a risk depends on the feet and the loads, which a
-linear model of one joint does not have. MuJoCo's own linearization of the whole robot standing
-on both feet (``mjd_transitionFD``, contacts included, the delay on the leg actuators only, joint
-dry friction off; ``tests/test_pd_stability.py``) puts numbers on it: the legs on flat feet are
-stable up to 5.5 ms on the G1 (2.6 ms on a free foot) and 5.7 ms on the CB (5.3 ms free), standing
-upright, and with every actuator delayed the fastest mode is the per-joint model's worst arm loop,
-growing as fast to 0.2 %. The G1's falls at 3.5 and 5 ms lie between its two margins: the shake
-starts where a foot lifts, at the seat-off load transfer. (With the G1's 0.3 N m of dry friction per joint in the linearization it is
-stable even at 8 ms: a small oscillation never breaks the joints loose, so small-signal stability
-at stance says nothing of these falls.) Measured (``sts-studio batch ../shared/data/real
-assets/clips --robot R --delay-ms D``, 15 rises):
+linear model of one joint does not have. ``tests/test_pd_stability.py`` compares the per-joint
+model with MuJoCo's own linearization of the whole robot standing on both feet
+(``mjd_transitionFD``, contacts included). Because no growth figure separates falls from stands,
+the check does not refuse a plan: it names every unstable loop in the verdict, before the
+simulation, as a warning. How often the robots stand at each delay is measured by
+``sts-studio batch --delay-ms`` and ``benchmarks/feasibility_sweep.py --delays``
+(docs/results.md holds the figures of a run).
 
-| robot, delay | first unstable leg loop, growth per cycle | stood | fell |
-|---|---|---|---|
-| G1, 2 ms | none (margin 2.6 ms) | 15 | 0 |
-| G1, 3 ms | ankle roll, 1.5x | 15 | 0 |
-| G1, 3.5 ms | ankle roll, 2.5x | 9 | 6 |
-| G1, 5 ms | ankle roll, 6.5x | 0 | 15 |
-| CB, 5 ms | none (wrist yaw 1.03x) | 14 | 0 |
-| CB, 6 ms | ankle roll, 1.5x | 7 | 0 |
-| CB, 8 ms | ankle roll, 2.9x | 7 | 0 |
-
-No growth figure separates the two robots' falls, so the check does not refuse a plan: it names
-every unstable loop in the verdict, before the simulation, as a warning. (Those figures were
-measured on the true robot's loops.) The verdict's check runs on the planner's own model of the
-robot, the MJCF with the plan's mass model (``pd_check(..., mass_model)``,
-``solvers.robot.planner_model``); with the default 'true' it describes the simulated robot, as
-the simulation's own caveat does.
+The verdict's check runs on the planner's own model of the robot, the MJCF with the plan's mass
+model (``pd_check(..., mass_model)``, ``solvers.robot.planner_model``); with the default 'true'
+it describes the simulated robot, as the simulation's own caveat does.
 """
 from __future__ import annotations
 
