@@ -1,4 +1,5 @@
-"""The docs stay true to the tree: architecture.md's module tables list every module."""
+"""The docs stay true to the tree: architecture.md's module tables list every module, the README's
+test command is the one CI runs, and the files and links the README names exist."""
 from __future__ import annotations
 
 import ast
@@ -43,3 +44,35 @@ def test_the_table_check_sees_a_missing_and_an_invented_module():
     assert "solvers/quat.py" not in modules_in_table(without)
     invented = text + "\n| `solvers/no_such_module.py` | nothing |\n"
     assert "solvers/no_such_module.py" in set(modules_in_table(invented)) - modules_on_disk()
+
+
+def quick_start(readme: str) -> list[str]:
+    section = readme.split("## Quick start", 1)[1].split("\n## ", 1)[0]
+    block = section.split("```bash", 1)[1].split("```", 1)[0]
+    return [line.split("#", 1)[0].strip() for line in block.strip().splitlines()]
+
+
+def test_the_readme_quick_start_is_two_commands_and_ci_runs_the_second():
+    commands = quick_start(README.read_text())
+    assert len(commands) == 2, commands
+    assert commands[0].startswith("pip install -e . && sts-studio")
+    ci = (ROOT / ".ci" / "run").read_text()
+    assert commands[1] in ci.splitlines(), f"the README's test command {commands[1]!r} is not a line of .ci/run"
+
+
+def test_every_local_link_and_image_in_the_readme_exists():
+    text = README.read_text()
+    targets = re.findall(r"\]\(([^)#\s]+)\)", text)
+    local = [t for t in targets if not re.match(r"[a-z]+://", t)]
+    assert local, "the README links no docs"
+    missing = [t for t in local if not (ROOT / t).exists()]
+    assert not missing, f"README links to missing files: {missing}"
+    for image in re.findall(r"!\[[^\]]*\]\(([^)]+\.png)\)", text):
+        assert (ROOT / image).stat().st_size < 400_000, f"{image} is not small"
+
+
+def test_the_readme_is_a_users_page_not_a_lab_notebook():
+    lines = README.read_text().splitlines()
+    assert len(lines) <= 160, f"README.md has {len(lines)} lines"
+    dated = [line for line in lines if re.search(r"\b20\d\d-\d\d-\d\d\b", line)]
+    assert not dated, f"dated runs belong in CHANGELOG.md or docs/results.md: {dated}"
