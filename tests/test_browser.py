@@ -8,7 +8,9 @@ batch results page and opening a rise from it, an upload of a real recording (it
 page, the Rise picker), saving and loading sessions, re-running the identification, and the robot
 picker (the G1 on the open clip, solved, then back to the CB). After every
 step the page text is checked for raw codes (``stood_up``, ``QPError``...).
-Screenshots of every step go to ``test-artifacts/browser/<time>/`` (printed at the start).
+Another opens, in the Batch tab, a results table that ``sts-studio batch --out`` wrote, filters and
+sorts it by outcome and opens its rise. Screenshots of every step go to
+``test-artifacts/browser/<time>/`` (printed at the start).
 """
 from __future__ import annotations
 
@@ -681,6 +683,124 @@ def test_studio_end_to_end(studio_url, shots):
         assert not errors, f"page errors: {errors}"
         browser.close()
     print(f"browser test took {time.monotonic() - t_start:.1f} s")
+
+
+# ----------------------------------------------------------------------------------------------
+# The Batch tab opens a results table that `sts-studio batch --out` wrote (issue 28).
+
+
+@pytest.fixture()
+def cli_results_table():
+    """A results table written by the real CLI under sessions/batches/ (where the browser may open
+    files): the elderly clip at the default gains and at 0.2x, one worker so that the table's
+    order is the grid's (1, then 0.2). At 0.2x the knees cannot hold the robot: it falls."""
+    from solvers.batch.results import journal_path, read_rows
+
+    path = ROOT / "sessions" / "batches" / f"tmp-browser-{os.getpid()}.parquet"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        done = subprocess.run(
+            [sys.executable, "-m", "studio", "batch", "assets/clips/sts_elderly.c3d", "--models", "identified",
+             "--gain-scale", "1,0.2", "--jobs", "1", "--out", str(path.relative_to(ROOT)), "--no-progress"],
+            cwd=ROOT, capture_output=True, text=True, timeout=600 * LOADED_MACHINE)
+        assert done.returncode == 0, done.stderr[-3000:]
+        rows = read_rows(path)
+        # What the page must then show: one row that stood and one that did not, in that order.
+        assert [r["setting"] for r in rows] == ["defaults", "gain scale 0.2"], rows
+        assert [r["stood_up"] for r in rows] == [True, False], [r["outcome"] for r in rows]
+        yield path, rows
+    finally:
+        path.unlink(missing_ok=True)
+        journal_path(path).unlink(missing_ok=True)
+
+
+def batch_table_rows(page) -> list[str]:
+    """The text of each data row of the Batch tab's table (none while it shows no table)."""
+    table = page.locator("table").filter(has=page.locator("th", has_text="setting"))
+    if table.count() == 0:
+        return []
+    return [t for t in table.first.locator("tr").all_inner_texts() if "setting" not in t]
+
+
+def wait_batch_rows(page, ok, what: str) -> list[str]:
+    """The table's rows once ``ok(rows)`` holds (a wait for the page, not a speed limit)."""
+    t0 = time.monotonic()
+    while True:
+        rows = batch_table_rows(page)
+        if ok(rows):
+            return rows
+        assert time.monotonic() - t0 < WAIT_MS / 1e3, f"the batch table never showed {what}; last: {rows}"
+        page.wait_for_timeout(200)
+
+
+def test_the_batch_tab_opens_a_results_table_the_cli_wrote(cli_results_table, studio_url, shots):
+    from playwright.sync_api import sync_playwright
+
+    path, rows = cli_results_table
+    fell = rows[1]["outcome"]
+    assert fell.startswith("Fell"), fell
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+        page = browser.new_page(viewport={"width": 1500, "height": 950})
+        errors: list[str] = []
+        page.on("pageerror", lambda e: errors.append(str(e)))
+        try:
+            page.goto(studio_url)
+            wait_status(page, r"ready · sts_natural\.c3d", 30)
+            open_tab(page, "Batch")
+            type_into(text_input(page, "Results table").first, str(path.relative_to(ROOT)))
+            page.get_by_role("button", name="Open results").click()
+            wait_status(page, rf"opened {re.escape(path.name)}: 2 rows", 30)
+
+            # Every row of the file, in the file's order, with its setting and outcome.
+            shown = wait_batch_rows(page, lambda r: len(r) == 2, "the file's two rows")
+            assert all("sts_elderly.c3d" in r and "identified" in r for r in shown), shown
+            assert "defaults" in shown[0] and "Stood up" in shown[0], shown
+            assert "gain scale 0.2" in shown[1] and fell in shown[1], shown
+            # The plan's margin and time scale, as the file holds them.
+            assert f"{100 * rows[0]['planned_margin_min_m']:+.1f} cm" in shown[0], shown
+            assert f"{rows[0]['time_scale']:.2f}x" in shown[0], shown
+            page.screenshot(path=shots / "batch_opened.png")
+
+            # Filtered by outcome, then sorted by it (the failure first), then all rows again.
+            choose(page, "Show", "did not stand up")
+            shown = wait_batch_rows(page, lambda r: len(r) == 1, "only the rise that fell")
+            assert fell in shown[0] and "gain scale 0.2" in shown[0], shown
+            choose(page, "Show", "stood up")
+            shown = wait_batch_rows(page, lambda r: len(r) == 1 and "Stood up" in r[0], "only the rise that stood")
+            assert "defaults" in shown[0], shown
+            choose(page, "Show", "all rows")
+            wait_batch_rows(page, lambda r: len(r) == 2, "both rows again")
+            choose(page, "Sort by", "outcome")
+            shown = wait_batch_rows(page, lambda r: len(r) == 2 and fell in r[0], "the fall sorted first")
+            assert "Stood up" in shown[1], shown
+            page.screenshot(path=shots / "batch_sorted_by_outcome.png")
+            assert_no_raw_codes(page, "batch table")
+
+            # The rise's button opens that recording in the studio, from its first frame.
+            page.get_by_role("button", name="Open sts_elderly.c3d").click()
+            wait_status(page, r"ready · sts_elderly\.c3d", 60)
+            page.get_by_text("frame 0 /").wait_for(timeout=WAIT_MS)
+            page.screenshot(path=shots / "batch_opened_rise.png")
+            # The table stays as it was: opening a rise does not clear the batch.
+            open_tab(page, "Batch")
+            assert len(batch_table_rows(page)) == 2
+
+            # A file the tab cannot open is a message, and the server goes on.
+            type_into(text_input(page, "Results table").first, "sessions/batches/no-such-table.parquet")
+            page.get_by_role("button", name="Open results").click()
+            wait_status(page, r"Open results failed: .*no such results table", 30)
+            type_into(text_input(page, "Results table").first, "../shared/data/real/results.jsonl")
+            page.get_by_role("button", name="Open results").click()
+            wait_status(page, r"Open results failed: .*outside sessions/ and assets/", 30)
+            assert len(batch_table_rows(page)) == 2
+            assert_no_raw_codes(page, "batch refusals")
+        except BaseException:
+            page.screenshot(path=shots / "failed_batch.png")
+            print(page_text(page)[:4000])
+            raise
+        assert not errors, f"page errors: {errors}"
+        browser.close()
 
 
 # ----------------------------------------------------------------------------------------------

@@ -102,7 +102,10 @@ class BatchPanel:
     def _open_results(self, client: viser.ClientHandle | None) -> None:
         rows = self.app.state.open_results(self.results_path.value.strip())
         self.refresh()
-        self.app.notify(client, "Results opened", f"{len(rows)} rows", "ok")
+        where = self.app.state.batch_table
+        name = where.name if where is not None else "results"
+        self.app.set_status(f"opened {name}: {len(rows)} rows")
+        self.app.notify(client, "Results opened", f"{len(rows)} rows from {name}", "ok")
 
     def _run(self, client: viser.ClientHandle | None) -> None:
         paths = self._paths()
