@@ -866,6 +866,7 @@ class StudioState:
                 continue
             result = arm.output.result
             traces, summary = sim_arrays(arm.sim)
+            summary = {**(summary or {}), "controller": sim_settings.in_words()}  # what it played
             arms[name] = CompareArm(
                 name=name, label=ARM_LABELS[name], retarget_summary=dict(result.summary()),
                 sim_summary=dict(summary or {}), sim_traces=traces,
@@ -888,7 +889,8 @@ class StudioState:
     def run_batch(self, paths: list[Path], progress: Progress, cancel: threading.Event,
                   out: Path | None = None,
                   on_rows: Callable[[list[dict]], None] | None = None) -> list[dict]:
-        """Every rise of every recording in ``paths`` through the three arms (``sts-studio batch``).
+        """Every rise of every recording in ``paths`` through the three arms (``sts-studio batch``),
+        simulated with the Sim tab's settings (each row's ``setting`` names them).
 
         With ``out`` each rise's rows land in that results table as it finishes (as ``batch --out``
         writes it), so a cancelled or crashed run keeps what finished on disk; ``on_rows`` sees
@@ -900,7 +902,10 @@ class StudioState:
         recordings = [solvers.batch.Recording(p, m) for p, m in solvers.batch.find_recordings(paths)]
         if not recordings:
             raise InputError("no .c3d or .trc recordings to run")
-        jobs = solvers.batch.plan_rises(recordings, tuple(ARMS), self.desc.robot_id, [{}])
+        with self.lock:
+            # The Sim tab's controller, as Compare and Send to MuJoCo play: the rows are for it.
+            robot_id, sim = self.desc.robot_id, self.sim_settings.to_json()
+        jobs = solvers.batch.plan_rises(recordings, tuple(ARMS), robot_id, [sim])
         version = tool_version()
         table = ResultsTable(out) if out is not None else None
         if table is not None:

@@ -790,3 +790,50 @@ def test_the_chair_height_can_be_set_and_given_back_to_the_human():
     state.set_chair_height(None)
     assert state.posture.seat_height_m == pytest.approx(human_seat)
     state.close()
+
+
+# -- the Sim tab's settings are what Compare and the Batch tab play (issue 27) --------------------
+
+
+def _recorded_retarget(monkeypatch) -> list:
+    """``solvers.pipeline.retarget`` replaced by a stub that records the simulation settings each
+    arm is planned (and then played) for, and refuses: nothing is solved."""
+    import solvers.pipeline
+
+    seen: list = []
+
+    def retarget(rise, placement, ik_settings=None, time_scale=None, progress=None, cancel=None,
+                 sim_settings=None):
+        seen.append(sim_settings)
+        raise InputError("stub: not solved")
+
+    monkeypatch.setattr(solvers.pipeline, "retarget", retarget)
+    return seen
+
+
+def test_compare_plays_the_sim_tabs_settings(monkeypatch):
+    state = StudioState()
+    state.load_clip(DEFAULT_CLIP)
+    state.set_sim_controller(gain_scale=0.8, delay_ms=5.0, hold_s=2.0)
+    seen = _recorded_retarget(monkeypatch)
+    arms = state.compare(lambda *_: None, threading.Event())
+    assert set(arms) == {"identified", "cad", "markers"} and all(a.error for a in arms.values())
+    assert len(seen) == 3 and all(s == state.sim_settings for s in seen), seen
+    assert seen[0].gain_scale == 0.8 and seen[0].delay_ms == 5.0 and seen[0].hold_s == 2.0
+
+
+def test_the_batch_tab_plays_the_sim_tabs_settings(monkeypatch, tmp_path):
+    import json
+
+    state = StudioState()
+    try:
+        state.set_sim_controller(gain_scale=0.8, delay_ms=5.0, hold_s=2.0)
+        seen = _recorded_retarget(monkeypatch)
+        rows = state.run_batch([CLIPS_DIR / "sts_natural.c3d"], lambda *_: None, threading.Event(),
+                               out=tmp_path / "batch.jsonl")
+    finally:
+        state.close()
+    assert len(seen) == 3 and all(s == state.sim_settings for s in seen), seen
+    # Each row says what it was played with, in words and in full.
+    assert [r["setting"] for r in rows] == ["gain scale 0.8, 5 ms delay"] * 3, rows
+    assert all(json.loads(r["settings_json"])["sim"] == state.sim_settings.to_json() for r in rows)

@@ -72,8 +72,9 @@ class BatchPanel:
         self.source = gui.add_dropdown("Recordings", SOURCES, initial_value=SOURCES[0],
                                        hint="what to run; upload real recordings in the Clip tab first")
         self.run = gui.add_button("Run batch", icon=viser.Icon.TABLE, color="blue",
-                                  hint="each rise planned and simulated with identified, CAD and markers-only; "
-                                       "the rows go to a results table in sessions/batches/ as each finishes")
+                                  hint="each rise planned and simulated with identified, CAD and markers-only, "
+                                       "under the Sim tab's controller; the rows go to a results table in "
+                                       "sessions/batches/ as each finishes")
         self.results_path = gui.add_text("Results table", initial_value="sessions/batches/",
                                          hint="a .parquet or .jsonl written by sts-studio batch --out, "
                                               "under sessions/ or assets/")

@@ -26,7 +26,8 @@ class ComparePanel:
         self.intro = gui.add_markdown(
             "Plans and simulates this rise three ways, as `sts-studio batch` does: with the "
             "**identified** mass model, with the **CAD** one, and with **markers only** (COM task off). "
-            "The identified plan's time scale is used for all three.")
+            "The identified plan's time scale is used for all three, and the Sim tab's controller "
+            "(gain, delay, hold) plays them.")
         self.run = gui.add_button("Compare identified / CAD / markers-only", icon=viser.Icon.LAYOUT_COLUMNS,
                                   color="blue")
         self.show = gui.add_checkbox("Show the three robots", True,
@@ -101,6 +102,12 @@ class ComparePanel:
             outcome = f"**{o.headline}**" + (f": {o.details[0]}" if o and o.details else "") if o else \
                 f"not run: {a.error}"
             rows.append(f"| {a.label} ({ARM_COLOUR_NAME.get(name, '')}) | {plan} | {outcome} |")
+        played = next((a.sim_summary.get("controller") for a in arms.values() if a.sim_summary), None)
+        settings = ""
+        if played is not None:
+            settings = f"\n\n_Played with the Sim tab's controller: {played or 'the default settings'}_"
+            if played != state.sim_settings.in_words():
+                settings += "  \n**the Sim tab's settings changed since: compare again**"
         took = f"\n\n_Computed in {self.elapsed_s:.1f} s. Scrub or Play the timeline to watch all three._" \
             if self.elapsed_s is not None else ""
-        self.table.content = "\n".join(rows) + took
+        self.table.content = "\n".join(rows) + settings + took
