@@ -837,3 +837,24 @@ def test_the_batch_tab_plays_the_sim_tabs_settings(monkeypatch, tmp_path):
     # Each row says what it was played with, in words and in full.
     assert [r["setting"] for r in rows] == ["gain scale 0.8, 5 ms delay"] * 3, rows
     assert all(json.loads(r["settings_json"])["sim"] == state.sim_settings.to_json() for r in rows)
+
+
+def test_a_weight_change_before_seat_off_changes_that_frames_pose_as_solve_clip_will():
+    """Seated frames show the plan's seat pass: a weight change there plans it again with the new
+    weights (issue 27), and the pose it shows is the one Solve clip then gives that frame."""
+    state = StudioState()
+    state.load_clip(DEFAULT_CLIP)
+    frame = state.retargeter.seat_off_frame // 2
+    state.set_frame(frame)
+    first = state.solve_frame()
+    assert first.seated and not first.replanned  # the plan the IK was built with is current
+    before = state.frame_view().joints_rad
+    report = state.set_weight("arms", 8.0)
+    after = state.frame_view().joints_rad
+    assert report.seated and report.replanned
+    assert max(abs(after[j] - before[j]) for j in before) > 1e-2  # rad: the arms follow their markers harder
+    again = state.solve_frame()
+    assert again.seated and not again.replanned  # once per change, not per solve
+    state.solve_clip(lambda *_: None, threading.Event())
+    solved = dict(zip(state.trajectory.joint_names, state.trajectory.joints_rad[frame]))
+    assert max(abs(after[j] - solved[j]) for j in after) < 1e-6

@@ -66,7 +66,12 @@ class FrameReport:
     marker_rms_m: float
     marker_max_m: float
     flagged: bool = False
-    retried: bool = False
+    retried: bool = False  # the hard COM was not met: solved again with the COM soft
+    solver_failed: bool = False  # the QP raised (no pose meets every hard task); ``message`` has its text
+    # Before seat-off the pose is the seat pass's (``Retargeter._seated_pass``); ``replanned``: this
+    # solve re-made the plan and that pass first, because a weight or the COM mode had changed.
+    seated: bool = False
+    replanned: bool = False
     active_limits: list[str] = field(default_factory=list)
     message: str = ""
     before: dict[str, float] | None = None
@@ -668,6 +673,7 @@ class Retargeter:
             except RuntimeError as exc:
                 report = self._measure(frame)
                 report.flagged, report.message, report.before = True, f"solver failed: {exc}", before
+                report.solver_failed = True
                 return report
             report = self._measure(frame)
             report.before = before
@@ -678,6 +684,13 @@ class Retargeter:
         """Solve one frame (warm-started from the previous one) with the set iteration count."""
         with self._lock:
             self._check_frame(frame)
+            replanned = frame < self.seat_off_frame and self._settings_key() != self._plan_key
+            if replanned:
+                # The seated poses are the seat pass's, made with the weights of the last plan: a
+                # weight (or the COM mode) changed since, so plan again as Solve clip will, and this
+                # frame shows the change. The plan moved, so no frame solved on the old one counts.
+                self._ensure_plan()
+                self.solved[:] = False
             self._warm_start(frame)
             q_start = self.robot.state.q.copy()
             if frame < min(self.seat_off_frame, len(self.q_seated)):
@@ -687,6 +700,7 @@ class Retargeter:
                 self.robot.update_kinematics()
                 self._set_frame_targets(frame, self.com_target[frame])
                 report = self._measure(frame)
+                report.seated, report.replanned = True, replanned
             else:
                 report = self._solve_frame_from(frame, q_start)
             if frame == self.seat_off_frame and self.pelvis.R_seat_off is None:
@@ -699,7 +713,7 @@ class Retargeter:
 
     def _solve_frame_from(self, frame: int, q_start: np.ndarray) -> FrameReport:
         self._set_frame_targets(frame, self.com_target[frame])
-        message = ""
+        message, failed = "", False
         try:
             self._iterate(self.settings.iterations)
             report = self._measure(frame)
@@ -708,6 +722,7 @@ class Retargeter:
             message = f"hard COM error {report.com_error_m * 1000:.1f} mm after {self.settings.iterations} iterations"
         except RuntimeError as exc:
             message = f"solver failed ({exc})"
+            failed = True
         # Infeasible: retry from the warm start with the COM soft at a high weight, and flag it.
         self.robot.state.q = q_start.copy()
         self.robot.update_kinematics()
@@ -718,10 +733,11 @@ class Retargeter:
             self.robot.state.q = q_start.copy()
             self.robot.update_kinematics()
             message += f"; retry failed ({exc}), kept the previous pose"
+            failed = True
         finally:
             self.com.configure(self.settings.com_mode)
         report = self._measure(frame)
-        report.flagged, report.retried = True, True
+        report.flagged, report.retried, report.solver_failed = True, True, failed
         report.message = message + "; retried with the COM soft"
         return report
 

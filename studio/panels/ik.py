@@ -112,6 +112,11 @@ class IKPanel:
             lines.append(f"COM error **{_mm(getattr(report, 'com_error_m', None))}** · marker RMS "
                          f"**{_cm(getattr(report, 'marker_rms_m', None))}** · max "
                          f"{_cm(getattr(report, 'marker_max_m', None))}")
+        if getattr(report, "replanned", False):
+            lines.append("  \non the seat: the COM plan and its seat pass were made again with these "
+                         "settings, as Solve clip will")
+        elif getattr(report, "seated", False):
+            lines.append("  \non the seat: the pose of the COM plan's seat pass")
         if getattr(report, "flagged", False):
             why = plain_solver_message(getattr(report, "message", "")) or "not trustworthy"
             lines.append(f"  \n⚑ flagged: {why}")
