@@ -590,9 +590,9 @@ class StudioState:
             raise
         except Exception as exc:  # noqa: BLE001 - e.g. placo's QPError on an impossible alignment
             log.exception("building the IK failed")
-            from studio.words import plain_solver_message
+            from solvers.errors import user_words
 
-            self.ik_error = plain_solver_message(str(exc))
+            self.ik_error = user_words(exc)
             self.errors.append(f"the IK could not be set up on this alignment ({self.ik_error}); "
                                "try another sitting frame or scale")
             return None
@@ -1230,9 +1230,7 @@ class StudioState:
                 self.sitting_frame_checked = True
             elif session.needs_recompute:
                 warnings.append("saved results are stale or missing: press Solve clip to recompute")
-                refused = [w for w in session.warnings if w.startswith("sidecar")]
-                reason = refused[0].removesuffix("; results will be recomputed") if refused else ""
-                self.results_refused = reason or "the saved results are stale or missing"
+                self.results_refused = session.sidecar_refused or "the saved results are stale or missing"
             self.session_path = path
             self._document = (path, self.clip_path, self.mot_path)
             self.read_only = self.is_example(path)

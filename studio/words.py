@@ -1,41 +1,33 @@
 """What the page says: solver messages, verdicts and outcomes in a user's words.
 
-The page never shows a raw code (``stood_up``, ``QPError``): solvers/ speak in flags and exception
-names, and everything the panels show about them goes through here.
+The page never shows a raw code (``stood_up``, ``QPError``). What it says about a solver's result
+comes from the result's fields (``FrameReport.retried``, a summary's ``verdict_kind``), never from
+parsing the solver's English: solvers/ write that in one place, and this module only words fields.
 """
 from __future__ import annotations
 
-import re
 from typing import Any, Mapping
 
+from solvers.errors import NO_POSE, user_words
 from solvers.trajectory import pace
-
-# Exception and flag names that mean nothing to a user, and what to say instead.
-_SOLVER_FAILURE = re.compile(r"solver failed \((?:\w*Error|\w*Exception)[^)]*\)(?:\)|)?", re.I)
-_QP_WORDS = re.compile(r"\b(QPError|Infeasible QP|hard inequality constraints)\b", re.I)
-_EXC_PREFIX = re.compile(r"^\s*[A-Z]\w*(Error|Exception)\s*:\s*")
 
 SOFT_COM_RETRY = ("the IK could not keep the COM on its plan with both feet in place here, so this "
                   "frame was solved with the COM as a soft target and may be off (e.g. cut into the "
                   "chair); Solve clip solves the frames in order and avoids this")
 
 
-def plain_solver_message(message: str) -> str:
-    """A solver's report message without exception names or QP vocabulary."""
-    msg = (message or "").strip()
-    if not msg:
-        return ""
-    if "retried with the COM soft" in msg:
+def frame_problem(report: Any) -> str:
+    """Why a frame's solve (a ``FrameReport``) is flagged, in a user's words; "" if it is not."""
+    if getattr(report, "retried", False):
         return SOFT_COM_RETRY
-    if _QP_WORDS.search(msg) or _SOLVER_FAILURE.search(msg):
-        return ("the IK found no pose that meets every hard target (feet, COM, seat) at this frame; "
-                "try another sitting frame or scale, or turn the COM task to sagittal")
-    return _EXC_PREFIX.sub("", msg)
+    if getattr(report, "solver_failed", False):
+        return NO_POSE
+    return ""
 
 
 def plain_error(exc: BaseException) -> str:
     """An unexpected exception as one line without its class name."""
-    text = plain_solver_message(str(exc)) or "no details"
+    text = user_words(exc) or "no details"
     return f"internal error ({text}); see the server log"
 
 
@@ -46,15 +38,15 @@ def capitalised(text: str) -> str:
 def plan_verdict(summary: Mapping[str, Any] | None) -> tuple[str, list[str]]:
     """The feasibility verdict (a headline) and the chosen time scale, lead-in and chair."""
     s = dict(summary or {})
-    verdict = str(s.get("verdict") or "")
-    if not verdict:
+    kind = verdict_kind(s)
+    if kind is None:
         return "", []
-    ok = bool(s.get("feasible"))
-    no_plan = verdict.startswith("no COM plan")
+    ok = kind == "feasible"
     # The joint PD's delay warning is a caveat on the plan's verdict, on its own line here.
     pd_warning = str(s.get("pd_warning") or "")
-    verdict = verdict.split(" · but ")[0] if pd_warning else verdict
-    icon = "⚠" if no_plan or (ok and pd_warning) else ("✓" if ok else "✗")
+    # A summary saved before the headline was a field (an older session) has only the verdict.
+    verdict = str(s.get("verdict_headline") or s.get("verdict") or "")
+    icon = "⚠" if kind == "no_plan" or (ok and pd_warning) else ("✓" if ok else "✗")
     head = f"{icon} {capitalised(verdict)}"
     lines = [f"⚠ **{capitalised(pd_warning)}**"] if pd_warning else []
     ts = s.get("time_scale")
@@ -77,3 +69,16 @@ def plan_verdict(summary: Mapping[str, Any] | None) -> tuple[str, list[str]]:
     if s.get("stale"):
         lines.append("**settings changed since this solve: press Solve clip again**")
     return head, lines
+
+
+def verdict_kind(summary: Mapping[str, Any] | None) -> str | None:
+    """A retarget summary's ``verdict_kind`` ("feasible", "infeasible" or "no_plan"), or None when
+    it holds no verdict. A summary saved before the kind was a field (an older session) has only
+    ``feasible``, so its kind is "feasible" or "infeasible"."""
+    s = summary or {}
+    if not s.get("verdict"):
+        return None
+    kind = s.get("verdict_kind")
+    if kind in ("feasible", "infeasible", "no_plan"):
+        return str(kind)
+    return "feasible" if s.get("feasible") else "infeasible"

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import ast
+import re
 from pathlib import Path
 
 import pytest
@@ -144,3 +145,132 @@ def test_the_server_opens_before_the_solvers_import():
     assert out == [], f"loaded before the server listens: {out}"
     serve = (ROOT / "studio" / "commands" / "serve.py").read_text()
     assert serve.index("open_server(") < serve.index("from studio.app import Studio")
+
+
+# -- the studio reads the solvers' fields, never their English (issue 27) -------------------------
+
+# Names (variables, attributes, dict keys) that hold what a solver wrote: messages, verdicts,
+# reasons, notes, warnings, outcomes and exceptions.
+SOLVER_TEXT = re.compile(r"msg|message|verdict|warning|reason|note|why|summar|outcome|headline|detail|"
+                         r"refus|error|^exc$|^err$", re.I)
+# String methods that look into a text, and regex methods (the text is then an argument).
+MATCHING = {"startswith", "endswith", "removeprefix", "removesuffix", "split", "rsplit", "partition",
+            "rpartition", "find", "rfind", "search", "match", "fullmatch", "findall", "finditer", "sub"}
+
+
+def _holds_solver_text(expr: ast.AST, tainted: set[str]) -> bool:
+    """``expr`` names solver text: a name, attribute or key of the solver-text vocabulary, or a
+    variable that was assigned (or iterated) from one."""
+    for node in ast.walk(expr):
+        word = node.id if isinstance(node, ast.Name) else node.attr if isinstance(node, ast.Attribute) \
+            else node.value if isinstance(node, ast.Constant) and isinstance(node.value, str) \
+            and node.value.isidentifier() else None  # a key: s.get("verdict")
+        if word is not None and (word in tainted or SOLVER_TEXT.search(word)):
+            return True
+    return False
+
+
+def _scope_nodes(scope: ast.AST) -> list[ast.AST]:
+    """The nodes of one function (or the module's own statements), not of the functions inside it."""
+    out: list[ast.AST] = []
+    todo = list(ast.iter_child_nodes(scope))
+    while todo:
+        node = todo.pop()
+        out.append(node)
+        if not isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+            todo.extend(ast.iter_child_nodes(node))
+    return out
+
+
+def _names(target: ast.AST) -> set[str]:
+    """The variables a target binds (``self.x = ...`` and ``d[k] = ...`` bind none)."""
+    if isinstance(target, ast.Name):
+        return {target.id}
+    if isinstance(target, (ast.Tuple, ast.List)):
+        return {n for elt in target.elts for n in _names(elt)}
+    if isinstance(target, ast.Starred):
+        return _names(target.value)
+    return set()
+
+
+def _assigned(node: ast.AST, tainted: set[str]) -> set[str]:
+    """The names ``node`` assigns from solver text (pairwise for ``a, b = x, y``)."""
+    if isinstance(node, (ast.For, ast.AsyncFor)):
+        return _names(node.target) if _holds_solver_text(node.iter, tainted) else set()
+    if not isinstance(node, (ast.Assign, ast.AnnAssign, ast.AugAssign, ast.NamedExpr)) or node.value is None:
+        return set()
+    out: set[str] = set()
+    for target in (node.targets if isinstance(node, ast.Assign) else [node.target]):
+        if isinstance(target, ast.Tuple) and isinstance(node.value, ast.Tuple) and \
+                len(target.elts) == len(node.value.elts):
+            out |= {n for t, v in zip(target.elts, node.value.elts) if _holds_solver_text(v, tainted)
+                    for n in _names(t)}
+        elif _holds_solver_text(node.value, tainted):
+            out |= _names(target)
+    return out
+
+
+def solver_text_parsing(source: str, filename: str = "<source>") -> list[str]:
+    """Each place in ``source`` that parses solver text: a string method or regex that looks into
+    it (``verdict.startswith(...)``, ``PATTERN.search(msg)``) or a literal tested ``in`` it."""
+    tree = ast.parse(source, filename=filename)
+    found: dict[tuple[int, str], str] = {}
+    scopes = [tree] + [n for n in ast.walk(tree) if isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef))]
+    for scope in scopes:
+        nodes = _scope_nodes(scope)
+        tainted: set[str] = set()
+        for _ in range(3):  # a name tainted late in a scope taints what is assigned from it
+            for n in nodes:
+                tainted |= _assigned(n, tainted)
+        # A comprehension's variables live in it: taint them only inside it.
+        local: dict[int, set[str]] = {}
+        for n in nodes:
+            if isinstance(n, (ast.ListComp, ast.SetComp, ast.GeneratorExp, ast.DictComp)):
+                inner = {name for g in n.generators if _holds_solver_text(g.iter, tainted)
+                         for name in _names(g.target)}
+                for sub in ast.walk(n):
+                    local.setdefault(id(sub), set()).update(inner)
+        for n in nodes:
+            looked: list[ast.AST] = []
+            if isinstance(n, ast.Call) and isinstance(n.func, ast.Attribute) and n.func.attr in MATCHING:
+                looked = [n.func.value, *n.args]
+            elif isinstance(n, ast.Compare) and any(isinstance(o, (ast.In, ast.NotIn)) for o in n.ops) \
+                    and isinstance(n.left, ast.Constant) and isinstance(n.left.value, str):
+                looked = list(n.comparators)
+            here = tainted | local.get(id(n), set())
+            if any(_holds_solver_text(e, here) for e in looked):
+                found[(n.lineno, ast.unparse(n))] = f"{filename}:{n.lineno}: {ast.unparse(n)}"
+    return [found[k] for k in sorted(found)]
+
+
+def test_the_studio_never_parses_solver_text():
+    """Verdicts, frame reports, sessions and exceptions reach the page through their fields
+    (``verdict_kind``, ``FrameReport.retried``, ``Session.sidecar_refused``) and the words
+    solvers/ give them: no studio code looks for a phrase in what a solver wrote."""
+    found = [hit for path in sorted((ROOT / "studio").rglob("*.py"))
+             for hit in solver_text_parsing(path.read_text(), str(path.relative_to(ROOT)))]
+    assert not found, "the studio parses solver text; read a field of the result instead:\n" + "\n".join(found)
+
+
+def test_the_solver_text_check_sees_the_parsing_it_forbids():
+    old = '''
+def words(msg, s, session, pd_warning):
+    if "retried with the COM soft" in msg:
+        return 1
+    verdict = str(s.get("verdict") or "")
+    no_plan = verdict.startswith("no COM plan")
+    head = verdict.split(" · but ")[0] if pd_warning else verdict
+    refused = [w for w in session.warnings if w.startswith("sidecar")]
+    reason = refused[0].removesuffix("; results will be recomputed")
+    failed = _QP_WORDS.search(msg)
+    ik = s.get("verdict", "").startswith("no COM plan")
+'''
+    found = solver_text_parsing(old)
+    assert [int(f.split(":")[1]) for f in found] == [3, 6, 7, 8, 9, 10, 11], found
+    own = '''
+def fine(argv, name, choice, cookie_header, updates):
+    argv[0].startswith("-") or name.endswith(".json") or choice.startswith("session: ")
+    parts = cookie_header.split(";")
+    return "value" in updates
+'''
+    assert solver_text_parsing(own) == []

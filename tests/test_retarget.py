@@ -123,6 +123,45 @@ def test_a_time_scale_is_said_the_right_way_round() -> None:
     assert "time scale **0.85x**: played 1.18x faster than the demonstration" in lines
 
 
+def _bare_result(**fields):
+    """A RetargetResult with no frames: enough for its verdict and summary."""
+    from solvers.retarget.retargeter import RetargetResult
+
+    return RetargetResult(trajectory=None, reports=[], zmp_margin_m=np.zeros(0), support_polygon=np.zeros((0, 2)),
+                          seat_off_frame=0, fps=0.0, joint_speed_ratio_max=0.5, **fields)
+
+
+class _UnstablePD:
+    """A PD check whose loops are unstable at the delay (its warning is the verdict's caveat)."""
+
+    margin_s, margin_joint, unstable = 0.004, "knee", ()
+
+    @staticmethod
+    def warning() -> str:
+        return "the knee's PD loop is unstable at a 5 ms delay"
+
+
+def test_the_verdict_is_data_beside_its_english() -> None:
+    """The summary says what kind of verdict it is and gives the verdict without the PD's caveat,
+    so that the page reads fields (issue 27); the English verdict is unchanged."""
+    from studio.words import plan_verdict
+
+    cases = {"no_plan": _bare_result(plan_feasible=None, pd=_UnstablePD()),
+             "feasible": _bare_result(plan_feasible=True, planned_margin_min_m=0.05, pd=_UnstablePD()),
+             "infeasible": _bare_result(plan_feasible=False, plan_reason="the ZMP leaves the feet")}
+    for kind, result in cases.items():
+        s = result.summary()
+        assert s["verdict_kind"] == kind == result.verdict_kind
+        assert s["verdict"].startswith(s["verdict_headline"]) and " · but " not in s["verdict_headline"]
+        head, lines = plan_verdict(s)
+        assert head[0] == {"no_plan": "⚠", "feasible": "⚠", "infeasible": "✗"}[kind], head
+        assert head.endswith(s["verdict_headline"][1:])
+    assert cases["no_plan"].summary()["verdict"].endswith(" · but " + _UnstablePD.warning())
+    assert plan_verdict(cases["feasible"].summary())[1][0] == "⚠ **The knee's PD loop is unstable at a 5 ms delay**"
+    # A summary saved before the fields (an older session): its kind from ``feasible``.
+    assert plan_verdict({"verdict": "feasible at the demonstration's speed", "feasible": True})[0].startswith("✓")
+
+
 def test_the_verdict_panel_says_the_pd_replay_ran_and_with_what() -> None:
     from studio.words import plan_verdict
 

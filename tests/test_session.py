@@ -271,6 +271,15 @@ def test_missing_sidecar_sets_needs_recompute(tmp_path: Path, clip_file: Path) -
     s = files.load_session(path)
     assert s.needs_recompute and s.trajectory is None
     assert any("missing" in w for w in s.warnings)
+    assert s.sidecar_refused == "sidecar a.npz: missing"  # the reason as a field, for the studio
+
+
+def test_a_session_without_a_sidecar_problem_refuses_nothing(tmp_path: Path, clip_file: Path) -> None:
+    path = files.save_session(make_session(clip_file), tmp_path / "a.json")
+    assert files.load_session(path).sidecar_refused is None
+    path = files.save_session(make_session(clip_file, with_arrays=False), tmp_path / "b.json")
+    loaded = files.load_session(path)
+    assert loaded.needs_recompute and loaded.sidecar_refused is None  # nothing to refuse: not solved yet
 
 
 @pytest.mark.parametrize("payload", [b"garbage", b""])

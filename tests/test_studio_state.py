@@ -614,13 +614,21 @@ def test_sim_outcomes_are_words_never_codes():
         assert "stood_up" not in text and "_" not in text
 
 
-def test_solver_messages_lose_their_exception_names():
-    from studio.words import plain_solver_message
+def test_solver_messages_reach_the_page_from_their_fields_without_exception_names():
+    from solvers.errors import user_words
+    from solvers.retarget.retargeter import FrameReport
+    from studio.words import frame_problem, plain_error
 
-    msg = ("solver failed (QPError: Problem: Infeasible QP (check your hard inequality constraints)); "
-           "retried with the COM soft")
-    plain = plain_solver_message(msg)
-    assert "QPError" not in plain and "QP" not in plain and "soft target" in plain
+    qp = RuntimeError("QPError: Problem: Infeasible QP (check your hard inequality constraints)")
+    assert "QP" not in user_words(qp) and "hard target" in user_words(qp)
+    assert plain_error(ValueError("ValueError: bad shape")) == "internal error (bad shape); see the server log"
+    text = f"solver failed ({qp}); retried with the COM soft"
+    retried = FrameReport(0, 0.01, 0.0, 0.0, flagged=True, retried=True, message=text)
+    failed = FrameReport(0, 0.01, 0.0, 0.0, flagged=True, solver_failed=True, message=f"solver failed: {qp}")
+    assert "soft target" in frame_problem(retried) and "QP" not in frame_problem(retried)
+    assert "hard target" in frame_problem(failed) and "QP" not in frame_problem(failed)
+    # The words come from the flags, not from the message: the same text unflagged says nothing.
+    assert frame_problem(FrameReport(0, 0.0, 0.0, 0.0, message=text)) == ""
 
 
 def test_a_real_recordings_warnings_are_kept_with_the_clip(real_data):
@@ -858,3 +866,25 @@ def test_a_weight_change_before_seat_off_changes_that_frames_pose_as_solve_clip_
     state.solve_clip(lambda *_: None, threading.Event())
     solved = dict(zip(state.trajectory.joint_names, state.trajectory.joints_rad[frame]))
     assert max(abs(after[j] - solved[j]) for j in after) < 1e-6
+
+
+def test_a_refused_sidecar_is_named_from_the_sessions_field():
+    """The Sim tab says why saved results were not used: the session's ``sidecar_refused``, not a
+    warning picked out by its first word."""
+    import shutil
+
+    path = SESSIONS_DIR / f"{SESSION_NAME}_refused.json"
+    shutil.copy(SESSIONS_DIR / "example_natural.json", path)
+    shutil.copy(SESSIONS_DIR / "example_natural.npz", path.with_suffix(".npz"))
+    state = StudioState()
+    try:
+        with open(path.with_suffix(".npz"), "ab") as f:
+            f.write(b"\0")  # another file than the one the JSON recorded
+        state.load(path)
+        assert state.results_refused == (f"sidecar {path.with_suffix('.npz').name}: does not match the "
+                                         "session file (sha256 differs)")
+        assert state.trajectory is None
+    finally:
+        state.close()
+        for p in (path, path.with_suffix(".npz"), path.with_suffix(".bak")):
+            p.unlink(missing_ok=True)

@@ -20,7 +20,7 @@ import logging
 import threading
 import time
 from dataclasses import dataclass, field, replace
-from typing import Callable
+from typing import Callable, Literal
 
 import numpy as np
 import pinocchio as pin
@@ -54,6 +54,8 @@ FIRST_SOLVE_VELOCITY_SHARE = 0.8
 LIMIT_TOLERANCE_RAD = 1e-3
 
 Progress = Callable[[int, int], None]
+# What a verdict says, as data (``RetargetResult.verdict_kind``); ``verdict()`` is its English.
+VerdictKind = Literal["feasible", "infeasible", "no_plan"]
 log = logging.getLogger(__name__)
 
 
@@ -209,6 +211,18 @@ class RetargetResult:
         also = f"; played at {_listed(tuple(slower))} it did not stand either" if slower else ""
         return f"infeasible: {self.rehearsal.reason()}{also}{self._pd_caveat()}"
 
+    @property
+    def verdict_kind(self) -> VerdictKind:
+        """"no_plan" with the COM task off (nothing plans the balance), else whether it is feasible."""
+        if self.plan_feasible is None:
+            return "no_plan"
+        return "feasible" if self.feasible else "infeasible"
+
+    def verdict_headline(self) -> str:
+        """The verdict without its PD caveat, which ``pd.warning()`` (``pd_warning``) says alone."""
+        verdict, caveat = self.verdict(), self._pd_caveat()
+        return verdict[: len(verdict) - len(caveat)] if caveat and verdict.endswith(caveat) else verdict
+
     def _pd_caveat(self) -> str:
         """" · but <the unstable PD loops>", or "" when every loop is stable at the delay."""
         warning = "" if self.pd is None else self.pd.warning()
@@ -252,6 +266,8 @@ class RetargetResult:
             "zmp_margin_min_m": float(np.min(after)) if after.size else float("nan"),
             "feasible": self.feasible,
             "verdict": self.verdict(),
+            "verdict_kind": self.verdict_kind,
+            "verdict_headline": self.verdict_headline(),
             "time_scale": float(self.time_scale),
             "planned_margin_min_m": float(self.planned_margin_min_m),
             "lead_in_s": float(self.lead_in_s),

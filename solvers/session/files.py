@@ -49,7 +49,8 @@ from solvers.trajectory import RobotTrajectory, read_npz
 def _read_sidecar(path: Path, expected_sha: str | None, session: Session) -> None:
     """Fill the session's arrays from the .npz, or record why not and ask for a recompute."""
     def give_up(reason: str) -> None:
-        session.warnings.append(f"sidecar {path.name}: {reason}; results will be recomputed")
+        session.sidecar_refused = _one_line(f"sidecar {path.name}: {reason}")
+        session.warnings.append(f"{session.sidecar_refused}; results will be recomputed")
         session.needs_recompute = True
         session.trajectory, session.diagnostics, session.sim_traces = None, {}, {}
 

@@ -64,6 +64,8 @@ class Session:
     # Filled by load_session.
     warnings: list[str] = field(default_factory=list)
     needs_recompute: bool = False
+    # Why the sidecar's arrays were not used ("sidecar NAME.npz: REASON"), if they were refused.
+    sidecar_refused: str | None = None
     path: Path | None = None
 
     @property

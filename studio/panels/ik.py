@@ -11,7 +11,7 @@ from viser import uplot
 from solvers.human.landmarks import GROUPS
 from solvers.sim.outcome import zmp_excursion
 from solvers.settings import COM_MODES
-from studio.words import plain_solver_message, plan_verdict
+from studio.words import frame_problem, plan_verdict, verdict_kind
 
 if TYPE_CHECKING:
     from studio.app import Studio
@@ -92,8 +92,7 @@ class IKPanel:
             self._show_report(action, report)
             if getattr(report, "flagged", False):
                 self.app.notify(client, f"Frame {report.frame} flagged",
-                                plain_solver_message(getattr(report, "message", ""))
-                                or "the IK could not meet its hard tasks", "warn")
+                                frame_problem(report) or "the IK could not meet its hard tasks", "warn")
 
         self.app.guarded(action, run, client)
         self._refresh_overrides()
@@ -118,7 +117,7 @@ class IKPanel:
         elif getattr(report, "seated", False):
             lines.append("  \non the seat: the pose of the COM plan's seat pass")
         if getattr(report, "flagged", False):
-            why = plain_solver_message(getattr(report, "message", "")) or "not trustworthy"
+            why = frame_problem(report) or "not trustworthy"
             lines.append(f"  \n⚑ flagged: {why}")
         text = "\n".join(lines)
         self.report.content = text
@@ -253,7 +252,7 @@ class IKPanel:
             deg = np.degrees(angle)
             size = f"at most {deg:.1f}°" if deg >= 0.1 else "less than 0.1°"
             where += f"; there the feet pivot on their {edge} by {size} and land flat again (the tipping check)"
-        if s.get("verdict", "").startswith("no COM plan"):
+        if verdict_kind(s) == "no_plan":
             where += "; with the COM task off nothing plans the balance, so any stand is luck, not the plan"
         return f"**{head or 'Solved'}**  \n{where[:1].upper() + where[1:]}.  \n{legend}"
 
