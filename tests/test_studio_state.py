@@ -614,13 +614,21 @@ def test_sim_outcomes_are_words_never_codes():
         assert "stood_up" not in text and "_" not in text
 
 
-def test_solver_messages_lose_their_exception_names():
-    from studio.words import plain_solver_message
+def test_solver_messages_reach_the_page_from_their_fields_without_exception_names():
+    from solvers.errors import user_words
+    from solvers.retarget.retargeter import FrameReport
+    from studio.words import frame_problem, plain_error
 
-    msg = ("solver failed (QPError: Problem: Infeasible QP (check your hard inequality constraints)); "
-           "retried with the COM soft")
-    plain = plain_solver_message(msg)
-    assert "QPError" not in plain and "QP" not in plain and "soft target" in plain
+    qp = RuntimeError("QPError: Problem: Infeasible QP (check your hard inequality constraints)")
+    assert "QP" not in user_words(qp) and "hard target" in user_words(qp)
+    assert plain_error(ValueError("ValueError: bad shape")) == "internal error (bad shape); see the server log"
+    text = f"solver failed ({qp}); retried with the COM soft"
+    retried = FrameReport(0, 0.01, 0.0, 0.0, flagged=True, retried=True, message=text)
+    failed = FrameReport(0, 0.01, 0.0, 0.0, flagged=True, solver_failed=True, message=f"solver failed: {qp}")
+    assert "soft target" in frame_problem(retried) and "QP" not in frame_problem(retried)
+    assert "hard target" in frame_problem(failed) and "QP" not in frame_problem(failed)
+    # The words come from the flags, not from the message: the same text unflagged says nothing.
+    assert frame_problem(FrameReport(0, 0.0, 0.0, 0.0, message=text)) == ""
 
 
 def test_a_real_recordings_warnings_are_kept_with_the_clip(real_data):
@@ -790,3 +798,93 @@ def test_the_chair_height_can_be_set_and_given_back_to_the_human():
     state.set_chair_height(None)
     assert state.posture.seat_height_m == pytest.approx(human_seat)
     state.close()
+
+
+# -- the Sim tab's settings are what Compare and the Batch tab play (issue 27) --------------------
+
+
+def _recorded_retarget(monkeypatch) -> list:
+    """``solvers.pipeline.retarget`` replaced by a stub that records the simulation settings each
+    arm is planned (and then played) for, and refuses: nothing is solved."""
+    import solvers.pipeline
+
+    seen: list = []
+
+    def retarget(rise, placement, ik_settings=None, time_scale=None, progress=None, cancel=None,
+                 sim_settings=None):
+        seen.append(sim_settings)
+        raise InputError("stub: not solved")
+
+    monkeypatch.setattr(solvers.pipeline, "retarget", retarget)
+    return seen
+
+
+def test_compare_plays_the_sim_tabs_settings(monkeypatch):
+    state = StudioState()
+    state.load_clip(DEFAULT_CLIP)
+    state.set_sim_controller(gain_scale=0.8, delay_ms=5.0, hold_s=2.0)
+    seen = _recorded_retarget(monkeypatch)
+    arms = state.compare(lambda *_: None, threading.Event())
+    assert set(arms) == {"identified", "cad", "markers"} and all(a.error for a in arms.values())
+    assert len(seen) == 3 and all(s == state.sim_settings for s in seen), seen
+    assert seen[0].gain_scale == 0.8 and seen[0].delay_ms == 5.0 and seen[0].hold_s == 2.0
+
+
+def test_the_batch_tab_plays_the_sim_tabs_settings(monkeypatch, tmp_path):
+    import json
+
+    state = StudioState()
+    try:
+        state.set_sim_controller(gain_scale=0.8, delay_ms=5.0, hold_s=2.0)
+        seen = _recorded_retarget(monkeypatch)
+        rows = state.run_batch([CLIPS_DIR / "sts_natural.c3d"], lambda *_: None, threading.Event(),
+                               out=tmp_path / "batch.jsonl")
+    finally:
+        state.close()
+    assert len(seen) == 3 and all(s == state.sim_settings for s in seen), seen
+    # Each row says what it was played with, in words and in full.
+    assert [r["setting"] for r in rows] == ["gain scale 0.8, 5 ms delay"] * 3, rows
+    assert all(json.loads(r["settings_json"])["sim"] == state.sim_settings.to_json() for r in rows)
+
+
+def test_a_weight_change_before_seat_off_changes_that_frames_pose_as_solve_clip_will():
+    """Seated frames show the plan's seat pass: a weight change there plans it again with the new
+    weights (issue 27), and the pose it shows is the one Solve clip then gives that frame."""
+    state = StudioState()
+    state.load_clip(DEFAULT_CLIP)
+    frame = state.retargeter.seat_off_frame // 2
+    state.set_frame(frame)
+    first = state.solve_frame()
+    assert first.seated and not first.replanned  # the plan the IK was built with is current
+    before = state.frame_view().joints_rad
+    report = state.set_weight("arms", 8.0)
+    after = state.frame_view().joints_rad
+    assert report.seated and report.replanned
+    assert max(abs(after[j] - before[j]) for j in before) > 1e-2  # rad: the arms follow their markers harder
+    again = state.solve_frame()
+    assert again.seated and not again.replanned  # once per change, not per solve
+    state.solve_clip(lambda *_: None, threading.Event())
+    solved = dict(zip(state.trajectory.joint_names, state.trajectory.joints_rad[frame]))
+    assert max(abs(after[j] - solved[j]) for j in after) < 1e-6
+
+
+def test_a_refused_sidecar_is_named_from_the_sessions_field():
+    """The Sim tab says why saved results were not used: the session's ``sidecar_refused``, not a
+    warning picked out by its first word."""
+    import shutil
+
+    path = SESSIONS_DIR / f"{SESSION_NAME}_refused.json"
+    shutil.copy(SESSIONS_DIR / "example_natural.json", path)
+    shutil.copy(SESSIONS_DIR / "example_natural.npz", path.with_suffix(".npz"))
+    state = StudioState()
+    try:
+        with open(path.with_suffix(".npz"), "ab") as f:
+            f.write(b"\0")  # another file than the one the JSON recorded
+        state.load(path)
+        assert state.results_refused == (f"sidecar {path.with_suffix('.npz').name}: does not match the "
+                                         "session file (sha256 differs)")
+        assert state.trajectory is None
+    finally:
+        state.close()
+        for p in (path, path.with_suffix(".npz"), path.with_suffix(".bak")):
+            p.unlink(missing_ok=True)
