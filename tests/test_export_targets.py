@@ -252,56 +252,42 @@ def test_the_chair_loads_with_the_robot_and_the_first_frame_sits_on_it(robot: st
 
 
 # ---------------------------------------------------------------------------------------------
-# mjlab's own loader, in a venv of its own (it pins mujoco 3.11, the project 4.1)
+# mjlab's own loader and tracking env, in the trackers' venv (mjlab pins mujoco 3.11, the project 4.1)
 
 
-def mjlab_python() -> Path:
-    """The interpreter of a venv with mjlab: $STS_MJLAB_PYTHON, else /tmp/mjlab-venv (made by
-    ``python -m venv /tmp/mjlab-venv && /tmp/mjlab-venv/bin/pip install mjlab``); skip without one."""
-    import os
+@pytest.fixture(scope="module")
+def mjlab_tracked(mjlab_python: Path, g1_motion, tmp_path_factory) -> tuple[dict, int]:
+    """tests/mjlab_client/track_with_mjlab.py's report on the G1 npz at 50 fps (mjlab's
+    MotionLoader, then its Mjlab-Tracking-Flat-Unitree-G1 env on CPU with our chair: about 80 s
+    while warp compiles its kernels into a cold cache, 20 s after), and the export's frame count.
+    One run serves both tests below."""
     import subprocess
 
-    path = Path(os.environ.get("STS_MJLAB_PYTHON", "/tmp/mjlab-venv/bin/python"))
-    if not path.is_file():
-        pytest.skip(f"no venv with mjlab at {path}")
-    probe = subprocess.run([str(path), "-c", "import mjlab.tasks.tracking.mdp.commands"], capture_output=True,
-                           timeout=300)
-    if probe.returncode != 0:
-        pytest.skip(f"{path} cannot import mjlab's tracking task")
-    return path
+    out = tmp_path_factory.mktemp("mjlab")
+    traj, robot = g1_motion
+    result = export_trajectory(traj, robot, "mjlab", out / "m.npz", fps=50)
+    script = Path(__file__).parent / "mjlab_client" / "track_with_mjlab.py"
+    proc = subprocess.run([str(mjlab_python), str(script), str(out / "m.npz"), str(result.chair_file)],
+                          capture_output=True, text=True, timeout=1200, cwd=out)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    report = json.loads(proc.stdout.strip().splitlines()[-1])
+    worst = {k: max(r[k] for r in report["resets"]) for k in ("error_body_pos_m", "error_anchor_pos_m")}
+    print(f"mjlab {len(report['resets'])} resets: worst {worst}, env built in {report['env_build_s']} s")
+    return report, result.frames
 
 
 @pytest.mark.slow
-def test_mjlabs_own_motion_loader_reads_the_g1_npz_in_its_entity_order(g1_motion, tmp_path: Path) -> None:
-    import subprocess
-
-    python = mjlab_python()
-    traj, robot = g1_motion
-    result = export_trajectory(traj, robot, "mjlab", tmp_path / "m.npz", fps=50)
-    script = Path(__file__).parent / "mjlab_client" / "track_with_mjlab.py"
-    proc = subprocess.run([str(python), str(script), str(tmp_path / "m.npz"), str(result.chair_file), "--no-env"],
-                          capture_output=True, text=True, timeout=600, cwd=tmp_path)
-    assert proc.returncode == 0, proc.stderr[-2000:]
-    got = json.loads(proc.stdout.strip().splitlines()[-1])
+def test_mjlabs_own_motion_loader_reads_the_g1_npz_in_its_entity_order(mjlab_tracked) -> None:
+    got, frames = mjlab_tracked
+    assert got["mujoco"].startswith("3.11")
     assert got["file_bodies_match_entity"] and got["entity_joints_match_file"]
-    assert got["loader_frames"] == result.frames and len(got["entity_bodies"]) == 30
+    assert got["loader_frames"] == frames and len(got["entity_bodies"]) == 30
 
 
 @pytest.mark.slow
-def test_mjlabs_g1_tracking_env_resets_onto_every_10th_frame_within_its_bounds(g1_motion, tmp_path: Path) -> None:
-    """mjlab's Mjlab-Tracking-Flat-Unitree-G1 on CPU, our chair in its scene (a cold warp kernel
-    cache costs about 2 min, a warm one 20 s)."""
-    import subprocess
-
-    python = mjlab_python()
-    traj, robot = g1_motion
-    result = export_trajectory(traj, robot, "mjlab", tmp_path / "m.npz", fps=50)
-    script = Path(__file__).parent / "mjlab_client" / "track_with_mjlab.py"
-    proc = subprocess.run([str(python), str(script), str(tmp_path / "m.npz"), str(result.chair_file)],
-                          capture_output=True, text=True, timeout=1200, cwd=tmp_path)
-    assert proc.returncode == 0, proc.stderr[-2000:]
-    got = json.loads(proc.stdout.strip().splitlines()[-1])
+def test_mjlabs_g1_tracking_env_resets_onto_every_10th_frame_within_its_bounds(mjlab_tracked) -> None:
+    got, frames = mjlab_tracked
     assert got["scene_has_chair"]
-    assert len(got["resets"]) == (result.frames + 9) // 10
+    assert len(got["resets"]) == (frames + 9) // 10
     for reset in got["resets"]:
         assert reset["error_body_pos_m"] <= 0.03 and reset["error_anchor_pos_m"] <= 0.01, reset
