@@ -1,6 +1,7 @@
 """Exports in each reader's own robot model: joint order and body set per robot, checked by loading
 the files into the robots' MJCFs with MuJoCo's own forward kinematics; the chair the motion starts
-on, loaded with the robot; the qpos npz; the fps a BeyondMimic user must pass."""
+on, loaded with the robot; the qpos npz; the fps a BeyondMimic user must pass; and mjlab's and
+holosoma-retargeting's own code reading the files, in the trackers' venv (tests/tracker_venv.py)."""
 from __future__ import annotations
 
 import json
@@ -291,3 +292,51 @@ def test_mjlabs_g1_tracking_env_resets_onto_every_10th_frame_within_its_bounds(m
     assert len(got["resets"]) == (frames + 9) // 10
     for reset in got["resets"]:
         assert reset["error_body_pos_m"] <= 0.03 and reset["error_anchor_pos_m"] <= 0.01, reset
+
+
+# ---------------------------------------------------------------------------------------------
+# holosoma-retargeting's own readers, in the trackers' venv
+
+# holosoma's G1 (models/g1/g1_29dof.xml) has the G1's waist before rev 1.0: waist_roll_link 3.5 cm
+# above waist_yaw_link and torso_link 1.9 cm above that, where the rev 1.0 MJCF our exports follow
+# (mjlab's, Menagerie's) has 4.4 cm and 0. The bodies above the waist sit up to a few cm apart for
+# the same joint angles (1 cm on the natural rise); the pelvis, the legs and waist_yaw_link do not.
+HOLOSOMA_OTHER_WAIST = ("waist_roll", "torso", "left_shoulder", "left_elbow", "left_wrist", "right_shoulder",
+                        "right_elbow", "right_wrist")
+
+
+@pytest.mark.slow
+def test_holosomas_own_player_and_converter_read_the_g1_qpos_npz(holosoma_python: Path, g1_motion,
+                                                                tmp_path: Path) -> None:
+    import subprocess
+
+    traj, robot = g1_motion
+    exported = export_trajectory(traj, robot, "qpos", tmp_path / "q.npz", fps=50)
+    export_trajectory(traj, robot, "mjlab", tmp_path / "m.npz", fps=50)
+    script = Path(__file__).parent / "holosoma_client" / "convert_with_holosoma.py"
+    proc = subprocess.run([str(holosoma_python), str(script), str(tmp_path / "q.npz"), str(tmp_path / "holo.npz")],
+                          capture_output=True, text=True, timeout=600, cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    got = json.loads(proc.stdout.strip().splitlines()[-1])
+    qpos, ours = np.load(tmp_path / "q.npz"), np.load(tmp_path / "m.npz")
+    assert got["player_qpos_shape"] == [exported.frames, 36] and got["player_fps"] == 50
+    # The converter fills its MJCF's joints through its own G1 joint list: ours must be that list.
+    assert got["converter_joint_names"] == [str(n) for n in qpos["joint_names"]]
+    # holosoma 0.1.0 reads a file's fps as a period (its own files' fps=30 too); see the client.
+    assert got["converter_as_is_error"].startswith("ZeroDivisionError"), got["converter_as_is_error"]
+
+    held = np.load(got["output"])
+    frames = held["joint_pos"].shape[0]
+    assert exported.frames - 1 <= frames <= exported.frames  # its resampling may drop the last frame
+    np.testing.assert_allclose(held["joint_pos"], qpos["qpos"][:frames], atol=1e-5)  # float32 inside
+    names = [str(n) for n in ours["body_names"]]
+    theirs = [str(n) for n in held["body_names"]]
+    assert set(names) <= set(theirs)
+    error_m = np.linalg.norm(held["body_pos_w"][:, [theirs.index(n) for n in names]]
+                             - ours["body_pos_w"][:frames], axis=-1).max(axis=0)
+    by_name = dict(zip(names, error_m))
+    shared = {n: e for n, e in by_name.items() if not n.startswith(HOLOSOMA_OTHER_WAIST)}
+    print(f"holosoma: {frames} frames; worst body error {max(shared.values()) * 1e3:.3f} mm below the waist, "
+          f"{max(by_name.values()) * 1e3:.1f} mm above it (its pre-rev-1.0 waist)")
+    assert len(shared) == 14 and max(shared.values()) < 1 * MM, shared
+    assert max(by_name.values()) < 20 * MM, by_name
