@@ -83,9 +83,10 @@ def is_usable(venv: Path) -> bool:
     return True
 
 
-def tracker_python(root: Path | None = None, log=None) -> Path:
+def tracker_python(root: Path | None = None, log=None, build=None) -> Path:
     """The interpreter of the trackers' venv under ``root`` (:func:`venv_root` by default), built
-    first when missing. Raises :class:`TrackerVenvError` when the build fails."""
+    first when missing (``build(venv_dir, log)``, :func:`build_venv` by default). Raises
+    :class:`TrackerVenvError` when the build fails."""
     root = venv_root() if root is None else root
     venv = root / venv_name()
     if is_usable(venv):
@@ -97,7 +98,7 @@ def tracker_python(root: Path | None = None, log=None) -> Path:
         _remove_leftovers(root, venv)
         partial = Path(tempfile.mkdtemp(prefix=f".{venv.name}.", suffix=".partial", dir=root))
         try:
-            _build(partial, log or _stderr)
+            (build or build_venv)(partial, log or _stderr)
             partial.chmod(0o755)  # mkdtemp's 0700 would hide the venv from other users
             os.rename(partial, venv)
         except BaseException:
@@ -128,20 +129,27 @@ def _remove_leftovers(root: Path, venv: Path) -> None:
         shutil.rmtree(broken, ignore_errors=True)
 
 
-def _build(venv: Path, log) -> None:
+def build_venv(venv: Path, log) -> None:
+    """Install the pins into a new venv at ``venv``, probe it, and stamp it complete."""
     t0 = time.monotonic()
     python = str(venv_python(venv))
     pip = [python, "-m", "pip", "install", "--disable-pip-version-check", "--no-input"]
-    _step(log, "venv", [sys.executable, "-m", "venv", str(venv)])
-    _step(log, "torch", [*pip, *TORCH])
-    _step(log, "clients", [*pip, "-c", str(CONSTRAINTS), *TORCH, *CLIENTS])
-    _step(log, "probe", [python, "-c", PROBE])
+    build_step(log, "venv", [sys.executable, "-m", "venv", str(venv)])
+    build_step(log, "torch", [*pip, *TORCH])
+    build_step(log, "clients", [*pip, "-c", str(CONSTRAINTS), *TORCH, *CLIENTS])
+    build_step(log, "probe", [python, "-c", PROBE])
+    write_stamp(venv, build_s=time.monotonic() - t0)
+
+
+def write_stamp(venv: Path, build_s: float) -> None:
+    """Mark ``venv`` complete: the last file a build writes."""
     stamp = {"key": venv_key(), "torch": TORCH, "clients": CLIENTS, "python": sys.version.split()[0],
-             "build_s": round(time.monotonic() - t0, 1)}
+             "build_s": round(build_s, 1)}
     (venv / STAMP).write_text(json.dumps(stamp, indent=1) + "\n")
 
 
-def _step(log, what: str, cmd: list[str]) -> None:
+def build_step(log, what: str, cmd: list[str]) -> None:
+    """Run one step of a build; a failure raises :class:`TrackerVenvError` with its output."""
     t0 = time.monotonic()
     log(f"tracker venv: {what}: {' '.join(cmd)}")
     try:
