@@ -87,3 +87,23 @@ def test_the_venv_name_carries_the_pins_and_changes_with_any_pinned_package(tmp_
     other.write_text(tracker_venv.CONSTRAINTS.read_text().replace("wandb==", "wandb==0.0.0\n# was "))
     monkeypatch.setattr(tracker_venv, "CONSTRAINTS", other)
     assert venv_name() != name
+
+
+def test_a_run_that_finds_another_building_waits_and_reuses_its_venv(tmp_path: Path) -> None:
+    tests = Path(__file__).parent
+    builder = subprocess.Popen(
+        [sys.executable, "-c",
+         "import sys, time, pathlib; sys.path.insert(0, sys.argv[1]); import tracker_venv\n"
+         "def build(venv, log):\n"
+         "    print('building', flush=True); time.sleep(1.5)\n"
+         "    (venv / 'bin').mkdir(); (venv / 'bin' / 'python').symlink_to(sys.executable)\n"
+         "    tracker_venv.write_stamp(venv, build_s=1.5)\n"
+         "tracker_venv.tracker_python(pathlib.Path(sys.argv[2]), log=lambda _: None, build=build)\n",
+         str(tests), str(tmp_path)], stdout=subprocess.PIPE, text=True)
+    try:
+        assert builder.stdout.readline().strip() == "building"
+        calls: list[Path] = []
+        python = tracker_python(tmp_path, log=lambda _: None, build=stand_in_build(calls))
+    finally:
+        builder.wait(timeout=60)
+    assert builder.returncode == 0 and calls == [] and python.is_file()
