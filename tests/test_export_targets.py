@@ -205,6 +205,10 @@ def test_beyondmimic_states_the_input_fps_and_30fps_works(tmp_path: Path, capsys
     assert main(["export", str(EXAMPLE), "--format", "beyondmimic", "--out", str(tmp_path / "b.csv"), "--json"]) == 0
     result = json.loads(capsys.readouterr().out.splitlines()[-1])
     assert "--input_fps 50" in result["input_fps"]
+    assert "holosoma" not in result
+    assert main(["export", str(EXAMPLE), "--format", "qpos", "--out", str(tmp_path / "q.npz"), "--json"]) == 0
+    result = json.loads(capsys.readouterr().out.splitlines()[-1])
+    assert "--input-fps 50" in result["holosoma"] and "input_fps" not in result
 
 
 # ---------------------------------------------------------------------------------------------

@@ -116,6 +116,11 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         "scene": str(result.scene_file) if result.scene_file is not None else None,
         **({"input_fps": f"pass --input_fps {result.fps:g} to BeyondMimic's csv_to_npz.py (it assumes 30)"}
            if fmt == "beyondmimic" else {}),
+        # holosoma-retargeting 0.1.0's convert_data_format_mj reads a file's fps as a time step
+        # (round(1 / fps) is 0: ZeroDivisionError); its viser player reads the file as it is.
+        **({"holosoma": f"holosoma's viser player reads this file as it is; for its "
+                        f"convert_data_format_mj, drop the 'fps' key and pass --input-fps {result.fps:g}"}
+           if fmt == "qpos" else {}),
         "recomputed": recomputed,
         "warnings": list(session.warnings),
     }
