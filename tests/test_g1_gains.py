@@ -1,7 +1,5 @@
-"""The G1's ankle drives damp the standing body that rocks on them; the other drives keep the MJCF's."""
+"""The G1's drives: one set of gains, the hardware's, in the true robot and in the planner's model."""
 from __future__ import annotations
-
-import numpy as np
 
 from solvers.robot.description import load_robot
 from solvers.robot.robots import g1
@@ -15,23 +13,23 @@ def _gains(mass_model: str) -> dict[str, tuple[float, float]]:
             for a in range(model.nu)}
 
 
-def test_the_ankles_are_critically_damped_for_the_body_rocking_on_them() -> None:
-    inertia, gravity, n = g1._stance_loads()["ankle_pitch_joint"]
-    # Everything above the ankles, about their axis: most of the robot's 35 kg at 0.6-0.7 m.
-    assert 10.0 < inertia < 25.0 and n == 2
-    for name, (kp, kv) in _gains("true").items():
-        if "ankle_pitch" in name:
-            ratio = n * kv / (2.0 * np.sqrt((n * kp - gravity) * inertia))
-            assert abs(ratio - g1.STANCE_DAMPING_RATIO) < 1e-6, name
-
-
-def test_the_other_drives_keep_the_mjcfs_damping_and_all_models_share_the_gains() -> None:
-    true, planner = _gains("true"), _gains("identified")
-    # The gains are the hardware's: one set of numbers, which the planner knows.
-    assert true == planner
+def test_the_true_robot_and_the_planners_model_share_one_set_of_gains() -> None:
+    """MuJoCo resolves the MJCF's damping ratio against each model's own masses: per model, the
+    true robot's and the planner's drives differed by up to 10 % (the waist)."""
+    true, identified, cad = _gains("true"), _gains("identified"), _gains("cad")
+    assert true == identified == cad
+    resolved = g1._cad_resolved_kv()
     for name, (kp, kv) in true.items():
-        if "ankle" not in name:
-            # MuJoCo's damping ratio 1 at qpos0 with the base free: a few percent of kp, in s.
-            assert kv / kp < 0.05, name
-        else:
-            assert kv / kp > 0.1, name
+        assert kp == g1.joint_kp(name) and kv == resolved[name] > 0.0
+
+
+def test_left_to_mujoco_the_damping_ratio_would_differ_per_model() -> None:
+    """What the shared table replaces (a check that the test above could fail)."""
+    import numpy as np
+
+    def resolved(mass_model: str) -> np.ndarray:
+        model = g1.mj_spec(mass_model, resolve_damping=False).compile()
+        return -model.actuator_biasprm[:, 2]
+
+    true, cad = resolved("true"), resolved("cad")
+    assert np.max(np.abs(true - cad) / cad) > 0.02

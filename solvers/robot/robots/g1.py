@@ -73,92 +73,12 @@ TRUE_EXTRAS: dict[str, tuple[tuple[float, tuple[float, float, float], tuple[floa
 # hold after the natural clip, and kp 1000 on legs and waist (which also stood in that trial) holds.
 PD_KP: dict[str, float] = {"hip": 1000.0, "knee": 1000.0, "ankle": 1000.0, "waist": 1000.0}
 PD_KP_DEFAULT = 500.0
-PD_GAINS_NOTE = ("position actuators: kp 1000 N m/rad legs and waist, 500 arms; damping ratio 1, the"
-                 " ankles' against the standing body that rocks on them (stance_kv)")
+PD_GAINS_NOTE = ("position actuators: kp 1000 N m/rad legs and waist, 500 arms; damping ratio 1, resolved"
+                 " once on the CAD model")
 
 
 def joint_kp(joint: str) -> float:
     return next((kp for part, kp in PD_KP.items() if part in joint), PD_KP_DEFAULT)
-
-
-# The damping ratio of the ankle drives against the standing body that rocks on them (stance_kv):
-# the Menagerie's own ratio, resolved against the load the ankles carry instead of the foot.
-STANCE_DAMPING_RATIO = 1.0
-ANKLE_PARTS = ("ankle_pitch_joint", "ankle_roll_joint")
-_AXES = {"pitch": 1, "knee": 1, "roll": 0, "yaw": 2}
-
-
-@functools.lru_cache(maxsize=1)
-def _stance_loads() -> dict[str, tuple[float, float, int]]:
-    """Per leg and waist joint: (inertia kg m^2, gravity stiffness m g h N m/rad, drives sharing it).
-
-    Standing, a leg joint moves everything on the far side of it from the feet: the legs' same
-    joints together (both knees lift all but the shanks and feet), about the axis through their
-    midpoint. A waist joint moves what is above it. Straight standing, on the CAD URDF (what the
-    robot's designer knows, never the true robot).
-    """
-    import pinocchio as pin
-
-    model = pin.buildModelFromUrdf(str(urdf_file()))
-    data = model.createData()
-    pin.forwardKinematics(model, data, pin.neutral(model))
-
-    def subtree(j: int) -> set[int]:
-        return {k for k in range(1, model.njoints) if j in _ancestors(model, k)}
-
-    out: dict[str, tuple[float, float, int]] = {}
-    for name in model.names[1:]:
-        part = name.removeprefix("left_").removeprefix("right_")
-        if not any(k in name for k in ("hip", "knee", "ankle", "waist")) or part in out:
-            continue
-        axis = next((a for key, a in _AXES.items() if key in part), 1)
-        if "waist" in name:
-            drives = [model.getJointId(name)]
-            moving = subtree(drives[0])
-        else:
-            drives = [model.getJointId(f"{s}_{part}") for s in SIDES]
-            moving = set(range(1, model.njoints)) - set().union(*(subtree(j) for j in drives))
-        pivot = np.mean([data.oMi[j].translation for j in drives], axis=0)
-        inertia = gravity = 0.0
-        for j in moving:
-            body = model.inertias[j]
-            rot = data.oMi[j].rotation
-            c = data.oMi[j].act(body.lever) - pivot
-            off = [i for i in range(3) if i != axis]
-            inertia += (rot @ body.inertia @ rot.T)[axis, axis] + body.mass * (c[off[0]] ** 2 + c[off[1]] ** 2)
-            if axis != 2:
-                gravity += body.mass * 9.81 * c[2]
-        out[part] = (float(inertia), float(max(gravity, 0.0)), len(drives))
-    return out
-
-
-def _ancestors(model, k: int) -> set[int]:
-    seen = set()
-    while k > 0:
-        seen.add(k)
-        k = model.parents[k]
-    return seen
-
-
-def stance_kv(joint: str, kp: float) -> float | None:
-    """An ankle drive's damping (N m s/rad); None for the other joints, which keep the MJCF's
-    damping ratio (MuJoCo resolves it against each joint's inertia at qpos0, base free).
-
-    Resolved so, the ankle's inertia is the foot's (0.002 kg m^2): kv 7 N m s/rad, and the body
-    rocking on both ankles standing (16 kg m^2, stiffness 2 x 1000 N m/rad) has a damping ratio
-    of 0.04, so the PD robot rocked from toes to heels for seconds after seat-off. Here the ratio
-    is STANCE_DAMPING_RATIO for that mode: I theta'' = -(n kp - m g h) theta - n kv theta', n = 2.
-    Resolving the hips, knees and waist so too raised the median share of the stance with the
-    COP 1 cm inside the feet less and lowered its minimum (s4_STS1 rise 2: 0.22), so they keep
-    the MJCF's.
-    """
-    part = joint.removeprefix("left_").removeprefix("right_")
-    loads = _stance_loads()
-    if part not in loads or part not in ANKLE_PARTS:
-        return None
-    inertia, gravity, n = loads[part]
-    stiffness = max(n * kp - gravity, 0.0)
-    return float(2.0 * STANCE_DAMPING_RATIO * np.sqrt(stiffness * inertia) / n)
 
 
 ARMATURE_KGM2 = 0.01
@@ -373,9 +293,7 @@ def mj_spec(mass_model: str = "true", resolve_damping: bool = True):
         kp = joint_kp(act.target)
         act.gainprm[0] = kp
         act.biasprm[1] = -kp  # biasprm[2] keeps the damping ratio, resolved against the new kp
-        kv = stance_kv(act.target, kp)
-        if kv is None and resolve_damping:
-            kv = _cad_resolved_kv()[act.name]
+        kv = _cad_resolved_kv()[act.name] if resolve_damping else None
         if kv is not None:
             act.biasprm[2] = -kv  # a negative biasprm[2] is kv itself, not a damping ratio
     timestep = float(spec.option.timestep)
