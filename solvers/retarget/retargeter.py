@@ -19,297 +19,38 @@ import copy
 import logging
 import threading
 import time
-from dataclasses import dataclass, field, replace
-from typing import Callable, Literal
+from typing import Callable
 
 import numpy as np
 import pinocchio as pin
 import placo
 
 from solvers.retarget.alignment import Alignment, levelled_soles, sitting_q
-from solvers.retarget.com_plan import ComPlan, ComPlanSettings, RobotSummary, SoleBox, plan_com
+from solvers.retarget.com_plan import ComPlan, ComPlanSettings, RobotSummary, plan_com
 from solvers.errors import InputError, SolverError
 from solvers.geometry import signed_distance_inside
 from solvers.human.landmarks import GROUPS, LANDMARK_GROUP
-from solvers.retarget.tasks.com import SEATED_PASS_WEIGHT, ComTask, hard_axes
+from solvers.retarget.tasks.com import ComTask, hard_axes
 from solvers.retarget.tasks.feet import FeetTask
 from solvers.retarget.tasks.markers import MarkerTasks, lowpass_markers, marker_validity
 from solvers.retarget.tasks.pelvis import PelvisTiltTask
 from solvers.retarget.tasks.regularization import RegularizationTask
 from solvers.retarget.tasks.seat import SEAT_FRAME, SeatTask, release_weight
-from solvers.retarget.centroidal import CentroidalPath, centroidal_path
-from solvers.retarget.floor_clearance import FloorClearance, floor_clearance
-from solvers.retarget.held_feet import HeldFeetReplay, held_feet_replay
-from solvers.retarget.rehearsal import Rehearsal, rehearse
-from solvers.sim.pd_stability import DelayCheck, pd_check
-from solvers.retarget.tipping import TipCheck, tipping_check
+from solvers.retarget import planner
+from solvers.retarget.centroidal import CentroidalPath
+from solvers.retarget.result import FrameReport, RetargetResult, VerdictKind
 from solvers.quat import xyzw_to_wxyz
 from solvers.robot.description import RobotDescription
 from solvers.robot.urdf_spec import kinematic_urdf, urdf_with_extra_frames
 from solvers.settings import COM_MODES, IKSettings, SimSettings
-from solvers.trajectory import RobotTrajectory, pace
+from solvers.trajectory import RobotTrajectory
 
 SEAT_PHASE_MARGIN_S = 0.15
 FIRST_SOLVE_VELOCITY_SHARE = 0.8
 LIMIT_TOLERANCE_RAD = 1e-3
 
 Progress = Callable[[int, int], None]
-# What a verdict says, as data (``RetargetResult.verdict_kind``); ``verdict()`` is its English.
-VerdictKind = Literal["feasible", "infeasible", "no_plan"]
 log = logging.getLogger(__name__)
-
-
-@dataclass
-class FrameReport:
-    """What one frame's solve achieved (m). ``before`` holds the same figures before a step."""
-
-    frame: int
-    com_error_m: float
-    marker_rms_m: float
-    marker_max_m: float
-    flagged: bool = False
-    retried: bool = False  # the hard COM was not met: solved again with the COM soft
-    solver_failed: bool = False  # the QP raised (no pose meets every hard task); ``message`` has its text
-    # Before seat-off the pose is the seat pass's (``Retargeter._seated_pass``); ``replanned``: this
-    # solve re-made the plan and that pass first, because a weight or the COM mode had changed.
-    seated: bool = False
-    replanned: bool = False
-    active_limits: list[str] = field(default_factory=list)
-    message: str = ""
-    before: dict[str, float] | None = None
-
-    def figures(self) -> dict[str, float]:
-        return {"com_error_m": self.com_error_m, "marker_rms_m": self.marker_rms_m,
-                "marker_max_m": self.marker_max_m}
-
-
-@dataclass
-class RetargetResult:
-    """A solved clip: trajectory, per-frame diagnostics and the stability preview."""
-
-    trajectory: RobotTrajectory
-    reports: list[FrameReport]
-    zmp_margin_m: np.ndarray  # (T,) signed distance of the planned ZMP inside the feet (NaN before release)
-    support_polygon: np.ndarray  # (K,2)
-    seat_off_frame: int
-    fps: float
-    cancelled: bool = False
-    time_scale: float = 1.0
-    plan_feasible: bool | None = None  # None when the COM is off (no plan)
-    plan_reason: str = ""
-    planned_margin_min_m: float = float("nan")  # cart-table ZMP of the COM plan, after seat-off
-    lead_in_s: float = 0.0
-    joint_speed_ratio_max: float = float("nan")  # planned joint speed / URDF limit, worst frame
-    chair_height_m: float | None = None  # the seat the robot plans on
-    human_chair_height_m: float | None = None  # the human's seat scaled to the robot, if estimated
-    # The pivot model on the solved IK's multibody ZMP (solvers.retarget.tipping); None: not run.
-    tip: TipCheck | None = None
-    # The faster plans that were solved and refused because the robot tipped over (time scale,
-    # the edge it tipped on), fastest first; empty when the first plan solved was kept.
-    tipped_at: tuple[tuple[float, str], ...] = ()
-    # The lowest any non-sole body of the solved motion comes to the floor, on the true robot's
-    # collision geometry (solvers.retarget.floor_clearance); None: not checked.
-    floor: FloorClearance | None = None
-    # The plan played under the joint PD with the feet welded (solvers.retarget.held_feet); None:
-    # not run (another check had already refused the plan).
-    held: HeldFeetReplay | None = None
-    # The faster plans refused because the PD could not follow them with the feet held (time
-    # scale, what happened), fastest first.
-    held_fell_at: tuple[tuple[float, str], ...] = ()
-    # The faster plans refused because, after seat-off, a body went into the floor as the PD holds
-    # the pose (time scale, the body), fastest first.
-    floor_at: tuple[tuple[float, str], ...] = ()
-    # Each joint's PD loop under the simulation settings' gains and delay (solvers.sim.pd_stability):
-    # a property of the controller, not of the plan, so it warns and never refuses; None: not run.
-    pd: DelayCheck | None = None
-    # The plan played free on the planner's robot under the simulation settings
-    # (solvers.retarget.rehearsal); None: not run (another check had already refused the plan).
-    rehearsal: Rehearsal | None = None
-    # The faster plans refused because their rehearsal did not stand (time scale, how), fastest first.
-    rehearsed_at: tuple[tuple[float, str], ...] = ()
-
-    @property
-    def into_floor(self) -> bool:
-        return self.floor is not None and self.floor.into_floor
-
-    @property
-    def falls_held(self) -> bool:
-        return self.held is not None and self.held.falls
-
-    @property
-    def rehearsal_fails(self) -> bool:
-        return self.rehearsal is not None and self.rehearsal.fails
-
-    @property
-    def into_floor_after_seat_off(self) -> bool:
-        """The floor touch comes in the rise, whose poses follow the COM plan and so its clock;
-        before seat-off the pose is the seated pass's, which a slower clock does not move."""
-        if not self.into_floor or self.floor is None or self.floor.time_s is None:
-            return False
-        t = self.trajectory.time_s
-        return len(t) > self.seat_off_frame >= 0 and self.floor.time_s >= float(t[self.seat_off_frame])
-
-    @property
-    def statically_feasible(self) -> bool:
-        """Every check but the held-feet replay passes (the replay only runs then)."""
-        return bool(self.plan_feasible) and not self.flagged_frames and \
-            self.joint_speed_ratio_max <= 1.0 + 1e-6 and not self.into_floor and not self.tips_over
-
-    @property
-    def tips_over(self) -> bool:
-        return self.tip is not None and self.tip.tips_over
-
-    @property
-    def feasible(self) -> bool:
-        """The plan keeps the ZMP inside the soles, the IK met it on every frame within the
-        joint speed limits, the whole-body motion the IK found neither goes into the floor nor
-        tips the robot over, the joint PD can follow it, and the planner's robot, played free
-        under the simulation settings, stands up."""
-        return self.statically_feasible and not self.falls_held and not self.rehearsal_fails
-
-    def verdict(self) -> str:
-        """One line a user reads before simulating."""
-        if self.plan_feasible is None:
-            return f"no COM plan (markers only): nothing guarantees balance{self._pd_caveat()}"
-        if self.feasible:
-            slow = pace(self.time_scale)
-            refused = []
-            if self.tipped_at:
-                refused.append(f"at {_listed(self.tipped_at)} the whole-body motion tips the robot "
-                               f"over its {self.tipped_at[-1][1]}")
-            if self.held_fell_at:
-                refused.append(f"at {_listed(self.held_fell_at)} the joint PD lags the motion: with "
-                               f"the feet held, the {self.held_fell_at[-1][1]}")
-            if self.floor_at:
-                refused.append(f"at {_listed(self.floor_at)} the {self.floor_at[-1][1]} goes into "
-                               f"the floor in the rise")
-            if self.rehearsed_at:
-                refused.append(f"at {_listed(self.rehearsed_at)} the rehearsal on the planner's model "
-                               f"did not stand ({self.rehearsed_at[-1][1]})")
-            why = f" ({'; '.join(refused)})" if refused else ""
-            return (f"feasible {slow}: planned ZMP at least {self.planned_margin_min_m * 100:.1f} cm "
-                    f"inside the feet after seat-off{why}{self._pd_caveat()}")
-        if not self.plan_feasible:
-            return f"infeasible: {self.plan_reason}"
-        if self.flagged_frames:
-            return (f"infeasible: the IK could not meet the COM plan on {len(self.flagged_frames)} "
-                    f"frame(s), first at frame {self.flagged_frames[0]}")
-        if self.joint_speed_ratio_max > 1.0 + 1e-6:
-            return (f"infeasible: planned joint speeds reach {self.joint_speed_ratio_max:.2f}x the "
-                    f"velocity limits")
-        if self.into_floor:
-            assert self.floor is not None
-            return f"infeasible: {self.floor.reason()}"
-        if self.tips_over:
-            assert self.tip is not None
-            return f"infeasible: {self.tip.reason()}"
-        if self.falls_held:
-            assert self.held is not None
-            return f"infeasible: {self.held.reason()}"
-        assert self.rehearsal is not None
-        slower = [r for r in self.rehearsed_at if r[0] > self.time_scale + 1e-9]
-        also = f"; played at {_listed(tuple(slower))} it did not stand either" if slower else ""
-        return f"infeasible: {self.rehearsal.reason()}{also}{self._pd_caveat()}"
-
-    @property
-    def verdict_kind(self) -> VerdictKind:
-        """"no_plan" with the COM task off (nothing plans the balance), else whether it is feasible."""
-        if self.plan_feasible is None:
-            return "no_plan"
-        return "feasible" if self.feasible else "infeasible"
-
-    def verdict_headline(self) -> str:
-        """The verdict without its PD caveat, which ``pd.warning()`` (``pd_warning``) says alone."""
-        verdict, caveat = self.verdict(), self._pd_caveat()
-        return verdict[: len(verdict) - len(caveat)] if caveat and verdict.endswith(caveat) else verdict
-
-    def _pd_caveat(self) -> str:
-        """" · but <the unstable PD loops>", or "" when every loop is stable at the delay."""
-        warning = "" if self.pd is None else self.pd.warning()
-        return f" · but {warning}" if warning else ""
-
-    @property
-    def flagged_frames(self) -> list[int]:
-        return [r.frame for r in self.reports if r.flagged]
-
-    def active_limit_frames(self) -> dict[str, int]:
-        """How many frames each joint spent at a position limit."""
-        counts: dict[str, int] = {}
-        for r in self.reports:
-            for name in r.active_limits:
-                counts[name] = counts.get(name, 0) + 1
-        return dict(sorted(counts.items(), key=lambda kv: -kv[1]))
-
-    def diagnostics(self) -> dict[str, np.ndarray]:
-        return {
-            "com_error_m": np.array([r.com_error_m for r in self.reports]),
-            "marker_rms_m": np.array([r.marker_rms_m for r in self.reports]),
-            "marker_max_m": np.array([r.marker_max_m for r in self.reports]),
-            "flagged": np.array([r.flagged for r in self.reports]),
-            "active_limit_count": np.array([len(r.active_limits) for r in self.reports]),
-            "zmp_margin_m": self.zmp_margin_m,
-            "support_polygon": self.support_polygon,
-        }
-
-    def summary(self) -> dict:
-        com = np.array([r.com_error_m for r in self.reports])
-        rms = np.array([r.marker_rms_m for r in self.reports])
-        after = self.zmp_margin_m[np.isfinite(self.zmp_margin_m)]
-        return {
-            "frames": len(self.reports),
-            "fps": float(self.fps),
-            "com_error_max_m": float(np.max(com)) if com.size else float("nan"),
-            "com_error_rms_m": float(np.sqrt(np.mean(com**2))) if com.size else float("nan"),
-            "marker_rms_m": float(np.sqrt(np.mean(rms**2))) if rms.size else float("nan"),
-            "flagged_frames": self.flagged_frames,
-            "active_limit_frames": self.active_limit_frames(),
-            "zmp_margin_min_m": float(np.min(after)) if after.size else float("nan"),
-            "feasible": self.feasible,
-            "verdict": self.verdict(),
-            "verdict_kind": self.verdict_kind,
-            "verdict_headline": self.verdict_headline(),
-            "time_scale": float(self.time_scale),
-            "planned_margin_min_m": float(self.planned_margin_min_m),
-            "lead_in_s": float(self.lead_in_s),
-            "chair_height_m": self.chair_height_m,
-            "human_chair_height_m": self.human_chair_height_m,
-            "joint_speed_ratio_max": float(self.joint_speed_ratio_max),
-            "tips_over": self.tips_over,
-            "tip_angle_max_rad": float("nan") if self.tip is None else float(self.tip.angle_max_rad),
-            "tip_over_s": None if self.tip is None else self.tip.tip_over_s,
-            "tip_edge": None if self.tip is None or not self.tip.angle_max_rad else self.tip.edge,
-            "tipped_at_time_scales": [scale for scale, _ in self.tipped_at],
-            "floor_clearance_min_m": None if self.floor is None else float(self.floor.min_m),
-            "floor_clearance_body": None if self.floor is None else (self.floor.body or None),
-            # The same body at the same time at the planned angles, before the PD's gravity sag.
-            "floor_clearance_planned_m": None if self.floor is None else float(self.floor.planned_min_m),
-            "held_feet_fall_s": None if self.held is None else self.held.fall_s,
-            "held_feet_fall": None if self.held is None else (self.held.what or None),
-            "held_feet_settings": None if self.held is None else self.held.settings,
-            "held_fell_at_time_scales": [scale for scale, _ in self.held_fell_at],
-            "floor_at_time_scales": [scale for scale, _ in self.floor_at],
-            "rehearsal_stood_up": None if self.rehearsal is None else self.rehearsal.stood_up,
-            "rehearsal_fall_s": None if self.rehearsal is None else self.rehearsal.fall_s,
-            "rehearsal_failure": None if self.rehearsal is None else (self.rehearsal.what or None),
-            "rehearsal_mass_model": None if self.rehearsal is None else self.rehearsal.mass_model,
-            "rehearsed_at_time_scales": [scale for scale, _ in self.rehearsed_at],
-            # The joint PD's delay margin at the simulation's gains, and the loops unstable at its delay.
-            "pd_delay_margin_ms": None if self.pd is None else _finite_or_none(self.pd.margin_s * 1e3),
-            "pd_delay_margin_joint": None if self.pd is None else (self.pd.margin_joint or None),
-            "pd_unstable_joints": [] if self.pd is None else [u.joint for u in self.pd.unstable],
-            "pd_warning": None if self.pd is None else (self.pd.warning() or None),
-            "cancelled": self.cancelled,
-        }
-
-
-def _finite_or_none(x: float) -> float | None:
-    return float(x) if np.isfinite(x) else None
-
-
-def _listed(at: tuple[tuple[float, str], ...]) -> str:
-    """The time scales of refused passes, "1x" or "1x, 1.2x and 1.4x"."""
-    scales = [f"{scale:g}x" for scale, _ in at]
-    return scales[0] if len(scales) == 1 else f"{', '.join(scales[:-1])} and {scales[-1]}"
 
 
 def augmented_urdf(urdf: str, alignment: Alignment, desc: RobotDescription) -> tuple[str, dict[str, str]]:
@@ -455,56 +196,14 @@ class Retargeter:
         return release_weight(frame, self.seat_off_frame, self._release_frames())
 
     def _robot_max_com_z(self) -> float:
-        """COM height of the IK model standing straight with the feet where they are."""
-        model = self.robot.model
-        data = model.createData()
-        q = pin.neutral(model)
-        pin.framesForwardKinematics(model, data, q)
-        soles = [data.oMf[model.getFrameId(f)].translation for f in self.desc.sole_frames]
-        return float(pin.centerOfMass(model, data, q)[2] - np.mean([s[2] for s in soles]))
+        return planner.robot_max_com_z(self)
 
     def robot_summary(self) -> RobotSummary:
         """What the COM plan needs of this robot, from the IK model in its sitting posture."""
-        self.robot.state.q = self.q_sit.copy()
-        self.robot.update_kinematics()
-        soles = np.array([self.robot.get_T_world_frame(f)[:3, 3] for f in self.desc.sole_frames])
-        floor_z = float(soles[:, 2].mean())
-        return RobotSummary(seated_com_m=self.robot.com_world().copy(),
-                            standing_com_height_max_m=floor_z + self._robot_max_com_z(),
-                            soles=SoleBox.from_polygon(self.desc.support_polygon(soles)),
-                            floor_z_m=floor_z)
+        return planner.robot_summary(self)
 
     def _plan(self) -> ComPlan:
-        """The feasible COM plan (com_plan.plan_com), made consistent with the seat.
-
-        A human-like COM path during trunk flexion is not always reachable with the pelvis on the
-        seat, so the first plan is tracked SOFT through the seated phase with the seat as planned;
-        the second plan pins the seated phase to what that pass reached and re-plans the rest.
-        """
-        summary = self.robot_summary()
-        # The robot starts every clip in its sitting posture: that is where the plan starts too.
-        f_sit = 0
-        human = self.com_human_robot
-        scales = self._time_scales()
-        # This first plan is always re-planned below: what would make it feasible is asked there.
-        plan = plan_com(human, self.clip_rate_hz, f_sit, self.seat_off_frame, summary,
-                        self.plan_settings, time_scales=scales, suggest=False)
-        # Pin the seated phase to what the seat pass reached at the plan's clock; once more if
-        # pinning it asked for a slower clock, since the seat pass depends on it.
-        for _ in range(2):
-            scale = plan.time_scale
-            self._set_time_scale(scale)
-            reached = self._seated_pass(plan.com_target_m)
-            plan = plan_com(human, self.clip_rate_hz, f_sit, self.seat_off_frame, summary,
-                            self.plan_settings, seated_com_m=reached[: self.seat_off_frame],
-                            time_scales=tuple(s for s in scales if s >= scale))
-            if plan.time_scale == scale:
-                break
-        self._set_time_scale(plan.time_scale)
-        self.robot.state.q = self.q_sit.copy()
-        self.robot.update_kinematics()
-        self.com.configure(self.settings.com_mode)
-        return plan
+        return planner.plan_com_for(self)
 
     def _settings_key(self) -> tuple:
         return (self.settings.com_mode, tuple(sorted(self.marker_weights.items())))
@@ -535,22 +234,7 @@ class Retargeter:
         return tuple(s for s in self.plan_settings.time_scales if s > self._refused_scale + 1e-9)
 
     def _slower_plan_may_help(self, result: RetargetResult) -> bool:
-        """The solved plan tips over, the joint PD cannot follow it with the feet held, or it puts a
-        body into the floor after seat-off, and a slower one the plan may choose exists: a slower
-        rise needs less angular momentum, so less floor moment beyond the feet, slower swings,
-        which the PD lags less, and another COM path through the rise, so other poses."""
-        if self.fixed_time_scale is not None or self.settings.com_mode == "off":
-            return False
-        if not (result.tips_over or result.falls_held or result.into_floor_after_seat_off
-                or result.rehearsal_fails):
-            return False
-        if result.rehearsal_fails and not (result.tips_over or result.falls_held) and \
-                result.pd is not None and result.pd.unstable_legs:
-            return False  # a leg loop unstable at this delay is the controller's, at any pace
-        if not result.plan_feasible or result.flagged_frames or \
-                (result.into_floor and not result.into_floor_after_seat_off):
-            return False  # a slower clock changes none of these
-        return any(s > result.time_scale + 1e-9 for s in self.plan_settings.time_scales)
+        return planner.slower_plan_may_help(self, result)
 
     def _set_time_scale(self, scale: float) -> None:
         """Play the clip ``scale`` times slower: same frames, a slower clock (and velocity limits
@@ -565,26 +249,7 @@ class Retargeter:
         return min(self.n_frames - 1, self.seat_off_frame + self._release_frames() + extra)
 
     def _seated_pass(self, com_target: np.ndarray) -> np.ndarray:
-        """Solve the seat phase (frames up to ``_seat_phase_end``) with the seat as it is planned
-        (HARD, then released, then one-sided) and the COM SOFT toward ``com_target``. Returns the
-        COM reached."""
-        last = self._seat_phase_end()
-        reached = np.zeros((last + 1, 3))
-        self.q_seated = np.zeros((last + 1, self.robot.model.nq))
-        self.com.configure_soft(SEATED_PASS_WEIGHT)
-        self.robot.state.q = self.q_sit.copy()
-        self.robot.update_kinematics()
-        self.seat.reset()
-        for f in range(last + 1):
-            self._set_frame_targets(f, com_target[f])
-            if f > 0:  # frame 0 is the sitting posture itself
-                self._iterate(self.settings.iterations)
-            reached[f] = self.robot.com_world()
-            self.q_seated[f] = self.robot.state.q
-            if f == self.seat_off_frame:
-                self.pelvis.record_seat_off()
-        self.seat.reset()
-        return reached
+        return planner.seated_pass(self, com_target)
 
     def _end_of_rise_frame(self) -> int:
         t = self.clip.events.get("end_of_rise")
@@ -759,119 +424,20 @@ class Retargeter:
 
     def solve_clip(self, progress: Progress | None = None, cancel: threading.Event | None = None,
                    on_replan: Callable[[str], None] | None = None) -> RetargetResult:
-        """Solve every frame in order. ``cancel`` stops early; solved frames are kept.
-
-        Unless the time scale is fixed, a solved plan that tips the robot over (the pivot model of
-        ``solvers.retarget.tipping``), that the joint PD cannot follow with the feet held
-        (``solvers.retarget.held_feet``) or that puts a body into the floor after seat-off
-        (``solvers.retarget.floor_clearance``) is re-planned at the next slower time scale and
-        solved again, until one passes or none is left. Every call starts again from the fastest plan the
-        COM plan allows: the weights may have changed since the last one. Each further pass
-        starts ``progress`` again from 0; ``on_replan`` gets one line saying why, first.
-        """
-        with self._lock:
-            if self._refused_scale is not None:
-                self._refused_scale, self._tipped_at, self._held_fell_at, self._floor_at = None, (), (), ()
-                self._rehearsed_at = ()
-                self._plan_key = None
-            while True:
-                result = self._solve_pass(progress, cancel)
-                if result.cancelled or not self._slower_plan_may_help(result):
-                    return self._fastest_rehearsed(result, progress, cancel)
-                self._refused_scale = result.time_scale
-                self._plan_key = None
-                if result.into_floor:
-                    assert result.floor is not None
-                    self._floor_at = self._floor_at + ((result.time_scale, result.floor.body),)
-                    why = f"the {result.floor.body} goes into the floor in the rise"
-                elif result.tips_over:
-                    assert result.tip is not None
-                    self._tipped_at = self._tipped_at + ((result.time_scale, result.tip.edge),)
-                    why = f"the robot tips over its {result.tip.edge}"
-                elif result.falls_held:
-                    assert result.held is not None
-                    self._held_fell_at = self._held_fell_at + ((result.time_scale, result.held.what),)
-                    why = f"the joint PD lags the motion and the {result.held.what}"
-                else:
-                    assert result.rehearsal is not None
-                    self._rehearsed_at = self._rehearsed_at + ((result.time_scale, result.rehearsal.what),)
-                    why = f"the rehearsal on the planner's model does not stand ({result.rehearsal.what})"
-                passes = (len(self._tipped_at) + len(self._held_fell_at) + len(self._floor_at)
-                          + len(self._rehearsed_at) + 1)
-                note = f"pass {passes}: {pace(result.time_scale)}, {why}; solving a slower plan"
-                log.info("solve clip: %s", note)
-                if on_replan is not None:
-                    on_replan(note)
+        """Solve every frame, check the result and re-plan slower while a check refuses it
+        (``solvers.retarget.planner.solve_clip``)."""
+        return planner.solve_clip(self, progress, cancel, on_replan)
 
     def _fastest_rehearsed(self, result: RetargetResult, progress: Progress | None,
                            cancel: threading.Event | None) -> RetargetResult:
-        """Where the search ends on a plan whose rehearsal does not stand, and a faster plan already
-        failed only its rehearsal, slowing down did not help: the fastest such plan (closest to
-        the demonstration) is solved again and kept, its verdict naming the rehearsal."""
-        if result.cancelled or not result.rehearsal_fails or not self._rehearsed_at:
-            return result
-        fastest = self._rehearsed_at[0][0]
-        if fastest >= result.time_scale - 1e-9:
-            return result
-        kept_fixed, kept_refused = self.fixed_time_scale, self._rehearsed_at
-        self.fixed_time_scale, self._plan_key = fastest, None
-        try:
-            # The slower passes stay named: each one's rehearsal did not stand either.
-            self._rehearsed_at = tuple(r for r in kept_refused if r[0] > fastest + 1e-9) + \
-                ((result.time_scale, result.rehearsal.what if result.rehearsal else ""),)
-            again = self._solve_pass(progress, cancel)
-        finally:
-            self.fixed_time_scale = kept_fixed
-        return again if not again.cancelled else result
+        return planner.fastest_rehearsed(self, result, progress, cancel)
 
     def _solve_pass(self, progress: Progress | None, cancel: threading.Event | None) -> RetargetResult:
-        self._ensure_plan()
-        t0 = time.perf_counter()
-        cancelled = False
-        self.solved[:] = False
-        done = 0
-        for f in range(self.n_frames):
-            if cancel is not None and cancel.is_set():
-                cancelled = True
-                break
-            self.solve_frame(f)
-            done += 1
-            if progress is not None and (f % 10 == 0 or f == self.n_frames - 1):
-                progress(f + 1, self.n_frames)
-        elapsed = time.perf_counter() - t0
-        return self.result(fps=done / max(elapsed, 1e-9), cancelled=cancelled)
+        return planner.solve_pass(self, progress, cancel)
 
     def result(self, fps: float = float("nan"), cancelled: bool = False) -> RetargetResult:
-        n = int(np.argmin(self.solved)) if not self.solved.all() else self.n_frames
-        reports = [r for r in self.reports[:n] if r is not None]
-        traj = self.trajectory(n)
-        path = centroidal_path(self.robot.model, self.q_frames[:n], self.rate_hz) if n >= 7 else None
-        margin, polygon = self.zmp_preview(traj, path)
-        tip = None if path is None or traj.zmp_m is None else \
-            tipping_check(path, traj.zmp_m, polygon, self.seat_off_frame + self._release_frames())
-        plan = self.plan
-        result = RetargetResult(
-            trajectory=traj, reports=reports, zmp_margin_m=margin, support_polygon=polygon,
-            seat_off_frame=self.seat_off_frame, fps=fps, cancelled=cancelled,
-            time_scale=self.time_scale, plan_feasible=None if plan is None else plan.feasible,
-            plan_reason="" if plan is None else plan.reason,
-            planned_margin_min_m=float("nan") if plan is None else plan.margin_min_m,
-            lead_in_s=float(self.clip.events.get("lead_in_s", 0.0)),
-            joint_speed_ratio_max=self.joint_speed_ratio(n),
-            chair_height_m=float(self.posture.seat_height_m),
-            human_chair_height_m=self.desc.extra.get("human_chair_height_m"), tip=tip,
-            tipped_at=self._tipped_at,
-            floor=floor_clearance(self.desc, traj, self.settings.mass_model) if n else None,
-            held_fell_at=self._held_fell_at, floor_at=self._floor_at, rehearsed_at=self._rehearsed_at)
-        if n >= 2 and not cancelled and result.statically_feasible:
-            result = replace(result, held=held_feet_replay(self.desc, traj, self.sim_settings,
-                                                           self.settings.mass_model))
-        result = replace(result, pd=pd_check(self.desc, self.sim_settings, self.settings.mass_model))
-        if self.rehearse_plans and n == self.n_frames and not cancelled and result.statically_feasible \
-                and not result.falls_held:
-            result = replace(result, rehearsal=rehearse(self.desc, traj, self.sim_settings,
-                                                        self.settings.mass_model))
-        return result
+        """The solved frames so far and every pre-run check on them (``planner.clip_result``)."""
+        return planner.clip_result(self, fps, cancelled)
 
     def joint_speed_ratio(self, n: int | None = None) -> float:
         """Largest planned joint speed over its URDF velocity limit, over the first ``n`` frames."""
@@ -904,21 +470,7 @@ class Retargeter:
 
     def zmp_preview(self, traj: RobotTrajectory,
                     path: CentroidalPath | None) -> tuple[np.ndarray, np.ndarray]:
-        """Planned multibody ZMP on the IK mass model (``path``, None for under 7 frames) and its
-        signed margin inside the feet."""
-        soles = np.array([self.robot.get_T_world_frame(f)[:3, 3] for f in self.desc.sole_frames])
-        polygon = self.desc.support_polygon(soles)
-        n = traj.n_frames
-        margin = np.full(n, np.nan)
-        if path is None:
-            traj.zmp_m = np.full((n, 3), np.nan)
-            return margin, polygon
-        zmp = path.zmp_m()
-        traj.zmp_m = zmp
-        start = self.seat_off_frame + self._release_frames()
-        for f in range(min(start, n), n):
-            margin[f] = signed_distance_inside(polygon, zmp[f, :2])
-        return margin, polygon
+        return planner.zmp_preview(self, traj, path)
 
     def robot_pose(self, frame: int) -> tuple[np.ndarray, np.ndarray, dict[str, float]]:
         q = self.q_frames[frame]
@@ -956,5 +508,5 @@ class Retargeter:
             raise InputError(f"frame {frame} is outside the clip (0..{self.n_frames - 1})")
 
 
-__all__ = ["Retargeter", "RetargetResult", "FrameReport", "signed_distance_inside",
+__all__ = ["Retargeter", "RetargetResult", "FrameReport", "VerdictKind", "signed_distance_inside",
            "augmented_urdf", "SolverError"]

@@ -1,0 +1,276 @@
+"""The plan of a clip around the per-frame IK (solvers.retarget.retargeter): the COM plan and its
+seated pass, the solve over every frame, the pre-run checks on the result, and a slower plan when
+a check refuses one.
+
+The COM target is solvers.retarget.com_plan.plan_com: ZMP-feasible, on the slowest clock it
+needs. Its seated phase must be reachable with the pelvis on the seat, so the plan is first
+tracked SOFT through the seat phase, then re-planned with the seated COM pinned to what that pass
+reached. The checks, each on the planner's own model (never the simulated true robot): the
+multibody ZMP preview and the pivot model (``tipping``), the floor (``floor_clearance``), the
+joint PD with the feet held (``held_feet``), its delay margin (``pd_stability``) and the free
+rehearsal (``rehearsal``).
+
+Each function takes the clip's ``Retargeter`` (solvers.retarget.retargeter, which calls into this
+module and is not imported by it: its annotations here are names only).
+"""
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from dataclasses import replace
+from typing import Callable
+
+import numpy as np
+import pinocchio as pin
+
+from solvers.geometry import signed_distance_inside
+from solvers.retarget.centroidal import CentroidalPath, centroidal_path
+from solvers.retarget.com_plan import ComPlan, RobotSummary, SoleBox, plan_com
+from solvers.retarget.floor_clearance import floor_clearance
+from solvers.retarget.held_feet import held_feet_replay
+from solvers.retarget.rehearsal import rehearse
+from solvers.retarget.result import RetargetResult
+from solvers.retarget.tasks.com import SEATED_PASS_WEIGHT
+from solvers.retarget.tipping import tipping_check
+from solvers.sim.pd_stability import pd_check
+from solvers.trajectory import RobotTrajectory, pace
+
+Progress = Callable[[int, int], None]
+log = logging.getLogger("solvers.retarget.retargeter")
+
+
+def robot_summary(rt: "Retargeter") -> RobotSummary:
+    """What the COM plan needs of this robot, from the IK model in its sitting posture."""
+    rt.robot.state.q = rt.q_sit.copy()
+    rt.robot.update_kinematics()
+    soles = np.array([rt.robot.get_T_world_frame(f)[:3, 3] for f in rt.desc.sole_frames])
+    floor_z = float(soles[:, 2].mean())
+    return RobotSummary(seated_com_m=rt.robot.com_world().copy(),
+                        standing_com_height_max_m=floor_z + robot_max_com_z(rt),
+                        soles=SoleBox.from_polygon(rt.desc.support_polygon(soles)),
+                        floor_z_m=floor_z)
+
+
+def robot_max_com_z(rt: "Retargeter") -> float:
+    """COM height of the IK model standing straight with the feet where they are."""
+    model = rt.robot.model
+    data = model.createData()
+    q = pin.neutral(model)
+    pin.framesForwardKinematics(model, data, q)
+    soles = [data.oMf[model.getFrameId(f)].translation for f in rt.desc.sole_frames]
+    return float(pin.centerOfMass(model, data, q)[2] - np.mean([s[2] for s in soles]))
+
+
+def plan_com_for(rt: "Retargeter") -> ComPlan:
+    """The feasible COM plan (com_plan.plan_com), made consistent with the seat.
+
+    A human-like COM path during trunk flexion is not always reachable with the pelvis on the
+    seat, so the first plan is tracked SOFT through the seated phase with the seat as planned;
+    the second plan pins the seated phase to what that pass reached and re-plans the rest.
+    """
+    summary = robot_summary(rt)
+    # The robot starts every clip in its sitting posture: that is where the plan starts too.
+    f_sit = 0
+    human = rt.com_human_robot
+    scales = rt._time_scales()
+    # This first plan is always re-planned below: what would make it feasible is asked there.
+    plan = plan_com(human, rt.clip_rate_hz, f_sit, rt.seat_off_frame, summary,
+                    rt.plan_settings, time_scales=scales, suggest=False)
+    # Pin the seated phase to what the seat pass reached at the plan's clock; once more if
+    # pinning it asked for a slower clock, since the seat pass depends on it.
+    for _ in range(2):
+        scale = plan.time_scale
+        rt._set_time_scale(scale)
+        reached = seated_pass(rt, plan.com_target_m)
+        plan = plan_com(human, rt.clip_rate_hz, f_sit, rt.seat_off_frame, summary,
+                        rt.plan_settings, seated_com_m=reached[: rt.seat_off_frame],
+                        time_scales=tuple(s for s in scales if s >= scale))
+        if plan.time_scale == scale:
+            break
+    rt._set_time_scale(plan.time_scale)
+    rt.robot.state.q = rt.q_sit.copy()
+    rt.robot.update_kinematics()
+    rt.com.configure(rt.settings.com_mode)
+    return plan
+
+
+def seated_pass(rt: "Retargeter", com_target: np.ndarray) -> np.ndarray:
+    """Solve the seat phase (frames up to ``_seat_phase_end``) with the seat as it is planned
+    (HARD, then released, then one-sided) and the COM SOFT toward ``com_target``. Returns the
+    COM reached."""
+    last = rt._seat_phase_end()
+    reached = np.zeros((last + 1, 3))
+    rt.q_seated = np.zeros((last + 1, rt.robot.model.nq))
+    rt.com.configure_soft(SEATED_PASS_WEIGHT)
+    rt.robot.state.q = rt.q_sit.copy()
+    rt.robot.update_kinematics()
+    rt.seat.reset()
+    for f in range(last + 1):
+        rt._set_frame_targets(f, com_target[f])
+        if f > 0:  # frame 0 is the sitting posture itself
+            rt._iterate(rt.settings.iterations)
+        reached[f] = rt.robot.com_world()
+        rt.q_seated[f] = rt.robot.state.q
+        if f == rt.seat_off_frame:
+            rt.pelvis.record_seat_off()
+    rt.seat.reset()
+    return reached
+
+
+def slower_plan_may_help(rt: "Retargeter", result: RetargetResult) -> bool:
+    """The solved plan tips over, the joint PD cannot follow it with the feet held, or it puts a
+    body into the floor after seat-off, and a slower one the plan may choose exists: a slower
+    rise needs less angular momentum, so less floor moment beyond the feet, slower swings,
+    which the PD lags less, and another COM path through the rise, so other poses."""
+    if rt.fixed_time_scale is not None or rt.settings.com_mode == "off":
+        return False
+    if not (result.tips_over or result.falls_held or result.into_floor_after_seat_off
+            or result.rehearsal_fails):
+        return False
+    if result.rehearsal_fails and not (result.tips_over or result.falls_held) and \
+            result.pd is not None and result.pd.unstable_legs:
+        return False  # a leg loop unstable at this delay is the controller's, at any pace
+    if not result.plan_feasible or result.flagged_frames or \
+            (result.into_floor and not result.into_floor_after_seat_off):
+        return False  # a slower clock changes none of these
+    return any(s > result.time_scale + 1e-9 for s in rt.plan_settings.time_scales)
+
+
+def solve_clip(rt: "Retargeter", progress: Progress | None = None, cancel: threading.Event | None = None,
+               on_replan: Callable[[str], None] | None = None) -> RetargetResult:
+    """Solve every frame in order. ``cancel`` stops early; solved frames are kept.
+
+    Unless the time scale is fixed, a solved plan that tips the robot over (the pivot model of
+    ``solvers.retarget.tipping``), that the joint PD cannot follow with the feet held
+    (``solvers.retarget.held_feet``) or that puts a body into the floor after seat-off
+    (``solvers.retarget.floor_clearance``) is re-planned at the next slower time scale and
+    solved again, until one passes or none is left. Every call starts again from the fastest plan the
+    COM plan allows: the weights may have changed since the last one. Each further pass
+    starts ``progress`` again from 0; ``on_replan`` gets one line saying why, first.
+    """
+    with rt._lock:
+        if rt._refused_scale is not None:
+            rt._refused_scale, rt._tipped_at, rt._held_fell_at, rt._floor_at = None, (), (), ()
+            rt._rehearsed_at = ()
+            rt._plan_key = None
+        while True:
+            result = solve_pass(rt, progress, cancel)
+            if result.cancelled or not slower_plan_may_help(rt, result):
+                return fastest_rehearsed(rt, result, progress, cancel)
+            rt._refused_scale = result.time_scale
+            rt._plan_key = None
+            if result.into_floor:
+                assert result.floor is not None
+                rt._floor_at = rt._floor_at + ((result.time_scale, result.floor.body),)
+                why = f"the {result.floor.body} goes into the floor in the rise"
+            elif result.tips_over:
+                assert result.tip is not None
+                rt._tipped_at = rt._tipped_at + ((result.time_scale, result.tip.edge),)
+                why = f"the robot tips over its {result.tip.edge}"
+            elif result.falls_held:
+                assert result.held is not None
+                rt._held_fell_at = rt._held_fell_at + ((result.time_scale, result.held.what),)
+                why = f"the joint PD lags the motion and the {result.held.what}"
+            else:
+                assert result.rehearsal is not None
+                rt._rehearsed_at = rt._rehearsed_at + ((result.time_scale, result.rehearsal.what),)
+                why = f"the rehearsal on the planner's model does not stand ({result.rehearsal.what})"
+            passes = (len(rt._tipped_at) + len(rt._held_fell_at) + len(rt._floor_at)
+                      + len(rt._rehearsed_at) + 1)
+            note = f"pass {passes}: {pace(result.time_scale)}, {why}; solving a slower plan"
+            log.info("solve clip: %s", note)
+            if on_replan is not None:
+                on_replan(note)
+
+
+def fastest_rehearsed(rt: "Retargeter", result: RetargetResult, progress: Progress | None,
+                       cancel: threading.Event | None) -> RetargetResult:
+    """Where the search ends on a plan whose rehearsal does not stand, and a faster plan already
+    failed only its rehearsal, slowing down did not help: the fastest such plan (closest to
+    the demonstration) is solved again and kept, its verdict naming the rehearsal."""
+    if result.cancelled or not result.rehearsal_fails or not rt._rehearsed_at:
+        return result
+    fastest = rt._rehearsed_at[0][0]
+    if fastest >= result.time_scale - 1e-9:
+        return result
+    kept_fixed, kept_refused = rt.fixed_time_scale, rt._rehearsed_at
+    rt.fixed_time_scale, rt._plan_key = fastest, None
+    try:
+        # The slower passes stay named: each one's rehearsal did not stand either.
+        rt._rehearsed_at = tuple(r for r in kept_refused if r[0] > fastest + 1e-9) + \
+            ((result.time_scale, result.rehearsal.what if result.rehearsal else ""),)
+        again = solve_pass(rt, progress, cancel)
+    finally:
+        rt.fixed_time_scale = kept_fixed
+    return again if not again.cancelled else result
+
+
+def solve_pass(rt: "Retargeter", progress: Progress | None, cancel: threading.Event | None) -> RetargetResult:
+    rt._ensure_plan()
+    t0 = time.perf_counter()
+    cancelled = False
+    rt.solved[:] = False
+    done = 0
+    for f in range(rt.n_frames):
+        if cancel is not None and cancel.is_set():
+            cancelled = True
+            break
+        rt.solve_frame(f)
+        done += 1
+        if progress is not None and (f % 10 == 0 or f == rt.n_frames - 1):
+            progress(f + 1, rt.n_frames)
+    elapsed = time.perf_counter() - t0
+    return clip_result(rt, fps=done / max(elapsed, 1e-9), cancelled=cancelled)
+
+
+def clip_result(rt: "Retargeter", fps: float = float("nan"), cancelled: bool = False) -> RetargetResult:
+    n = int(np.argmin(rt.solved)) if not rt.solved.all() else rt.n_frames
+    reports = [r for r in rt.reports[:n] if r is not None]
+    traj = rt.trajectory(n)
+    path = centroidal_path(rt.robot.model, rt.q_frames[:n], rt.rate_hz) if n >= 7 else None
+    margin, polygon = zmp_preview(rt, traj, path)
+    tip = None if path is None or traj.zmp_m is None else \
+        tipping_check(path, traj.zmp_m, polygon, rt.seat_off_frame + rt._release_frames())
+    plan = rt.plan
+    result = RetargetResult(
+        trajectory=traj, reports=reports, zmp_margin_m=margin, support_polygon=polygon,
+        seat_off_frame=rt.seat_off_frame, fps=fps, cancelled=cancelled,
+        time_scale=rt.time_scale, plan_feasible=None if plan is None else plan.feasible,
+        plan_reason="" if plan is None else plan.reason,
+        planned_margin_min_m=float("nan") if plan is None else plan.margin_min_m,
+        lead_in_s=float(rt.clip.events.get("lead_in_s", 0.0)),
+        joint_speed_ratio_max=rt.joint_speed_ratio(n),
+        chair_height_m=float(rt.posture.seat_height_m),
+        human_chair_height_m=rt.desc.extra.get("human_chair_height_m"), tip=tip,
+        tipped_at=rt._tipped_at,
+        floor=floor_clearance(rt.desc, traj, rt.settings.mass_model) if n else None,
+        held_fell_at=rt._held_fell_at, floor_at=rt._floor_at, rehearsed_at=rt._rehearsed_at)
+    if n >= 2 and not cancelled and result.statically_feasible:
+        result = replace(result, held=held_feet_replay(rt.desc, traj, rt.sim_settings,
+                                                       rt.settings.mass_model))
+    result = replace(result, pd=pd_check(rt.desc, rt.sim_settings, rt.settings.mass_model))
+    if rt.rehearse_plans and n == rt.n_frames and not cancelled and result.statically_feasible \
+            and not result.falls_held:
+        result = replace(result, rehearsal=rehearse(rt.desc, traj, rt.sim_settings,
+                                                    rt.settings.mass_model))
+    return result
+
+
+def zmp_preview(rt: "Retargeter", traj: RobotTrajectory,
+                path: CentroidalPath | None) -> tuple[np.ndarray, np.ndarray]:
+    """Planned multibody ZMP on the IK mass model (``path``, None for under 7 frames) and its
+    signed margin inside the feet."""
+    soles = np.array([rt.robot.get_T_world_frame(f)[:3, 3] for f in rt.desc.sole_frames])
+    polygon = rt.desc.support_polygon(soles)
+    n = traj.n_frames
+    margin = np.full(n, np.nan)
+    if path is None:
+        traj.zmp_m = np.full((n, 3), np.nan)
+        return margin, polygon
+    zmp = path.zmp_m()
+    traj.zmp_m = zmp
+    start = rt.seat_off_frame + rt._release_frames()
+    for f in range(min(start, n), n):
+        margin[f] = signed_distance_inside(polygon, zmp[f, :2])
+    return margin, polygon
