@@ -17,7 +17,9 @@ import pinocchio as pin
 
 from solvers.errors import InputError
 from solvers.quat import wxyz_to_xyzw
+from solvers.retarget.tasks.seat import SEAT_FRAME
 from solvers.robot.description import RobotDescription, SittingPosture
+from solvers.robot.urdf_spec import urdf_with_extra_frames
 from solvers.settings import AlignmentSettings
 
 # A seated frame is "quiet" when the pelvis moves slower than this (m/s).
@@ -330,3 +332,19 @@ def _landmark_of(clip, column: int) -> str | None:
         if c == column:
             return landmark
     return None
+
+
+def augmented_urdf(urdf: str, alignment: Alignment, desc: RobotDescription) -> tuple[str, dict[str, str]]:
+    """The IK model's URDF plus one massless frame per marker and one at the seat contact.
+
+    Returns the URDF text and the frame name of each marker label.
+    """
+    frames: dict[str, str] = {}
+    extra: dict[str, tuple[str, tuple[float, float, float]]] = {}
+    for k, (label, offset) in enumerate(sorted(alignment.marker_offsets.items())):
+        name = f"marker_{k:03d}"
+        frames[label] = name
+        extra[name] = (alignment.marker_links[label], tuple(np.asarray(offset, float)))
+    extra[SEAT_FRAME] = (desc.root_link, tuple(np.asarray(desc.seat_contact_centre, float)))
+    extra.update(desc.extra_frames)
+    return urdf_with_extra_frames(urdf, extra), frames

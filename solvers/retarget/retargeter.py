@@ -25,7 +25,7 @@ import numpy as np
 import pinocchio as pin
 import placo
 
-from solvers.retarget.alignment import Alignment, levelled_soles, sitting_q
+from solvers.retarget.alignment import Alignment, augmented_urdf, levelled_soles, sitting_q
 from solvers.retarget.com_plan import ComPlan, ComPlanSettings, RobotSummary, plan_com
 from solvers.errors import InputError, SolverError
 from solvers.geometry import signed_distance_inside
@@ -41,7 +41,7 @@ from solvers.retarget.centroidal import CentroidalPath
 from solvers.retarget.result import FrameReport, RetargetResult, VerdictKind
 from solvers.quat import xyzw_to_wxyz
 from solvers.robot.description import RobotDescription
-from solvers.robot.urdf_spec import kinematic_urdf, urdf_with_extra_frames
+from solvers.robot.urdf_spec import kinematic_urdf
 from solvers.settings import COM_MODES, IKSettings, SimSettings
 from solvers.trajectory import RobotTrajectory
 
@@ -51,22 +51,6 @@ LIMIT_TOLERANCE_RAD = 1e-3
 
 Progress = Callable[[int, int], None]
 log = logging.getLogger(__name__)
-
-
-def augmented_urdf(urdf: str, alignment: Alignment, desc: RobotDescription) -> tuple[str, dict[str, str]]:
-    """The IK model's URDF plus one massless frame per marker and one at the seat contact.
-
-    Returns the URDF text and the frame name of each marker label.
-    """
-    frames: dict[str, str] = {}
-    extra: dict[str, tuple[str, tuple[float, float, float]]] = {}
-    for k, (label, offset) in enumerate(sorted(alignment.marker_offsets.items())):
-        name = f"marker_{k:03d}"
-        frames[label] = name
-        extra[name] = (alignment.marker_links[label], tuple(np.asarray(offset, float)))
-    extra[SEAT_FRAME] = (desc.root_link, tuple(np.asarray(desc.seat_contact_centre, float)))
-    extra.update(desc.extra_frames)
-    return urdf_with_extra_frames(urdf, extra), frames
 
 
 class Retargeter:
@@ -509,4 +493,4 @@ class Retargeter:
 
 
 __all__ = ["Retargeter", "RetargetResult", "FrameReport", "VerdictKind", "signed_distance_inside",
-           "augmented_urdf", "SolverError"]
+           "SolverError"]
