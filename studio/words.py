@@ -46,9 +46,11 @@ def plan_verdict(summary: Mapping[str, Any] | None) -> tuple[str, list[str]]:
     pd_warning = str(s.get("pd_warning") or "")
     # A summary saved before the headline was a field (an older session) has only the verdict.
     verdict = str(s.get("verdict_headline") or s.get("verdict") or "")
-    icon = "⚠" if kind == "no_plan" or (ok and pd_warning) else ("✓" if ok else "✗")
+    # So is the rehearsal's: it stands, but on the edge of its feet.
+    edge_warning = str(s.get("edge_warning") or "")
+    icon = "⚠" if kind == "no_plan" or (ok and (pd_warning or edge_warning)) else ("✓" if ok else "✗")
     head = f"{icon} {capitalised(verdict)}"
-    lines = [f"⚠ **{capitalised(pd_warning)}**"] if pd_warning else []
+    lines = [f"⚠ **{capitalised(w)}**" for w in (pd_warning, edge_warning) if w]
     ts = s.get("time_scale")
     if isinstance(ts, (int, float)):
         lines.append("time scale **1.00x** (the demonstration's own speed)" if abs(ts - 1.0) < 1e-9

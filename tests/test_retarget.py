@@ -175,3 +175,31 @@ def test_the_verdict_panel_says_the_pd_replay_ran_and_with_what() -> None:
     assert not any("replay" in line for line in plan_verdict(
         {**base, "held_feet_fall": None, "held_feet_settings": None})[1])
 
+
+
+def test_a_rehearsal_on_the_edge_of_the_feet_is_the_verdicts_caveat() -> None:
+    """The rehearsal's share of the stance with the COP 1 cm inside the feet predicts the run's
+    (within 0.22 on the 40 shared rises): under STANDING_COP_SHARE the verdict says so before the
+    run, on a line of its own in the page."""
+    from solvers.retarget.rehearsal import STANDING_COP_SHARE, Rehearsal
+    from studio.words import plan_verdict
+
+    def rehearsed(share):
+        return Rehearsal(stood_up=True, fell=False, fall_s=None, what="", mass_model="identified",
+                         cop_inside_fraction=share)
+
+    edge = _bare_result(plan_feasible=True, planned_margin_min_m=0.05, rehearsal=rehearsed(0.31))
+    well = _bare_result(plan_feasible=True, planned_margin_min_m=0.05, rehearsal=rehearsed(STANDING_COP_SHARE))
+    assert edge.feasible and edge.verdict_kind == "feasible"
+    assert edge.verdict().endswith(" · but in the rehearsal it stands on the edge of its feet: the COP is "
+                                   "1 cm inside them on 31 % of the stance")
+    assert edge.verdict_headline() == well.verdict() == well.verdict_headline()
+    assert edge.summary()["edge_warning"].startswith("in the rehearsal") and well.summary()["edge_warning"] is None
+    head, lines = plan_verdict(edge.summary())
+    assert head.startswith("⚠ Feasible") and "edge of its feet" not in head
+    assert any("edge of its feet" in line for line in lines)
+    assert plan_verdict(well.summary())[0].startswith("✓")
+    # A rehearsal that fell or did not stand says how, not where its COP was.
+    fell = Rehearsal(stood_up=False, fell=True, fall_s=1.0, what="base tilted", mass_model="identified",
+                     cop_inside_fraction=None)
+    assert not fell.on_edge() and fell.edge_warning() == ""

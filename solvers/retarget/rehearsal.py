@@ -22,6 +22,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from solvers.robot.description import RobotDescription
+
+# A robot that stands well has its COP at least 1 cm inside the feet on this share of the stance or
+# more (the product's bar for a rise that stands, issue 24).
+STANDING_COP_SHARE = 0.9
 from solvers.settings import SimSettings
 from solvers.trajectory import RobotTrajectory
 
@@ -37,6 +41,24 @@ class Rehearsal:
     mass_model: str
     settings: str = ""  # the simulation settings in words, when not the defaults
     wall_s: float = 0.0
+    # Share of the stance with the COP at least 1 cm inside the feet (None: it fell or never stood).
+    cop_inside_fraction: float | None = None
+
+    def on_edge(self) -> bool:
+        """It stood, but on the edge of its feet for more of the stance than a robot that stands
+        well does (STANDING_COP_SHARE). On the 40 shared rises of both robots (identified, PD)
+        this share in the rehearsal was within 0.1 of the run's on 37 and within 0.22 on all,
+        and it fell on the same side of STANDING_COP_SHARE on 38."""
+        return self.stood_up and self.cop_inside_fraction is not None and \
+            self.cop_inside_fraction < STANDING_COP_SHARE
+
+    def edge_warning(self) -> str:
+        """"" or the caveat of a rehearsal that stood on the edge of its feet."""
+        if not self.on_edge():
+            return ""
+        assert self.cop_inside_fraction is not None
+        return (f"in the rehearsal it stands on the edge of its feet: the COP is 1 cm inside them on "
+                f"{100 * self.cop_inside_fraction:.0f} % of the stance")
 
     @property
     def fails(self) -> bool:
@@ -64,7 +86,7 @@ def rehearse(desc: RobotDescription, traj: RobotTrajectory, settings: SimSetting
     what = result.fall_reason if result.fell else str(result.extra.get("not_standing_reason", ""))
     return Rehearsal(stood_up=bool(result.stood_up), fell=bool(result.fell), fall_s=result.fall_s,
                      what=what, mass_model=mass_model, settings=settings.in_words(),
-                     wall_s=float(result.wall_s))
+                     wall_s=float(result.wall_s), cop_inside_fraction=result.cop_inside_1cm_fraction)
 
 
-__all__ = ["Rehearsal", "rehearse"]
+__all__ = ["Rehearsal", "rehearse", "STANDING_COP_SHARE"]

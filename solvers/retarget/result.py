@@ -148,7 +148,7 @@ class RetargetResult:
                                f"did not stand ({self.rehearsed_at[-1][1]})")
             why = f" ({'; '.join(refused)})" if refused else ""
             return (f"feasible {slow}: planned ZMP at least {self.planned_margin_min_m * 100:.1f} cm "
-                    f"inside the feet after seat-off{why}{self._pd_caveat()}")
+                    f"inside the feet after seat-off{why}{self._caveats()}")
         if not self.plan_feasible:
             return f"infeasible: {self.plan_reason}"
         if self.flagged_frames:
@@ -179,9 +179,21 @@ class RetargetResult:
         return "feasible" if self.feasible else "infeasible"
 
     def verdict_headline(self) -> str:
-        """The verdict without its PD caveat, which ``pd.warning()`` (``pd_warning``) says alone."""
-        verdict, caveat = self.verdict(), self._pd_caveat()
-        return verdict[: len(verdict) - len(caveat)] if caveat and verdict.endswith(caveat) else verdict
+        """The verdict without its caveats, which ``pd_warning`` and ``edge_warning`` say alone."""
+        verdict = self.verdict()
+        for caveat in (self._caveats(), self._pd_caveat()):
+            if caveat and verdict.endswith(caveat):
+                return verdict[: len(verdict) - len(caveat)]
+        return verdict
+
+    def edge_warning(self) -> str:
+        """"" or the rehearsal's caveat that the robot stands on the edge of its feet."""
+        return "" if self.rehearsal is None else self.rehearsal.edge_warning()
+
+    def _caveats(self) -> str:
+        """The PD's caveat, then the rehearsal's edge caveat, each as " · but ..."."""
+        edge = self.edge_warning()
+        return self._pd_caveat() + (f" · but {edge}" if edge else "")
 
     def _pd_caveat(self) -> str:
         """" · but <the unstable PD loops>", or "" when every loop is stable at the delay."""
@@ -252,6 +264,9 @@ class RetargetResult:
             "rehearsal_fall_s": None if self.rehearsal is None else self.rehearsal.fall_s,
             "rehearsal_failure": None if self.rehearsal is None else (self.rehearsal.what or None),
             "rehearsal_mass_model": None if self.rehearsal is None else self.rehearsal.mass_model,
+            "rehearsal_cop_inside_1cm_fraction": None if self.rehearsal is None else
+            self.rehearsal.cop_inside_fraction,
+            "edge_warning": self.edge_warning() or None,
             "rehearsed_at_time_scales": [scale for scale, _ in self.rehearsed_at],
             # The joint PD's delay margin at the simulation's gains, and the loops unstable at its delay.
             "pd_delay_margin_ms": None if self.pd is None else _finite_or_none(self.pd.margin_s * 1e3),
