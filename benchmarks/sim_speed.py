@@ -28,8 +28,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from solvers.robot.description import PROJECT_ROOT, load_robot  # noqa: E402
 from solvers.settings import SimSettings  # noqa: E402
-from solvers.sim.playback import (_initial_qpos, _settle, _targets, apply_gains, build_sim_scene,  # noqa: E402
-                                chair_from_posture, simulate)
+from solvers.sim.controller import joint_targets, seated_qpos, settle  # noqa: E402
+from solvers.sim.playback import simulate  # noqa: E402
+from solvers.sim.scene import apply_gains, build_sim_scene, chair_from_posture  # noqa: E402
 from solvers.trajectory import RobotTrajectory  # noqa: E402
 
 NATURAL = PROJECT_ROOT / "assets" / "clips" / "sts_natural.c3d"
@@ -69,9 +70,9 @@ def bare_step_rtf(desc, traj: RobotTrajectory, sim_s: float, python_loop: bool) 
     model = scene.model
     apply_gains(model, SimSettings())
     data = mujoco.MjData(model)
-    q0 = _initial_qpos(model, scene, traj)
-    tg = _targets(model, traj, q0, 1.0, 1.0)
-    _settle(model, data, scene, q0, tg.ctrl[0])
+    q0 = seated_qpos(model, scene, traj)
+    tg = joint_targets(model, traj, q0, 1.0, 1.0)
+    settle(model, data, scene, q0, tg.ctrl[0])
     n = min(int(round(sim_s / model.opt.timestep)), tg.ctrl.shape[0])
     ctrl = tg.ctrl
     t0 = time.perf_counter()

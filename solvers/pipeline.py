@@ -35,7 +35,7 @@ if TYPE_CHECKING:
     from solvers.retarget.alignment import Alignment
     from solvers.retarget.retargeter import Retargeter, RetargetResult
     from solvers.session.model import Session
-    from solvers.sim.playback import SimResult
+    from solvers.sim.outcome import SimResult
 
 Progress = Callable[[float, float], None]
 log = logging.getLogger(__name__)

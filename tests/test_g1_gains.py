@@ -3,8 +3,7 @@ from __future__ import annotations
 
 from solvers.robot.description import load_robot
 from solvers.robot.robots import g1
-from solvers.sim.playback import build_sim_scene
-from solvers.sim.scene import Chair
+from solvers.sim.scene import Chair, build_sim_scene
 
 
 def _gains(mass_model: str) -> dict[str, tuple[float, float]]:

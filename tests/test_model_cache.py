@@ -11,7 +11,7 @@ import pinocchio as pin
 from solvers.robot.description import load_robot
 from solvers.robot.urdf_spec import kinematic_urdf
 from solvers.settings import SimSettings
-from solvers.sim.playback import apply_gains, build_sim_scene, chair_from_posture, robot_model
+from solvers.sim.scene import apply_gains, build_sim_scene, chair_from_posture, robot_model
 
 
 def test_each_caller_gets_a_model_of_its_own() -> None:
@@ -49,7 +49,7 @@ def test_a_fixed_chair_moved_after_compiling_plays_as_one_compiled_there() -> No
     import mujoco
 
     from solvers.robot.build import sitting_scene
-    from solvers.sim.playback import _compile_sim_scene
+    from solvers.sim.scene import _compile_sim_scene
 
     desc = load_robot("cb")
     _, seated, _ = sitting_scene(desc)  # the robot in its stored posture on its own chair

@@ -11,7 +11,7 @@ import pytest
 
 from solvers.robot.description import load_robot
 from solvers.settings import SimSettings
-from solvers.sim import playback
+from solvers.sim import delayed_pd, scene
 from solvers.sim.pd_stability import (JointLoop, delay_check, delay_margin_s, joint_loops, loop_mode,
                                       pd_check, stable_gain_factor)
 
@@ -39,19 +39,19 @@ def _pendulum() -> tuple[mujoco.MjModel, JointLoop]:
 
 
 def _mujoco_growth_per_step(model: mujoco.MjModel, delay_ms: float, steps: int = 180) -> float:
-    """Played with the simulation's own delayed PD (playback._FeedbackPD) from a 1e-12 rad offset
+    """Played with the simulation's own delayed PD (delayed_pd.FeedbackPD) from a 1e-12 rad offset
     (small enough that a growing loop stays finite): the amplitude's growth per step over the
     second half of the run, once the slower modes have died out."""
     data = mujoco.MjData(model)
     model = copy_without_ctrl_limits(model)
     ctrl = np.zeros((steps, 1))
-    fb = playback._feedback_pd(model, data, SimSettings(delay_ms=delay_ms), ctrl)
+    fb = delayed_pd.feedback_pd(model, data, SimSettings(delay_ms=delay_ms), ctrl)
     assert fb is not None
     data.qpos[0] = 1e-12
     spec = mujoco.mjtState.mjSTATE_PHYSICS
     states = np.zeros((steps, mujoco.mj_stateSize(model, spec)))
     sens = np.zeros((steps, max(model.nsensordata, 1)))
-    playback._step_feedback(model, data, fb, 0, steps, states, sens[:, :model.nsensordata], spec)
+    delayed_pd.step_feedback(model, data, fb, 0, steps, states, sens[:, :model.nsensordata], spec)
     q = states[:, 1]  # physics state: time, qpos, qvel
     half = steps // 2
     a0, a1 = np.abs(q[half - 30:half]).max(), np.abs(q[-30:]).max()
@@ -161,7 +161,7 @@ def test_every_actuated_hinge_gets_a_loop_and_the_legs_are_the_ones_above_a_sole
 def _standing(desc) -> tuple[mujoco.MjModel, mujoco.MjData, np.ndarray]:
     """The robot's scene (the chair out of reach), standing at qpos0 with the soles on the floor,
     settled under its own position actuators; the ctrl limits off, as the delayed PD plays."""
-    model = playback.robot_model(desc)
+    model = scene.robot_model(desc)
     model.actuator_ctrllimited[:] = 0
     data = mujoco.MjData(model)
     mujoco.mj_forward(model, data)
@@ -177,7 +177,7 @@ def _standing(desc) -> tuple[mujoco.MjModel, mujoco.MjData, np.ndarray]:
 def _whole_body_radius(model: mujoco.MjModel, data: mujoco.MjData, delay_s: float,
                        delayed: np.ndarray | None = None) -> float:
     """The largest |eigenvalue| of one step of the whole robot, contacts included, under the
-    delayed PD ``playback._step_feedback`` plays (the control carries the measured state, the
+    delayed PD ``delayed_pd.step_feedback`` plays (the control carries the measured state, the
     torque is the offset buffered ``delay`` earlier, a fraction of a step blended). The step's
     derivatives are MuJoCo's (``mjd_transitionFD``); the floating base's neutral modes (where
     it stands on the floor, its heading: eigenvalue 1) are left out. ``delayed`` (nu,) bool: the

@@ -125,9 +125,9 @@ def _guard_the_true_robot(monkeypatch) -> list[str]:
     """Make a request for the true robot's MJCF raise, with every compiled-model cache emptied so
     a cached true scene cannot stand in for one; returns the mass models asked for."""
     from solvers.retarget import floor_clearance
-    from solvers.sim import pd_stability, playback
+    from solvers.sim import pd_stability, scene
 
-    monkeypatch.setattr(playback, "_SCENES", {})
+    monkeypatch.setattr(scene, "_SCENES", {})
     monkeypatch.setattr(floor_clearance, "_SCENES", {})
     monkeypatch.setattr(pd_stability, "_LOOPS", {})
     monkeypatch.setattr(pd_stability, "_CHECKS", {})

@@ -8,11 +8,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from solvers.sim.scene import Chair
+from solvers.sim.scene import Chair, chair_from_posture
 from solvers.quat import matrix_to_quat_wxyz
 from solvers.robot.description import PROJECT_ROOT, load_robot
 from solvers.settings import SimSettings
-from solvers.sim.playback import SimResult, chair_from_posture, simulate, support_margins
+from solvers.sim.analysis import support_margins
+from solvers.sim.outcome import SimResult
+from solvers.sim.playback import simulate
 from solvers.trajectory import RobotTrajectory
 
 NATURAL_CLIP = PROJECT_ROOT / "assets" / "clips" / "sts_natural.c3d"
@@ -207,7 +209,7 @@ def _sole_positions(desc, r: SimResult, sel: np.ndarray) -> np.ndarray:
     """Sole centres from the last replay frame's FK (feet stay put while standing)."""
     import mujoco
 
-    from solvers.sim.playback import build_sim_scene
+    from solvers.sim.scene import build_sim_scene
 
     scene = build_sim_scene(desc, OUT_OF_THE_WAY_CHAIR)
     m = scene.model

@@ -47,7 +47,8 @@ def test_pd_path_reports_torques_too(natural_session_plan):
 def _controller_on(desc, traj, perturb_true_masses: float):
     """The id loop built on a true scene whose masses and inertias are scaled by ``perturb_true_masses``."""
     from solvers.sim.id_playback import IdLoop, use_torque_motors
-    from solvers.sim.playback import _initial_qpos, _settle, _targets, apply_gains, build_sim_scene, chair_for
+    from solvers.sim.controller import joint_targets, seated_qpos, settle
+    from solvers.sim.scene import apply_gains, build_sim_scene, chair_for
 
     settings = SimSettings(controller="id")
     scene = build_sim_scene(desc, chair_for(desc, traj, settings))
@@ -56,9 +57,9 @@ def _controller_on(desc, traj, perturb_true_masses: float):
     model.body_inertia[:] *= perturb_true_masses
     apply_gains(model, settings)
     data = mujoco.MjData(model)
-    q0 = _initial_qpos(model, scene, traj)
-    tg = _targets(model, traj, q0, 1.0, 0.0)
-    _settle(model, data, scene, q0, tg.qref[0])
+    q0 = seated_qpos(model, scene, traj)
+    tg = joint_targets(model, traj, q0, 1.0, 0.0)
+    settle(model, data, scene, q0, tg.qref[0])
     use_torque_motors(model)
     return IdLoop(desc, model, data, scene, traj, settings, 10), model, data
 

@@ -34,7 +34,7 @@ import numpy as np
 
 from solvers.robot.description import RobotDescription
 from solvers.settings import IKSettings
-from solvers.sim.playback import joint_tables, robot_floor_bodies, robot_model, touches_floor
+from solvers.sim.scene import joint_tables, robot_floor_bodies, robot_model, touches_floor
 from solvers.trajectory import RobotTrajectory
 
 # Farther than this from the floor a geom is "clear" without its exact distance (m): mj_geomDistance

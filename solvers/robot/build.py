@@ -14,12 +14,11 @@ import numpy as np
 import pinocchio as pin
 
 from solvers.robot.joint_map import JointMap
-from solvers.sim.scene import Chair
+from solvers.sim.scene import Chair, build_sim_scene
 from solvers.robot.writers import mjcf_string, urdf_string, write_meshes
 from solvers.robot.description import DEFAULT_ROBOT, RobotDescription, SittingPosture
 from solvers.robot.spec import RobotSpec
 from solvers.sim.mujoco_log import route_mujoco_log
-from solvers.sim.playback import build_sim_scene
 
 route_mujoco_log()  # wherever MuJoCo is loaded: its warnings to logging, no MUJOCO_LOG.TXT
 

@@ -25,6 +25,7 @@ from solvers.robot.description import RobotDescription
 from solvers.robot.joint_map import JointMap
 from solvers.settings import SimSettings
 from solvers.sim.base_estimator import BaseEstimator
+from solvers.sim.delayed_pd import ENCODER_NOISE_STD_RAD, VELOCITY_NOISE_STD_RADPS
 from solvers.sim.id_reference import IdReference
 from solvers.sim.wbid import WholeBodyController
 from solvers.trajectory import RobotTrajectory
@@ -102,8 +103,6 @@ class IdLoop:
         rng = np.random.default_rng(int(settings.seed))
         self.rng = rng
         n_j = len(names)
-        from solvers.sim.playback import ENCODER_NOISE_STD_RAD, VELOCITY_NOISE_STD_RADPS  # noqa: PLC0415
-
         s = self.noise
         self.q_noise = rng.standard_normal((n_steps, n_j)) * (s * ENCODER_NOISE_STD_RAD)
         self.v_noise = rng.standard_normal((n_steps, n_j)) * (s * VELOCITY_NOISE_STD_RADPS)

@@ -1,8 +1,10 @@
-"""What a simulation or a planned ZMP path amounts to, in words a user reads.
+"""What a simulation or a planned ZMP path amounts to: the ``SimResult`` of a playback, and its
+outcome in words a user reads.
 
 The simulation's summary holds flags and reason codes; this module turns them, with the replay of
 the base pose, into a headline ("Stood up", "Fell forwards at 1.30 s (base tilted 69 deg)", "Still
 on or leaning on the chair") and a few detail lines. Numbers are computed here, never in studio/.
+It loads no simulator: the studio reads outcomes (and types results) without MuJoCo.
 """
 from __future__ import annotations
 
@@ -11,7 +13,106 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from solvers.geometry import signed_distance_inside
 from solvers.quat import quat_wxyz_to_matrix, tilt_from_vertical_rad
+
+# Base (pelvis) tilt from vertical beyond which the robot has fallen. A seated trunk flexion tilts
+# the pelvis forward by up to about 0.85 rad, so the bound sits well above that. It is absolute, not
+# relative to the plan: a plan's pelvis orientation may jump at the seat release.
+FALL_TILT_RAD = 1.2
+AFTER_FALL_S = 0.3  # keep simulating this long after a fall is detected, for the replay
+
+
+@dataclass(frozen=True)
+class EndOfRunCom:
+    """Where the COM's ground projection is as the run ends, against the feet.
+
+    ``margin_m`` is its signed distance inside the support polygon of the feet (< 0 outside),
+    ``outward_speed_mps`` how fast that distance shrinks over the last ``analysis.STAND_WINDOW_S`` (> 0: moving
+    out), and ``side`` where it is outside: "behind the heels", "in front of the toes" or "beside
+    the feet" ("" when inside)."""
+
+    margin_m: float
+    outward_speed_mps: float
+    side: str
+
+    def summary(self) -> dict:
+        return {"end_com_margin_m": self.margin_m, "end_com_outward_speed_mps": self.outward_speed_mps,
+                "end_com_side": self.side}
+
+
+@dataclass
+class SimResult:
+    """Traces (numpy arrays, SI, world frame) and outcomes of one playback.
+
+    Traces are sampled at every control step: ``time_s`` (N,) from 0 at the first trajectory frame.
+    ``com_true_m`` is MuJoCo's subtree COM; ``com_fk_identified_m`` / ``com_fk_cad_m`` the COM the
+    robot would estimate by forward kinematics of its measured joint angles and base pose with the
+    identified / CAD mass parameters. ``cop_m`` (N,3) is the combined foot COP on the floor (NaN
+    while the feet carry under 5 % of body weight). ``joint_error_rad`` (N,J) is measured minus
+    commanded angle, by ``joint_names``. ``replay_*`` hold the state decimated to the trajectory
+    rate for a ghost replay.
+    """
+
+    joint_names: list[str]
+    time_s: np.ndarray
+    com_true_m: np.ndarray
+    com_fk_identified_m: np.ndarray
+    com_fk_cad_m: np.ndarray
+    com_planned_m: np.ndarray
+    cop_m: np.ndarray
+    chair_force_n: np.ndarray
+    foot_force_n: np.ndarray  # (N,2) normal force on the left / right sole
+    joint_error_rad: np.ndarray
+    margin_m: np.ndarray  # (N,) COP distance inside the loaded feet's support polygon (NaN if none)
+    replay_time_s: np.ndarray
+    replay_joints_rad: np.ndarray
+    replay_base_pos_m: np.ndarray
+    replay_base_quat_wxyz: np.ndarray
+    stood_up: bool
+    fell: bool
+    fall_reason: str
+    fall_s: float | None
+    seat_off_s: float | None
+    planned_seat_off_s: float
+    min_margin_m: float | None
+    com_track_rms_m: float
+    cop_com_rms_m: float | None
+    realtime_factor: float
+    duration_s: float
+    wall_s: float
+    identified_model: str  # "identified", or "cad" when the identified URDF was missing
+    cancelled: bool = False
+    com_human_m: np.ndarray | None = None  # (N,3) human COM on the sim clock, if the trajectory has it
+    # Share of the stance (seat-off + seat release to the end, chair unloaded) with the COP at least
+    # COP_INSIDE_MARGIN_M inside the loaded feet; None when it fell, never left the seat or was cancelled.
+    cop_inside_1cm_fraction: float | None = None
+    # Where the COM is against the feet as a run that neither stood nor fell ends (None otherwise).
+    end_com: EndOfRunCom | None = None
+    extra: dict = field(default_factory=dict)
+
+    def summary(self) -> dict:
+        """The CLI's figures, plus why it fell or why it is not counted as standing."""
+        return {
+            "stood_up": bool(self.stood_up),
+            "fell": bool(self.fell),
+            "fall_reason": self.fall_reason,
+            "fall_s": _opt(self.fall_s),
+            "seat_off_s": _opt(self.seat_off_s),
+            "com_track_rms_m": float(self.com_track_rms_m),
+            "cop_com_rms_m": _opt(self.cop_com_rms_m),
+            "min_margin_m": _opt(self.min_margin_m),
+            "cop_inside_1cm_fraction": _opt(self.cop_inside_1cm_fraction),
+            "realtime_factor": float(self.realtime_factor),
+            "duration_s": float(self.duration_s),
+            "not_standing_reason": str(self.extra.get("not_standing_reason", "")),
+            **({} if self.end_com is None else self.end_com.summary()),
+        }
+
+
+def _opt(x: float | None) -> float | None:
+    return None if x is None or not np.isfinite(x) else float(x)
+
 
 ON_CHAIR = "still on or leaning on the chair"
 
@@ -35,9 +136,6 @@ def fall_time_and_direction(traces: Mapping[str, Any], duration_s: float | None,
                             fall_s: float | None = None) -> tuple[float | None, str | None]:
     """When the robot fell (``fall_s`` as the simulation detected it, else the first replayed tilt
     out of bounds), and whether it went forwards or backwards."""
-    # Imported here: solvers.sim.playback loads MuJoCo, which the studio's start-up does not need.
-    from solvers.sim.playback import AFTER_FALL_S, FALL_TILT_RAD
-
     t = traces.get("replay_time_s")
     quat = traces.get("replay_base_quat_wxyz")
     # Without a detected time (older sessions), a body touched the floor or the base dropped
@@ -138,8 +236,6 @@ class ZmpExcursion:
 def zmp_excursion(zmp_m: np.ndarray | None, polygon: np.ndarray | None, start_frame: int) -> ZmpExcursion:
     """Planned multibody ZMP against the support polygon over every frame from seat-off on,
     the seat-release window included (the IK's own margin leaves that window out)."""
-    from solvers.retarget.retargeter import signed_distance_inside
-
     if zmp_m is None or polygon is None or len(polygon) < 3:
         return ZmpExcursion(float("nan"), None, 0)
     z = np.asarray(zmp_m, float)[max(0, int(start_frame)):, :2]
@@ -151,5 +247,5 @@ def zmp_excursion(zmp_m: np.ndarray | None, polygon: np.ndarray | None, start_fr
     return ZmpExcursion(float(d[k]), int(start_frame) + k, int(np.sum(d < 0)))
 
 
-__all__ = ["SimOutcome", "ZmpExcursion", "sim_outcome", "cop_lines", "fall_time_and_direction",
-           "zmp_excursion"]
+__all__ = ["AFTER_FALL_S", "EndOfRunCom", "FALL_TILT_RAD", "SimOutcome", "SimResult", "ZmpExcursion",
+           "sim_outcome", "cop_lines", "fall_time_and_direction", "zmp_excursion"]

@@ -9,7 +9,7 @@ The check is the loop as the simulation steps it, one joint at a time, on the jo
 - the inertia is the diagonal of the joint-space inertia matrix (armature included), that of the
   joint's whole subtree about its axis with the other joints held, as their own PDs hold them;
 - each step applies the PD torque computed ``delay`` earlier (a delay between two steps blends
-  the two torques, as ``playback._FeedbackPD`` does), and MuJoCo's implicit integration adds
+  the two torques, as ``delayed_pd.FeedbackPD`` does), and MuJoCo's implicit integration adds
   ``kv * dt`` to the inertia, which is what keeps a light link stable at small delays;
 - the closed loop is linear in (angle, velocity, the buffered torques); its largest eigenvalue
   says whether a disturbance grows, by how much each oscillation cycle, and at what period.
@@ -40,7 +40,7 @@ import numpy as np
 
 from solvers.robot.description import RobotDescription
 from solvers.settings import SimSettings
-from solvers.sim.playback import robot_model
+from solvers.sim.scene import robot_model
 
 # Delays are searched up to this (s) for the margin; beyond it a loop is called stable "past 50 ms".
 MAX_DELAY_S = 0.05
@@ -197,7 +197,7 @@ def stable_gain_factor(loops: list[JointLoop], delay_s: float) -> float:
 
 def joint_loops(model: mujoco.MjModel, sole_bodies: tuple[str, ...]) -> list[JointLoop]:
     """One loop per position actuator on a hinge or slide joint, at the model's qpos0, with the
-    gains the model holds (apply ``playback.apply_gains`` first for scaled ones)."""
+    gains the model holds (apply ``scene.apply_gains`` first for scaled ones)."""
     data = mujoco.MjData(model)
     mujoco.mj_forward(model, data)
     mass = np.zeros((model.nv, model.nv))
@@ -255,7 +255,7 @@ _LOOPS_LOCK = threading.Lock()
 
 
 def robot_loops(desc: RobotDescription, mass_model: str = "true") -> list[JointLoop]:
-    """The loops of the robot of ``mass_model`` (``playback.robot_model``: 'true' the simulated
+    """The loops of the robot of ``mass_model`` (``scene.robot_model``: 'true' the simulated
     robot, 'identified' / 'cad' the planner's) at the MJCF's own gains, once per robot and model."""
     key = (*desc.mjcf_key(mass_model), tuple(desc.sole_sites), mass_model)
     with _LOOPS_LOCK:
@@ -269,7 +269,7 @@ def robot_loops(desc: RobotDescription, mass_model: str = "true") -> list[JointL
 
 def pd_check(desc: RobotDescription, settings: SimSettings, mass_model: str = "true") -> DelayCheck:
     """Every joint loop of the robot of ``mass_model`` under ``settings``' gains and delay: the
-    gains scale kp and kv together, as ``playback.apply_gains`` does. The verdict passes the plan's
+    gains scale kp and kv together, as ``scene.apply_gains`` does. The verdict passes the plan's
     mass model (the planner's robot); the default 'true' is the simulated robot, the simulation's
     caveat. Kept per robot, model and settings (a solve asks for it after every pass, the studio
     after every step)."""

@@ -14,7 +14,7 @@ matplotlib.use("Agg")  # headless: never open a window, never need a display
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from solvers.sim.playback import SimResult  # noqa: E402
+from solvers.sim.outcome import SimResult  # noqa: E402
 
 
 def figure_paths(path: Path | str) -> tuple[Path, Path]:

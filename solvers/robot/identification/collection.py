@@ -79,7 +79,7 @@ def collect_static_data(desc: RobotDescription, commands: list[PostureCommand],
     """
     import mujoco
 
-    from solvers.sim.playback import robot_model
+    from solvers.sim.scene import robot_model
 
     model = robot_model(desc)
     if model_hook is not None:
