@@ -30,7 +30,7 @@ def test_generation_is_deterministic(natural):
 
 
 def test_mass_distribution_differs_from_de_leva():
-    from solvers.human.segment_model import DE_LEVA
+    from solvers.human.segments import DE_LEVA
 
     true = demo.true_masses()
     assert sum(true.values()) == pytest.approx(demo.BODY_MASS_KG)

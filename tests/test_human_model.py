@@ -9,6 +9,9 @@ import pytest
 from solvers.human import segment_model as hm
 from solvers.human.clip import load_clip
 from solvers.human.demonstrator import ELDERLY_CLIP, NATURAL_CLIP
+from solvers.human.mass_scaling import MASS_SCALE_BOUNDS
+from solvers.human.segment_dynamics import SegmentTerms
+from solvers.human.skeleton import harrington_hip_centres
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -38,12 +41,12 @@ def test_de_leva_fractions_sum_to_one_over_fifteen_segments():
 def test_harrington_hip_centres_in_pelvis_frame():
     o = np.zeros((1, 3))
     fwd, up, left = np.array([[1.0, 0, 0]]), np.array([[0, 0, 1.0]]), np.array([[0, 1.0, 0]])
-    hl, hr = hm.harrington_hip_centres(o, fwd, up, left, width_m=0.25, depth_m=0.16)
+    hl, hr = harrington_hip_centres(o, fwd, up, left, width_m=0.25, depth_m=0.16)
     np.testing.assert_allclose(hl[0], [-0.0483, 0.0898, -0.0859], atol=1e-4)
     np.testing.assert_allclose(hr[0], [-0.0483, -0.0898, -0.0859], atol=1e-4)
 
 
-def _terms_for_point(c: np.ndarray, rate: float) -> hm.SegmentTerms:
+def _terms_for_point(c: np.ndarray, rate: float) -> SegmentTerms:
     seg = (hm.Segment("m", "a", "b", 1.0, 0.5, 0.0, "m"),)
     return hm.segment_terms({"a": c - [0, 0, 5e-4], "b": c + [0, 0, 5e-4]}, rate, seg)
 
@@ -96,7 +99,7 @@ def test_cop_fit_and_com_against_truth(which, natural, elderly):
     err0 = hm.com_error_rms(est.com_before_scaling_m, truth["com_m"])
     assert err <= 0.01
     assert err < err0
-    lo, hi = hm.MASS_SCALE_BOUNDS
+    lo, hi = MASS_SCALE_BOUNDS
     assert all(lo - 1e-9 <= v <= hi + 1e-9 for v in est.mass_scale.values())
     assert sum(est.segment_masses_kg.values()) == pytest.approx(est.mass_kg)
 

@@ -13,6 +13,9 @@ from solvers.human import demonstrator as demo
 from solvers.human import demonstrator_skin as skin
 from solvers.human import segment_model as hm
 from solvers.human.clip import load_clip
+from solvers.human.mass_scaling import MASS_SCALE_BOUNDS
+from solvers.human.newton_check import GRF_INTEGRAL_WINDOW_S
+from solvers.human.segment_dynamics import SegmentTerms
 
 ROOT = Path(__file__).resolve().parents[1]
 ESTIMATOR_RULES = {"KNEE_HALF_WIDTH_M", "ANKLE_HALF_WIDTH_M", "ELBOW_HALF_WIDTH_M", "SHOULDER_OFFSET_M",
@@ -48,7 +51,7 @@ def skin_clips(tmp_path_factory):
 # ------------------------------------------------------------------ Newton residual
 
 
-def _point_mass_clip_terms(c: np.ndarray, rate: float) -> hm.SegmentTerms:
+def _point_mass_clip_terms(c: np.ndarray, rate: float) -> SegmentTerms:
     seg = (hm.Segment("m", "a", "b", 1.0, 0.5, 0.0, "m"),)
     return hm.segment_terms({"a": c - [0, 0, 5e-4], "b": c + [0, 0, 5e-4]}, rate, seg)
 
@@ -86,7 +89,7 @@ def test_builtin_clips_obey_newton_after_scaling(which, natural, elderly):
     assert est.residual_force_rms_pct_bw <= est.residual_force_rms_before_scaling_pct_bw + 0.05
     assert est.com_vs_grf_integral_rms_m <= 0.01
     t0, t1 = est.grf_integral_window_s
-    assert t0 >= clip.events["seat_off"] and 0.5 <= t1 - t0 <= hm.GRF_INTEGRAL_WINDOW_S + 1e-9
+    assert t0 >= clip.events["seat_off"] and 0.5 <= t1 - t0 <= GRF_INTEGRAL_WINDOW_S + 1e-9
     assert est.scaling_trusted is True and est.scaling_untrusted_reason is None
 
 
@@ -136,7 +139,7 @@ def test_untrusted_scaling_keeps_the_table_masses(real_data):
     est = hm.estimate_human(clip)
     assert est.scaling_trusted is False
     assert "bounds" in est.scaling_untrusted_reason
-    lo, hi = hm.MASS_SCALE_BOUNDS
+    lo, hi = MASS_SCALE_BOUNDS
     assert any(v <= lo + 1e-3 or v >= hi - 1e-3 for v in est.mass_scale_fitted.values())
     assert all(v == 1.0 for v in est.mass_scale.values())
     np.testing.assert_allclose(est.com_m, est.com_before_scaling_m)

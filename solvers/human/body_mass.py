@@ -35,8 +35,9 @@ from solvers.errors import InputError
 from solvers.filters import savgol_filter
 from solvers.human.clip import Clip
 from solvers.human.events import MIN_RISE_M, _levels
-from solvers.human.segment_model import (DE_LEVA, SG_ORDER, SG_WINDOW_S, Segment, joint_centres,
-                                         plate_wrench_at_markers)
+from solvers.human.segment_dynamics import SG_ORDER, SG_WINDOW_S, plate_wrench_at_markers
+from solvers.human.segments import DE_LEVA, Segment
+from solvers.human.skeleton import joint_centres
 
 SOURCES = ("argument", "force_dynamic", "force_static", "default")
 # The chair carries nothing below this (N): the seat-off rule of events.py without a body weight,

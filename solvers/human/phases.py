@@ -3,7 +3,7 @@
 A sit-to-stand needs a seat, and a seat is what carries the body where the feet cannot. The
 test is physical, not a pelvis-height band: with the feet alone carrying the body, the ground
 reaction acts at the whole-body ZMP of the marker model (the simulated COP of
-``solvers.human.segment_model``: COM plus the segments' acceleration and angular-momentum terms).
+``solvers.human.segment_dynamics``: COM plus the segments' acceleration and angular-momentum terms).
 That point must lie over the feet. Where it lies behind the heels by more than the model's own
 error (:data:`SEAT_EVIDENCE_M`) for :data:`SEAT_EVIDENCE_S`, something behind the feet, a seat,
 carries part of the weight. A chair plate, where there is one, says so directly.
@@ -112,7 +112,9 @@ def feet_only_zmp(clip: Clip) -> np.ndarray | None:
     """(T,3) whole-body ZMP on the floor of the marker model (m, world): where the ground reaction
     would act if the feet carried the whole body. None if the model cannot be built."""
     from solvers.errors import InputError
-    from solvers.human.segment_model import DE_LEVA, com_and_cop, joint_centres, segment_terms
+    from solvers.human.segment_dynamics import com_and_cop, segment_terms
+    from solvers.human.segments import DE_LEVA
+    from solvers.human.skeleton import joint_centres
 
     try:
         jc = joint_centres(clip)
