@@ -9,7 +9,9 @@ import numpy as np
 import pytest
 
 from solvers.human import markerset
-from solvers.human.readers.c3d import PlateSpec, read_c3d, read_plates_file_frame, write_c3d
+from solvers.human.readers.c3d import read_c3d
+from solvers.human.readers.c3d_plates import read_plates_file_frame
+from solvers.human.readers.c3d_writer import PlateSpec, write_c3d
 from solvers.human.clip import Clip, fill_marker_gaps, load_clip
 from solvers.human.demonstrator import ELDERLY_CLIP, NATURAL_CLIP
 from solvers.errors import InputError

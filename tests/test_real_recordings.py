@@ -5,7 +5,8 @@ import ezc3d
 import numpy as np
 import pytest
 
-from solvers.human.readers.c3d import read_c3d, read_plates_file_frame
+from solvers.human.readers.c3d import read_c3d
+from solvers.human.readers.c3d_plates import read_plates_file_frame
 from solvers.human.clip import load_clip
 from solvers.errors import InputError
 from solvers.retarget.alignment import align, chair_mismatch_m, human_seat_height_m

@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from solvers.constants import GRAVITY_M_S2
-from solvers.human.readers.c3d import PlateSpec, write_c3d
+from solvers.human.readers.c3d_writer import PlateSpec, write_c3d
 
 NATURAL_CLIP = "assets/clips/sts_natural.c3d"
 ELDERLY_CLIP = "assets/clips/sts_elderly.c3d"

@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from solvers.constants import GRAVITY_M_S2
-from solvers.human.readers.c3d import write_c3d
+from solvers.human.readers.c3d_writer import write_c3d
 from solvers.human.demonstrator import (
     segment_dynamics,
     CHAIR_PLATE, ELDERLY, FEET_PLATE, FILE_OFFSET_M, FILE_ROTATION, FORCE_NOISE_N, MARKER_NOISE_M,

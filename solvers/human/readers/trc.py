@@ -27,7 +27,7 @@ from typing import IO, Iterator
 
 import numpy as np
 
-from solvers.human.readers.c3d import RawRecording, length_scale
+from solvers.human.readers.recording import RawRecording, length_scale
 from solvers.human.clip import (COP_MIN_FORCE_N, MAX_MARKER_COORD_M, MAX_PLATE_FORCE_N, ForcePlate,
                           check_input_file, check_rate, merge_plates)
 from solvers.errors import InputError
