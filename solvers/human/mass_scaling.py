@@ -41,6 +41,7 @@ COM_OFFSET_BOUND_M = 0.03
 
 
 def cop_rms(cop_sim: np.ndarray, cop_meas: np.ndarray, mask: np.ndarray) -> float:
+    """Horizontal RMS (m) of simulated minus measured COP over the masked frames (NaN if none)."""
     if not mask.any():
         return float("nan")
     d = cop_sim[mask, :2] - cop_meas[mask, :2]

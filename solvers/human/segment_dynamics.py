@@ -29,6 +29,8 @@ SG_ORDER = 3
 
 
 def savgol_at_rate(x: np.ndarray, rate_hz: float, deriv: int = 0, window_s: float = SG_WINDOW_S) -> np.ndarray:
+    """``x`` (T, ...) smoothed (or its ``deriv``-th time derivative) by the model's Savitzky-Golay
+    filter: order SG_ORDER over ``window_s`` at ``rate_hz``, shortened to fit a short clip."""
     w = int(round(window_s * rate_hz)) | 1
     w = min(w, (len(x) - 1) | 1 if len(x) % 2 == 0 else len(x))
     if w <= SG_ORDER + 1:

@@ -69,6 +69,7 @@ class FeedbackPD:
 
 
 def validate_feedback_settings(settings: SimSettings) -> None:
+    """Refuse a delay, noise scale or seed the PD cannot play, naming the setting."""
     if not np.isfinite(settings.delay_ms) or settings.delay_ms < 0:
         raise InputError(f"delay_ms must be a finite number >= 0, got {settings.delay_ms}")
     if not np.isfinite(settings.noise) or settings.noise < 0:

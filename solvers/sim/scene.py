@@ -288,6 +288,7 @@ def apply_gains(model: mujoco.MjModel, settings: SimSettings) -> None:
 
 
 def joint_tables(model: mujoco.MjModel, names: list[str]) -> tuple[np.ndarray, np.ndarray]:
+    """Each named joint's qpos address and its actuator's id (-1: unactuated), by name."""
     qidx, aidx = [], []
     for n in names:
         j = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, n)

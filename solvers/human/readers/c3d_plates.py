@@ -152,6 +152,8 @@ def plate_axes(corners: np.ndarray) -> np.ndarray:
 
 
 def to_si_plate(pr: PlateRaw, pos_scale: float, c) -> ForcePlate | None:
+    """``pr`` in SI units (``pos_scale`` m per file unit) as the ground reaction (+up when loaded),
+    its bad samples unloaded; None for a plate with no finite sample or no load."""
     with np.errstate(invalid="ignore"):
         bad = ~(np.all(np.isfinite(pr.force), axis=1) & np.all(np.abs(pr.force) <= MAX_PLATE_FORCE_N, axis=1)
                 & np.all(np.isfinite(pr.moment), axis=1))
