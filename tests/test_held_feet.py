@@ -103,18 +103,19 @@ def _faster(clip, k: float):
 
 @pytest.mark.slow
 def test_a_faster_demonstration_the_pd_cannot_follow_is_planned_slower_and_then_stands(caplog) -> None:
-    """The elderly skin-marker rise 1.33x faster, on a 0.16 m chair: at its own speed the held
+    """The elderly skin-marker rise 1.43x faster, on a 0.16 m chair: at its own speed the held
     replay sees the right hand swung onto the floor, and MuJoCo agrees (that plan falls). The
-    retargeter says so, plans 1.1x slower, and that plan stands."""
+    retargeter says so, plans slower, and that plan stands."""
     from solvers.human.clip import load_clip
     from solvers.pipeline import retarget_clip
     from solvers.settings import AlignmentSettings
     from solvers.sim.playback import simulate
 
     desc = load_robot("cb")
-    # 1.25x faster stood at its own speed once the body mass came from the force data (74.0 kg):
-    # the case sits near a threshold, and 1.33x is where the PD lags the swing again.
-    clip = _faster(load_clip(ROOT / "assets" / "clips" / "sts_elderly_skin.c3d"), 0.75)
+    # The case sits near a threshold: 1.25x faster stood at its own speed once the body mass came
+    # from the force data (74.0 kg), and 1.33x once the ZMP was bounded by the toes on the seat
+    # too; 1.43x is where the PD lags the swing again.
+    clip = _faster(load_clip(ROOT / "assets" / "clips" / "sts_elderly_skin.c3d"), 0.7)
     low = AlignmentSettings(chair_height_m=0.16)
     own_speed = retarget_clip(clip, robot=desc, alignment_settings=low, time_scale=1.0).result
     assert own_speed.falls_held and not own_speed.feasible
