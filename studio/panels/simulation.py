@@ -11,7 +11,6 @@ from viser import uplot
 
 from solvers.sim.outcome import sim_outcome
 from studio.debounce import Debouncer
-from studio.state import MAX_HOLD_S
 from studio.words import capitalised
 
 if TYPE_CHECKING:
@@ -20,6 +19,8 @@ if TYPE_CHECKING:
 NO_DATA = (np.zeros(2),) * 8
 SIM_PLACE_LABELS = {"beside": "beside the plan", "overlaid": "on the plan", "hidden": "hidden"}
 CONTROLLER_LABELS = {"pd": "joint PD", "id": "whole-body inverse dynamics"}
+# The standing-hold slider reaches this far (s); the setting's own rule (SimSettings.RULES) allows 60 s.
+MAX_HOLD_S = 30.0
 
 
 class SimulationPanel:

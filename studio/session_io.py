@@ -1,0 +1,164 @@
+"""The document to a session file and back: its settings, its clip and the results derived from
+them (``solvers.session``), bound to the file it went to or came from (``studio.document``).
+
+A Save and a Load are each one transaction under ``document_lock``: a Load that starts during a
+Save waits for it, and a Save that starts during a Load waits and is then judged against the
+document the Load left. A Load that fails or is cancelled at any step puts the studio back as it
+was, robot, clip and results included.
+"""
+from __future__ import annotations
+
+import threading
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from solvers.errors import InputError
+from solvers.paths import ASSETS_DIR, SESSIONS_DIR
+from solvers.robot.description import load_robot
+from solvers.settings import AlignmentSettings, IKSettings, SimSettings
+from studio.clip_edits import load_clip, rebuild_with_notes, use_robot
+from studio.core import StudioCore
+from studio.jobs import ProgressFn
+from studio.path_policy import check_save_target as refuse_unless_writable
+from studio.path_policy import is_example, save_failure
+from studio.readouts import robot_label
+
+if TYPE_CHECKING:
+    from solvers.session.model import Session
+
+
+def to_session(core: StudioCore, name: str = "") -> Session:
+    """The document as a ``Session``: its settings, its clip (an upload copied next to the
+    sessions) by reference and hash, and its results."""
+    from solvers.jsonable import to_jsonable
+    from solvers.session.model import Session
+    from solvers.session.paths import clip_ref, sha256_file
+
+    with core.lock:
+        doc, res = core.document, core.results
+        if doc.clip_path is None:
+            raise InputError("there is nothing to save: no clip is loaded")
+        clip_file = core.uploads.persistent(doc.clip_path)
+        mot = core.uploads.persistent(doc.mot_path) if doc.mot_path else None
+        try:
+            model_sha = sha256_file(core.desc.urdf_for(core.ik_settings.mass_model))
+        except (InputError, OSError):
+            model_sha = ""
+        return Session(
+            clip_path=clip_ref(clip_file), clip_sha256=sha256_file(clip_file),
+            rise_index=core.rise_index, mot_path=clip_ref(mot) if mot else None,
+            mot_sha256=sha256_file(mot) if mot else "",
+            robot_id=core.desc.robot_id, robot_model_sha256=model_sha,
+            alignment_settings=AlignmentSettings.from_json(core.alignment_settings.to_json()),
+            alignment=None if core.alignment is None else to_jsonable(core.alignment.to_json()),
+            ik_settings=IKSettings.from_json(core.ik_settings.to_json()),
+            sim_settings=SimSettings.from_json(core.sim_settings.to_json()),
+            name=name, trajectory=res.trajectory, diagnostics=dict(res.diagnostics),
+            sim_traces=dict(res.sim_traces), sim_summary=res.sim_summary,
+            retarget_summary=res.retarget_summary)
+
+
+def check_save_target(core: StudioCore, path: str | Path) -> Path:
+    """``path`` if Save may write it; InputError asking for a name if it is an example, or a
+    session file that is not this document's (another session, or this one before another
+    clip was opened or another session loaded)."""
+    path = core.uploads.check_path(path)
+
+    def own(p: Path) -> bool:
+        with core.lock:
+            return core.document.is_own_file(p)
+
+    clip = core.document.clip_path
+    return refuse_unless_writable(path, own, clip.name if clip is not None else "no clip")
+
+
+def save(core: StudioCore, path: str | Path) -> Path:
+    """Write the document to ``path`` (see ``check_save_target``), keeping the replaced file's
+    older generations in ``sessions/.backup/``."""
+    from solvers.session.files import keep_generations, save_session
+
+    with core.document_lock:
+        path = check_save_target(core, path)
+        with core.lock:
+            revision_saved = _revision(core)
+            identity = core.document.clip_identity()
+        try:
+            session = to_session(core, name=path.stem)  # copies an upload next to the sessions
+            keep_generations(path)
+            out = save_session(session, path)
+        except OSError as exc:  # read-only, full disk, permissions, a name too long
+            raise InputError(save_failure(path, exc)) from None
+        with core.lock:
+            core.document.bound_to(out, identity)
+            core.document.read_only = False
+            # Only clear the dirty marker if nothing changed while the file was being written.
+            if revision_saved == _revision(core):
+                core.document.dirty = False
+        return out
+
+
+def _revision(core: StudioCore) -> tuple[int, int, int]:
+    """What a change while saving would move: the inputs' generation, the solved clip, the run."""
+    res = core.results
+    return res.generation, id(res.trajectory), id(res.sim_result)
+
+
+def load(core: StudioCore, path: str | Path, progress: ProgressFn | None = None,
+         cancel: threading.Event | None = None) -> list[str]:
+    """Load a session file: settings first, then the clip, then the saved results if valid.
+    Returns what the user should know about it."""
+    with core.document_lock:
+        with core.lock:
+            before = core.snapshot()
+        try:
+            return _load(core, path, progress, cancel)
+        except BaseException:
+            with core.lock:
+                core.restore(before)
+            raise
+
+
+def _load(core: StudioCore, path: str | Path, progress: ProgressFn | None,
+          cancel: threading.Event | None) -> list[str]:
+    from solvers.session.files import load_session, saved_alignment
+    from solvers.session.paths import resolve_clip_path
+    from solvers.session.validation import check_frames_against_clip
+
+    path = core.uploads.check_path(path)
+    session = load_session(path, allowed_roots=(SESSIONS_DIR, ASSETS_DIR))
+    clip_file = resolve_clip_path(session.clip_path)
+    mot = resolve_clip_path(session.mot_path, "clip.mot_path") if session.mot_path else None
+    switched_from = None
+    if session.robot_id != core.desc.robot_id:
+        desc = load_robot(session.robot_id)
+        with core.lock:
+            if core.view.retargeter_busy:
+                raise InputError("the clip is being solved; cancel it before loading a session")
+            switched_from = core.desc
+            use_robot(core, desc)
+    # A failure from here on is undone by load's snapshot, the robot switch included.
+    load_clip(core, clip_file, mot, session.rise_index, progress=progress, from_session=True, cancel=cancel)
+    check_frames_against_clip(session, core.n_frames)
+    with core.lock:
+        core.pipeline.set_alignment_settings(session.alignment_settings, saved_alignment(session))
+        core.pipeline.ik_settings = session.ik_settings
+        core.pipeline.sim_settings = session.sim_settings
+    rebuild_with_notes(core)
+    warnings = list(session.warnings)
+    with core.lock:
+        if session.trajectory is not None and not session.needs_recompute:
+            core.results.commit_saved(session)
+            core.view.sitting_frame_checked = True
+        elif session.needs_recompute:
+            warnings.append("saved results are stale or missing: press Solve clip to recompute")
+            core.messages.results_refused = session.sidecar_refused or "the saved results are stale or missing"
+        core.document.bound_to(path)
+        core.document.read_only = is_example(path)
+        if core.document.read_only:
+            warnings.append(f"{path.name} ships with the project and opens read-only: "
+                            "Save writes a copy under the name you give (Save as)")
+        core.document.dirty = False
+        if switched_from is not None:
+            warnings.append(f"the session was made on {robot_label(core.desc.robot_id)}: the studio "
+                            f"switched from {robot_label(switched_from.robot_id)}")
+    return warnings
