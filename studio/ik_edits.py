@@ -78,7 +78,7 @@ def clear_marker_weight(core: StudioCore, label: str) -> FrameReport:
     with core.lock:
         s = core.ik_settings
         s.marker_weights = {k: v for k, v in s.marker_weights.items() if k != label}
-        core.document.dirty = True
+        _weights_changed(core)
         r = ready_retargeter(core)
         r.clear_marker_weight(label)
         return resolve_here(core, r)

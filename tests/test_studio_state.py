@@ -149,6 +149,62 @@ def test_the_sim_tab_sets_the_controller_and_refuses_nonsense(loaded):
         loaded.sim_settings, loaded.retarget_summary = before, None
 
 
+def test_clearing_a_marker_weight_marks_the_verdict_stale_like_setting_one(loaded):
+    """Both change the weights the solved clip was solved with: the verdict says it is stale until
+    the next Solve clip, whichever way the weight changed (issue 27)."""
+    label = loaded.clip.labels[0]
+    solved = {"verdict": "feasible at the demonstration's speed", "feasible": True}
+    try:
+        loaded.retarget_summary = dict(solved)
+        loaded.set_weight(label, 3.0)
+        assert loaded.retarget_summary["stale"] is True
+        loaded.retarget_summary, loaded.dirty = dict(solved), False
+        loaded.clear_marker_weight(label)
+        assert loaded.retarget_summary["stale"] is True and loaded.dirty
+        assert label not in loaded.ik_settings.marker_weights
+    finally:
+        loaded.clear_marker_weight(label)
+        loaded.retarget_summary = None
+
+
+def test_one_rule_says_what_each_input_drops_and_what_it_leaves_stale():
+    """``Results.changed``: a change of the placement (or the robot, or the mass model) drops every
+    result derived from it and starts a new generation; a new solve drops only the old simulation;
+    a weight or a simulation setting leaves the solved clip on screen, marked stale."""
+    from studio.results import CompareArm, Input, Results
+
+    def worked() -> Results:
+        r = Results(retargeter=object(), trajectory=object(), diagnostics={"com_error_m": 0},
+                    retarget_summary={"feasible": True}, support_polygon=object(), sim_result=object(),
+                    sim_traces={"replay_time_s": 0}, sim_summary={"stood_up": True}, identification=object(),
+                    batch_rows=[{"clip": "a"}])
+        r.commit_compare({"cad": CompareArm("cad", "CAD COM", {}, {}, {}, None, [])})
+        return r
+
+    for change in (Input.ROBOT, Input.PLACEMENT, Input.MASS_MODEL):
+        r = worked()
+        r.changed(change)
+        assert r.generation == 1, change
+        assert (r.retargeter, r.trajectory, r.retarget_summary, r.sim_result, r.sim_summary) == (None,) * 5
+        assert r.diagnostics == {} and r.sim_traces == {} and r.live_compare() == {}
+        assert r.batch_rows == [{"clip": "a"}], "a results table is no result of the session's inputs"
+        assert (r.identification is None) == (change is Input.ROBOT), change
+    r = worked()
+    trajectory = r.trajectory
+    r.changed(Input.SOLVE)
+    assert r.generation == 0 and r.trajectory is trajectory and r.sim_result is None and r.sim_traces == {}
+    assert "stale" not in r.retarget_summary and r.live_compare()
+    for change in (Input.IK_WEIGHTS, Input.SIM_SETTINGS):
+        r = worked()
+        kept = (r.retargeter, r.trajectory, r.sim_result)
+        r.changed(change)
+        assert r.retarget_summary == {"feasible": True, "stale": True}, change
+        assert (r.retargeter, r.trajectory, r.sim_result) == kept and r.generation == 0 and r.live_compare()
+    r = Results()
+    r.changed(Input.IK_WEIGHTS)
+    assert r.retarget_summary is None, "nothing solved: nothing to mark"
+
+
 @pytest.mark.parametrize("path", ["/etc/passwd", "sessions/../../etc/passwd", "../shared/DESIGN.md",
                                   "assets/../solvers/robot.py"])
 def test_paths_outside_sessions_and_assets_are_refused(loaded, path):
