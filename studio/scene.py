@@ -1,6 +1,6 @@
 """Drawing: the human, the robot, its virtual markers, COM, chair, floor, ZMP and the MuJoCo ghost.
 
-Everything here takes arrays (a :class:`studio.state.FrameView`) and sets viser handles. Nodes are
+Everything here takes arrays (a :class:`studio.frame_view.FrameView`) and sets viser handles. Nodes are
 created once and updated in place: a frame change only moves points, it never re-sends meshes.
 
 Scene tree::
@@ -27,7 +27,7 @@ from functools import lru_cache
 import numpy as np
 import viser
 
-from studio.state import FrameView
+from studio.frame_view import FrameView
 from studio.urdf_view import UrdfModel, UrdfView, read_urdf
 
 log = logging.getLogger(__name__)
@@ -57,6 +57,65 @@ ARM_RGB = {"identified": (0.15, 0.39, 0.92), "cad": (0.98, 0.45, 0.09), "markers
 LABEL_HEIGHT_M = 1.85
 LABEL_STAGGER_M = 0.15  # neighbours' labels alternate in height so long ones do not overlap
 SIM_PLACES = ("beside", "overlaid", "hidden")
+
+
+class HumanFigure:
+    """The demonstration as drawn under /human: markers by weight group, the skeleton, the COM and
+    each plate's COP with its force arrow."""
+
+    def __init__(self, s: viser.SceneApi) -> None:
+        # One single-coloured point cloud per segment group: a mesh per marker is forty more scene
+        # nodes for the page to build, an instanced batch two more shader programs to compile, and
+        # per-point colours one more (every other cloud here has one colour).
+        s.add_frame("/human/markers", show_axes=False)
+        self.markers = {g: s.add_point_cloud(f"/human/markers/{g or 'other'}", np.zeros((1, 3)), rgb,
+                                             point_size=2 * MARKER_RADIUS_M, point_shape="circle",
+                                             visible=False)
+                        for g, rgb in GROUP_COLOURS.items()}
+        self._marker_points: dict[str, np.ndarray] = {}
+        self.skeleton = s.add_line_segments("/human/skeleton", np.zeros((1, 2, 3)), (71, 85, 105),
+                                            thickness=4.0, thickness_units="screen", visible=False)
+        # Spheres flat-shaded like the robot's links and the chairs, so they share their shader.
+        self.human_com = s.add_icosphere("/human/com", radius=0.035, color=HUMAN_COM, visible=False,
+                                         flat_shading=True)
+        self.cop = s.add_point_cloud("/human/cop", np.zeros((1, 3)), COP_COLOUR, point_size=0.04,
+                                     point_shape="circle", visible=False)
+        self.forces = s.add_line_segments("/human/forces", np.zeros((1, 2, 3)), FORCE_COLOUR,
+                                          thickness=5.0, thickness_units="screen", visible=False)
+
+    def draw(self, v: FrameView) -> None:
+        """The markers, skeleton, COM and plate forces at ``v``'s frame (nothing without markers)."""
+        if v.markers is None:
+            return
+        # A missing marker is left out rather than drawn at the origin.
+        ok = np.all(np.isfinite(v.markers), axis=1)
+        groups = (np.array([g if g in GROUP_COLOURS else "" for g in v.marker_groups])
+                  if len(v.marker_groups) == len(v.markers) else np.full(len(v.markers), ""))
+        for g, cloud in self.markers.items():
+            here = ok & (groups == g)
+            pts = np.asarray(v.markers[here], np.float32)
+            # A redraw of the same frame (a weight change) sends nothing for the human.
+            if len(pts) and not np.array_equal(pts, self._marker_points.get(g)):
+                cloud.points = pts
+                self._marker_points[g] = pts
+            cloud.visible = bool(len(pts))
+        if v.skeleton is not None and len(v.skeleton):
+            seg = v.skeleton[np.all(np.isfinite(v.skeleton), axis=(1, 2))]
+            if len(seg):
+                self.skeleton.points = seg.astype(np.float32)
+                self.skeleton.visible = True
+        if v.human_com is not None and np.all(np.isfinite(v.human_com)):
+            self.human_com.position = tuple(v.human_com)
+            self.human_com.visible = True
+        if v.cops:
+            cops = np.array([c for c, _ in v.cops])
+            cops[:, 2] = 0.003
+            arrows = np.array([[c, c + f * FORCE_SCALE_M_PER_N] for c, f in v.cops])
+            self.cop.points = cops.astype(np.float32)
+            self.forces.points = arrows.astype(np.float32)
+            self.cop.visible = self.forces.visible = True
+        else:
+            self.cop.visible = self.forces.visible = False
 
 
 class SceneView:
@@ -124,24 +183,7 @@ class SceneView:
 
     def _build_dynamic(self) -> None:
         s = self.scene
-        # One single-coloured point cloud per segment group: a mesh per marker is forty more scene
-        # nodes for the page to build, an instanced batch two more shader programs to compile, and
-        # per-point colours one more (every other cloud here has one colour).
-        s.add_frame("/human/markers", show_axes=False)
-        self.markers = {g: s.add_point_cloud(f"/human/markers/{g or 'other'}", np.zeros((1, 3)), rgb,
-                                             point_size=2 * MARKER_RADIUS_M, point_shape="circle",
-                                             visible=False)
-                        for g, rgb in GROUP_COLOURS.items()}
-        self._marker_points: dict[str, np.ndarray] = {}
-        self.skeleton = s.add_line_segments("/human/skeleton", np.zeros((1, 2, 3)), (71, 85, 105),
-                                            thickness=4.0, thickness_units="screen", visible=False)
-        # Spheres flat-shaded like the robot's links and the chairs, so they share their shader.
-        self.human_com = s.add_icosphere("/human/com", radius=0.035, color=HUMAN_COM, visible=False,
-                                         flat_shading=True)
-        self.cop = s.add_point_cloud("/human/cop", np.zeros((1, 3)), COP_COLOUR, point_size=0.04,
-                                     point_shape="circle", visible=False)
-        self.forces = s.add_line_segments("/human/forces", np.zeros((1, 2, 3)), FORCE_COLOUR,
-                                          thickness=5.0, thickness_units="screen", visible=False)
+        self.human = HumanFigure(s)
         self.virtual = s.add_point_cloud("/ik/virtual", np.zeros((1, 3)), VIRTUAL_COLOUR,
                                          point_size=0.025, point_shape="circle", visible=False)
         self.targets = s.add_point_cloud("/ik/targets", np.zeros((1, 3)), TARGET_COLOUR,
@@ -227,44 +269,11 @@ class SceneView:
 
     def draw(self, view: FrameView) -> None:
         with self.server.atomic():
-            self._draw_human(view)
+            self.human.draw(view)
             self._draw_robot(view)
             self._draw_ik(view)
             self._draw_ghost(view)
             self._draw_compare(view)
-
-    def _draw_human(self, v: FrameView) -> None:
-        if v.markers is None:
-            return
-        # A missing marker is left out rather than drawn at the origin.
-        ok = np.all(np.isfinite(v.markers), axis=1)
-        groups = (np.array([g if g in GROUP_COLOURS else "" for g in v.marker_groups])
-                  if len(v.marker_groups) == len(v.markers) else np.full(len(v.markers), ""))
-        for g, cloud in self.markers.items():
-            here = ok & (groups == g)
-            pts = np.asarray(v.markers[here], np.float32)
-            # A redraw of the same frame (a weight change) sends nothing for the human.
-            if len(pts) and not np.array_equal(pts, self._marker_points.get(g)):
-                cloud.points = pts
-                self._marker_points[g] = pts
-            cloud.visible = bool(len(pts))
-        if v.skeleton is not None and len(v.skeleton):
-            seg = v.skeleton[np.all(np.isfinite(v.skeleton), axis=(1, 2))]
-            if len(seg):
-                self.skeleton.points = seg.astype(np.float32)
-                self.skeleton.visible = True
-        if v.human_com is not None and np.all(np.isfinite(v.human_com)):
-            self.human_com.position = tuple(v.human_com)
-            self.human_com.visible = True
-        if v.cops:
-            cops = np.array([c for c, _ in v.cops])
-            cops[:, 2] = 0.003
-            arrows = np.array([[c, c + f * FORCE_SCALE_M_PER_N] for c, f in v.cops])
-            self.cop.points = cops.astype(np.float32)
-            self.forces.points = arrows.astype(np.float32)
-            self.cop.visible = self.forces.visible = True
-        else:
-            self.cop.visible = self.forces.visible = False
 
     def _draw_robot(self, v: FrameView) -> None:
         if v.base_pos is None:
