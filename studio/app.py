@@ -15,19 +15,20 @@ from __future__ import annotations
 import logging
 import threading
 import time
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any, Callable
 
 import viser
 
 from solvers.errors import StudioError
+from solvers.robot.description import DEFAULT_ROBOT
+from studio.document_actions import DocumentActions
 from studio.jobs import Job, JobRunner
-from studio.words import plain_error
 from studio.scene import SceneView
 from studio.server import open_server, process_age_s
-from solvers.robot.description import DEFAULT_ROBOT
-from studio.state import DEFAULT_CLIP, StudioState, robot_label
+from studio.state import DEFAULT_CLIP, StudioState
+from studio.status_line import StatusLine
+from studio.words import plain_error
 
 log = logging.getLogger(__name__)
 
@@ -67,14 +68,14 @@ class Studio:
             raise
         self.startup_s = time.monotonic() - t0
         log.info("studio up in %.2f s on http://%s:%d", self.startup_s, host, self.server.get_port())
-        self.playback = threading.Thread(target=self._playback_loop, name="playback", daemon=True)
+        self.playback = threading.Thread(target=self.timeline.play_forever, name="playback", daemon=True)
         self.playback.start()
         self._initial_load(session_path, clip_path)
 
     def _start(self, robot_id: str) -> None:
         self.state = StudioState(robot_id)
         self.jobs = JobRunner(self._on_job_progress, self._on_job_finish)
-        self._saver = ThreadPoolExecutor(1, thread_name_prefix="save")
+        self.actions = DocumentActions(self, self._t0)
         self._draw_lock = threading.Lock()
         self._finish_hooks: dict[str, Callable[[Any, BaseException | None], None]] = {}
         self.ready = threading.Event()
@@ -90,9 +91,8 @@ class Studio:
         from studio.panels import alignment, batch, clip, compare, ik, robot_model, session, simulation, timeline
 
         gui = self.server.gui
-        self.status = gui.add_markdown("**Status:** starting…")
-        self.guide = gui.add_markdown("")
-        self.clip_notes = gui.add_markdown("", visible=False)
+        self.status_line = StatusLine(gui, self.state)
+        self.status = self.status_line.status  # the status line's text, which tests read
         self.job_label = gui.add_markdown("", visible=False)
         self.job_progress = gui.add_progress_bar(0.0, visible=False, animated=True)
         self.cancel_button = gui.add_button("Cancel", color="red", icon=viser.Icon.PLAYER_STOP,
@@ -134,7 +134,7 @@ class Studio:
             except Exception:  # noqa: BLE001
                 log.exception("refreshing %s failed", type(p).__name__)
 
-    def _set_ready(self) -> None:
+    def set_ready(self) -> None:
         """The first clip or session is in (or failed): finish the GUI, then say so."""
         if self._deferred_tabs:
             self._build_deferred_panels()
@@ -147,42 +147,13 @@ class Studio:
     # Feedback
 
     def set_status(self, text: str) -> None:
-        dirty = " · ● unsaved changes" if self.state.dirty else ""
-        self.status.content = f"**Status:** {text}{dirty}"
-        self._status_text = text
+        self.status_line.set(text)
 
     def refresh_status(self) -> None:
-        self.set_status(getattr(self, "_status_text", "ready"))
-        self.refresh_guide()
+        self.status_line.refresh()
 
     def refresh_guide(self) -> None:
-        """The first-run guide: the three steps of the main path, ticked off as they are done."""
-        st = self.state
-        if st.clip is None:
-            self.guide.content = "_Open a clip in the Clip tab to start._"
-            return
-        steps = [
-            (st.sitting_frame_checked, "check the sitting frame (Align tab: scrub to a seated frame, "
-                                       "then *Use current frame* or *Sitting frame looks right*)"),
-            (st.trajectory is not None, "**Solve clip** (IK tab): plans the COM and solves every frame"),
-            (bool(st.sim_summary), "**Send to MuJoCo** (Sim tab): plays the plan on the true robot"),
-        ]
-        nxt = next((i for i, (done, _) in enumerate(steps) if not done), None)
-        lines = []
-        for i, (done, text) in enumerate(steps):
-            mark = "✓ done:" if done else ("→ **next:**" if i == nxt else "·")
-            lines.append(f"{mark} {i + 1}. {text}")
-        tail = ("  \n_All done: press Play to watch, or try the Compare tab._" if nxt is None else
-                "  \n_Before Solve clip the robot stays seated and only the human moves._"
-                if st.trajectory is None else "")
-        self.guide.content = "**Next steps**  \n" + "  \n".join(lines) + tail
-
-    def refresh_clip_notes(self) -> None:
-        notes = list(self.state.clip_notes)
-        if notes:
-            self.clip_notes.content = ("**⚠ Notes on this recording**\n" +
-                                       "".join(f"- {n}\n" for n in notes))
-        self.clip_notes.visible = bool(notes)
+        self.status_line.refresh_guide()
 
     def notify(self, client: viser.ClientHandle | None, title: str, body: str, kind: str = "info") -> None:
         """A notification in the tab that acted, or in every tab for background results."""
@@ -251,28 +222,6 @@ class Studio:
             self.notify(client, "Nothing to cancel", "no job is running")
 
     # ------------------------------------------------------------------------------------------
-    # Saving off the callback threads
-
-    def save_in_background(self, path: Path, client: viser.ClientHandle | None) -> None:
-        def work() -> None:
-            try:
-                out = self.state.save(path)
-            except StudioError as exc:
-                self.notify(client, "Save failed", str(exc), "error")
-                self.set_status(f"save failed: {exc}")
-                return
-            except Exception as exc:  # noqa: BLE001
-                log.exception("save failed")
-                self.notify(client, "Save failed", plain_error(exc), "error")
-                return
-            self.set_status(f"saved {_short(out)}")
-            self.notify(None, "Session saved", _short(out), "ok")
-            self.session_panel.refresh()
-
-        self.set_status(f"saving {_short(path)}…")
-        self._saver.submit(work)
-
-    # ------------------------------------------------------------------------------------------
     # Drawing
 
     def redraw(self) -> None:
@@ -296,7 +245,7 @@ class Studio:
                 log.exception("refreshing %s failed", type(p).__name__)
         self.redraw()
         self.refresh_status()
-        self.refresh_clip_notes()
+        self.status_line.refresh_clip_notes()
         self.drain_warnings()
 
     def drain_warnings(self) -> None:
@@ -308,24 +257,6 @@ class Studio:
             self.set_status(f"error: {e}")
         for w in dict.fromkeys(warnings):
             self.notify(None, "Note", w, "warn")
-
-    def _playback_loop(self) -> None:
-        fps = 30.0
-        carry = 0.0
-        while True:
-            time.sleep(1.0 / fps)
-            if not self.timeline.playing or self.state.clip is None:
-                carry = 0.0
-                continue
-            carry += self.timeline.speed * self.state.rate_hz / fps
-            step = int(carry)
-            if step == 0:
-                continue
-            carry -= step
-            nxt = self.state.frame + step
-            if nxt >= self.state.timeline_frames:
-                nxt = 0  # loop: a rise is short, and watching it again is what people do
-            self.timeline.goto(nxt)
 
     # ------------------------------------------------------------------------------------------
     # Start-up
@@ -343,67 +274,16 @@ class Studio:
 
     def open_clip(self, path: Path, client: viser.ClientHandle | None, mot_path: Path | None = None,
                   rise_index: int | None = None) -> None:
-        name = path.name
-
-        def work(progress, cancel) -> None:
-            self.state.load_clip(path, mot_path, rise_index, progress=progress, cancel=cancel)
-
-        def done(_: Any, error: BaseException | None) -> None:
-            if error is None:
-                self.after_pipeline_change(f"ready · {name} · the robot sits until you Solve clip")
-                for note in self.state.clip_notes:
-                    self.notify(None, f"Note on {name}", note, "warn")
-                if not self.ready.is_set():
-                    log.info("ready: %s loaded, aligned and IK built %.2f s after start "
-                             "(process age %.2f s)", name, time.monotonic() - self._t0,
-                             process_age_s() or float("nan"))
-                self._set_ready()
-            elif not self.ready.is_set() and self.state.clip is None:
-                self.set_status(f"no clip loaded ({error}); pick one in the Clip tab")
-                self._set_ready()
-
-        self.set_status(f"loading {name}…")
-        self.run_job(f"Loading {name}", work, client, done)
+        self.actions.open_clip(path, client, mot_path, rise_index)
 
     def open_session(self, path: Path, client: viser.ClientHandle | None) -> None:
-        def work(progress, cancel) -> list[str]:
-            return self.state.load(path, progress=progress, cancel=cancel)
-
-        def done(warnings: Any, error: BaseException | None) -> None:
-            self._set_ready()
-            if error is not None:
-                return
-            for w in warnings or []:
-                self.notify(client, "Session loaded with a warning", w, "warn")
-            self.after_pipeline_change(f"loaded session {path.name}")
-            self.notify(client, "Session loaded", path.name, "ok")
-
-        self.set_status(f"loading session {path.name}…")
-        self.run_job(f"Loading session {path.name}", work, client, done)
+        self.actions.open_session(path, client)
 
     def switch_robot(self, robot_id: str, client: viser.ClientHandle | None) -> Job | None:
-        """Rebuild the session and the scene on another robot (a job); the clip stays open."""
-        old = robot_label(self.state.desc.robot_id)
-        new = robot_label(robot_id)
+        return self.actions.switch_robot(robot_id, client)
 
-        def work(progress, cancel) -> bool:
-            return self.state.set_robot(robot_id, progress=progress, cancel=cancel)
-
-        def done(changed: Any, error: BaseException | None) -> None:
-            if error is not None:
-                # The state stayed on the old robot; the picker must say so too.
-                self.robot_panel.refresh()
-                self.set_status(f"switching to {new} failed, still on {old}: {error}")
-                return
-            if not changed:
-                return
-            clip = self.state.clip_summary()
-            kept = f" · {clip.name} kept, the robot sits until you Solve clip" if clip else ""
-            self.after_pipeline_change(f"robot: {self.state.robot_summary()}{kept}")
-            self.notify(None, f"Robot: {new}", f"switched from {old}; the alignment and IK were "
-                        "rebuilt, solve the clip again", "ok")
-
-        return self.run_job(f"Switching to {new}", work, client, done)
+    def save_in_background(self, path: Path, client: viser.ClientHandle | None) -> None:
+        self.actions.save_in_background(path, client)
 
     def _sync_robot_drawing(self) -> None:
         """After a change of robot (the picker, or a session of another robot): draw the new one."""
@@ -430,19 +310,10 @@ class Studio:
 
     def stop(self) -> None:
         self.jobs.cancel()
-        self._saver.shutdown(wait=True)
+        self.actions.shutdown()
         self.server.stop()
         self.jobs.wait(10)
         self.state.close()
-
-
-def _short(path: Path) -> str:
-    from solvers.robot.description import PROJECT_ROOT
-
-    try:
-        return Path(path).resolve().relative_to(PROJECT_ROOT.resolve()).as_posix()
-    except ValueError:
-        return str(path)
 
 
 def serve(host: str = "127.0.0.1", port: int = 8080, session_path: Path | None = None,

@@ -1,6 +1,8 @@
-"""Timeline: the frame slider, play/pause, speed, jump to seat-off, and where the flagged frames are."""
+"""Timeline: the frame slider, play/pause (and the playback it runs), speed, jump to seat-off, and
+where the flagged frames are."""
 from __future__ import annotations
 
+import time
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -72,6 +74,26 @@ class TimelinePanel:
             if f > n - 1:
                 text += " · **after the clip's end**: the human and the plan hold their last frame"
         self.time.content = text
+
+    def play_forever(self) -> None:
+        """Advance the timeline while Play is on, at the chosen speed (the playback thread)."""
+        fps = 30.0
+        carry = 0.0
+        while True:
+            time.sleep(1.0 / fps)
+            state = self.app.state
+            if not self.playing or state.clip is None:
+                carry = 0.0
+                continue
+            carry += self.speed * state.rate_hz / fps
+            step = int(carry)
+            if step == 0:
+                continue
+            carry -= step
+            nxt = state.frame + step
+            if nxt >= state.timeline_frames:
+                nxt = 0  # loop: a rise is short, and watching it again is what people do
+            self.goto(nxt)
 
     def _toggle_play(self) -> None:
         self.playing = not self.playing
