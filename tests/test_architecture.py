@@ -106,6 +106,60 @@ def test_the_circle_check_sees_a_circle():
     assert find_circle({"a": {"b"}, "b": {"c"}, "c": set()}) is None
 
 
+# -- one concept per module (issue 27): no module over 500 lines, no class over 300 ---------------
+
+MAX_MODULE_LINES = 500
+MAX_CLASS_LINES = 300
+# Modules still over a limit because another engineer is splitting them right now (issue 27, parts
+# 1 and 5: the planner apart from the IK, playback into scene / controller / outcome, the human
+# recording apart from its loading, the pipeline). Remove an entry when its split lands: the list
+# may only shrink, and a listed module back under the limits fails the test below.
+BEING_SPLIT = frozenset({
+    "solvers/sim/playback.py",
+    "solvers/human/segment_model.py",
+    "solvers/human/readers/c3d.py",
+    "solvers/retarget/retargeter.py",
+    "solvers/retarget/com_plan.py",
+    "solvers/pipeline.py",
+})
+
+
+def oversized(source: str, name: str = "<source>") -> list[str]:
+    """What in ``source`` is over the limits: the module's line count, and each class's (from its
+    ``class`` line to its last, nested classes included)."""
+    lines = len(source.splitlines())
+    found = [f"{name}: {lines} lines (over {MAX_MODULE_LINES})"] if lines > MAX_MODULE_LINES else []
+    for node in ast.walk(ast.parse(source, filename=name)):
+        if isinstance(node, ast.ClassDef) and (size := node.end_lineno - node.lineno + 1) > MAX_CLASS_LINES:
+            found.append(f"{name}: class {node.name} has {size} lines (over {MAX_CLASS_LINES})")
+    return found
+
+
+def _sources() -> dict[str, str]:
+    return {p.relative_to(ROOT).as_posix(): p.read_text() for pkg in PACKAGES for p in sorted((ROOT / pkg).rglob("*.py"))}
+
+
+def test_no_module_over_500_lines_and_no_class_over_300():
+    found = [hit for name, text in _sources().items() if name not in BEING_SPLIT for hit in oversized(text, name)]
+    assert not found, "split these by concept (one concept per module, one job per class):\n" + "\n".join(found)
+
+
+def test_the_size_allow_list_names_only_modules_still_over_the_limits():
+    sources = _sources()
+    gone = sorted(BEING_SPLIT - sources.keys())
+    done = sorted(name for name in BEING_SPLIT & sources.keys() if not oversized(sources[name], name))
+    assert not gone and not done, f"remove from BEING_SPLIT: {gone + done} (split, or no longer there)"
+
+
+def test_the_size_check_sees_a_long_module_and_a_long_class():
+    long_class = "class Big:\n" + "    x = 1\n" * MAX_CLASS_LINES
+    assert oversized(long_class) == [f"<source>: class Big has {MAX_CLASS_LINES + 1} lines (over 300)"]
+    assert oversized("class Small:\n" + "    x = 1\n" * (MAX_CLASS_LINES - 1)) == []
+    long_module = "x = 1\n" * (MAX_MODULE_LINES + 1)
+    assert oversized(long_module) == [f"<source>: {MAX_MODULE_LINES + 1} lines (over 500)"]
+    assert oversized("x = 1\n" * MAX_MODULE_LINES) == []
+
+
 def loaded_by(setup: str, modules: tuple[str, ...]) -> list[str]:
     """Which of ``modules`` a fresh interpreter has imported after running ``setup``."""
     import subprocess
