@@ -115,10 +115,7 @@ MAX_CLASS_LINES = 300
 # recording apart from its loading, the pipeline). Remove an entry when its split lands: the list
 # may only shrink, and a listed module back under the limits fails the test below.
 BEING_SPLIT = frozenset({
-    "solvers/sim/playback.py",
-    "solvers/human/segment_model.py",
-    "solvers/human/readers/c3d.py",
-    "solvers/retarget/retargeter.py",
+    "solvers/retarget/retargeter.py",  # 496 lines, but the Retargeter class is still over 300
     "solvers/retarget/com_plan.py",
     "solvers/pipeline.py",
 })
