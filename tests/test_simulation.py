@@ -495,3 +495,28 @@ def test_cli_simulate_takes_delay_noise_and_seed(tmp_path, desc, capsys):
     assert "cop_inside_1cm_fraction" in outs[0]
     assert outs[0]["com_track_rms_m"] != outs[1]["com_track_rms_m"]
     assert main(["simulate", str(npz), "--json", "--delay-ms", "-3"]) == 2
+
+
+def test_the_drive_torque_trace_keeps_each_windows_peak_and_matches_the_report(natural_session_plan) -> None:
+    """The studio plots each drive's |torque| over its limit against time: the trace keeps the peak
+    of every window, so its maximum is the report's peak, and a session stores it."""
+    from solvers.session.results import sim_arrays
+    from solvers.sim.playback import TORQUE_TRACE_S, simulate, torque_trace
+
+    traj, desc = natural_session_plan
+    result = simulate(desc, traj, SimSettings(hold_s=0.5))
+    t, ratio = result.torque_time_s, result.torque_over_limit
+    assert ratio.shape == (t.size, len(result.actuator_names)) and t.size > 10
+    assert np.allclose(np.diff(t), TORQUE_TRACE_S)
+    report = result.extra["torques"]
+    for k, name in enumerate(result.actuator_names):
+        if report[name]["peak_over_limit"] is not None:
+            assert ratio[:, k].max() == pytest.approx(report[name]["peak_over_limit"], abs=2e-4)
+    traces, _ = sim_arrays(result)
+    assert traces["torque_over_limit"].shape == ratio.shape and list(traces["actuator_names"]) == result.actuator_names
+    # A saturated step inside a window survives the decimation; an unlimited drive reads 0.
+    torque = np.zeros((20, 2))
+    torque[7, 0] = -5.0
+    times, peaks = torque_trace(torque, np.array([5.0, np.inf]), 0.002)
+    assert peaks.shape == (4, 2) and peaks[1, 0] == 1.0 and peaks[:, 1].max() == 0.0
+    assert np.allclose(times, [0.008, 0.018, 0.028, 0.038])

@@ -23,6 +23,10 @@ FALL_TILT_RAD = 1.2
 AFTER_FALL_S = 0.3  # keep simulating this long after a fall is detected, for the replay
 
 
+# A torque this close to its drive's limit counts as saturated (reports and the studio's plot).
+SATURATED_FRACTION = 0.99
+
+
 @dataclass(frozen=True)
 class EndOfRunCom:
     """Where the COM's ground projection is as the run ends, against the feet.
@@ -89,6 +93,11 @@ class SimResult:
     cop_inside_1cm_fraction: float | None = None
     # Where the COM is against the feet as a run that neither stood nor fell ends (None otherwise).
     end_com: EndOfRunCom | None = None
+    # Each drive's |torque| over its limit (M, nu), the peak of each TORQUE_TRACE_S window, at
+    # ``torque_time_s``; columns by ``actuator_names``. None for a run that recorded none.
+    torque_time_s: np.ndarray | None = None
+    torque_over_limit: np.ndarray | None = None
+    actuator_names: list[str] = field(default_factory=list)
     extra: dict = field(default_factory=dict)
 
     def summary(self) -> dict:

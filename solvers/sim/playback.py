@@ -62,14 +62,34 @@ def simulate(desc: RobotDescription, trajectory: RobotTrajectory, settings: SimS
     run = _play(desc, trajectory, settings, chair, progress, cancel, mass_model=mass_model)
     result = analyse(desc, trajectory, settings, run.scene, run.targets, run.states, run.sens,
                      run.initial_qpos, run.qpos_off, run.fall_idx, run.fall_reason, run.cancelled, run.wall_s)
-    result.extra.update(controller_figures(run, settings))
+    figures, torque, limit = controller_figures(run, settings)
+    result.extra.update(figures)
+    result.torque_time_s, result.torque_over_limit = torque_trace(torque, limit, float(run.scene.model.opt.timestep))
+    result.actuator_names = list(figures["torques"])
     return result
 
 
-def controller_figures(run: _Run, settings: SimSettings) -> dict:
+# The torque trace a page plots keeps each window's peak (s): a saturated step is never lost.
+TORQUE_TRACE_S = 0.01
+
+
+def torque_trace(torque_nm: np.ndarray, limit_nm: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """(times (M,), |torque| / limit (M, nu)) over windows of TORQUE_TRACE_S, each its peak; an
+    unlimited drive reads 0."""
+    n = torque_nm.shape[0]
+    k = max(1, int(round(TORQUE_TRACE_S / dt)))
+    m = n // k
+    if m == 0:
+        return np.zeros(0), np.zeros((0, torque_nm.shape[1]))
+    ratio = np.abs(torque_nm[: m * k]) / np.where(np.isfinite(limit_nm) & (limit_nm > 0), limit_nm, np.inf)
+    return (np.arange(m) * k + k - 1) * dt, ratio.reshape(m, k, -1).max(axis=1)
+
+
+def controller_figures(run: _Run, settings: SimSettings) -> tuple[dict, np.ndarray, np.ndarray]:
     """What the controller did, for reports: its name, per actuator the peak torque against the
     actuator's force range and the share of saturated steps, and for ``id`` its base state
-    (estimated or perfect) with the estimate's RMS errors and the QP failures."""
+    (estimated or perfect) with the estimate's RMS errors and the QP failures; and the torques
+    themselves (N, nu) with the limits (nu,), N m."""
     model = run.scene.model
     names = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_ACTUATOR, a) for a in range(model.nu)]
     limit = actuator_torque_limits(model)
@@ -97,7 +117,7 @@ def controller_figures(run: _Run, settings: SimSettings) -> dict:
         kp, kv = -model.actuator_biasprm[:, 1], -model.actuator_biasprm[:, 2]
         torque = np.clip(kp * (ctrl - q) - kv * v, -limit, limit)
     out["torques"] = torque_report(names, torque, limit)
-    return out
+    return out, torque, limit
 
 
 def held_feet_fall(desc: RobotDescription, trajectory: RobotTrajectory, settings: SimSettings,

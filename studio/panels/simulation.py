@@ -9,7 +9,7 @@ import numpy as np
 import viser
 from viser import uplot
 
-from solvers.sim.outcome import sim_outcome
+from solvers.sim.outcome import SATURATED_FRACTION, sim_outcome
 from studio.debounce import Debouncer
 from studio.words import capitalised
 
@@ -76,6 +76,10 @@ class SimulationPanel:
         self.path_caption = gui.add_markdown(
             "_Fig. 7: the simulated robot's COM as the identified (blue) and the CAD (orange) mass "
             "models compute it from the same joint angles._")
+        self.torque_plot = _line_plot(
+            gui, (np.zeros(2),) * (TORQUE_SERIES + 2), "Drive torque over its limit against time (s)", 1.4,
+            _torque_series([""] * TORQUE_SERIES))
+        self.torque_caption = gui.add_markdown("")
         self.send.on_click(lambda e: self._send(e.client))
         self.sim_place.on_update(lambda e: self._set_place())
         # Typed numbers apply once the typing stops: "0.75" passes through "0" on its way.
@@ -193,6 +197,42 @@ class SimulationPanel:
         paths = _sagittal_paths(tr.get("com_fk_identified_m"), tr.get("com_fk_cad_m"))
         self.path_plot.scales = {**y_range(paths[1:]), "x": x_range(paths[0])}
         self.path_plot.data = paths
+        self._refresh_torques(tr)
+
+    def _refresh_torques(self, tr: dict) -> None:
+        """The drives nearest their limits, |torque| / limit against time, the limit at 1."""
+        t = np.asarray(tr.get("torque_time_s", np.zeros(0)), float)
+        ratio = np.asarray(tr.get("torque_over_limit", np.zeros((0, 0))), float)
+        names = [str(n) for n in tr.get("actuator_names", [])]
+        if t.size < 2 or ratio.ndim != 2 or ratio.shape != (t.size, len(names)):
+            self.torque_plot.data = (np.zeros(2),) * (TORQUE_SERIES + 2)
+            self.torque_caption.content = "_no drive torques recorded in this run_"
+            return
+        top = [int(i) for i in np.argsort(-ratio.max(axis=0))[:TORQUE_SERIES]]
+        labels = [names[i] for i in top] + [""] * (TORQUE_SERIES - len(top))
+        columns = [ratio[:, i] for i in top] + [np.full_like(t, np.nan)] * (TORQUE_SERIES - len(top))
+        self.torque_plot.series = _torque_series(labels)
+        self.torque_plot.scales = {"x": x_range(t), "y": uplot.Scale(auto=False, range=(0.0, 1.1))}
+        self.torque_plot.data = (t, *columns, np.ones_like(t))
+        # The share of the run's windows in which a drive reached its limit.
+        at_limit = {names[i]: float(np.mean(ratio[:, i] >= SATURATED_FRACTION)) for i in top}
+        saturated = [f"{name} {100 * share:.0f} %" for name, share in at_limit.items() if share > 0]
+        self.torque_caption.content = (
+            f"_The {len(top)} drives that come nearest their limit; at 1 (dashed) a drive saturates. "
+            + (f"At the limit for part of the run: {', '.join(saturated)}._" if saturated
+               else "None reaches its limit._"))
+
+
+# How many drives the torque plot shows (the ones nearest their limits).
+TORQUE_SERIES = 6
+TORQUE_COLOURS = ("#dc2626", "#2563eb", "#16a34a", "#f97316", "#9333ea", "#0891b2")
+
+
+def _torque_series(labels: list[str]) -> tuple:
+    return (uplot.Series(label="t (s)"),
+            *(uplot.Series(label=label or " ", stroke=colour, width=2)
+              for label, colour in zip(labels, TORQUE_COLOURS)),
+            uplot.Series(label="limit", stroke="#0f172a", dash=(6.0, 4.0), width=1))
 
 
 def x_range(x: np.ndarray) -> uplot.Scale:
