@@ -249,7 +249,9 @@ def clip_result(rt: "Retargeter", fps: float = float("nan"), cancelled: bool = F
     if n >= 2 and not cancelled and result.statically_feasible:
         result = replace(result, held=held_feet_replay(rt.desc, traj, rt.sim_settings,
                                                        rt.settings.mass_model))
-    result = replace(result, pd=pd_check(rt.desc, rt.sim_settings, rt.settings.mass_model))
+    if rt.sim_settings.controller == "pd":
+        # The joint PD's delay check; the id controller has no joint PD loops to judge.
+        result = replace(result, pd=pd_check(rt.desc, rt.sim_settings, rt.settings.mass_model))
     if rt.rehearse_plans and n == rt.n_frames and not cancelled and result.statically_feasible \
             and not result.falls_held:
         result = replace(result, rehearsal=rehearse(rt.desc, traj, rt.sim_settings,
