@@ -8,7 +8,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from solvers.robot.build import build_robot, hold_sitting, pin_model_from_urdf_string
+from solvers.robot.build import build_robot, hold_sitting
+from solvers.robot.kinematics import pin_model_from_urdf_string
 from solvers.robot.joint_map import JointMap
 from solvers.robot.writers import mjcf_string, urdf_string
 from file_compare import assert_json_close, assert_xml_close

@@ -14,6 +14,8 @@ import numpy as np
 import pinocchio as pin
 
 from solvers.robot.joint_map import JointMap
+# Re-exported: solvers/sim/playback.py (being split) still imports it from here.
+from solvers.robot.kinematics import pin_model_from_urdf_string
 from solvers.sim.scene import Chair
 from solvers.robot.writers import mjcf_string, urdf_string, write_meshes
 from solvers.robot.description import DEFAULT_ROBOT, RobotDescription, SittingPosture
@@ -34,10 +36,6 @@ class BuiltFiles:
     mjcf: Path
     sitting: Path
     meshes: list[Path]
-
-
-def pin_model_from_urdf_string(urdf: str) -> pin.Model:
-    return pin.buildModelFromXML(urdf, pin.JointModelFreeFlyer())
 
 
 def write_model_files(spec: RobotSpec, desc: RobotDescription, out_dir: Path) -> tuple[Path, Path, list[Path]]:

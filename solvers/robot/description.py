@@ -156,9 +156,9 @@ class RobotDescription:
 
     def pin_model(self, mass_model: str = "cad"):
         """Pinocchio model (free-flyer root) of ``urdf_text(mass_model)``."""
-        import pinocchio as pin
+        from solvers.robot.kinematics import pin_model_from_urdf_string
 
-        return pin.buildModelFromXML(self.urdf_text(mass_model), pin.JointModelFreeFlyer())
+        return pin_model_from_urdf_string(self.urdf_text(mass_model))
 
     def mj_spec(self, mass_model: str = "true"):
         """A fresh ``mujoco.MjSpec`` of the robot: the simulator's 'true' robot by default, or the

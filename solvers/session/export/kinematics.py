@@ -124,9 +124,11 @@ def kinematics_of_urdf(urdf: str | Path) -> RobotKinematics:
 def _kinematics(urdf: str, _mtime_ns: int, _size: int) -> RobotKinematics:
     import pinocchio as pin
 
+    from solvers.robot.kinematics import pin_model_from_urdf_file
+
     path = Path(urdf)
     try:
-        model = pin.buildModelFromUrdf(str(path), pin.JointModelFreeFlyer())
+        model = pin_model_from_urdf_file(path)
     except (RuntimeError, ValueError) as exc:
         raise InputError(f"{path.name}: pinocchio cannot read it ({exc})") from None
     names = []
