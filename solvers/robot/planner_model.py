@@ -24,7 +24,7 @@ the COM in every posture are then pinocchio's exactly (tests/test_planner_model.
 from __future__ import annotations
 
 import logging
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Protocol
 
 import mujoco
 import numpy as np
@@ -34,8 +34,6 @@ from solvers.errors import InputError
 if TYPE_CHECKING:
     import pinocchio as pin
 
-    from solvers.robot.description import RobotDescription
-
 log = logging.getLogger(__name__)
 
 PLANNER_MASS_MODELS = ("identified", "cad")
@@ -44,7 +42,19 @@ PIN_ROOT_JOINT = 1  # a free-flyer pinocchio model: joint 0 is the universe, 1 t
 Frame = tuple[np.ndarray, np.ndarray]  # (position m, rotation matrix), world frame
 
 
-def planner_mj_spec(desc: RobotDescription, mass_model: str) -> mujoco.MjSpec:
+class PlannedRobot(Protocol):
+    """What the planner's model reads of a robot (a ``RobotDescription`` is one). A protocol, so
+    that the description can build its planner's model here without this module importing it."""
+
+    @property
+    def robot_id(self) -> str: ...
+
+    def mjcf_structure_spec(self) -> mujoco.MjSpec: ...
+
+    def pin_model(self, mass_model: str = "cad") -> pin.Model: ...
+
+
+def planner_mj_spec(desc: PlannedRobot, mass_model: str) -> mujoco.MjSpec:
     """A fresh ``MjSpec`` of the robot as the planner knows it (see the module docstring)."""
     if mass_model not in PLANNER_MASS_MODELS:
         raise InputError(f"unknown planner mass model {mass_model!r}; expected one of "
@@ -140,4 +150,5 @@ def set_inertial(body: mujoco.MjsBody, mass: float, com: np.ndarray, inertia: np
     body.explicitinertial = True
 
 
-__all__ = ["PLANNER_MASS_MODELS", "planner_mj_spec", "pin_joint_frames", "zero_posture_body_frames"]
+__all__ = ["PLANNER_MASS_MODELS", "PlannedRobot", "planner_mj_spec", "pin_joint_frames",
+           "zero_posture_body_frames"]
