@@ -38,7 +38,7 @@ def run_rise(args: tuple[str, str | None, int | None, list[float], list[float], 
     from solvers.pipeline import retarget_clip
     from solvers.retarget.held_feet import held_feet_replay
     from solvers.retarget.rehearsal import rehearse
-    from solvers.robot.description import load_robot
+    from solvers.robot.registry import load_robot
     from solvers.settings import AlignmentSettings, SimSettings
     from solvers.sim.outcome import end_of_run_tipping
     from solvers.sim.pd_stability import pd_check

@@ -13,7 +13,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from solvers.robot.identification import SensorNoise, run_identification  # noqa: E402
-from solvers.robot.description import load_robot  # noqa: E402
+from solvers.robot.registry import load_robot  # noqa: E402
 
 
 def main() -> None:

@@ -30,7 +30,7 @@ def measure(clip_path: str, repeats: int) -> dict:
     from solvers.human.clip import load_clip
     from solvers.human.segment_model import estimate_human
     from solvers.retarget.retargeter import Retargeter
-    from solvers.robot.description import load_robot
+    from solvers.robot.registry import load_robot
     from solvers.settings import IKSettings
 
     desc = load_robot()

@@ -116,7 +116,7 @@ def robot_mesh_names(payload) -> list[str]:
 
 def expected_robot_meshes() -> int:
     """Links with a visual in the default robot's URDF: each is one mesh in the page."""
-    from solvers.robot.description import DEFAULT_ROBOT, load_robot
+    from solvers.robot.registry import DEFAULT_ROBOT, load_robot
     from studio.urdf_view import read_urdf
 
     return len(read_urdf(load_robot(DEFAULT_ROBOT).urdf_path).meshes)
@@ -169,7 +169,7 @@ import sys, time
 import viser
 server = viser.ViserServer(port=int(sys.argv[1]), verbose=False)
 if sys.argv[2] == "robot":
-    from solvers.robot.description import DEFAULT_ROBOT, load_robot
+    from solvers.robot.registry import DEFAULT_ROBOT, load_robot
     from studio.urdf_view import UrdfView
     server.scene.add_frame("/robot/base", show_axes=False)
     UrdfView(server, load_robot(DEFAULT_ROBOT).urdf_path, root_node_name="/robot/base")
@@ -286,7 +286,7 @@ FIRST_FRAME_WITH = """(expected) => {
 
 def expected_index_counts() -> list[int]:
     """One drawElements index count per robot link mesh (3 x its triangles)."""
-    from solvers.robot.description import DEFAULT_ROBOT, load_robot
+    from solvers.robot.registry import DEFAULT_ROBOT, load_robot
     from studio.urdf_view import read_urdf
 
     return [int(m.faces.size) for m in read_urdf(load_robot(DEFAULT_ROBOT).urdf_path).meshes.values()]

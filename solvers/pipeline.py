@@ -26,7 +26,8 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Callable
 
 from solvers.errors import InputError
-from solvers.robot.description import DEFAULT_ROBOT, RobotDescription, load_robot
+from solvers.robot.description import RobotDescription
+from solvers.robot.registry import DEFAULT_ROBOT, load_robot
 from solvers.settings import AlignmentSettings, IKSettings, SimSettings
 
 if TYPE_CHECKING:

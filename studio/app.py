@@ -26,7 +26,7 @@ from studio.jobs import Job, JobRunner
 from studio.words import plain_error
 from studio.scene import SceneView
 from studio.server import open_server, process_age_s
-from solvers.robot.description import DEFAULT_ROBOT
+from solvers.robot.registry import DEFAULT_ROBOT
 from studio.state import DEFAULT_CLIP, StudioState, robot_label
 
 log = logging.getLogger(__name__)

@@ -20,7 +20,7 @@ def real_data() -> Path:
 
 @pytest.fixture(scope="session")
 def cb():
-    from solvers.robot.description import load_robot
+    from solvers.robot.registry import load_robot
 
     return load_robot("cb")
 
@@ -28,7 +28,7 @@ def cb():
 @pytest.fixture(scope="session")
 def natural_session_plan():
     """The shipped natural-rise session's solved trajectory and its robot, for checks of a plan."""
-    from solvers.robot.description import load_robot
+    from solvers.robot.registry import load_robot
     from solvers.session.files import load_session
 
     session = load_session(ROOT / "sessions" / "example_natural.json")

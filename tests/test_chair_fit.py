@@ -8,7 +8,7 @@ import pytest
 from solvers.errors import InputError
 from solvers.retarget.alignment import sitting_q
 from solvers.robot.chair_fit import reposed_sitting_q
-from solvers.robot.description import load_robot
+from solvers.robot.registry import load_robot
 
 
 @pytest.fixture(scope="module")
@@ -45,7 +45,7 @@ def test_a_seat_the_legs_cannot_reach_with_flat_feet_is_refused(desc):
 
 def test_a_seat_the_legs_cannot_reach_becomes_the_nearest_one_they_can():
     from solvers.robot.chair_fit import REACHABLE_SEAT_TOLERANCE_M, can_sit_on, nearest_reachable_seat
-    from solvers.robot.description import load_robot
+    from solvers.robot.registry import load_robot
 
     desc = load_robot("cb")
     assert nearest_reachable_seat(desc, 0.5) == 0.5  # reachable: kept as it is

@@ -139,7 +139,7 @@ def test_a_real_rise_is_feasible_and_the_ik_meets_the_plan(asym_rise):
 
 @pytest.mark.slow
 def test_the_identified_robot_stands_on_a_real_rise_it_was_not_tuned_on(asym_rise):
-    from solvers.robot.description import load_robot
+    from solvers.robot.registry import load_robot
     from solvers.settings import SimSettings
     from solvers.sim.playback import simulate
 
@@ -163,7 +163,7 @@ def test_a_child_on_a_chair_scaled_far_above_the_robots_own_stands_up(real_data)
     """vaila's seat scaled by the leg-length ratio is 0.58 m, half again the robot's own chair;
     no band around the robot's chair is needed for the plan to be true there."""
     from solvers.pipeline import retarget_clip, simulate
-    from solvers.robot.description import load_robot
+    from solvers.robot.registry import load_robot
     from solvers.settings import SimSettings
 
     out = retarget_clip(real_data / "vaila_sts_rise.c3d")

@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 
 from solvers.retarget.floor_clearance import SEARCH_DISTANCE_M, floor_clearance
-from solvers.robot.description import load_robot
+from solvers.robot.registry import load_robot
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -1,7 +1,7 @@
 """The G1's drives: one set of gains, the hardware's, in the true robot and in the planner's model."""
 from __future__ import annotations
 
-from solvers.robot.description import load_robot
+from solvers.robot.registry import load_robot
 from solvers.robot.robots import g1
 from solvers.sim.playback import build_sim_scene
 from solvers.sim.scene import Chair

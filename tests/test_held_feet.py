@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from solvers.retarget.held_feet import HeldFeetReplay, held_feet_replay
-from solvers.robot.description import load_robot
+from solvers.robot.registry import load_robot
 from solvers.settings import SimSettings
 from solvers.sim.playback import _play
 

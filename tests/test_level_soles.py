@@ -8,7 +8,7 @@ import pinocchio as pin
 import pytest
 
 from solvers.retarget.alignment import levelled_soles, sitting_q
-from solvers.robot.description import load_robot
+from solvers.robot.registry import load_robot
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import pinocchio as pin
 
-from solvers.robot.description import load_robot
+from solvers.robot.registry import load_robot
 from solvers.robot.urdf_spec import kinematic_urdf
 from solvers.settings import SimSettings
 from solvers.sim.playback import apply_gains, build_sim_scene, chair_from_posture, robot_model

@@ -9,7 +9,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from solvers.robot.description import load_robot
+from solvers.robot.registry import load_robot
 from solvers.settings import SimSettings
 from solvers.sim import playback
 from solvers.sim.pd_stability import (JointLoop, delay_check, delay_margin_s, joint_loops, loop_mode,

@@ -9,7 +9,7 @@ import pytest
 import solvers.pipeline as P
 from solvers.errors import InputError
 from solvers.paths import CLIPS_DIR
-from solvers.robot.description import load_robot
+from solvers.robot.registry import load_robot
 from solvers.settings import AlignmentSettings, SimSettings
 
 NATURAL = CLIPS_DIR / "sts_natural.c3d"

@@ -10,7 +10,8 @@ import pinocchio as pin
 import pytest
 
 from solvers.retarget.alignment import sitting_q
-from solvers.robot.description import RobotDescription, load_robot
+from solvers.robot.description import RobotDescription
+from solvers.robot.registry import load_robot
 from solvers.robot.joint_map import JointMap
 from solvers.robot.planner_model import pin_joint_frames, pin_joint_of, zero_posture_body_frames
 

@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 
 from solvers.pipeline import retarget_clip
-from solvers.robot.description import load_robot
+from solvers.robot.registry import load_robot
 from solvers.settings import SimSettings
 from solvers.sim.playback import simulate
 

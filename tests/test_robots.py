@@ -13,7 +13,8 @@ import pinocchio as pin
 import pytest
 
 from solvers.robot.joint_map import JointMap
-from solvers.robot.description import PROJECT_ROOT, ROBOTS, load_robot
+from solvers.robot.description import PROJECT_ROOT
+from solvers.robot.registry import load_robot, robot_ids
 from solvers.robot.spec import RobotSpec
 
 # Words that are robot link names *and* the human side's anatomical vocabulary (marker groups,
@@ -40,7 +41,7 @@ def _string_literals(path: Path) -> set[str]:
     return out
 
 
-@pytest.mark.parametrize("robot_id", sorted(ROBOTS))
+@pytest.mark.parametrize("robot_id", robot_ids())
 def test_no_robot_names_outside_its_description(robot_id):
     names = _robot_names(robot_id)
     fragments = {n.split("_", 1)[1] for n in names if n[:2] in ("l_", "r_")} | \

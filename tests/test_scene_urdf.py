@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from solvers.errors import InputError
-from solvers.robot.description import load_robot
+from solvers.robot.registry import load_robot
 from studio.urdf_view import glb_bytes, link_poses, read_mesh, read_urdf
 
 

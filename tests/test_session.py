@@ -592,7 +592,7 @@ def test_sidecar_with_nan_or_bad_quaternion_is_not_trusted(tmp_path: Path, clip_
 def test_simulate_refuses_a_bad_trajectory_before_mujoco(key: str, kind: str) -> None:
     """The segfault of the issue (rc 139) becomes an InputError at the door of the simulation."""
     from solvers.errors import InputError
-    from solvers.robot.description import load_robot
+    from solvers.robot.registry import load_robot
     from solvers.sim.playback import simulate
 
     bad = fake_trajectory(joints=("l_knee", "r_knee"))

@@ -10,7 +10,8 @@ import pytest
 
 from solvers.sim.scene import Chair
 from solvers.quat import matrix_to_quat_wxyz
-from solvers.robot.description import PROJECT_ROOT, load_robot
+from solvers.robot.description import PROJECT_ROOT
+from solvers.robot.registry import load_robot
 from solvers.settings import SimSettings
 from solvers.sim.playback import SimResult, chair_from_posture, simulate, support_margins
 from solvers.trajectory import RobotTrajectory

@@ -711,7 +711,7 @@ def test_a_com_mode_change_mid_rise_is_solved_warm_from_the_start():
 
 
 def test_switching_robots_rebuilds_the_ik_on_the_new_robots_joints_and_keeps_the_clip():
-    from solvers.robot.description import load_robot
+    from solvers.robot.registry import load_robot
 
     state = StudioState()
     state.load_clip(DEFAULT_CLIP)
@@ -749,7 +749,7 @@ def test_serve_refuses_an_unknown_robot_in_one_line(capsys):
 
 
 def test_the_robot_picker_swaps_the_drawn_robot_and_a_session_of_another_robot_switches_back(app):
-    from solvers.robot.description import load_robot
+    from solvers.robot.registry import load_robot
 
     app.switch_robot("g1", None)
     wait_idle(app)
@@ -768,7 +768,7 @@ def test_the_robot_picker_swaps_the_drawn_robot_and_a_session_of_another_robot_s
 
 
 def test_the_studio_opens_on_the_robot_the_command_line_names():
-    from solvers.robot.description import load_robot
+    from solvers.robot.registry import load_robot
 
     studio = open_studio(robot_id="g1")
     try:

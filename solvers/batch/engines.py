@@ -62,7 +62,7 @@ def run_ray(jobs: list[RiseJob], n_jobs: int, on_done: OnDone, address: str | No
     import logging
 
     from solvers.batch.robot_bundle import bundle_robot, unbundle_robot
-    from solvers.robot.description import load_robot
+    from solvers.robot.registry import load_robot
 
     ray = import_ray()
     if not jobs:

@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any, Iterable
 
 from solvers.errors import InputError
-from solvers.robot.description import DEFAULT_ROBOT
+from solvers.robot.registry import DEFAULT_ROBOT
 
 from solvers.paths import CLIP_SUFFIXES
 from solvers.pipeline import ARMS as MODELS
@@ -184,7 +184,7 @@ def run_job(job: RiseJob, desc: Any = None) -> list[dict[str, Any]]:
 def _run_arms(job: RiseJob, desc: Any) -> list[dict[str, Any]]:
     from solvers.pipeline import place_robot, prepare_rise, run_arms
     from solvers.human.clip import load_clip
-    from solvers.robot.description import load_robot
+    from solvers.robot.registry import load_robot
     from solvers.settings import AlignmentSettings
     from solvers.sim.outcome import sim_outcome
 

@@ -18,7 +18,8 @@ from solvers.robot.joint_map import JointMap
 from solvers.robot.kinematics import pin_model_from_urdf_string
 from solvers.sim.scene import Chair
 from solvers.robot.writers import mjcf_string, urdf_string, write_meshes
-from solvers.robot.description import DEFAULT_ROBOT, RobotDescription, SittingPosture
+from solvers.robot.description import RobotDescription, SittingPosture
+from solvers.robot.registry import DEFAULT_ROBOT
 from solvers.robot.spec import RobotSpec
 from solvers.sim.mujoco_log import route_mujoco_log
 from solvers.sim.playback import build_sim_scene

@@ -135,7 +135,7 @@ def nearest_reachable_seat(desc: RobotDescription, seat_height_m: float) -> floa
 
 @functools.lru_cache(maxsize=16)
 def _posture_cached(robot_id: str, directory: str, seat_mm: int) -> SittingPosture:
-    from solvers.robot.description import load_robot
+    from solvers.robot.registry import load_robot
 
     desc = load_robot(robot_id)
     if str(desc.directory) != directory:
@@ -160,10 +160,10 @@ def posture_for_seat(desc: RobotDescription, seat_height_m: float) -> SittingPos
     own = desc.sitting_posture()
     if abs(seat_height_m - own.seat_height_m) < SAME_SEAT_TOLERANCE_M:
         return own
-    from solvers.robot.description import ROBOTS
+    from solvers.robot.registry import robot_ids
 
     # The cache reloads registered robots by id; a description built elsewhere is settled as is.
-    if desc.sitting_override is not None or desc.robot_id not in ROBOTS:
+    if desc.sitting_override is not None or desc.robot_id not in robot_ids():
         return settled_posture(desc, seat_height_m)
     return _posture_cached(desc.robot_id, str(desc.directory), int(round(seat_height_m * 1000)))
 

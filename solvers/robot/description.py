@@ -3,8 +3,8 @@
 A ``RobotDescription`` names the files (URDF with the CAD mass model, MJCF of the true robot), the
 sole frames, the measured sitting posture, the landmark-to-link table, the joint groups, and the
 5-link grouping for identification. Nothing in solvers/ knows more about a robot than this: each
-robot's names live in its module under ``solvers/robot/robots/``, which builds its description, and a new
-robot is one such module plus one entry in ``ROBOTS``.
+robot's names live in its module under ``solvers/robot/robots/``, which builds its description and
+registers it (``solvers.robot.registry``), so a new robot is one such module.
 
 A robot is either *generated* (``generated=True``: its ``spec_factory`` writes URDF and MJCF, as
 the CB's does) or *shipped* (a manufacturer's URDF read as it is; ``mjcf_builder`` assembles the
@@ -16,15 +16,13 @@ import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from solvers.paths import ASSETS_DIR, PROJECT_ROOT
 from typing import Callable
 
 import numpy as np
 
 from solvers.errors import InputError
+from solvers.paths import PROJECT_ROOT  # noqa: F401 - tests and studio/app.py import it from here
 from solvers.robot.spec import RobotSpec
-
-ASSETS = ASSETS_DIR
 
 
 @dataclass(frozen=True)
@@ -223,23 +221,9 @@ class RobotDescription:
         return convex_hull_2d(pts)
 
 
-def _cb() -> RobotDescription:
-    from solvers.robot.robots import cb
+def load_robot(robot_id: str) -> RobotDescription:
+    """``solvers.robot.registry.load_robot``, for studio/state.py, which imports it from here
+    while it is split elsewhere; everything else imports the registry."""
+    from solvers.robot.registry import load_robot as registered
 
-    return cb.description(ASSETS / "robots" / "cb")
-
-
-def _g1() -> RobotDescription:
-    from solvers.robot.robots import g1
-
-    return g1.description(ASSETS / "robots" / "g1")
-
-
-ROBOTS: dict[str, Callable[[], RobotDescription]] = {"cb": _cb, "g1": _g1}
-DEFAULT_ROBOT = "cb"
-
-
-def load_robot(robot_id: str = DEFAULT_ROBOT) -> RobotDescription:
-    if robot_id not in ROBOTS:
-        raise InputError(f"unknown robot {robot_id!r}; known robots: {', '.join(sorted(ROBOTS))}")
-    return ROBOTS[robot_id]()
+    return registered(robot_id)

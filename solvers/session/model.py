@@ -15,7 +15,7 @@ import numpy as np
 
 from solvers.field_rules import MAX_FRAME_INDEX, MAX_NAME_CHARS, MAX_WEIGHT  # noqa: F401 - re-exported
 from solvers.jsonable import to_jsonable
-from solvers.robot.description import DEFAULT_ROBOT
+from solvers.robot.registry import DEFAULT_ROBOT
 from solvers.settings import AlignmentSettings, IKSettings, SimSettings
 from solvers.trajectory import RobotTrajectory
 

@@ -107,7 +107,7 @@ def backup_path(json_path: str | Path) -> Path:
 
 def robot_model_sha256(robot_id: str, mass_model: str) -> str:
     """sha256 of the URDF carrying ``mass_model``, or "" if it does not exist (yet)."""
-    from solvers.robot.description import load_robot
+    from solvers.robot.registry import load_robot
 
     try:
         return sha256_file(load_robot(robot_id).urdf_for(mass_model))

@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 
 from solvers.jsonable import to_jsonable
-from solvers.robot.description import DEFAULT_ROBOT
+from solvers.robot.registry import DEFAULT_ROBOT
 from solvers.session.model import SIM_PREFIX, Session
 from solvers.session.paths import clip_ref, robot_model_sha256, sha256_file
 from solvers.settings import AlignmentSettings, IKSettings, SimSettings

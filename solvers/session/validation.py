@@ -21,7 +21,7 @@ from solvers import field_rules as fr
 from solvers.errors import InputError, SessionError
 from solvers.field_rules import Rule
 from solvers.paths import MOT_SUFFIXES
-from solvers.robot.description import DEFAULT_ROBOT, ROBOTS
+from solvers.robot.registry import DEFAULT_ROBOT, robot_ids
 from solvers.session.model import MAX_FRAME_INDEX, MAX_OFFSET_M, MAX_ORIGIN_M, SCHEMA_VERSION, Session
 from solvers.session.paths import _show, resolve_clip_path, robot_model_sha256, sha256_file
 from solvers.settings import AlignmentSettings, IKSettings, SimSettings
@@ -198,7 +198,7 @@ def session_from_json(doc: Any, check_clip: bool = True) -> tuple[Session, str |
 
     robot = _require_dict(d.get("robot", {"id": DEFAULT_ROBOT}), "robot")
     _no_unknown(robot, "robot", ("id", "model_sha256"))
-    robot_id = _choice(robot.get("id", DEFAULT_ROBOT), "robot.id", ROBOTS)
+    robot_id = _choice(robot.get("id", DEFAULT_ROBOT), "robot.id", robot_ids())
     model_sha = _sha(robot.get("model_sha256", ""), "robot.model_sha256")
 
     session = Session(
@@ -250,7 +250,7 @@ def session_from_json(doc: Any, check_clip: bool = True) -> tuple[Session, str |
 
 def robot_link_names(robot_id: str) -> frozenset[str]:
     """The link names of the robot's URDF (empty if the robot is not generated yet)."""
-    from solvers.robot.description import load_robot
+    from solvers.robot.registry import load_robot
 
     return _urdf_links(str(load_robot(robot_id).urdf_path))
 

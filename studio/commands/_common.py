@@ -131,7 +131,7 @@ def chair_height_from_arg(text: str, robot_id: str) -> float | None:
     if text == "human":
         return None
     if text == "robot":
-        from solvers.robot.description import load_robot
+        from solvers.robot.registry import load_robot
 
         return load_robot(robot_id).sitting_posture().seat_height_m
     try:

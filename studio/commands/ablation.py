@@ -16,7 +16,7 @@ from typing import Any
 
 from solvers.errors import InputError
 from solvers.paths import BUILTIN_CLIPS, PROJECT_ROOT
-from solvers.robot.description import DEFAULT_ROBOT, load_robot
+from solvers.robot.registry import DEFAULT_ROBOT, load_robot
 from solvers.settings import MASS_MODELS, IKSettings, SimSettings
 from studio.cli import add_json_flag
 

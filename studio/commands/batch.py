@@ -8,7 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from solvers.errors import InputError
-from solvers.robot.description import DEFAULT_ROBOT
+from solvers.robot.registry import DEFAULT_ROBOT
 from studio.cli import add_json_flag
 from studio.commands._common import Progress, add_chair_flag, chair_height_from_arg, controller_warning
 
@@ -157,7 +157,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     # The joint PD's delay check holds for every rise alike (the robot and the settings): once
     # per setting of the grid.
     from solvers.batch.jobs import sim_settings
-    from solvers.robot.description import load_robot
+    from solvers.robot.registry import load_robot
 
     desc = load_robot(args.robot)
     warnings = []

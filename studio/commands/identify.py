@@ -7,7 +7,7 @@ from pathlib import Path
 from typing import Any
 
 from solvers.errors import InputError
-from solvers.robot.description import DEFAULT_ROBOT, load_robot
+from solvers.robot.registry import DEFAULT_ROBOT, load_robot
 from studio.cli import add_json_flag
 
 EPILOG = """\

@@ -6,7 +6,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from solvers.robot.description import DEFAULT_ROBOT
+from solvers.robot.registry import DEFAULT_ROBOT
 from solvers.settings import COM_MODES, AlignmentSettings, IKSettings
 from studio.cli import add_json_flag
 from studio.commands._common import (Progress, add_chair_flag, chair_height_from_arg,

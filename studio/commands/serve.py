@@ -98,12 +98,12 @@ def studio_url(host: str, port: int, token: str | None) -> str:
 
 def check_robot(robot_id: str | None) -> str:
     """The robot to start on; an unknown id is one line that lists the known ones."""
-    from solvers.robot.description import DEFAULT_ROBOT, ROBOTS
+    from solvers.robot.registry import DEFAULT_ROBOT, robot_ids
 
     if robot_id is None:
         return DEFAULT_ROBOT
-    if robot_id not in ROBOTS:
-        raise InputError(f"--robot {robot_id!r}: unknown robot; known robots: {', '.join(sorted(ROBOTS))}")
+    if robot_id not in robot_ids():
+        raise InputError(f"--robot {robot_id!r}: unknown robot; known robots: {', '.join(robot_ids())}")
     return robot_id
 
 

@@ -12,7 +12,7 @@ import numpy as np
 
 from solvers.errors import InputError
 from solvers.paths import CLIP_SUFFIXES
-from solvers.robot.description import DEFAULT_ROBOT, load_robot
+from solvers.robot.registry import DEFAULT_ROBOT, load_robot
 from solvers.settings import COM_MODES, IKSettings, SimSettings
 from solvers.sim.outcome import sim_outcome
 from solvers.trajectory import RobotTrajectory

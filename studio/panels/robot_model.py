@@ -16,9 +16,9 @@ class RobotModelPanel:
         self.app = app
         self._syncing = False
         gui = app.server.gui
-        from solvers.robot.description import ROBOTS
+        from solvers.robot.registry import robot_ids
 
-        self.robot = gui.add_dropdown("Robot", tuple(sorted(ROBOTS)), initial_value=app.state.desc.robot_id,
+        self.robot = gui.add_dropdown("Robot", robot_ids(), initial_value=app.state.desc.robot_id,
                                       hint="switching rebuilds the chair, alignment and IK on that robot; "
                                       "the clip stays open, solved results are cleared")
         self.robot_text = gui.add_markdown(self._robot_line())

@@ -9,7 +9,8 @@ from pathlib import Path
 import numpy as np
 
 from solvers.errors import InputError
-from solvers.robot.description import DEFAULT_ROBOT, RobotDescription
+from solvers.robot.description import RobotDescription
+from solvers.robot.registry import DEFAULT_ROBOT
 from solvers.robot.identification.five_link import (
     LINKS,
     FiveLinkParams,

@@ -12,6 +12,10 @@ forward, elbow < 0 is flexion.
 """
 from __future__ import annotations
 
+from pathlib import Path
+
+from solvers.robot.description import RobotDescription
+from solvers.robot.registry import register_robot
 from solvers.robot.spec import Actuator, Geom, Inertial, JointSpec, LinkSpec, RobotSpec, Site
 
 # Segment lengths (m) for a 1.58 m body.
@@ -290,10 +294,8 @@ def _joints_of(spec: RobotSpec, *fragments: str) -> tuple[str, ...]:
     return tuple(n for n in spec.joint_names if any(f in n for f in fragments))
 
 
-def description(directory):
+def description(directory: Path) -> RobotDescription:
     """The CB's ``RobotDescription`` (files generated into ``directory`` by build-robot)."""
-    from solvers.robot.description import RobotDescription
-
     spec = cb_spec()
     return RobotDescription(
         robot_id="cb",
@@ -319,3 +321,6 @@ def description(directory):
         payload_spec_factory=lambda kg: cb_spec(extra_backpack_kg=kg),
         pd_gains_note="generated MJCF: kp per joint from JointSpec.kp, kv = 0.08 kp",
     )
+
+
+register_robot("cb", description)

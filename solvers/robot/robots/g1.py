@@ -30,6 +30,8 @@ import numpy as np
 
 from solvers.errors import InputError
 from solvers.quat import xyzw_to_wxyz
+from solvers.robot.description import RobotDescription
+from solvers.robot.registry import register_robot
 from solvers.robot.spec import Inertial, RobotSpec
 
 ROBOT_ID = "g1"
@@ -350,10 +352,8 @@ def true_model_record() -> dict:
     }
 
 
-def description(directory: Path):
+def description(directory: Path) -> RobotDescription:
     """The G1's ``RobotDescription`` (its generated files go into ``directory``)."""
-    from solvers.robot.description import RobotDescription
-
     _use_package_path()
     spec = g1_spec()
     names = spec.joint_names
@@ -385,3 +385,6 @@ def description(directory: Path):
         pd_gains_note=PD_GAINS_NOTE,
         extra={"true_model_record": true_model_record},
     )
+
+
+register_robot(ROBOT_ID, description)

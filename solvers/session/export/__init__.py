@@ -30,7 +30,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from solvers.errors import InputError
-from solvers.robot.description import ROBOTS, load_robot
+from solvers.robot.registry import load_robot, robot_ids
 from solvers.session.export.chair import chair_of, write_chair, write_scene
 from solvers.session.export.kinematics import RobotKinematics, robot_kinematics
 from solvers.session.export.motion import check_fps, checked_trajectory, motion_at_clip_rate, resample
@@ -122,9 +122,9 @@ def export_trajectory(trajectory: RobotTrajectory, robot_id: str, fmt: str, out:
             columns = int(arrays["qpos"].shape[1])
         joints, bodies = kin.n_joints, len(kin.body_names)
     chair_file = scene_file = None
-    if scene and robot_id not in ROBOTS:
+    if scene and robot_id not in robot_ids():
         raise InputError(f"--scene: robot {robot_id!r} has no MJCF the project knows")
-    if (chair or scene) and robot_id in ROBOTS:
+    if (chair or scene) and robot_id in robot_ids():
         robot_model = target if target is not None else target_model(robot_id, fmt)
         bits = robot_model.chair_contype if robot_model is not None else 1
         chair_file = write_chair(out, chair_of(trajectory, robot_id), out.stem, bits)

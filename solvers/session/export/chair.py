@@ -38,7 +38,7 @@ class ChairPose:
 
 def chair_of(trajectory: RobotTrajectory, robot_id: str) -> ChairPose:
     """The chair ``trajectory`` sits on at frame 0."""
-    from solvers.robot.description import load_robot
+    from solvers.robot.registry import load_robot
 
     posture = load_robot(robot_id).sitting_posture()
     height = trajectory.chair_seat_height_m

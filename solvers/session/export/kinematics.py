@@ -145,6 +145,6 @@ def _kinematics(urdf: str, _mtime_ns: int, _size: int) -> RobotKinematics:
 
 def robot_kinematics(robot_id: str) -> RobotKinematics:
     """FK of the robot's planning URDF; kinematics are the same for every mass model, so the CAD one."""
-    from solvers.robot.description import load_robot
+    from solvers.robot.registry import load_robot
 
     return kinematics_of_urdf(load_robot(robot_id).urdf_for("cad"))

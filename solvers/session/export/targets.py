@@ -63,7 +63,7 @@ def cb_target(fmt: str) -> TargetModel:
     """The CB: every reader loads our own ``assets/robots/cb/cb.xml``, so every format follows its
     qpos order (waist, neck, arms, legs) and its bodies. Only its seat contact (the pelvis) meets
     the chair, as in the project's own simulation: its thighs rest a few mm into the seat's box."""
-    from solvers.robot.description import load_robot
+    from solvers.robot.registry import load_robot
     from solvers.robot.writers import CHAIR_BIT
 
     return _mjcf_target(f"the CB's MJCF ({fmt})", load_robot("cb").mjcf_path, CHAIR_BIT)
