@@ -10,13 +10,13 @@ import viser
 from studio.debounce import Debouncer
 
 if TYPE_CHECKING:
-    from studio.app import Studio
+    from studio.panels.host import PanelHost
 
 NO_MARKER = "—"
 
 
 class AlignmentPanel:
-    def __init__(self, app: Studio) -> None:
+    def __init__(self, app: PanelHost) -> None:
         self.app = app
         self._syncing = False
         gui = app.server.gui

@@ -15,7 +15,7 @@ from studio.state import CLIPS_DIR, SESSIONS_DIR
 from studio.words import capitalised
 
 if TYPE_CHECKING:
-    from studio.app import Studio
+    from studio.panels.host import PanelHost
 
 SOURCES = ("built-in clips", "uploaded recordings")
 BATCHES_DIR = SESSIONS_DIR / "batches"
@@ -66,7 +66,7 @@ def markdown_table(rows: list[dict]) -> str:
 
 
 class BatchPanel:
-    def __init__(self, app: Studio) -> None:
+    def __init__(self, app: PanelHost) -> None:
         self.app = app
         gui = app.server.gui
         self.source = gui.add_dropdown("Recordings", SOURCES, initial_value=SOURCES[0],

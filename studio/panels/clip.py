@@ -13,14 +13,14 @@ from studio.debounce import Debouncer
 from studio.state import MAX_UPLOAD_BYTES, builtin_clips, saved_sessions
 
 if TYPE_CHECKING:
-    from studio.app import Studio
+    from studio.panels.host import PanelHost
 
 SESSION_PREFIX = "sessions/"
 UPLOAD_PREFIX = "upload: "
 
 
 class ClipPanel:
-    def __init__(self, app: Studio) -> None:
+    def __init__(self, app: PanelHost) -> None:
         self.app = app
         self.pending_mot: Path | None = None
         gui = app.server.gui

@@ -12,14 +12,14 @@ from solvers.sim.outcome import sim_outcome
 from studio.words import capitalised
 
 if TYPE_CHECKING:
-    from studio.app import Studio
+    from studio.panels.host import PanelHost
 
 SHORT = {"identified": "identified", "cad": "CAD", "markers": "markers only"}
 ARM_COLOUR_NAME = {"identified": "blue", "cad": "orange", "markers": "purple"}
 
 
 class ComparePanel:
-    def __init__(self, app: Studio) -> None:
+    def __init__(self, app: PanelHost) -> None:
         self.app = app
         self.elapsed_s: float | None = None
         gui = app.server.gui

@@ -14,7 +14,7 @@ from solvers.settings import COM_MODES
 from studio.words import frame_problem, plan_verdict, verdict_kind
 
 if TYPE_CHECKING:
-    from studio.app import Studio
+    from studio.panels.host import PanelHost
 
 
 def _cm(x: Any) -> str:
@@ -26,7 +26,7 @@ def _mm(x: Any) -> str:
 
 
 class IKPanel:
-    def __init__(self, app: Studio) -> None:
+    def __init__(self, app: PanelHost) -> None:
         self.app = app
         self._syncing = False
         gui = app.server.gui

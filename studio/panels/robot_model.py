@@ -8,11 +8,11 @@ from typing import TYPE_CHECKING, Any
 import viser
 
 if TYPE_CHECKING:
-    from studio.app import Studio
+    from studio.panels.host import PanelHost
 
 
 class RobotModelPanel:
-    def __init__(self, app: Studio) -> None:
+    def __init__(self, app: PanelHost) -> None:
         self.app = app
         self._syncing = False
         gui = app.server.gui

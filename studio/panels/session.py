@@ -15,13 +15,13 @@ from solvers.errors import InputError
 from studio.state import SESSIONS_DIR, saved_sessions
 
 if TYPE_CHECKING:
-    from studio.app import Studio
+    from studio.panels.host import PanelHost
 
 NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,80}$")
 
 
 class SessionPanel:
-    def __init__(self, app: Studio) -> None:
+    def __init__(self, app: PanelHost) -> None:
         self.app = app
         self._named_for: Path | None = None  # the read-only example the Name box was proposed for
         gui = app.server.gui

@@ -15,7 +15,7 @@ from studio.state import MAX_HOLD_S
 from studio.words import capitalised
 
 if TYPE_CHECKING:
-    from studio.app import Studio
+    from studio.panels.host import PanelHost
 
 NO_DATA = (np.zeros(2),) * 8
 SIM_PLACE_LABELS = {"beside": "beside the plan", "overlaid": "on the plan", "hidden": "hidden"}
@@ -23,7 +23,7 @@ CONTROLLER_LABELS = {"pd": "joint PD", "id": "whole-body inverse dynamics"}
 
 
 class SimulationPanel:
-    def __init__(self, app: Studio) -> None:
+    def __init__(self, app: PanelHost) -> None:
         self.app = app
         gui = app.server.gui
         self.send = gui.add_button("Send to MuJoCo", icon=viser.Icon.SEND, color="blue",

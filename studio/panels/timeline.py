@@ -7,7 +7,7 @@ import numpy as np
 import viser
 
 if TYPE_CHECKING:
-    from studio.app import Studio
+    from studio.panels.host import PanelHost
 
 SPEEDS = ("0.1x", "0.25x", "0.5x", "1x", "2x")
 
@@ -17,7 +17,7 @@ def _words(kind: str) -> str:
 
 
 class TimelinePanel:
-    def __init__(self, app: Studio) -> None:
+    def __init__(self, app: PanelHost) -> None:
         self.app = app
         self.playing = False
         gui = app.server.gui
