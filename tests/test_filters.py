@@ -37,7 +37,7 @@ def test_savgol_interp_matches_scipy(shape: tuple[int, ...], axis: int, window: 
 
 @pytest.mark.parametrize("n", [5, 6, 7, 8, 9])
 def test_savgol_interp_on_signals_as_short_as_the_window(n: int) -> None:
-    """events._smooth and human_model._sg shrink the window to the clip: window == length and the
+    """pelvis.smooth and human_model._sg shrink the window to the clip: window == length and the
     smallest window above the polynomial order both occur."""
     x = _signal((n, 3), n)
     for window in range(3, n + 1):

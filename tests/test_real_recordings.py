@@ -9,7 +9,8 @@ from solvers.human.readers.c3d import read_c3d, read_plates_file_frame
 from solvers.human.clip import load_clip
 from solvers.errors import InputError
 from solvers.retarget.alignment import align, chair_mismatch_m, human_seat_height_m
-from solvers.human.events import find_rises, pelvis_height, require_rise, seated_phase, split_rises
+from solvers.human.events import find_rises, require_rise, seated_phase, split_rises
+from solvers.human.pelvis import pelvis_height
 from solvers.human.segment_model import estimate_human
 
 

@@ -34,7 +34,7 @@ from solvers.constants import GRAVITY_M_S2
 from solvers.errors import InputError
 from solvers.filters import savgol_filter
 from solvers.human.clip import Clip
-from solvers.human.events import MIN_RISE_M, _levels
+from solvers.human.pelvis import MIN_RISE_M, pelvis_levels
 from solvers.human.segment_model import (DE_LEVA, SG_ORDER, SG_WINDOW_S, Segment, joint_centres,
                                          plate_wrench_at_markers)
 
@@ -162,7 +162,7 @@ def _pelvis_off_seat(clip: Clip) -> tuple[np.ndarray, str | None]:
     """(T,) frames where the pelvis has clearly left the seat (no chair plate), and why there are
     none: above mid-way between its sitting and standing levels where it moves between them, else
     (a static trial) where the posture is upright throughout."""
-    lv = _levels(clip)
+    lv = pelvis_levels(clip)
     if lv.high - lv.low >= MIN_RISE_M:
         return lv.height > lv.mid, None
     sides = ("knee_lat_l", "knee_lat_r", "ankle_lat_l", "ankle_lat_r")

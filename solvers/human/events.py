@@ -22,17 +22,12 @@ import numpy as np
 from solvers.constants import GRAVITY_M_S2
 from solvers.human.clip import Clip
 from solvers.errors import InputError
-from solvers.filters import savgol_filter
+from solvers.human.pelvis import (MIN_RISE_M, PELVIS_LANDMARKS, PelvisLevels, mean_landmarks, pelvis_height,
+                                  pelvis_levels, pelvis_speed, smooth, still_mask)
+from solvers.human.phases import classify_lows
 
 GRAVITY = GRAVITY_M_S2
-_PELVIS = ("asis_l", "asis_r", "psis_l", "psis_r", "sacrum")
 _UPPER = ("c7", "clavicle", "shoulder_l", "shoulder_r", "head_front_l", "head_front_r", "sternum")
-# A rise raises the pelvis by more than this (m).
-MIN_RISE_M = 0.12
-# The pelvis counts as still below this speed (m/s): a seated or standing person sways by a few cm/s.
-QUIET_SPEED_M_S = 0.05
-# ... for at least this long (s), so that a speed minimum in passing is not taken for stillness.
-MIN_STILL_S = 0.1
 # Seated time kept before the rise starts to move, and standing time kept after it is still (s).
 SEATED_LEAD_S = 1.0
 STANDING_HOLD_S = 1.0
@@ -41,59 +36,13 @@ STANDING_HOLD_S = 1.0
 SEATED_BAND_M = 0.05
 
 
-def _mean_landmarks(clip: Clip, names: tuple[str, ...]) -> np.ndarray:
-    import warnings
-
-    cols = [clip.landmarks[n] for n in names if n in clip.landmarks]
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)
-        x = np.nanmean(clip.markers[:, cols, :], axis=1)
-    ok = np.all(np.isfinite(x), axis=1)
-    if not ok.all() and ok.sum() >= 2:
-        t = np.arange(len(x))
-        x = np.stack([np.interp(t, t[ok], x[ok, k]) for k in range(3)], axis=1)
-    return x
-
-
-def _smooth(x: np.ndarray, rate_hz: float, deriv: int = 0, window_s: float = 0.15) -> np.ndarray:
-    w = max(5, int(round(window_s * rate_hz)) | 1)
-    if len(x) <= w:
-        w = (len(x) - 1) | 1 if len(x) % 2 == 0 else len(x) - 2 if len(x) > 4 else len(x)
-        if w < 5:
-            return np.gradient(x, 1 / rate_hz, axis=0) if deriv else x
-    return savgol_filter(x, w, 3, deriv=deriv, delta=1 / rate_hz, axis=0)
-
-
-def pelvis_height(clip: Clip) -> np.ndarray:
-    """(T,) height of the pelvis markers' centroid (m)."""
-    return _mean_landmarks(clip, _PELVIS)[:, 2]
-
-
-def pelvis_speed(clip: Clip) -> np.ndarray:
-    """(T,) speed of the pelvis markers' centroid (m/s), Savitzky-Golay smoothed."""
-    return np.linalg.norm(_smooth(_mean_landmarks(clip, _PELVIS), clip.rate_hz, deriv=1), axis=1)
-
-
-def still_mask(clip: Clip) -> np.ndarray:
-    """(T,) frames where the pelvis has been or stays below :data:`QUIET_SPEED_M_S` for at least
-    :data:`MIN_STILL_S`."""
-    slow = pelvis_speed(clip) < QUIET_SPEED_M_S
-    min_len = max(1, int(round(MIN_STILL_S * clip.rate_hz)))
-    out = np.zeros_like(slow)
-    edges = np.diff(np.concatenate([[0], slow.astype(int), [0]]))
-    for a, b in zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)):
-        if b - a >= min_len:
-            out[a:b] = True
-    return out
-
-
 def assign_plate_roles(clip: Clip) -> None:
     """Mark plates 'chair' (loaded while seated, COP well behind the ankles), 'feet' (under the
     ankles) or 'unknown', in place. Seated is the start of a rise and the end of a sit-down, so both
     ends are tried. Uses COPs, not corners, so .mot plates without corners work too."""
     import warnings
 
-    ankles = _mean_landmarks(clip, ("ankle_lat_l", "ankle_lat_r"))
+    ankles = mean_landmarks(clip, ("ankle_lat_l", "ankle_lat_r"))
     start = ankles[: max(1, int(0.1 * clip.rate_hz))].mean(axis=0)
     for p in clip.plates:
         n0 = max(1, int(0.3 * p.rate_hz))
@@ -132,7 +81,7 @@ def detect_events(clip: Clip) -> dict[str, float]:
     h = pelvis_height(clip)
     if np.ptp(h) < MIN_RISE_M:
         return {}
-    vz = _smooth(h, rate, deriv=1)
+    vz = smooth(h, rate, deriv=1)
     k_peak = int(np.argmax(vz))
     peak = vz[k_peak]
     events: dict[str, float] = {}
@@ -144,7 +93,7 @@ def detect_events(clip: Clip) -> dict[str, float]:
     seat_off = None if k_so is None else (k_so + 1) / rate
     chair, feet = clip.plate("chair"), clip.plate("feet")
     if chair is not None:
-        fz = _smooth(chair.force_n[:, 2], chair.rate_hz, window_s=0.02)
+        fz = smooth(chair.force_n[:, 2], chair.rate_hz, window_s=0.02)
         weight = _standing_weight(clip)
         loaded = np.flatnonzero(fz > max(5.0, 0.01 * weight))
         if len(loaded) and loaded[-1] < len(fz) - 1:
@@ -152,14 +101,14 @@ def detect_events(clip: Clip) -> dict[str, float]:
     elif feet is not None:
         t_end = events.get("end_of_rise", clip.duration_s)
         t_lo = max(0.0, (seat_off if seat_off is not None else 0.0) - 0.5)
-        fz = _smooth(feet.force_n[:, 2], feet.rate_hz, window_s=0.05)
+        fz = smooth(feet.force_n[:, 2], feet.rate_hz, window_s=0.05)
         i0, i1 = int(t_lo * feet.rate_hz), int(t_end * feet.rate_hz)
         if i1 - i0 > 2:
             seat_off = (i0 + int(np.argmax(fz[i0:i1]))) / feet.rate_hz
     if seat_off is not None:
         events["seat_off"] = float(seat_off)
     # Onset: upper-trunk forward speed, searched back from its peak before seat-off.
-    vx = _smooth(_mean_landmarks(clip, _UPPER)[:, 0], rate, deriv=1)
+    vx = smooth(mean_landmarks(clip, _UPPER)[:, 0], rate, deriv=1)
     lim = int(round((seat_off if seat_off is not None else k_peak / rate) * rate)) + 1
     lim = max(2, min(lim, len(vx)))
     k_fwd = int(np.argmax(vx[:lim]))
@@ -191,24 +140,7 @@ class RiseSpan:
     standing_still: bool  # the piece ends with the pelvis still, standing
 
 
-@dataclass(frozen=True)
-class _Levels:
-    height: np.ndarray  # smoothed pelvis height (m)
-    low: float  # sitting level (m)
-    high: float  # standing level (m)
-
-    @property
-    def mid(self) -> float:
-        return 0.5 * (self.low + self.high)
-
-
-def _levels(clip: Clip) -> _Levels:
-    h = _smooth(pelvis_height(clip), clip.rate_hz)
-    lo, hi = np.percentile(h, [5, 95])
-    return _Levels(h, float(lo), float(hi))
-
-
-def _crossings(lv: _Levels) -> tuple[list[int], list[int]]:
+def _crossings(lv: PelvisLevels) -> tuple[list[int], list[int]]:
     above = lv.height > lv.mid
     ups = list(np.flatnonzero(~above[:-1] & above[1:]) + 1)
     downs = list(np.flatnonzero(above[:-1] & ~above[1:]) + 1)
@@ -231,16 +163,14 @@ def find_rises(clip: Clip) -> list[RiseSpan]:
     """Every sit-to-stand of the recording with its seated and standing phases (see module doc)."""
     if clip.n_frames < 10:
         return []
-    lv = _levels(clip)
+    lv = pelvis_levels(clip)
     if lv.high - lv.low < MIN_RISE_M:
         return []
     ups, downs = _crossings(lv)
-    from solvers.human.phases import classify_lows
-
     squat_ends = {low.stop for low in classify_lows(clip, lv.height, lv.mid) if low.kind == "squat"}
     still = still_mask(clip)
     speed = pelvis_speed(clip)
-    trunk_vx = _smooth(_mean_landmarks(clip, _UPPER)[:, 0], clip.rate_hz, deriv=1)
+    trunk_vx = smooth(mean_landmarks(clip, _UPPER)[:, 0], clip.rate_hz, deriv=1)
     lead = int(round(SEATED_LEAD_S * clip.rate_hz))
     hold = int(round(STANDING_HOLD_S * clip.rate_hz))
     h, mid = lv.height, lv.mid
@@ -286,6 +216,7 @@ def split_rises(clip: Clip) -> list[tuple[int, int]]:
     return [(s.start, s.stop) for s in find_rises(clip)]
 
 
+
 @dataclass(frozen=True)
 class SeatedPhase:
     """What a one-rise clip records of sitting before seat-off (s)."""
@@ -313,7 +244,7 @@ def seated_phase(clip: Clip) -> SeatedPhase:
     if t_so is None or clip.n_frames < 2:
         return SeatedPhase(0.0, 0.0, 0.0, starts_still)
     k_so = int(np.clip(round(t_so * clip.rate_hz), 0, clip.n_frames - 1))
-    h = _smooth(pelvis_height(clip), clip.rate_hz)
+    h = smooth(pelvis_height(clip), clip.rate_hz)
     off_seat = np.flatnonzero(h[:k_so] > h[k_so] + SEATED_BAND_M)
     k0 = int(off_seat[-1]) + 1 if len(off_seat) else 0
     return SeatedPhase(
@@ -329,7 +260,7 @@ def _window_mean(x: np.ndarray, rate_hz: float, first: bool, span_s: float = 0.3
     return float(np.mean(x[:n] if first else x[-n:]))
 
 
-def _feet_load_text(clip: Clip, lv: _Levels) -> str:
+def _feet_load_text(clip: Clip, lv: PelvisLevels) -> str:
     """', feet load falls from A % to B % of body weight' from the feet plate, or ''."""
     feet = clip.plate("feet")
     if feet is None or not clip.plates:
@@ -362,7 +293,7 @@ def require_rise(clip: Clip) -> None:
         raise InputError(f"{name}: no sit-to-stand found: only {clip.n_frames} frames")
     if find_rises(clip):
         return
-    lv = _levels(clip)
+    lv = pelvis_levels(clip)
     from solvers.human.phases import classify_lows, squat_reason
 
     squats = [low for low in classify_lows(clip, lv.height, lv.mid) if low.kind == "squat"] \
@@ -371,7 +302,7 @@ def require_rise(clip: Clip) -> None:
         raise InputError(squat_reason(clip, squats))
     h = lv.height
     h0, h1 = _window_mean(h, clip.rate_hz, True), _window_mean(h, clip.rate_hz, False)
-    pelvis = _mean_landmarks(clip, _PELVIS)
+    pelvis = mean_landmarks(clip, PELVIS_LANDMARKS)
     travel = float(np.linalg.norm(pelvis[-1, :2] - pelvis[0, :2]))
     if lv.high - lv.low >= MIN_RISE_M and h0 - h1 >= MIN_RISE_M:
         raise InputError(

@@ -29,6 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from solvers.human.clip import Clip
+from solvers.human.pelvis import MIN_RISE_M, pelvis_levels, smooth, still_mask
 
 # The heel marker sits on the back of the calcaneus, within 1-2 cm of the sole's rear edge; the
 # de Leva COM of a scaled model is 1-2 cm off (the README's COM errors are 4-10 mm on the
@@ -177,19 +178,17 @@ def classify_lows(clip: Clip, height: np.ndarray, mid: float) -> list[LowStretch
 def label_phases(clip: Clip) -> MotionPhases:
     """Per-frame phase labels (see module doc). A recording whose pelvis never changes level is
     all "standing" where still and "other" where it moves (a static trial, a walk)."""
-    from solvers.human.events import MIN_RISE_M, _levels, _smooth, still_mask
-
     n = clip.n_frames
     if n < 10:
         return MotionPhases(("other",) * n, _phase_runs(["other"] * n, clip.rate_hz), (), clip.rate_hz, 0.0)
-    lv = _levels(clip)
+    lv = pelvis_levels(clip)
     still = still_mask(clip)
     if lv.high - lv.low < MIN_RISE_M:
         labels = ["standing" if s else "other" for s in still]
         return MotionPhases(tuple(labels), _phase_runs(labels, clip.rate_hz), (), clip.rate_hz,
                             lv.high - lv.low)
     lows = classify_lows(clip, lv.height, lv.mid)
-    vz = _smooth(lv.height, clip.rate_hz, deriv=1)
+    vz = smooth(lv.height, clip.rate_hz, deriv=1)
     moving = np.abs(vz) > MOVING_SHARE * float(np.percentile(np.abs(vz), 99))
     labels = ["standing"] * n
     for low in lows:
