@@ -33,7 +33,7 @@ def _floats(text: str) -> list[float]:
 def run_rise(args: tuple[str, str | None, int | None, list[float], list[float], list[float], float | None, str]
              ) -> list[dict]:
     clip_path, mot, rise, scales, gains, delays, chair_height_m, robot_id = args
-    from solvers.human.clip import load_clip
+    from solvers.human.loading import load_clip
     from solvers.errors import InputError
     from solvers.pipeline import retarget_clip
     from solvers.retarget.held_feet import held_feet_replay

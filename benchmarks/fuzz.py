@@ -101,7 +101,7 @@ class Base:
 
 
 def build_base(work: Path) -> Base:
-    from solvers.human.clip import load_clip
+    from solvers.human.loading import load_clip
     from solvers.human.markerset import known_marker_sets
     from solvers.human.readers.trc import grf_columns, write_trc
 

@@ -27,7 +27,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def measure(clip_path: str, repeats: int) -> dict:
     from solvers.retarget.alignment import align
-    from solvers.human.clip import load_clip
+    from solvers.human.loading import load_clip
     from solvers.human.segment_model import estimate_human
     from solvers.retarget.retargeter import Retargeter
     from solvers.robot.registry import load_robot

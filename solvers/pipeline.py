@@ -88,7 +88,7 @@ class Recording:
 
 
 def load_recording(path: str | Path, mot_path: str | Path | None = None) -> Recording:
-    from solvers.human.clip import load_clip
+    from solvers.human.loading import load_clip
 
     mot = None if mot_path is None else Path(mot_path)
     return Recording(load_clip(path, mot_path=mot), Path(path), mot)
@@ -110,6 +110,7 @@ def prepare_rise(full: Clip, rise_index: int | None = None, lead_in: bool = True
 
     ``mass_kg`` is the person's body mass if the user gives it; None measures it from the force
     data, over the whole recording when the rise is cut from a longer one."""
+    from solvers.human.events import select_rise
     from solvers.human.segment_model import estimate_human
     from solvers.retarget.lead_in import prepared_rise
 
@@ -122,7 +123,7 @@ def prepare_rise(full: Clip, rise_index: int | None = None, lead_in: bool = True
         else:
             clip = full
     else:
-        clip = full.select_rise(rise_index)
+        clip = select_rise(full, rise_index)
     seat_off = clip.events.get("seat_off")
     if seat_off is not None and float(seat_off) < EARLY_SEAT_OFF_S:
         notes.append(f"seat-off detected at {float(seat_off):.2f} s: the recording starts as the person "
@@ -255,7 +256,7 @@ def retarget_clip(clip_or_path: Clip | str | Path, robot_id: str = DEFAULT_ROBOT
     ``robot`` overrides ``robot_id`` with a description built elsewhere (e.g. a robot variant).
     ``lead_in`` adds a seated lead-in when the clip has too little seated time before seat-off.
     ``mass_kg`` is the human's body mass (None: from the force data)."""
-    from solvers.human.clip import load_clip
+    from solvers.human.loading import load_clip
 
     full = load_clip(clip_or_path) if isinstance(clip_or_path, (str, Path)) else clip_or_path
     rise = prepare_rise(full, rise_index, lead_in, mass_kg)
@@ -446,7 +447,7 @@ def session_pipeline(session: Session) -> Pipeline:
     recording = Recording(clip)
     pipe = Pipeline(load_robot(session.robot_id), ik_settings=session.ik_settings,
                     sim_settings=session.sim_settings)
-    # As the run that made it: a rise index cuts that rise (``Clip.select_rise`` refuses a bad one).
+    # As the run that made it: a rise index cuts that rise (``events.select_rise`` refuses a bad one).
     pipe.recording, pipe.rise_index = recording, session.rise_index
     pipe.set_alignment_settings(session.alignment_settings, saved_alignment(session))
     return pipe

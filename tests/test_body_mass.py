@@ -11,7 +11,9 @@ import pytest
 from solvers.human import segment_model as hm
 from solvers.human.body_mass import (BodyMass, given_mass, marker_com_m, measure_body_mass,
                                      recording_body_mass)
-from solvers.human.clip import Clip, load_clip
+from solvers.human.clip import Clip
+from solvers.human.events import select_rise
+from solvers.human.loading import load_clip
 from solvers.human.demonstrator import BODY_MASS_KG, ELDERLY_CLIP, NATURAL_CLIP
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -68,7 +70,7 @@ def test_chair_and_feet_plates_give_the_demonstrators_mass(rel):
 
 
 def test_one_rise_of_a_recording_is_weighed_over_the_whole_recording(sts1):
-    piece = sts1.select_rise(2)
+    piece = select_rise(sts1, 2)
     alone = _measured(piece)
     assert alone.mass_kg is None and "frames" in alone.notes[0]  # under a second of standing
     est = hm.estimate_human(piece, mass_recording=sts1)
@@ -110,7 +112,7 @@ def _zero_after_seat_off(clip: Clip) -> Clip:
 
 
 def test_plates_loaded_only_while_seated_never_give_a_seated_mass(sts1):
-    piece = _zero_after_seat_off(sts1.select_rise(1))
+    piece = _zero_after_seat_off(select_rise(sts1, 1))
     bm = _measured(piece)
     assert bm.mass_kg is None and bm.source == "default"
     assert "zero floor" in bm.notes[0]

@@ -302,7 +302,7 @@ def test_centroidal_derivatives_of_a_motion_shorter_than_their_window(n):
 
 def test_a_long_clip_says_what_it_reads_before_the_reader_finishes(tmp_path, monkeypatch):
     import solvers.pipeline
-    from solvers.human.clip import load_clip
+    from solvers.human.loading import load_clip
     from solvers.human.readers.trc import write_trc
 
     natural = load_clip(DEFAULT_CLIP)

@@ -10,7 +10,9 @@ import pytest
 
 from solvers.human import markerset
 from solvers.human.readers.c3d import PlateSpec, read_c3d, read_plates_file_frame, write_c3d
-from solvers.human.clip import Clip, fill_marker_gaps, load_clip
+from solvers.human.clip import Clip, fill_marker_gaps
+from solvers.human.events import select_rise
+from solvers.human.loading import load_clip
 from solvers.human.demonstrator import ELDERLY_CLIP, NATURAL_CLIP
 from solvers.errors import InputError
 from solvers.human.landmarks import LANDMARKS
@@ -227,12 +229,12 @@ def test_short_gaps_filled_long_gaps_flagged(natural):
 
 
 def test_select_rise_restarts_time(natural):
-    piece = natural.select_rise(0)
+    piece = select_rise(natural, 0)
     assert piece.n_frames <= natural.n_frames
     assert "seat_off" in piece.events
     assert abs(piece.events["seat_off"] + piece.time_offset_s - natural.events["seat_off"]) < 0.02
     with pytest.raises(InputError):
-        natural.select_rise(3)
+        select_rise(natural, 3)
 
 
 def test_elderly_clip_reads_back():

@@ -8,7 +8,7 @@ import pytest
 
 from solvers.human import demonstrator as demo
 from solvers.human.readers.c3d import read_c3d
-from solvers.human.clip import load_clip
+from solvers.human.loading import load_clip
 
 ROOT = Path(__file__).resolve().parents[1]
 

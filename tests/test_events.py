@@ -9,11 +9,12 @@ import numpy as np
 import pytest
 
 from solvers.retarget.alignment import align, chair_height_for_robot, chair_mismatch_m, human_seat_estimate
-from solvers.human.clip import Clip, load_clip
+from solvers.human.clip import Clip
+from solvers.human.loading import load_clip
 from solvers.human.demonstrator import ELDERLY_CLIP, NATURAL_CLIP, SEAT_HEIGHT_M
 from solvers.errors import InputError
 from solvers.human.events import (SEATED_LEAD_S, assign_plate_roles, detect_events, find_rises, require_rise,
-                            seated_phase, split_rises)
+                            seated_phase, select_rise, split_rises)
 from solvers.human.segment_model import estimate_human
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -83,7 +84,7 @@ def test_multi_cycle_split_keeps_each_seated_phase(builtin):
     # once the sit-down's trunk has come back, and keeps at most SEATED_LEAD_S before the trunk moves.
     settled = 2 * n - int(builtin.events["onset"] * builtin.rate_hz)
     assert second.seated_still and settled - 5 < second.start < 2 * n
-    piece = cycles.select_rise(1)
+    piece = select_rise(cycles, 1)
     phase = seated_phase(piece)
     assert phase.starts_still
     assert phase.seated_lead_s > builtin.events["seat_off"]

@@ -106,7 +106,7 @@ def test_a_faster_demonstration_the_pd_cannot_follow_is_planned_slower_and_then_
     """The elderly skin-marker rise 1.33x faster, on a 0.16 m chair: at its own speed the held
     replay sees the right hand swung onto the floor, and MuJoCo agrees (that plan falls). The
     retargeter says so, plans 1.1x slower, and that plan stands."""
-    from solvers.human.clip import load_clip
+    from solvers.human.loading import load_clip
     from solvers.pipeline import retarget_clip
     from solvers.settings import AlignmentSettings
     from solvers.sim.playback import simulate
@@ -195,7 +195,7 @@ def test_the_held_replay_rehearses_on_the_planners_arms_not_the_true_robots() ->
     a plan the simulation drops: what a planner that cannot consult the hardware does not know.
     (Replayed on the true robot, this rise was refused at 1x, 1.1x and 1.2x, on the floor at 1.3x,
     and its 1.4x plan stood.)"""
-    from solvers.human.clip import load_clip
+    from solvers.human.loading import load_clip
     from solvers.pipeline import retarget_clip
     from solvers.settings import AlignmentSettings
     from solvers.sim.playback import simulate

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from solvers.human import segment_model as hm
-from solvers.human.clip import load_clip
+from solvers.human.loading import load_clip
 from solvers.human.demonstrator import ELDERLY_CLIP, NATURAL_CLIP
 
 ROOT = Path(__file__).resolve().parents[1]

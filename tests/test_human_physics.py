@@ -12,7 +12,7 @@ import pytest
 from solvers.human import demonstrator as demo
 from solvers.human import demonstrator_skin as skin
 from solvers.human import segment_model as hm
-from solvers.human.clip import load_clip
+from solvers.human.loading import load_clip
 
 ROOT = Path(__file__).resolve().parents[1]
 ESTIMATOR_RULES = {"KNEE_HALF_WIDTH_M", "ANKLE_HALF_WIDTH_M", "ELBOW_HALF_WIDTH_M", "SHOULDER_OFFSET_M",

@@ -17,7 +17,7 @@ NATURAL = "assets/clips/sts_natural.c3d"
 def natural_retargeter(cb):
     from pathlib import Path
 
-    from solvers.human.clip import load_clip
+    from solvers.human.loading import load_clip
     from solvers.human.segment_model import estimate_human
     from solvers.retarget.alignment import align
     from solvers.retarget.retargeter import Retargeter

@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from solvers.human.readers.c3d import read_c3d, write_c3d
-from solvers.human.clip import MAX_CLIP_FILE_BYTES, Clip, load_clip
+from solvers.human.clip import MAX_CLIP_FILE_BYTES, Clip
+from solvers.human.loading import load_clip
 from solvers.human.demonstrator import NATURAL_CLIP
 from solvers.errors import InputError
 from solvers.human.segment_model import estimate_human

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from solvers.errors import InputError
-from solvers.human.clip import load_clip
+from solvers.human.loading import load_clip
 from solvers.human.events import find_rises, require_rise
 from solvers.human.phases import SEAT_EVIDENCE_M, label_phases
 from solvers.human.readers.trc import write_trc

@@ -152,7 +152,7 @@ def test_no_pre_run_check_loads_the_true_robot_and_the_simulation_does(monkeypat
     result does. The placement is made first, unguarded: on a chair other than its own the robot's
     seated posture is measured by settling it in MuJoCo (``solvers.robot.chair_fit``), as one would
     seat the hardware and read its joints."""
-    from solvers.human.clip import load_clip
+    from solvers.human.loading import load_clip
     from solvers.pipeline import place_robot, prepare_rise, retarget
     from solvers.settings import AlignmentSettings, IKSettings, SimSettings
     from solvers.sim.playback import simulate

@@ -12,7 +12,8 @@ import pytest
 
 from solvers.errors import InputError
 from solvers.human import frames, plate_frames
-from solvers.human.clip import Clip, ForcePlate, load_clip
+from solvers.human.clip import Clip, ForcePlate
+from solvers.human.loading import load_clip
 from solvers.human.readers import trc as trc_io
 from solvers.human.readers.trc import grf_columns, read_grf_mot, read_trc, write_mot, write_trc
 from studio.log_capture import captured_warnings

@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 from solvers.human.readers.c3d import read_c3d, read_plates_file_frame
-from solvers.human.clip import load_clip
+from solvers.human.loading import load_clip
 from solvers.errors import InputError
 from solvers.retarget.alignment import align, chair_mismatch_m, human_seat_height_m
-from solvers.human.events import find_rises, require_rise, seated_phase, split_rises
+from solvers.human.events import find_rises, require_rise, seated_phase, select_rise, split_rises
 from solvers.human.pelvis import pelvis_height
 from solvers.human.segment_model import estimate_human
 
@@ -91,7 +91,7 @@ def test_labval_splits_into_five_rises_each_raising_the_com(labval):
     for f0, f1 in rises:
         z = est.com_m[f0:f1, 2]
         assert 0.25 <= z.max() - z.min() <= 0.45
-    piece = labval.select_rise(2)
+    piece = select_rise(labval, 2)
     assert piece.time_offset_s > 0 and {"seat_off", "end_of_rise"} <= set(piece.events)
 
 
@@ -112,7 +112,7 @@ def test_labval_rises_keep_their_seated_and_standing_phases(request, which):
         # the next sit-down has lowered the pelvis.
         assert span.seated_still
         assert h[span.start] < seated + 0.03 and h[span.stop - 1] > standing - 0.03
-        piece = clip.select_rise(i)
+        piece = select_rise(clip, i)
         ev = piece.events
         assert 0.0 < ev["onset"] < ev["seat_off"] < ev["end_of_rise"] < piece.duration_s
         phase = seated_phase(piece)
@@ -147,7 +147,7 @@ def test_real_seat_heights_and_the_chair_they_give_the_robot(vaila, labval, cb):
     # The adult sits on the same chair in every cycle.
     seats = []
     for i in range(5):
-        piece = labval.select_rise(i)
+        piece = select_rise(labval, i)
         seats.append(human_seat_height_m(piece, estimate_human(piece, mass_kg=70.0)))
     assert 0.30 < min(seats) and max(seats) < 0.45
     assert max(seats) - min(seats) < 0.02

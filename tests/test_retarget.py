@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from solvers.retarget.alignment import Alignment, align
-from solvers.human.clip import load_clip
+from solvers.human.loading import load_clip
 from solvers.human.segment_model import estimate_human
 from solvers.retarget.retargeter import Retargeter, signed_distance_inside
 from solvers.settings import IKSettings

@@ -186,7 +186,7 @@ def third_robot(directory: Path):
 @pytest.mark.slow
 def test_a_third_robot_runs_the_pipeline_from_its_description_alone(tmp_path):
     from solvers.robot.build import build_robot, hold_sitting
-    from solvers.human.clip import load_clip
+    from solvers.human.loading import load_clip
     from solvers.pipeline import retarget_clip
     from solvers.settings import AlignmentSettings, IKSettings
 

@@ -122,7 +122,7 @@ def plan_rises(recordings: list[Recording], models: tuple[str, ...], robot: str,
     """One job per rise and simulation setting, in recording, rise, setting order. A recording
     that holds no sit-to-stand (or not the rise asked for) gives one refusal job per setting.
     Each recording is read once, whatever the number of settings."""
-    from solvers.human.clip import load_clip
+    from solvers.human.loading import load_clip
     from solvers.human.events import require_rise, split_rises
 
     jobs: list[RiseJob] = []
@@ -183,7 +183,7 @@ def run_job(job: RiseJob, desc: Any = None) -> list[dict[str, Any]]:
 
 def _run_arms(job: RiseJob, desc: Any) -> list[dict[str, Any]]:
     from solvers.pipeline import place_robot, prepare_rise, run_arms
-    from solvers.human.clip import load_clip
+    from solvers.human.loading import load_clip
     from solvers.robot.registry import load_robot
     from solvers.settings import AlignmentSettings
     from solvers.sim.outcome import sim_outcome

@@ -203,7 +203,7 @@ class Clip:
     source: str = ""
     landmarks: dict[str, int] = field(default_factory=dict)
     marker_set: str = ""
-    # Seconds of the original recording at this clip's first frame (non-zero after select_rise).
+    # Seconds of the original recording at this clip's first frame (non-zero after events.select_rise).
     time_offset_s: float = 0.0
     # Marker columns whose gaps were too long to fill (label -> list of (start_s, end_s)).
     long_gaps: dict[str, list[tuple[float, float]]] = field(default_factory=dict)
@@ -255,19 +255,6 @@ class Clip:
         force, moment, _ = self.combined_wrench()
         return cop_from_wrench(force, moment), force
 
-    def select_rise(self, i: int) -> "Clip":
-        """A trimmed copy holding the i-th rise (see :func:`solvers.human.events.split_rises`).
-
-        Times restart at 0; ``time_offset_s`` keeps where the piece started in the recording.
-        """
-        from solvers.human.events import detect_events, split_rises
-
-        rises = split_rises(self)
-        if not 0 <= i < len(rises):
-            raise InputError(f"rise {i} does not exist: the clip has {len(rises)} rise(s)")
-        f0, f1 = rises[i]
-        return self.trimmed(f0, f1, detect=detect_events)
-
     def trimmed(self, f0: int, f1: int, detect=None) -> "Clip":
         """Frames [f0, f1) as a new clip, plates cut to the same time span."""
         t0, t1 = f0 / self.rate_hz, f1 / self.rate_hz
@@ -282,78 +269,6 @@ class Clip:
         if detect is not None:
             out.events = detect(out)
         return out
-
-
-def load_clip(path: str | Path, mot_path: str | Path | None = None, marker_set: str | None = None,
-              fill_gaps: bool = True) -> Clip:
-    """Read a C3D or TRC (+ optional OpenSim GRF .mot) file into a normalised :class:`Clip`.
-
-    Steps: read (SI units), resolve the marker set (best match unless ``marker_set`` names one),
-    normalise to the world frame, fill short gaps, assign plate roles, detect events.
-    """
-    from solvers.human.readers import c3d as c3d_io
-    from solvers.human import events
-    from solvers.human import frames
-    from solvers.human import markerset
-    from solvers.human.readers import trc as trc_io
-
-    p = check_input_file(path, "clip file")
-    suffix = p.suffix.lower()
-    if suffix == ".c3d":
-        if mot_path is not None:
-            raise InputError(f"--mot only applies to a TRC: {p.name} is a C3D, whose force plates "
-                             f"are in the file itself")
-        raw = c3d_io.read_c3d(p)
-    elif suffix == ".trc":
-        raw = trc_io.read_trc(p, mot_path=mot_path)
-    else:
-        raise InputError(f"unsupported file type {p.suffix!r} for {p.name}: expected .c3d or .trc")
-    rate = check_rate(raw.rate_hz, f"{p.name}: marker rate")
-    invalidate_absurd(raw.markers_m, raw.valid)
-    mset = markerset.resolve(raw.labels, marker_set)
-    landmarks = _usable_landmarks(p.name, raw.labels, raw.valid, mset.landmark_columns,
-                                  markerset.known_marker_sets()[mset.name].required)
-    clip = Clip(
-        markers=raw.markers_m,
-        labels=list(raw.labels),
-        valid=raw.valid,
-        rate_hz=rate,
-        plates=raw.plates,
-        events={},
-        source=str(p),
-        landmarks=landmarks,
-        marker_set=mset.name,
-    )
-    if fill_gaps:
-        fill_marker_gaps(clip)
-    clip = frames.normalise(clip, force_file=None if mot_path is None else Path(mot_path).name)
-    events.assign_plate_roles(clip)
-    honour_applied_to(clip)
-    merge_feet_plates(clip)
-    clip.events = events.detect_events(clip)
-    return clip
-
-
-# A marker needs at least this many valid frames to say anything about the motion.
-MIN_VALID_FRAMES = 2
-
-
-def _usable_landmarks(name: str, labels: list[str], valid: np.ndarray, columns: dict[str, int],
-                      required: tuple[str, ...]) -> dict[str, int]:
-    """Landmark columns, without optional markers that have no valid sample (the model then falls
-    back as if they were absent). A required marker without valid samples is refused by name."""
-    out: dict[str, int] = {}
-    for landmark, j in columns.items():
-        n_ok = int(np.count_nonzero(valid[:, j]))
-        if n_ok >= MIN_VALID_FRAMES:
-            out[landmark] = j
-        elif landmark in required:
-            raise InputError(f"{name}: marker {labels[j]!r} ({landmark}) has {n_ok} valid samples in "
-                             f"{valid.shape[0]} frames (empty, NaN, infinite or beyond "
-                             f"{MAX_MARKER_COORD_M:g} m); the model needs it")
-        else:
-            log.warning("%s: marker %r (%s) has no valid samples; it is ignored", name, labels[j], landmark)
-    return out
 
 
 def honour_applied_to(clip: Clip) -> None:

@@ -216,6 +216,18 @@ def split_rises(clip: Clip) -> list[tuple[int, int]]:
     return [(s.start, s.stop) for s in find_rises(clip)]
 
 
+def select_rise(clip: Clip, i: int) -> Clip:
+    """A trimmed copy of ``clip`` holding its i-th rise (see :func:`split_rises`), events detected
+    on the piece.
+
+    Times restart at 0; ``time_offset_s`` keeps where the piece started in the recording.
+    """
+    rises = split_rises(clip)
+    if not 0 <= i < len(rises):
+        raise InputError(f"rise {i} does not exist: the clip has {len(rises)} rise(s)")
+    f0, f1 = rises[i]
+    return clip.trimmed(f0, f1, detect=detect_events)
+
 
 @dataclass(frozen=True)
 class SeatedPhase:

@@ -313,8 +313,8 @@ def refresh_hashes(session: Session) -> None:
 
 
 def load_session_clip(session: Session) -> Any:
-    """The session's clip as :func:`solvers.human.clip.load_clip` reads it."""
-    from solvers.human.clip import load_clip
+    """The session's clip as :func:`solvers.human.loading.load_clip` reads it."""
+    from solvers.human.loading import load_clip
 
     mot = resolve_clip_path(session.mot_path, "clip.mot_path", MOT_SUFFIXES) if session.mot_path else None
     return load_clip(resolve_clip_path(session.clip_path), mot_path=mot)

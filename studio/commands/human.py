@@ -65,8 +65,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
     from solvers.human.body_mass import check_given_mass_kg
-    from solvers.human.clip import load_clip
-    from solvers.human.events import split_rises
+    from solvers.human.loading import load_clip
+    from solvers.human.events import select_rise, split_rises
     from solvers.human.segment_model import com_error_rms, estimate_human
 
     from solvers.session.outputs import PLOT_SUFFIXES, check_output_path
@@ -82,7 +82,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     recording = None
     if args.rise is not None:
         # One rise keeps under a second of standing: the whole recording measures the mass.
-        recording, clip = clip, clip.select_rise(args.rise)
+        recording, clip = clip, select_rise(clip, args.rise)
     est = estimate_human(clip, mass_kg=args.mass_kg, scale=not args.no_scale, mass_recording=recording)
     out: dict[str, Any] = {
         "clip": str(args.clip),

@@ -67,7 +67,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     align_settings = AlignmentSettings(sitting_frame=args.sitting_frame, scale=args.scale,
                                        chair_height_m=chair_height_from_arg(args.chair_height, args.robot))
     ik_settings = IKSettings(com_mode=args.com_mode, mass_model=args.mass_model, iterations=args.iterations)
-    from solvers.human.clip import load_clip
+    from solvers.human.loading import load_clip
 
     clip = load_clip(clip_path, mot_path=mot)
     with Progress("retarget") as progress:

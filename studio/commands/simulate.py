@@ -136,7 +136,7 @@ def load_trajectory(path: Path, ik_settings: IKSettings | None, robot_id: str | 
         rid = robot_id or DEFAULT_ROBOT
         clip = path
         if mot_path is not None:
-            from solvers.human.clip import load_clip  # noqa: PLC0415
+            from solvers.human.loading import load_clip  # noqa: PLC0415
 
             clip = load_clip(path, mot_path=mot_path)
         out = _retarget(clip, rid, None, ik_settings or IKSettings(), progress, rise_index=rise_index,
