@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import ast
 import re
+from collections.abc import Collection
 from pathlib import Path
 
 import pytest
@@ -13,47 +14,69 @@ PACKAGES = ("solvers", "studio")
 NUMERICS = ("scipy", "pinocchio", "placo", "mujoco")
 
 
-def _module_name(path: Path) -> str:
-    parts = list(path.relative_to(ROOT).with_suffix("").parts)
+def _module_name(path: Path, root: Path = ROOT) -> str:
+    parts = list(path.relative_to(root).with_suffix("").parts)
     if parts[-1] == "__init__":
         parts.pop()
     return ".".join(parts)
 
 
-def _modules() -> dict[str, Path]:
-    return {_module_name(p): p for pkg in PACKAGES for p in (ROOT / pkg).rglob("*.py")}
+def _modules(root: Path = ROOT, packages: tuple[str, ...] = PACKAGES) -> dict[str, Path]:
+    return {_module_name(p, root): p for pkg in packages for p in (root / pkg).rglob("*.py")}
 
 
-def _imports(path: Path, top_level_only: bool) -> set[str]:
-    """Modules a file imports (absolute names; relative imports resolved)."""
-    tree = ast.parse(path.read_text(), filename=str(path))
-    package = _module_name(path).rsplit(".", 1)[0] if path.name != "__init__.py" else _module_name(path)
-    nodes = tree.body if top_level_only else list(ast.walk(tree))
-    found: set[str] = set()
-    for node in nodes:
-        if isinstance(node, ast.Import):
-            found |= {alias.name for alias in node.names}
-        elif isinstance(node, ast.ImportFrom):
-            base = node.module or ""
-            if node.level:
-                parent = package.split(".")[: len(package.split(".")) - node.level + 1]
-                base = ".".join(parent + ([base] if base else []))
-            found.add(base)
-            found |= {f"{base}.{alias.name}" for alias in node.names}
-        elif top_level_only and isinstance(node, (ast.If, ast.Try)):
-            # Imports guarded at module level still run at import time.
-            for sub in ast.walk(node):
-                if isinstance(sub, (ast.Import, ast.ImportFrom)):
-                    found |= _imports_of_node(sub, package)
+def _import_nodes(tree: ast.Module, top_level_only: bool) -> list[ast.Import | ast.ImportFrom]:
+    """The import statements of a module: all of them, or those that run when it is imported
+    (its own statements, and those under a module-level ``if`` or ``try``)."""
+    if not top_level_only:
+        return [n for n in ast.walk(tree) if isinstance(n, (ast.Import, ast.ImportFrom))]
+    found: list[ast.Import | ast.ImportFrom] = []
+    for node in tree.body:
+        if isinstance(node, (ast.Import, ast.ImportFrom)):
+            found.append(node)
+        elif isinstance(node, (ast.If, ast.Try)):
+            found += [n for n in ast.walk(node) if isinstance(n, (ast.Import, ast.ImportFrom))]
     return found
 
 
-def _imports_of_node(node: ast.AST, package: str) -> set[str]:
+def _imported(node: ast.Import | ast.ImportFrom, package: str, modules: Collection[str]) -> set[str]:
+    """The modules one import statement loads, by absolute name.
+
+    ``import a.b`` loads ``a.b``. ``from a import b`` loads the module ``a.b`` if there is one, and
+    otherwise takes the name ``b`` from ``a`` (so it loads ``a``); a package's ``__init__`` counts
+    only where a name is taken from it, not as the parent of every module imported from it (a
+    package that re-exports its own modules would then be a circle with each). Relative imports
+    are resolved against ``package``, the package the importing file is in.
+    """
     if isinstance(node, ast.Import):
         return {alias.name for alias in node.names}
-    assert isinstance(node, ast.ImportFrom)
     base = node.module or ""
-    return {base} | {f"{base}.{alias.name}" for alias in node.names}
+    if node.level:
+        parent = package.split(".")[: len(package.split(".")) - node.level + 1]
+        base = ".".join(parent + ([base] if base else []))
+    found: set[str] = set()
+    for alias in node.names:
+        found.add(f"{base}.{alias.name}" if f"{base}.{alias.name}" in modules else base)
+    return found
+
+
+def _imports(path: Path, top_level_only: bool, root: Path = ROOT, modules: Collection[str] = ()) -> set[str]:
+    """Modules a file imports (absolute names; relative imports resolved; ``from package import
+    module`` resolved for the package's modules listed in ``modules``)."""
+    tree = ast.parse(path.read_text(), filename=str(path))
+    name = _module_name(path, root)
+    package = name if path.name == "__init__.py" else name.rsplit(".", 1)[0]
+    return {m for node in _import_nodes(tree, top_level_only) for m in _imported(node, package, modules)}
+
+
+def import_graph(top_level_only: bool, root: Path = ROOT, packages: tuple[str, ...] = PACKAGES
+                 ) -> dict[str, set[str]]:
+    """module -> the project modules it imports, at module level or anywhere (inside functions,
+    and under ``if TYPE_CHECKING:``, where a type still names the module it comes from)."""
+    modules = _modules(root, packages)
+    names = set(modules)
+    return {name: {m for m in _imports(path, top_level_only, root, names) if m in names and m != name}
+            for name, path in modules.items()}
 
 
 def find_circle(graph: dict[str, set[str]]) -> list[str] | None:
@@ -79,12 +102,103 @@ def find_circle(graph: dict[str, set[str]]) -> list[str] | None:
     return None
 
 
+def import_circles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """Every set of modules that import each other round a circle: the strongly connected
+    components of ``graph`` with more than one module (Tarjan), each sorted, sorted."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on_stack: set[str] = set()
+    found: list[list[str]] = []
+
+    def visit(node: str) -> None:
+        index[node] = low[node] = len(index)
+        stack.append(node)
+        on_stack.add(node)
+        for nxt in sorted(graph.get(node, ())):
+            if nxt not in index:
+                visit(nxt)
+                low[node] = min(low[node], low[nxt])
+            elif nxt in on_stack:
+                low[node] = min(low[node], index[nxt])
+        if low[node] == index[node]:
+            component = []
+            while True:
+                member = stack.pop()
+                on_stack.discard(member)
+                component.append(member)
+                if member == node:
+                    break
+            if len(component) > 1:
+                found.append(sorted(component))
+
+    for name in sorted(graph):
+        if name not in index:
+            visit(name)
+    return sorted(found)
+
+
+def circle_edges(graph: dict[str, set[str]], circle: list[str]) -> list[tuple[str, str]]:
+    """The imports that run between the modules of one circle."""
+    members = set(circle)
+    return [(a, b) for a in circle for b in sorted(graph.get(a, ())) if b in members]
+
+
+def describe(graph: dict[str, set[str]], circles: list[list[str]]) -> str:
+    lines = [f"{len(circles)} import circle(s)"]
+    for circle in circles:
+        lines.append("  " + " <-> ".join(circle))
+        lines += [f"    {a} -> {b}" for a, b in circle_edges(graph, circle)]
+    return "\n".join(lines)
+
+
+# Imports that close a circle through the four files being split on other branches
+# (solvers/sim/playback.py, solvers/human/segment_model.py, solvers/human/readers/c3d.py and
+# studio/state.py), which this branch leaves alone. Each goes when its split lands, and
+# test_each_allowed_circle_edge_still_closes_a_circle makes the list shrink with them, to nothing.
+CIRCLE_EDGES_BEING_SPLIT = {
+    # playback.py's _fk_com imports pin_model_from_urdf_string from robot/build (which settles the
+    # robot in playback's scene); it should import it from solvers.robot.kinematics.
+    ("solvers.sim.playback", "solvers.robot.build"),
+    # IdLoop reads ENCODER_NOISE_STD_RAD and VELOCITY_NOISE_STD_RADPS from playback.py, which runs
+    # the id controller's loop; the constants belong below both (the split's sensor noise).
+    ("solvers.sim.id_playback", "solvers.sim.playback"),
+    # segment_model's estimate_human (_body_mass, given_mass) calls up into body_mass, which reads
+    # the segment model (joint centres, DE_LEVA); the mass step belongs above both, or goes in as
+    # a callable.
+    ("solvers.human.segment_model", "solvers.human.body_mass"),
+    # studio/state.py imports load_robot from robot/description, which forwards it to the registry
+    # (which imports the description); state.py should import solvers.robot.registry.
+    ("solvers.robot.description", "solvers.robot.registry"),
+}
+
+
+def _without(graph: dict[str, set[str]], edges: set[tuple[str, str]]) -> dict[str, set[str]]:
+    return {a: {b for b in bs if (a, b) not in edges} for a, bs in graph.items()}
+
+
 def test_no_import_circles_at_module_level():
-    modules = _modules()
-    graph = {name: {m for m in _imports(path, top_level_only=True) if m in modules and m != name}
-             for name, path in modules.items()}
+    graph = import_graph(top_level_only=True)
     circle = find_circle(graph)
     assert circle is None, "import circle: " + " -> ".join(circle or [])
+    assert import_circles(graph) == []
+
+
+def test_no_import_circles_counting_imports_inside_functions():
+    graph = import_graph(top_level_only=False)
+    print("\ncounting imports inside functions:", describe(graph, import_circles(graph)), sep="\n")
+    strict = _without(graph, CIRCLE_EDGES_BEING_SPLIT)
+    left = import_circles(strict)
+    assert not left, ("import circles (move the shared helper down, or pass a callable in):\n"
+                      + describe(strict, left))
+
+
+def test_each_allowed_circle_edge_still_closes_a_circle():
+    """An edge through a file being split leaves the allow-list once its split lands."""
+    graph = import_graph(top_level_only=False)
+    on_circles = {edge for circle in import_circles(graph) for edge in circle_edges(graph, circle)}
+    gone = sorted(CIRCLE_EDGES_BEING_SPLIT - on_circles)
+    assert not gone, f"no longer on a circle, remove from CIRCLE_EDGES_BEING_SPLIT: {gone}"
 
 
 def test_solvers_never_import_viser():
@@ -104,6 +218,29 @@ def test_studio_holds_no_numerics():
 def test_the_circle_check_sees_a_circle():
     assert find_circle({"a": {"b"}, "b": {"c"}, "c": {"a"}}) == ["a", "b", "c", "a"]
     assert find_circle({"a": {"b"}, "b": {"c"}, "c": set()}) is None
+    two = {"a": {"b"}, "b": {"a", "c"}, "c": {"d"}, "d": {"e"}, "e": {"c", "f"}, "f": set()}
+    assert import_circles(two) == [["a", "b"], ["c", "d", "e"]]
+    assert import_circles(_without(two, {("b", "a"), ("e", "c")})) == []
+    assert circle_edges(two, ["c", "d", "e"]) == [("c", "d"), ("d", "e"), ("e", "c")]
+
+
+def test_the_circle_check_counts_imports_in_functions_and_resolves_them(tmp_path):
+    files = {
+        "pkg/__init__.py": "",
+        "pkg/low.py": "def helper():\n    from . import high  # a circle hidden in a function\n",
+        "pkg/high.py": "from pkg.sub import deep\nfrom pkg.sub import NAME\n",
+        "pkg/sub/__init__.py": "NAME = 1\n",
+        "pkg/sub/deep.py": "def f():\n    from ..low import helper\n    import pkg.sub\n",
+    }
+    for rel, text in files.items():
+        (tmp_path / rel).parent.mkdir(parents=True, exist_ok=True)
+        (tmp_path / rel).write_text(text)
+    anywhere = import_graph(top_level_only=False, root=tmp_path, packages=("pkg",))
+    # `from pkg.sub import deep` is the module pkg.sub.deep; `from pkg.sub import NAME` is pkg.sub.
+    assert anywhere["pkg.high"] == {"pkg.sub.deep", "pkg.sub"}
+    assert anywhere["pkg.low"] == {"pkg.high"} and anywhere["pkg.sub.deep"] == {"pkg.low", "pkg.sub"}
+    assert import_circles(anywhere) == [["pkg.high", "pkg.low", "pkg.sub.deep"]]
+    assert import_circles(import_graph(top_level_only=True, root=tmp_path, packages=("pkg",))) == []
 
 
 def loaded_by(setup: str, modules: tuple[str, ...]) -> list[str]:
