@@ -66,6 +66,18 @@ def test_the_name_check_sees_a_leak(tmp_path):
     assert "_ankle_pitch" in lits and "l_sole" in lits
 
 
+def test_each_robot_module_registers_itself_and_the_registry_names_none(monkeypatch):
+    import pkgutil
+
+    from solvers.robot import registry, robots
+
+    assert robot_ids() == tuple(sorted(m.name for m in pkgutil.iter_modules(robots.__path__)))
+    assert not set(robot_ids()) & (_string_literals(Path(registry.__file__)) - {registry.DEFAULT_ROBOT})
+    monkeypatch.setitem(registry._FACTORIES, "third", third_robot)
+    assert "third" in robot_ids()
+    assert load_robot("third").directory == registry.ASSETS_DIR / "robots" / "third"
+
+
 # ---------------------------------------------------------------- G1: pinocchio vs MuJoCo COM
 def _pin_with_extras(desc) -> pin.Model:
     """The CAD URDF's pinocchio model with the true extras added where their links are."""

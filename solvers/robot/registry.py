@@ -3,7 +3,9 @@
 A robot module ends with ``register_robot("<id>", description)``, where ``description(directory)``
 builds its ``RobotDescription`` on the folder its generated files go to
 (``assets/robots/<id>/``). The registry names no robot: it imports every module of that package
-the first time a robot is asked for, so a new robot is one new module and nothing else.
+the first time a robot is asked for, so a new robot is one new module and nothing else. Listing
+the robots imports all of them, so a robot module loads its heavy or optional packages where it
+uses them, not at its top.
 """
 from __future__ import annotations
 
