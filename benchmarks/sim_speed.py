@@ -26,8 +26,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from solvers.robot.description import PROJECT_ROOT
-
+from solvers.robot.description import PROJECT_ROOT  # noqa: E402
 from solvers.robot.registry import load_robot  # noqa: E402
 from solvers.settings import SimSettings  # noqa: E402
 from solvers.sim.playback import (_initial_qpos, _settle, _targets, apply_gains, build_sim_scene,  # noqa: E402
