@@ -33,12 +33,12 @@ def _floats(text: str) -> list[float]:
 def run_rise(args: tuple[str, str | None, int | None, list[float], list[float], list[float], float | None, str]
              ) -> list[dict]:
     clip_path, mot, rise, scales, gains, delays, chair_height_m, robot_id = args
-    from solvers.human.clip import load_clip
+    from solvers.human.loading import load_clip
     from solvers.errors import InputError
     from solvers.pipeline import retarget_clip
     from solvers.retarget.held_feet import held_feet_replay
     from solvers.retarget.rehearsal import rehearse
-    from solvers.robot.description import load_robot
+    from solvers.robot.registry import load_robot
     from solvers.settings import AlignmentSettings, SimSettings
     from solvers.sim.outcome import end_of_run_tipping
     from solvers.sim.pd_stability import pd_check

@@ -26,7 +26,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from solvers.robot.description import PROJECT_ROOT, load_robot  # noqa: E402
+from solvers.robot.description import PROJECT_ROOT  # noqa: E402
+from solvers.robot.registry import load_robot  # noqa: E402
 from solvers.settings import SimSettings  # noqa: E402
 from solvers.sim.controller import joint_targets, seated_qpos, settle  # noqa: E402
 from solvers.sim.playback import simulate  # noqa: E402

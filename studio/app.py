@@ -21,7 +21,7 @@ from typing import Any, Callable
 import viser
 
 from solvers.errors import StudioError
-from solvers.robot.description import DEFAULT_ROBOT
+from solvers.robot.registry import DEFAULT_ROBOT
 from studio.document_actions import DocumentActions
 from studio.jobs import Job, JobRunner
 from studio.scene import SceneView

@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING
 
 from solvers.errors import InputError
 from solvers.paths import ASSETS_DIR, SESSIONS_DIR
-from solvers.robot.description import load_robot
+from solvers.robot.registry import load_robot
 from solvers.settings import AlignmentSettings, IKSettings, SimSettings
 from studio.clip_edits import load_clip, rebuild_with_notes, use_robot
 from studio.core import StudioCore

@@ -18,7 +18,7 @@ import numpy as np
 
 from solvers.errors import InputError
 from solvers.pipeline import ARMS
-from solvers.robot.description import load_robot
+from solvers.robot.registry import load_robot
 from solvers.settings import AlignmentSettings, SimSettings
 from studio.clip_edits import rebuild_with_notes, use_robot
 from studio.core import StudioCore

@@ -23,7 +23,7 @@ from typing import TYPE_CHECKING, Any, Callable
 
 from solvers.paths import ASSETS_DIR, CLIPS_DIR, SESSIONS_DIR, USER_DIR
 from solvers.pipeline import Pipeline
-from solvers.robot.description import load_robot
+from solvers.robot.registry import load_robot
 from studio import clip_edits, ik_edits, messages, readouts, session_io, session_jobs
 from studio.core import StudioCore
 from studio.frame_view import FrameView

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from solvers.human import segment_model as hm
-from solvers.human.clip import load_clip
+from solvers.human.loading import load_clip
 from solvers.human.demonstrator import ELDERLY_CLIP, NATURAL_CLIP
 from solvers.human.mass_scaling import MASS_SCALE_BOUNDS
 from solvers.human.segment_dynamics import SegmentTerms

@@ -12,7 +12,7 @@ import pytest
 from solvers.human import demonstrator as demo
 from solvers.human import demonstrator_skin as skin
 from solvers.human import segment_model as hm
-from solvers.human.clip import load_clip
+from solvers.human.loading import load_clip
 from solvers.human.mass_scaling import MASS_SCALE_BOUNDS
 from solvers.human.newton_check import GRF_INTEGRAL_WINDOW_S
 from solvers.human.segment_dynamics import SegmentTerms

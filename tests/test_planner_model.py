@@ -10,7 +10,8 @@ import pinocchio as pin
 import pytest
 
 from solvers.retarget.alignment import sitting_q
-from solvers.robot.description import RobotDescription, load_robot
+from solvers.robot.description import RobotDescription
+from solvers.robot.registry import load_robot
 from solvers.robot.joint_map import JointMap
 from solvers.robot.planner_model import pin_joint_frames, pin_joint_of, zero_posture_body_frames
 
@@ -151,7 +152,7 @@ def test_no_pre_run_check_loads_the_true_robot_and_the_simulation_does(monkeypat
     result does. The placement is made first, unguarded: on a chair other than its own the robot's
     seated posture is measured by settling it in MuJoCo (``solvers.robot.chair_fit``), as one would
     seat the hardware and read its joints."""
-    from solvers.human.clip import load_clip
+    from solvers.human.loading import load_clip
     from solvers.pipeline import place_robot, prepare_rise, retarget
     from solvers.settings import AlignmentSettings, IKSettings, SimSettings
     from solvers.sim.playback import simulate

@@ -13,7 +13,8 @@ import pinocchio as pin
 import pytest
 
 from solvers.robot.joint_map import JointMap
-from solvers.robot.description import PROJECT_ROOT, ROBOTS, load_robot
+from solvers.robot.description import PROJECT_ROOT
+from solvers.robot.registry import load_robot, robot_ids
 from solvers.robot.spec import RobotSpec
 
 # Words that are robot link names *and* the human side's anatomical vocabulary (marker groups,
@@ -40,7 +41,7 @@ def _string_literals(path: Path) -> set[str]:
     return out
 
 
-@pytest.mark.parametrize("robot_id", sorted(ROBOTS))
+@pytest.mark.parametrize("robot_id", robot_ids())
 def test_no_robot_names_outside_its_description(robot_id):
     names = _robot_names(robot_id)
     fragments = {n.split("_", 1)[1] for n in names if n[:2] in ("l_", "r_")} | \
@@ -63,6 +64,18 @@ def test_the_name_check_sees_a_leak(tmp_path):
     leaky.write_text('JOINT = f"{side}_ankle_pitch"\nLINK = "l_sole"\n')
     lits = _string_literals(leaky)
     assert "_ankle_pitch" in lits and "l_sole" in lits
+
+
+def test_each_robot_module_registers_itself_and_the_registry_names_none(monkeypatch):
+    import pkgutil
+
+    from solvers.robot import registry, robots
+
+    assert robot_ids() == tuple(sorted(m.name for m in pkgutil.iter_modules(robots.__path__)))
+    assert not set(robot_ids()) & (_string_literals(Path(registry.__file__)) - {registry.DEFAULT_ROBOT})
+    monkeypatch.setitem(registry._FACTORIES, "third", third_robot)
+    assert "third" in robot_ids()
+    assert load_robot("third").directory == registry.ASSETS_DIR / "robots" / "third"
 
 
 # ---------------------------------------------------------------- G1: pinocchio vs MuJoCo COM
@@ -185,7 +198,7 @@ def third_robot(directory: Path):
 @pytest.mark.slow
 def test_a_third_robot_runs_the_pipeline_from_its_description_alone(tmp_path):
     from solvers.robot.build import build_robot, hold_sitting
-    from solvers.human.clip import load_clip
+    from solvers.human.loading import load_clip
     from solvers.pipeline import retarget_clip
     from solvers.settings import AlignmentSettings, IKSettings
 

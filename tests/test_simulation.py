@@ -10,7 +10,8 @@ import pytest
 
 from solvers.sim.scene import Chair, chair_from_posture
 from solvers.quat import matrix_to_quat_wxyz
-from solvers.robot.description import PROJECT_ROOT, load_robot
+from solvers.robot.description import PROJECT_ROOT
+from solvers.robot.registry import load_robot
 from solvers.settings import SimSettings
 from solvers.sim.analysis import support_margins
 from solvers.sim.outcome import SimResult

@@ -16,7 +16,8 @@ import pinocchio as pin
 from solvers.robot.joint_map import JointMap
 from solvers.sim.scene import Chair, build_sim_scene
 from solvers.robot.writers import mjcf_string, urdf_string, write_meshes
-from solvers.robot.description import DEFAULT_ROBOT, RobotDescription, SittingPosture
+from solvers.robot.description import RobotDescription, SittingPosture
+from solvers.robot.registry import DEFAULT_ROBOT
 from solvers.robot.spec import RobotSpec
 from solvers.sim.mujoco_log import route_mujoco_log
 
@@ -33,10 +34,6 @@ class BuiltFiles:
     mjcf: Path
     sitting: Path
     meshes: list[Path]
-
-
-def pin_model_from_urdf_string(urdf: str) -> pin.Model:
-    return pin.buildModelFromXML(urdf, pin.JointModelFreeFlyer())
 
 
 def write_model_files(spec: RobotSpec, desc: RobotDescription, out_dir: Path) -> tuple[Path, Path, list[Path]]:
@@ -266,4 +263,4 @@ def _rounded(d):
 
 
 __all__ = ["build_robot", "settle_sitting", "sitting_scene", "hold_sitting", "hold_sitting_scene",
-           "pin_model_from_urdf_string", "feet_load_share"]
+           "feet_load_share"]

@@ -15,7 +15,7 @@ import pinocchio as pin
 from solvers.constants import GRAVITY_M_S2
 from solvers.geometry import signed_distance_inside
 from solvers.quat import quat_wxyz_to_matrix, tilt_from_vertical_rad, wxyz_to_xyzw
-from solvers.robot.build import pin_model_from_urdf_string
+from solvers.robot.kinematics import pin_model_from_urdf_string
 from solvers.robot.description import RobotDescription
 from solvers.robot.joint_map import JointMap
 from solvers.settings import IKSettings, SimSettings

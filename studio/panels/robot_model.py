@@ -8,17 +8,17 @@ from typing import TYPE_CHECKING, Any
 import viser
 
 if TYPE_CHECKING:
-    from studio.app import Studio
+    from studio.panels.host import PanelHost
 
 
 class RobotModelPanel:
-    def __init__(self, app: Studio) -> None:
+    def __init__(self, app: PanelHost) -> None:
         self.app = app
         self._syncing = False
         gui = app.server.gui
-        from solvers.robot.description import ROBOTS
+        from solvers.robot.registry import robot_ids
 
-        self.robot = gui.add_dropdown("Robot", tuple(sorted(ROBOTS)), initial_value=app.state.desc.robot_id,
+        self.robot = gui.add_dropdown("Robot", robot_ids(), initial_value=app.state.desc.robot_id,
                                       hint="switching rebuilds the chair, alignment and IK on that robot; "
                                       "the clip stays open, solved results are cleared")
         self.robot_text = gui.add_markdown(self._robot_line())

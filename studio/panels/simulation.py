@@ -14,7 +14,7 @@ from studio.debounce import Debouncer
 from studio.words import capitalised
 
 if TYPE_CHECKING:
-    from studio.app import Studio
+    from studio.panels.host import PanelHost
 
 NO_DATA = (np.zeros(2),) * 8
 SIM_PLACE_LABELS = {"beside": "beside the plan", "overlaid": "on the plan", "hidden": "hidden"}
@@ -24,7 +24,7 @@ MAX_HOLD_S = 30.0
 
 
 class SimulationPanel:
-    def __init__(self, app: Studio) -> None:
+    def __init__(self, app: PanelHost) -> None:
         self.app = app
         gui = app.server.gui
         self.send = gui.add_button("Send to MuJoCo", icon=viser.Icon.SEND, color="blue",
