@@ -188,21 +188,21 @@ def test_a_floor_touch_in_the_rise_is_planned_slower_and_one_while_seated_is_not
 
 @pytest.mark.slow
 def test_the_held_replay_rehearses_on_the_planners_arms_not_the_true_robots() -> None:
-    """The elderly skin-marker rise 1.43x faster, on a 0.16 m chair. The held replay plays on the
+    """The elderly skin-marker rise 1.67x faster, on a 0.16 m chair. The held replay plays on the
     planner's own model (the identified URDF), whose arms are the CAD ones: the identification
     lumps the arms into its torso link, and the true robot's upper arms and forearms carry 0.4 and
     0.3 kg more each. On the true robot's heavier arms the PD overshoots the swing and the right
     hand reaches the floor, as in MuJoCo; on the planner's it follows. So the verdict calls feasible
     a plan the simulation drops: what a planner that cannot consult the hardware does not know.
-    (Replayed on the true robot, this rise was refused at 1x, 1.1x and 1.2x, on the floor at 1.3x,
-    and its 1.4x plan stood.)"""
+    (At 1.43x faster, before the ZMP was bounded by the toes on the seat too, the same happened;
+    with that bound the 1.43x plan is followed on both robots, and 1.67x shows the case.)"""
     from solvers.human.loading import load_clip
     from solvers.pipeline import retarget_clip
     from solvers.settings import AlignmentSettings
     from solvers.sim.playback import simulate
 
     desc = load_robot("cb")
-    clip = _faster(load_clip(ROOT / "assets" / "clips" / "sts_elderly_skin.c3d"), 0.7)
+    clip = _faster(load_clip(ROOT / "assets" / "clips" / "sts_elderly_skin.c3d"), 0.6)
     out = retarget_clip(clip, robot=desc, alignment_settings=AlignmentSettings(chair_height_m=0.16))
     result, seated = out.result, out.retargeter.desc
     assert result.feasible and result.held is not None and not result.held.falls, result.verdict()
