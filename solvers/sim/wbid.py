@@ -39,7 +39,11 @@ SEAT_WEIGHT_RELEASED = 1e-1
 # COM weight 1000, not the trial's 100: against 29 joint errors at kp 400 the COM task at 100 lost,
 # and a G1 rise from another lab drifted 3 cm ahead of its plan at seat-off and tipped forward.
 COM_WEIGHT, COM_KP = 1000.0, 100.0
-PELVIS_WEIGHT, PELVIS_KP = 10.0, 200.0
+# Pelvis weight 100, not 10: at 10 the G1's pelvis pitched 28 deg forward in the rise of s4_STS1
+# rise 2 and was still 20 deg off its plan half a second into the hold (chosen on that rise;
+# checked on the other 19 G1 and the 20 CB shared rises: G1 18 -> 19 of 20 stood, CB 20 of 20 as
+# before, the COP 1 cm inside the feet on at least 0.96 of every stance).
+PELVIS_WEIGHT, PELVIS_KP = 100.0, 200.0
 JOINTS_WEIGHT, JOINTS_KP = 1.0, 400.0
 CONTACT_TASK_WEIGHT = 1e3  # the contact points' motion tasks (keep still), above every tracking task
 CONTACT_KD = 50.0  # 1/s: a sole corner that slips is braked (undamped, a G1 sole slid 11 cm at seat-off)
