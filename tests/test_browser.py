@@ -329,9 +329,13 @@ def walk(browser, page, shots: Path, studio_url: str) -> None:
     page.get_by_text(f"frame {seat} /").wait_for(timeout=WAIT_MS)
     choose(page, "Speed", "2x")
     page.get_by_role("button", name="Play").click()
-    page.wait_for_timeout(800)
+    # Until the timeline has moved (a loaded machine may take a while to run the playback thread).
+    deadline = time.monotonic() + WAIT_MS / 1000
+    played = seat
+    while played == seat and time.monotonic() < deadline:
+        page.wait_for_timeout(200)
+        played = int(re.search(r"frame (\d+) /", timeline_text(page)).group(1))
     page.get_by_role("button", name="Pause").click()
-    played = int(re.search(r"frame (\d+) /", timeline_text(page)).group(1))
     assert played != seat, "Play did not move the timeline"
     page.screenshot(path=shots / "02_timeline.png")
     set_number(page, "Frame", 40)
