@@ -6,6 +6,7 @@ Nothing here is saved with a session; a job's snapshot keeps it (``studio.core``
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Iterable
 
@@ -38,13 +39,17 @@ class ViewState:
     def go_to(self, frame: Any, n_positions: int) -> int:
         """Put the timeline at ``frame`` (a frame number, else InputError), held inside its
         ``n_positions``; returns where it is now."""
-        self.frame = int(np.clip(checked_frame(frame), 0, n_positions - 1))
+        # Python's min and max: np.clip overflows on an int past 64 bits.
+        self.frame = int(min(max(checked_frame(frame), 0), n_positions - 1))
         return self.frame
 
 
 def checked_frame(frame: Any) -> float:
     """``frame`` if it is a finite frame number (as a widget sends it); InputError otherwise."""
-    if isinstance(frame, bool) or not isinstance(frame, (int, float, np.integer)) or not np.isfinite(frame):
+    if isinstance(frame, bool) or not isinstance(frame, (int, float, np.integer)):
+        raise InputError(f"frame: must be a frame number, got {frame!r}")
+    # math.isfinite on floats only: an int is finite, and numpy cannot take one past 64 bits.
+    if isinstance(frame, float) and not math.isfinite(frame):
         raise InputError(f"frame: must be a frame number, got {frame!r}")
     return frame
 

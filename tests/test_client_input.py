@@ -60,6 +60,9 @@ def widgets(server):
     ("slider", None), ("slider", [1, 2]), ("slider", True), ("number", -math.inf), ("number", "60"),
     ("dropdown", "fastx"), ("dropdown", 3.5), ("text", "x" * 5000), ("text", "a\x00b"), ("text", 7),
     ("check", "yes"), ("check", 1),
+    # Past 64 bits msgpack cannot carry it back to the pages: viser's sender dropped every
+    # connection (found by the websocket fuzz).
+    ("number", 10 ** 30), ("slider", -(10 ** 30)),
 ])
 def test_values_no_widget_sends_are_refused_and_the_stored_value_stays(widgets, server, name, value):
     handles, refused, _ = widgets

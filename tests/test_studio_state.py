@@ -944,3 +944,17 @@ def test_a_refused_sidecar_is_named_from_the_sessions_field():
         state.close()
         for p in (path, path.with_suffix(".npz"), path.with_suffix(".bak")):
             p.unlink(missing_ok=True)
+
+
+def test_a_frame_past_64_bits_goes_to_the_end_and_a_non_number_is_refused() -> None:
+    """The timeline takes any int (np.isfinite and np.clip cannot: a fuzzed 10**30 raised in the
+    Frame handler), holds it inside the timeline, and refuses what is not a frame number."""
+    from solvers.errors import InputError
+    from studio.view_state import ViewState
+
+    view = ViewState()
+    assert view.go_to(10 ** 30, 120) == 119 and view.go_to(-(10 ** 30), 120) == 0
+    assert view.go_to(7.6, 120) == 7
+    for bad in (float("nan"), float("inf"), "3", None, True, [1]):
+        with pytest.raises(InputError):
+            view.go_to(bad, 120)
