@@ -171,6 +171,9 @@ def test_retarget_then_simulate_session_json() -> None:
     finally:
         for suffix in (".json", ".npz", ".bak", ".csv"):
             (PROJECT_ROOT / name).with_suffix(suffix).unlink(missing_ok=True)
+        # Every export writes the chair it starts on beside its output.
+        stem = (PROJECT_ROOT / name).with_suffix("")
+        stem.with_name(stem.name + "_chair.xml").unlink(missing_ok=True)
 
 
 @pytest.mark.slow
