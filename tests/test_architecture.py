@@ -241,7 +241,6 @@ MAX_CLASS_LINES = 300
 BEING_SPLIT = frozenset({
     "solvers/retarget/retargeter.py",  # 496 lines, but the Retargeter class is still over 300
     "solvers/retarget/com_plan.py",
-    "solvers/pipeline.py",
 })
 
 

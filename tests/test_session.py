@@ -14,7 +14,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from solvers.errors import SessionError
-from solvers.pipeline import recompute
+from solvers.session.rerun import recompute
 from solvers.robot.description import PROJECT_ROOT
 from solvers.settings import AlignmentSettings, IKSettings, SimSettings
 from solvers.trajectory import RobotTrajectory

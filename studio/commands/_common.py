@@ -106,7 +106,7 @@ def load_computed_session(text: str | Path) -> tuple[Any, bool]:
 
     Returns ``(session, recomputed)``. The file is not rewritten: saving is the caller's choice.
     """
-    from solvers.pipeline import ensure_computed
+    from solvers.session.rerun import ensure_computed
 
     kind, value = load_session_or_clip(text)
     if kind != "session":

@@ -35,7 +35,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         raise InputError("nothing to do: give --check SESSION or --write-examples")
     out: dict[str, Any] = {}
     if args.write_examples:
-        from solvers.pipeline import write_example_sessions
+        from solvers.session.rerun import write_example_sessions
 
         bars: list[Progress] = []
 

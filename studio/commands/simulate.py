@@ -122,7 +122,7 @@ def load_trajectory(path: Path, ik_settings: IKSettings | None, robot_id: str | 
             print(f"warning: {warning}", file=sys.stderr)
         if ik_settings is None:
             # Recompute with the session's own saved alignment, as the studio would.
-            from solvers.pipeline import ensure_computed  # noqa: PLC0415
+            from solvers.session.rerun import ensure_computed  # noqa: PLC0415
 
             with Progress(f"retarget {sess.name}", enabled=progress) as bar:
                 ensure_computed(sess, progress=bar)
