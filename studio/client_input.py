@@ -21,8 +21,10 @@ log = logging.getLogger(__name__)
 MAX_TEXT_CHARS = 1000
 
 
-# The integers the page's wire format (msgpack) can carry.
-INT64_MIN, INT64_MAX = -(2 ** 63), 2 ** 63 - 1
+# The numbers a page can send: within JavaScript's safe integers. Past them no widget here means
+# anything, and a stored one (or the int an integer number box casts it to) can pass the 64 bits
+# that msgpack carries back to the pages.
+SAFE_INT_MIN, SAFE_INT_MAX = -(2 ** 53 - 1), 2 ** 53 - 1
 
 
 def _is_real(x: Any) -> bool:
@@ -35,12 +37,13 @@ def _check_number(label: str, value: Any) -> str | None:
     end, so a value outside the widget's bounds goes on to the studio's own rules."""
     if not _is_real(value):
         return f"{label}: expected a number, got {type(value).__name__}"
-    if isinstance(value, int) and not INT64_MIN <= value <= INT64_MAX:
-        # Stored, it would be sent back to every page, and msgpack cannot carry it: viser's
-        # sender raised OverflowError and dropped the connections (the websocket fuzz found it).
-        return f"{label}: {value} is too large a number"
     if not math.isfinite(value):
         return f"{label}: {value} is not a finite number"
+    if not SAFE_INT_MIN <= value <= SAFE_INT_MAX:
+        # Stored, it would be sent back to every page, and msgpack cannot carry it: viser's sender
+        # raised OverflowError and dropped the connections (the websocket fuzz found it), for a
+        # 10**30 and for a 1e300 that an integer number box casts to an int.
+        return f"{label}: {value:g} is too large a number"
     return None
 
 

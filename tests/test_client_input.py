@@ -62,7 +62,7 @@ def widgets(server):
     ("check", "yes"), ("check", 1),
     # Past 64 bits msgpack cannot carry it back to the pages: viser's sender dropped every
     # connection (found by the websocket fuzz).
-    ("number", 10 ** 30), ("slider", -(10 ** 30)),
+    ("number", 10 ** 30), ("slider", -(10 ** 30)), ("number", 2 ** 62), ("number", 1e300),
 ])
 def test_values_no_widget_sends_are_refused_and_the_stored_value_stays(widgets, server, name, value):
     handles, refused, _ = widgets
