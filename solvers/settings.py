@@ -135,6 +135,10 @@ class SimSettings(_JsonDataclass):
     by default sees its base state as a robot would (leg kinematics and an IMU, with ``noise``);
     ``perfect_state`` gives it the simulator's base state instead. With "id", ``gain_scale``
     scales the QP's task gains; the PD's ``kp_scale`` does not apply.
+
+    ``sole_limited_ankles`` (PD only): the ankle drives saturate at the torque the loaded sole under
+    them can carry with its COP 2 cm inside (``solvers.sim.sole_limit``), as read by the foot force
+    sensors; False plays the plain PD of the paper.
     """
 
     kp_scale: dict[str, float] = field(default_factory=dict)
@@ -148,6 +152,7 @@ class SimSettings(_JsonDataclass):
     controller: ControllerName = "pd"
     controller_mass_model: MassModelName = "identified"
     perfect_state: bool = False
+    sole_limited_ankles: bool = True
 
     def in_words(self) -> str:
         """What changes how the PD follows a motion, where it is not the default: "gain scale
@@ -168,6 +173,8 @@ class SimSettings(_JsonDataclass):
             words.append(f"played {self.time_scale:g}x slower")
         if self.chair_fixed != default.chair_fixed:
             words.append("free chair")
+        if self.sole_limited_ankles != default.sole_limited_ankles and self.controller == "pd":
+            words.append("ankles not limited by the soles")
         return ", ".join(words)
 
     SECTION: ClassVar[str] = "sim_settings"
@@ -185,6 +192,7 @@ class SimSettings(_JsonDataclass):
         "controller": lambda v, n: fr.choice(v, n, CONTROLLERS),
         "controller_mass_model": lambda v, n: fr.choice(v, n, MASS_MODELS),
         "perfect_state": fr.boolean,
+        "sole_limited_ankles": fr.boolean,
     }
 
 

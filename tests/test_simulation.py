@@ -397,8 +397,8 @@ def test_zero_delay_and_noise_is_the_ideal_pd_exactly(desc, squat_rise, squat_ri
 def test_feedback_pd_without_effects_matches_the_position_actuators(desc, elbow_traj):
     """The Python-side PD (taken for any delay or noise) is the same law as MuJoCo's actuators:
     with a negligible noise it reproduces the ideal run."""
-    ideal = simulate(desc, elbow_traj, SimSettings(hold_s=0.2))
-    fed = simulate(desc, elbow_traj, SimSettings(hold_s=0.2, noise=1e-9))
+    ideal = simulate(desc, elbow_traj, SimSettings(hold_s=0.2, sole_limited_ankles=False))
+    fed = simulate(desc, elbow_traj, SimSettings(hold_s=0.2, noise=1e-9, sole_limited_ankles=False))
     assert np.max(np.abs(fed.joint_error_rad - ideal.joint_error_rad)) < 1e-6
     assert np.max(np.abs(fed.com_true_m - ideal.com_true_m)) < 1e-6
 
@@ -462,8 +462,9 @@ def test_cop_inside_fraction_is_one_standing_still(desc):
 
 
 def test_cop_inside_fraction_drops_when_the_com_is_pushed_to_the_toes(desc):
-    # The COM ends 5 cm behind the toe edge; the PD's compliance carries it onto the toes.
-    r = simulate(desc, standing_lean(desc, 0.07, 1.0, 1.0), SimSettings(hold_s=0.0), chair=OUT_OF_THE_WAY_CHAIR)
+    # The COM ends 5 cm behind the toe edge; the plain PD's compliance carries it onto the toes.
+    r = simulate(desc, standing_lean(desc, 0.07, 1.0, 1.0), SimSettings(hold_s=0.0, sole_limited_ankles=False),
+                 chair=OUT_OF_THE_WAY_CHAIR)
     assert not r.fell, r.summary()
     f = r.cop_inside_1cm_fraction
     assert f is not None and 0.0 <= f < 0.6

@@ -17,6 +17,7 @@ from solvers.settings import SimSettings
 from solvers.sim.delayed_pd import FeedbackPD, feedback_pd
 from solvers.sim.id_playback import IdLoop, use_torque_motors
 from solvers.sim.scene import SimScene, joint_tables
+from solvers.sim.sole_limit import sole_limit
 from solvers.trajectory import RobotTrajectory
 
 SETTLE_S = 0.6  # seated hold before the clip starts, so contacts are at rest at t = 0
@@ -94,15 +95,17 @@ def start_controller(desc: RobotDescription, model: mujoco.MjModel, data: mujoco
                      trajectory: RobotTrajectory, settings: SimSettings, ctrl: np.ndarray
                      ) -> tuple[IdLoop | None, FeedbackPD | None]:
     """The controller of ``settings.controller`` on the settled ``data``: the id loop (the model's
-    actuators turned into torque motors), or the PD on delayed, noisy measurements (the model's
-    ctrl limits off), or neither: MuJoCo's position actuators then do the PD on ``ctrl`` (N, nu)."""
+    actuators turned into torque motors), or the PD on delayed, noisy measurements with its ankles
+    limited by the soles (the model's ctrl limits off), or neither: MuJoCo's position actuators
+    then do the PD on ``ctrl`` (N, nu)."""
     id_loop = None
     feedback = None
     if settings.controller == "id":
         use_torque_motors(model)
         id_loop = IdLoop(desc, model, data, scene, trajectory, settings, ctrl.shape[0])
     else:
-        feedback = feedback_pd(model, data, settings, ctrl)
+        sole = sole_limit(desc, model, data, scene.sensor) if settings.sole_limited_ankles else None
+        feedback = feedback_pd(model, data, settings, ctrl, sole)
     if feedback is not None:
         model.actuator_ctrllimited[:] = 0
     return id_loop, feedback

@@ -1,6 +1,7 @@
-"""The joint PD on delayed, noisy measurements: the position actuators' law evaluated in Python, one
-``mj_step`` at a time, when ``SimSettings.delay_ms`` or ``noise`` is set (with neither, MuJoCo's
-position actuators do the PD inside ``rollout``).
+"""The joint PD on delayed, noisy measurements, with the ankle drives limited to what the soles
+carry (``solvers.sim.sole_limit``): the position actuators' law evaluated in Python, one
+``mj_step`` at a time. With no delay, no noise and no sole limit (``SimSettings.delay_ms``,
+``noise``, ``sole_limited_ankles``), MuJoCo's position actuators do the PD inside ``rollout``.
 
 Units: SI (rad, rad/s, s); torques are buffered in angle units (torque / kp).
 """
@@ -14,6 +15,7 @@ import numpy as np
 from solvers.errors import InputError
 from solvers.settings import SimSettings
 from solvers.sim.mujoco_log import route_mujoco_log
+from solvers.sim.sole_limit import FOOT_FORCE_NOISE_STD_N, SoleLimit
 
 route_mujoco_log()  # wherever MuJoCo is loaded: its warnings to logging, no MUJOCO_LOG.TXT
 
@@ -55,9 +57,23 @@ class FeedbackPD:
     offsets: np.ndarray  # (delay_steps + 2, nu) rad
     offset_lo: np.ndarray  # (nu,) force range / kp, rad (-inf: unlimited)
     offset_hi: np.ndarray  # (nu,)
+    kp: np.ndarray  # (nu,) N m/rad
+    sole: SoleLimit | None = None  # the drives the soles limit (None: none)
+    force_noise: np.ndarray | None = None  # (N, drives) N, on the sole forces the limit reads
 
-    def offset(self, q: np.ndarray, v: np.ndarray, k: int) -> np.ndarray:
-        return self.ctrl[k] - (q + self.q_noise[k]) - self.ratio * (v + self.v_noise[k])
+    def offset(self, data: mujoco.MjData, k: int) -> np.ndarray:
+        """The torque (angle units) computed at step ``k`` from the measurements, within what the
+        soles carry as measured then."""
+        q, v = data.qpos[self.qpos_adr], data.qvel[self.dof_adr]
+        out = self.ctrl[k] - (q + self.q_noise[k]) - self.ratio * (v + self.v_noise[k])
+        if self.sole is not None:
+            forces = self.sole.normal_forces_n(data)
+            if self.force_noise is not None:
+                forces = forces + self.force_noise[min(k, self.force_noise.shape[0] - 1)]
+            lo, hi = self.sole.torque_bounds_nm(data, forces)
+            a = self.sole.actuators
+            out[a] = np.clip(out[a], lo / self.kp[a], hi / self.kp[a])
+        return out
 
     def blend(self, newer: np.ndarray, older: np.ndarray) -> np.ndarray:
         f = self.delay_frac
@@ -79,13 +95,14 @@ def validate_feedback_settings(settings: SimSettings) -> None:
 
 
 def feedback_pd(model: mujoco.MjModel, data: mujoco.MjData, settings: SimSettings,
-                ctrl: np.ndarray) -> FeedbackPD | None:
-    """The PD on delayed, noisy measurements for ``settings``, or None when delay and noise are both
-    0: MuJoCo's position actuators then do the PD inside ``rollout``, exactly and fast.
+                ctrl: np.ndarray, sole: SoleLimit | None = None) -> FeedbackPD | None:
+    """The PD on delayed, noisy measurements for ``settings``, its ankles limited by ``sole``; None
+    when delay and noise are both 0 and there is no sole limit: MuJoCo's position actuators then do
+    the PD inside ``rollout``, exactly and fast.
 
     Call after ``apply_gains`` (it reads the scaled kp and kv) with ``data`` settled at t = 0.
     """
-    if settings.delay_ms == 0 and settings.noise == 0:
+    if settings.delay_ms == 0 and settings.noise == 0 and sole is None:
         return None
     trn = model.actuator_trnid[:, 0]
     lo, hi = model.actuator_ctrlrange[:, 0], model.actuator_ctrlrange[:, 1]
@@ -106,10 +123,16 @@ def feedback_pd(model: mujoco.MjModel, data: mujoco.MjData, settings: SimSetting
         v_noise=rng.standard_normal((n, nu)) * (settings.noise * VELOCITY_NOISE_STD_RADPS),
         delay_steps=steps, delay_frac=float(max(0.0, delay - steps)), offsets=np.empty((steps + 2, nu)),
         offset_lo=np.where(force_limited, model.actuator_forcerange[:, 0] / kp, -np.inf),
-        offset_hi=np.where(force_limited, model.actuator_forcerange[:, 1] / kp, np.inf))
+        offset_hi=np.where(force_limited, model.actuator_forcerange[:, 1] / kp, np.inf), kp=kp, sole=sole,
+        force_noise=None if sole is None or settings.noise == 0 else
+        rng.standard_normal((n, len(sole.drives))) * (settings.noise * FOOT_FORCE_NOISE_STD_N))
     # Torques "computed" before t = 0 are those of the settled state, without noise.
     q, v = data.qpos[fb.qpos_adr], data.qvel[fb.dof_adr]
-    fb.offsets[:] = fb.ctrl[0] - q - fb.ratio * v
+    first = fb.ctrl[0] - q - fb.ratio * v
+    if sole is not None:
+        lo, hi = sole.torque_bounds_nm(data, sole.normal_forces_n(data))
+        first[sole.actuators] = np.clip(first[sole.actuators], lo / kp[sole.actuators], hi / kp[sole.actuators])
+    fb.offsets[:] = first
     return fb
 
 
@@ -124,8 +147,8 @@ def step_feedback(model: mujoco.MjModel, data: mujoco.MjData, fb: FeedbackPD, k0
     qa, va, ratio = fb.qpos_adr, fb.dof_adr, fb.ratio
     step, get_state = mujoco.mj_step, mujoco.mj_getState
     for k in range(k0, k1):
+        ring[k % size] = fb.offset(data, k)
         q, v = data.qpos[qa], data.qvel[va]
-        ring[k % size] = fb.offset(q, v, k)
         applied = ring[(k - d) % size] if f == 0.0 else fb.blend(ring[(k - d) % size], ring[(k - d - 1) % size])
         # kp (ctrl - q) - kv q' = kp * applied
         data.ctrl[:] = q + ratio * v + applied

@@ -28,6 +28,7 @@ from solvers.sim.base_estimator import BaseEstimator
 from solvers.sim.delayed_pd import ENCODER_NOISE_STD_RAD, VELOCITY_NOISE_STD_RADPS
 from solvers.sim.id_reference import IdReference
 from solvers.sim.outcome import SATURATED_FRACTION
+from solvers.sim.sole_limit import FOOT_FORCE_NOISE_STD_N
 from solvers.sim.wbid import WholeBodyController
 from solvers.trajectory import RobotTrajectory
 
@@ -38,7 +39,6 @@ GYRO_NOISE_STD_RADPS = 1e-2
 GYRO_BIAS_STD_RADPS = 5e-3
 ACCEL_NOISE_STD_MPS2 = 5e-2
 ACCEL_BIAS_STD_MPS2 = 2e-2
-FOOT_FORCE_NOISE_STD_N = 2.0
 STANCE_WEIGHT_FRACTION = 0.03  # a sole carrying this share of the (planner's) weight is in stance
 
 

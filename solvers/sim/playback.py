@@ -3,11 +3,13 @@
 The scene holds the true robot (MJCF), a chair at the alignment's seat and the floor. The robot
 starts seated in the trajectory's first frame, is settled with its contacts at rest, and then joint
 PD (the MJCF's position actuators, kp per joint, kv = 0.08 kp) tracks the trajectory at the clip's
-own timing. There is no balance controller, no weld and no force on the base: the claim under test
+own timing. The ankle drives saturate at the torque the loaded sole under them carries
+(``solvers.sim.sole_limit``; ``SimSettings.sole_limited_ankles``), as a foot force sensor would
+let them. There is no balance controller, no weld and no force on the base: the claim under test
 is that kinematic planning with the COM as a hard constraint is enough.
 
-Speed: the stepping loop runs inside MuJoCo (``mujoco.rollout``) on precomputed, interpolated
-controls, in chunks so that progress and cancellation are checked between chunks. Everything per
+Speed: the plain PD's stepping loop runs inside MuJoCo (``mujoco.rollout``) on precomputed,
+interpolated controls (the sole limit, a delay or noise step it from Python, a few times slower), in chunks so that progress and cancellation are checked between chunks. Everything per
 step is recorded by MuJoCo sensors (subtree COM, sole force/torque, sole frames, seat touch, floor
 contacts of non-foot bodies) into numpy buffers; COP, margins and the FK-based COM estimates are
 computed after the run, vectorised.
