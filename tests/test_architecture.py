@@ -240,7 +240,6 @@ MAX_CLASS_LINES = 300
 # may only shrink, and a listed module back under the limits fails the test below.
 BEING_SPLIT = frozenset({
     "solvers/retarget/retargeter.py",  # 496 lines, but the Retargeter class is still over 300
-    "solvers/retarget/com_plan.py",
 })
 
 

@@ -9,11 +9,11 @@ construction (the paper's outlook: "additional constraints such as ZMP trajector
   COM height, rising monotonically once off the seat, below the robot's straight-leg height, and
   smooth to the jerk);
 - with ``z`` fixed the cart-table ZMP ``p = x - (z - z_floor) x'' / (z'' + g)`` is linear in the
-  horizontal COM, so one QP per horizontal axis over the whole rise follows the human COM, keeps
-  the ZMP inside the shrunk sole box after seat-off (and, on the seat too, never past the feet's
-  far edge), pulls it toward the middle of the soles,
-  keeps the capture point inside it too (the robot can always stop over its feet), penalises
-  jerk, and starts and ends at rest;
+  horizontal COM, so one QP per horizontal axis over the whole rise (solvers.retarget.com_axis_qp)
+  follows the human COM, keeps the ZMP inside the shrunk sole box after seat-off (and, on the
+  seat too, never past the feet's far edge), pulls it toward the middle of the soles, keeps the
+  capture point inside it too (the robot can always stop over its feet), penalises jerk, and
+  starts and ends at rest;
 - where no plan exists at the human's timing the same QP is solved on a slower clock: the smallest
   slow-down that is feasible is returned as ``time_scale``.
 
@@ -28,9 +28,11 @@ import numpy as np
 
 from solvers.constants import GRAVITY_M_S2
 from solvers.errors import InputError
+from solvers.retarget.com_axis_qp import solve_axis
+from solvers.retarget.finite_differences import (banded_gram, difference, jerk_band, rest_rows,
+                                                 second_derivative)
 from solvers.trajectory import pace
 
-GRAVITY = GRAVITY_M_S2
 # Tried in order; full speed first. Past 1.5x the motion no longer looks like the demonstration,
 # but a slower plan that stands is still more useful than a fast one that falls.
 TIME_SCALES: tuple[float, ...] = (1.0, 1.1, 1.2, 1.3, 1.4, 1.5, 1.75, 2.0, 2.5, 3.0)
@@ -149,75 +151,6 @@ def reference_com(human_com_m: np.ndarray, robot: RobotSummary, sitting_frame: i
     return ref
 
 
-def _difference(n: int, order: int) -> np.ndarray:
-    return np.diff(np.eye(n), order, axis=0)
-
-
-def _first_derivative(n: int, dt: float) -> np.ndarray:
-    """(n,n) central first difference; zero rows at the ends (the plan is at rest there)."""
-    d1 = np.zeros((n, n))
-    for i in range(1, n - 1):
-        d1[i, i - 1], d1[i, i + 1] = -0.5, 0.5
-    return d1 / dt
-
-
-def _second_derivative(n: int, dt: float) -> np.ndarray:
-    """(n,n) central second difference; one-sided rows at the ends (the plan is at rest there)."""
-    d2 = np.zeros((n, n))
-    for i in range(1, n - 1):
-        d2[i, i - 1:i + 2] = (1.0, -2.0, 1.0)
-    return d2 / dt**2
-
-
-def _banded_gram(coeffs: np.ndarray, first_col: np.ndarray, n: int) -> np.ndarray:
-    """(n,n) ``B^T B`` of a banded B whose row r holds ``coeffs[r, a]`` at column ``first_col[r] + a``.
-
-    Summed band by band: the dense product costs O(n^3) and, on a loaded machine, waits on the BLAS
-    thread pool for longer than the whole plan takes otherwise.
-    """
-    out = np.zeros((n, n))
-    width = coeffs.shape[1]
-    for a in range(width):
-        for b in range(width):
-            out[first_col + a, first_col + b] += coeffs[:, a] * coeffs[:, b]
-    return out
-
-
-def _banded_transpose_times(coeffs: np.ndarray, first_col: np.ndarray, n: int, v: np.ndarray) -> np.ndarray:
-    """(n,) ``B^T v`` of the banded B of :func:`_banded_gram`."""
-    out = np.zeros(n)
-    for a in range(coeffs.shape[1]):
-        out[first_col + a] += coeffs[:, a] * v
-    return out
-
-
-def _jerk_band(n: int, dt: float) -> tuple[np.ndarray, np.ndarray]:
-    """Band of the third difference over ``dt**3`` (rows as :func:`_difference` (n, 3))."""
-    row = np.array([-1.0, 3.0, -3.0, 1.0]) / dt**3
-    return np.tile(row, (n - 3, 1)), np.arange(n - 3)
-
-
-def _second_difference_of(x: np.ndarray, dt: float) -> np.ndarray:
-    """``_second_derivative(n, dt) @ x`` without the dense matrix."""
-    out = np.zeros_like(x, dtype=float)
-    out[1:-1] = (x[:-2] - 2.0 * x[1:-1] + x[2:]) / dt**2
-    return out
-
-
-def _first_difference_of(x: np.ndarray, dt: float) -> np.ndarray:
-    """``_first_derivative(n, dt) @ x`` without the dense matrix."""
-    out = np.zeros_like(x, dtype=float)
-    out[1:-1] = 0.5 * (x[2:] - x[:-2]) / dt
-    return out
-
-
-def _rest_rows(n: int, pinned: set[int]) -> list[tuple[int, int]]:
-    """At rest at both ends: the first and last three samples equal; a pair that is pinned already
-    needs no equation."""
-    return [(i, j) for i, j in ((0, 1), (1, 2), (n - 1, n - 2), (n - 2, n - 3))
-            if not (i in pinned and j in pinned)]
-
-
 def height_path(z_ref: np.ndarray, dt: float, z_max: float, settings: ComPlanSettings,
                 fixed: dict[int, float] | None = None, seat_off: int | None = None) -> np.ndarray:
     """Jerk-regularised fit of the COM height, at rest at both ends, below ``z_max``, and never
@@ -233,10 +166,10 @@ def height_path(z_ref: np.ndarray, dt: float, z_max: float, settings: ComPlanSet
     z_ref = np.minimum(z_ref, z_max)
     if n < 8:
         return z_ref.copy()
-    hess = np.eye(n) + settings.height_jerk_weight * _banded_gram(*_jerk_band(n, dt), n)
+    hess = np.eye(n) + settings.height_jerk_weight * banded_gram(*jerk_band(n, dt), n)
     grad = z_ref.copy()
     # At rest at both ends through a stiff penalty.
-    for i, j in _rest_rows(n, set(fixed or ())):
+    for i, j in rest_rows(n, set(fixed or ())):
         hess[i, i] += 1e8
         hess[j, j] += 1e8
         hess[i, j] -= 1e8
@@ -276,7 +209,7 @@ def _rising_height_qp(z_ref: np.ndarray, hess: np.ndarray, fixed: dict[int, floa
     cost.b = np.zeros(n)
     problem.add_constraint(cost == np.linalg.solve(chol, z_ref)).configure("soft", 1.0)
     rise = placo.Expression()
-    rise.A = _difference(n, 1)[seat_off - 1:]
+    rise.A = difference(n, 1)[seat_off - 1:]
     rise.b = np.zeros(n - seat_off)
     problem.add_constraint(rise >= np.zeros(n - seat_off))
     if fixed:
@@ -289,199 +222,13 @@ def _rising_height_qp(z_ref: np.ndarray, hess: np.ndarray, fixed: dict[int, floa
     return np.asarray(z.value, float).copy()
 
 
-@dataclass(frozen=True)
-class _AxisEqualities:
-    """The axis QP's hard equations ``rows x = rhs`` besides the pinned frames ``fixed``."""
-
-    rows: np.ndarray  # (m,n)
-    rhs: np.ndarray  # (m,)
-    fixed: dict[int, float]
-
-
-def _axis_equalities(n: int, seat_off: int, fixed: dict[int, float] | None) -> _AxisEqualities:
-    pinned = dict(fixed or {})
-    rows: list[np.ndarray] = []
-    rhs: list[float] = []
-    for i, j in _rest_rows(n, set(pinned)):
-        r = np.zeros(n)
-        r[i], r[j] = 1.0, -1.0
-        rows.append(r)
-        rhs.append(0.0)
-    if _continues_seated_path(n, seat_off, pinned):
-        # The COM leaves the seat with the velocity and acceleration the seated phase gave it:
-        # the first free frame continues the pinned path with zero jerk.
-        s0 = seat_off
-        r = np.zeros(n)
-        r[s0] = 1.0
-        rows.append(r)
-        rhs.append(3 * pinned[s0 - 1] - 3 * pinned[s0 - 2] + pinned[s0 - 3])
-    return _AxisEqualities(np.array(rows).reshape(len(rows), n), np.array(rhs), pinned)
-
-
-def _continues_seated_path(n: int, seat_off: int, fixed: dict[int, float]) -> bool:
-    """Whether the first free frame is fixed too, by continuing the pinned seated path."""
-    return len(fixed) >= 3 and max(fixed) + 1 == seat_off < n
-
-
-def _equality_qp(hess: np.ndarray, grad: np.ndarray, eq: _AxisEqualities) -> np.ndarray:
-    """argmin ``0.5 x'Hx + g'x`` subject to ``eq``: pinned frames eliminated, the rest by KKT."""
-    n = len(grad)
-    pinned = np.array(sorted(eq.fixed), dtype=int)
-    free = np.setdiff1d(np.arange(n), pinned)
-    x = np.zeros(n)
-    x[pinned] = [eq.fixed[i] for i in pinned]
-    g_free = grad[free] + hess[np.ix_(free, pinned)] @ x[pinned]
-    e_free = eq.rows[:, free]
-    e_rhs = eq.rhs - eq.rows[:, pinned] @ x[pinned]
-    nf, m = len(free), len(e_rhs)
-    kkt = np.zeros((nf + m, nf + m))
-    kkt[:nf, :nf] = hess[np.ix_(free, free)]
-    kkt[:nf, nf:] = e_free.T
-    kkt[nf:, :nf] = e_free
-    x[free] = np.linalg.solve(kkt, np.concatenate([-g_free, e_rhs]))[:nf]
-    return x
-
-
-# The fast path counts the hard bounds as inactive only this far inside them (m): closer, the QP
-# solver decides.
-INACTIVE_BOUND_MARGIN_M = 1e-9
-
-
-def _solve_axis(ref: np.ndarray, h: np.ndarray, dt: float, lo: float, hi: float, centre: float,
-                seat_off: int, settings: ComPlanSettings, fixed: dict[int, float] | None,
-                hard: bool, far_side: int = 0) -> np.ndarray:
-    """One horizontal axis of the QP, given the COM height ``h`` above the floor (T,). Raises
-    RuntimeError when the hard ZMP bounds cannot hold.
-
-    ``far_side`` (+1: ``hi``, -1: ``lo``, 0: neither) is the bound on the far side of the feet
-    from the seat, which holds on the seat too (:func:`_seated_rows`).
-
-    The costs and equations alone make a banded linear system. When its solution keeps the ZMP
-    and the capture point strictly inside the bounds, it is the QP's unique optimum; placo's QP,
-    five to twenty times slower at these sizes, runs only when a bound binds (the centring cost
-    keeps the ZMP well inside the soles on the clips the plan was tuned on).
-    """
-    import placo
-
-    n = len(ref)
-    after = np.arange(seat_off, n)
-    z_dd = _second_difference_of(h, dt)
-    lean = h / (z_dd + GRAVITY)
-    omega = np.sqrt(GRAVITY / np.maximum(h, 1e-3))
-    # placo's QP adds this Tikhonov term; the fast path adds the same so both have one optimum.
-    regularisation = placo.Problem().regularization
-    hess = (1.0 + regularisation) * np.eye(n) + settings.jerk_weight * _banded_gram(*_jerk_band(n, dt), n)
-    grad = -np.asarray(ref, float)
-    if after.size:
-        # ZMP row i: x_i - lean_i (x_{i-1} - 2 x_i + x_{i+1}) / dt^2, with no second difference
-        # at the ends. The band is laid out over one padding column each side, cut off after.
-        c = np.where((after > 0) & (after < n - 1), lean[after] / dt**2, 0.0)
-        band = np.stack([-c, 1.0 + 2.0 * c, -c], axis=1)
-        # Best effort when no time scale is feasible: the bounds become a stiff centring cost, so
-        # the returned plan shows how far outside the soles the ZMP has to go.
-        weight = settings.zmp_centre_weight + (0.0 if hard else 1e3)
-        hess += weight * _banded_gram(band, after, n + 2)[1:-1, 1:-1]
-        grad -= weight * centre * _banded_transpose_times(band, after, n + 2, np.ones(after.size))[1:-1]
-    eq = _axis_equalities(n, seat_off, fixed)
-    x = _equality_qp(hess, grad, eq)
-    if not hard or not after.size:
-        return x
-    zmp = x - lean * _second_difference_of(x, dt)
-    capture = x + _first_difference_of(x, dt) / omega
-    inside = np.concatenate([zmp[after], capture[after]])
-    seated = _seated_rows(n, seat_off, eq.fixed) if far_side else np.zeros(0, int)
-    beyond = far_side * (np.concatenate([zmp[seated], capture[seated]]) - (hi if far_side > 0 else lo))
-    if np.all(inside > lo + INACTIVE_BOUND_MARGIN_M) and np.all(inside < hi - INACTIVE_BOUND_MARGIN_M) \
-            and np.all(beyond < -INACTIVE_BOUND_MARGIN_M):
-        return x
-    return _solve_axis_qp(ref, h, dt, lo, hi, centre, seat_off, settings, eq, far_side)
-
-
-def _seated_rows(n: int, seat_off: int, fixed: dict[int, float]) -> np.ndarray:
-    """The frames before seat-off whose ZMP row has a free sample.
-
-    On the seat the ZMP may lie between the seat and the feet, since the seat carries part of the
-    weight, but never beyond the feet's far edge: nothing is there to push back. A plan bounded
-    only from seat-off can brake the COM in the frames just before it and put the ZMP past the
-    toes there, where a joint-PD robot has already left the seat.
-
-    Frames pinned to what the seated pass reached are left out: that pass tracks the first,
-    bounded plan, and the second difference of its COM is dominated by the IK's frame-to-frame
-    jitter (0.1-1 mm zigzags read as a ZMP tens of cm away on a COM that is at rest).
-    """
-    determined = set(fixed)
-    if _continues_seated_path(n, seat_off, fixed):
-        determined.add(seat_off)
-    rows = [i for i in range(1, min(seat_off, n - 1))
-            if not {i - 1, i, i + 1} <= determined]
-    return np.array(rows, dtype=int)
-
-
-def _solve_axis_qp(ref: np.ndarray, h: np.ndarray, dt: float, lo: float, hi: float, centre: float,
-                   seat_off: int, settings: ComPlanSettings, eq: _AxisEqualities,
-                   far_side: int = 0) -> np.ndarray:
-    """The axis QP with its hard ZMP and capture-point bounds, solved by placo."""
-    import placo
-
-    n = len(ref)
-    z_dd = _second_derivative(n, dt) @ h
-    h = h[:, None]
-    zmp_map = np.eye(n) - (h / (z_dd[:, None] + GRAVITY)) * _second_derivative(n, dt)
-    after = np.arange(seat_off, n)
-    problem = placo.Problem()
-    x = problem.add_variable(n)
-    problem.add_constraint(x.expr() == ref).configure("soft", 1.0)
-    jerk = placo.Expression()
-    jerk.A = _difference(n, 3) / dt**3
-    jerk.b = np.zeros(n - 3)
-    problem.add_constraint(jerk == np.zeros(n - 3)).configure("soft", settings.jerk_weight)
-    zmp = placo.Expression()
-    zmp.A = zmp_map[after]
-    zmp.b = np.zeros(after.size)
-    problem.add_constraint(zmp == np.full(after.size, centre)).configure("soft", settings.zmp_centre_weight)
-    # The capture point x + x'/omega stays inside too: off the seat the robot must always be able
-    # to come to rest over its feet, since joint PD cannot carry momentum the way a person does
-    # through seat-off.
-    omega = np.sqrt(GRAVITY / np.maximum(h[:, 0], 1e-3))
-    capture = placo.Expression()
-    capture.A = (np.eye(n) + _first_derivative(n, dt) / omega[:, None])[after]
-    capture.b = np.zeros(after.size)
-    problem.add_constraint(zmp <= np.full(after.size, hi))
-    problem.add_constraint(zmp >= np.full(after.size, lo))
-    problem.add_constraint(capture <= np.full(after.size, hi))
-    problem.add_constraint(capture >= np.full(after.size, lo))
-    seated = _seated_rows(n, seat_off, eq.fixed) if far_side else np.zeros(0, int)
-    if seated.size:
-        # On the seat, the far side of the feet only (see _seated_rows).
-        sign = float(far_side)
-        bound = np.full(seated.size, sign * (hi if far_side > 0 else lo))
-        for rows_map in (zmp_map, np.eye(n) + _first_derivative(n, dt) / omega[:, None]):
-            far = placo.Expression()
-            far.A = sign * rows_map[seated]
-            far.b = np.zeros(seated.size)
-            problem.add_constraint(far <= bound)
-    if len(eq.rhs):
-        rows = placo.Expression()
-        rows.A = eq.rows
-        rows.b = np.zeros(len(eq.rhs))
-        problem.add_constraint(rows == eq.rhs)
-    if eq.fixed:
-        idx = np.array(sorted(eq.fixed))
-        pin_expr = placo.Expression()
-        pin_expr.A = np.eye(n)[idx]
-        pin_expr.b = np.zeros(idx.size)
-        problem.add_constraint(pin_expr == np.array([eq.fixed[i] for i in idx]))
-    problem.solve()
-    return np.asarray(x.value, float).copy()
-
-
 def cart_table_zmp(com_m: np.ndarray, dt: float, floor_z_m: float = 0.0) -> np.ndarray:
     """(T,2) cart-table ZMP of a COM path, with the same discretisation as the plan."""
     n = len(com_m)
-    d2 = _second_derivative(n, dt)
+    d2 = second_derivative(n, dt)
     acc = d2 @ com_m
     h = com_m[:, 2] - floor_z_m
-    scale = h / (acc[:, 2] + GRAVITY)
+    scale = h / (acc[:, 2] + GRAVITY_M_S2)
     return com_m[:, :2] - scale[:, None] * acc[:, :2]
 
 
@@ -606,8 +353,8 @@ def _plan_at(ref: np.ndarray, dt: float, so: int, soles: SoleBox, z_max: float,
         fixed = None if fixed_xyz is None else {i: float(fixed_xyz[i, axis]) for i in range(len(fixed_xyz))}
         far_side = int(forward[1]) if axis == forward[0] else 0
         try:
-            out[:, axis] = _solve_axis(ref[:, axis], z - floor_z, dt, lo, hi, c, so, settings, fixed,
-                                       hard, far_side)
+            out[:, axis] = solve_axis(ref[:, axis], z - floor_z, dt, lo, hi, c, so, settings, fixed,
+                                      hard, far_side)
         except RuntimeError:
             if hard:
                 return None
