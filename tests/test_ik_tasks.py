@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from solvers.errors import InputError
+from solvers.retarget.clip_targets import marker_group
 from solvers.retarget.tasks.com import ComTask, hard_axes
 from solvers.retarget.tasks.ramps import quintic
 from solvers.retarget.tasks.seat import SEAT_RELEASE_FLOOR, SEAT_SOFT_WEIGHT, release_weight
@@ -30,7 +31,7 @@ def natural_retargeter(cb):
 
 
 def _arm_marker(r) -> str:
-    return next(label for label in r.marker_labels if r._group_of(label) == "arms")
+    return next(label for label in r.marker_labels if marker_group(r.clip, label) == "arms")
 
 
 def test_a_marker_weight_lives_in_the_settings_and_on_placo_only(natural_retargeter):

@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from solvers.retarget.alignment import Alignment, align
+from solvers.retarget.clip_targets import marker_group
 from solvers.human.loading import load_clip
 from solvers.human.segment_model import estimate_human
 from solvers.retarget.retargeter import Retargeter, signed_distance_inside
@@ -63,7 +64,7 @@ def test_raising_a_group_weight_lowers_that_groups_error(cb, natural, group):
         r.set_weight(group, weight)
         _solve_until(r, frame)
         virtual, target, labels = r.marker_points(frame)
-        members = [i for i, lb in enumerate(labels) if r._group_of(lb) == group]
+        members = [i for i, lb in enumerate(labels) if marker_group(r.clip, lb) == group]
         return float(np.sqrt(np.mean(np.sum((virtual[members] - target[members]) ** 2, axis=1))))
 
     errors = [group_error(w) for w in (0.1, 1.0, 10.0, 50.0)]

@@ -29,14 +29,15 @@ from solvers.retarget.alignment import Alignment, augmented_urdf, levelled_soles
 from solvers.retarget.com_plan import ComPlan, ComPlanSettings, RobotSummary, plan_com
 from solvers.errors import InputError, SolverError
 from solvers.geometry import signed_distance_inside
-from solvers.human.landmarks import GROUPS, LANDMARK_GROUP
+from solvers.human.landmarks import GROUPS
 from solvers.retarget.tasks.com import ComTask, hard_axes
 from solvers.retarget.tasks.feet import FeetTask
-from solvers.retarget.tasks.markers import MarkerTasks, lowpass_markers, marker_validity
+from solvers.retarget.tasks.markers import MarkerTasks
 from solvers.retarget.tasks.pelvis import PelvisTiltTask
 from solvers.retarget.tasks.regularization import RegularizationTask
 from solvers.retarget.tasks.seat import SEAT_FRAME, SeatTask, release_weight
 from solvers.retarget import planner
+from solvers.retarget.clip_targets import clip_targets, marker_group
 from solvers.retarget.centroidal import CentroidalPath
 from solvers.retarget.result import FrameReport, RetargetResult, VerdictKind
 from solvers.quat import xyzw_to_wxyz
@@ -79,9 +80,11 @@ class Retargeter:
         self._lock = threading.RLock()
         self.posture = desc.sitting_posture()
         self._build_solver()
-        self._map_targets()
-        self.seat_off_frame = self._seat_off_frame()
-        self.pelvis.set_rise(self.seat_off_frame, self._end_of_rise_frame(), self.n_frames)
+        targets = clip_targets(clip, human, alignment, list(self.marker_tasks))
+        self.marker_labels, self.marker_targets = targets.labels, targets.markers_m
+        self.marker_valid, self.com_human_robot = targets.valid, targets.com_human_m
+        self.seat_off_frame = targets.seat_off_frame
+        self.pelvis.set_rise(self.seat_off_frame, targets.end_of_rise_frame, self.n_frames)
         self._set_time_scale(self.time_scale)
         self.plan: ComPlan | None = None
         self._plan_key: tuple | None = None
@@ -124,7 +127,7 @@ class Retargeter:
         solver.enable_velocity_limits(True)
         solver.dt = 1.0 / self.rate_hz
         self.solver = solver
-        groups = {label: self._group_of(label) for label in self.marker_frames}
+        groups = {label: marker_group(self.clip, label) for label in self.marker_frames}
         self.feet = FeetTask(solver, self.robot, self.desc.sole_frames)
         self.com = ComTask(solver, self.robot.com_world().copy())
         self.seat = SeatTask(solver, self.robot, self.desc.root_link, self.desc.seat_contact_radius_m)
@@ -145,33 +148,10 @@ class Retargeter:
         """Each marker's weight as ``settings`` gives it (read-only: change it with ``set_weight``)."""
         return self.markers.weights(self.settings)
 
-    def _group_of(self, label: str) -> str:
-        column = self.clip.labels.index(label)
-        for landmark, c in self.clip.landmarks.items():
-            if c == column:
-                return LANDMARK_GROUP.get(landmark, "trunk")
-        return "trunk"
-
     def hard_com_axes(self) -> list[int]:
         return hard_axes(self.settings.com_mode)
 
     # ------------------------------------------------------------------ targets
-    def _map_targets(self) -> None:
-        labels = list(self.marker_tasks)
-        cols = [self.clip.labels.index(lb) for lb in labels]
-        self.marker_labels = labels
-        points = self.clip.markers[:, cols, :]
-        self.marker_valid = marker_validity(self.clip.valid[:, cols], points)
-        raw = self.alignment.human_to_robot(points)
-        self.marker_targets = lowpass_markers(raw, self.marker_valid, self.clip_rate_hz)
-        self.com_human_robot = self.alignment.human_to_robot(self.human.com_m)
-
-    def _seat_off_frame(self) -> int:
-        t = self.clip.events.get("seat_off")
-        if t is None:
-            raise InputError("the clip has no seat-off event; cannot plan the seated phase")
-        return int(np.clip(round(t * self.clip_rate_hz), 1, self.n_frames - 1))
-
     def _release_frames(self) -> int:
         return max(1, int(round(self.settings.seat_release_s * self.rate_hz)))
 
@@ -234,12 +214,6 @@ class Retargeter:
 
     def _seated_pass(self, com_target: np.ndarray) -> np.ndarray:
         return planner.seated_pass(self, com_target)
-
-    def _end_of_rise_frame(self) -> int:
-        t = self.clip.events.get("end_of_rise")
-        if t is None:
-            return self.n_frames - 1
-        return int(np.clip(round(t * self.clip_rate_hz), self.seat_off_frame + 1, self.n_frames - 1))
 
     def _set_frame_targets(self, frame: int, com: np.ndarray) -> None:
         self.pelvis.set_target(frame)
