@@ -9,6 +9,7 @@ from solvers.retarget.clip_targets import marker_group
 from solvers.human.loading import load_clip
 from solvers.human.segment_model import estimate_human
 from solvers.retarget.retargeter import Retargeter, signed_distance_inside
+from solvers.retarget.solved_frames import seat_penetration_max_m, trajectory
 from solvers.settings import IKSettings
 
 NATURAL = "assets/clips/sts_natural.c3d"
@@ -75,7 +76,7 @@ def test_raising_a_group_weight_lowers_that_groups_error(cb, natural, group):
 def test_off_mode_lets_the_com_drift_from_the_target(cb, natural):
     r = _retargeter(cb, natural, com_mode="off")
     _solve_until(r, 200)
-    com = r.trajectory(201).com_ik_m
+    com = trajectory(r, 201).com_ik_m
     assert np.max(np.linalg.norm(com - r.com_target[:201], axis=1)) > 0.01
 
 
@@ -102,7 +103,7 @@ def test_built_in_clip_solves_without_flags_and_keeps_the_pelvis_out_of_the_seat
     summary = result.summary()
     assert summary["com_error_max_m"] <= 1e-3
     assert summary["flagged_frames"] == []
-    assert r.seat_penetration_max_m() <= 0.005
+    assert seat_penetration_max_m(r) <= 0.005
     assert result.trajectory.n_frames == natural[0].n_frames
 
 

@@ -31,6 +31,7 @@ from solvers.retarget.floor_clearance import floor_clearance
 from solvers.retarget.held_feet import held_feet_replay
 from solvers.retarget.rehearsal import rehearse
 from solvers.retarget.result import RetargetResult
+from solvers.retarget.solved_frames import joint_speed_ratio, trajectory
 from solvers.retarget.tasks.com import SEATED_PASS_WEIGHT
 from solvers.retarget.tipping import tipping_check
 from solvers.sim.pd_stability import pd_check
@@ -225,9 +226,10 @@ def solve_pass(rt: "Retargeter", progress: Progress | None, cancel: threading.Ev
 
 
 def clip_result(rt: "Retargeter", fps: float = float("nan"), cancelled: bool = False) -> RetargetResult:
+    """The solved frames so far and every pre-run check on them."""
     n = int(np.argmin(rt.solved)) if not rt.solved.all() else rt.n_frames
     reports = [r for r in rt.reports[:n] if r is not None]
-    traj = rt.trajectory(n)
+    traj = trajectory(rt, n)
     path = centroidal_path(rt.robot.model, rt.q_frames[:n], rt.rate_hz) if n >= 7 else None
     margin, polygon = zmp_preview(rt, traj, path)
     tip = None if path is None or traj.zmp_m is None else \
@@ -240,7 +242,7 @@ def clip_result(rt: "Retargeter", fps: float = float("nan"), cancelled: bool = F
         plan_reason="" if plan is None else plan.reason,
         planned_margin_min_m=float("nan") if plan is None else plan.margin_min_m,
         lead_in_s=float(rt.clip.events.get("lead_in_s", 0.0)),
-        joint_speed_ratio_max=rt.joint_speed_ratio(n),
+        joint_speed_ratio_max=joint_speed_ratio(rt, n),
         chair_height_m=float(rt.posture.seat_height_m),
         human_chair_height_m=rt.desc.extra.get("human_chair_height_m"), tip=tip,
         tipped_at=rt._tipped_at,

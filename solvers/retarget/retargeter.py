@@ -35,7 +35,7 @@ from solvers.retarget.tasks.feet import FeetTask
 from solvers.retarget.tasks.markers import MarkerTasks
 from solvers.retarget.tasks.pelvis import PelvisTiltTask
 from solvers.retarget.tasks.regularization import RegularizationTask
-from solvers.retarget.tasks.seat import SEAT_FRAME, SeatTask, release_weight
+from solvers.retarget.tasks.seat import SeatTask, release_weight
 from solvers.retarget import planner
 from solvers.retarget.clip_targets import clip_targets, marker_group
 from solvers.retarget.centroidal import CentroidalPath
@@ -397,35 +397,7 @@ class Retargeter:
         """The solved frames so far and every pre-run check on them (``planner.clip_result``)."""
         return planner.clip_result(self, fps, cancelled)
 
-    def joint_speed_ratio(self, n: int | None = None) -> float:
-        """Largest planned joint speed over its URDF velocity limit, over the first ``n`` frames."""
-        n = self.n_frames if n is None else n
-        if n < 2:
-            return 0.0
-        model = self.robot.model
-        limits = np.array([model.velocityLimit[model.joints[model.getJointId(j)].idx_v]
-                           for j in self.joint_names])
-        speed = np.abs(np.diff(self.q_frames[:n, self._joint_q_idx], axis=0)) * self.rate_hz
-        return float(np.max(speed / np.maximum(limits, 1e-9)))
-
     # ------------------------------------------------------------------ outputs
-    def trajectory(self, n: int | None = None) -> RobotTrajectory:
-        n = self.n_frames if n is None else n
-        q = self.q_frames[:n]
-        model = self.robot.model
-        idx = [model.joints[model.getJointId(j)].idx_q for j in self.joint_names]
-        data = model.createData()
-        com_ik = np.array([pin.centerOfMass(model, data, qi) for qi in q]) if n else np.zeros((0, 3))
-        return RobotTrajectory(
-            time_s=np.arange(n) / self.rate_hz, joint_names=list(self.joint_names),
-            joints_rad=q[:, idx].copy(), base_pos_m=q[:, :3].copy(),
-            base_quat_wxyz=xyzw_to_wxyz(q[:, 3:7]), com_planned_m=self.com_target[:n].copy(),
-            com_ik_m=com_ik, seat_off_s=self.seat_off_frame / self.rate_hz,
-            flagged=np.array([bool(r and r.flagged) for r in self.reports[:n]]),
-            com_human_m=np.asarray(self.human.com_m[:n], float),
-            chair_seat_height_m=self.posture.seat_height_m, chair_front_x_m=self.posture.seat_front_x_m,
-        )
-
     def zmp_preview(self, traj: RobotTrajectory,
                     path: CentroidalPath | None) -> tuple[np.ndarray, np.ndarray]:
         return planner.zmp_preview(self, traj, path)
@@ -445,18 +417,6 @@ class Retargeter:
             virtual = np.array([data.oMf[model.getFrameId(self.marker_frames[lb])].translation
                                 for lb in self.marker_labels])
         return virtual, self.marker_targets[frame].copy(), list(self.marker_labels)
-
-    def seat_penetration_max_m(self) -> float:
-        """Deepest the buttock contact goes below the seat surface over the solved frames (m)."""
-        model = self.robot.model
-        data = model.createData()
-        fid = model.getFrameId(SEAT_FRAME)
-        seat_z = self.posture.seat_height_m + self.desc.seat_contact_radius_m
-        depth = 0.0
-        for f in np.flatnonzero(self.solved):
-            pin.framesForwardKinematics(model, data, self.q_frames[f])
-            depth = max(depth, seat_z - float(data.oMf[fid].translation[2]))
-        return depth
 
     def com_target_at(self, frame: int) -> np.ndarray:
         return self.com_target[frame].copy()

@@ -51,6 +51,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> dict[str, Any]:
     from solvers.human.body_mass import check_given_mass_kg
     from solvers.pipeline import retarget_clip
+    from solvers.retarget.solved_frames import seat_penetration_max_m
     from solvers.session.files import save_session
     from solvers.session.outputs import check_output_path, writing
     from solvers.session.paths import sidecar_path
@@ -77,7 +78,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     summary = out.result.summary()
     # The verdict comes before any simulation: a plan that cannot work says so here.
     print(("" if out.result.feasible else "warning: ") + out.result.verdict(), file=sys.stderr)
-    summary["seat_penetration_max_m"] = out.retargeter.seat_penetration_max_m()
+    summary["seat_penetration_max_m"] = seat_penetration_max_m(out.retargeter)
     summary["session"] = None
     if session_out is not None:
         if mass_kg is not None:
