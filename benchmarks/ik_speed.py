@@ -29,6 +29,7 @@ def measure(clip_path: str, repeats: int) -> dict:
     from solvers.retarget.alignment import align
     from solvers.human.loading import load_clip
     from solvers.human.segment_model import estimate_human
+    from solvers.retarget.planner import solve_clip
     from solvers.retarget.retargeter import Retargeter
     from solvers.robot.registry import load_robot
     from solvers.settings import IKSettings
@@ -40,7 +41,7 @@ def measure(clip_path: str, repeats: int) -> dict:
     t0 = time.perf_counter()
     r = Retargeter(clip, human, desc, alignment, IKSettings())
     build_s = time.perf_counter() - t0
-    fps = [r.solve_clip().fps for _ in range(repeats)]
+    fps = [solve_clip(r).fps for _ in range(repeats)]
     latencies = []
     frame = r.seat_off_frame + 20
     for k in range(50):

@@ -237,8 +237,10 @@ def retarget(rise: Rise, placement: Placement, ik_settings: IKSettings | None = 
     """Plan the COM and solve every frame. ``time_scale`` None lets the plan pick the smallest
     feasible slow-down; ``sim_settings`` is the simulation the verdict judges for (the
     defaults when None)."""
+    from solvers.retarget.planner import solve_clip
+
     retargeter = new_retargeter(rise, placement, ik_settings, time_scale, sim_settings)
-    result = retargeter.solve_clip(progress=progress, cancel=cancel)
+    result = solve_clip(retargeter, progress=progress, cancel=cancel)
     return RetargetOutput(rise.clip, rise.human, placement.alignment, result, retargeter)
 
 

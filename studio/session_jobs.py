@@ -41,13 +41,14 @@ def solve_clip(core: StudioCore, progress: ProgressFn, cancel: threading.Event) 
         r.sim_settings = SimSettings.from_json(core.sim_settings.to_json())  # what the verdict is for
         core.view.retargeter_busy = True
         generation = core.results.generation
+    from solvers.retarget.planner import solve_clip as solve_every_frame
     from studio.log_capture import captured_warnings
 
     try:
         with captured_warnings() as notes:
             # A re-planning pass restarts the bar; the job's note says why.
-            result = r.solve_clip(progress=progress, cancel=cancel,
-                                  on_replan=getattr(progress, "set_note", None))
+            result = solve_every_frame(r, progress=progress, cancel=cancel,
+                                       on_replan=getattr(progress, "set_note", None))
     finally:
         with core.lock:
             core.view.retargeter_busy = False

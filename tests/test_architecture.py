@@ -234,13 +234,10 @@ def test_the_circle_check_counts_imports_in_functions_and_resolves_them(tmp_path
 
 MAX_MODULE_LINES = 500
 MAX_CLASS_LINES = 300
-# Modules still over a limit because another engineer is splitting them right now (issue 27, parts
-# 1 and 5: the planner apart from the IK, playback into scene / controller / outcome, the human
-# recording apart from its loading, the pipeline). Remove an entry when its split lands: the list
-# may only shrink, and a listed module back under the limits fails the test below.
-BEING_SPLIT = frozenset({
-    "solvers/retarget/retargeter.py",  # 496 lines, but the Retargeter class is still over 300
-})
+# Modules allowed over a limit while another engineer splits them (issue 27): none today, keep it
+# so. Remove an entry when its split lands: the list may only shrink, and a listed module back
+# under the limits fails the test below.
+BEING_SPLIT: frozenset[str] = frozenset()
 
 
 def oversized(source: str, name: str = "<source>") -> list[str]:

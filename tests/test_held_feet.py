@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from solvers.retarget.held_feet import HeldFeetReplay, held_feet_replay
+from solvers.retarget.planner import slower_plan_may_help
 from solvers.robot.registry import load_robot
 from solvers.settings import SimSettings
 from solvers.sim.playback import _play
@@ -86,11 +87,11 @@ def test_a_plan_the_pd_cannot_follow_is_planned_slower() -> None:
     assert fell.statically_feasible and not fell.feasible
     assert "the joint PD cannot follow" in fell.verdict() and "r_hand touched the floor at 1.20 s" in fell.verdict()
     slower = [s for s in rt.plan_settings.time_scales if s > fell.time_scale + 1e-9]
-    assert slower and rt._slower_plan_may_help(fell)
-    assert not rt._slower_plan_may_help(dataclasses.replace(fell, plan_feasible=False))
-    assert not rt._slower_plan_may_help(result)
+    assert slower and slower_plan_may_help(rt, fell)
+    assert not slower_plan_may_help(rt, dataclasses.replace(fell, plan_feasible=False))
+    assert not slower_plan_may_help(rt, result)
     rt.fixed_time_scale = fell.time_scale
-    assert not rt._slower_plan_may_help(fell)
+    assert not slower_plan_may_help(rt, fell)
 
 
 def _faster(clip, k: float):
@@ -178,8 +179,8 @@ def test_a_floor_touch_in_the_rise_is_planned_slower_and_one_while_seated_is_not
     seated = dataclasses.replace(result, floor=FloorClearance(-0.005, "r_hand", seat_off_s - 0.3, 0.01))
     assert in_rise.into_floor and in_rise.into_floor_after_seat_off and not in_rise.feasible
     assert seated.into_floor and not seated.into_floor_after_seat_off
-    assert rt._slower_plan_may_help(in_rise)
-    assert not rt._slower_plan_may_help(seated)
+    assert slower_plan_may_help(rt, in_rise)
+    assert not slower_plan_may_help(rt, seated)
     # The verdict of a slower plan kept after it says what the faster one did.
     kept = dataclasses.replace(result, floor_at=((1.3, "r_hand"),))
     assert "at 1.3x the r_hand goes into the floor in the rise" in kept.verdict()

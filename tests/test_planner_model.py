@@ -147,7 +147,7 @@ def _guard_the_true_robot(monkeypatch) -> list[str]:
 
 @pytest.mark.parametrize("mass_model", ["identified", "cad"])
 def test_no_pre_run_check_loads_the_true_robot_and_the_simulation_does(monkeypatch, mass_model: str) -> None:
-    """A retarget (COM plan, IK, then in ``Retargeter.result()`` the tipping check, the floor check,
+    """A retarget (COM plan, IK, then in ``planner.clip_result`` the tipping check, the floor check,
     the held-feet replay, the PD check and the free rehearsal) never asks for the true robot; the playback of its
     result does. The placement is made first, unguarded: on a chair other than its own the robot's
     seated posture is measured by settling it in MuJoCo (``solvers.robot.chair_fit``), as one would

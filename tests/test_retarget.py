@@ -8,6 +8,7 @@ from solvers.retarget.alignment import Alignment, align
 from solvers.retarget.clip_targets import marker_group
 from solvers.human.loading import load_clip
 from solvers.human.segment_model import estimate_human
+from solvers.retarget.planner import solve_clip
 from solvers.retarget.retargeter import Retargeter, signed_distance_inside
 from solvers.retarget.solved_frames import seat_penetration_max_m, trajectory
 from solvers.settings import IKSettings
@@ -99,7 +100,7 @@ def test_step_reports_before_and_after(cb, natural):
 @pytest.mark.slow
 def test_built_in_clip_solves_without_flags_and_keeps_the_pelvis_out_of_the_seat(cb, natural):
     r = _retargeter(cb, natural)
-    result = r.solve_clip()
+    result = solve_clip(r)
     summary = result.summary()
     assert summary["com_error_max_m"] <= 1e-3
     assert summary["flagged_frames"] == []

@@ -1,5 +1,6 @@
 """The centroidal quantities of a solved IK motion, computed once per result: the multibody ZMP
-(``Retargeter.zmp_preview``) and the pivot model (``solvers.retarget.tipping``) both read them."""
+(``solvers.retarget.planner.zmp_preview``) and the pivot model (``solvers.retarget.tipping``)
+both read them."""
 from __future__ import annotations
 
 from dataclasses import dataclass

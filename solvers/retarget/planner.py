@@ -10,15 +10,17 @@ multibody ZMP preview and the pivot model (``tipping``), the floor (``floor_clea
 joint PD with the feet held (``held_feet``), its delay margin (``pd_stability``) and the free
 rehearsal (``rehearsal``).
 
-Each function takes the clip's ``Retargeter`` (solvers.retarget.retargeter, which calls into this
-module and is not imported by it: its annotations here are names only).
+Each function takes the clip's ``Retargeter`` (solvers.retarget.retargeter, the per-frame IK,
+which calls into this module and is not imported by it: its annotations here are names only).
+The plan state kept on it between solves is the plan, the settings it was made with
+(``_plan_key``) and the faster plans refused so far (``RefusedPlans``).
 """
 from __future__ import annotations
 
 import logging
 import threading
 import time
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from typing import Callable
 
 import numpy as np
@@ -39,6 +41,80 @@ from solvers.trajectory import RobotTrajectory, pace
 
 Progress = Callable[[int, int], None]
 log = logging.getLogger("solvers.retarget.retargeter")
+SEAT_PHASE_MARGIN_S = 0.15
+
+
+@dataclass
+class RefusedPlans:
+    """The faster plans a solve refused, each as (time scale, what the check found), fastest first,
+    by the check that refused it. Plans at ``scale`` or faster are not planned again (None: none
+    was refused)."""
+
+    scale: float | None = None
+    tipped_at: tuple[tuple[float, str], ...] = ()  # the robot tipped over (the edge it tipped on)
+    held_fell_at: tuple[tuple[float, str], ...] = ()  # the PD could not follow it with the feet held
+    floor_at: tuple[tuple[float, str], ...] = ()  # a body went into the floor after seat-off
+    rehearsed_at: tuple[tuple[float, str], ...] = ()  # its rehearsal did not stand
+
+    @property
+    def count(self) -> int:
+        """How many plans were refused: the next pass is pass ``count + 1``."""
+        return len(self.tipped_at) + len(self.held_fell_at) + len(self.floor_at) + len(self.rehearsed_at)
+
+    def refuse(self, result: RetargetResult) -> str:
+        """Record ``result``'s plan under the first check that refused it; the words why."""
+        self.scale = result.time_scale
+        if result.into_floor:
+            assert result.floor is not None
+            self.floor_at = self.floor_at + ((result.time_scale, result.floor.body),)
+            return f"the {result.floor.body} goes into the floor in the rise"
+        if result.tips_over:
+            assert result.tip is not None
+            self.tipped_at = self.tipped_at + ((result.time_scale, result.tip.edge),)
+            return f"the robot tips over its {result.tip.edge}"
+        if result.falls_held:
+            assert result.held is not None
+            self.held_fell_at = self.held_fell_at + ((result.time_scale, result.held.what),)
+            return f"the joint PD lags the motion and the {result.held.what}"
+        assert result.rehearsal is not None
+        self.rehearsed_at = self.rehearsed_at + ((result.time_scale, result.rehearsal.what),)
+        return f"the rehearsal on the planner's model does not stand ({result.rehearsal.what})"
+
+
+def _settings_key(rt: "Retargeter") -> tuple:
+    return (rt.settings.com_mode, tuple(sorted(rt.marker_weights.items())))
+
+
+def plan_is_stale(rt: "Retargeter") -> bool:
+    """The COM mode or a marker weight changed since the last plan (or none was made)."""
+    return _settings_key(rt) != rt._plan_key
+
+
+def ensure_plan(rt: "Retargeter") -> None:
+    """(Re)plan when the COM mode or a marker weight changed since the last plan: the seated
+    phase of the plan is what the seat-aware pass reached with those weights."""
+    key = _settings_key(rt)
+    if key == rt._plan_key:
+        return
+    rt._plan_key = key
+    rt.q_seated = np.zeros((0, rt.robot.model.nq))
+    if rt.settings.com_mode == "off":
+        # Markers only: no COM in any pass. The reference is kept for display only.
+        rt.plan = None
+        rt.set_time_scale(rt.time_scale if rt.fixed_time_scale is None else rt.fixed_time_scale)
+        rt.com_target = rt.com_human_robot.copy()
+    else:
+        rt.plan = plan_com_for(rt)
+        rt.com_target = rt.plan.com_target_m
+
+
+def time_scales(rt: "Retargeter") -> tuple[float, ...]:
+    """The clocks the next plan may take: the fixed one, else those slower than every refused plan."""
+    if rt.fixed_time_scale is not None:
+        return (float(rt.fixed_time_scale),)
+    if rt.refused.scale is None:
+        return rt.plan_settings.time_scales
+    return tuple(s for s in rt.plan_settings.time_scales if s > rt.refused.scale + 1e-9)
 
 
 def robot_summary(rt: "Retargeter") -> RobotSummary:
@@ -74,7 +150,7 @@ def plan_com_for(rt: "Retargeter") -> ComPlan:
     # The robot starts every clip in its sitting posture: that is where the plan starts too.
     f_sit = 0
     human = rt.com_human_robot
-    scales = rt._time_scales()
+    scales = time_scales(rt)
     # This first plan is always re-planned below: what would make it feasible is asked there.
     plan = plan_com(human, rt.clip_rate_hz, f_sit, rt.seat_off_frame, summary,
                     rt.plan_settings, time_scales=scales, suggest=False)
@@ -82,25 +158,31 @@ def plan_com_for(rt: "Retargeter") -> ComPlan:
     # pinning it asked for a slower clock, since the seat pass depends on it.
     for _ in range(2):
         scale = plan.time_scale
-        rt._set_time_scale(scale)
+        rt.set_time_scale(scale)
         reached = seated_pass(rt, plan.com_target_m)
         plan = plan_com(human, rt.clip_rate_hz, f_sit, rt.seat_off_frame, summary,
                         rt.plan_settings, seated_com_m=reached[: rt.seat_off_frame],
                         time_scales=tuple(s for s in scales if s >= scale))
         if plan.time_scale == scale:
             break
-    rt._set_time_scale(plan.time_scale)
+    rt.set_time_scale(plan.time_scale)
     rt.robot.state.q = rt.q_sit.copy()
     rt.robot.update_kinematics()
     rt.com.configure(rt.settings.com_mode)
     return plan
 
 
+def seat_phase_end(rt: "Retargeter") -> int:
+    """Last frame planned by the seat-aware pass: seat-off, the release, and a short margin."""
+    extra = int(round(SEAT_PHASE_MARGIN_S * rt.rate_hz))
+    return min(rt.n_frames - 1, rt.seat_off_frame + rt.release_frames() + extra)
+
+
 def seated_pass(rt: "Retargeter", com_target: np.ndarray) -> np.ndarray:
-    """Solve the seat phase (frames up to ``_seat_phase_end``) with the seat as it is planned
+    """Solve the seat phase (frames up to ``seat_phase_end``) with the seat as it is planned
     (HARD, then released, then one-sided) and the COM SOFT toward ``com_target``. Returns the
     COM reached."""
-    last = rt._seat_phase_end()
+    last = seat_phase_end(rt)
     reached = np.zeros((last + 1, 3))
     rt.q_seated = np.zeros((last + 1, rt.robot.model.nq))
     rt.com.configure_soft(SEATED_PASS_WEIGHT)
@@ -108,9 +190,9 @@ def seated_pass(rt: "Retargeter", com_target: np.ndarray) -> np.ndarray:
     rt.robot.update_kinematics()
     rt.seat.reset()
     for f in range(last + 1):
-        rt._set_frame_targets(f, com_target[f])
+        rt.set_frame_targets(f, com_target[f])
         if f > 0:  # frame 0 is the sitting posture itself
-            rt._iterate(rt.settings.iterations)
+            rt.iterate(rt.settings.iterations)
         reached[f] = rt.robot.com_world()
         rt.q_seated[f] = rt.robot.state.q
         if f == rt.seat_off_frame:
@@ -151,35 +233,16 @@ def solve_clip(rt: "Retargeter", progress: Progress | None = None, cancel: threa
     starts ``progress`` again from 0; ``on_replan`` gets one line saying why, first.
     """
     with rt._lock:
-        if rt._refused_scale is not None:
-            rt._refused_scale, rt._tipped_at, rt._held_fell_at, rt._floor_at = None, (), (), ()
-            rt._rehearsed_at = ()
+        if rt.refused.scale is not None:
+            rt.refused = RefusedPlans()
             rt._plan_key = None
         while True:
             result = solve_pass(rt, progress, cancel)
             if result.cancelled or not slower_plan_may_help(rt, result):
                 return fastest_rehearsed(rt, result, progress, cancel)
-            rt._refused_scale = result.time_scale
             rt._plan_key = None
-            if result.into_floor:
-                assert result.floor is not None
-                rt._floor_at = rt._floor_at + ((result.time_scale, result.floor.body),)
-                why = f"the {result.floor.body} goes into the floor in the rise"
-            elif result.tips_over:
-                assert result.tip is not None
-                rt._tipped_at = rt._tipped_at + ((result.time_scale, result.tip.edge),)
-                why = f"the robot tips over its {result.tip.edge}"
-            elif result.falls_held:
-                assert result.held is not None
-                rt._held_fell_at = rt._held_fell_at + ((result.time_scale, result.held.what),)
-                why = f"the joint PD lags the motion and the {result.held.what}"
-            else:
-                assert result.rehearsal is not None
-                rt._rehearsed_at = rt._rehearsed_at + ((result.time_scale, result.rehearsal.what),)
-                why = f"the rehearsal on the planner's model does not stand ({result.rehearsal.what})"
-            passes = (len(rt._tipped_at) + len(rt._held_fell_at) + len(rt._floor_at)
-                      + len(rt._rehearsed_at) + 1)
-            note = f"pass {passes}: {pace(result.time_scale)}, {why}; solving a slower plan"
+            why = rt.refused.refuse(result)
+            note = f"pass {rt.refused.count + 1}: {pace(result.time_scale)}, {why}; solving a slower plan"
             log.info("solve clip: %s", note)
             if on_replan is not None:
                 on_replan(note)
@@ -190,16 +253,17 @@ def fastest_rehearsed(rt: "Retargeter", result: RetargetResult, progress: Progre
     """Where the search ends on a plan whose rehearsal does not stand, and a faster plan already
     failed only its rehearsal, slowing down did not help: the fastest such plan (closest to
     the demonstration) is solved again and kept, its verdict naming the rehearsal."""
-    if result.cancelled or not result.rehearsal_fails or not rt._rehearsed_at:
+    refused = rt.refused
+    if result.cancelled or not result.rehearsal_fails or not refused.rehearsed_at:
         return result
-    fastest = rt._rehearsed_at[0][0]
+    fastest = refused.rehearsed_at[0][0]
     if fastest >= result.time_scale - 1e-9:
         return result
-    kept_fixed, kept_refused = rt.fixed_time_scale, rt._rehearsed_at
+    kept_fixed, kept_refused = rt.fixed_time_scale, refused.rehearsed_at
     rt.fixed_time_scale, rt._plan_key = fastest, None
     try:
         # The slower passes stay named: each one's rehearsal did not stand either.
-        rt._rehearsed_at = tuple(r for r in kept_refused if r[0] > fastest + 1e-9) + \
+        refused.rehearsed_at = tuple(r for r in kept_refused if r[0] > fastest + 1e-9) + \
             ((result.time_scale, result.rehearsal.what if result.rehearsal else ""),)
         again = solve_pass(rt, progress, cancel)
     finally:
@@ -208,7 +272,7 @@ def fastest_rehearsed(rt: "Retargeter", result: RetargetResult, progress: Progre
 
 
 def solve_pass(rt: "Retargeter", progress: Progress | None, cancel: threading.Event | None) -> RetargetResult:
-    rt._ensure_plan()
+    ensure_plan(rt)
     t0 = time.perf_counter()
     cancelled = False
     rt.solved[:] = False
@@ -233,7 +297,7 @@ def clip_result(rt: "Retargeter", fps: float = float("nan"), cancelled: bool = F
     path = centroidal_path(rt.robot.model, rt.q_frames[:n], rt.rate_hz) if n >= 7 else None
     margin, polygon = zmp_preview(rt, traj, path)
     tip = None if path is None or traj.zmp_m is None else \
-        tipping_check(path, traj.zmp_m, polygon, rt.seat_off_frame + rt._release_frames())
+        tipping_check(path, traj.zmp_m, polygon, rt.seat_off_frame + rt.release_frames())
     plan = rt.plan
     result = RetargetResult(
         trajectory=traj, reports=reports, zmp_margin_m=margin, support_polygon=polygon,
@@ -245,9 +309,10 @@ def clip_result(rt: "Retargeter", fps: float = float("nan"), cancelled: bool = F
         joint_speed_ratio_max=joint_speed_ratio(rt, n),
         chair_height_m=float(rt.posture.seat_height_m),
         human_chair_height_m=rt.desc.extra.get("human_chair_height_m"), tip=tip,
-        tipped_at=rt._tipped_at,
+        tipped_at=rt.refused.tipped_at,
         floor=floor_clearance(rt.desc, traj, rt.settings.mass_model) if n else None,
-        held_fell_at=rt._held_fell_at, floor_at=rt._floor_at, rehearsed_at=rt._rehearsed_at)
+        held_fell_at=rt.refused.held_fell_at, floor_at=rt.refused.floor_at,
+        rehearsed_at=rt.refused.rehearsed_at)
     if n >= 2 and not cancelled and result.statically_feasible:
         result = replace(result, held=held_feet_replay(rt.desc, traj, rt.sim_settings,
                                                        rt.settings.mass_model))
@@ -274,7 +339,7 @@ def zmp_preview(rt: "Retargeter", traj: RobotTrajectory,
         return margin, polygon
     zmp = path.zmp_m()
     traj.zmp_m = zmp
-    start = rt.seat_off_frame + rt._release_frames()
+    start = rt.seat_off_frame + rt.release_frames()
     for f in range(min(start, n), n):
         margin[f] = signed_distance_inside(polygon, zmp[f, :2])
     return margin, polygon

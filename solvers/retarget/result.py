@@ -30,8 +30,9 @@ class FrameReport:
     flagged: bool = False
     retried: bool = False  # the hard COM was not met: solved again with the COM soft
     solver_failed: bool = False  # the QP raised (no pose meets every hard task); ``message`` has its text
-    # Before seat-off the pose is the seat pass's (``Retargeter._seated_pass``); ``replanned``: this
-    # solve re-made the plan and that pass first, because a weight or the COM mode had changed.
+    # Before seat-off the pose is the seat pass's (``solvers.retarget.planner.seated_pass``);
+    # ``replanned``: this solve re-made the plan and that pass first, because a weight or the COM
+    # mode had changed.
     seated: bool = False
     replanned: bool = False
     active_limits: list[str] = field(default_factory=list)

@@ -6,27 +6,24 @@ task object per concern, each in its module under solvers/retarget/tasks/: ``fee
 one-sided), ``pelvis`` (soft pull toward the sitting tilt), ``markers`` (SOFT, weighted from
 ``IKSettings``) and ``regularization``; plus joint limits and velocity limits from the clip rate.
 
-The COM target is solvers.retarget.com_plan.plan_com: ZMP-feasible, on the slowest clock it
-needs. Its seated phase must be reachable with the pelvis on the seat, so ``Retargeter`` tracks
-a first plan SOFT through the seat phase, re-plans with the seated COM pinned to what that pass
-reached, then solves frame by frame with the COM HARD, warm-started from the previous frame (the
-seated frames take the seat pass's poses). A frame the hard COM cannot meet is retried with the
-COM soft and flagged.
+The ``Retargeter`` is the per-frame solver: a frame's targets in (the COM plan's target, the
+markers, the seat and the pelvis), its configuration out, warm-started from the previous frame
+with the COM HARD; a frame the hard COM cannot meet is retried with the COM soft and flagged.
+Before seat-off a frame takes the seat-aware pass's pose. The plan around it (the COM plan and
+that pass, the solve over every frame, the checks, the slower plan when one refuses) is
+solvers.retarget.planner's; what the solved frames amount to, solvers.retarget.solved_frames'.
 """
 from __future__ import annotations
 
 import copy
-import logging
 import threading
-import time
-from typing import Callable
 
 import numpy as np
 import pinocchio as pin
 import placo
 
 from solvers.retarget.alignment import Alignment, augmented_urdf, levelled_soles, sitting_q
-from solvers.retarget.com_plan import ComPlan, ComPlanSettings, RobotSummary, plan_com
+from solvers.retarget.com_plan import ComPlan, ComPlanSettings
 from solvers.errors import InputError, SolverError
 from solvers.geometry import signed_distance_inside
 from solvers.human.landmarks import GROUPS
@@ -38,24 +35,19 @@ from solvers.retarget.tasks.regularization import RegularizationTask
 from solvers.retarget.tasks.seat import SeatTask, release_weight
 from solvers.retarget import planner
 from solvers.retarget.clip_targets import clip_targets, marker_group
-from solvers.retarget.centroidal import CentroidalPath
 from solvers.retarget.result import FrameReport, RetargetResult, VerdictKind
 from solvers.quat import xyzw_to_wxyz
 from solvers.robot.description import RobotDescription
 from solvers.robot.urdf_spec import kinematic_urdf
 from solvers.settings import COM_MODES, IKSettings, SimSettings
-from solvers.trajectory import RobotTrajectory
 
-SEAT_PHASE_MARGIN_S = 0.15
 FIRST_SOLVE_VELOCITY_SHARE = 0.8
 LIMIT_TOLERANCE_RAD = 1e-3
 
-Progress = Callable[[int, int], None]
-log = logging.getLogger(__name__)
-
 
 class Retargeter:
-    """Frame-by-frame IK of one clip. The studio drives it live; ``solve_clip`` runs it headless."""
+    """Frame-by-frame IK of one clip. The studio drives it live; ``planner.solve_clip`` runs it
+    over the clip."""
 
     def __init__(self, clip, human, desc: RobotDescription, alignment: Alignment,
                  settings: IKSettings | None = None, plan_settings: ComPlanSettings | None = None,
@@ -85,19 +77,15 @@ class Retargeter:
         self.marker_valid, self.com_human_robot = targets.valid, targets.com_human_m
         self.seat_off_frame = targets.seat_off_frame
         self.pelvis.set_rise(self.seat_off_frame, targets.end_of_rise_frame, self.n_frames)
-        self._set_time_scale(self.time_scale)
+        self.set_time_scale(self.time_scale)
+        # The planner's state between solves (solvers.retarget.planner): the plan, the settings
+        # it was made with, the faster plans refused.
         self.plan: ComPlan | None = None
         self._plan_key: tuple | None = None
-        # Plans at this time scale or faster were refused when solved, because they tipped the robot
-        # over or the PD could not follow them with the feet held (None: none was).
-        self._refused_scale: float | None = None
-        self._tipped_at: tuple[tuple[float, str], ...] = ()
-        self._held_fell_at: tuple[tuple[float, str], ...] = ()
-        self._floor_at: tuple[tuple[float, str], ...] = ()
-        self._rehearsed_at: tuple[tuple[float, str], ...] = ()
+        self.refused = planner.RefusedPlans()
         # A solved clip's verdict plays it free on the planner's robot (solvers.retarget.rehearsal).
         self.rehearse_plans = True
-        self._ensure_plan()
+        planner.ensure_plan(self)
         self.q_frames = np.tile(self.q_sit, (self.n_frames, 1))
         self.solved = np.zeros(self.n_frames, dtype=bool)
         self.reports: list[FrameReport | None] = [None] * self.n_frames
@@ -151,71 +139,22 @@ class Retargeter:
     def hard_com_axes(self) -> list[int]:
         return hard_axes(self.settings.com_mode)
 
-    # ------------------------------------------------------------------ targets
-    def _release_frames(self) -> int:
+    # ------------------------------------------------------------------ a frame's targets and solves
+    def release_frames(self) -> int:
         return max(1, int(round(self.settings.seat_release_s * self.rate_hz)))
 
     def seat_weight(self, frame: int) -> float | None:
         """None while the seat is HARD; then the soft weight of the smooth release."""
-        return release_weight(frame, self.seat_off_frame, self._release_frames())
+        return release_weight(frame, self.seat_off_frame, self.release_frames())
 
-    def _robot_max_com_z(self) -> float:
-        return planner.robot_max_com_z(self)
-
-    def robot_summary(self) -> RobotSummary:
-        """What the COM plan needs of this robot, from the IK model in its sitting posture."""
-        return planner.robot_summary(self)
-
-    def _plan(self) -> ComPlan:
-        return planner.plan_com_for(self)
-
-    def _settings_key(self) -> tuple:
-        return (self.settings.com_mode, tuple(sorted(self.marker_weights.items())))
-
-    def _ensure_plan(self) -> None:
-        """(Re)plan when the COM mode or a marker weight changed since the last plan: the seated
-        phase of the plan is what the seat-aware pass reached with those weights."""
-        key = self._settings_key()
-        if key == self._plan_key:
-            return
-        self._plan_key = key
-        self.q_seated = np.zeros((0, self.robot.model.nq))
-        if self.settings.com_mode == "off":
-            # Markers only: no COM in any pass. The reference is kept for display only.
-            self.plan = None
-            self._set_time_scale(self.time_scale if self.fixed_time_scale is None
-                                 else self.fixed_time_scale)
-            self.com_target = self.com_human_robot.copy()
-        else:
-            self.plan = self._plan()
-            self.com_target = self.plan.com_target_m
-
-    def _time_scales(self) -> tuple[float, ...]:
-        if self.fixed_time_scale is not None:
-            return (float(self.fixed_time_scale),)
-        if self._refused_scale is None:
-            return self.plan_settings.time_scales
-        return tuple(s for s in self.plan_settings.time_scales if s > self._refused_scale + 1e-9)
-
-    def _slower_plan_may_help(self, result: RetargetResult) -> bool:
-        return planner.slower_plan_may_help(self, result)
-
-    def _set_time_scale(self, scale: float) -> None:
+    def set_time_scale(self, scale: float) -> None:
         """Play the clip ``scale`` times slower: same frames, a slower clock (and velocity limits
         per frame that follow it)."""
         self.time_scale = float(scale)
         self.rate_hz = self.clip_rate_hz / self.time_scale
         self.solver.dt = 1.0 / self.rate_hz
 
-    def _seat_phase_end(self) -> int:
-        """Last frame planned by the seat-aware pass: seat-off, the release, and a short margin."""
-        extra = int(round(SEAT_PHASE_MARGIN_S * self.rate_hz))
-        return min(self.n_frames - 1, self.seat_off_frame + self._release_frames() + extra)
-
-    def _seated_pass(self, com_target: np.ndarray) -> np.ndarray:
-        return planner.seated_pass(self, com_target)
-
-    def _set_frame_targets(self, frame: int, com: np.ndarray) -> None:
+    def set_frame_targets(self, frame: int, com: np.ndarray) -> None:
         self.pelvis.set_target(frame)
         self.com.set_target(com)
         self.markers.set_targets(self.marker_targets[frame], self.marker_valid[frame], self.settings)
@@ -225,7 +164,7 @@ class Retargeter:
         self.solver.solve(True)
         self.robot.update_kinematics()
 
-    def _iterate(self, n: int) -> None:
+    def iterate(self, n: int) -> None:
         """``n`` solves of one frame. placo limits the joint speed per solve, so one frame's
         velocity budget is shared out: most to the first solve, which does the frame's motion,
         the rest to the refining solves. The joint speeds then hold per frame."""
@@ -306,7 +245,7 @@ class Retargeter:
                 self._warm_start(frame)
                 self.current_frame = frame
             before = self._measure(frame).figures()
-            self._set_frame_targets(frame, self.com_target[frame])
+            self.set_frame_targets(frame, self.com_target[frame])
             try:
                 self._solve_once()
             except RuntimeError as exc:
@@ -323,12 +262,12 @@ class Retargeter:
         """Solve one frame (warm-started from the previous one) with the set iteration count."""
         with self._lock:
             self._check_frame(frame)
-            replanned = frame < self.seat_off_frame and self._settings_key() != self._plan_key
+            replanned = frame < self.seat_off_frame and planner.plan_is_stale(self)
             if replanned:
                 # The seated poses are the seat pass's, made with the weights of the last plan: a
                 # weight (or the COM mode) changed since, so plan again as Solve clip will, and this
                 # frame shows the change. The plan moved, so no frame solved on the old one counts.
-                self._ensure_plan()
+                planner.ensure_plan(self)
                 self.solved[:] = False
             self._warm_start(frame)
             q_start = self.robot.state.q.copy()
@@ -337,7 +276,7 @@ class Retargeter:
                 # it), so that pass's configuration meets every hard task of this frame exactly.
                 self.robot.state.q = self.q_seated[frame].copy()
                 self.robot.update_kinematics()
-                self._set_frame_targets(frame, self.com_target[frame])
+                self.set_frame_targets(frame, self.com_target[frame])
                 report = self._measure(frame)
                 report.seated, report.replanned = True, replanned
             else:
@@ -351,10 +290,10 @@ class Retargeter:
             return report
 
     def _solve_frame_from(self, frame: int, q_start: np.ndarray) -> FrameReport:
-        self._set_frame_targets(frame, self.com_target[frame])
+        self.set_frame_targets(frame, self.com_target[frame])
         message, failed = "", False
         try:
-            self._iterate(self.settings.iterations)
+            self.iterate(self.settings.iterations)
             report = self._measure(frame)
             if report.com_error_m <= self.settings.com_error_tolerance_m:
                 return report
@@ -367,7 +306,7 @@ class Retargeter:
         self.robot.update_kinematics()
         self.com.configure(self.settings.com_mode, retry=True)
         try:
-            self._iterate(self.settings.iterations)
+            self.iterate(self.settings.iterations)
         except RuntimeError as exc:
             self.robot.state.q = q_start.copy()
             self.robot.update_kinematics()
@@ -380,28 +319,7 @@ class Retargeter:
         report.message = message + "; retried with the COM soft"
         return report
 
-    def solve_clip(self, progress: Progress | None = None, cancel: threading.Event | None = None,
-                   on_replan: Callable[[str], None] | None = None) -> RetargetResult:
-        """Solve every frame, check the result and re-plan slower while a check refuses it
-        (``solvers.retarget.planner.solve_clip``)."""
-        return planner.solve_clip(self, progress, cancel, on_replan)
-
-    def _fastest_rehearsed(self, result: RetargetResult, progress: Progress | None,
-                           cancel: threading.Event | None) -> RetargetResult:
-        return planner.fastest_rehearsed(self, result, progress, cancel)
-
-    def _solve_pass(self, progress: Progress | None, cancel: threading.Event | None) -> RetargetResult:
-        return planner.solve_pass(self, progress, cancel)
-
-    def result(self, fps: float = float("nan"), cancelled: bool = False) -> RetargetResult:
-        """The solved frames so far and every pre-run check on them (``planner.clip_result``)."""
-        return planner.clip_result(self, fps, cancelled)
-
-    # ------------------------------------------------------------------ outputs
-    def zmp_preview(self, traj: RobotTrajectory,
-                    path: CentroidalPath | None) -> tuple[np.ndarray, np.ndarray]:
-        return planner.zmp_preview(self, traj, path)
-
+    # ------------------------------------------------------------------ a solved frame
     def robot_pose(self, frame: int) -> tuple[np.ndarray, np.ndarray, dict[str, float]]:
         q = self.q_frames[frame]
         model = self.robot.model
