@@ -211,12 +211,12 @@ def test_a_rehearsal_on_the_edge_of_the_feet_is_the_verdicts_caveat() -> None:
 def test_the_joint_pd_delay_check_judges_only_a_joint_pd_run(cb, natural, monkeypatch) -> None:
     """Under the id controller there are no joint PD loops: its verdict carries no PD caveat, and
     an unstable PD loop cannot stop the search for a slower plan that the id rehearsal stands."""
-    from solvers.retarget import planner
+    from solvers.retarget import check_terms, planner
     from solvers.settings import SimSettings
 
     calls: list[str] = []
-    monkeypatch.setattr(planner, "pd_check", lambda desc, settings, mass_model: calls.append(settings.controller) or _UnstablePD())
-    monkeypatch.setattr(planner, "held_feet_replay", lambda *a, **k: None)
+    monkeypatch.setattr(check_terms, "pd_check", lambda desc, settings, mass_model: calls.append(settings.controller) or _UnstablePD())
+    monkeypatch.setattr(check_terms, "held_feet_replay", lambda *a, **k: None)
     clip, human, alignment = natural
     for controller in ("pd", "id"):
         r = Retargeter(clip, human, cb, alignment, IKSettings(), sim_settings=SimSettings(controller=controller))

@@ -20,7 +20,7 @@ from __future__ import annotations
 import logging
 import threading
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
@@ -29,14 +29,11 @@ import pinocchio as pin
 from solvers.geometry import signed_distance_inside
 from solvers.retarget.centroidal import CentroidalPath, centroidal_path
 from solvers.retarget.com_plan import ComPlan, RobotSummary, SoleBox, plan_com
-from solvers.retarget.floor_clearance import floor_clearance
-from solvers.retarget.held_feet import held_feet_replay
-from solvers.retarget.rehearsal import rehearse
+from solvers.retarget.check_terms import (FLOOR, HELD_FEET, PD_DELAY, REHEARSAL, TIPPING, CheckContext,
+                                          evaluate_checks)
 from solvers.retarget.result import RetargetResult
 from solvers.retarget.solved_frames import joint_speed_ratio, trajectory
 from solvers.retarget.tasks.com import SEATED_PASS_WEIGHT
-from solvers.retarget.tipping import tipping_check
-from solvers.sim.pd_stability import pd_check
 from solvers.trajectory import RobotTrajectory, pace
 
 Progress = Callable[[int, int], None]
@@ -290,40 +287,33 @@ def solve_pass(rt: "Retargeter", progress: Progress | None, cancel: threading.Ev
 
 
 def clip_result(rt: "Retargeter", fps: float = float("nan"), cancelled: bool = False) -> RetargetResult:
-    """The solved frames so far and every pre-run check on them."""
+    """The solved frames so far and every pre-run check on them (check_terms.PRE_RUN_CHECKS)."""
     n = int(np.argmin(rt.solved)) if not rt.solved.all() else rt.n_frames
     reports = [r for r in rt.reports[:n] if r is not None]
     traj = trajectory(rt, n)
     path = centroidal_path(rt.robot.model, rt.q_frames[:n], rt.rate_hz) if n >= 7 else None
     margin, polygon = zmp_preview(rt, traj, path)
-    tip = None if path is None or traj.zmp_m is None else \
-        tipping_check(path, traj.zmp_m, polygon, rt.seat_off_frame + rt.release_frames())
     plan = rt.plan
-    result = RetargetResult(
+    speed_ratio = joint_speed_ratio(rt, n)
+    context = CheckContext(
+        trajectory=traj, path=path, support_polygon=polygon, seat_off_frame=rt.seat_off_frame,
+        support_from_frame=rt.seat_off_frame + rt.release_frames(), plan=plan,
+        flagged_frames=tuple(r.frame for r in reports if r.flagged), joint_speed_ratio_max=speed_ratio,
+        desc=rt.desc, mass_model=rt.settings.mass_model, sim_settings=rt.sim_settings,
+        whole_clip=n == rt.n_frames, cancelled=cancelled, rehearse=rt.rehearse_plans)
+    found = {check.name: check.detail for check in evaluate_checks(context)}
+    return RetargetResult(
         trajectory=traj, reports=reports, zmp_margin_m=margin, support_polygon=polygon,
         seat_off_frame=rt.seat_off_frame, fps=fps, cancelled=cancelled,
         time_scale=rt.time_scale, plan_feasible=None if plan is None else plan.feasible,
         plan_reason="" if plan is None else plan.reason,
         planned_margin_min_m=float("nan") if plan is None else plan.margin_min_m,
-        lead_in_s=float(rt.clip.events.get("lead_in_s", 0.0)),
-        joint_speed_ratio_max=joint_speed_ratio(rt, n),
+        lead_in_s=float(rt.clip.events.get("lead_in_s", 0.0)), joint_speed_ratio_max=speed_ratio,
         chair_height_m=float(rt.posture.seat_height_m),
-        human_chair_height_m=rt.desc.extra.get("human_chair_height_m"), tip=tip,
-        tipped_at=rt.refused.tipped_at,
-        floor=floor_clearance(rt.desc, traj, rt.settings.mass_model) if n else None,
-        held_fell_at=rt.refused.held_fell_at, floor_at=rt.refused.floor_at,
-        rehearsed_at=rt.refused.rehearsed_at)
-    if n >= 2 and not cancelled and result.statically_feasible:
-        result = replace(result, held=held_feet_replay(rt.desc, traj, rt.sim_settings,
-                                                       rt.settings.mass_model))
-    if rt.sim_settings.controller == "pd":
-        # The joint PD's delay check; the id controller has no joint PD loops to judge.
-        result = replace(result, pd=pd_check(rt.desc, rt.sim_settings, rt.settings.mass_model))
-    if rt.rehearse_plans and n == rt.n_frames and not cancelled and result.statically_feasible \
-            and not result.falls_held:
-        result = replace(result, rehearsal=rehearse(rt.desc, traj, rt.sim_settings,
-                                                    rt.settings.mass_model))
-    return result
+        human_chair_height_m=rt.desc.extra.get("human_chair_height_m"),
+        tip=found[TIPPING], floor=found[FLOOR], held=found[HELD_FEET], pd=found[PD_DELAY],
+        rehearsal=found[REHEARSAL], tipped_at=rt.refused.tipped_at, held_fell_at=rt.refused.held_fell_at,
+        floor_at=rt.refused.floor_at, rehearsed_at=rt.refused.rehearsed_at)
 
 
 def zmp_preview(rt: "Retargeter", traj: RobotTrajectory,
