@@ -1,6 +1,7 @@
 """A solved clip and its verdict: the trajectory, each frame's report, and what every pre-run check
-found (solvers.retarget.planner runs them). ``RetargetResult.verdict_kind`` is the verdict as data,
-``verdict()`` its English, written here only."""
+found (solvers.retarget.planner runs them). ``RetargetResult.checks`` reads each finding as a
+``Check`` (solvers.retarget.check_terms); whether the plan is feasible and why not derive from them.
+``RetargetResult.verdict_kind`` is the verdict as data, ``verdict()`` its English, written here only."""
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -8,6 +9,8 @@ from typing import Literal
 
 import numpy as np
 
+from solvers.retarget.check_terms import REHEARSAL, read_checks, touches_floor_in_rise
+from solvers.retarget.checks import Check, first_refusal
 from solvers.retarget.floor_clearance import FloorClearance
 from solvers.retarget.held_feet import HeldFeetReplay
 from solvers.retarget.rehearsal import Rehearsal
@@ -103,18 +106,23 @@ class RetargetResult:
 
     @property
     def into_floor_after_seat_off(self) -> bool:
-        """The floor touch comes in the rise, whose poses follow the COM plan and so its clock;
-        before seat-off the pose is the seated pass's, which a slower clock does not move."""
-        if not self.into_floor or self.floor is None or self.floor.time_s is None:
-            return False
-        t = self.trajectory.time_s
-        return len(t) > self.seat_off_frame >= 0 and self.floor.time_s >= float(t[self.seat_off_frame])
+        """The floor touch comes in the rise (check_terms.touches_floor_in_rise)."""
+        return self.floor is not None and self.into_floor and \
+            touches_floor_in_rise(self.floor, self.trajectory, self.seat_off_frame)
+
+    @property
+    def checks(self) -> tuple[Check, ...]:
+        """Every pre-run check's finding as a Check, in the order they run."""
+        return read_checks(self)
+
+    def refusal(self) -> Check | None:
+        """The first check that refuses the plan, the one the verdict names; None: none does."""
+        return first_refusal(self.checks)
 
     @property
     def statically_feasible(self) -> bool:
-        """Every check but the held-feet replay passes (the replay only runs then)."""
-        return bool(self.plan_feasible) and not self.flagged_frames and \
-            self.joint_speed_ratio_max <= 1.0 + 1e-6 and not self.into_floor and not self.tips_over
+        """No check before the rollouts refuses the plan (the rollouts only run then)."""
+        return first_refusal(c for c in self.checks if not c.rollout) is None
 
     @property
     def tips_over(self) -> bool:
@@ -125,14 +133,15 @@ class RetargetResult:
         """The plan keeps the ZMP inside the soles, the IK met it on every frame within the
         joint speed limits, the whole-body motion the IK found neither goes into the floor nor
         tips the robot over, the joint PD can follow it, and the planner's robot, played free
-        under the simulation settings, stands up."""
-        return self.statically_feasible and not self.falls_held and not self.rehearsal_fails
+        under the simulation settings, stands up: no check refuses it."""
+        return self.refusal() is None
 
     def verdict(self) -> str:
         """One line a user reads before simulating."""
         if self.plan_feasible is None:
-            return f"no COM plan (markers only): nothing guarantees balance{self._pd_caveat()}"
-        if self.feasible:
+            return f"no COM plan (markers only): nothing guarantees balance{self._warning_caveats()}"
+        refusal = self.refusal()
+        if refusal is None:
             slow = pace(self.time_scale)
             refused = []
             if self.tipped_at:
@@ -150,27 +159,13 @@ class RetargetResult:
             why = f" ({'; '.join(refused)})" if refused else ""
             return (f"feasible {slow}: planned ZMP at least {self.planned_margin_min_m * 100:.1f} cm "
                     f"inside the feet after seat-off{why}{self._caveats()}")
-        if not self.plan_feasible:
-            return f"infeasible: {self.plan_reason}"
-        if self.flagged_frames:
-            return (f"infeasible: the IK could not meet the COM plan on {len(self.flagged_frames)} "
-                    f"frame(s), first at frame {self.flagged_frames[0]}")
-        if self.joint_speed_ratio_max > 1.0 + 1e-6:
-            return (f"infeasible: planned joint speeds reach {self.joint_speed_ratio_max:.2f}x the "
-                    f"velocity limits")
-        if self.into_floor:
-            assert self.floor is not None
-            return f"infeasible: {self.floor.reason()}"
-        if self.tips_over:
-            assert self.tip is not None
-            return f"infeasible: {self.tip.reason()}"
-        if self.falls_held:
-            assert self.held is not None
-            return f"infeasible: {self.held.reason()}"
-        assert self.rehearsal is not None
+        if refusal.name != REHEARSAL:
+            return f"infeasible: {refusal.reason()}"
+        # The search kept the fastest plan whose rehearsal fell; the slower ones fell too, and an
+        # unstable PD loop may be why.
         slower = [r for r in self.rehearsed_at if r[0] > self.time_scale + 1e-9]
         also = f"; played at {_listed(tuple(slower))} it did not stand either" if slower else ""
-        return f"infeasible: {self.rehearsal.reason()}{also}{self._pd_caveat()}"
+        return f"infeasible: {refusal.reason()}{also}{self._warning_caveats()}"
 
     @property
     def verdict_kind(self) -> VerdictKind:
@@ -182,7 +177,7 @@ class RetargetResult:
     def verdict_headline(self) -> str:
         """The verdict without its caveats, which ``pd_warning`` and ``edge_warning`` say alone."""
         verdict = self.verdict()
-        for caveat in (self._caveats(), self._pd_caveat()):
+        for caveat in (self._caveats(), self._warning_caveats()):
             if caveat and verdict.endswith(caveat):
                 return verdict[: len(verdict) - len(caveat)]
         return verdict
@@ -192,14 +187,14 @@ class RetargetResult:
         return "" if self.rehearsal is None else self.rehearsal.edge_warning()
 
     def _caveats(self) -> str:
-        """The PD's caveat, then the rehearsal's edge caveat, each as " · but ..."."""
+        """The warnings' caveats, then the rehearsal's edge caveat, each as " · but ..."."""
         edge = self.edge_warning()
-        return self._pd_caveat() + (f" · but {edge}" if edge else "")
+        return self._warning_caveats() + (f" · but {edge}" if edge else "")
 
-    def _pd_caveat(self) -> str:
-        """" · but <the unstable PD loops>", or "" when every loop is stable at the delay."""
-        warning = "" if self.pd is None else self.pd.warning()
-        return f" · but {warning}" if warning else ""
+    def _warning_caveats(self) -> str:
+        """" · but <why>" for each check that only warns and failed (the PD loops unstable at the
+        delay), or ""."""
+        return "".join(f" · but {check.reason()}" for check in self.checks if check.warned)
 
     @property
     def flagged_frames(self) -> list[int]:
