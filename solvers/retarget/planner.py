@@ -20,7 +20,7 @@ from __future__ import annotations
 import logging
 import threading
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Callable
 
 import numpy as np
@@ -43,39 +43,29 @@ SEAT_PHASE_MARGIN_S = 0.15
 
 @dataclass
 class RefusedPlans:
-    """The faster plans a solve refused, each as (time scale, what the check found), fastest first,
-    by the check that refused it. Plans at ``scale`` or faster are not planned again (None: none
-    was refused)."""
+    """The faster plans a solve refused, by the check that refused each (``check_terms``' names),
+    each as (time scale, what the check found: the edge it tipped on, the body in the floor, ...),
+    fastest first. Plans at ``scale`` or faster are not planned again (None: none was refused)."""
 
     scale: float | None = None
-    tipped_at: tuple[tuple[float, str], ...] = ()  # the robot tipped over (the edge it tipped on)
-    held_fell_at: tuple[tuple[float, str], ...] = ()  # the PD could not follow it with the feet held
-    floor_at: tuple[tuple[float, str], ...] = ()  # a body went into the floor after seat-off
-    rehearsed_at: tuple[tuple[float, str], ...] = ()  # its rehearsal did not stand
+    by_check: dict[str, tuple[tuple[float, str], ...]] = field(default_factory=dict)
+
+    def at(self, check: str) -> tuple[tuple[float, str], ...]:
+        """The plans the check named ``check`` refused."""
+        return self.by_check.get(check, ())
 
     @property
     def count(self) -> int:
         """How many plans were refused: the next pass is pass ``count + 1``."""
-        return len(self.tipped_at) + len(self.held_fell_at) + len(self.floor_at) + len(self.rehearsed_at)
+        return sum(len(refused) for refused in self.by_check.values())
 
     def refuse(self, result: RetargetResult) -> str:
         """Record ``result``'s plan under the first check that refused it; the words why."""
+        check = result.refusal()
+        assert check is not None and check.slower_may_cure
         self.scale = result.time_scale
-        if result.into_floor:
-            assert result.floor is not None
-            self.floor_at = self.floor_at + ((result.time_scale, result.floor.body),)
-            return f"the {result.floor.body} goes into the floor in the rise"
-        if result.tips_over:
-            assert result.tip is not None
-            self.tipped_at = self.tipped_at + ((result.time_scale, result.tip.edge),)
-            return f"the robot tips over its {result.tip.edge}"
-        if result.falls_held:
-            assert result.held is not None
-            self.held_fell_at = self.held_fell_at + ((result.time_scale, result.held.what),)
-            return f"the joint PD lags the motion and the {result.held.what}"
-        assert result.rehearsal is not None
-        self.rehearsed_at = self.rehearsed_at + ((result.time_scale, result.rehearsal.what),)
-        return f"the rehearsal on the planner's model does not stand ({result.rehearsal.what})"
+        self.by_check[check.name] = self.at(check.name) + ((result.time_scale, check.found),)
+        return check.brief
 
 
 def _settings_key(rt: "Retargeter") -> tuple:
@@ -199,21 +189,17 @@ def seated_pass(rt: "Retargeter", com_target: np.ndarray) -> np.ndarray:
 
 
 def slower_plan_may_help(rt: "Retargeter", result: RetargetResult) -> bool:
-    """The solved plan tips over, the joint PD cannot follow it with the feet held, or it puts a
-    body into the floor after seat-off, and a slower one the plan may choose exists: a slower
-    rise needs less angular momentum, so less floor moment beyond the feet, slower swings,
-    which the PD lags less, and another COM path through the rise, so other poses."""
+    """The first check that refuses the solved plan is one a slower plan may pass
+    (``Check.slower_may_cure``: it tips over, the joint PD cannot follow it with the feet held, it
+    puts a body into the floor after seat-off, or its rehearsal falls with no leg loop unstable at
+    the delay), and a slower one the plan may choose exists: a slower rise needs less angular
+    momentum, so less floor moment beyond the feet, slower swings, which the PD lags less, and
+    another COM path through the rise, so other poses."""
     if rt.fixed_time_scale is not None or rt.settings.com_mode == "off":
         return False
-    if not (result.tips_over or result.falls_held or result.into_floor_after_seat_off
-            or result.rehearsal_fails):
+    refusal = result.refusal()
+    if refusal is None or not refusal.slower_may_cure:
         return False
-    if result.rehearsal_fails and not (result.tips_over or result.falls_held) and \
-            result.pd is not None and result.pd.unstable_legs:
-        return False  # a leg loop unstable at this delay is the controller's, at any pace
-    if not result.plan_feasible or result.flagged_frames or \
-            (result.into_floor and not result.into_floor_after_seat_off):
-        return False  # a slower clock changes none of these
     return any(s > result.time_scale + 1e-9 for s in rt.plan_settings.time_scales)
 
 
@@ -251,16 +237,16 @@ def fastest_rehearsed(rt: "Retargeter", result: RetargetResult, progress: Progre
     failed only its rehearsal, slowing down did not help: the fastest such plan (closest to
     the demonstration) is solved again and kept, its verdict naming the rehearsal."""
     refused = rt.refused
-    if result.cancelled or not result.rehearsal_fails or not refused.rehearsed_at:
+    if result.cancelled or not result.rehearsal_fails or not refused.at(REHEARSAL):
         return result
-    fastest = refused.rehearsed_at[0][0]
+    fastest = refused.at(REHEARSAL)[0][0]
     if fastest >= result.time_scale - 1e-9:
         return result
-    kept_fixed, kept_refused = rt.fixed_time_scale, refused.rehearsed_at
+    kept_fixed, kept_refused = rt.fixed_time_scale, refused.at(REHEARSAL)
     rt.fixed_time_scale, rt._plan_key = fastest, None
     try:
         # The slower passes stay named: each one's rehearsal did not stand either.
-        refused.rehearsed_at = tuple(r for r in kept_refused if r[0] > fastest + 1e-9) + \
+        refused.by_check[REHEARSAL] = tuple(r for r in kept_refused if r[0] > fastest + 1e-9) + \
             ((result.time_scale, result.rehearsal.what if result.rehearsal else ""),)
         again = solve_pass(rt, progress, cancel)
     finally:
@@ -312,8 +298,8 @@ def clip_result(rt: "Retargeter", fps: float = float("nan"), cancelled: bool = F
         chair_height_m=float(rt.posture.seat_height_m),
         human_chair_height_m=rt.desc.extra.get("human_chair_height_m"),
         tip=found[TIPPING], floor=found[FLOOR], held=found[HELD_FEET], pd=found[PD_DELAY],
-        rehearsal=found[REHEARSAL], tipped_at=rt.refused.tipped_at, held_fell_at=rt.refused.held_fell_at,
-        floor_at=rt.refused.floor_at, rehearsed_at=rt.refused.rehearsed_at)
+        rehearsal=found[REHEARSAL], tipped_at=rt.refused.at(TIPPING), held_fell_at=rt.refused.at(HELD_FEET),
+        floor_at=rt.refused.at(FLOOR), rehearsed_at=rt.refused.at(REHEARSAL))
 
 
 def zmp_preview(rt: "Retargeter", traj: RobotTrajectory,
