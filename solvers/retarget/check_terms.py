@@ -107,7 +107,8 @@ class ComTrackingTerm:
 
 
 class JointSpeedTerm:
-    """The planned joint speeds stay within the URDF's velocity limits."""
+    """The planned joint speeds stay within the velocity limits the IK was given (the URDF's times
+    ``IKSettings.velocity_limit_scale``)."""
 
     name = JOINT_SPEEDS
 
@@ -118,8 +119,8 @@ class JointSpeedTerm:
         return self.judge(result.joint_speed_ratio_max)
 
     def judge(self, ratio_max: float) -> Check:
-        # NaN (not measured) passes, as it always has. A slower plan would lower these speeds, but
-        # the search has never been started for them (the IK holds each frame to the limits).
+        # NaN (not measured) passes. A slower plan would lower these speeds, but the IK holds every
+        # frame to these limits as hard ones, so a breach is its solve's, and no search starts.
         over = ratio_max > 1.0 + SPEED_TOLERANCE
         why = f"planned joint speeds reach {ratio_max:.2f}x the velocity limits" if over else ""
         return Check(self.name, passed=not over, explanation=why, detail=ratio_max)
