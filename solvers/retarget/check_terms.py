@@ -48,7 +48,7 @@ class CheckContext:
     support_from_frame: int  # from here the feet alone carry the robot: seat-off and the seat's release
     plan: ComPlan | None  # None: the COM task is off (markers only)
     flagged_frames: tuple[int, ...]  # the frames whose hard COM the IK could not meet
-    joint_speed_ratio_max: float  # planned joint speed / URDF limit, worst frame
+    joint_speed_ratio_max: float  # planned joint speed over the limit the IK was given, worst frame
     desc: RobotDescription
     mass_model: str  # the plan's: the planner's robot that the rollouts play
     sim_settings: SimSettings  # what the motion will be played with
