@@ -196,7 +196,9 @@ def test_the_held_replay_rehearses_on_the_planners_arms_not_the_true_robots() ->
     hand reaches the floor, as in MuJoCo; on the planner's it follows. So the verdict calls feasible
     a plan the simulation drops: what a planner that cannot consult the hardware does not know.
     (At 1.43x faster, before the ZMP was bounded by the toes on the seat too, the same happened;
-    with that bound the 1.43x plan is followed on both robots, and 1.67x shows the case.)"""
+    with that bound the 1.43x plan is followed on both robots, and 1.67x shows the case.) Under
+    the plain PD: with the ankles limited by the soles the true robot's swing no longer drops the
+    hand, and the case is gone."""
     from solvers.human.loading import load_clip
     from solvers.pipeline import retarget_clip
     from solvers.settings import AlignmentSettings
@@ -204,10 +206,12 @@ def test_the_held_replay_rehearses_on_the_planners_arms_not_the_true_robots() ->
 
     desc = load_robot("cb")
     clip = _faster(load_clip(ROOT / "assets" / "clips" / "sts_elderly_skin.c3d"), 0.6)
-    out = retarget_clip(clip, robot=desc, alignment_settings=AlignmentSettings(chair_height_m=0.16))
+    plain = SimSettings(sole_limited_ankles=False)
+    out = retarget_clip(clip, robot=desc, alignment_settings=AlignmentSettings(chair_height_m=0.16),
+                        sim_settings=plain)
     result, seated = out.result, out.retargeter.desc
     assert result.feasible and result.held is not None and not result.held.falls, result.verdict()
-    on_true = held_feet_replay(seated, result.trajectory, SimSettings(), "true")
+    on_true = held_feet_replay(seated, result.trajectory, plain, "true")
     assert on_true.falls and on_true.what == "r_hand touched the floor"
-    sim = simulate(desc, result.trajectory, SimSettings())
+    sim = simulate(desc, result.trajectory, plain)
     assert sim.fell and sim.fall_reason == on_true.what
