@@ -1,12 +1,15 @@
 """Rules for one JSON value each: the value and its dotted field name in, the value out or a
 :class:`SessionError` that names the field, what is allowed and what was given.
 
-Below both the settings (whose per-field tables use these rules) and the session loader, so that a
-value a client sends and a value a session file holds are checked by the same function.
+Below both the settings (each field of which carries one of the rule objects at the end of this
+module) and the session loader, so that a value a client sends and a value a session file holds are
+checked by the same function. The rule objects also say what they allow (``bounds``, ``choices``,
+``allowed``), which is what the CLI's flags and the studio's inputs are built from.
 """
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import Any, Callable, Iterable
 
 from solvers.errors import SessionError
@@ -111,3 +114,101 @@ def optional(fn: Callable[..., Any]) -> Callable[..., Any]:
         return None if value is None else fn(value, name, *args, **kw)
 
     return check
+
+
+# ----------------------------------------------------------------------------------------------
+# The rule of one settings field, as an object that also says what it allows.
+
+
+@dataclass(frozen=True)
+class Number:
+    """A finite number in ``[lo, hi]`` (``(lo, hi]`` with ``lo_open``); with ``integer``, an
+    integer in ``lo..hi``; with ``optional``, None too (a setting whose None means "automatic")."""
+
+    lo: float
+    hi: float
+    lo_open: bool = False
+    integer: bool = False
+    optional: bool = False
+
+    def __call__(self, value: Any, name: str) -> Any:
+        if value is None and self.optional:
+            return None
+        if self.integer:
+            return int_in(value, name, int(self.lo), int(self.hi))
+        return float_in(value, name, self.lo, self.hi, self.lo_open)
+
+    @property
+    def bounds(self) -> tuple[float, float]:
+        """``(lo, hi)``; whether ``lo`` itself is allowed is ``lo_open``."""
+        return self.lo, self.hi
+
+    def allowed(self) -> str:
+        """What the rule allows, in the words of its refusal: "in [0, 50]", "in 1..50"."""
+        if self.integer:
+            return f"an integer in {int(self.lo)}..{int(self.hi)}"
+        return f"a number in {'(' if self.lo_open else '['}{self.lo:g}, {self.hi:g}]"
+
+
+@dataclass(frozen=True)
+class Choice:
+    """One of ``options`` (strings)."""
+
+    options: tuple[str, ...]
+
+    def __call__(self, value: Any, name: str) -> str:
+        return choice(value, name, self.options)
+
+    @property
+    def choices(self) -> tuple[str, ...]:
+        return self.options
+
+    def allowed(self) -> str:
+        return f"one of {', '.join(self.options)}"
+
+
+@dataclass(frozen=True)
+class Boolean:
+    """true or false."""
+
+    def __call__(self, value: Any, name: str) -> bool:
+        return boolean(value, name)
+
+    def allowed(self) -> str:
+        return "true or false"
+
+
+@dataclass(frozen=True)
+class NumberMap:
+    """An object of names to finite numbers, each in ``[lo, hi]`` (``(lo, hi]`` with
+    ``lo_open``); with ``keys``, only those names."""
+
+    lo: float
+    hi: float
+    lo_open: bool = False
+    keys: tuple[str, ...] | None = None
+
+    def __call__(self, value: Any, name: str) -> dict[str, float]:
+        return float_map(value, name, self.lo, self.hi, self.lo_open, self.keys)
+
+    @property
+    def bounds(self) -> tuple[float, float]:
+        """The bounds of each value."""
+        return self.lo, self.hi
+
+    def allowed(self) -> str:
+        return f"numbers in {'(' if self.lo_open else '['}{self.lo:g}, {self.hi:g}] by name"
+
+
+@dataclass(frozen=True)
+class TextMap:
+    """An object of names to non-empty strings."""
+
+    def __call__(self, value: Any, name: str) -> dict[str, str]:
+        return str_map(value, name)
+
+    def allowed(self) -> str:
+        return "strings by name"
+
+
+FieldRule = Number | Choice | Boolean | NumberMap | TextMap

@@ -1,20 +1,23 @@
 """User-editable settings of each pipeline step: plain data that a session file saves.
 
-Each dataclass has ``to_json()`` / ``from_json()`` and validates itself: ``RULES`` holds the rule of
-every field (:mod:`solvers.field_rules`), and ``check`` / ``with_changes`` apply them. The session
-loader and the studio's setters both call these, so a value the studio stores is a value a session
-file may hold, and the other way round.
+Each dataclass is frozen and holds the one source of its fields' defaults and bounds: every field
+is declared with :func:`setting`, whose rule (:mod:`solvers.field_rules`) checks it and says what
+it allows. ``validate()`` applies the rules and runs on every construction, so no settings object
+holds a value a session file may not; ``with_changes`` makes a checked copy. The session loader,
+the studio's setters and inputs (``bounds``, ``slider``) and the CLI's flags
+(``studio.commands.settings_flags``) all read these, so a bound or a default is written once.
 """
 from __future__ import annotations
 
 import dataclasses
 import math
-from dataclasses import asdict, dataclass, field
-from typing import Any, ClassVar, Literal
+from dataclasses import MISSING, asdict, dataclass
+from types import MappingProxyType
+from typing import Any, Callable, ClassVar, Literal, Mapping
 
 from solvers import field_rules as fr
 from solvers.errors import SessionError
-from solvers.field_rules import MAX_FRAME_INDEX, MAX_WEIGHT, Rule
+from solvers.field_rules import MAX_FRAME_INDEX, MAX_WEIGHT, FieldRule
 from solvers.human.landmarks import GROUPS
 
 ComMode = Literal["3d", "sagittal", "off"]
@@ -32,12 +35,48 @@ DEFAULT_GROUP_WEIGHTS: dict[str, float] = {
 }
 
 
+def setting(rule: FieldRule, default: Any = MISSING, *, factory: Callable[[], Any] | None = None,
+            slider: tuple[float, float] | None = None) -> Any:
+    """A settings field: its default (or ``factory`` for a dict) and the ``rule`` that checks it.
+
+    ``slider`` is the range a slider in the studio spans, where the rule's bounds are too wide to
+    drag through (weights up to 1e4); it must lie inside the rule's bounds.
+    """
+    metadata = MappingProxyType({"rule": rule, "slider": slider})
+    if factory is not None:
+        return dataclasses.field(default_factory=factory, metadata=metadata)
+    return dataclasses.field(default=default, metadata=metadata)
+
+
+class _FieldRules:
+    """``cls.RULES``: each field's rule, read from the field's metadata (built once per class)."""
+
+    def __get__(self, obj: Any, owner: type) -> Mapping[str, FieldRule]:
+        rules = owner.__dict__.get("_rules")
+        if rules is None:
+            rules = MappingProxyType({f.name: f.metadata["rule"] for f in dataclasses.fields(owner)})
+            owner._rules = rules  # type: ignore[attr-defined]
+        return rules
+
+
 class _JsonDataclass:
-    """``to_json`` / ``from_json`` for a settings dataclass of plain JSON fields, and the checks of
-    those fields. ``SECTION`` is the section's name in a session file, which messages name."""
+    """``to_json`` / ``from_json`` for a settings dataclass of plain JSON fields, the checks of
+    those fields and what they allow. ``SECTION`` is the section's name in a session file, which
+    messages name."""
 
     SECTION: ClassVar[str]
-    RULES: ClassVar[dict[str, Rule]]
+    RULES = _FieldRules()
+
+    def __post_init__(self) -> None:
+        self.validate()
+
+    def validate(self):
+        """``self``, every field checked by its rule (and normalised: a whole float given for an
+        integer is that integer, a dict is a copy of its own); SessionError (an InputError) naming
+        ``SECTION.field``, what is allowed and the value, at the first field that breaks it."""
+        for name, rule in self.RULES.items():
+            object.__setattr__(self, name, rule(getattr(self, name), f"{self.SECTION}.{name}"))
+        return self
 
     def to_json(self) -> dict:
         return asdict(self)  # type: ignore[call-overload]
@@ -47,19 +86,46 @@ class _JsonDataclass:
         return cls(**d)
 
     @classmethod
+    def rule(cls, name: str) -> FieldRule:
+        if name not in cls.RULES:
+            raise SessionError(f"{cls.SECTION}.{name}: unknown field")
+        return cls.RULES[name]
+
+    @classmethod
     def check(cls, name: str, value: Any) -> Any:
         """``value`` as field ``name`` may hold it; SessionError (an InputError) naming
         ``SECTION.name``, what is allowed and the value otherwise."""
-        if name not in cls.RULES:
+        return cls.rule(name)(value, f"{cls.SECTION}.{name}")
+
+    @classmethod
+    def bounds(cls, name: str) -> tuple[float, float]:
+        """``(lo, hi)`` of a number field (of each value of a map of numbers)."""
+        rule = cls.rule(name)
+        if not isinstance(rule, (fr.Number, fr.NumberMap)):
+            raise TypeError(f"{cls.SECTION}.{name} is not a number")
+        return rule.bounds
+
+    @classmethod
+    def slider(cls, name: str) -> tuple[float, float]:
+        """The range a studio slider for ``name`` spans: its field's ``slider``, else its bounds."""
+        field = next(f for f in dataclasses.fields(cls) if f.name == name)  # type: ignore[arg-type]
+        return field.metadata["slider"] or cls.bounds(name)
+
+    @classmethod
+    def default(cls, name: str) -> Any:
+        field = next((f for f in dataclasses.fields(cls) if f.name == name), None)  # type: ignore[arg-type]
+        if field is None:
             raise SessionError(f"{cls.SECTION}.{name}: unknown field")
-        return cls.RULES[name](value, f"{cls.SECTION}.{name}")
+        return field.default_factory() if field.default is MISSING else field.default  # type: ignore[misc]
 
     def with_changes(self, **changes: Any):
-        """A copy with ``changes``, each checked first; ``self`` is never modified."""
-        return dataclasses.replace(self, **{k: self.check(k, v) for k, v in changes.items()})  # type: ignore[type-var]
+        """A copy with ``changes``, each checked; ``self`` is never modified."""
+        for name in changes:
+            self.rule(name)  # an unknown field is a SessionError, not replace()'s TypeError
+        return dataclasses.replace(self, **changes)  # type: ignore[type-var]
 
 
-@dataclass
+@dataclass(frozen=True)
 class AlignmentSettings(_JsonDataclass):
     """How the human frame is put over the robot's sitting posture.
 
@@ -69,36 +135,36 @@ class AlignmentSettings(_JsonDataclass):
     human's chair scaled by the alignment; a number overrides it.
     """
 
-    sitting_frame: int | None = None
-    scale: float | None = None
-    heading_rad: float = 0.0
-    marker_links: dict[str, str] = field(default_factory=dict)
+    sitting_frame: int | None = setting(fr.Number(0, MAX_FRAME_INDEX, integer=True, optional=True), None)
+    scale: float | None = setting(fr.Number(0.2, 5.0, optional=True), None)
+    # The rule allows two turns either way (a session may hold any); the slider spans one.
+    heading_rad: float = setting(fr.Number(-2 * math.pi, 2 * math.pi), 0.0, slider=(-math.pi, math.pi))
+    marker_links: dict[str, str] = setting(fr.TextMap(), factory=dict)
     # Seat height of the robot's chair (m). None: the human's seat, scaled to the robot.
-    chair_height_m: float | None = None
+    chair_height_m: float | None = setting(fr.Number(0.15, 1.2, optional=True), None)
 
     SECTION: ClassVar[str] = "alignment_settings"
-    RULES: ClassVar[dict[str, Rule]] = {
-        "sitting_frame": lambda v, n: fr.optional(fr.int_in)(v, n, 0, MAX_FRAME_INDEX),
-        "scale": lambda v, n: fr.optional(fr.float_in)(v, n, 0.2, 5.0),
-        "heading_rad": lambda v, n: fr.float_in(v, n, -2 * math.pi, 2 * math.pi),
-        "marker_links": fr.str_map,
-        "chair_height_m": lambda v, n: fr.optional(fr.float_in)(v, n, 0.15, 1.2),
-    }
 
 
-@dataclass
+@dataclass(frozen=True)
 class IKSettings(_JsonDataclass):
     """placo IK settings. Weights are dimensionless task weights of the SOFT marker tasks."""
 
-    com_mode: ComMode = "3d"
-    mass_model: MassModelName = "identified"
-    group_weights: dict[str, float] = field(default_factory=lambda: dict(DEFAULT_GROUP_WEIGHTS))
-    marker_weights: dict[str, float] = field(default_factory=dict)  # per-marker overrides, by label
-    iterations: int = 3
-    regularization: float = 1e-3
-    velocity_limit_scale: float = 1.0  # multiplies the URDF joint velocity limits
-    seat_release_s: float = 0.15  # seat contact released smoothly over this time at seat-off
-    com_error_tolerance_m: float = 1e-3  # a frame whose hard COM error exceeds this is retried/flagged
+    com_mode: ComMode = setting(fr.Choice(COM_MODES), "3d")
+    mass_model: MassModelName = setting(fr.Choice(MASS_MODELS), "identified")
+    # Weights reach MAX_WEIGHT in a file; a slider drags through the useful 0..10.
+    group_weights: dict[str, float] = setting(fr.NumberMap(0.0, MAX_WEIGHT, keys=GROUPS),
+                                              factory=lambda: dict(DEFAULT_GROUP_WEIGHTS), slider=(0.0, 10.0))
+    # Per-marker overrides, by label.
+    marker_weights: dict[str, float] = setting(fr.NumberMap(0.0, MAX_WEIGHT), factory=dict, slider=(0.0, 10.0))
+    iterations: int = setting(fr.Number(1, 50, integer=True), 3, slider=(1, 20))
+    regularization: float = setting(fr.Number(1e-8, 1.0), 1e-3)
+    # Multiplies the URDF joint velocity limits.
+    velocity_limit_scale: float = setting(fr.Number(0.01, 10.0), 1.0)
+    # Seat contact released smoothly over this time at seat-off (s).
+    seat_release_s: float = setting(fr.Number(0.0, 5.0), 0.15)
+    # A frame whose hard COM error exceeds this is retried, then flagged (m).
+    com_error_tolerance_m: float = setting(fr.Number(1e-7, 0.5), 1e-3)
 
     def weight_of(self, label: str, group: str) -> float:
         if label in self.marker_weights:
@@ -106,20 +172,9 @@ class IKSettings(_JsonDataclass):
         return float(self.group_weights.get(group, 1.0))
 
     SECTION: ClassVar[str] = "ik_settings"
-    RULES: ClassVar[dict[str, Rule]] = {
-        "com_mode": lambda v, n: fr.choice(v, n, COM_MODES),
-        "mass_model": lambda v, n: fr.choice(v, n, MASS_MODELS),
-        "group_weights": lambda v, n: fr.float_map(v, n, 0.0, MAX_WEIGHT, keys=GROUPS),
-        "marker_weights": lambda v, n: fr.float_map(v, n, 0.0, MAX_WEIGHT),
-        "iterations": lambda v, n: fr.int_in(v, n, 1, 50),
-        "regularization": lambda v, n: fr.float_in(v, n, 1e-8, 1.0),
-        "velocity_limit_scale": lambda v, n: fr.float_in(v, n, 0.01, 10.0),
-        "seat_release_s": lambda v, n: fr.float_in(v, n, 0.0, 5.0),
-        "com_error_tolerance_m": lambda v, n: fr.float_in(v, n, 1e-7, 0.5),
-    }
 
 
-@dataclass
+@dataclass(frozen=True)
 class SimSettings(_JsonDataclass):
     """MuJoCo PD playback settings. ``kp_scale`` multiplies the MJCF's default kp (and kv) per
     joint name; ``time_scale`` > 1 slows playback; ``hold_s`` is the standing hold after the clip.
@@ -137,17 +192,20 @@ class SimSettings(_JsonDataclass):
     scales the QP's task gains; the PD's ``kp_scale`` does not apply.
     """
 
-    kp_scale: dict[str, float] = field(default_factory=dict)
-    gain_scale: float = 1.0
-    time_scale: float = 1.0
-    hold_s: float = 1.0
-    chair_fixed: bool = True
-    delay_ms: float = 0.0
-    noise: float = 0.0
-    seed: int = 0
-    controller: ControllerName = "pd"
-    controller_mass_model: MassModelName = "identified"
-    perfect_state: bool = False
+    kp_scale: dict[str, float] = setting(fr.NumberMap(0.0, 100.0, lo_open=True), factory=dict)
+    gain_scale: float = setting(fr.Number(0.0, 100.0, lo_open=True), 1.0)
+    time_scale: float = setting(fr.Number(0.1, 10.0), 1.0)
+    hold_s: float = setting(fr.Number(0.0, 60.0), 1.0)
+    chair_fixed: bool = setting(fr.Boolean(), True)
+    # Ten times the delay at which the CB's first PD loop turns unstable (about 5 ms); playback
+    # sizes a buffer from it.
+    delay_ms: float = setting(fr.Number(0.0, 50.0), 0.0)
+    noise: float = setting(fr.Number(0.0, 100.0), 0.0)
+    # numpy's generators take a non-negative seed below 2**32 here.
+    seed: int = setting(fr.Number(0, 2**32 - 1, integer=True), 0)
+    controller: ControllerName = setting(fr.Choice(CONTROLLERS), "pd")
+    controller_mass_model: MassModelName = setting(fr.Choice(MASS_MODELS), "identified")
+    perfect_state: bool = setting(fr.Boolean(), False)
 
     def in_words(self) -> str:
         """What changes how the PD follows a motion, where it is not the default: "gain scale
@@ -171,24 +229,15 @@ class SimSettings(_JsonDataclass):
         return ", ".join(words)
 
     SECTION: ClassVar[str] = "sim_settings"
-    RULES: ClassVar[dict[str, Rule]] = {
-        "kp_scale": lambda v, n: fr.float_map(v, n, 0.0, 100.0, lo_open=True),
-        "gain_scale": lambda v, n: fr.float_in(v, n, 0.0, 100.0, lo_open=True),
-        "time_scale": lambda v, n: fr.float_in(v, n, 0.1, 10.0),
-        "hold_s": lambda v, n: fr.float_in(v, n, 0.0, 60.0),
-        "chair_fixed": fr.boolean,
-        # Ten times the delay at which the CB's first PD loop turns unstable (about 5 ms).
-        "delay_ms": lambda v, n: fr.float_in(v, n, 0.0, 50.0),
-        "noise": lambda v, n: fr.float_in(v, n, 0.0, 100.0),
-        # numpy's generators take a non-negative seed below 2**32 here.
-        "seed": lambda v, n: fr.int_in(v, n, 0, 2**32 - 1),
-        "controller": lambda v, n: fr.choice(v, n, CONTROLLERS),
-        "controller_mass_model": lambda v, n: fr.choice(v, n, MASS_MODELS),
-        "perfect_state": fr.boolean,
-    }
 
 
 assert set(DEFAULT_GROUP_WEIGHTS) == set(GROUPS)
 for _cls in (AlignmentSettings, IKSettings, SimSettings):
-    # Every field has its rule: a new field without one would be saved unchecked.
-    assert set(_cls.RULES) == {f.name for f in dataclasses.fields(_cls)}, _cls.__name__
+    for _f in dataclasses.fields(_cls):
+        # Every field has its rule (a field without one would be saved unchecked), and a slider
+        # spans only values the rule allows.
+        assert "rule" in _f.metadata, f"{_cls.__name__}.{_f.name} is not declared with setting()"
+        if _f.metadata["slider"] is not None:
+            _lo, _hi = _cls.bounds(_f.name)
+            assert _lo <= _f.metadata["slider"][0] < _f.metadata["slider"][1] <= _hi, _f.name
+    _cls()  # the defaults pass their own rules

@@ -142,9 +142,8 @@ class StudioCore:
         """What a job may change, to put back if it fails or is cancelled (under ``lock``)."""
         saved = {name: {k: (list(v) if isinstance(v, list) else dict(v) if isinstance(v, dict) else v)
                         for k, v in vars(getattr(self, name)).items()} for name in _PARTS}
-        # The IK settings are changed in place by the weight setters: keep a copy, not the object.
-        saved["pipeline"] = {**vars(self.pipeline),
-                             "ik_settings": IKSettings.from_json(self.ik_settings.to_json())}
+        # The settings are frozen: the objects themselves are the copy.
+        saved["pipeline"] = dict(vars(self.pipeline))
         return saved
 
     def restore(self, saved: Snapshot) -> None:

@@ -6,7 +6,6 @@ the setting is stored and reaches the solver when the solve ends (``apply_settin
 """
 from __future__ import annotations
 
-from dataclasses import replace
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -66,7 +65,7 @@ def set_weight(core: StudioCore, key: str, weight: float) -> FrameReport:
         text(key, f"ik_settings.{field} key")
         weights = IKSettings.check(field, {**getattr(s, field), key: weight})
         weight = weights[key]
-        setattr(s, field, weights)
+        core.pipeline.ik_settings = s.with_changes(**{field: weights})
         _weights_changed(core)
         r = ready_retargeter(core)
         r.set_weight(key, float(weight))
@@ -77,7 +76,8 @@ def clear_marker_weight(core: StudioCore, label: str) -> FrameReport:
     """Drop a marker's own weight: its group's weight applies again."""
     with core.lock:
         s = core.ik_settings
-        s.marker_weights = {k: v for k, v in s.marker_weights.items() if k != label}
+        core.pipeline.ik_settings = s.with_changes(
+            marker_weights={k: v for k, v in s.marker_weights.items() if k != label})
         _weights_changed(core)
         r = ready_retargeter(core)
         r.clear_marker_weight(label)
@@ -87,7 +87,7 @@ def clear_marker_weight(core: StudioCore, label: str) -> FrameReport:
 def set_com_mode(core: StudioCore, mode: str) -> FrameReport:
     mode = IKSettings.check("com_mode", mode)
     with core.lock:
-        core.ik_settings.com_mode = mode  # type: ignore[assignment]
+        core.pipeline.ik_settings = core.ik_settings.with_changes(com_mode=mode)
         _weights_changed(core)
         r = ready_retargeter(core)
         r.set_com_mode(mode)
@@ -131,7 +131,7 @@ def pd_check(core: StudioCore) -> DelayCheck:
     from solvers.sim.pd_stability import pd_check as check
 
     with core.lock:
-        desc, settings = core.desc, replace(core.sim_settings)
+        desc, settings = core.desc, core.sim_settings
         mass_model = core.ik_settings.mass_model
     return check(desc, settings, mass_model)
 
@@ -139,10 +139,11 @@ def pd_check(core: StudioCore) -> DelayCheck:
 def set_iterations(core: StudioCore, n: int) -> None:
     n = IKSettings.check("iterations", integral(n))
     with core.lock:
-        core.ik_settings.iterations = n
+        core.pipeline.ik_settings = core.ik_settings.with_changes(iterations=n)
         core.document.dirty = True
         if core.results.retargeter is not None:
-            core.results.retargeter.settings.iterations = n
+            r = core.results.retargeter
+            r.settings = r.settings.with_changes(iterations=n)
 
 
 def set_mass_model(core: StudioCore, model: str) -> None:
@@ -150,7 +151,7 @@ def set_mass_model(core: StudioCore, model: str) -> None:
     model = IKSettings.check("mass_model", model)
     with core.lock:
         core.refuse_while_solving("changing the mass model")
-        core.ik_settings.mass_model = model  # type: ignore[assignment]
+        core.pipeline.ik_settings = core.ik_settings.with_changes(mass_model=model)
         core.document.dirty = True
         if core.alignment is not None:
             mass_model_changed(core)
@@ -186,4 +187,4 @@ def apply_settings_to(core: StudioCore, r: Retargeter) -> None:
     for label, w in s.marker_weights.items():
         r.set_weight(label, float(w))
     r.set_com_mode(s.com_mode)
-    r.settings.iterations = s.iterations
+    r.settings = r.settings.with_changes(iterations=s.iterations)

@@ -15,7 +15,6 @@ from typing import TYPE_CHECKING
 from solvers.errors import InputError
 from solvers.paths import ASSETS_DIR, SESSIONS_DIR
 from solvers.robot.registry import load_robot
-from solvers.settings import AlignmentSettings, IKSettings, SimSettings
 from studio.clip_edits import load_clip, rebuild_with_notes, use_robot
 from studio.core import StudioCore
 from studio.jobs import ProgressFn
@@ -49,10 +48,9 @@ def to_session(core: StudioCore, name: str = "") -> Session:
             rise_index=core.rise_index, mot_path=clip_ref(mot) if mot else None,
             mot_sha256=sha256_file(mot) if mot else "",
             robot_id=core.desc.robot_id, robot_model_sha256=model_sha,
-            alignment_settings=AlignmentSettings.from_json(core.alignment_settings.to_json()),
+            alignment_settings=core.alignment_settings,
             alignment=None if core.alignment is None else to_jsonable(core.alignment.to_json()),
-            ik_settings=IKSettings.from_json(core.ik_settings.to_json()),
-            sim_settings=SimSettings.from_json(core.sim_settings.to_json()),
+            ik_settings=core.ik_settings, sim_settings=core.sim_settings,
             name=name, trajectory=res.trajectory, diagnostics=dict(res.diagnostics),
             sim_traces=dict(res.sim_traces), sim_summary=res.sim_summary,
             retarget_summary=res.retarget_summary)

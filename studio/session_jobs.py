@@ -38,7 +38,7 @@ def solve_clip(core: StudioCore, progress: ProgressFn, cancel: threading.Event) 
     """Solve every frame, and the verdict for the Sim tab's settings."""
     with core.lock:
         r = ready_retargeter(core)
-        r.sim_settings = SimSettings.from_json(core.sim_settings.to_json())  # what the verdict is for
+        r.sim_settings = core.sim_settings  # what the verdict is for
         core.view.retargeter_busy = True
         generation = core.results.generation
     from studio.log_capture import captured_warnings

@@ -49,7 +49,8 @@ def worked_session() -> StudioState:
         state.solve_notes = ["an earlier solve's note"]
         state.clip_notes = list(state.clip_notes) + ["a note on the clip"]
         state.warnings, state.errors = ["an undrained warning"], []
-        state.pipeline.ik_settings.group_weights = {**state.ik_settings.group_weights, "head": 2.5}
+        state.pipeline.ik_settings = state.ik_settings.with_changes(
+            group_weights={**state.ik_settings.group_weights, "head": 2.5})
         state.dirty = True
     return state
 

@@ -36,7 +36,8 @@ def test_steps_are_cached_until_an_upstream_setting_changes(counted: dict[str, i
     first = pipe.placement()
     assert pipe.placement() is first and pipe.rise() is pipe.cached_rise
     assert counted == {"prepare_rise": 1, "place_robot": 1}
-    pipe.ik_settings.group_weights["head"] = 3.0  # downstream of the placement: nothing recomputed
+    # Downstream of the placement: nothing recomputed.
+    pipe.ik_settings = pipe.ik_settings.with_changes(group_weights={**pipe.ik_settings.group_weights, "head": 3.0})
     pipe.new_retargeter()
     assert counted == {"prepare_rise": 1, "place_robot": 1}
     pipe.set_alignment_settings(AlignmentSettings(scale=1.1))  # the rise stays, the placement goes

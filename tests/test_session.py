@@ -313,7 +313,7 @@ def test_second_save_keeps_previous_as_bak(tmp_path: Path, clip_file: Path) -> N
     s = make_session(clip_file)
     path = files.save_session(s, tmp_path / "a.json")
     first = path.read_text()
-    s.ik_settings.iterations = 7
+    s.ik_settings = s.ik_settings.with_changes(iterations=7)
     files.save_session(s, path)
     assert (tmp_path / "a.bak").read_text() == first
     assert files.load_session(path).ik_settings.iterations == 7
@@ -326,7 +326,7 @@ def test_save_killed_halfway_leaves_previous_file_loadable(tmp_path: Path, clip_
     s = make_session(clip_file)
     path = files.save_session(s, tmp_path / "a.json")
     before = path.read_bytes()
-    s.ik_settings.iterations = 9
+    s.ik_settings = s.ik_settings.with_changes(iterations=9)
     s.trajectory.joints_rad = s.trajectory.joints_rad + 1.0
     real_replace = os.replace
     calls = {"n": 0}

@@ -15,7 +15,6 @@ COM soft and flagged.
 """
 from __future__ import annotations
 
-import copy
 import logging
 import threading
 import time
@@ -60,12 +59,13 @@ class Retargeter:
                  settings: IKSettings | None = None, plan_settings: ComPlanSettings | None = None,
                  time_scale: float | None = None, sim_settings: SimSettings | None = None):
         """``time_scale`` None lets the COM plan choose the smallest feasible slow-down; a number
-        fixes it. ``settings`` is copied: the live API changes the retargeter's own settings,
-        never the caller's. ``sim_settings``: the simulation the motion is meant for, which the
-        held-feet replay plays it with (``solvers.retarget.held_feet``; default: the defaults)."""
+        fixes it. ``settings`` are frozen: the live API swaps the retargeter's own for changed
+        copies, never the caller's. ``sim_settings``: the simulation the motion is meant for,
+        which the held-feet replay plays it with (``solvers.retarget.held_feet``; default: the
+        defaults)."""
         self.clip, self.human, self.desc, self.alignment = clip, human, desc, alignment
-        self.settings = IKSettings() if settings is None else copy.deepcopy(settings)
-        self.sim_settings = SimSettings() if sim_settings is None else copy.deepcopy(sim_settings)
+        self.settings = IKSettings() if settings is None else settings
+        self.sim_settings = SimSettings() if sim_settings is None else sim_settings
         self.plan_settings = ComPlanSettings() if plan_settings is None else plan_settings
         if self.settings.com_mode not in COM_MODES:
             raise InputError(f"unknown COM mode {self.settings.com_mode!r}; expected one of {COM_MODES}")
@@ -290,11 +290,13 @@ class Retargeter:
             raise InputError(f"weight must be a finite number >= 0, got {weight!r}")
         with self._lock:
             if marker_or_group in GROUPS:
-                self.settings.group_weights[marker_or_group] = float(weight)
+                field = "group_weights"
             elif marker_or_group in self.marker_tasks:
-                self.settings.marker_weights[marker_or_group] = float(weight)
+                field = "marker_weights"
             else:
                 raise InputError(f"{marker_or_group!r} is neither a marker group {GROUPS} nor a marker")
+            weights = {**getattr(self.settings, field), marker_or_group: float(weight)}
+            self.settings = self.settings.with_changes(**{field: weights})
             self.markers.configure(self.settings)
 
     def clear_marker_weight(self, label: str) -> None:
@@ -302,7 +304,8 @@ class Retargeter:
         if label not in self.marker_tasks:
             raise InputError(f"{label!r} is not a marker of this clip")
         with self._lock:
-            self.settings.marker_weights.pop(label, None)
+            weights = {k: w for k, w in self.settings.marker_weights.items() if k != label}
+            self.settings = self.settings.with_changes(marker_weights=weights)
             self.markers.configure(self.settings)
 
     def set_com_mode(self, mode: str) -> None:
@@ -310,7 +313,7 @@ class Retargeter:
             raise InputError(f"unknown COM mode {mode!r}; expected one of {COM_MODES}")
         with self._lock:
             self.com.configure(mode)
-            self.settings.com_mode = mode  # type: ignore[assignment]
+            self.settings = self.settings.with_changes(com_mode=mode)
 
     def _warm_start(self, frame: int) -> None:
         # From the previous frame, so that the per-frame velocity limits hold along the clip.

@@ -68,16 +68,6 @@ class FeedbackPD:
         return np.where(at_limit, (1.0 - f) * newer + f * older, limited)
 
 
-def validate_feedback_settings(settings: SimSettings) -> None:
-    """Refuse a delay, noise scale or seed the PD cannot play, naming the setting."""
-    if not np.isfinite(settings.delay_ms) or settings.delay_ms < 0:
-        raise InputError(f"delay_ms must be a finite number >= 0, got {settings.delay_ms}")
-    if not np.isfinite(settings.noise) or settings.noise < 0:
-        raise InputError(f"noise must be a finite number >= 0, got {settings.noise}")
-    if isinstance(settings.seed, bool) or not isinstance(settings.seed, (int, np.integer)) or settings.seed < 0:
-        raise InputError(f"seed must be a non-negative integer, got {settings.seed!r}")
-
-
 def feedback_pd(model: mujoco.MjModel, data: mujoco.MjData, settings: SimSettings,
                 ctrl: np.ndarray) -> FeedbackPD | None:
     """The PD on delayed, noisy measurements for ``settings``, or None when delay and noise are both

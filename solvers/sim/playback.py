@@ -34,7 +34,7 @@ from solvers.robot.description import RobotDescription
 from solvers.settings import SimSettings
 from solvers.sim.analysis import analyse, detect_fall
 from solvers.sim.controller import JointTargets, joint_targets, seated_qpos, settle, start_controller
-from solvers.sim.delayed_pd import step_feedback, validate_feedback_settings
+from solvers.sim.delayed_pd import step_feedback
 from solvers.sim.id_playback import actuator_torque_limits, torque_report
 from solvers.sim.outcome import AFTER_FALL_S, SimResult
 from solvers.sim.scene import Chair, SimScene, apply_gains, build_sim_scene, chair_for, hold_soles
@@ -163,9 +163,8 @@ def _play(desc: RobotDescription, trajectory: RobotTrajectory, settings: SimSett
     trajectory.validate()  # MuJoCo segfaults on NaN joints or a zero quaternion
     if trajectory.n_frames < 2:
         raise InputError("the trajectory needs at least two frames to simulate")
-    if settings.time_scale <= 0:
-        raise InputError(f"time_scale must be positive, got {settings.time_scale}")
-    validate_feedback_settings(settings)
+    # The buffers are sized from the delay, the clock from the time scale: within their rules.
+    settings.validate()
     if chair is None:
         chair = chair_for(desc, trajectory, settings)
     scene = build_sim_scene(desc, chair, hold_feet, mass_model)

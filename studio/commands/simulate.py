@@ -207,11 +207,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
 
     ik = None
     if args.mass_model is not None or args.com_mode is not None:
-        ik = IKSettings()
-        if args.mass_model is not None:
-            ik.mass_model = args.mass_model
-        if args.com_mode is not None:
-            ik.com_mode = args.com_mode
+        given = {"mass_model": args.mass_model, "com_mode": args.com_mode}
+        ik = IKSettings().with_changes(**{k: v for k, v in given.items() if v is not None})
     if ((args.rise is not None or args.mot is not None or args.mass_kg is not None)
             and args.path.suffix.lower() not in CLIP_SUFFIXES):
         raise InputError("--rise, --mot and --mass-kg apply to a clip (.c3d/.trc), not to a session or "
