@@ -16,6 +16,7 @@ import numpy as np
 
 from solvers.errors import InputError
 from solvers.robot.description import RobotDescription, SittingPosture
+from solvers.settings import AlignmentSettings
 
 # Below this change the measured posture is used as it is: the settle itself moves the seat by
 # about a millimetre.
@@ -155,8 +156,9 @@ def settled_posture(desc: RobotDescription, seat_height_m: float) -> SittingPost
 
 def posture_for_seat(desc: RobotDescription, seat_height_m: float) -> SittingPosture:
     """The robot's sitting posture on a seat ``seat_height_m`` high (its own one when close)."""
-    if not np.isfinite(seat_height_m) or not 0.15 <= seat_height_m <= 1.2:
-        raise InputError(f"chair height must be between 0.15 and 1.2 m, got {seat_height_m!r}")
+    lo, hi = AlignmentSettings.bounds("chair_height_m")
+    if not np.isfinite(seat_height_m) or not lo <= seat_height_m <= hi:
+        raise InputError(f"chair height must be between {lo:g} and {hi:g} m, got {seat_height_m!r}")
     own = desc.sitting_posture()
     if abs(seat_height_m - own.seat_height_m) < SAME_SEAT_TOLERANCE_M:
         return own

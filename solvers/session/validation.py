@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-import math
 from typing import Any, Callable, Iterable
 
 import numpy as np
@@ -22,7 +21,7 @@ from solvers.errors import InputError, SessionError
 from solvers.field_rules import Rule
 from solvers.paths import MOT_SUFFIXES
 from solvers.robot.registry import DEFAULT_ROBOT, robot_ids
-from solvers.session.model import MAX_FRAME_INDEX, MAX_OFFSET_M, MAX_ORIGIN_M, SCHEMA_VERSION, Session
+from solvers.session.model import MAX_OFFSET_M, MAX_ORIGIN_M, SCHEMA_VERSION, Session
 from solvers.session.paths import _show, resolve_clip_path, robot_model_sha256, sha256_file
 from solvers.settings import AlignmentSettings, IKSettings, SimSettings
 from solvers.trajectory import RobotTrajectory, validate_trajectory
@@ -95,10 +94,12 @@ def _alignment(value: Any, name: str = "alignment") -> dict | None:
     if value is None:
         return None
     d = _require_dict(value, name)
+    # The alignment the settings chose: their rules, with "automatic" (None) resolved.
+    settings = AlignmentSettings.RULES
     rules: dict[str, Rule] = {
-        "sitting_frame": lambda v, n: _int(v, n, 0, MAX_FRAME_INDEX),
-        "scale": lambda v, n: _float(v, n, 0.2, 5.0),
-        "heading_rad": lambda v, n: _float(v, n, -2 * math.pi, 2 * math.pi),
+        "sitting_frame": dataclasses.replace(settings["sitting_frame"], optional=False),
+        "scale": dataclasses.replace(settings["scale"], optional=False),
+        "heading_rad": settings["heading_rad"],
         "human_origin_m": lambda v, n: _vec(v, n, 3, MAX_ORIGIN_M),
         "robot_origin_m": lambda v, n: _vec(v, n, 3, MAX_ORIGIN_M),
         "marker_links": _str_map,
