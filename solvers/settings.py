@@ -66,6 +66,7 @@ class _JsonDataclass:
 
     SECTION: ClassVar[str]
     RULES = _FieldRules()
+    RENAMED: ClassVar[dict[str, str]] = {}  # a field's former name -> its name
 
     def __post_init__(self) -> None:
         self.validate()
@@ -83,7 +84,19 @@ class _JsonDataclass:
 
     @classmethod
     def from_json(cls, d: dict):
-        return cls(**d)
+        return cls(**cls.renamed(d))
+
+    @classmethod
+    def renamed(cls, d: dict) -> dict:
+        """``d`` (a section read from a file) with fields under their former names moved to their
+        names; SessionError if it holds both."""
+        out = dict(d)
+        for old, new in cls.RENAMED.items():
+            if old in out:
+                if new in out:
+                    raise SessionError(f"{cls.SECTION}.{old}: is the former name of {new}; give only {new}")
+                out[new] = out.pop(old)
+        return out
 
     @classmethod
     def rule(cls, name: str) -> FieldRule:
@@ -177,7 +190,9 @@ class IKSettings(_JsonDataclass):
 @dataclass(frozen=True)
 class SimSettings(_JsonDataclass):
     """MuJoCo PD playback settings. ``kp_scale`` multiplies the MJCF's default kp (and kv) per
-    joint name; ``time_scale`` > 1 slows playback; ``hold_s`` is the standing hold after the clip.
+    joint name; ``playback_time_scale`` > 1 plays the trajectory slower than it was planned (on top
+    of the plan's own ``time_scale``, its slow-down from the demonstration); ``hold_s`` is the
+    standing hold after the clip.
 
     Real-robot effects (both 0 by default, which plays exactly the ideal PD):
     ``delay_ms`` is the actuation delay: the PD torque applied at time t is the one computed from
@@ -194,7 +209,7 @@ class SimSettings(_JsonDataclass):
 
     kp_scale: dict[str, float] = setting(fr.NumberMap(0.0, 100.0, lo_open=True), factory=dict)
     gain_scale: float = setting(fr.Number(0.0, 100.0, lo_open=True), 1.0)
-    time_scale: float = setting(fr.Number(0.1, 10.0), 1.0)
+    playback_time_scale: float = setting(fr.Number(0.1, 10.0), 1.0)
     hold_s: float = setting(fr.Number(0.0, 60.0), 1.0)
     chair_fixed: bool = setting(fr.Boolean(), True)
     # Ten times the delay at which the CB's first PD loop turns unstable (about 5 ms); playback
@@ -222,13 +237,15 @@ class SimSettings(_JsonDataclass):
             words.append(f"{self.delay_ms:g} ms delay")
         if self.noise != default.noise:
             words.append(f"sensor noise {self.noise:g}")
-        if self.time_scale != default.time_scale:
-            words.append(f"played {self.time_scale:g}x slower")
+        if self.playback_time_scale != default.playback_time_scale:
+            words.append(f"played {self.playback_time_scale:g}x slower")
         if self.chair_fixed != default.chair_fixed:
             words.append("free chair")
         return ", ".join(words)
 
     SECTION: ClassVar[str] = "sim_settings"
+    # Sessions of schema 1 named the playback's time scale as the plan's is named.
+    RENAMED: ClassVar[dict[str, str]] = {"time_scale": "playback_time_scale"}
 
 
 assert set(DEFAULT_GROUP_WEIGHTS) == set(GROUPS)

@@ -94,5 +94,5 @@ def test_sim_settings_do_not_clear_the_placement() -> None:
     pipe = P.Pipeline(load_robot("cb"))
     pipe.open(P.load_recording(NATURAL))
     placement = pipe.placement()
-    pipe.sim_settings = SimSettings(time_scale=2.0)
+    pipe.sim_settings = SimSettings(playback_time_scale=2.0)
     assert pipe.cached_placement is placement

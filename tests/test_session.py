@@ -71,7 +71,7 @@ def make_session(clip: Path, with_arrays: bool = True) -> model.Session:
                    "marker_links": {"LKNE": "l_shank"}, "marker_offsets": {"LKNE": [0.01, 0.05, -0.2]}},
         ik_settings=IKSettings(com_mode="sagittal", mass_model="cad", iterations=5, regularization=2e-3,
                                marker_weights={"LKNE": 3.5}),
-        sim_settings=SimSettings(kp_scale={"l_knee": 1.2}, gain_scale=1.1, time_scale=2.0),
+        sim_settings=SimSettings(kp_scale={"l_knee": 1.2}, gain_scale=1.1, playback_time_scale=2.0),
         name="synthetic",
     )
     if with_arrays:
@@ -182,7 +182,7 @@ def _doc(clip: Path) -> dict:
         (lambda d: d["ik_settings"]["group_weights"].__setitem__("legs", 1e5), "ik_settings.group_weights.legs"),
         (lambda d: d["ik_settings"]["group_weights"].__setitem__("tail", 1.0), "ik_settings.group_weights.tail"),
         (lambda d: d["ik_settings"]["marker_weights"].__setitem__("LKNE", -1), "ik_settings.marker_weights.LKNE"),
-        (lambda d: d["sim_settings"].__setitem__("time_scale", 20), "sim_settings.time_scale"),
+        (lambda d: d["sim_settings"].__setitem__("playback_time_scale", 20), "sim_settings.playback_time_scale"),
         (lambda d: d["sim_settings"].__setitem__("gain_scale", 0), "sim_settings.gain_scale"),
         (lambda d: d["sim_settings"]["kp_scale"].__setitem__("l_knee", float("inf")), "sim_settings.kp_scale.l_knee"),
         (lambda d: d["alignment_settings"].__setitem__("scale", 9.0), "alignment_settings.scale"),
@@ -207,6 +207,19 @@ def test_newer_schema_version_says_so(clip_file: Path) -> None:
     doc = _doc(clip_file)
     doc["schema_version"] = model.SCHEMA_VERSION + 1
     with pytest.raises(SessionError, match="newer sts-studio"):
+        validation.session_from_json(doc)
+
+
+def test_a_schema_1_session_plays_its_time_scale_as_the_playback_time_scale(clip_file: Path) -> None:
+    doc = _doc(clip_file)
+    doc["schema_version"] = 1
+    doc["sim_settings"]["time_scale"] = doc["sim_settings"].pop("playback_time_scale")
+    session, _ = validation.session_from_json(doc)
+    assert session.sim_settings.playback_time_scale == 2.0
+    assert session.warnings == []
+    assert session.to_json()["sim_settings"]["playback_time_scale"] == 2.0  # saved under the new name
+    doc["sim_settings"]["playback_time_scale"] = 3.0  # both names: which one was meant?
+    with pytest.raises(SessionError, match="sim_settings.time_scale: is the former name of playback_time_scale"):
         validation.session_from_json(doc)
 
 

@@ -270,8 +270,8 @@ def test_cancel_stops_early_and_progress_is_reported(desc, squat_rise):
     assert seen and seen[-1][1] == pytest.approx(squat_rise.time_s[-1] + 1.0, abs=0.01)
 
 
-def test_time_scale_slows_playback(desc, squat_rise):
-    r = simulate(desc, squat_rise, SimSettings(time_scale=2.0, hold_s=0.5), chair=OUT_OF_THE_WAY_CHAIR)
+def test_playback_time_scale_slows_playback(desc, squat_rise):
+    r = simulate(desc, squat_rise, SimSettings(playback_time_scale=2.0, hold_s=0.5), chair=OUT_OF_THE_WAY_CHAIR)
     assert r.duration_s == pytest.approx(2 * squat_rise.time_s[-1] + 0.5, abs=0.01)
     assert r.stood_up
 

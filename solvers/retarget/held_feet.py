@@ -57,7 +57,7 @@ def held_feet_replay(desc: RobotDescription, traj: RobotTrajectory,
     default), see the module docstring."""
     settings = SimSettings() if settings is None else settings
     fall_s, what = held_feet_fall(desc, traj, settings, mass_model)
-    at = None if fall_s is None else float(traj.time_s[0]) + fall_s / float(settings.time_scale)
+    at = None if fall_s is None else float(traj.time_s[0]) + fall_s / float(settings.playback_time_scale)
     controller = "id controller" if settings.controller == "id" else "joint PD"
     return HeldFeetReplay(at, what, settings.in_words(), controller)
 

@@ -19,12 +19,12 @@ from solvers.robot.registry import DEFAULT_ROBOT
 from solvers.settings import AlignmentSettings, IKSettings, SimSettings
 from solvers.trajectory import RobotTrajectory
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2  # 2: sim_settings.time_scale is playback_time_scale (1 is read too)
 
 # A session JSON is a few kB; refusing big files keeps a hostile file from eating memory.
 MAX_SESSION_BYTES = 4_000_000
 # Bounds that no sane setting reaches; past them a number is a typo or an attack, not a choice.
-# (The settings' own bounds live with their rules, in solvers.field_rules.)
+# (The settings' own bounds live with their fields, in solvers.settings.)
 MAX_OFFSET_M = 10.0
 MAX_ORIGIN_M = 1e3
 TRAJ_PREFIX, DIAG_PREFIX, SIM_PREFIX = "traj_", "diag_", "sim_"

@@ -66,8 +66,9 @@ SIM_SETTINGS_RULES: dict[str, Rule] = SimSettings.RULES
 
 
 def _settings(value: Any, name: str, cls: Any, rules: dict[str, Rule], warnings: list[str]) -> Any:
-    """Validate one settings section against its dataclass; missing fields take the default."""
-    d = _require_dict(value, name)
+    """Validate one settings section against its dataclass; missing fields take the default, and
+    fields under a former name (``cls.RENAMED``) are read as the field."""
+    d = cls.renamed(_require_dict(value, name))
     names = [f.name for f in dataclasses.fields(cls)]
     _no_unknown(d, name, names)
     kwargs: dict[str, Any] = {}

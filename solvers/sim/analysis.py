@@ -192,7 +192,7 @@ def analyse(desc: RobotDescription, traj: RobotTrajectory, settings: SimSettings
     cop[tot <= 0] = np.nan
 
     # Planned COM and human COM on the sim clock.
-    t_traj = (traj.time_s - traj.time_s[0]) * settings.time_scale
+    t_traj = (traj.time_s - traj.time_s[0]) * settings.playback_time_scale
     com_planned = np.stack([np.interp(time_s, t_traj, traj.com_planned_m[:, i]) for i in range(3)], 1)
     com_human = None
     if traj.com_human_m is not None:
@@ -229,7 +229,7 @@ def analyse(desc: RobotDescription, traj: RobotTrajectory, settings: SimSettings
     chair_touch = sens[:, s["chair_touch_any"]][:, 0]
     cop_inside = None
     if seat_off is not None and not fell and not cancelled:
-        stance_s = seat_off + STANCE_AFTER_SEAT_OFF_S * float(settings.time_scale)
+        stance_s = seat_off + STANCE_AFTER_SEAT_OFF_S * float(settings.playback_time_scale)
         cop_inside = _cop_inside_fraction(time_s, idx, margin, chair_force, chair_touch, stance_s)
 
     clip_n = min(end, int(round(tg.clip_s / dt)) + 1)
@@ -265,7 +265,7 @@ def analyse(desc: RobotDescription, traj: RobotTrajectory, settings: SimSettings
         replay_base_quat_wxyz=qpos[rep_i, rr_ + 3:rr_ + 7] if n else np.zeros((0, 4)),
         stood_up=bool(stood), fell=fell, fall_reason=fall_reason,
         fall_s=float(fall_idx * dt) if fell else None, seat_off_s=seat_off,
-        planned_seat_off_s=float(traj.seat_off_s) * settings.time_scale, min_margin_m=min_margin,
+        planned_seat_off_s=float(traj.seat_off_s) * settings.playback_time_scale, min_margin_m=min_margin,
         com_track_rms_m=com_track_rms, cop_com_rms_m=cop_com_rms,
         realtime_factor=float(duration / wall) if wall > 0 else float("inf"), duration_s=duration,
         wall_s=wall, identified_model=id_name, cancelled=cancelled, com_human_m=com_human,

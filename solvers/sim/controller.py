@@ -30,7 +30,7 @@ class JointTargets:
     qref: np.ndarray  # (N, nu) the interpolated joint angle targets themselves
     joint_qpos_idx: np.ndarray  # (J,) qpos address of each trajectory joint
     joint_act_idx: np.ndarray  # (J,) actuator of each trajectory joint (-1: unactuated)
-    clip_s: float  # trajectory duration on the sim clock (time_scale applied)
+    clip_s: float  # trajectory duration on the sim clock (playback_time_scale applied)
 
 
 def joint_targets(model: mujoco.MjModel, traj: RobotTrajectory, qpos0: np.ndarray, time_scale: float,

@@ -78,7 +78,7 @@ class IdLoop:
         import pinocchio as pin  # noqa: PLC0415
 
         self.dt = float(model.opt.timestep)
-        ts = float(settings.time_scale)
+        ts = float(settings.playback_time_scale)
         self.ref = IdReference(traj, ts)
         self.ref_rows = self.ref.table(np.arange(n_steps) * self.dt)
         self.ctl = WholeBodyController(desc, settings.controller_mass_model, self.dt,

@@ -6,8 +6,9 @@ low-passed at REFERENCE_CUTOFF_HZ, zero-phase (no lag against the COM plan), and
 accelerations come from cubic splines of the smoothed samples, not from finite differences.
 The COM plan is a jerk-limited QP's output and is splined as it is.
 
-Clock: the simulation's (t = 0 at the first trajectory frame, ``time_scale`` applied); after the
-clip's end every reference holds its last value with zero velocity and acceleration. Frames: world.
+Clock: the simulation's (t = 0 at the first trajectory frame, ``SimSettings.playback_time_scale``
+applied); after the clip's end every reference holds its last value with zero velocity and
+acceleration. Frames: world.
 """
 from __future__ import annotations
 

@@ -291,7 +291,7 @@ def _pd_check(desc: RobotDescription, settings: SimSettings, mass_model: str) ->
     for loop in robot_loops(desc, mass_model):
         scale = float(settings.gain_scale) * float(settings.kp_scale.get(loop.actuator, 1.0))
         loops.append(replace(loop, kp=loop.kp * scale, kv=loop.kv * scale))
-    gains = replace(settings, delay_ms=0.0, noise=0.0, time_scale=1.0, chair_fixed=True).in_words()
+    gains = replace(settings, delay_ms=0.0, noise=0.0, playback_time_scale=1.0, chair_fixed=True).in_words()
     return delay_check(loops, float(settings.delay_ms) * 1e-3, float(settings.gain_scale), gains)
 
 

@@ -174,7 +174,7 @@ def _play(desc: RobotDescription, trajectory: RobotTrajectory, settings: SimSett
     dt = float(model.opt.timestep)
 
     qpos0 = seated_qpos(model, scene, trajectory)
-    tg = joint_targets(model, trajectory, qpos0, float(settings.time_scale), float(settings.hold_s))
+    tg = joint_targets(model, trajectory, qpos0, float(settings.playback_time_scale), float(settings.hold_s))
     settle(model, data, scene, qpos0, tg.qref[0])
     hold_soles(model, data, scene)
 

@@ -101,7 +101,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         raise InputError(f"--controllers: choose from {', '.join(CONTROLLERS)}, got {args.controllers!r}")
     variants = [("clip", base)]
     if not args.no_harder:
-        variants.append((f"fast{args.fast_time_scale:g}", replace(base, time_scale=args.fast_time_scale)))
+        variants.append((f"fast{args.fast_time_scale:g}", replace(base, playback_time_scale=args.fast_time_scale)))
     # The controller axis: every variant under each controller ("pd" keeps the variant's own name).
     variants = [(v if c == "pd" else f"{v}+{c}", replace(s, controller=c)) for c in controllers for v, s in variants]
     robots = [(desc, variants)]
@@ -188,7 +188,7 @@ def _run_settings(clip: Path, desc, variants: list[tuple[str, SimSettings]],
                 result = simulate(desc, traj, sim_settings, progress=bar)
             row = {"clip": clip.stem, "setting": setting_name, "variant": variant,
                    "mass_model": ik.mass_model, "com_mode": ik.com_mode, "controller": sim_settings.controller,
-                   "time_scale": sim_settings.time_scale}
+                   "playback_time_scale": sim_settings.playback_time_scale}
             row.update(result.summary())
             # The IK's multibody ZMP margin of the plan (clip timing), the outcome's predictor.
             row["planned_zmp_margin_min_m"] = planned_zmp_margin

@@ -168,7 +168,7 @@ def sim_settings_from_args(args: argparse.Namespace, base: SimSettings | None) -
     if args.time_scale is not None:
         if args.time_scale <= 0:
             raise InputError(f"--time-scale must be positive, got {args.time_scale}")
-        s = replace(s, time_scale=args.time_scale)
+        s = replace(s, playback_time_scale=args.time_scale)
     if getattr(args, "hold", None) is not None:
         if args.hold < 0:
             raise InputError(f"--hold must be >= 0, got {args.hold}")
