@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from solvers.session import files, results
+from solvers.settings import AlignmentSettings, IKSettings, SimSettings
 from solvers.robot.description import PROJECT_ROOT
 from studio.cli import COMMANDS, main
 
@@ -121,6 +122,70 @@ def test_invalid_session_exits_2_naming_the_field(saved_session: Path, tmp_path:
     assert captured.out == ""
     assert "ik_settings.iterations" in captured.err
     assert len(captured.err.strip().splitlines()) == 1, captured.err
+
+
+@pytest.mark.parametrize("field, value, says", [
+    ("delay_ms", 1e8, r"sim_settings.delay_ms: must be a finite number in [0, 50], got 100000000.0"),
+    ("noise", -3, r"sim_settings.noise: must be a finite number in [0, 100], got -3"),
+])
+@pytest.mark.parametrize("command", [("sessions", "--check"), ("simulate",)], ids=["sessions --check", "simulate"])
+def test_a_session_out_of_a_fields_bounds_is_refused_with_the_bounds(saved_session: Path, capsys, field: str,
+                                                                     value: float, says: str, command) -> None:
+    """A hand-edited session whose delay would size playback's buffer from 1e8 ms, or whose noise is
+    negative, is refused in one line that names the field and its bounds, before any playback."""
+    doc = json.loads(saved_session.read_text())
+    doc["sim_settings"][field] = value
+    saved_session.write_text(json.dumps(doc))
+    assert main([*command, str(saved_session), "--json"]) == 2
+    captured = capsys.readouterr()
+    assert captured.out == ""
+    assert captured.err.strip().splitlines() == [f"sts-studio {command[0]}: error: {says}"]
+
+
+@pytest.mark.parametrize("argv, says", [
+    (["simulate", "x.npz", "--delay-ms", "1e8"], "--delay-ms: must be a finite number in [0, 50], got 100000000.0"),
+    (["simulate", "x.npz", "--noise", "-3"], "--noise: must be a finite number in [0, 100], got -3.0"),
+    (["simulate", "x.npz", "--time-scale", "0"], "--playback-time-scale: must be a finite number in [0.1, 10], got 0.0"),
+    (["batch", "x", "--gain-scale", "1,0"], "--gain-scale: must be a finite number in (0, 100], got 0.0"),
+    (["retarget", "x.c3d", "--iterations", "500"], "--iterations: must be an integer in 1..50, got 500"),
+    (["retarget", "x.c3d", "--chair-height", "2"], "--chair-height: must be a finite number in [0.15, 1.2], got 2.0"),
+])
+def test_a_flag_out_of_its_fields_bounds_is_refused_naming_the_flag_before_any_file_is_read(argv, says, capsys):
+    assert main(argv) == 2
+    assert capsys.readouterr().err.strip().splitlines() == [f"sts-studio {argv[0]}: error: {says}"]
+
+
+def test_every_settings_flag_says_its_fields_default_and_bounds_and_takes_its_choices() -> None:
+    """The flags are made from the fields: what the help says is what the rule allows."""
+    import argparse
+
+    from solvers import field_rules as fr
+    from studio.cli import build_parser
+    from studio.commands import settings_flags
+
+    parser = build_parser()
+    subparsers = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    seen = set()
+    for command, sub in subparsers.choices.items():
+        for action in sub._actions:
+            setting = getattr(action, "setting", None)
+            if setting is None:
+                # A flag of a settings field made by hand would repeat its default and bounds.
+                # (identify's --seed seeds its postures, not the simulation's noise.)
+                hand_made = [cls for cls in (AlignmentSettings, IKSettings, SimSettings)
+                             if action.option_strings[:1] == [settings_flags.flag_of(cls, action.dest)]]
+                assert not hand_made or (command, action.dest) == ("identify", "seed"), (command, action.dest)
+                continue
+            owner, name = setting
+            rule = owner.rule(name)
+            assert action.dest == name and action.default is None, (command, name)  # None: not given
+            if isinstance(rule, fr.Number):
+                assert rule.allowed() in action.help, (command, name, action.help)
+            if isinstance(rule, fr.Choice):
+                assert tuple(action.choices) == rule.choices and "default: " in action.help
+            seen.add(name)
+    assert {"delay_ms", "noise", "seed", "gain_scale", "hold_s", "chair_fixed", "controller", "perfect_state",
+            "playback_time_scale", "mass_model", "com_mode", "iterations", "sitting_frame", "scale"} <= seen
 
 
 def test_export_refuses_unknown_format(saved_session: Path, tmp_path: Path, capsys: pytest.CaptureFixture) -> None:

@@ -119,30 +119,6 @@ def load_computed_session(text: str | Path) -> tuple[Any, bool]:
     return value, recomputed
 
 
-def add_chair_flag(parser) -> None:
-    parser.add_argument(
-        "--chair-height", default="human", metavar="H",
-        help="seat height of the robot's chair: 'human' (default: the human's seat, scaled to the "
-        "robot), 'robot' (the robot's own chair) or a height in m")
-
-
-def chair_height_from_arg(text: str, robot_id: str) -> float | None:
-    """The AlignmentSettings.chair_height_m a --chair-height value means (None: the human's)."""
-    if text == "human":
-        return None
-    if text == "robot":
-        from solvers.robot.registry import load_robot
-
-        return load_robot(robot_id).sitting_posture().seat_height_m
-    try:
-        value = float(text)
-    except ValueError:
-        raise InputError(f"--chair-height must be 'human', 'robot' or a height in m, got {text!r}") from None
-    if not 0.15 <= value <= 1.2:
-        raise InputError(f"--chair-height must be between 0.15 and 1.2 m, got {value}")
-    return value
-
-
 def controller_warning(desc: Any, settings: Any, mass_model: str | None = None) -> str:
     """The joint PD's delay check for ``desc`` under ``settings`` (a ``SimSettings``): its warning,
     or "" when every loop is stable at the delay. It holds for every motion alike. Said before the

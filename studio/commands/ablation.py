@@ -17,8 +17,9 @@ from typing import Any
 from solvers.errors import InputError
 from solvers.paths import BUILTIN_CLIPS, PROJECT_ROOT
 from solvers.robot.registry import DEFAULT_ROBOT, load_robot
-from solvers.settings import MASS_MODELS, IKSettings, SimSettings
+from solvers.settings import CONTROLLERS, MASS_MODELS, IKSettings, SimSettings
 from studio.cli import add_json_flag
+from studio.commands.settings_flags import add_setting_flag, settings_from_args
 
 SETTINGS: tuple[tuple[str, IKSettings], ...] = (
     ("identified", IKSettings(mass_model="identified", com_mode="3d")),
@@ -46,16 +47,18 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--clip", type=Path, action="append", default=None,
                    help="clip to use instead of the built-in ones (repeatable)")
     p.add_argument("--robot", default=DEFAULT_ROBOT, help="robot id (default: %(default)s)")
+    lo, hi = SimSettings.bounds("playback_time_scale")
     p.add_argument("--fast-time-scale", type=float, default=0.8,
-                   help="time scale of the harder variant (< 1 is a faster rise; default %(default)s)")
+                   help="playback time scale of the harder variant (< 1 is a faster rise; default "
+                        f"%(default)s; {lo:g} to {hi:g})")
     p.add_argument("--no-harder", action="store_true", help="skip the harder variants")
     p.add_argument("--backpack-kg", type=float, default=10.0,
                    help="extra backpack mass of the heavier-robot variant, which CAD does not know; "
                    "the variant is rebuilt and re-identified (default %(default)s; 0 skips it)")
-    p.add_argument("--chair-free", action="store_true", help="free-standing chair")
-    p.add_argument("--controllers", default="pd",
-                   help="comma-separated playback controllers, each a table axis: pd, id (default: "
-                        "%(default)s); id plans on the setting's own mass model")
+    add_setting_flag(p, SimSettings, "chair_fixed", "--chair-free", const=False, help="free-standing chair")
+    p.add_argument("--controllers", default=SimSettings.default("controller"),
+                   help=f"comma-separated playback controllers, each a table axis: {', '.join(CONTROLLERS)} "
+                        "(default: %(default)s); id plans on the setting's own mass model")
     p.add_argument("--plot", type=Path, default=None, metavar="PREFIX",
                    help="save figs. 6 and 7 per row as PREFIX_<clip>_<setting>_<variant>_fig6/7.png; "
                    "existing ones are kept as .png.bak unless --force")
@@ -90,12 +93,9 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     missing = [str(c) for c in clips if not c.exists()]
     if missing:
         raise InputError(f"clip(s) not found: {', '.join(missing)}")
-    if args.fast_time_scale <= 0:
-        raise InputError(f"--fast-time-scale must be positive, got {args.fast_time_scale}")
+    SimSettings.rule("playback_time_scale")(args.fast_time_scale, "--fast-time-scale")
     desc = load_robot(args.robot)
-    base = SimSettings(chair_fixed=not args.chair_free)
-    from solvers.settings import CONTROLLERS  # noqa: PLC0415
-
+    base = settings_from_args(args, SimSettings)
     controllers = [c.strip() for c in args.controllers.split(",") if c.strip()]
     if not controllers or any(c not in CONTROLLERS for c in controllers):
         raise InputError(f"--controllers: choose from {', '.join(CONTROLLERS)}, got {args.controllers!r}")

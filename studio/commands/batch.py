@@ -4,25 +4,16 @@ from __future__ import annotations
 import argparse
 import os
 import sys
-from pathlib import Path
 from typing import Any
 
 from solvers.errors import InputError
 from solvers.robot.registry import DEFAULT_ROBOT
 from studio.cli import add_json_flag
-from studio.commands._common import Progress, add_chair_flag, chair_height_from_arg, controller_warning
-
-
-def _floats(flag: str):
-    def parse(text: str) -> list[float]:
-        try:
-            values = [float(v) for v in text.split(",") if v.strip()]
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{flag} takes numbers separated by commas, not {text!r}") from None
-        if not values:
-            raise argparse.ArgumentTypeError(f"{flag} needs at least one number")
-        return values
-    return parse
+from solvers.settings import SimSettings
+from studio.commands._common import Progress, controller_warning
+from studio.commands.settings_flags import (add_chair_flag, add_controller_flags, add_gain_flags,
+                                            add_hold_and_chair_flags, add_real_robot_flags, chair_height_from_arg,
+                                            given_flags, swept)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -72,16 +63,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--plot", default=None, metavar="DIR",
                    help="write PNGs of the batch: success rate by clip and setting, and the planned "
                         "margin against the outcome")
-    p.add_argument("--gain-scale", type=_floats("--gain-scale"), default=[1.0],
-                   help="multiplies every joint's kp and kv; a comma list sweeps them (0.75,1,1.5)")
-    p.add_argument("--delay-ms", type=_floats("--delay-ms"), default=[0.0],
-                   help="actuation delay, ms; a comma list sweeps them (0,5)")
-    p.add_argument("--noise", type=_floats("--noise"), default=[0.0],
-                   help="joint encoder and velocity noise scale; a comma list sweeps them")
-    p.add_argument("--chair-free", action="store_true", help="free-standing chair instead of a fixed one")
-    p.add_argument("--hold", type=float, default=1.0, help="standing hold after the clip, s")
-    p.add_argument("--controller", choices=("pd", "id"), default="pd", help="playback controller")
-    p.add_argument("--perfect-state", action="store_true", help="id: the simulator's base state")
+    add_gain_flags(p, sweep=True)
+    add_real_robot_flags(p, sweep=True)
+    add_hold_and_chair_flags(p)
+    add_controller_flags(p, default_words="{}")
     add_chair_flag(p)
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     add_json_flag(p)
@@ -89,10 +74,12 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def sim_grid(args: argparse.Namespace) -> list[dict[str, Any]]:
-    """Every combination of the swept simulation settings, in the order the flags list them."""
-    return [{"gain_scale": g, "delay_ms": d, "noise": n, "chair_fixed": not args.chair_free,
-             "hold_s": args.hold, "controller": args.controller, "perfect_state": args.perfect_state}
-            for g in args.gain_scale for d in args.delay_ms for n in args.noise]
+    """Every combination of the swept simulation settings, in the order the flags list them, each
+    value checked by its field's rule under its flag's name."""
+    fixed = given_flags(args, SimSettings)
+    return [{"gain_scale": g, "delay_ms": d, "noise": n, **fixed}
+            for g in swept(args, SimSettings, "gain_scale") for d in swept(args, SimSettings, "delay_ms")
+            for n in swept(args, SimSettings, "noise")]
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:

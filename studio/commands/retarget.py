@@ -7,10 +7,11 @@ from pathlib import Path
 from typing import Any
 
 from solvers.robot.registry import DEFAULT_ROBOT
-from solvers.settings import COM_MODES, AlignmentSettings, IKSettings
+from solvers.settings import AlignmentSettings, IKSettings
 from studio.cli import add_json_flag
-from studio.commands._common import (Progress, add_chair_flag, chair_height_from_arg,
-                                     resolve_input_path)
+from studio.commands._common import Progress, resolve_input_path
+from studio.commands.settings_flags import (add_chair_flag, add_ik_flags, add_setting_flag, chair_height_from_arg,
+                                            settings_from_args)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -34,12 +35,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--mass-kg", type=float, default=None,
                    help="body mass of the person in the clip, kg (default: from the force plates; "
                         "70 kg, with a warning saying why, where they measure nothing)")
-    p.add_argument("--mass-model", choices=("identified", "cad"), default="identified",
-                   help="mass model of the IK (default: %(default)s)")
-    p.add_argument("--com-mode", choices=COM_MODES, default="3d", help="COM task mode (default: %(default)s)")
-    p.add_argument("--iterations", type=int, default=3, help="solver iterations per frame (default: 3)")
-    p.add_argument("--sitting-frame", type=int, default=None, help="alignment frame (default: automatic)")
-    p.add_argument("--scale", type=float, default=None, help="alignment scale (default: leg-length ratio)")
+    add_ik_flags(p)
+    add_setting_flag(p, IKSettings, "iterations", "--iterations", metavar="N", help="solver iterations per frame")
+    add_setting_flag(p, AlignmentSettings, "sitting_frame", "--sitting-frame", metavar="FRAME",
+                     help="alignment frame", default_words="automatic: the last quiet seated frame")
+    add_setting_flag(p, AlignmentSettings, "scale", "--scale", metavar="X", help="alignment scale",
+                     default_words="the robot-to-human leg-length ratio")
     add_chair_flag(p)
     p.add_argument("--session", type=Path, default=None,
                    help="write the session (JSON + .npz) here; an existing one is kept as NAME.bak, as every "
@@ -56,6 +57,10 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     from solvers.session.paths import sidecar_path
     from solvers.session.results import session_from_retarget
 
+    # The flags are checked before any file is read.
+    align_settings = settings_from_args(args, AlignmentSettings).with_changes(
+        chair_height_m=chair_height_from_arg(args.chair_height, args.robot))
+    ik_settings = settings_from_args(args, IKSettings)
     mass_kg = check_given_mass_kg(args.mass_kg)
     clip_path = resolve_input_path(args.clip, "clip")
     mot = None if args.mot is None else resolve_input_path(args.mot, "force file")
@@ -64,9 +69,6 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         inputs = (clip_path,) if mot is None else (clip_path, mot)
         session_out = check_output_path(args.session, what="--session", inputs=inputs, suffixes=(".json",))
         check_output_path(sidecar_path(session_out), what="--session's sidecar", inputs=inputs)
-    align_settings = AlignmentSettings(sitting_frame=args.sitting_frame, scale=args.scale,
-                                       chair_height_m=chair_height_from_arg(args.chair_height, args.robot))
-    ik_settings = IKSettings(com_mode=args.com_mode, mass_model=args.mass_model, iterations=args.iterations)
     from solvers.human.loading import load_clip
 
     clip = load_clip(clip_path, mot_path=mot)

@@ -4,20 +4,20 @@ from __future__ import annotations
 import argparse
 import sys
 import threading
-from dataclasses import replace
 from pathlib import Path
 from typing import Any, Callable
-
-import numpy as np
 
 from solvers.errors import InputError
 from solvers.paths import CLIP_SUFFIXES
 from solvers.robot.registry import DEFAULT_ROBOT, load_robot
-from solvers.settings import COM_MODES, IKSettings, SimSettings
+from solvers.settings import IKSettings, SimSettings
 from solvers.sim.outcome import sim_outcome
 from solvers.trajectory import RobotTrajectory
 from studio.cli import add_json_flag
 from studio.commands._common import Progress, controller_warning, resolve_input_path
+from studio.commands.settings_flags import (add_controller_flags, add_gain_flags, add_hold_and_chair_flags,
+                                            add_ik_flags, add_real_robot_flags, given_flags,
+                                            settings_from_args)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -32,7 +32,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "  sts-studio simulate assets/clips/sts_natural.c3d --json\n"
         "  sts-studio simulate assets/clips/sts_elderly.c3d --plot /tmp/elderly.png\n"
         "  sts-studio simulate assets/clips/sts_natural.c3d --mass-model cad --json\n"
-        "  sts-studio simulate sessions/example_natural.json --time-scale 2 --chair-free --json\n"
+        "  sts-studio simulate sessions/example_natural.json --playback-time-scale 2 --chair-free --json\n"
         "  sts-studio simulate assets/clips/sts_natural.c3d --delay-ms 5 --noise 1 --seed 3 --json\n"
         "  sts-studio simulate sessions/example_natural.json --controller id --delay-ms 10 --json\n"
         "  sts-studio simulate /tmp/trajectory.npz --json   # a saved RobotTrajectory (traj_* arrays)",
@@ -45,17 +45,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--mass-kg", type=float, default=None,
                    help="body mass of the person in the clip, kg (default: from the force plates; "
                         "70 kg, with a warning saying why, where they measure nothing)")
-    p.add_argument("--mass-model", choices=("identified", "cad"), default=None,
-                   help="mass model the IK plans the COM with (default: identified)")
-    p.add_argument("--com-mode", choices=COM_MODES, default=None,
-                   help="COM task of the IK: 3d/sagittal hard, or off (markers only)")
-    p.add_argument("--time-scale", type=float, default=None,
-                   help="playback slow-down factor (> 1 slower, < 1 faster; default 1 = clip timing)")
-    p.add_argument("--hold", type=float, default=None, help="standing hold after the clip, s (default 1)")
-    p.add_argument("--gain-scale", type=float, default=None, help="multiplies every joint's kp and kv")
-    p.add_argument("--chair-free", action="store_true", help="free-standing chair instead of a fixed one")
-    add_real_robot_flags(p)
-    add_controller_flags(p)
+    over_session = "the session's, else {}"
+    add_ik_flags(p, default_words=over_session)
+    add_gain_flags(p, default_words=over_session)
+    add_hold_and_chair_flags(p, default_words=over_session)
+    add_real_robot_flags(p, default_words=over_session)
+    add_controller_flags(p, default_words=over_session)
     p.add_argument("--plot", type=Path, default=None, metavar="FILE",
                    help="save figs. 6 and 7 as FILE_fig6.png and FILE_fig7.png; existing ones are kept "
                    "as .png.bak unless --force")
@@ -65,36 +60,16 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def add_real_robot_flags(p: argparse.ArgumentParser) -> None:
-    """--delay-ms, --noise and --seed (see SimSettings), for every command that simulates."""
-    p.add_argument("--delay-ms", type=float, default=None, metavar="MS",
-                   help="actuation delay: the PD torque applied now was computed MS ms ago (default 0)")
-    p.add_argument("--noise", type=float, default=None, metavar="S",
-                   help="joint measurement noise seen by the PD: S x (1e-3 rad angle, 2e-2 rad/s velocity) "
-                   "std, white, every step (default 0)")
-    p.add_argument("--seed", type=int, default=None, help="seed of the noise (default 0)")
-
-
-def add_controller_flags(p: argparse.ArgumentParser, default: str | None = None) -> None:
-    """--controller and --perfect-state (see SimSettings), for every command that simulates."""
-    from solvers.settings import CONTROLLERS  # noqa: PLC0415
-
-    p.add_argument("--controller", choices=CONTROLLERS, default=default,
-                   help="pd: joint PD on the plan's joints; id: whole-body inverse dynamics on the "
-                        "planner's model (default: the session's, else pd)")
-    p.add_argument("--perfect-state", action="store_true",
-                   help="id: read the base pose and velocity from the simulator instead of estimating "
-                        "them from leg kinematics and the IMU")
-
-
-def load_trajectory(path: Path, ik_settings: IKSettings | None, robot_id: str | None,
+def load_trajectory(path: Path, ik_changes: dict[str, Any] | None, robot_id: str | None,
                     progress: bool = True, rise_index: int | None = None, mot_path: Path | None = None,
                     sim_for: Callable[[SimSettings | None], SimSettings] | None = None,
                     mass_kg: float | None = None
                     ) -> tuple[RobotTrajectory, str, SimSettings | None, dict]:
     """Trajectory to simulate from a clip (retargeted now), a session or a saved trajectory .npz.
 
-    ``mass_kg`` is the human's body mass for a clip (None: from the force data).
+    ``ik_changes`` (IKSettings fields, from the flags) are laid over a session's IK settings, or
+    the defaults for a clip; given any, a session is retargeted again. ``mass_kg`` is the human's
+    body mass for a clip (None: from the force data).
 
     ``sim_for(session settings or None)`` gives the simulation a retarget done here is judged for
     (its verdict's held-feet replay); the defaults when None.
@@ -113,14 +88,14 @@ def load_trajectory(path: Path, ik_settings: IKSettings | None, robot_id: str | 
     if suffix == ".json":
         from solvers.session import files as session_mod  # noqa: PLC0415 - only sessions need it
         sess = session_mod.load_session(path)
-        ik = ik_settings if ik_settings is not None else sess.ik_settings
+        ik = sess.ik_settings.with_changes(**(ik_changes or {}))
         rid = robot_id or sess.robot_id
         traj = getattr(sess, "trajectory", None)
-        if traj is not None and ik_settings is None and not getattr(sess, "needs_recompute", False):
+        if traj is not None and not ik_changes and not getattr(sess, "needs_recompute", False):
             return traj, rid, sess.sim_settings, {}
         for warning in sess.warnings:
             print(f"warning: {warning}", file=sys.stderr)
-        if ik_settings is None:
+        if not ik_changes:
             # Recompute with the session's own saved alignment, as the studio would.
             from solvers.session.rerun import ensure_computed  # noqa: PLC0415
 
@@ -139,7 +114,8 @@ def load_trajectory(path: Path, ik_settings: IKSettings | None, robot_id: str | 
             from solvers.human.loading import load_clip  # noqa: PLC0415
 
             clip = load_clip(path, mot_path=mot_path)
-        out = _retarget(clip, rid, None, ik_settings or IKSettings(), progress, rise_index=rise_index,
+        out = _retarget(clip, rid, None, IKSettings().with_changes(**(ik_changes or {})), progress,
+                        rise_index=rise_index,
                         sim_settings=None if sim_for is None else sim_for(None), mass_kg=mass_kg)
         return out.result.trajectory, rid, None, _summary(out)
     raise InputError(f"cannot simulate {path}: expected a clip (.c3d/.trc), a session (.json) or .npz")
@@ -164,51 +140,16 @@ def _retarget(clip, robot_id: str, alignment_settings, ik_settings: IKSettings, 
 
 
 def sim_settings_from_args(args: argparse.Namespace, base: SimSettings | None) -> SimSettings:
-    s = base if base is not None else SimSettings()
-    if args.time_scale is not None:
-        if args.time_scale <= 0:
-            raise InputError(f"--time-scale must be positive, got {args.time_scale}")
-        s = replace(s, playback_time_scale=args.time_scale)
-    if getattr(args, "hold", None) is not None:
-        if args.hold < 0:
-            raise InputError(f"--hold must be >= 0, got {args.hold}")
-        s = replace(s, hold_s=args.hold)
-    if getattr(args, "gain_scale", None) is not None:
-        if args.gain_scale <= 0:
-            raise InputError(f"--gain-scale must be positive, got {args.gain_scale}")
-        s = replace(s, gain_scale=args.gain_scale)
-    if args.chair_free:
-        s = replace(s, chair_fixed=False)
-    delay_ms = getattr(args, "delay_ms", None)
-    if delay_ms is not None:
-        if not np.isfinite(delay_ms) or delay_ms < 0:
-            raise InputError(f"--delay-ms must be >= 0, got {delay_ms}")
-        s = replace(s, delay_ms=delay_ms)
-    noise = getattr(args, "noise", None)
-    if noise is not None:
-        if not np.isfinite(noise) or noise < 0:
-            raise InputError(f"--noise must be >= 0, got {noise}")
-        s = replace(s, noise=noise)
-    seed = getattr(args, "seed", None)
-    if seed is not None:
-        if seed < 0:
-            raise InputError(f"--seed must be >= 0, got {seed}")
-        s = replace(s, seed=seed)
-    controller = getattr(args, "controller", None)
-    if controller is not None:
-        s = s.with_changes(controller=controller)
-    if getattr(args, "perfect_state", False):
-        s = replace(s, perfect_state=True)
-    return s
+    """``base`` (a session's; None: the defaults) with the simulation flags that were given, each
+    checked by its field's rule under the flag's name."""
+    return settings_from_args(args, SimSettings, base)
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
     from solvers.sim.playback import simulate  # noqa: PLC0415
 
-    ik = None
-    if args.mass_model is not None or args.com_mode is not None:
-        given = {"mass_model": args.mass_model, "com_mode": args.com_mode}
-        ik = IKSettings().with_changes(**{k: v for k, v in given.items() if v is not None})
+    given_flags(args, SimSettings)  # a bad flag is refused before anything is loaded
+    ik_changes = given_flags(args, IKSettings)
     if ((args.rise is not None or args.mot is not None or args.mass_kg is not None)
             and args.path.suffix.lower() not in CLIP_SUFFIXES):
         raise InputError("--rise, --mot and --mass-kg apply to a clip (.c3d/.trc), not to a session or "
@@ -219,7 +160,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     mot = None if args.mot is None else resolve_input_path(args.mot, "force file")
     figures = check_plot_paths(args, mot)
     traj, robot_id, session_sim, plan = load_trajectory(
-        args.path, ik, args.robot, not args.no_progress, rise_index=args.rise, mot_path=mot,
+        args.path, ik_changes, args.robot, not args.no_progress, rise_index=args.rise, mot_path=mot,
         sim_for=lambda base: sim_settings_from_args(args, base), mass_kg=mass_kg)
     settings = sim_settings_from_args(args, session_sim)
     desc = load_robot(robot_id)
@@ -236,7 +177,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
                                 "replay_base_quat_wxyz": result.replay_base_quat_wxyz})
     out["outcome"], out["outcome_details"] = outcome.headline, outcome.details
     # The delay check for the PD just played: a session's verdict was solved for its own settings.
-    out["pd_warning"] = controller_warning(desc, settings, None if ik is None else ik.mass_model) or None
+    out["pd_warning"] = controller_warning(desc, settings, ik_changes.get("mass_model")) or None
     if plan.get("verdict"):
         # What the plan promised, next to what the simulation found.
         out["plan"] = {k: plan.get(k) for k in ("feasible", "verdict", "time_scale", "lead_in_s",
