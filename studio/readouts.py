@@ -127,7 +127,7 @@ def _clock(core: StudioCore) -> Clock | None:
     # Without a solved clip, the compare arms' clock (they share the identified arm's time scale).
     bases = [t.time_s] if t is not None else \
         [a.trajectory_time_s for a in core.results.live_compare().values() if len(a.trajectory_time_s) > 1]
-    return sim_clock(bases, core.sim_settings.time_scale)
+    return sim_clock(bases, core.sim_settings.playback_time_scale)
 
 
 def sim_time_at_frame(core: StudioCore, frame: int) -> float | None:
