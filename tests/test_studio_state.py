@@ -3,6 +3,8 @@ rebuilds, uploads and paths a browser may name, concurrent tabs, and sessions.""
 from __future__ import annotations
 
 import hashlib
+import json
+import math
 import socket
 import threading
 import time
@@ -353,6 +355,43 @@ def test_a_bad_session_file_is_refused_with_a_message(app, tmp_path):
     wait_idle(app)
     assert any(kind == "error" and "JSON" in body for _, body, kind in app.notes), app.notes
     assert app.state.clip is not None
+
+
+@pytest.mark.parametrize("field, value, says", [
+    ("delay_ms", 1e8, "sim_settings.delay_ms: must be a finite number in [0, 50], got 100000000.0"),
+    ("noise", -3, "sim_settings.noise: must be a finite number in [0, 100], got -3"),
+])
+def test_a_session_out_of_a_fields_bounds_is_refused_on_the_page_with_the_bounds(app, field, value, says):
+    """A hand-edited session whose delay would size playback's buffer from 1e8 ms, or whose noise
+    is negative: Load session says which field, its bounds and the value, and the studio keeps
+    the document it had."""
+    path = SESSIONS_DIR / f"{SESSION_NAME}.json"
+    app.state.save(path)
+    doc = json.loads(path.read_text())
+    doc["sim_settings"][field] = value
+    path.write_text(json.dumps(doc))
+    before = (app.state.sim_settings, app.state.ik_settings, app.state.clip)
+    app.notes.clear()
+    app.open_session(path, None)
+    wait_idle(app)
+    assert [(body, kind) for _, body, kind in app.notes if kind == "error"] == [(says, "error")], app.notes
+    assert (app.state.sim_settings, app.state.ik_settings, app.state.clip) == before
+
+
+def test_the_panels_inputs_span_what_the_settings_rules_allow(app):
+    """The number boxes and sliders are made from the settings' fields, not bounds of their own."""
+    from solvers.settings import AlignmentSettings, IKSettings, SimSettings
+
+    sim, ik, align = app.sim_panel, app.ik_panel, app.alignment_panel
+    for box, name in ((sim.delay, "delay_ms"), (sim.hold, "hold_s")):
+        assert (box.min, box.max) == SimSettings.bounds(name)
+    assert sim.gain.max == SimSettings.bounds("gain_scale")[1] and sim.gain.min > 0  # (0, 100]
+    assert (align.chair_height.min, align.chair_height.max) == AlignmentSettings.bounds("chair_height_m")
+    assert (align.scale.min, align.scale.max) == AlignmentSettings.bounds("scale")
+    assert (ik.iterations.min, ik.iterations.max) == IKSettings.slider("iterations")
+    assert all((s.min, s.max) == IKSettings.slider("group_weights") for s in ik.weights.values())
+    lo, hi = AlignmentSettings.slider("heading_rad")
+    assert (align.heading.min, align.heading.max) == pytest.approx((math.degrees(lo), math.degrees(hi)))
 
 
 def test_non_loopback_host_warns(capsys):

@@ -7,7 +7,9 @@ from typing import TYPE_CHECKING
 
 import viser
 
+from solvers.settings import AlignmentSettings
 from studio.debounce import Debouncer
+from studio.panels import ranges
 
 if TYPE_CHECKING:
     from studio.panels.host import PanelHost
@@ -26,12 +28,15 @@ class AlignmentPanel:
                                             hint="keep this sitting frame: the robot's seated pose matches the human's")
         self.info = gui.add_markdown("_not aligned yet_")
         self.auto_scale = gui.add_checkbox("Auto scale", True, hint="robot-to-human leg length ratio")
-        self.scale = gui.add_number("Scale", 1.0, min=0.2, max=5.0, step=0.01, disabled=True)
-        self.heading = gui.add_slider("Heading (deg)", min=-180.0, max=180.0, step=1.0, initial_value=0.0)
+        self.scale = gui.add_number("Scale", 1.0, **ranges.number_box(AlignmentSettings, "scale", 0.01),
+                                    disabled=True)
+        self.heading = gui.add_slider("Heading (deg)", initial_value=0.0,
+                                      **ranges.slider(AlignmentSettings, "heading_rad", 1.0, 180 / math.pi))
         self.human_chair = gui.add_checkbox("Human's chair", True,
                                             hint="on: the robot sits on the human's seat, scaled to it; "
                                             "off: on the seat height below")
-        self.chair_height = gui.add_number("Seat height (m)", 0.4, min=0.15, max=1.2, step=0.005, disabled=True)
+        self.chair_height = gui.add_number("Seat height (m)", 0.4, disabled=True,
+                                           **ranges.number_box(AlignmentSettings, "chair_height_m", 0.005))
         self.overlay = gui.add_checkbox("Overlay robot on human", False,
                                         hint="off: side by side (the default); on: for checking the alignment")
         self.gap = gui.add_slider("Side-by-side gap (m)", min=0.3, max=2.0, step=0.05, initial_value=app.scene.gap_m)

@@ -10,7 +10,8 @@ from viser import uplot
 
 from solvers.human.landmarks import GROUPS
 from solvers.sim.outcome import zmp_excursion
-from solvers.settings import COM_MODES
+from solvers.settings import COM_MODES, IKSettings
+from studio.panels import ranges
 from studio.words import frame_problem, plan_verdict, verdict_kind
 
 if TYPE_CHECKING:
@@ -33,14 +34,16 @@ class IKPanel:
         s = app.state.ik_settings
         self.com_mode = gui.add_dropdown("COM mode", COM_MODES, initial_value=s.com_mode,
                                          hint="3d: track the human COM; sagittal: x and z only; off: markers only")
-        self.iterations = gui.add_slider("Iterations / frame", min=1, max=20, step=1, initial_value=s.iterations)
+        self.iterations = gui.add_slider("Iterations / frame", **ranges.slider(IKSettings, "iterations", 1),
+                                         initial_value=s.iterations)
         with gui.add_folder("Marker weights"):
-            self.weights = {g: gui.add_slider(g.capitalize(), min=0.0, max=10.0, step=0.1,
+            self.weights = {g: gui.add_slider(g.capitalize(), **ranges.slider(IKSettings, "group_weights", 0.1),
                                               initial_value=float(s.group_weights.get(g, 1.0)))
                             for g in GROUPS}
         with gui.add_folder("Per-marker override", expand_by_default=False):
             self.override_marker = gui.add_dropdown("Marker", ("—",))
-            self.override_weight = gui.add_slider("Weight", min=0.0, max=10.0, step=0.1, initial_value=1.0)
+            self.override_weight = gui.add_slider("Weight", **ranges.slider(IKSettings, "marker_weights", 0.1),
+                                                  initial_value=1.0)
             self.override_apply = gui.add_button("Set override")
             self.override_clear = gui.add_button("Clear override", color="gray")
             self.override_list = gui.add_markdown("_no overrides_")

@@ -9,8 +9,10 @@ import numpy as np
 import viser
 from viser import uplot
 
+from solvers.settings import SimSettings
 from solvers.sim.outcome import SATURATED_FRACTION, sim_outcome
 from studio.debounce import Debouncer
+from studio.panels import ranges
 from studio.words import capitalised
 
 if TYPE_CHECKING:
@@ -19,8 +21,6 @@ if TYPE_CHECKING:
 NO_DATA = (np.zeros(2),) * 8
 SIM_PLACE_LABELS = {"beside": "beside the plan", "overlaid": "on the plan", "hidden": "hidden"}
 CONTROLLER_LABELS = {"pd": "joint PD", "id": "whole-body inverse dynamics"}
-# The standing-hold slider reaches this far (s); the setting's own rule (SimSettings.RULES) allows 60 s.
-MAX_HOLD_S = 30.0
 
 
 class SimulationPanel:
@@ -39,13 +39,13 @@ class SimulationPanel:
                 hint="joint PD on the plan's joints, or whole-body inverse dynamics (a QP on the "
                      "planner's mass model, base state estimated from leg kinematics and an IMU)")
             self.gain = gui.add_number(
-                "Gain scale", float(settings.gain_scale), min=0.1, max=10.0, step=0.05,
+                "Gain scale", float(settings.gain_scale), **ranges.number_box(SimSettings, "gain_scale", 0.05),
                 hint="multiplies every joint's kp and kv; the verdict's PD replay plays it too")
             self.delay = gui.add_number(
-                "Actuation delay (ms)", float(settings.delay_ms), min=0.0, max=50.0, step=0.5,
+                "Actuation delay (ms)", float(settings.delay_ms), **ranges.number_box(SimSettings, "delay_ms", 0.5),
                 hint="the PD torque applied now was computed this long ago (a real robot's bus)")
             self.hold = gui.add_number(
-                "Standing hold (s)", float(settings.hold_s), min=0.0, max=MAX_HOLD_S, step=0.5,
+                "Standing hold (s)", float(settings.hold_s), **ranges.number_box(SimSettings, "hold_s", 0.5),
                 hint="how long the simulation runs on after the clip's last frame, holding that pose: "
                      "long enough to see whether the robot stays up")
             # Each joint's PD loop judged for the delay (solvers.sim.pd_stability), as typed.
