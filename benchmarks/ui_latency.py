@@ -23,8 +23,8 @@ Prints:
 - ``idle_round_trip_ms``: a small HTTP request from the page to the same server while it is idle
   (median, p90, max), the baseline every other figure is measured against in the same run;
 - ``compare_view_s``: the Compare button clicked to the page showing all three outcomes (natural clip);
-- ``server_weight_to_pose_ms``: the same path inside the server only (set_weight + redraw), no
-  network, for the breakdown;
+- ``server_weight_to_pose_ms``: the same path inside the server only (set_weight + redraw at the
+  same frame after seat-off), no network, for the breakdown;
 - with ``--floor``, ``bare_viser_ready_page_s`` and ``bare_viser_robot_ready_page_s``: the same
   start-up figure for a bare viser server showing one "ready" line, without and with the robot's
   meshes drawn (same criterion). They are what viser's page costs on this machine before the
@@ -38,7 +38,13 @@ Prints:
 Targets (issues 8 and 15): weight change to updated robot pose <= 50 ms median; the page ready with
 the robot drawn <= 3 s after the process starts; the compare view <= 10 s after one click.
 
+``--weight-only`` measures only the weight-to-pose path (the browser's and the server's), and
+``--against REV`` measures it on git revision REV's studio too (this script's measuring code in a
+snapshot of REV; see ``benchmarks/against.py``), alternating runs of the two trees, and prints each
+figure's medians and the ratio new / old.
+
     python benchmarks/ui_latency.py [--steps 30] [--json]
+    python benchmarks/ui_latency.py --against 714c16a [--rounds 4] [--steps 30]
 """
 from __future__ import annotations
 
@@ -127,7 +133,7 @@ def percentile(xs: list[float], q: float) -> float:
     return s[min(len(s) - 1, int(round(q * (len(s) - 1))))]
 
 
-def browser_figures(steps: int) -> dict:
+def browser_figures(steps: int, compare: bool = True) -> dict:
     from playwright.sync_api import sync_playwright
 
     chromium = shutil.which("chromium")
@@ -154,7 +160,7 @@ def browser_figures(steps: int) -> dict:
         try:
             wait_http(port)
             out["server_listening_s"] = time.time() - t_process_start
-            out.update(_drive(page, port, steps, t_process_start, n_meshes))
+            out.update(_drive(page, port, steps, t_process_start, n_meshes, compare))
         finally:
             proc.terminate()
             proc.wait(10)
@@ -302,7 +308,7 @@ def wait_robot_drawn(page, expected: list[int], timeout_s: float = 30.0) -> floa
     return float(t)
 
 
-def _drive(page, port: int, steps: int, t_process_start: float, n_meshes: int) -> dict:
+def _drive(page, port: int, steps: int, t_process_start: float, n_meshes: int, compare: bool = True) -> dict:
     out: dict = {}
     if True:
         lock = threading.Lock()
@@ -397,6 +403,8 @@ def _drive(page, port: int, steps: int, t_process_start: float, n_meshes: int) -
         out["weight_to_pose_ms"] = {"median": statistics.median(latencies),
                                     "p90": percentile(latencies, 0.9), "max": max(latencies),
                                     "n": len(latencies)}
+        if not compare:
+            return out
         page.get_by_role("tab", name="Compare").click()
         page.wait_for_timeout(300)
         t_click = time.time()
@@ -409,12 +417,15 @@ def _drive(page, port: int, steps: int, t_process_start: float, n_meshes: int) -
 
 def server_figures(steps: int) -> dict:
     """set_weight + redraw inside the server (no browser attached), for the breakdown."""
+    import solvers
     from studio.app import Studio
 
     app = Studio(port=free_port())
     app.ready.wait(60)
     app.jobs.wait(60)
-    app.state.set_frame(60)
+    # The browser's frame: at frame 60, still seated, a weight change re-plans the seat pass
+    # (0.7 s) since 41f0659, where before it returned the cached seated pose.
+    app.state.set_frame(WEIGHT_FRAME)
     times = []
     for i in range(steps):
         t = time.perf_counter()
@@ -423,9 +434,31 @@ def server_figures(steps: int) -> dict:
         times.append(1000 * (time.perf_counter() - t))
     out = {"server_weight_to_pose_ms": {"median": statistics.median(times), "p90": percentile(times, 0.9),
                                         "max": max(times), "n": steps},
-           "server_startup_s": app.startup_s}
+           "server_startup_s": app.startup_s, "solvers": str(Path(solvers.__file__).parent)}
     app.stop()
     return out
+
+
+def compare_against(rev: str, steps: int, rounds: int, as_json: bool) -> int:
+    """Weight-to-pose on ``rev``'s studio and on this checkout's, alternating (benchmarks/against.py)."""
+    from against import Figure, interleaved, print_ratios, ratios
+
+    figures = [
+        Figure("weight_to_pose_ms", lambda m: m["weight_to_pose_ms"]["median"], False,
+               "ms, browser key press to the pose message, median"),
+        Figure("weight_to_pose_p90_ms", lambda m: m["weight_to_pose_ms"]["p90"], False, "ms, p90"),
+        Figure("server_weight_to_pose_ms", lambda m: m["server_weight_to_pose_ms"]["median"], False,
+               "ms, set_weight + redraw in the server, median"),
+        Figure("idle_round_trip_ms", lambda m: m["idle_round_trip_ms"]["median"], False,
+               "ms, the idle baseline"),
+    ]
+    runs = interleaved(rev, "ui_latency.py", ["--weight-only", "--steps", str(steps)], rounds)
+    result = ratios(rev, runs, figures)
+    if as_json:
+        print(json.dumps(result))
+    else:
+        print_ratios(result)
+    return 0
 
 
 def main() -> int:
@@ -434,12 +467,22 @@ def main() -> int:
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--floor", action="store_true",
                     help="also time a bare viser page (with and without the robot) on this machine")
+    ap.add_argument("--weight-only", action="store_true",
+                    help="only the weight-to-pose figures (browser and server), no compare view")
+    ap.add_argument("--against", metavar="REV",
+                    help="also measure git revision REV's studio (weight-to-pose only), alternating runs")
+    ap.add_argument("--rounds", type=int, default=4, help="with --against: runs of each tree")
     args = ap.parse_args()
+    if args.against:
+        return compare_against(args.against, args.steps, args.rounds, args.json)
 
-    figures = browser_figures(args.steps)
+    figures = browser_figures(args.steps, compare=not args.weight_only)
     if args.floor:
         figures.update(floor_figures())
     figures.update(server_figures(args.steps))
+    if args.weight_only:
+        print(json.dumps(figures) if args.json else figures)
+        return 0
     figures["target_weight_to_pose_ms"] = 50.0
     figures["meets_target"] = figures["weight_to_pose_ms"]["median"] <= 50.0
     idle = figures["idle_round_trip_ms"]["median"]
