@@ -120,12 +120,21 @@ def robot_mesh_names(payload) -> list[str]:
             and str(m.get("name", "")).startswith(ROBOT_ROOT)]
 
 
+def default_robot_urdf() -> Path:
+    """The default robot's URDF, where the tree under test keeps its loader (robot/registry.py since
+    the issue 27 splits, robot/description.py before)."""
+    try:
+        from solvers.robot.registry import DEFAULT_ROBOT, load_robot
+    except ImportError:
+        from solvers.robot.description import DEFAULT_ROBOT, load_robot  # type: ignore[no-redef]
+    return load_robot(DEFAULT_ROBOT).urdf_path
+
+
 def expected_robot_meshes() -> int:
     """Links with a visual in the default robot's URDF: each is one mesh in the page."""
-    from solvers.robot.registry import DEFAULT_ROBOT, load_robot
     from studio.urdf_view import read_urdf
 
-    return len(read_urdf(load_robot(DEFAULT_ROBOT).urdf_path).meshes)
+    return len(read_urdf(default_robot_urdf()).meshes)
 
 
 def percentile(xs: list[float], q: float) -> float:
@@ -292,10 +301,9 @@ FIRST_FRAME_WITH = """(expected) => {
 
 def expected_index_counts() -> list[int]:
     """One drawElements index count per robot link mesh (3 x its triangles)."""
-    from solvers.robot.registry import DEFAULT_ROBOT, load_robot
     from studio.urdf_view import read_urdf
 
-    return [int(m.faces.size) for m in read_urdf(load_robot(DEFAULT_ROBOT).urdf_path).meshes.values()]
+    return [int(m.faces.size) for m in read_urdf(default_robot_urdf()).meshes.values()]
 
 
 def wait_robot_drawn(page, expected: list[int], timeout_s: float = 30.0) -> float:
