@@ -48,26 +48,31 @@ def measure(clip_path: str, repeats: int) -> dict:
     t0 = time.perf_counter()
     r = Retargeter(clip, human, desc, alignment, IKSettings())
     build_s = time.perf_counter() - t0
-    fps, wall_fps = [], []
+    fps, wall_fps, cpu_fps = [], [], []
     for _ in range(repeats):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         fps.append(r.solve_clip().fps)
-        # The whole Solve clip, checks and re-plans included, whatever the solver counts in fps.
+        # The whole Solve clip, checks and re-plans included, whatever the solver counts in fps;
+        # by the wall clock, and by this process's CPU time, which other programs on a shared
+        # machine disturb far less.
         wall_fps.append(int(clip.n_frames) / (time.perf_counter() - t))
-    latencies = []
+        cpu_fps.append(int(clip.n_frames) / (time.process_time() - c))
+    latencies, cpu_latencies = [], []
     frame = r.seat_off_frame + 20
     for k in range(50):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.thread_time()
         r.set_weight("arms", 0.5 + 0.01 * k)
         r.solve_frame(frame)
         latencies.append(time.perf_counter() - t)
+        cpu_latencies.append(time.thread_time() - c)
     import solvers
 
     return {"solvers": str(Path(solvers.__file__).parent), "clip": Path(clip_path).name,
             "frames": int(clip.n_frames), "markers": len(r.marker_tasks),
             "iterations": int(r.settings.iterations), "build_s": build_s, "fps": fps,
-            "solve_clip_wall_fps": wall_fps,
-            "latency_median_s": statistics.median(latencies), "latency_max_s": max(latencies)}
+            "solve_clip_wall_fps": wall_fps, "solve_clip_cpu_fps": cpu_fps,
+            "latency_median_s": statistics.median(latencies), "latency_max_s": max(latencies),
+            "latency_cpu_median_s": statistics.median(cpu_latencies)}
 
 
 def report(m: dict) -> None:
@@ -89,7 +94,11 @@ def compare(rev: str, clip_path: str, repeats: int, rounds: int, as_json: bool) 
         Figure("fps", lambda m: statistics.median(m["fps"]), True, "frames/s, the solver's own"),
         Figure("solve_clip_wall_fps", lambda m: statistics.median(m["solve_clip_wall_fps"]), True,
                "frames/s, whole Solve clip"),
+        Figure("solve_clip_cpu_fps", lambda m: statistics.median(m["solve_clip_cpu_fps"]), True,
+               "frames per CPU second, whole Solve clip"),
         Figure("weight_to_resolve_ms", lambda m: 1000 * m["latency_median_s"], False, "ms, median"),
+        Figure("weight_to_resolve_cpu_ms", lambda m: 1000 * m["latency_cpu_median_s"], False,
+               "CPU ms, median"),
         Figure("build_ms", lambda m: 1000 * m["build_s"], False, "ms"),
     ]
     runs = interleaved(rev, "ik_speed.py", ["--clip", clip_path, "--repeats", str(repeats)], rounds)
