@@ -52,10 +52,8 @@ class Retargeter:
                  settings: IKSettings | None = None, plan_settings: ComPlanSettings | None = None,
                  time_scale: float | None = None, sim_settings: SimSettings | None = None):
         """``time_scale`` None lets the COM plan choose the smallest feasible slow-down; a number
-        fixes it. ``settings`` are frozen: the live API swaps the retargeter's own for changed
-        copies, never the caller's. ``sim_settings``: the simulation the motion is meant for,
-        which the held-feet replay plays it with (``solvers.retarget.held_feet``; default: the
-        defaults)."""
+        fixes it. ``settings`` are frozen: the live API swaps in changed copies. ``sim_settings``:
+        the simulation the motion is meant for, which the pre-run checks play (default: the defaults)."""
         self.clip, self.human, self.desc, self.alignment = clip, human, desc, alignment
         self.settings = IKSettings() if settings is None else settings
         self.sim_settings = SimSettings() if sim_settings is None else sim_settings
