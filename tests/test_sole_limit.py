@@ -95,3 +95,15 @@ def test_a_fast_g1_rise_that_rocked_heel_to_toe_stands_flat_footed() -> None:
     assert plain.stood_up and limited.stood_up
     assert plain.cop_inside_1cm_fraction < 0.5
     assert limited.cop_inside_1cm_fraction >= 0.9
+
+
+@pytest.mark.parametrize("command", ["simulate", "batch"])
+def test_plain_ankles_on_the_command_line_turns_the_limit_off(command: str) -> None:
+    from studio.cli import build_parser
+    from studio.commands.settings_flags import settings_from_args
+
+    parser = build_parser()
+    given = settings_from_args(parser.parse_args([command, "x.json", "--plain-ankles"]), SimSettings)
+    default = settings_from_args(parser.parse_args([command, "x.json"]), SimSettings)
+    assert given.sole_limited_ankles is False and default.sole_limited_ankles is True
+    assert "ankles not limited by the soles" in given.in_words() and default.in_words() == ""

@@ -137,7 +137,8 @@ def add_real_robot_flags(p: argparse.ArgumentParser, sweep: bool = False, defaul
 
 
 def add_controller_flags(p: argparse.ArgumentParser, default_words: str = "the session's, else {}") -> None:
-    """--controller and --perfect-state (see SimSettings), for every command that simulates."""
+    """--controller, --perfect-state and --plain-ankles (see SimSettings), for every command that
+    simulates."""
     add_setting_flag(p, SimSettings, "controller", "--controller",
                      default_words=default_words.format(SimSettings.default("controller")),
                      help="pd: joint PD on the plan's joints; id: whole-body inverse dynamics on the "
@@ -145,6 +146,9 @@ def add_controller_flags(p: argparse.ArgumentParser, default_words: str = "the s
     add_setting_flag(p, SimSettings, "perfect_state", "--perfect-state",
                      help="id: read the base pose and velocity from the simulator instead of estimating "
                           "them from leg kinematics and the IMU")
+    add_setting_flag(p, SimSettings, "sole_limited_ankles", "--plain-ankles", const=False,
+                     default_words="off: the ankle drives saturate at what the loaded sole carries",
+                     help="pd: the paper's plain joint PD, the ankle drives not limited by the soles")
 
 
 def add_chair_flag(parser: argparse.ArgumentParser) -> None:
