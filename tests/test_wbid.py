@@ -178,3 +178,45 @@ def test_reference_table_matches_its_pointwise_samples(natural_session_plan):
         one = ref.at(t)
         for name in ("q", "qd", "qdd", "pelvis_rot", "pelvis_omega", "pelvis_domega", "com", "com_vel", "com_acc"):
             np.testing.assert_allclose(getattr(row, name), getattr(one, name), atol=1e-12, err_msg=f"{name} at {t}")
+
+
+def test_the_controllers_torque_bound_is_its_drives_not_the_tighter_urdf_effort():
+    """The G1's URDF says 35 N m on the waist roll and pitch and the ankles; its drives (the planner's
+    MJCF, the range the joint PD's torques are clipped at) deliver 50. Held to 35, the controller
+    saturated the waist pitch for half of every s4_STS1 rise and lost the pelvis by up to 0.8 rad."""
+    from solvers.robot.registry import load_robot
+    from solvers.sim.id_playback import actuator_torque_limits
+    from solvers.sim.scene import build_sim_scene, chair_from_posture
+    from solvers.sim.wbid import WholeBodyController
+
+    desc = load_robot("g1")
+    ctl = WholeBodyController(desc, "identified", 0.002, planned_seat_off_s=1.0)
+    # The planner's own model of the robot: the true robot's drives are never read.
+    model = build_sim_scene(desc, chair_from_posture(desc.sitting_posture()), mass_model="identified").model
+    drive = actuator_torque_limits(model)
+    for a in range(model.nu):
+        joint = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, model.actuator_trnid[a, 0])
+        assert ctl.drives.torque_limit_nm[joint] == pytest.approx(drive[a]), joint
+    assert ctl.drives.torque_limit_nm["waist_pitch_joint"] == pytest.approx(50.0)
+    assert ctl.drives.torque_limit_nm["left_ankle_pitch_joint"] == pytest.approx(50.0)
+
+
+@pytest.mark.slow
+def test_g1_s4_rise_1_under_id_stands_as_its_rehearsal_says(real_data):
+    """The verdict miss of issue 29: the rehearsal on the identified model stood (1.3x slower) and the
+    true robot did not, its pelvis still 0.35 rad off upright as the end-of-run check began. Both
+    had lost the plan on a waist held to the URDF's 35 N m; with the drive's 50 the plan is followed
+    at the demonstration's speed and the run stands as the rehearsal says."""
+    from solvers.human.loading import load_clip
+    from solvers.pipeline import place_robot, prepare_rise, run_arms
+    from solvers.robot.registry import load_robot
+    from solvers.settings import AlignmentSettings
+
+    desc = load_robot("g1")
+    rise = prepare_rise(load_clip(real_data / "s4_STS1.trc", mot_path=real_data / "s4_STS1.mot"), 1)
+    placement = place_robot(rise, desc, AlignmentSettings())
+    arm = run_arms(rise, placement, desc, SimSettings(controller="id"), ("identified",))["identified"]
+    result, sim = arm.output.result, arm.sim
+    assert result.feasible and result.rehearsal is not None and result.rehearsal.stood_up
+    assert sim.stood_up, sim.summary()
+    assert sim.com_track_rms_m < 0.02, sim.summary()  # 0.034 m with the waist held to 35 N m

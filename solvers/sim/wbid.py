@@ -16,7 +16,7 @@ The QP, as a torque-control trial found it works (../shared/DESIGN.md):
 - soft tasks: COM (weight 1000 here, kp 100, feed-forward acceleration), pelvis orientation (10, kp
   200), joints (1, kp 400), each critically damped; ``gain_scale`` scales every kp;
 - a torque cost of 1e-3 (at 1e-5, internal forces between the feet blew the hip yaw up) and the
-  torque limits of the robot description.
+  torque limits of the robot's drives (``planner_drives``).
 Units: SI; frames: world, pinocchio's free-flyer convention (base velocity in the base frame).
 """
 from __future__ import annotations
@@ -59,8 +59,9 @@ SEAT_POINT = "sts_id_seat"
 @dataclass(frozen=True)
 class Drives:
     """What the controller knows of each joint's drive, by joint name: armature (kg m^2, reflected
-    rotor inertia), viscous damping (N m s/rad) and the torque it may ask for (N m: the URDF's
-    effort limit, within the actuator's force range)."""
+    rotor inertia), viscous damping (N m s/rad) and the torque it may ask for (N m: the drive's
+    force range in the planner's MuJoCo model; the URDF's effort limit only for a joint whose drive
+    states none)."""
 
     armature: dict[str, float]
     damping: dict[str, float]
@@ -69,26 +70,35 @@ class Drives:
 
 def planner_drives(desc: RobotDescription, mass_model: str, urdf_effort: dict[str, float]) -> Drives:
     """The drives from the planner's MuJoCo model of ``mass_model`` (its structure only: no
-    inertial of it is read)."""
+    inertial of it is read).
+
+    The torque bound is the drive's, the same range the joint PD's torques are clipped at, not the
+    tighter of it and the URDF's effort: the G1's URDF says 35 N m on the waist roll and pitch and
+    the ankles, where its drives deliver 50. Held to 35, the controller saturated the waist pitch
+    for about half of every s4_STS1 rise, the pelvis pitched up to 0.8 rad off its plan, and whether
+    the robot stood came down to whether it came upright again before the run ended (rise 1: the
+    rehearsal on the identified model did by 20 ms, the true robot, 3 kg heavier in the torso, was
+    30 ms late). With the drives' 50 N m the five rises follow the plan within 0.12 rad and stand."""
     from solvers.robot.planner_model import planner_mj_spec  # noqa: PLC0415
 
     spec = planner_mj_spec(desc, mass_model)
     armature = {j.name: _first(j.armature) for j in spec.joints if j.name}
     damping = {j.name: _first(j.damping) for j in spec.joints if j.name}
-    limits = dict(urdf_effort)
+    drive: dict[str, float] = {}
 
     def within(name: str, lo_hi) -> None:
         lo, hi = float(lo_hi[0]), float(lo_hi[1])
-        if name in limits and hi > lo:  # an empty range is "not limited" (limited="auto")
-            bound = min(abs(lo), abs(hi))
-            limits[name] = min(limits[name], bound) if limits[name] > 0 else bound
+        if name in urdf_effort and hi > lo:  # an empty range is "not limited" (limited="auto")
+            drive[name] = min(drive.get(name, np.inf), abs(lo), abs(hi))
 
-    # The drive's bound is the actuator's force range (the CB) or the joint's (the G1's MJCF).
+    # The drive's bound is the actuator's force range (the CB) or the joint's (the G1's MJCF),
+    # the tighter where both are given (as the simulation applies them).
     for act in spec.actuators:
         within(act.target, act.forcerange)
     for joint in spec.joints:
         if joint.name:
             within(joint.name, joint.actfrcrange)
+    limits = {name: drive.get(name, effort) for name, effort in urdf_effort.items()}
     return Drives(armature, damping, limits)
 
 
