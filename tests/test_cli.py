@@ -329,6 +329,27 @@ def test_ablation_removes_the_heavier_robots_scratch_files(monkeypatch: pytest.M
     assert "dir" in seen and not seen["dir"].exists()
 
 
+def test_ablation_runs_every_rise_under_its_paths_as_the_batch_splits_them(
+        monkeypatch: pytest.MonkeyPatch, real_data: Path, capsys) -> None:
+    """A folder or a multi-rise recording: one run per rise (the batch's job planning), the .mot
+    beside a .trc paired, and a recording that holds no rise listed as refused, not run."""
+    from studio.commands import ablation
+
+    seen: list[tuple[str, int | None, str | None]] = []
+
+    def fake_run(job, desc, variants, args):
+        seen.append((Path(job.clip).name, job.rise, None if job.mot is None else Path(job.mot).name))
+        return []
+
+    monkeypatch.setattr(ablation, "_run_settings", fake_run)
+    assert main(["ablation", str(real_data / "labval_sts_5cycles.trc"), str(real_data / "s4_STS1.trc"),
+                 str(real_data / "labval_static.trc"), "--no-harder", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert seen == [("labval_sts_5cycles.trc", k, None) for k in range(5)] + \
+        [("s4_STS1.trc", k, "s4_STS1.mot") for k in range(5)]
+    assert [r["clip"] for r in out["refused"]] == ["labval_static.trc"]
+
+
 @pytest.mark.parametrize("args, says", [
     (["serve", "--host", "0.0.0.0", "--no-token"], "--no-token with --host 0.0.0.0"),
     (["serve", "--token", "short"], "--token: expected 16-256 characters"),

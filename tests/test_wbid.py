@@ -146,12 +146,20 @@ def test_cli_controller_flags_reach_the_sim_settings():
 def test_ablation_table_counts_stood_runs_by_controller_and_setting():
     from studio.commands.ablation import controller_table
 
-    rows = [{"controller": "pd", "setting": "cad", "mass_model": "cad", "stood_up": True},
-            {"controller": "id", "setting": "cad", "mass_model": "cad", "stood_up": False},
-            {"controller": "id", "setting": "cad", "mass_model": "cad", "stood_up": True},
-            {"setting": "identified", "mass_model": "identified", "stood_up": True}]
-    assert controller_table(rows) == {"pd/cad": {"stood": 1, "total": 1}, "id/cad": {"stood": 1, "total": 2},
-                                      "pd/identified": {"stood": 1, "total": 1}}
+    rows = [{"controller": "pd", "setting": "cad", "mass_model": "cad", "stood_up": True,
+             "com_track_rms_m": 0.05},
+            {"controller": "id", "setting": "cad", "mass_model": "cad", "stood_up": False,
+             "com_track_rms_m": 0.03},
+            {"controller": "id", "setting": "cad", "mass_model": "cad", "stood_up": True,
+             "com_track_rms_m": 0.01},
+            {"setting": "identified", "mass_model": "identified", "stood_up": True},
+            {"controller": "id", "setting": "cad", "error": "no rise"}]
+    table = controller_table(rows)
+    assert {k: (c["stood"], c["total"]) for k, c in table.items()} == {
+        "pd/cad": (1, 1), "id/cad": (1, 2), "pd/identified": (1, 1)}
+    assert table["id/cad"]["com_track_rms_median_m"] == pytest.approx(0.02)
+    assert table["id/cad"]["com_track_rms_mean_m"] == pytest.approx(0.02)
+    assert table["pd/identified"]["com_track_rms_median_m"] is None
 
 
 def test_studio_controller_choice_is_validated_by_the_settings_rules():
