@@ -97,7 +97,7 @@ def test_a_fast_g1_rise_that_rocked_heel_to_toe_stands_flat_footed() -> None:
     assert limited.cop_inside_1cm_fraction >= 0.9
 
 
-@pytest.mark.parametrize("command", ["simulate", "batch"])
+@pytest.mark.parametrize("command", ["simulate", "batch", "retarget"])
 def test_plain_ankles_on_the_command_line_turns_the_limit_off(command: str) -> None:
     from studio.cli import build_parser
     from studio.commands.settings_flags import settings_from_args

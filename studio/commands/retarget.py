@@ -7,11 +7,11 @@ from pathlib import Path
 from typing import Any
 
 from solvers.robot.registry import DEFAULT_ROBOT
-from solvers.settings import AlignmentSettings, IKSettings
+from solvers.settings import AlignmentSettings, IKSettings, SimSettings
 from studio.cli import add_json_flag
 from studio.commands._common import Progress, resolve_input_path
-from studio.commands.settings_flags import (add_chair_flag, add_ik_flags, add_setting_flag, chair_height_from_arg,
-                                            settings_from_args)
+from studio.commands.settings_flags import (add_chair_flag, add_controller_flags, add_ik_flags, add_setting_flag,
+                                            chair_height_from_arg, settings_from_args)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -42,6 +42,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     add_setting_flag(p, AlignmentSettings, "scale", "--scale", metavar="X", help="alignment scale",
                      default_words="the robot-to-human leg-length ratio")
     add_chair_flag(p)
+    # The verdict judges the plan for the controller it will be played with (its rehearsal plays it).
+    add_controller_flags(p, default_words="{}")
     p.add_argument("--session", type=Path, default=None,
                    help="write the session (JSON + .npz) here; an existing one is kept as NAME.bak, as every "
                    "session save does. Refused: an example session, the clip, a device, FIFO or folder")
@@ -62,6 +64,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     align_settings = settings_from_args(args, AlignmentSettings).with_changes(
         chair_height_m=chair_height_from_arg(args.chair_height, args.robot))
     ik_settings = settings_from_args(args, IKSettings)
+    sim_settings = settings_from_args(args, SimSettings)
     mass_kg = check_given_mass_kg(args.mass_kg)
     clip_path = resolve_input_path(args.clip, "clip")
     mot = None if args.mot is None else resolve_input_path(args.mot, "force file")
@@ -76,7 +79,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     with Progress("retarget") as progress:
         out = retarget_clip(clip, robot_id=args.robot, alignment_settings=align_settings,
                             ik_settings=ik_settings, rise_index=args.rise, progress=progress,
-                            mass_kg=mass_kg)
+                            mass_kg=mass_kg, sim_settings=sim_settings)
     summary = out.result.summary()
     # The verdict comes before any simulation: a plan that cannot work says so here.
     print(("" if out.result.feasible else "warning: ") + out.result.verdict(), file=sys.stderr)
@@ -88,7 +91,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
                   "from the force data again", file=sys.stderr)
         session = session_from_retarget(out, clip_path, robot_id=args.robot,
                                         alignment_settings=align_settings, ik_settings=ik_settings,
-                                        rise_index=args.rise, mot_path=mot, name=session_out.stem)
+                                        sim_settings=sim_settings, rise_index=args.rise, mot_path=mot,
+                                        name=session_out.stem)
         with writing(session_out):
             summary["session"] = str(save_session(session, session_out))
     return summary
