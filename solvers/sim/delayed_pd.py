@@ -67,12 +67,8 @@ class FeedbackPD:
         q, v = data.qpos[self.qpos_adr], data.qvel[self.dof_adr]
         out = self.ctrl[k] - (q + self.q_noise[k]) - self.ratio * (v + self.v_noise[k])
         if self.sole is not None:
-            forces = self.sole.normal_forces_n(data)
-            if self.force_noise is not None:
-                forces = forces + self.force_noise[min(k, self.force_noise.shape[0] - 1)]
-            lo, hi = self.sole.torque_bounds_nm(data, forces)
-            a = self.sole.actuators
-            out[a] = np.clip(out[a], lo / self.kp[a], hi / self.kp[a])
+            noise = None if self.force_noise is None else self.force_noise[min(k, self.force_noise.shape[0] - 1)]
+            self.sole.clamp(data, out, self.kp, noise)
         return out
 
     def blend(self, newer: np.ndarray, older: np.ndarray) -> np.ndarray:
@@ -120,8 +116,7 @@ def feedback_pd(model: mujoco.MjModel, data: mujoco.MjData, settings: SimSetting
     q, v = data.qpos[fb.qpos_adr], data.qvel[fb.dof_adr]
     first = fb.ctrl[0] - q - fb.ratio * v
     if sole is not None:
-        lo, hi = sole.torque_bounds_nm(data, sole.normal_forces_n(data))
-        first[sole.actuators] = np.clip(first[sole.actuators], lo / kp[sole.actuators], hi / kp[sole.actuators])
+        sole.clamp(data, first, kp)
     fb.offsets[:] = first
     return fb
 

@@ -66,6 +66,21 @@ class SoleLimit:
     def actuators(self) -> np.ndarray:
         return np.array([d.actuator for d in self.drives], dtype=int)
 
+    def clamp(self, data: mujoco.MjData, offsets: np.ndarray, kp: np.ndarray,
+              force_noise_n: np.ndarray | None = None) -> None:
+        """Clip the drives' entries of ``offsets`` (nu,) (torque / ``kp``, rad) in place to the
+        bounds of the soles' forces measured in ``data`` (plus ``force_noise_n``, (D,))."""
+        forces = self.normal_forces_n(data)
+        if force_noise_n is not None:
+            forces = forces + force_noise_n
+        lo, hi = self.torque_bounds_nm(data, forces)
+        a = self._actuators
+        offsets[a] = np.clip(offsets[a], lo / kp[a], hi / kp[a])
+
+    def __post_init__(self) -> None:
+        # The drives' actuator ids, once: clamp runs every control step.
+        object.__setattr__(self, "_actuators", self.actuators)
+
     def normal_forces_n(self, data: mujoco.MjData) -> np.ndarray:
         """(D,) the normal force (N, >= 0) on the sole under each drive."""
         out = np.empty(len(self.drives))
