@@ -83,7 +83,11 @@ def run_rise(args: tuple[str, str | None, int | None, list[float], list[float], 
                                  "tips_over": res.tips_over, "feasible_but_for_tipping": but_for_tipping,
                                  "rehearsal_stood": None if judged.rehearsal is None else judged.rehearsal.stood_up,
                                  "stood_up": bool(s["stood_up"]), "fell": bool(s["fell"]),
-                                 "tipping_at_end": bool(end_of_run_tipping(s))})
+                                 "tipping_at_end": bool(end_of_run_tipping(s)),
+                                 "refused_by": None if judged.refusal() is None else judged.refusal().name,
+                                 "reason": "" if judged.refusal() is None else judged.refusal().reason(),
+                                 "sim_fall_reason": s.get("fall_reason", ""),
+                                 "sim_not_standing": s.get("not_standing_reason", "")})
     return rows
 
 
