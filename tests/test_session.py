@@ -210,6 +210,24 @@ def test_newer_schema_version_says_so(clip_file: Path) -> None:
         validation.session_from_json(doc)
 
 
+EXAMPLE_SESSIONS = sorted((PROJECT_ROOT / "sessions").glob("example_*.json"))
+
+
+@pytest.mark.parametrize("example", EXAMPLE_SESSIONS, ids=[p.stem for p in EXAMPLE_SESSIONS])
+def test_every_shipped_example_session_loads_at_the_current_schema_without_notes(example: Path) -> None:
+    """The examples open read-only, so a note their loader makes ("missing controller; using the
+    defaults") would greet every user and could not be saved away: 'sts-studio sessions
+    --write-examples' writes them again after each schema or settings change (issue 27)."""
+    assert json.loads(example.read_text())["schema_version"] == model.SCHEMA_VERSION
+    session = files.load_session(example)
+    assert session.warnings == [] and not session.needs_recompute, session.warnings
+    assert session.trajectory is not None and session.sim_summary is not None
+
+
+def test_the_project_ships_both_example_sessions() -> None:
+    assert [p.stem for p in EXAMPLE_SESSIONS] == ["example_elderly", "example_natural"]
+
+
 def test_a_schema_1_session_plays_its_time_scale_as_the_playback_time_scale(clip_file: Path) -> None:
     doc = _doc(clip_file)
     doc["schema_version"] = 1
