@@ -234,8 +234,11 @@ class StudioState(StudioCore):
         ik_edits.set_mass_model(self, model)
 
     def set_sim_controller(self, gain_scale: float | None = None, delay_ms: float | None = None,
-                           hold_s: float | None = None, controller: str | None = None) -> SimSettings:
-        return ik_edits.set_sim_controller(self, gain_scale, delay_ms, hold_s, controller)
+                           hold_s: float | None = None, controller: str | None = None,
+                           perfect_state: bool | None = None, sole_limited_ankles: bool | None = None
+                           ) -> SimSettings:
+        return ik_edits.set_sim_controller(self, gain_scale, delay_ms, hold_s, controller, perfect_state,
+                                           sole_limited_ankles)
 
     def pd_check(self) -> DelayCheck:
         return ik_edits.pd_check(self)

@@ -522,6 +522,17 @@ def walk(browser, page, shots: Path, studio_url: str) -> None:
     assert "joint PD is unstable" not in page_text(page)
     assert_no_raw_codes(page, "controller")
     open_tab(page, "Sim")
+    # The PD's sole-limited ankles are a switch of the controller too: unticked, the verdict (whose
+    # rehearsal plays the PD) is stale. The inverse dynamics' perfect base state is greyed out under
+    # the PD, which it does not act on.
+    assert page.get_by_label("Perfect base state").is_disabled()
+    page.get_by_text("Sole-limited ankles", exact=True).click()
+    open_tab(page, "IK")
+    page.get_by_text("settings changed since this solve").wait_for(timeout=WAIT_MS)
+    open_tab(page, "Sim")
+    page.get_by_text("Sole-limited ankles", exact=True).click()
+    page.wait_for_timeout(500)  # the click's round trip to the server
+    assert page.get_by_label("Sole-limited ankles").is_checked()
 
     # The standing hold: the simulation runs on that long after the clip's last frame.
     folder(page, "Robot controller", inside="Standing hold (s)")

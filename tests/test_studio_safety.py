@@ -107,6 +107,8 @@ BAD_SIM = [
     ({"hold_s": 1e6}, "sim_settings.hold_s"),
     ({"hold_s": INF}, "sim_settings.hold_s"),
     ({"hold_s": "2"}, "sim_settings.hold_s"),
+    ({"sole_limited_ankles": 0}, "sim_settings.sole_limited_ankles: must be true or false, got 0"),
+    ({"perfect_state": "yes"}, "sim_settings.perfect_state: must be true or false"),
 ]
 
 

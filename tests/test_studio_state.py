@@ -151,6 +151,58 @@ def test_the_sim_tab_sets_the_controller_and_refuses_nonsense(loaded):
         loaded.sim_settings, loaded.retarget_summary = before, None
 
 
+def test_each_sim_tab_switch_sets_its_field_and_a_saved_session_keeps_it():
+    """A switch sets its SimSettings field as the gain and delay do: the verdict (whose rehearsal
+    plays the controller) goes stale and the session is dirty; a save and a load bring it back; a
+    value that is not true or false is refused (issue 27)."""
+    state = StudioState()
+    state.load_clip(DEFAULT_CLIP)
+    path = SESSIONS_DIR / f"{SESSION_NAME}_switches.json"
+    try:
+        for name in ("sole_limited_ankles", "perfect_state"):
+            before = state.sim_settings.to_json()
+            flipped = not before[name]
+            state.retarget_summary = {"verdict": "feasible", "feasible": True}
+            state.set_sim_controller(**{name: flipped})
+            assert state.sim_settings.to_json() == {**before, name: flipped}
+            assert state.retarget_summary["stale"] is True and state.dirty
+            with pytest.raises(InputError, match=f"sim_settings.{name}: must be true or false"):
+                state.set_sim_controller(**{name: 1})
+            state.save(path)
+            state.set_sim_controller(**{name: not flipped})
+            state.load(path)
+            assert state.sim_settings.to_json() == {**before, name: flipped} and not state.dirty
+    finally:
+        state.close()
+        for suffix in (".json", ".npz", ".bak"):
+            path.with_suffix(suffix).unlink(missing_ok=True)
+
+
+def test_the_sim_tabs_checkboxes_set_the_switches_and_grey_out_under_the_other_controller(app):
+    """The Sim tab's checkboxes are the switches: ticking one sets its field, each is greyed out
+    under the controller it does not act on, and a loaded session ticks them as it saved them."""
+    from studio.panels.simulation import CONTROLLER_LABELS
+
+    panel, state = app.sim_panel, app.state
+    ankles, perfect = panel.switches["sole_limited_ankles"], panel.switches["perfect_state"]
+    assert (ankles.value, perfect.value) == (True, False)  # the fields' defaults
+    assert "(default: on)" in ankles.hint and "(default: off)" in perfect.hint
+    assert not ankles.disabled and perfect.disabled  # the joint PD
+    ankles.value = False  # as a click does
+    assert state.sim_settings.sole_limited_ankles is False
+    panel.controller.value = CONTROLLER_LABELS["id"]
+    assert state.sim_settings.controller == "id" and ankles.disabled and not perfect.disabled
+    perfect.value = True
+    assert state.sim_settings.perfect_state is True
+    path = SESSIONS_DIR / f"{SESSION_NAME}.json"
+    state.save(path)
+    state.set_sim_controller(controller="pd", perfect_state=False, sole_limited_ankles=True)
+    app.open_session(path, None)
+    wait_idle(app)
+    assert (state.sim_settings.perfect_state, state.sim_settings.sole_limited_ankles) == (True, False)
+    assert (ankles.value, perfect.value, panel.controller.value) == (False, True, CONTROLLER_LABELS["id"])
+
+
 def test_clearing_a_marker_weight_marks_the_verdict_stale_like_setting_one(loaded):
     """Both change the weights the solved clip was solved with: the verdict says it is stale until
     the next Solve clip, whichever way the weight changed (issue 27)."""
@@ -917,12 +969,14 @@ def _recorded_retarget(monkeypatch) -> list:
 def test_compare_plays_the_sim_tabs_settings(monkeypatch):
     state = StudioState()
     state.load_clip(DEFAULT_CLIP)
-    state.set_sim_controller(gain_scale=0.8, delay_ms=5.0, hold_s=2.0)
+    state.set_sim_controller(gain_scale=0.8, delay_ms=5.0, hold_s=2.0, sole_limited_ankles=False,
+                             perfect_state=True)
     seen = _recorded_retarget(monkeypatch)
     arms = state.compare(lambda *_: None, threading.Event())
     assert set(arms) == {"identified", "cad", "markers"} and all(a.error for a in arms.values())
     assert len(seen) == 3 and all(s == state.sim_settings for s in seen), seen
     assert seen[0].gain_scale == 0.8 and seen[0].delay_ms == 5.0 and seen[0].hold_s == 2.0
+    assert seen[0].sole_limited_ankles is False and seen[0].perfect_state is True
 
 
 def test_the_batch_tab_plays_the_sim_tabs_settings(monkeypatch, tmp_path):
@@ -930,15 +984,17 @@ def test_the_batch_tab_plays_the_sim_tabs_settings(monkeypatch, tmp_path):
 
     state = StudioState()
     try:
-        state.set_sim_controller(gain_scale=0.8, delay_ms=5.0, hold_s=2.0)
+        state.set_sim_controller(gain_scale=0.8, delay_ms=5.0, hold_s=2.0, sole_limited_ankles=False,
+                                 perfect_state=True)
         seen = _recorded_retarget(monkeypatch)
         rows = state.run_batch([CLIPS_DIR / "sts_natural.c3d"], lambda *_: None, threading.Event(),
                                out=tmp_path / "batch.jsonl")
     finally:
         state.close()
     assert len(seen) == 3 and all(s == state.sim_settings for s in seen), seen
+    assert seen[0].sole_limited_ankles is False and seen[0].perfect_state is True
     # Each row says what it was played with, in words and in full.
-    assert [r["setting"] for r in rows] == ["gain scale 0.8, 5 ms delay"] * 3, rows
+    assert [r["setting"] for r in rows] == ["gain scale 0.8, 5 ms delay, ankles not limited by the soles"] * 3, rows
     assert all(json.loads(r["settings_json"])["sim"] == state.sim_settings.to_json() for r in rows)
 
 

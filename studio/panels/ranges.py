@@ -1,8 +1,10 @@
-"""The ranges of the panels' number boxes and sliders, read from the settings' fields.
+"""The ranges of the panels' number boxes and sliders, and their checkboxes' hints, read from the
+settings' fields.
 
 A number box spans what the field's rule allows (``cls.bounds``), so the page offers exactly what a
 session may hold; a slider spans the field's ``slider`` range where its bounds are too wide to drag
-through (weights up to 1e4). Neither is written in a panel.
+through (weights up to 1e4); a checkbox's hint ends with the field's default. None is written in a
+panel.
 """
 from __future__ import annotations
 
@@ -25,3 +27,11 @@ def slider(cls: Any, name: str, step: float, unit: float = 1.0) -> dict[str, flo
     ``unit`` (180 / pi shows radians in degrees)."""
     lo, hi = cls.slider(name)
     return {"min": lo * unit, "max": hi * unit, "step": step}
+
+
+def checkbox(cls: Any, name: str, hint: str) -> dict[str, str]:
+    """``hint`` of a checkbox for the true/false field ``name`` of ``cls``, ending with the field's
+    default; TypeError for a field of another rule."""
+    if not isinstance(cls.rule(name), fr.Boolean):
+        raise TypeError(f"{cls.SECTION}.{name} is not true or false")
+    return {"hint": f"{hint} (default: {'on' if cls.default(name) else 'off'})"}

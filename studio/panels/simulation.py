@@ -21,6 +21,19 @@ if TYPE_CHECKING:
 NO_DATA = (np.zeros(2),) * 8
 SIM_PLACE_LABELS = {"beside": "beside the plan", "overlaid": "on the plan", "hidden": "hidden"}
 CONTROLLER_LABELS = {"pd": "joint PD", "id": "whole-body inverse dynamics"}
+# The robot controller's switches: a SimSettings field -> the controller it acts on, its label and
+# hint. Under the other controller a switch changes nothing, so it is greyed out there.
+SWITCHES: dict[str, tuple[str, str, str]] = {
+    "sole_limited_ankles": (
+        "pd", "Sole-limited ankles",
+        "joint PD: the ankle pitch and roll drives saturate at the torque the loaded sole under them "
+        "can carry with its COP inside the edge, as the foot force sensors read it; off plays the "
+        "paper's plain PD"),
+    "perfect_state": (
+        "id", "Perfect base state",
+        "inverse dynamics: read the base pose and velocity from the simulator instead of estimating "
+        "them from leg kinematics and the IMU"),
+}
 
 
 class SimulationPanel:
@@ -38,6 +51,10 @@ class SimulationPanel:
                 initial_value=CONTROLLER_LABELS[settings.controller],
                 hint="joint PD on the plan's joints, or whole-body inverse dynamics (a QP on the "
                      "planner's mass model, base state estimated from leg kinematics and an IMU)")
+            self.switches = {name: gui.add_checkbox(label, bool(getattr(settings, name)),
+                                                    disabled=settings.controller != controller,
+                                                    **ranges.checkbox(SimSettings, name, hint))
+                             for name, (controller, label, hint) in SWITCHES.items()}
             self.gain = gui.add_number(
                 "Gain scale", float(settings.gain_scale), **ranges.number_box(SimSettings, "gain_scale", 0.05),
                 hint="multiplies every joint's kp and kv; the verdict's PD replay plays it too")
@@ -93,8 +110,12 @@ class SimulationPanel:
                                                     if v == self.controller.value)))
         self.hold.on_update(lambda e: self._syncing or self._typing.call(lambda: self._set_controller(
             e.client, "Standing hold", hold_s=float(self.hold.value))))
+        for name, box in self.switches.items():
+            box.on_update(lambda e, name=name, box=box: self._syncing or self._set_controller(
+                e.client, SWITCHES[name][1], **{name: bool(box.value)}))
 
-    def _set_controller(self, client: viser.ClientHandle | None, what: str, **changes: float) -> None:
+    def _set_controller(self, client: viser.ClientHandle | None, what: str, **changes: float | str | bool
+                        ) -> None:
         if self.app.guarded(what, lambda: self.app.state.set_sim_controller(**changes), client) is not None:
             self.app.refresh_all()  # the IK verdict says it is stale
         else:
@@ -138,6 +159,9 @@ class SimulationPanel:
             self.gain.value = float(settings.gain_scale)
             self.delay.value = float(settings.delay_ms)
             self.hold.value = float(settings.hold_s)
+            for name, box in self.switches.items():
+                box.value = bool(getattr(settings, name))
+                box.disabled = settings.controller != SWITCHES[name][0]
         finally:
             self._syncing = False
 
