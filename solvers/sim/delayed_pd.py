@@ -15,7 +15,7 @@ import numpy as np
 from solvers.errors import InputError
 from solvers.settings import SimSettings
 from solvers.sim.mujoco_log import route_mujoco_log
-from solvers.sim.sole_limit import FOOT_FORCE_NOISE_STD_N, SoleLimit
+from solvers.sim.sole_limit import FOOT_FORCE_NOISE_STD_N, SoleClamp, SoleLimit
 
 route_mujoco_log()  # wherever MuJoCo is loaded: its warnings to logging, no MUJOCO_LOG.TXT
 
@@ -60,16 +60,23 @@ class FeedbackPD:
     kp: np.ndarray  # (nu,) N m/rad
     sole: SoleLimit | None = None  # the drives the soles limit (None: none)
     force_noise: np.ndarray | None = None  # (N, drives) N, on the sole forces the limit reads
+    noisy: bool = True  # False: q_noise and v_noise are all 0
 
-    def offset(self, data: mujoco.MjData, k: int) -> np.ndarray:
-        """The torque (angle units) computed at step ``k`` from the measurements, within what the
-        soles carry as measured then."""
-        q, v = data.qpos[self.qpos_adr], data.qvel[self.dof_adr]
-        out = self.ctrl[k] - (q + self.q_noise[k]) - self.ratio * (v + self.v_noise[k])
-        if self.sole is not None:
-            noise = None if self.force_noise is None else self.force_noise[min(k, self.force_noise.shape[0] - 1)]
-            self.sole.clamp(data, out, self.kp, noise)
-        return out
+    def offset(self, k: int, q: np.ndarray, v: np.ndarray, damping: np.ndarray, out: np.ndarray,
+               sole: SoleClamp | None) -> None:
+        """Into ``out`` (nu,): the torque (angle units) computed at step ``k`` from the joints' angles
+        ``q`` and velocities ``v`` (nu,) as measured (``damping``: ``ratio * v``), within what the
+        soles carry as measured then (``sole``: the limit bound to the data ``q`` and ``v`` are of)."""
+        if self.noisy:
+            np.subtract(self.ctrl[k], q + self.q_noise[k], out=out)
+            out -= self.ratio * (v + self.v_noise[k])
+        else:
+            # Noise 0: the same sums without adding the zeros, which changes no value (a zero's sign).
+            np.subtract(self.ctrl[k], q, out=out)
+            out -= damping
+        if sole is not None:
+            sole.clamp(out, None if self.force_noise is None else
+                       self.force_noise[min(k, self.force_noise.shape[0] - 1)])
 
     def blend(self, newer: np.ndarray, older: np.ndarray) -> np.ndarray:
         f = self.delay_frac
@@ -111,7 +118,8 @@ def feedback_pd(model: mujoco.MjModel, data: mujoco.MjData, settings: SimSetting
         offset_lo=np.where(force_limited, model.actuator_forcerange[:, 0] / kp, -np.inf),
         offset_hi=np.where(force_limited, model.actuator_forcerange[:, 1] / kp, np.inf), kp=kp, sole=sole,
         force_noise=None if sole is None or settings.noise == 0 else
-        rng.standard_normal((n, len(sole.drives))) * (settings.noise * FOOT_FORCE_NOISE_STD_N))
+        rng.standard_normal((n, len(sole.drives))) * (settings.noise * FOOT_FORCE_NOISE_STD_N),
+        noisy=settings.noise != 0)
     # Torques "computed" before t = 0 are those of the settled state, without noise.
     q, v = data.qpos[fb.qpos_adr], data.qvel[fb.dof_adr]
     first = fb.ctrl[0] - q - fb.ratio * v
@@ -125,18 +133,37 @@ def step_feedback(model: mujoco.MjModel, data: mujoco.MjData, fb: FeedbackPD, k0
                    states: np.ndarray, sens: np.ndarray, state_spec: int) -> None:
     """Steps k0..k1-1 one ``mj_step`` at a time, recording what ``rollout`` records: the state
     after each step and the sensors evaluated at its start. The model's ctrl limits must be off
-    (the control carries the measured state's offset; the command itself is clamped already)."""
+    (the control carries the measured state's offset; the command itself is clamped already).
+
+    Python runs every step, so its work per step is kept to a few numpy calls on views made once."""
     ring = fb.offsets
     size = ring.shape[0]
     d, f = fb.delay_steps, fb.delay_frac
-    qa, va, ratio = fb.qpos_adr, fb.dof_adr, fb.ratio
+    qpos, qvel, ctrl, sensordata = data.qpos, data.qvel, data.ctrl, data.sensordata
+    q_at, v_at = _contiguous(fb.qpos_adr), _contiguous(fb.dof_adr)
+    # Consecutive addresses (the actuated joints in order): q and v are views, read before each step.
+    views = isinstance(q_at, slice) and isinstance(v_at, slice)
+    q, v = qpos[q_at], qvel[v_at]
+    ratio = fb.ratio
+    sole = None if fb.sole is None else fb.sole.bind(data, fb.kp)
+    damping = np.empty(ctrl.shape)
     step, get_state = mujoco.mj_step, mujoco.mj_getState
     for k in range(k0, k1):
-        ring[k % size] = fb.offset(data, k)
-        q, v = data.qpos[qa], data.qvel[va]
+        if not views:
+            q, v = qpos[q_at], qvel[v_at]
+        np.multiply(ratio, v, out=damping)
+        fb.offset(k, q, v, damping, ring[k % size], sole)
         applied = ring[(k - d) % size] if f == 0.0 else fb.blend(ring[(k - d) % size], ring[(k - d - 1) % size])
         # kp (ctrl - q) - kv q' = kp * applied
-        data.ctrl[:] = q + ratio * v + applied
+        np.add(q, damping, out=ctrl)
+        ctrl += applied
         step(model, data)
         get_state(model, data, states[k], state_spec)
-        sens[k] = data.sensordata
+        sens[k] = sensordata
+
+
+def _contiguous(index: np.ndarray) -> slice | np.ndarray:
+    """``index`` as a slice when it is a run of consecutive addresses (a view, no gather), else itself."""
+    if index.size and np.array_equal(index, np.arange(index[0], index[0] + index.size)):
+        return slice(int(index[0]), int(index[0]) + index.size)
+    return index

@@ -66,43 +66,107 @@ class SoleLimit:
     def actuators(self) -> np.ndarray:
         return np.array([d.actuator for d in self.drives], dtype=int)
 
+    def bind(self, data: mujoco.MjData, kp: np.ndarray | None = None) -> SoleClamp:
+        """The per-step clamp on ``data``'s arrays, for the actuators' gains ``kp`` (nu,; None:
+        offsets in N m)."""
+        return SoleClamp(self, data, kp)
+
     def clamp(self, data: mujoco.MjData, offsets: np.ndarray, kp: np.ndarray,
               force_noise_n: np.ndarray | None = None) -> None:
         """Clip the drives' entries of ``offsets`` (nu,) (torque / ``kp``, rad) in place to the
         bounds of the soles' forces measured in ``data`` (plus ``force_noise_n``, (D,))."""
-        forces = self.normal_forces_n(data)
-        if force_noise_n is not None:
-            forces = forces + force_noise_n
-        lo, hi = self.torque_bounds_nm(data, forces)
-        a = self._actuators
-        offsets[a] = np.clip(offsets[a], lo / kp[a], hi / kp[a])
-
-    def __post_init__(self) -> None:
-        # The drives' actuator ids, once: clamp runs every control step.
-        object.__setattr__(self, "_actuators", self.actuators)
+        self.bind(data, kp).clamp(offsets, force_noise_n)
 
     def normal_forces_n(self, data: mujoco.MjData) -> np.ndarray:
         """(D,) the normal force (N, >= 0) on the sole under each drive."""
-        out = np.empty(len(self.drives))
-        for i, d in enumerate(self.drives):
-            rot = data.site_xmat[d.site].reshape(3, 3)
-            out[i] = abs(float(rot[2] @ data.sensordata[d.force_adr:d.force_adr + 3]))
-        return out
+        return np.array(self.bind(data).normal_forces_n())
 
     def torque_bounds_nm(self, data: mujoco.MjData, normal_n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(lo, hi) (D,) each drive's torque range that keeps its sole's COP ``SOLE_MARGIN_M`` inside
         under the normal forces ``normal_n`` (D,) and the present joint axes."""
-        lo, hi = np.empty(len(self.drives)), np.empty(len(self.drives))
-        hl, hw = self.half_length_m, self.half_width_m
-        for i, d in enumerate(self.drives):
-            rot = data.site_xmat[d.site].reshape(3, 3)
-            axis = rot.T @ data.xaxis[d.joint]
-            anchor = rot.T @ (data.xanchor[d.joint] - data.site_xpos[d.site])
+        lo, hi = self.bind(data).torque_bounds_nm([float(f) for f in normal_n])
+        return np.array(lo), np.array(hi)
+
+
+class SoleClamp:
+    """``SoleLimit``'s arithmetic on one ``MjData``, run every control step: the tables and the
+    array views made once; each step reads the few values it needs (contiguous slices of the
+    site, joint and sensor arrays) as Python floats and does scalar arithmetic on the D drives,
+    for which numpy's cost per call would be most of the work.
+
+    The sole frame's rotation ``R`` (world from site) turns a world vector ``w`` into the site's
+    ``R^T w``. The sums run in index order without fused multiply-adds, as numpy's ``R.T @ w`` on
+    a 3x3 adds them, so the bounds are those of the matrix expressions to the bit."""
+
+    __slots__ = ("_xmat", "_xpos", "_sensor", "_xaxis", "_xanchor", "_sites", "_site_at", "_force_at",
+                 "_joint_at", "_drives", "_hl", "_hw")
+
+    def __init__(self, limit: SoleLimit, data: mujoco.MjData, kp: np.ndarray | None = None) -> None:
+        sites = sorted({d.site for d in limit.drives})
+        force_adr = {d.site: d.force_adr for d in limit.drives}
+        first_joint = min(d.joint for d in limit.drives)
+        self._xmat, self._xpos = data.site_xmat.reshape(-1), data.site_xpos.reshape(-1)
+        self._xaxis, self._xanchor = data.xaxis.reshape(-1), data.xanchor.reshape(-1)
+        self._sensor = data.sensordata
+        # The ranges that hold the drives' sites, joints and force sensors (a few unused between).
+        self._site_at = slice(sites[0], sites[-1] + 1)
+        self._force_at = slice(force_adr[sites[0]], max(force_adr.values()) + 3)
+        self._joint_at = slice(3 * first_joint, 3 * max(d.joint for d in limit.drives) + 3)
+        # Per site: its rotation's, position's and force's first index in the values read.
+        self._sites = tuple((9 * (s - sites[0]), 3 * (s - sites[0]), force_adr[s] - force_adr[sites[0]])
+                            for s in sites)
+        # Per drive: its site's slot, its joint's first index in the joint values read, what it may
+        # always apply, its actuator and that actuator's kp (1: bounds in N m).
+        self._drives = tuple((sites.index(d.site), 3 * (d.joint - first_joint), d.free_nm, d.actuator,
+                              1.0 if kp is None else float(kp[d.actuator])) for d in limit.drives)
+        self._hl, self._hw = limit.half_length_m, limit.half_width_m
+
+    def normal_forces_n(self) -> list[float]:
+        """Each drive's sole normal force (N, >= 0): the world z of the site-frame force."""
+        return self._normals(self._rotations())
+
+    def torque_bounds_nm(self, normal_n: list[float]) -> tuple[list[float], list[float]]:
+        """(lo, hi) per drive under the normal forces ``normal_n`` (see ``SoleLimit.torque_bounds_nm``)."""
+        return self._bounds(self._rotations(), normal_n)
+
+    def clamp(self, offsets: np.ndarray, force_noise_n: np.ndarray | None = None) -> None:
+        """Clip the drives' entries of ``offsets`` (nu,) (torque / kp, rad) in place to the bounds
+        of the soles' present forces (plus ``force_noise_n``, (D,))."""
+        rot = self._rotations()
+        normal = self._normals(rot)
+        if force_noise_n is not None:
+            normal = [f + e for f, e in zip(normal, force_noise_n.tolist())]
+        lo, hi = self._bounds(rot, normal)
+        for (_, _, _, a, kp), low, high in zip(self._drives, lo, hi):
+            offsets[a] = min(max(float(offsets[a]), low / kp), high / kp)
+
+    def _rotations(self) -> list[float]:
+        return self._xmat[9 * self._site_at.start:9 * self._site_at.stop].tolist()
+
+    def _normals(self, rot: list[float]) -> list[float]:
+        force = self._sensor[self._force_at].tolist()
+        site = [abs((rot[r + 6] * force[f] + rot[r + 7] * force[f + 1]) + rot[r + 8] * force[f + 2])
+                for r, _, f in self._sites]
+        return [site[d[0]] for d in self._drives]
+
+    def _bounds(self, rot: list[float], normal_n: list[float]) -> tuple[list[float], list[float]]:
+        pos = self._xpos[3 * self._site_at.start:3 * self._site_at.stop].tolist()
+        axis, anchor = self._xaxis[self._joint_at].tolist(), self._xanchor[self._joint_at].tolist()
+        hl, hw = self._hl, self._hw
+        lo, hi = [], []
+        for (s, j, free, _, _), normal in zip(self._drives, normal_n):
+            r, p = self._sites[s][0], self._sites[s][1]
+            r0, r1, r3, r4, r6, r7 = rot[r], rot[r + 1], rot[r + 3], rot[r + 4], rot[r + 6], rot[r + 7]
+            w0, w1, w2 = axis[j], axis[j + 1], axis[j + 2]
+            ax, ay = (r0 * w0 + r3 * w1) + r6 * w2, (r1 * w0 + r4 * w1) + r7 * w2
+            w0, w1, w2 = anchor[j] - pos[p], anchor[j + 1] - pos[p + 1], anchor[j + 2] - pos[p + 2]
+            cx, cy = (r0 * w0 + r3 * w1) + r6 * w2, (r1 * w0 + r4 * w1) + r7 * w2
             # tau(d) is linear in the COP (d_x, d_y): its extremes lie at the rectangle's corners.
-            ends = [axis[1] * (sx * hl - anchor[0]) - axis[0] * (sy * hw - anchor[1])
-                    for sx in (-1.0, 1.0) for sy in (-1.0, 1.0)]
-            f = max(float(normal_n[i]), 0.0)
-            lo[i], hi[i] = f * min(ends) - d.free_nm, f * max(ends) + d.free_nm
+            back, front, right, left = ay * (-hl - cx), ay * (hl - cx), ax * (-hw - cy), ax * (hw - cy)
+            ends = (back - right, back - left, front - right, front - left)
+            f = max(normal, 0.0)
+            lo.append(f * min(ends) - free)
+            hi.append(f * max(ends) + free)
         return lo, hi
 
 
