@@ -57,6 +57,41 @@ def test_the_bounds_span_the_shrunk_sole_times_its_load(robot: str) -> None:
     np.testing.assert_allclose(hi2 - free, 2 * (hi - free))
 
 
+def _matrix_bounds(limit, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
+    """The bounds as the matrix expressions of sole_limit's docstring, in numpy."""
+    lo, hi = [], []
+    for d in limit.drives:
+        rot = data.site_xmat[d.site].reshape(3, 3)
+        f = abs(float(rot[2] @ data.sensordata[d.force_adr:d.force_adr + 3]))
+        axis = rot.T @ data.xaxis[d.joint]
+        anchor = rot.T @ (data.xanchor[d.joint] - data.site_xpos[d.site])
+        ends = [axis[1] * (sx * limit.half_length_m - anchor[0]) - axis[0] * (sy * limit.half_width_m - anchor[1])
+                for sx in (-1.0, 1.0) for sy in (-1.0, 1.0)]
+        lo.append(f * min(ends) - d.free_nm)
+        hi.append(f * max(ends) + d.free_nm)
+    return np.array(lo), np.array(hi)
+
+
+@pytest.mark.parametrize("robot", ["cb", "g1"])
+def test_the_per_step_clamp_is_the_matrix_expressions_to_the_bit(robot: str) -> None:
+    # The clamp runs every step in scalar arithmetic: it must not change the simulation's bits.
+    desc = load_robot(robot)
+    traj = sitting_hold(desc)
+    scene = build_sim_scene(desc, chair_for(desc, traj, SimSettings()))
+    model = scene.model
+    data = mujoco.MjData(model)
+    settle(model, data, scene, seated_qpos(model, scene, traj), np.zeros(model.nu))
+    limit = sole_limit(desc, model, data, scene.sensor)
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        data.ctrl[:] = rng.normal(0.0, 0.3, model.nu)
+        mujoco.mj_step(model, data, nstep=5)
+        lo, hi = _matrix_bounds(limit, data)
+        got_lo, got_hi = limit.torque_bounds_nm(data, limit.normal_forces_n(data))
+        np.testing.assert_array_equal(got_lo, lo)
+        np.testing.assert_array_equal(got_hi, hi)
+
+
 def test_off_it_is_the_position_actuators_exactly() -> None:
     from solvers.sim.delayed_pd import feedback_pd
 

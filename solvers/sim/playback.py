@@ -9,7 +9,7 @@ let them. There is no balance controller, no weld and no force on the base: the 
 is that kinematic planning with the COM as a hard constraint is enough.
 
 Speed: the plain PD's stepping loop runs inside MuJoCo (``mujoco.rollout``) on precomputed,
-interpolated controls (the sole limit, a delay or noise step it from Python, a few times slower),
+interpolated controls (the sole limit, a delay or noise step it from Python, about half as fast),
 in chunks so that progress and cancellation are checked between chunks. Everything per step is
 recorded by MuJoCo sensors (subtree COM, sole force/torque, sole frames, seat touch, floor
 contacts of non-foot bodies) into numpy buffers; COP, margins and the FK-based COM estimates are
