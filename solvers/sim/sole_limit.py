@@ -98,27 +98,28 @@ class SoleClamp:
     ``R^T w``. The sums run in index order without fused multiply-adds, as numpy's ``R.T @ w`` on
     a 3x3 adds them, so the bounds are those of the matrix expressions to the bit."""
 
-    __slots__ = ("_xmat", "_xpos", "_sensor", "_xaxis", "_xanchor", "_sites", "_site_at", "_force_at",
-                 "_joint_at", "_drives", "_hl", "_hw")
+    __slots__ = ("_xmat", "_xpos", "_sensor", "_xaxis", "_xanchor", "_rot_at", "_pos_at", "_force_at",
+                 "_joint_at", "_sites", "_drives", "_hl", "_hw")
 
     def __init__(self, limit: SoleLimit, data: mujoco.MjData, kp: np.ndarray | None = None) -> None:
         sites = sorted({d.site for d in limit.drives})
         force_adr = {d.site: d.force_adr for d in limit.drives}
-        first_joint = min(d.joint for d in limit.drives)
+        first_site, first_force, first_joint = sites[0], min(force_adr.values()), min(d.joint for d in limit.drives)
         self._xmat, self._xpos = data.site_xmat.reshape(-1), data.site_xpos.reshape(-1)
         self._xaxis, self._xanchor = data.xaxis.reshape(-1), data.xanchor.reshape(-1)
         self._sensor = data.sensordata
         # The ranges that hold the drives' sites, joints and force sensors (a few unused between).
-        self._site_at = slice(sites[0], sites[-1] + 1)
-        self._force_at = slice(force_adr[sites[0]], max(force_adr.values()) + 3)
+        self._rot_at, self._pos_at = slice(9 * first_site, 9 * sites[-1] + 9), slice(3 * first_site, 3 * sites[-1] + 3)
+        self._force_at = slice(first_force, max(force_adr.values()) + 3)
         self._joint_at = slice(3 * first_joint, 3 * max(d.joint for d in limit.drives) + 3)
         # Per site: its rotation's, position's and force's first index in the values read.
-        self._sites = tuple((9 * (s - sites[0]), 3 * (s - sites[0]), force_adr[s] - force_adr[sites[0]])
-                            for s in sites)
-        # Per drive: its site's slot, its joint's first index in the joint values read, what it may
-        # always apply, its actuator and that actuator's kp (1: bounds in N m).
-        self._drives = tuple((sites.index(d.site), 3 * (d.joint - first_joint), d.free_nm, d.actuator,
-                              1.0 if kp is None else float(kp[d.actuator])) for d in limit.drives)
+        self._sites = tuple((9 * (s - first_site), 3 * (s - first_site), force_adr[s] - first_force) for s in sites)
+        # Per drive: its site's slot, that site's rotation's and position's first index, its joint's
+        # first index in the joint values read, what it may always apply, its actuator and that
+        # actuator's kp (1: bounds in N m).
+        slot = {s: i for i, s in enumerate(sites)}
+        self._drives = tuple((slot[d.site], *self._sites[slot[d.site]][:2], 3 * (d.joint - first_joint), d.free_nm,
+                              d.actuator, 1.0 if kp is None else float(kp[d.actuator])) for d in limit.drives)
         self._hl, self._hw = limit.half_length_m, limit.half_width_m
 
     def normal_forces_n(self) -> list[float]:
@@ -137,11 +138,11 @@ class SoleClamp:
         if force_noise_n is not None:
             normal = [f + e for f, e in zip(normal, force_noise_n.tolist())]
         lo, hi = self._bounds(rot, normal)
-        for (_, _, _, a, kp), low, high in zip(self._drives, lo, hi):
+        for (*_, a, kp), low, high in zip(self._drives, lo, hi):
             offsets[a] = min(max(float(offsets[a]), low / kp), high / kp)
 
     def _rotations(self) -> list[float]:
-        return self._xmat[9 * self._site_at.start:9 * self._site_at.stop].tolist()
+        return self._xmat[self._rot_at].tolist()
 
     def _normals(self, rot: list[float]) -> list[float]:
         force = self._sensor[self._force_at].tolist()
@@ -150,12 +151,11 @@ class SoleClamp:
         return [site[d[0]] for d in self._drives]
 
     def _bounds(self, rot: list[float], normal_n: list[float]) -> tuple[list[float], list[float]]:
-        pos = self._xpos[3 * self._site_at.start:3 * self._site_at.stop].tolist()
+        pos = self._xpos[self._pos_at].tolist()
         axis, anchor = self._xaxis[self._joint_at].tolist(), self._xanchor[self._joint_at].tolist()
         hl, hw = self._hl, self._hw
         lo, hi = [], []
-        for (s, j, free, _, _), normal in zip(self._drives, normal_n):
-            r, p = self._sites[s][0], self._sites[s][1]
+        for (_, r, p, j, free, _, _), normal in zip(self._drives, normal_n):
             r0, r1, r3, r4, r6, r7 = rot[r], rot[r + 1], rot[r + 3], rot[r + 4], rot[r + 6], rot[r + 7]
             w0, w1, w2 = axis[j], axis[j + 1], axis[j + 2]
             ax, ay = (r0 * w0 + r3 * w1) + r6 * w2, (r1 * w0 + r4 * w1) + r7 * w2
