@@ -98,28 +98,29 @@ class SoleClamp:
     ``R^T w``. The sums run in index order without fused multiply-adds, as numpy's ``R.T @ w`` on
     a 3x3 adds them, so the bounds are those of the matrix expressions to the bit."""
 
-    __slots__ = ("_xmat", "_xpos", "_sensor", "_xaxis", "_xanchor", "_rot_at", "_pos_at", "_force_at",
-                 "_joint_at", "_sites", "_drives", "_hl", "_hw")
+    __slots__ = ("_xmat", "_xpos", "_sensor", "_xaxis", "_xanchor", "_site_at", "_force_at", "_joint_at",
+                 "_sites", "_site_of", "_gains", "_hl", "_hw")
 
     def __init__(self, limit: SoleLimit, data: mujoco.MjData, kp: np.ndarray | None = None) -> None:
         sites = sorted({d.site for d in limit.drives})
         force_adr = {d.site: d.force_adr for d in limit.drives}
-        first_site, first_force, first_joint = sites[0], min(force_adr.values()), min(d.joint for d in limit.drives)
-        self._xmat, self._xpos = data.site_xmat.reshape(-1), data.site_xpos.reshape(-1)
-        self._xaxis, self._xanchor = data.xaxis.reshape(-1), data.xanchor.reshape(-1)
-        self._sensor = data.sensordata
-        # The ranges that hold the drives' sites, joints and force sensors (a few unused between).
-        self._rot_at, self._pos_at = slice(9 * first_site, 9 * sites[-1] + 9), slice(3 * first_site, 3 * sites[-1] + 3)
+        first_force, first_joint = min(force_adr.values()), min(d.joint for d in limit.drives)
+        self._xmat, self._xpos = data.site_xmat, data.site_xpos
+        self._xaxis, self._xanchor, self._sensor = data.xaxis, data.xanchor, data.sensordata
+        # The rows that hold the drives' sites and joints, and the force sensors' values (a few
+        # unused ones between).
+        self._site_at = slice(sites[0], sites[-1] + 1)
         self._force_at = slice(first_force, max(force_adr.values()) + 3)
-        self._joint_at = slice(3 * first_joint, 3 * max(d.joint for d in limit.drives) + 3)
-        # Per site: its rotation's, position's and force's first index in the values read.
-        self._sites = tuple((9 * (s - first_site), 3 * (s - first_site), force_adr[s] - first_force) for s in sites)
-        # Per drive: its site's slot, that site's rotation's and position's first index, its joint's
-        # first index in the joint values read, what it may always apply, its actuator and that
-        # actuator's kp (1: bounds in N m).
-        slot = {s: i for i, s in enumerate(sites)}
-        self._drives = tuple((slot[d.site], *self._sites[slot[d.site]][:2], 3 * (d.joint - first_joint), d.free_nm,
-                              d.actuator, 1.0 if kp is None else float(kp[d.actuator])) for d in limit.drives)
+        self._joint_at = slice(first_joint, max(d.joint for d in limit.drives) + 1)
+        # Per site: its row in the site rows read, its force's first index in the force values read,
+        # and its drives: their index, their joint's row in the joint rows read, and what they may
+        # always apply.
+        self._sites = tuple((s - sites[0], force_adr[s] - first_force,
+                             tuple((i, d.joint - first_joint, d.free_nm) for i, d in enumerate(limit.drives)
+                                   if d.site == s)) for s in sites)
+        self._site_of = tuple(sites.index(d.site) for d in limit.drives)
+        # Per drive: its actuator and that actuator's kp (1: bounds in N m).
+        self._gains = tuple((d.actuator, 1.0 if kp is None else float(kp[d.actuator])) for d in limit.drives)
         self._hl, self._hw = limit.half_length_m, limit.half_width_m
 
     def normal_forces_n(self) -> list[float]:
@@ -132,41 +133,52 @@ class SoleClamp:
 
     def clamp(self, offsets: np.ndarray, force_noise_n: np.ndarray | None = None) -> None:
         """Clip the drives' entries of ``offsets`` (nu,) (torque / kp, rad) in place to the bounds
-        of the soles' present forces (plus ``force_noise_n``, (D,))."""
+        of the soles' present forces (plus ``force_noise_n``, (D,)), as ``np.clip`` would."""
         rot = self._rotations()
         normal = self._normals(rot)
         if force_noise_n is not None:
             normal = [f + e for f, e in zip(normal, force_noise_n.tolist())]
         lo, hi = self._bounds(rot, normal)
-        for (*_, a, kp), low, high in zip(self._drives, lo, hi):
-            offsets[a] = min(max(float(offsets[a]), low / kp), high / kp)
+        for (a, kp), low, high in zip(self._gains, lo, hi):
+            x, low, high = offsets.item(a), low / kp, high / kp
+            if x < low:
+                offsets[a] = low
+            elif x > high:
+                offsets[a] = high
 
-    def _rotations(self) -> list[float]:
-        return self._xmat[self._rot_at].tolist()
+    def _rotations(self) -> list[list[float]]:
+        return self._xmat[self._site_at].tolist()
 
-    def _normals(self, rot: list[float]) -> list[float]:
+    def _normals(self, rot: list[list[float]]) -> list[float]:
         force = self._sensor[self._force_at].tolist()
-        site = [abs((rot[r + 6] * force[f] + rot[r + 7] * force[f + 1]) + rot[r + 8] * force[f + 2])
-                for r, _, f in self._sites]
-        return [site[d[0]] for d in self._drives]
+        site = [abs((rot[r][6] * force[f] + rot[r][7] * force[f + 1]) + rot[r][8] * force[f + 2])
+                for r, f, _ in self._sites]
+        return [site[s] for s in self._site_of]
 
-    def _bounds(self, rot: list[float], normal_n: list[float]) -> tuple[list[float], list[float]]:
-        pos = self._xpos[self._pos_at].tolist()
+    def _bounds(self, rot: list[list[float]], normal_n: list[float]) -> tuple[list[float], list[float]]:
+        pos = self._xpos[self._site_at].tolist()
         axis, anchor = self._xaxis[self._joint_at].tolist(), self._xanchor[self._joint_at].tolist()
         hl, hw = self._hl, self._hw
-        lo, hi = [], []
-        for (_, r, p, j, free, _, _), normal in zip(self._drives, normal_n):
-            r0, r1, r3, r4, r6, r7 = rot[r], rot[r + 1], rot[r + 3], rot[r + 4], rot[r + 6], rot[r + 7]
-            w0, w1, w2 = axis[j], axis[j + 1], axis[j + 2]
-            ax, ay = (r0 * w0 + r3 * w1) + r6 * w2, (r1 * w0 + r4 * w1) + r7 * w2
-            w0, w1, w2 = anchor[j] - pos[p], anchor[j + 1] - pos[p + 1], anchor[j + 2] - pos[p + 2]
-            cx, cy = (r0 * w0 + r3 * w1) + r6 * w2, (r1 * w0 + r4 * w1) + r7 * w2
-            # tau(d) is linear in the COP (d_x, d_y): its extremes lie at the rectangle's corners.
-            back, front, right, left = ay * (-hl - cx), ay * (hl - cx), ax * (-hw - cy), ax * (hw - cy)
-            ends = (back - right, back - left, front - right, front - left)
-            f = max(normal, 0.0)
-            lo.append(f * min(ends) - free)
-            hi.append(f * max(ends) + free)
+        lo, hi = [0.0] * len(normal_n), [0.0] * len(normal_n)
+        for r, _, drives in self._sites:
+            r0, r1, _, r3, r4, _, r6, r7, _ = rot[r]
+            p0, p1, p2 = pos[r]
+            for i, j, free in drives:
+                w0, w1, w2 = axis[j]
+                ax, ay = (r0 * w0 + r3 * w1) + r6 * w2, (r1 * w0 + r4 * w1) + r7 * w2
+                w0, w1, w2 = anchor[j]
+                w0, w1, w2 = w0 - p0, w1 - p1, w2 - p2
+                cx, cy = (r0 * w0 + r3 * w1) + r6 * w2, (r1 * w0 + r4 * w1) + r7 * w2
+                # tau(d) = along(d_x) - across(d_y), linear in the COP: its extremes lie at the
+                # rectangle's corners, the least at the least along and the most across. Rounding is
+                # monotone, so that is also the least of the four corners' rounded values.
+                back, front, right, left = ay * (-hl - cx), ay * (hl - cx), ax * (-hw - cy), ax * (hw - cy)
+                along_lo, along_hi = (back, front) if back <= front else (front, back)
+                across_lo, across_hi = (right, left) if right <= left else (left, right)
+                f = normal_n[i]
+                f = 0.0 if f < 0.0 else f
+                lo[i] = f * (along_lo - across_hi) - free
+                hi[i] = f * (along_hi - across_lo) + free
         return lo, hi
 
 
