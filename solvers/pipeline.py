@@ -109,13 +109,13 @@ def prepare_rise(full: Clip, rise_index: int | None = None, lead_in: bool = True
 
     ``mass_kg`` is the person's body mass if the user gives it; None measures it from the force
     data, over the whole recording when the rise is cut from a longer one."""
-    from solvers.human.events import select_rise
+    from solvers.human.events import only_rise, select_rise
     from solvers.human.segment_model import estimate_human
     from solvers.retarget.lead_in import prepared_rise
 
     notes = []
     if rise_index is None:
-        cut = _only_rise(full)
+        cut = only_rise(full)
         if cut is not None:
             clip, note = cut
             notes.append(note)
@@ -135,36 +135,6 @@ def prepare_rise(full: Clip, rise_index: int | None = None, lead_in: bool = True
                      "(too little seated time before seat-off to plan the rise)")
     human = estimate_human(clip, mass_kg=mass_kg, mass_recording=full if cut_from_full else None)
     return Rise(clip, human, rise_index, tuple(notes))
-
-
-def _only_rise(full: Clip) -> tuple[Clip, str] | None:
-    """The one rise of a recording that also holds something else (it starts standing and sits
-    down first, or sits down again after it), cut from its own seated phase, and a note saying
-    what was left out; None when the recording is that rise alone. What comes before the rise's
-    seated phase is no part of its plan: a sit-down in front of it asks the plan for a motion
-    the rise does not have."""
-    from solvers.human.events import detect_events, find_rises
-    from solvers.human.phases import label_phases
-
-    spans = find_rises(full)
-    if len(spans) != 1:
-        return None
-    span = spans[0]
-    labels = label_phases(full).labels
-    before = {k for k in labels[: span.start] if k in ("standing", "sitting_down", "rising")}
-    after = {k for k in labels[span.stop:] if k in ("sitting_down", "seated")}
-    if not before and not after:
-        return None
-    left = []
-    if before:
-        left.append(f"0.00-{span.start / full.rate_hz:.2f} s before it "
-                    f"({' and '.join(k.replace('_', ' ') for k in sorted(before))})")
-    if after:
-        left.append(f"{span.stop / full.rate_hz:.2f}-{full.duration_s:.2f} s after it "
-                    f"({' and '.join(k.replace('_', ' ') for k in sorted(after))})")
-    clip = full.trimmed(span.start, span.stop, detect=detect_events)
-    return clip, (f"the recording holds one rise, planned from its own seated phase at "
-                  f"{span.start / full.rate_hz:.2f} s; left out: {'; '.join(left)}")
 
 
 @dataclass(frozen=True)

@@ -10,7 +10,8 @@ Events (seconds from the clip's first frame):
 
 Splitting keeps each rise's seated phase: a piece starts once the person has settled on the seat
 after the previous sit-down (pelvis still), at most :data:`SEATED_LEAD_S` before the rise moves, and
-ends while the person stands still, before the next sit-down moves.
+ends while the person stands still, before the next sit-down moves. ``only_rise`` cuts the one rise
+of a recording that also holds a sit-down or a standing spell from its own seated phase.
 """
 from __future__ import annotations
 
@@ -24,7 +25,7 @@ from solvers.human.clip import Clip
 from solvers.errors import InputError
 from solvers.human.pelvis import (MIN_RISE_M, PELVIS_LANDMARKS, PelvisLevels, mean_landmarks, pelvis_height,
                                   pelvis_levels, pelvis_speed, smooth, still_mask)
-from solvers.human.phases import classify_lows
+from solvers.human.phases import classify_lows, label_phases
 
 GRAVITY = GRAVITY_M_S2
 _UPPER = ("c7", "clavicle", "shoulder_l", "shoulder_r", "head_front_l", "head_front_r", "sternum")
@@ -329,3 +330,30 @@ def require_rise(clip: Clip) -> None:
     raise InputError(
         f"{name}: no sit-to-stand found: the pelvis moves between {lv.low:.2f} and {lv.high:.2f} m "
         f"but never rises from a seated level")
+
+
+def only_rise(full: Clip) -> tuple[Clip, str] | None:
+    """The one rise of a recording that also holds something else (it starts standing and sits
+    down first, or sits down again after it), cut from its own seated phase, and a note saying
+    what was left out; None when the recording is that rise alone. What comes before the rise's
+    seated phase is no part of its plan: a sit-down in front of it asks the plan for a motion
+    the rise does not have."""
+    spans = find_rises(full)
+    if len(spans) != 1:
+        return None
+    span = spans[0]
+    labels = label_phases(full).labels
+    before = {k for k in labels[: span.start] if k in ("standing", "sitting_down", "rising")}
+    after = {k for k in labels[span.stop:] if k in ("sitting_down", "seated")}
+    if not before and not after:
+        return None
+    left = []
+    if before:
+        left.append(f"0.00-{span.start / full.rate_hz:.2f} s before it "
+                    f"({' and '.join(k.replace('_', ' ') for k in sorted(before))})")
+    if after:
+        left.append(f"{span.stop / full.rate_hz:.2f}-{full.duration_s:.2f} s after it "
+                    f"({' and '.join(k.replace('_', ' ') for k in sorted(after))})")
+    clip = full.trimmed(span.start, span.stop, detect=detect_events)
+    return clip, (f"the recording holds one rise, planned from its own seated phase at "
+                  f"{span.start / full.rate_hz:.2f} s; left out: {'; '.join(left)}")
