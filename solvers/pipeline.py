@@ -4,8 +4,10 @@
     chair, the alignment) -> retarget (COM plan and IK) -> simulation
 
 Each step is a function of what comes before it and of its own settings. ``Pipeline`` keeps each
-step's result until a setting upstream of it changes: every ``set_*`` clears only what lies
-downstream, so a weight change never re-fits the human and a new scale never reloads the clip.
+step's result: the rise and the placement until a setting upstream of them changes (every ``set_*``
+clears only what lies downstream, so a weight change never re-fits the human and a new scale never
+reloads the clip), and the solve, the simulation and the compare arms under the key of the inputs
+they were computed from (``solvers.kept_results``), valid while that key is the current one.
 The free functions are the same steps without the cache, for one-shot callers (CLI, tests).
 
 ``run_arms`` runs the paper's ablation (identified COM, CAD COM, markers only) on one rise and
@@ -26,6 +28,8 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Callable
 
 from solvers.errors import InputError
+from solvers.kept_results import (ArmResult, Kept, Simulation, SolvedClip, StepKey, current, placement_key,
+                                  settings_json)
 from solvers.robot.description import RobotDescription
 from solvers.robot.registry import DEFAULT_ROBOT, load_robot
 from solvers.settings import AlignmentSettings, IKSettings, SimSettings
@@ -304,9 +308,15 @@ def run_arms(rise: Rise, placement: Placement, desc: RobotDescription, sim_setti
 class Pipeline:
     """One recording on one robot, each step computed on demand and kept until its inputs change.
 
-    Settings go in through the ``set_*`` methods, each clearing only what lies downstream of it;
-    ``rise()`` and ``placement()`` compute what is missing, ``cached_rise`` and ``cached_placement``
-    only look. The IK and the simulation are cheap to rebuild from these and are not cached here.
+    Settings go in through the ``set_*`` methods (the IK's and the simulation's settings are
+    plain fields), each clearing only what lies downstream of it; ``rise()`` and ``placement()``
+    compute what is missing, ``cached_rise`` and ``cached_placement`` only look.
+
+    The solve, the simulation and the compare arms are kept under the key of their inputs
+    (``solve_key``, ``simulation_key``, ``compare_key``), the last one of each: ``retarget()`` and
+    ``simulate()`` compute only when the kept result is not the current one. A caller that
+    computes elsewhere (the studio's jobs, off its lock) reads the key when it starts and hands
+    the result back with ``keep_*`` under that key.
     """
 
     robot: RobotDescription
@@ -319,6 +329,10 @@ class Pipeline:
     _rise: Rise | None = None
     _placement: Placement | None = None
     _saved_alignment: Alignment | None = None
+    # The last result of each, whatever inputs it was made from; ``keep_*`` replaces it.
+    kept_solve: Kept[SolvedClip] | None = None
+    kept_simulation: Kept[Simulation] | None = None
+    kept_compare: Kept[dict[str, ArmResult]] | None = None
 
     # Settings ------------------------------------------------------------------------------
     def open(self, recording: Recording, rise_index: int | None = None,
@@ -399,12 +413,80 @@ class Pipeline:
     def new_retargeter(self, time_scale: float | None = None) -> Retargeter:
         return new_retargeter(self.rise(), self.placement(), self.ik_settings, time_scale, self.sim_settings)
 
+    # Keys ----------------------------------------------------------------------------------
+    def placement_key(self) -> tuple:
+        return placement_key(self._rise, self._placement, self.ik_settings.mass_model)
+
+    def solve_key(self, time_scale: float | None = None) -> StepKey:
+        """The inputs of the solve: the placement, the IK's settings and the simulation the verdict
+        judges the plan for (its rehearsal and held-feet replay play them)."""
+        return StepKey(self.placement_key(), (settings_json(self.ik_settings),
+                                              settings_json(self.sim_settings), time_scale))
+
+    def simulation_key(self, played: StepKey) -> StepKey:
+        """The inputs of playing the solve kept under ``played``: its trajectory, the simulation's
+        settings and the true robot."""
+        return StepKey(played.placement, (settings_json(self.sim_settings), self.robot.robot_id,
+                                          self.robot.identified_urdf_file), played)
+
+    def compare_key(self) -> StepKey:
+        """The inputs of the compare arms: the placement and the simulation they play (each arm
+        plans with its own IK settings)."""
+        return StepKey(self.placement_key(), (settings_json(self.sim_settings), self.robot.robot_id,
+                                              self.robot.identified_urdf_file))
+
+    # Kept results --------------------------------------------------------------------------
+    def keep_solve(self, key: StepKey, solved: SolvedClip) -> Kept[SolvedClip]:
+        self.kept_solve = Kept(key, solved)
+        return self.kept_solve
+
+    def keep_simulation(self, key: StepKey, simulation: Simulation) -> Kept[Simulation]:
+        self.kept_simulation = Kept(key, simulation)
+        return self.kept_simulation
+
+    def keep_compare(self, key: StepKey, arms: dict[str, ArmResult]) -> Kept[dict[str, ArmResult]]:
+        self.kept_compare = Kept(key, dict(arms))
+        return self.kept_compare
+
+    def cached_solve(self) -> SolvedClip | None:
+        """The solve for the current inputs, if one is kept (nothing is computed)."""
+        return current(self.kept_solve, self.solve_key())
+
+    def cached_simulation(self) -> Simulation | None:
+        """The simulation of the current solve under the current settings, if one is kept."""
+        return current(self.kept_simulation, self.simulation_key(self.solve_key()))
+
+    # Cached steps --------------------------------------------------------------------------
     def retarget(self, progress: Progress | None = None, cancel: threading.Event | None = None,
                  time_scale: float | None = None) -> RetargetOutput:
-        return retarget(self.rise(), self.placement(), self.ik_settings, time_scale, progress, cancel,
-                        self.sim_settings)
+        """The solve for the current inputs: the kept one if its key is current (and it was solved
+        here, not read from a session), else solved now and kept unless cancelled."""
+        rise, placement = self.rise(), self.placement()
+        key = self.solve_key(time_scale)
+        kept = current(self.kept_solve, key)
+        if kept is not None and kept.output is not None:
+            return kept.output
+        output = retarget(rise, placement, self.ik_settings, time_scale, progress, cancel, self.sim_settings)
+        if not output.result.cancelled:
+            self.keep_solve(key, SolvedClip.of(output))
+        return output
+
+    def simulate(self, progress: Progress | None = None,
+                 cancel: threading.Event | None = None) -> Simulation:
+        """The current solve played on the true robot: the kept run if its key is current, else
+        played now (the solve made first if it is not kept) and kept unless cancelled."""
+        output = self.retarget(cancel=cancel)
+        key = self.simulation_key(self.solve_key())
+        kept = current(self.kept_simulation, key)
+        if kept is not None:
+            return kept
+        result = simulate(self.robot, output.result, self.sim_settings, progress, cancel)
+        simulation = Simulation.of(result, self.sim_settings)
+        if not result.cancelled:
+            self.keep_simulation(key, simulation)
+        return simulation
 
 
 __all__ = ["ARMS", "ArmOutcome", "Pipeline", "Placement", "Recording", "RetargetOutput", "Rise",
-           "load_recording", "new_retargeter", "place_robot", "prepare_rise", "retarget", "retarget_clip",
-           "run_arms", "simulate"]
+           "load_recording", "new_retargeter", "place_robot", "prepare_rise", "retarget",
+           "retarget_clip", "run_arms", "simulate"]

@@ -1,9 +1,12 @@
-"""solvers.pipeline: each step is computed once and kept until a setting upstream of it changes;
-the ablation arms share one rise and one placement; the studio's marker weights have one source."""
+"""solvers.pipeline: each step is computed once and kept until a setting upstream of it changes
+(the solve and the simulation under the key of their inputs); the ablation arms share one rise and
+one placement; the studio's marker weights have one source."""
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 import solvers.pipeline as P
@@ -96,3 +99,97 @@ def test_sim_settings_do_not_clear_the_placement() -> None:
     placement = pipe.placement()
     pipe.sim_settings = SimSettings(playback_time_scale=2.0)
     assert pipe.cached_placement is placement
+
+
+# -- the solve and the simulation, kept under the key of their inputs (issue 27) ------------------
+
+
+class FakeRetargetResult:
+    """What the pipeline keeps of a retarget's result, without solving anything."""
+
+    cancelled = False
+    time_scale = 1.0
+    support_polygon = None
+
+    def __init__(self) -> None:
+        from test_session import fake_trajectory  # tests/ is on sys.path under pytest
+
+        self.trajectory = fake_trajectory()
+
+    def diagnostics(self) -> dict:
+        return {"com_error_m": [0.0]}
+
+    def summary(self) -> dict:
+        return {"verdict": "feasible", "feasible": True}
+
+
+@dataclass
+class FakeSimResult:
+    time_s: np.ndarray
+    cancelled: bool = False
+
+    def summary(self) -> dict:
+        return {"stood_up": True}
+
+
+@pytest.fixture()
+def solved(monkeypatch: pytest.MonkeyPatch, counted: dict[str, int]) -> dict[str, int]:
+    """The retarget and the simulation replaced by counted fakes (and the costly steps counted)."""
+    counted.update(retarget=0, simulate=0)
+
+    def retarget(rise, placement, ik_settings=None, time_scale=None, progress=None, cancel=None,
+                 sim_settings=None):
+        counted["retarget"] += 1
+        return P.RetargetOutput(rise.clip, rise.human, placement.alignment, FakeRetargetResult(), None)
+
+    def simulate(desc, result, settings, progress=None, cancel=None):
+        counted["simulate"] += 1
+        return FakeSimResult(np.arange(3) / 100.0)
+
+    monkeypatch.setattr(P, "retarget", retarget)
+    monkeypatch.setattr(P, "simulate", simulate)
+    return counted
+
+
+def test_solving_and_simulating_twice_on_the_same_inputs_computes_once(solved: dict[str, int]) -> None:
+    pipe = P.Pipeline(load_robot("cb"))
+    pipe.open(P.load_recording(NATURAL))
+    first = pipe.retarget()
+    assert pipe.retarget() is first and pipe.cached_solve().output is first
+    run = pipe.simulate()
+    assert pipe.simulate() is run and pipe.cached_simulation() is run
+    assert solved == {"prepare_rise": 1, "place_robot": 1, "retarget": 1, "simulate": 1}
+    assert run.summary["controller"] == pipe.sim_settings.in_words()  # what the run played
+
+
+def test_a_weight_change_invalidates_the_solve_and_the_simulation_but_not_the_earlier_steps(
+        solved: dict[str, int]) -> None:
+    pipe = P.Pipeline(load_robot("cb"))
+    pipe.open(P.load_recording(NATURAL))
+    pipe.simulate()
+    rise, placement = pipe.cached_rise, pipe.cached_placement
+    weights = pipe.ik_settings.group_weights
+    pipe.ik_settings = pipe.ik_settings.with_changes(group_weights={**weights, "head": 3.0})
+    assert pipe.cached_solve() is None and pipe.cached_simulation() is None
+    assert pipe.cached_rise is rise and pipe.cached_placement is placement
+    # Kept, not dropped: the last solve is of this placement, for other settings (shown stale).
+    assert pipe.kept_solve.is_placed_on(pipe.placement_key())
+    assert not pipe.kept_solve.is_current(pipe.solve_key())
+    pipe.simulate()
+    assert solved == {"prepare_rise": 1, "place_robot": 1, "retarget": 2, "simulate": 2}
+    # A simulation setting: the verdict judged the plan for the simulation, so both go again.
+    pipe.sim_settings = SimSettings(gain_scale=0.8)
+    assert pipe.cached_solve() is None and pipe.cached_simulation() is None
+    pipe.ik_settings = pipe.ik_settings.with_changes(group_weights=weights)
+    pipe.sim_settings = SimSettings()
+    assert pipe.cached_solve() is None, "only the last solve is kept"
+
+
+def test_a_new_placement_leaves_no_kept_result_of_it(solved: dict[str, int]) -> None:
+    pipe = P.Pipeline(load_robot("cb"))
+    pipe.open(P.load_recording(NATURAL))
+    pipe.simulate()
+    pipe.set_alignment_settings(AlignmentSettings(scale=1.1))
+    pipe.placement()
+    assert not pipe.kept_solve.is_placed_on(pipe.placement_key())
+    assert pipe.cached_solve() is None and pipe.cached_simulation() is None
