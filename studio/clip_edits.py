@@ -1,6 +1,7 @@
 """Edits of what the plan is placed on: the clip and its rise, the body mass, the robot and the
-sitting alignment. Each one changes a setting (checked by the session loader's rules), tells the
-results what changed (``Results.changed``) and rebuilds the placement and the IK on it.
+sitting alignment. Each one changes a setting (checked by the session loader's rules) and rebuilds
+the placement and the IK on it; what was derived from the old placement is no longer current,
+because its key is no longer the pipeline's (``solvers.kept_results``), so nothing here drops it.
 
 The slow part of opening a clip (reading it, fitting the human) runs before the lock is taken; what
 changes the session happens under one hold of it and is put back if it fails or is cancelled.
@@ -23,8 +24,8 @@ from studio.core import StudioCore
 from studio.jobs import JobCancelled, ProgressFn, may_commit, stop_if_cancelled
 from studio.messages import alignment_notes
 from studio.path_policy import size_mb
+from solvers.kept_results import Kept, StepKey
 from studio.readouts import robot_links
-from studio.results import Input
 
 if TYPE_CHECKING:
     from solvers.pipeline import Recording
@@ -135,10 +136,9 @@ def set_body_mass(core: StudioCore, mass_kg: float | None) -> bool:
 
 
 def use_robot(core: StudioCore, desc: RobotDescription) -> None:
-    """Swap the robot and drop what was computed on the old one (under ``lock``)."""
+    """Swap the robot (under ``lock``): what was computed on the old one is not of this one."""
     core.pipeline.set_robot(desc)
     core.view.last_report = None
-    core.results.changed(Input.ROBOT)
     core.document.dirty = True
 
 
@@ -146,7 +146,6 @@ def new_rise(core: StudioCore, notes: list[str]) -> None:
     """A new rise is on screen (under ``lock``): back to its first frame, with its notes."""
     core.view.new_rise()
     core.messages.new_recording(notes)
-    core.results.changed(Input.PLACEMENT)
 
 
 def rebuild_with_notes(core: StudioCore) -> None:
@@ -173,10 +172,17 @@ def rebuild_alignment(core: StudioCore) -> None:
         if core.clip is None:
             return
         core.refuse_while_solving("changing the alignment")
-        core.results.changed(Input.PLACEMENT)
         core.pipeline.placement()
-        core.results.retargeter = make_retargeter(core)
+        keep_retargeter(core)
         core.document.dirty = True
+
+
+def keep_retargeter(core: StudioCore) -> None:
+    """Build the live IK on the current placement and keep it under that placement's key
+    (under ``lock``); a failure keeps None, with ``ik_error`` saying why."""
+    retargeter = make_retargeter(core)
+    # After the build: it may have fallen back to the CAD model, which is part of the key.
+    core.results.retargeter = Kept(StepKey(core.pipeline.placement_key()), retargeter)
 
 
 def make_retargeter(core: StudioCore) -> Retargeter | None:

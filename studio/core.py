@@ -1,9 +1,11 @@
 """The parts one studio session is made of, and what a job puts back when it fails or is cancelled.
 
-- ``pipeline`` (``solvers.pipeline.Pipeline``): the document's settings and the cached steps up to
-  the placement (rise, human, chair, alignment);
+- ``pipeline`` (``solvers.pipeline.Pipeline``): the document's settings and every cached step (rise,
+  human, chair, alignment, and the solve, the simulation and the compare arms, each under the key
+  of its inputs);
 - ``document`` (``studio.document.Document``): which clip and which session file it is bound to;
-- ``results`` (``studio.results.Results``): what was derived from them, with the one invalidation rule;
+- ``results`` (``studio.results.Results``): what the studio keeps beside the steps (the live IK, an
+  identification run, batch rows), keyed the same way;
 - ``view`` (``studio.view_state.ViewState``): the frame on screen, the live IK pose, the busy flag;
 - ``messages`` (``studio.messages.Messages``): what the page says about them;
 - ``uploads``: the files the browser sent.
@@ -17,8 +19,12 @@ import threading
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
+import numpy as np
+
 from solvers.errors import InputError
+from solvers.kept_results import ArmResult, current
 from solvers.settings import AlignmentSettings, IKSettings, SimSettings
+from studio import results as shown
 from studio.document import Document
 from studio.messages import Messages
 from studio.results import Results
@@ -30,8 +36,11 @@ if TYPE_CHECKING:
     from solvers.human.segment_model import HumanEstimate
     from solvers.pipeline import Pipeline, Placement, Rise
     from solvers.retarget.alignment import Alignment
+    from solvers.retarget.retargeter import Retargeter
     from solvers.robot.description import RobotDescription
     from solvers.robot.spec import SittingPosture
+    from solvers.sim.outcome import SimResult
+    from solvers.trajectory import RobotTrajectory
 
 Snapshot = dict[str, dict[str, Any]]  # part name -> its attributes as they were
 _PARTS = ("document", "results", "view", "messages")
@@ -130,6 +139,77 @@ class StudioCore:
     def ik_frame(self) -> int:
         """The clip frame the IK acts on: past the clip's end the timeline holds the last frame."""
         return min(self.view.frame, self.n_frames - 1)
+
+    # -- the results on screen, read from the pipeline (``studio.results`` says which) --
+
+    @property
+    def retargeter(self) -> Retargeter | None:
+        """The live IK on the current placement."""
+        return shown.live_retargeter(self.results, self.pipeline)
+
+    @property
+    def identification(self) -> Any:
+        return current(self.results.identification, shown.robot_model_key(self.pipeline))
+
+    @property
+    def trajectory(self) -> RobotTrajectory | None:
+        kept = shown.shown_solve(self.pipeline)
+        return None if kept is None else kept.value.trajectory
+
+    @property
+    def diagnostics(self) -> dict[str, np.ndarray]:
+        kept = shown.shown_solve(self.pipeline)
+        return {} if kept is None else kept.value.diagnostics
+
+    @property
+    def retarget_summary(self) -> dict | None:
+        """The solved clip's verdict and figures (``solve_stale`` says whether they are for the
+        current settings)."""
+        kept = shown.shown_solve(self.pipeline)
+        return None if kept is None else kept.value.summary
+
+    @property
+    def support_polygon(self) -> np.ndarray | None:
+        kept = shown.shown_solve(self.pipeline)
+        return None if kept is None else kept.value.support_polygon
+
+    @property
+    def solve_stale(self) -> bool:
+        return shown.solve_is_stale(self.pipeline)
+
+    @property
+    def sim_result(self) -> SimResult | None:
+        kept = shown.shown_simulation(self.pipeline)
+        return None if kept is None else kept.value.result
+
+    @property
+    def sim_traces(self) -> dict[str, np.ndarray]:
+        kept = shown.shown_simulation(self.pipeline)
+        return {} if kept is None else kept.value.traces
+
+    @property
+    def sim_summary(self) -> dict | None:
+        kept = shown.shown_simulation(self.pipeline)
+        return None if kept is None else kept.value.summary
+
+    @property
+    def simulation_stale(self) -> bool:
+        return shown.simulation_is_stale(self.pipeline)
+
+    @property
+    def compare_arms(self) -> dict[str, ArmResult]:
+        return shown.shown_arms(self.pipeline)
+
+    @property
+    def compare_stale(self) -> bool:
+        return shown.arms_are_stale(self.pipeline)
+
+    def flagged_frames(self) -> np.ndarray:
+        """The solved clip's flagged frames (none before a solve)."""
+        t = self.trajectory
+        if t is None or t.flagged is None:
+            return np.zeros(0, dtype=int)
+        return np.flatnonzero(np.asarray(t.flagged, bool))
 
     # -- guards and snapshots --
 

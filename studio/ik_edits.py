@@ -13,9 +13,8 @@ import numpy as np
 from solvers.errors import InputError
 from solvers.field_rules import text
 from solvers.settings import IKSettings, SimSettings
-from studio.clip_edits import integral, make_retargeter
+from studio.clip_edits import integral, keep_retargeter
 from studio.core import StudioCore
-from studio.results import Input
 
 if TYPE_CHECKING:
     from solvers.retarget.retargeter import FrameReport, Retargeter
@@ -26,11 +25,12 @@ def ready_retargeter(core: StudioCore) -> Retargeter:
     """The live IK, or InputError saying why there is none to use now."""
     if core.view.retargeter_busy:
         raise InputError("the clip is being solved; the setting applies when it finishes")
-    if core.results.retargeter is None:
+    retargeter = core.retargeter
+    if retargeter is None:
         ik_error = core.messages.ik_error
         why = f": {ik_error}" if ik_error else " (no clip, or the solver is still loading)"
         raise InputError(f"the IK is not ready{why}")
-    return core.results.retargeter
+    return retargeter
 
 
 def resolve_here(core: StudioCore, r: Retargeter) -> FrameReport:
@@ -66,7 +66,7 @@ def set_weight(core: StudioCore, key: str, weight: float) -> FrameReport:
         weights = IKSettings.check(field, {**getattr(s, field), key: weight})
         weight = weights[key]
         core.pipeline.ik_settings = s.with_changes(**{field: weights})
-        _weights_changed(core)
+        core.document.dirty = True
         r = ready_retargeter(core)
         r.set_weight(key, float(weight))
         return resolve_here(core, r)
@@ -78,7 +78,7 @@ def clear_marker_weight(core: StudioCore, label: str) -> FrameReport:
         s = core.ik_settings
         core.pipeline.ik_settings = s.with_changes(
             marker_weights={k: v for k, v in s.marker_weights.items() if k != label})
-        _weights_changed(core)
+        core.document.dirty = True
         r = ready_retargeter(core)
         r.clear_marker_weight(label)
         return resolve_here(core, r)
@@ -88,7 +88,7 @@ def set_com_mode(core: StudioCore, mode: str) -> FrameReport:
     mode = IKSettings.check("com_mode", mode)
     with core.lock:
         core.pipeline.ik_settings = core.ik_settings.with_changes(com_mode=mode)
-        _weights_changed(core)
+        core.document.dirty = True
         r = ready_retargeter(core)
         r.set_com_mode(mode)
         # Frames solved under the old mode hold a COM far from the new target: warm-starting
@@ -97,16 +97,9 @@ def set_com_mode(core: StudioCore, mode: str) -> FrameReport:
         return resolve_here(core, r)
 
 
-def _weights_changed(core: StudioCore) -> None:
-    core.document.dirty = True
-    core.results.changed(Input.IK_WEIGHTS)
-
-
 def set_sim_settings(core: StudioCore, settings: SimSettings) -> None:
-    """The simulation's settings. The verdict's held-feet replay plays them too, so a verdict
-    solved for other settings is stale until the next Solve clip."""
-    if settings.to_json() != core.pipeline.sim_settings.to_json():
-        core.results.changed(Input.SIM_SETTINGS)
+    """The simulation's settings. The verdict's held-feet replay plays them too, so they are part
+    of the solve's key: a verdict solved for other settings shows stale until the next Solve clip."""
     core.pipeline.sim_settings = settings
 
 
@@ -141,8 +134,8 @@ def set_iterations(core: StudioCore, n: int) -> None:
     with core.lock:
         core.pipeline.ik_settings = core.ik_settings.with_changes(iterations=n)
         core.document.dirty = True
-        if core.results.retargeter is not None:
-            r = core.results.retargeter
+        r = core.retargeter
+        if r is not None:
             r.settings = r.settings.with_changes(iterations=n)
 
 
@@ -159,9 +152,9 @@ def set_mass_model(core: StudioCore, model: str) -> None:
 
 def mass_model_changed(core: StudioCore) -> None:
     """The IK plans with another mass model (under ``lock``): the chair and the alignment stay,
-    what the old model solved goes, and the IK is built on the new one."""
-    core.results.changed(Input.MASS_MODEL)
-    core.results.retargeter = make_retargeter(core)
+    and the IK is built on the new one. The model is part of the placement key, so what the old
+    one solved is no longer on screen."""
+    keep_retargeter(core)
 
 
 def step(core: StudioCore) -> FrameReport:

@@ -102,15 +102,15 @@ def robot_links(desc: RobotDescription) -> list[str]:
 
 def robot_summary(core: StudioCore) -> str:
     """The robot in words: its id and joint count, for the page."""
-    r = core.results.retargeter
+    r = core.retargeter
     n = len(r.joint_names) if r is not None else len(core.posture.joints_rad)
     return f"{robot_label(core.desc.robot_id)}: {n} joints"
 
 
 def identification_summary(core: StudioCore) -> dict | None:
     """The last run's figures, or the shipped identification's report."""
-    if core.results.identification is not None:
-        return dict(core.results.identification.summary())
+    if core.identification is not None:
+        return dict(core.identification.summary())
     shipped = core.desc.directory / "identification.json"
     if shipped.is_file():
         try:
@@ -123,10 +123,10 @@ def identification_summary(core: StudioCore) -> dict | None:
 # -- the timeline ---------------------------------------------------------------------------------
 
 def _clock(core: StudioCore) -> Clock | None:
-    t = core.results.trajectory
+    t = core.trajectory
     # Without a solved clip, the compare arms' clock (they share the identified arm's time scale).
     bases = [t.time_s] if t is not None else \
-        [a.trajectory_time_s for a in core.results.live_compare().values() if len(a.trajectory_time_s) > 1]
+        [a.trajectory_time_s for a in core.compare_arms.values() if len(a.trajectory_time_s) > 1]
     return sim_clock(bases, core.sim_settings.playback_time_scale)
 
 
@@ -137,7 +137,7 @@ def sim_time_at_frame(core: StudioCore, frame: int) -> float | None:
 
 def simulated_until_s(core: StudioCore) -> float | None:
     """The last simulated instant of the simulation or of any compare arm."""
-    return sim_end_s([core.results.sim_traces] + [a.sim_traces for a in core.results.live_compare().values()])
+    return sim_end_s([core.sim_traces] + [a.sim_traces for a in core.compare_arms.values()])
 
 
 def n_timeline_frames(core: StudioCore) -> int:
@@ -150,13 +150,13 @@ def view_at(core: StudioCore, frame: int | None = None) -> FrameView:
     """What to draw at ``frame`` (default: the current frame)."""
     with core.lock:
         f = core.view.frame if frame is None else int(frame)
-        p, res, view = core.posture, core.results, core.view
+        p, view = core.posture, core.view
         src = ViewSources(
             clip=core.clip, human=core.human, alignment=core.alignment,
-            retargeter=None if view.retargeter_busy else res.retargeter,
+            retargeter=None if view.retargeter_busy else core.retargeter,
             live_frame=None if view.last_report is None else view.last_report.frame,
-            trajectory=res.trajectory,
+            trajectory=core.trajectory,
             sitting_pose=(np.asarray(p.base_pos_m), np.asarray(p.base_quat_wxyz), dict(p.joints_rad)),
-            marker_groups=marker_groups(core), sim_traces=res.sim_traces,
-            compare={n: (a.sim_traces, a.joint_names) for n, a in res.live_compare().items()})
+            marker_groups=marker_groups(core), sim_traces=core.sim_traces,
+            compare={n: (a.sim_traces, a.joint_names) for n, a in core.compare_arms.items()})
         return frame_view(src, f, core.n_frames, core.rate_hz, sim_time_at_frame(core, f))

@@ -34,7 +34,7 @@ def to_session(core: StudioCore, name: str = "") -> Session:
     from solvers.session.paths import clip_ref, sha256_file
 
     with core.lock:
-        doc, res = core.document, core.results
+        doc = core.document
         if doc.clip_path is None:
             raise InputError("there is nothing to save: no clip is loaded")
         clip_file = core.uploads.persistent(doc.clip_path)
@@ -51,9 +51,9 @@ def to_session(core: StudioCore, name: str = "") -> Session:
             alignment_settings=core.alignment_settings,
             alignment=None if core.alignment is None else to_jsonable(core.alignment.to_json()),
             ik_settings=core.ik_settings, sim_settings=core.sim_settings,
-            name=name, trajectory=res.trajectory, diagnostics=dict(res.diagnostics),
-            sim_traces=dict(res.sim_traces), sim_summary=res.sim_summary,
-            retarget_summary=res.retarget_summary)
+            name=name, trajectory=core.trajectory, diagnostics=dict(core.diagnostics),
+            sim_traces=dict(core.sim_traces), sim_summary=core.sim_summary,
+            retarget_summary=core.retarget_summary)
 
 
 def check_save_target(core: StudioCore, path: str | Path) -> Path:
@@ -95,10 +95,10 @@ def save(core: StudioCore, path: str | Path) -> Path:
         return out
 
 
-def _revision(core: StudioCore) -> tuple[int, int, int]:
-    """What a change while saving would move: the inputs' generation, the solved clip, the run."""
-    res = core.results
-    return res.generation, id(res.trajectory), id(res.sim_result)
+def _revision(core: StudioCore) -> tuple:
+    """What a change while saving would move: the inputs' key, the solved clip, the run."""
+    pipe = core.pipeline
+    return pipe.solve_key(), pipe.kept_solve, pipe.kept_simulation
 
 
 def load(core: StudioCore, path: str | Path, progress: ProgressFn | None = None,
@@ -145,7 +145,7 @@ def _load(core: StudioCore, path: str | Path, progress: ProgressFn | None,
     warnings = list(session.warnings)
     with core.lock:
         if session.trajectory is not None and not session.needs_recompute:
-            core.results.commit_saved(session)
+            _keep_saved(core, session)
             core.view.sitting_frame_checked = True
         elif session.needs_recompute:
             warnings.append("saved results are stale or missing: press Solve clip to recompute")
@@ -160,3 +160,16 @@ def _load(core: StudioCore, path: str | Path, progress: ProgressFn | None,
             warnings.append(f"the session was made on {robot_label(core.desc.robot_id)}: the studio "
                             f"switched from {robot_label(switched_from.robot_id)}")
     return warnings
+
+
+def _keep_saved(core: StudioCore, session: Session) -> None:
+    """A loaded session's saved results, which its loader found valid for its inputs: kept in
+    the pipeline under the key of the inputs the session set (under ``lock``)."""
+    from solvers.kept_results import Simulation, SolvedClip
+
+    pipe = core.pipeline
+    solve = pipe.keep_solve(pipe.solve_key(), SolvedClip.saved(session.trajectory, session.diagnostics,
+                                                               session.retarget_summary))
+    if session.sim_traces or session.sim_summary:
+        pipe.keep_simulation(pipe.simulation_key(solve.key),
+                             Simulation(dict(session.sim_traces), session.sim_summary))

@@ -3,44 +3,45 @@ the robot's masses, switch the robot. (Opening a clip and loading a session are 
 ``studio.clip_edits.load_clip`` and ``studio.session_io.load``.)
 
 Each runs on the job thread (``studio.jobs``) with a progress callback and a cancel event, and does
-not hold the lock while it computes: it reads its inputs and the results' ``generation`` under the
-lock, works on those objects, and commits under the lock only if it was not cancelled
-(``may_commit``) and nothing upstream changed meanwhile. A cancelled job leaves the session as it
-was.
+not hold the lock while it computes: under the lock it reads its inputs and the pipeline's key of
+them (``solvers.kept_results``), and returns the kept result if that key is current (nothing to
+compute); it works on those objects, and keeps its result in the pipeline under that key only if
+it was not cancelled (``may_commit``). If the inputs changed meanwhile the result is simply not the
+current one: shown stale when it is still of the placement on screen, else not shown, and the job
+says so. A cancelled job leaves the session as it was.
 """
 from __future__ import annotations
 
 import threading
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Callable
-
-import numpy as np
+from typing import Any, Callable
 
 from solvers.errors import InputError
-from solvers.pipeline import ARMS
+from solvers.kept_results import ArmResult, Kept, Simulation, SolvedClip, current
+from solvers.pipeline import ARMS, RetargetOutput
 from solvers.robot.registry import load_robot
-from solvers.settings import AlignmentSettings, SimSettings
+from solvers.settings import AlignmentSettings
 from studio.clip_edits import rebuild_with_notes, use_robot
 from studio.core import StudioCore
 from studio.ik_edits import apply_settings_to, mass_model_changed, ready_retargeter
 from studio.jobs import ProgressFn, is_cancelled, may_commit
 from studio.path_policy import user_robot_dir
-from studio.results import CompareArm
-
-if TYPE_CHECKING:
-    from solvers.retarget.retargeter import RetargetResult
-    from solvers.sim.playback import SimResult
-
-ARM_LABELS = {"identified": "identified COM", "cad": "CAD COM", "markers": "markers only (COM off)"}
+from studio.results import robot_model_key, shown_solve
 
 
-def solve_clip(core: StudioCore, progress: ProgressFn, cancel: threading.Event) -> RetargetResult | None:
-    """Solve every frame, and the verdict for the Sim tab's settings."""
+def solve_clip(core: StudioCore, progress: ProgressFn, cancel: threading.Event) -> SolvedClip | None:
+    """Solve every frame, and the verdict for the Sim tab's settings: the kept solve if it was
+    made from the current inputs, else solved now on the live IK. None when cancelled."""
     with core.lock:
         r = ready_retargeter(core)
+        key = core.pipeline.solve_key()
+        kept = current(core.pipeline.kept_solve, key)
+        if kept is not None:
+            core.view.last_report = None  # the solved clip on screen, not the live pose
+            return kept
+        rise, placement = core.rise, core.placement
         r.sim_settings = core.sim_settings  # what the verdict is for
         core.view.retargeter_busy = True
-        generation = core.results.generation
     from solvers.retarget.planner import solve_clip as solve_every_frame
     from studio.log_capture import captured_warnings
 
@@ -59,44 +60,50 @@ def solve_clip(core: StudioCore, progress: ProgressFn, cancel: threading.Event) 
     with core.lock:
         if not may_commit(cancel):
             return None
-        if generation != core.results.generation:
-            raise InputError("the alignment changed while solving; solve the clip again")
-        core.results.commit_solve(result)
+        output = RetargetOutput(rise.clip, rise.human, placement.alignment, result, r)
+        kept = core.pipeline.keep_solve(key, SolvedClip.of(output))
         core.messages.results_refused = None
         core.view.last_report = None
         core.messages.solve_notes = list(notes)
         core.document.dirty = True
-    return result
+        if not kept.is_placed_on(core.pipeline.placement_key()):
+            raise InputError("the alignment changed while solving; solve the clip again")
+    return kept.value
 
 
-def simulate(core: StudioCore, progress: ProgressFn, cancel: threading.Event) -> SimResult | None:
-    """Play the solved clip in MuJoCo on the true robot, under the Sim tab's settings."""
-    from solvers.session.results import sim_arrays
+def simulate(core: StudioCore, progress: ProgressFn, cancel: threading.Event) -> Simulation | None:
+    """Play the solved clip on screen in MuJoCo on the true robot, under the Sim tab's settings:
+    the kept run if it played this clip under these settings, else played now."""
     from solvers.sim.playback import simulate as play
 
     with core.lock:
-        trajectory = core.results.trajectory
-        if trajectory is None:
+        solve = shown_solve(core.pipeline)
+        if solve is None:
             raise InputError("solve the clip first: there is no trajectory to send to MuJoCo")
-        settings, generation, desc = core.sim_settings, core.results.generation, core.desc
+        key = core.pipeline.simulation_key(solve.key)
+        kept = current(core.pipeline.kept_simulation, key)
+        if kept is not None:
+            return kept
+        settings, desc = core.sim_settings, core.desc
     # The session's chair (fixed or free) at the height the plan sat on, as `sts-studio
     # simulate` plays the same session.
-    result = play(desc, trajectory, settings, progress=progress, cancel=cancel)
+    result = play(desc, solve.value.trajectory, settings, progress=progress, cancel=cancel)
     if cancel.is_set():
         return None
-    traces, summary = sim_arrays(result)
-    summary = {**summary, "controller": settings.in_words()}  # what this run played
+    simulation = Simulation.of(result, settings)
     with core.lock:
-        if generation != core.results.generation or trajectory is not core.results.trajectory:
-            raise InputError("the trajectory changed while simulating; send it again")
-        core.results.sim_result = result
-        core.results.sim_traces, core.results.sim_summary = traces, summary
+        if not may_commit(cancel):
+            return None
+        core.pipeline.keep_simulation(key, simulation)
         core.document.dirty = True
-    return result
+        if shown_solve(core.pipeline) is not solve:
+            raise InputError("the trajectory changed while simulating; send it again")
+    return simulation
 
 
-def compare(core: StudioCore, progress: ProgressFn, cancel: threading.Event) -> dict[str, CompareArm]:
-    """Identified, CAD and markers-only, each planned and simulated on this rise.
+def compare(core: StudioCore, progress: ProgressFn, cancel: threading.Event) -> dict[str, ArmResult]:
+    """Identified, CAD and markers-only, each planned and simulated on this rise: the kept arms
+    if they were made from the current inputs, else run now.
 
     As ``sts-studio batch`` runs them (``solvers.pipeline.run_arms``): on this rise, chair and
     alignment, the identified arm first and the others at its time scale, so the arms differ
@@ -108,34 +115,22 @@ def compare(core: StudioCore, progress: ProgressFn, cancel: threading.Event) -> 
         rise, placement = core.rise, core.placement
         if rise is None or placement is None:
             raise InputError("open a clip first: there is nothing to compare")
-        desc, sim_settings, generation = core.desc, core.sim_settings, core.results.generation
+        key = core.pipeline.compare_key()
+        kept = current(core.pipeline.kept_compare, key)
+        if kept is not None:
+            return kept
+        desc, sim_settings = core.desc, core.sim_settings
     outcomes = run_arms(rise, placement, desc, sim_settings, tuple(ARMS), progress, cancel)
     if cancel.is_set():
         return {}
-    arms = {name: _compare_arm(name, arm, sim_settings) for name, arm in outcomes.items()}
+    arms = {name: ArmResult.of(arm, sim_settings) for name, arm in outcomes.items()}
     with core.lock:
         if not may_commit(cancel):
             return {}
-        if generation != core.results.generation:
+        kept_arms = core.pipeline.keep_compare(key, arms)
+        if not kept_arms.is_placed_on(core.pipeline.placement_key()):
             raise InputError("the clip or alignment changed while comparing; compare again")
-        core.results.commit_compare(arms)
-    return arms
-
-
-def _compare_arm(name: str, arm: Any, sim_settings: SimSettings) -> CompareArm:
-    """One arm's outcome (``solvers.pipeline.ArmOutcome``) as the compare view shows it."""
-    from solvers.session.results import sim_arrays
-
-    if arm.output is None or arm.sim is None:
-        return CompareArm(name, ARM_LABELS[name], {}, {}, {}, np.zeros(0), [], error=arm.error or "not run")
-    result = arm.output.result
-    traces, summary = sim_arrays(arm.sim)
-    summary = {**(summary or {}), "controller": sim_settings.in_words()}  # what it played
-    return CompareArm(
-        name=name, label=ARM_LABELS[name], retarget_summary=dict(result.summary()),
-        sim_summary=dict(summary or {}), sim_traces=traces,
-        trajectory_time_s=np.asarray(result.trajectory.time_s, float),
-        joint_names=list(result.trajectory.joint_names))
+    return kept_arms.value
 
 
 def run_batch(core: StudioCore, paths: list[Path], progress: ProgressFn, cancel: threading.Event,
@@ -235,7 +230,7 @@ def identify(core: StudioCore, progress: ProgressFn, cancel: threading.Event) ->
     with core.lock:
         # The chair and the alignment stay; the IK plans with the new model.
         core.pipeline.set_identified_model(urdf)
-        core.results.identification = result
+        core.results.identification = Kept(robot_model_key(core.pipeline), result)
         if core.ik_settings.mass_model == "identified" and core.alignment is not None:
             mass_model_changed(core)
     return result

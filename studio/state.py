@@ -1,8 +1,9 @@
 """The one session every browser tab shares, as the panels call it.
 
-State flows one way: settings -> pipeline (``solvers.pipeline.Pipeline``, which caches each step up
-to the placement) -> results (``studio.results``: the IK, the solved clip, the simulation, with the
-one invalidation rule) -> view (``studio.view_state``, drawn through ``studio.frame_view``).
+State flows one way: settings -> pipeline (``solvers.pipeline.Pipeline``, which caches every step,
+the solve, the simulation and the compare arms included, each valid while the key of its inputs is
+the current one) -> what the page shows of it (``studio.results``: the solved clip on screen and
+whether it is stale, the live IK) -> view (``studio.view_state``, drawn through ``studio.frame_view``).
 ``StudioState`` is a thin face over those parts (``studio.core``): each method is one call into the
 module that owns the concept, and the attributes the panels read live on the part that owns them.
 
@@ -21,6 +22,7 @@ import threading
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Callable
 
+from solvers.kept_results import ArmResult
 from solvers.paths import ASSETS_DIR, CLIPS_DIR, SESSIONS_DIR, USER_DIR
 from solvers.pipeline import Pipeline
 from solvers.robot.registry import load_robot
@@ -30,21 +32,18 @@ from studio.frame_view import FrameView
 from studio.jobs import ProgressFn as Progress
 from studio.path_policy import DEFAULT_CLIP, builtin_clips, is_example, saved_sessions, user_robot_dir
 from studio.readouts import ClipSummary, robot_label
-from studio.results import CompareArm
 from studio.uploads import MAX_UPLOAD_BYTES, Uploads
 
 if TYPE_CHECKING:
-    import numpy as np
-
     from solvers.human.phases import MotionPhases
-    from solvers.retarget.retargeter import FrameReport, RetargetResult
+    from solvers.kept_results import Simulation, SolvedClip
+    from solvers.retarget.retargeter import FrameReport
     from solvers.session.model import Session
     from solvers.settings import SimSettings
     from solvers.sim.pd_stability import DelayCheck
-    from solvers.sim.playback import SimResult
 
 __all__ = ["ASSETS_DIR", "CLIPS_DIR", "DEFAULT_CLIP", "SESSIONS_DIR", "USER_DIR", "MAX_UPLOAD_BYTES",
-           "ClipSummary", "CompareArm", "FrameView", "StudioState", "builtin_clips",
+           "ArmResult", "ClipSummary", "FrameView", "StudioState", "builtin_clips",
            "robot_label", "saved_sessions"]
 
 
@@ -76,11 +75,8 @@ class StudioState(StudioCore):
 
     # -- the parts' attributes, by the names the panels read --
 
-    retargeter, trajectory, diagnostics = _On("results"), _On("results"), _On("results")
-    retarget_summary, support_polygon = _On("results"), _On("results")
-    sim_result, sim_traces, sim_summary = _On("results"), _On("results"), _On("results")
-    identification, generation = _On("results"), _On("results")
-    compare_arms, compare_generation = _On("results"), _On("results")
+    # The solved clip, the simulation and the compare arms are read from the pipeline (the
+    # properties of ``StudioCore``), never written here.
     batch_rows, batch_table = _On("results"), _On("results")
     frame, last_report = _On("view"), _On("view")
     sitting_frame_checked, retargeter_busy = _On("view"), _On("view")
@@ -146,9 +142,6 @@ class StudioState(StudioCore):
 
     def identification_summary(self) -> dict | None:
         return readouts.identification_summary(self)
-
-    def flagged_frames(self) -> np.ndarray:
-        return self.results.flagged_frames()
 
     def frame_view(self, frame: int | None = None) -> FrameView:
         return readouts.view_at(self, frame)
@@ -248,13 +241,13 @@ class StudioState(StudioCore):
 
     # -- long jobs --
 
-    def solve_clip(self, progress: Progress, cancel: threading.Event) -> RetargetResult | None:
+    def solve_clip(self, progress: Progress, cancel: threading.Event) -> SolvedClip | None:
         return session_jobs.solve_clip(self, progress, cancel)
 
-    def simulate(self, progress: Progress, cancel: threading.Event) -> SimResult | None:
+    def simulate(self, progress: Progress, cancel: threading.Event) -> Simulation | None:
         return session_jobs.simulate(self, progress, cancel)
 
-    def compare(self, progress: Progress, cancel: threading.Event) -> dict[str, CompareArm]:
+    def compare(self, progress: Progress, cancel: threading.Event) -> dict[str, ArmResult]:
         return session_jobs.compare(self, progress, cancel)
 
     def run_batch(self, paths: list[Path], progress: Progress, cancel: threading.Event,

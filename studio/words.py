@@ -11,6 +11,8 @@ from typing import Any, Mapping
 from solvers.errors import NO_POSE, user_words
 from solvers.trajectory import pace
 
+ARM_LABELS = {"identified": "identified COM", "cad": "CAD COM", "markers": "markers only (COM off)"}
+
 SOFT_COM_RETRY = ("the IK could not keep the COM on its plan with both feet in place here, so this "
                   "frame was solved with the COM as a soft target and may be off (e.g. cut into the "
                   "chair); Solve clip solves the frames in order and avoids this")
@@ -35,8 +37,9 @@ def capitalised(text: str) -> str:
     return text[:1].upper() + text[1:] if text else text
 
 
-def plan_verdict(summary: Mapping[str, Any] | None) -> tuple[str, list[str]]:
-    """The feasibility verdict (a headline) and the chosen time scale, lead-in and chair."""
+def plan_verdict(summary: Mapping[str, Any] | None, stale: bool = False) -> tuple[str, list[str]]:
+    """The feasibility verdict (a headline) and the chosen time scale, lead-in and chair;
+    ``stale``: the settings changed since the solve (its key is not the current one)."""
     s = dict(summary or {})
     kind = verdict_kind(s)
     if kind is None:
@@ -68,7 +71,7 @@ def plan_verdict(summary: Mapping[str, Any] | None) -> tuple[str, list[str]]:
         # The replay ran (it runs once every other check passed) and the PD followed the motion.
         played = s.get("held_feet_settings") or "the default PD"
         lines.append(f"joint PD replay with the feet held ({played}): follows the motion")
-    if s.get("stale"):
+    if stale:
         lines.append("**settings changed since this solve: press Solve clip again**")
     return head, lines
 

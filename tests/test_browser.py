@@ -533,9 +533,12 @@ def walk(browser, page, shots: Path, studio_url: str) -> None:
     text = wait_status(page, r"simulated: .*\(\d+\.\d+ s simulated\)", 180)
     longer = float(re.search(r"\((\d+\.\d+) s simulated\)", text).group(1))
     assert longer == pytest.approx(sim_end + 1.0, abs=0.02), (longer, sim_end)
+    open_tab(page, "IK")  # the held-feet replay of the verdict plays the hold too: solved for 1 s
+    page.get_by_text("settings changed since this solve").first.wait_for(timeout=WAIT_MS)
+    open_tab(page, "Sim")
     set_number(page, "Standing hold (s)", 1)
-    open_tab(page, "IK")
-    solve_clip_again(page)  # the held-feet replay of the verdict plays the hold too
+    open_tab(page, "IK")  # back to the hold it was solved for: current again, with nothing solved
+    page.get_by_text("settings changed since this solve").first.wait_for(state="detached", timeout=WAIT_MS)
     open_tab(page, "Sim")
 
     # 7. Compare: three robots, each labelled with its outcome, within 10 s of one click.

@@ -11,10 +11,12 @@ from typing import Any
 import numpy as np
 import pytest
 
+from solvers.kept_results import ArmResult, Simulation
 from studio.jobs import CancelEvent, JobCancelled, JobRunner
-from studio.state import CLIPS_DIR, DEFAULT_CLIP, CompareArm, StudioState
+from studio.results import robot_model_key
+from studio.state import CLIPS_DIR, DEFAULT_CLIP, StudioState
 
-from test_session import fake_trajectory  # tests/ is on sys.path under pytest
+from test_studio_state import keep_solved  # tests/ is on sys.path under pytest
 
 CLIP_ELDERLY = CLIPS_DIR / "sts_elderly.c3d"
 
@@ -32,20 +34,24 @@ class CancelAt:
 
 
 def worked_session() -> StudioState:
-    """A session with something in every field a job may change: a solved trajectory, a compare
-    arm, batch rows, identification, messages and unsaved changes."""
+    """A session with something in every field a job may change: a solved trajectory (solved
+    before the last weight change, so on screen and stale: a job must solve again), its
+    simulation, a compare arm, batch rows, identification, messages and unsaved changes."""
+    from solvers.kept_results import Kept, StepKey
+
     state = StudioState()
     state.load_clip(DEFAULT_CLIP)
     with state.lock:
         state.set_frame(42)
-        state.trajectory = fake_trajectory(state.n_frames)
-        state.retarget_summary = {"feasible": True, "time_scale": 1.0}
-        state.diagnostics = {"marker_rms_m": np.zeros(state.n_frames)}
-        state.sim_summary, state.sim_traces = {"stood_up": True}, {"replay_time_s": np.zeros(3)}
-        state.compare_arms = {"cad": CompareArm("cad", "CAD COM", {}, {}, {}, np.zeros(0), [], error="x")}
-        state.compare_generation = state.generation
+        pipe = state.pipeline
+        solve = keep_solved(state, {"feasible": True, "time_scale": 1.0})
+        pipe.keep_simulation(pipe.simulation_key(solve.key),
+                             Simulation({"replay_time_s": np.zeros(3)}, {"stood_up": True}))
+        # Compared for other simulation settings: shown stale, and a Compare runs again.
+        pipe.keep_compare(StepKey(pipe.compare_key().placement, ("other settings",)),
+                          {"cad": ArmResult("cad", error="x")})
         state.batch_rows = [{"clip": "earlier", "rise": None}]
-        state.identification = object()
+        state.results.identification = Kept(robot_model_key(pipe), object())
         state.solve_notes = ["an earlier solve's note"]
         state.clip_notes = list(state.clip_notes) + ["a note on the clip"]
         state.warnings, state.errors = ["an undrained warning"], []
@@ -56,8 +62,10 @@ def worked_session() -> StudioState:
 
 
 def what_matters(state: StudioState) -> dict[str, Any]:
-    """The session as the user sees and saves it; objects compare by identity."""
+    """The session as the user sees and saves it, and what the pipeline keeps; objects compare by
+    identity."""
     with state.lock:
+        pipe = state.pipeline
         return {
             "robot": state.desc, "plan_robot": state.plan_desc, "recording": state.pipeline.recording,
             "clip": state.clip, "human": state.human, "rise_index": state.rise_index,
@@ -69,8 +77,9 @@ def what_matters(state: StudioState) -> dict[str, Any]:
             "support_polygon": state.support_polygon, "sim_result": state.sim_result,
             "sim_summary": state.sim_summary, "sim_traces": dict(state.sim_traces),
             "identification": state.identification, "compare_arms": dict(state.compare_arms),
-            "compare_generation": state.compare_generation, "batch_rows": list(state.batch_rows),
-            "generation": state.generation, "dirty": state.dirty, "frame": state.frame,
+            "solve_stale": state.solve_stale, "compare_stale": state.compare_stale,
+            "kept": [pipe.kept_solve, pipe.kept_simulation, pipe.kept_compare],
+            "batch_rows": list(state.batch_rows), "dirty": state.dirty, "frame": state.frame,
             "session_path": state.session_path, "read_only": state.read_only,
             "last_report": state.last_report, "results_refused": state.results_refused,
             "clip_notes": list(state.clip_notes), "solve_notes": list(state.solve_notes),

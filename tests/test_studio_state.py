@@ -114,31 +114,50 @@ def test_a_weight_change_re_solves_the_current_frame(loaded):
     assert view.joints_rad and view.virtual_markers is not None
 
 
+def keep_solved(state: StudioState, summary: dict | None = None, trajectory=None, *, stale: bool = False):
+    """A solved clip kept in ``state``'s pipeline as Solve clip keeps one: under the key of the
+    current inputs, or (``stale``) of other IK settings on the same placement."""
+    from solvers.kept_results import SolvedClip, StepKey
+
+    pipe = state.pipeline
+    key = pipe.solve_key()
+    if stale:
+        key = StepKey(key.placement, ("other IK settings",) + key.settings[1:])
+    trajectory = fake_trajectory(state.n_frames) if trajectory is None else trajectory
+    solved = SolvedClip(trajectory, summary=dict(summary or {"verdict": "feasible", "feasible": True}))
+    return pipe.keep_solve(key, solved)
+
+
 def test_other_simulation_settings_make_a_solved_verdict_stale(loaded):
     """The verdict's held-feet replay plays the session's simulation settings: after they change,
     the solved verdict says it is stale until the next Solve clip, which judges the new ones."""
     from dataclasses import replace
 
     from solvers.settings import SimSettings
+    from studio.words import plan_verdict
 
-    loaded.retarget_summary = {"verdict": "feasible at the demonstration's speed", "feasible": True}
-    loaded.sim_settings = SimSettings.from_json(loaded.sim_settings.to_json())  # the same: not stale
-    assert "stale" not in loaded.retarget_summary
     before = loaded.sim_settings
+    keep_solved(loaded, {"verdict": "feasible at the demonstration's speed", "feasible": True})
+    loaded.sim_settings = SimSettings.from_json(loaded.sim_settings.to_json())  # the same: not stale
+    assert not loaded.solve_stale
     try:
         loaded.sim_settings = replace(before, gain_scale=0.75)
-        assert loaded.retarget_summary["stale"] is True
+        assert loaded.solve_stale and loaded.trajectory is not None, "stale, and still on screen"
+        assert any("settings changed since this solve" in line
+                   for line in plan_verdict(loaded.retarget_summary, loaded.solve_stale)[1])
+        loaded.sim_settings = before  # back to what it was solved for: current again
+        assert not loaded.solve_stale
     finally:
-        loaded.sim_settings, loaded.retarget_summary = before, None
+        loaded.sim_settings, loaded.pipeline.kept_solve = before, None
 
 
 def test_the_sim_tab_sets_the_controller_and_refuses_nonsense(loaded):
     before = loaded.sim_settings
     try:
-        loaded.retarget_summary = {"verdict": "feasible", "feasible": True}
+        keep_solved(loaded)
         loaded.set_sim_controller(gain_scale=0.75, delay_ms=5.0)
         assert (loaded.sim_settings.gain_scale, loaded.sim_settings.delay_ms) == (0.75, 5.0)
-        assert loaded.retarget_summary["stale"] is True and loaded.dirty
+        assert loaded.solve_stale and loaded.dirty
         loaded.set_sim_controller(hold_s=2.5)
         assert loaded.sim_settings.hold_s == 2.5 and loaded.sim_settings.gain_scale == 0.75
         for bad in ({"gain_scale": 0.0}, {"gain_scale": float("nan")}, {"delay_ms": -1.0}, {"delay_ms": 80.0},
@@ -148,63 +167,71 @@ def test_the_sim_tab_sets_the_controller_and_refuses_nonsense(loaded):
         s = loaded.sim_settings
         assert (s.gain_scale, s.delay_ms, s.hold_s) == (0.75, 5.0, 2.5)
     finally:
-        loaded.sim_settings, loaded.retarget_summary = before, None
+        loaded.sim_settings, loaded.pipeline.kept_solve = before, None
 
 
 def test_clearing_a_marker_weight_marks_the_verdict_stale_like_setting_one(loaded):
     """Both change the weights the solved clip was solved with: the verdict says it is stale until
     the next Solve clip, whichever way the weight changed (issue 27)."""
     label = loaded.clip.labels[0]
-    solved = {"verdict": "feasible at the demonstration's speed", "feasible": True}
     try:
-        loaded.retarget_summary = dict(solved)
+        keep_solved(loaded)
         loaded.set_weight(label, 3.0)
-        assert loaded.retarget_summary["stale"] is True
-        loaded.retarget_summary, loaded.dirty = dict(solved), False
+        assert loaded.solve_stale and loaded.trajectory is not None
+        keep_solved(loaded)
+        loaded.dirty = False
         loaded.clear_marker_weight(label)
-        assert loaded.retarget_summary["stale"] is True and loaded.dirty
+        assert loaded.solve_stale and loaded.dirty
         assert label not in loaded.ik_settings.marker_weights
     finally:
         loaded.clear_marker_weight(label)
-        loaded.retarget_summary = None
+        loaded.pipeline.kept_solve = None
 
 
-def test_one_rule_says_what_each_input_drops_and_what_it_leaves_stale():
-    """``Results.changed``: a change of the placement (or the robot, or the mass model) drops every
-    result derived from it and starts a new generation; a new solve drops only the old simulation;
-    a weight or a simulation setting leaves the solved clip on screen, marked stale."""
-    from studio.results import CompareArm, Input, Results
+def test_what_each_input_change_leaves_on_screen():
+    """One rule, the keys: a change of the placement (the alignment, the rise, the robot or the
+    mass model) leaves nothing of the old solve, simulation or compare on screen; a weight or a
+    simulation setting leaves the solved clip on screen marked stale; a new solve of other inputs
+    takes the old simulation off; a batch table depends on none of them."""
+    from solvers.kept_results import ArmResult, Simulation
 
-    def worked() -> Results:
-        r = Results(retargeter=object(), trajectory=object(), diagnostics={"com_error_m": 0},
-                    retarget_summary={"feasible": True}, support_polygon=object(), sim_result=object(),
-                    sim_traces={"replay_time_s": 0}, sim_summary={"stood_up": True}, identification=object(),
-                    batch_rows=[{"clip": "a"}])
-        r.commit_compare({"cad": CompareArm("cad", "CAD COM", {}, {}, {}, None, [])})
-        return r
+    state = StudioState()
+    try:
+        state.load_clip(DEFAULT_CLIP)
 
-    for change in (Input.ROBOT, Input.PLACEMENT, Input.MASS_MODEL):
-        r = worked()
-        r.changed(change)
-        assert r.generation == 1, change
-        assert (r.retargeter, r.trajectory, r.retarget_summary, r.sim_result, r.sim_summary) == (None,) * 5
-        assert r.diagnostics == {} and r.sim_traces == {} and r.live_compare() == {}
-        assert r.batch_rows == [{"clip": "a"}], "a results table is no result of the session's inputs"
-        assert (r.identification is None) == (change is Input.ROBOT), change
-    r = worked()
-    trajectory = r.trajectory
-    r.changed(Input.SOLVE)
-    assert r.generation == 0 and r.trajectory is trajectory and r.sim_result is None and r.sim_traces == {}
-    assert "stale" not in r.retarget_summary and r.live_compare()
-    for change in (Input.IK_WEIGHTS, Input.SIM_SETTINGS):
-        r = worked()
-        kept = (r.retargeter, r.trajectory, r.sim_result)
-        r.changed(change)
-        assert r.retarget_summary == {"feasible": True, "stale": True}, change
-        assert (r.retargeter, r.trajectory, r.sim_result) == kept and r.generation == 0 and r.live_compare()
-    r = Results()
-    r.changed(Input.IK_WEIGHTS)
-    assert r.retarget_summary is None, "nothing solved: nothing to mark"
+        def worked():
+            solve = keep_solved(state)
+            pipe = state.pipeline
+            pipe.keep_simulation(pipe.simulation_key(solve.key), Simulation({"replay_time_s": np.zeros(3)},
+                                                                           {"stood_up": True}))
+            pipe.keep_compare(pipe.compare_key(), {"cad": ArmResult("cad", error="x")})
+            state.batch_rows = [{"clip": "a"}]
+            assert state.trajectory is not None and state.sim_summary and state.compare_arms
+            assert not (state.solve_stale or state.simulation_stale or state.compare_stale)
+
+        def nothing_on_screen(change: str) -> None:
+            assert (state.trajectory, state.retarget_summary, state.sim_summary) == (None,) * 3, change
+            assert state.diagnostics == {} and state.sim_traces == {} and state.compare_arms == {}, change
+            assert state.batch_rows == [{"clip": "a"}], "a results table is no result of the session's inputs"
+
+        worked()
+        state.set_scale(0.9)
+        nothing_on_screen("alignment")
+        assert state.retargeter is not None, "the IK is built on the new placement"
+        worked()
+        state.set_mass_model("cad")
+        nothing_on_screen("mass model")
+        worked()
+        state.set_weight("arms", 4.0)
+        assert state.trajectory is not None and state.solve_stale
+        assert state.sim_summary is not None and state.compare_arms, "a weight leaves the run and the arms"
+        worked()
+        state.set_sim_controller(gain_scale=0.75)
+        assert state.solve_stale and state.simulation_stale and state.compare_stale
+        keep_solved(state)  # a new solve: the old clip's simulation is not this one's
+        assert not state.solve_stale and state.sim_summary is None and state.compare_arms
+    finally:
+        state.close()
 
 
 @pytest.mark.parametrize("path", ["/etc/passwd", "sessions/../../etc/passwd", "../shared/DESIGN.md",
@@ -462,7 +489,8 @@ def test_the_studio_simulates_with_the_sessions_chair(loaded, monkeypatch):
         raise Stop
 
     monkeypatch.setattr(solvers.sim.playback, "simulate", spy)
-    monkeypatch.setattr(loaded, "trajectory", object())
+    monkeypatch.setattr(loaded.pipeline, "kept_solve", None)  # put back after the test
+    keep_solved(loaded, trajectory=object())
     for fixed in (False, True):
         monkeypatch.setattr(loaded, "sim_settings", type(loaded.sim_settings)(chair_fixed=fixed))
         with pytest.raises(Stop):
@@ -486,14 +514,14 @@ def test_the_sim_tabs_standing_hold_reaches_the_simulation(loaded, monkeypatch):
 
     before = loaded.sim_settings
     monkeypatch.setattr(solvers.sim.playback, "simulate", spy)
-    monkeypatch.setattr(loaded, "trajectory", object())
+    keep_solved(loaded, trajectory=object())
     try:
         loaded.set_sim_controller(hold_s=4.0)
         with pytest.raises(Stop):
             loaded.simulate(lambda d, t: None, threading.Event())
         assert seen == {"hold_s": 4.0}
     finally:
-        loaded.sim_settings, loaded.retarget_summary = before, None
+        loaded.sim_settings, loaded.pipeline.kept_solve = before, None
 
 
 def _tracked_status() -> str:
@@ -629,7 +657,8 @@ def test_a_session_with_a_nan_sidecar_cannot_reach_mujoco_and_the_server_survive
     # Even a bad trajectory that got past loading stops at the simulation's gate, as a notification.
     bad = fake_trajectory(joints=("l_knee",))
     bad.base_quat_wxyz[3] = 0.0
-    app.state.trajectory = bad
+    with app.state.lock:
+        keep_solved(app.state, trajectory=bad)
     app.sim_panel._send(None)
     wait_idle(app)
     title, body, kind = app.notes[-1]
@@ -663,8 +692,13 @@ def test_the_timeline_runs_on_to_the_simulations_end(loaded, monkeypatch):
               "replay_base_quat_wxyz": np.tile([1.0, 0, 0, 0], (len(times), 1)),
               "replay_joint_names": np.asarray(traj.joint_names)}
     traces["replay_base_pos_m"][-1, 0] = 0.123  # the last simulated pose, to find it drawn
-    monkeypatch.setattr(loaded, "trajectory", traj)
-    monkeypatch.setattr(loaded, "sim_traces", traces)
+    from solvers.kept_results import Simulation
+
+    pipe = loaded.pipeline
+    monkeypatch.setattr(pipe, "kept_solve", None)  # both put back after the test
+    monkeypatch.setattr(pipe, "kept_simulation", None)
+    solve = keep_solved(loaded, trajectory=traj)
+    pipe.keep_simulation(pipe.simulation_key(solve.key), Simulation(traces))
     dt = float(np.median(np.diff(traj.time_s)))
     assert loaded.timeline_frames == loaded.n_frames + int(np.ceil(1.0 / dt - 1e-9))
     last = loaded.set_frame(10 ** 6)
@@ -812,7 +846,7 @@ def test_switching_robots_rebuilds_the_ik_on_the_new_robots_joints_and_keeps_the
     state.load_clip(DEFAULT_CLIP)
     clip, human = state.clip, state.human
     cb_joints = list(state.retargeter.joint_names)
-    state.trajectory = fake_trajectory(state.n_frames)
+    keep_solved(state)
     g1_joints = set(load_robot("g1").spec().joint_names)
 
     assert state.set_robot("g1") is True
@@ -997,3 +1031,111 @@ def test_a_frame_past_64_bits_goes_to_the_end_and_a_non_number_is_refused() -> N
     for bad in (float("nan"), float("inf"), "3", None, True, [1]):
         with pytest.raises(InputError):
             view.go_to(bad, 120)
+
+
+# -- the studio reads its results from the pipeline, under the key of their inputs (issue 27) -----
+
+
+def _counted_solve(monkeypatch, during=None) -> list:
+    """``planner.solve_clip`` replaced by a fake that counts its calls and runs ``during()`` while
+    it "solves" (an edit made from another tab meanwhile)."""
+    import solvers.retarget.planner
+    from test_pipeline import FakeRetargetResult
+
+    calls: list = []
+
+    def solve_clip(retargeter, progress=None, cancel=None, on_replan=None):
+        calls.append(retargeter)
+        if during is not None:
+            during()
+        return FakeRetargetResult()
+
+    monkeypatch.setattr(solvers.retarget.planner, "solve_clip", solve_clip)
+    return calls
+
+
+def test_solving_the_clip_twice_on_the_same_inputs_solves_once(monkeypatch):
+    calls = _counted_solve(monkeypatch)
+    state = StudioState()
+    try:
+        state.load_clip(DEFAULT_CLIP)
+        first = state.solve_clip(lambda *_: None, threading.Event())
+        assert state.solve_clip(lambda *_: None, threading.Event()) is first and len(calls) == 1
+        assert state.retarget_summary is first.summary and not state.solve_stale
+        state.set_weight("arms", 4.0)  # another input: the next Solve clip solves
+        state.solve_clip(lambda *_: None, threading.Event())
+        assert len(calls) == 2 and not state.solve_stale
+    finally:
+        state.close()
+
+
+def test_a_solve_started_before_an_edit_does_not_become_the_current_result(monkeypatch):
+    """The solve keeps its result under the key it started with: a weight set while it solved
+    leaves that result on screen marked stale, and the next Solve clip solves again."""
+    state = StudioState()
+    try:
+        state.load_clip(DEFAULT_CLIP)
+
+        def another_tab_edits():
+            with pytest.raises(InputError, match="applies when it finishes"):
+                state.set_weight("arms", 4.0)  # stored, sent to the solver when it ends
+
+        calls = _counted_solve(monkeypatch, another_tab_edits)
+        solved = state.solve_clip(lambda *_: None, threading.Event())
+        assert state.ik_settings.group_weights["arms"] == 4.0
+        assert state.trajectory is solved.trajectory and state.solve_stale
+        assert state.pipeline.cached_solve() is None
+        assert state.solve_clip(lambda *_: None, threading.Event()) is not solved and len(calls) == 2
+        assert not state.solve_stale
+    finally:
+        state.close()
+
+
+def test_a_compare_started_before_an_alignment_change_is_not_shown_on_the_new_one(monkeypatch):
+    import solvers.pipeline
+    from solvers.pipeline import ArmOutcome
+
+    state = StudioState()
+    try:
+        state.load_clip(DEFAULT_CLIP)
+
+        def arms_while_the_scale_changes(rise, placement, desc, sim_settings, arms, progress=None, cancel=None):
+            state.set_scale(0.9)
+            return {"cad": ArmOutcome("cad", error="not run here")}
+
+        monkeypatch.setattr(solvers.pipeline, "run_arms", arms_while_the_scale_changes)
+        with pytest.raises(InputError, match="changed while comparing"):
+            state.compare(lambda *_: None, threading.Event())
+        assert state.compare_arms == {}
+        state.set_scale(None)  # the scale it started on, on a placement made again: still none
+        assert state.compare_arms == {}
+    finally:
+        state.close()
+
+
+def test_a_simulation_started_before_a_controller_change_shows_stale(monkeypatch):
+    import solvers.sim.playback
+    from test_pipeline import FakeSimResult
+
+    state = StudioState()
+    try:
+        state.load_clip(DEFAULT_CLIP)
+        keep_solved(state)
+        runs = []
+
+        def play(desc, trajectory, settings, chair=None, **kw):
+            runs.append(settings)
+            if len(runs) == 1:
+                state.set_sim_controller(gain_scale=0.75)
+            return FakeSimResult(np.arange(3) / 100.0)
+
+        monkeypatch.setattr(solvers.sim.playback, "simulate", play)
+        first = state.simulate(lambda *_: None, threading.Event())
+        assert state.sim_traces is first.traces and state.simulation_stale
+        assert state.pipeline.cached_simulation() is None
+        state.simulate(lambda *_: None, threading.Event())
+        assert len(runs) == 2 and runs[1].gain_scale == 0.75 and not state.simulation_stale
+        state.simulate(lambda *_: None, threading.Event())
+        assert len(runs) == 2, "the same clip under the same settings: the kept run"
+    finally:
+        state.close()

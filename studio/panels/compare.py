@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING, Any
 import viser
 
 from solvers.sim.outcome import sim_outcome
-from studio.words import capitalised
+from studio.words import ARM_LABELS, capitalised
 
 if TYPE_CHECKING:
     from studio.panels.host import PanelHost
@@ -41,7 +41,7 @@ class ComparePanel:
         self.app.scene.set_show_compare(show)
         self.app.redraw()
         state = self.app.state
-        if show and state.compare_arms and state.compare_generation == state.generation:
+        if show and state.compare_arms:
             self._frame_all()
         else:
             self._frame_default()
@@ -69,7 +69,7 @@ class ComparePanel:
             self.elapsed_s = time.monotonic() - t0
             self.app.timeline.reset_range(keep_frame=True)
             self._frame_all()
-            outcomes = "; ".join(f"{a.label}: {self._headline(a).lower()}" for a in result.values())
+            outcomes = "; ".join(f"{ARM_LABELS[a.name]}: {self._headline(a).lower()}" for a in result.values())
             self.app.set_status(f"compared in {self.elapsed_s:.1f} s · {outcomes}")
             self.app.notify(None, "Compare finished", outcomes, "ok")
 
@@ -88,7 +88,7 @@ class ComparePanel:
 
     def refresh(self) -> None:
         state = self.app.state
-        arms = state.compare_arms if state.compare_generation == state.generation else {}
+        arms = state.compare_arms
         self.app.scene.set_compare({n: f"{SHORT[n]}: {self._headline(a)}" for n, a in arms.items()})
         if not arms:
             self.table.content = "_not compared yet (or the clip or alignment changed since)_"
@@ -101,12 +101,12 @@ class ComparePanel:
             o = sim_outcome(a.sim_summary, a.sim_traces) if not a.error else None
             outcome = f"**{o.headline}**" + (f": {o.details[0]}" if o and o.details else "") if o else \
                 f"not run: {a.error}"
-            rows.append(f"| {a.label} ({ARM_COLOUR_NAME.get(name, '')}) | {plan} | {outcome} |")
+            rows.append(f"| {ARM_LABELS[name]} ({ARM_COLOUR_NAME.get(name, '')}) | {plan} | {outcome} |")
         played = next((a.sim_summary.get("controller") for a in arms.values() if a.sim_summary), None)
         settings = ""
         if played is not None:
             settings = f"\n\n_Played with the Sim tab's controller: {played or 'the default settings'}_"
-            if played != state.sim_settings.in_words():
+            if state.compare_stale:
                 settings += "  \n**the Sim tab's settings changed since: compare again**"
         took = f"\n\n_Computed in {self.elapsed_s:.1f} s. Scrub or Play the timeline to watch all three._" \
             if self.elapsed_s is not None else ""

@@ -182,7 +182,7 @@ class IKPanel:
 
     def _refresh_verdict(self) -> None:
         state = self.app.state
-        head, lines = plan_verdict(state.retarget_summary)
+        head, lines = plan_verdict(state.retarget_summary, state.solve_stale)
         notes = "".join(f"\n- ⚠ {n}" for n in state.solve_notes)
         if head:
             self.verdict.content = f"### {head}\n" + "  \n".join(lines) + notes

@@ -160,7 +160,7 @@ class SimulationPanel:
         controller = (s or {}).get("controller")
         played = "" if controller is None else f" · joint PD: {controller or 'the default'}"
         # A run of another gain or delay than the Sim tab's now: its outcome is not this controller's.
-        stale = controller is not None and controller != state.sim_settings.in_words()
+        stale = state.simulation_stale
         self.outcome.content = (f"### {o.headline}\n" + "".join(f"- {d}\n" for d in o.details) +
                                 f"\nIK mass model: {state.ik_settings.mass_model} · simulated "
                                 f"{float((s or {}).get('duration_s') or 0):.2f} s on the true robot"
