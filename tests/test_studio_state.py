@@ -181,10 +181,11 @@ def test_each_sim_tab_switch_sets_its_field_and_a_saved_session_keeps_it():
         for name in ("sole_limited_ankles", "perfect_state"):
             before = state.sim_settings.to_json()
             flipped = not before[name]
-            state.retarget_summary = {"verdict": "feasible", "feasible": True}
+            keep_solved(state)
+            assert not state.solve_stale
             state.set_sim_controller(**{name: flipped})
             assert state.sim_settings.to_json() == {**before, name: flipped}
-            assert state.retarget_summary["stale"] is True and state.dirty
+            assert state.solve_stale and state.dirty
             with pytest.raises(InputError, match=f"sim_settings.{name}: must be true or false"):
                 state.set_sim_controller(**{name: 1})
             state.save(path)
