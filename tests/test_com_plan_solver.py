@@ -67,3 +67,55 @@ def test_bounds_that_bind_are_held_by_the_qp(monkeypatch):
     assert len(qp_calls) == 1
     values = _zmp_and_capture(x, h, dt, after)
     assert values.min() >= lo - 1e-6 and values.max() <= hi + 1e-6
+
+
+def _rise_into_the_ceiling(n: int = 300, dt: float = 0.01) -> tuple[np.ndarray, float]:
+    """A height that is still rising at 0.4 m/s as it crosses the robot's straight-leg height
+    (s4_STS1's rises on the CB cross it at 0.25-0.4 m/s)."""
+    t = np.arange(n) * dt
+    return 0.45 + 0.4 * np.clip(t - 1.0, 0.0, None), dt
+
+
+@pytest.mark.parametrize("pinned", [{0: 0.45}, {i: 0.45 for i in range(100)}])
+def test_the_height_brakes_into_the_straight_leg_height_with_the_feet_loaded(pinned):
+    """Clipped at z_max, such a rise stops dead: the feet would have to pull on the floor (on
+    s4_STS1 rise 3 the CB's plan asked z'' = -12 m/s^2, and the robot left the floor for 40 ms). The height path reaches z_max no faster than the feet, carrying
+    ``min_feet_load_share`` of the weight, can brake it."""
+    from solvers.retarget.com_plan import height_path
+
+    z_ref, dt = _rise_into_the_ceiling()
+    z_max, seat_off = 0.75, 100
+    settings = ComPlanSettings()
+    z = height_path(z_ref, dt, z_max, settings, pinned, seat_off=seat_off)
+    acc = fd.second_difference_of(z, dt)[seat_off:-1]
+    assert acc.min() >= -(1.0 - settings.min_feet_load_share) * GRAVITY_M_S2 - 1e-6
+    assert z.max() <= z_max + 1e-9
+    assert np.all(np.diff(z[seat_off - 1:]) >= -1e-9)
+    assert z[-1] == pytest.approx(z_max, abs=2e-3)  # it still gets there
+    for i, zi in pinned.items():
+        assert z[i] == pytest.approx(zi, abs=1e-9)
+    # The unbounded fit clipped at z_max (what the planner did before) stops dead.
+    clipped = height_path(z_ref, dt, z_max, settings, pinned, seat_off=None)
+    assert fd.second_difference_of(clipped, dt)[seat_off:-1].min() < \
+        -(1.0 - settings.min_feet_load_share) * GRAVITY_M_S2
+
+
+def test_a_height_that_meets_the_straight_leg_height_gently_is_left_as_the_fit_makes_it():
+    """Only a stop harder than the feet can brake bounds the fit: a rise slow enough at z_max is
+    the clipped fit, the plan the planner made before the braking bound existed."""
+    from solvers.retarget.com_plan import height_path
+
+    dt = 0.01
+    t = np.arange(300) * dt
+    slow = 0.45 + 0.03 * (1.0 + np.tanh((t - 1.8) / 0.3)) / 2  # meets z_max at 5 cm/s, smoothly
+    z_max, seat_off, settings = 0.47, 100, ComPlanSettings()
+    from solvers.retarget.com_plan import _rising_height_qp
+
+    bounded = height_path(slow, dt, z_max, settings, {0: 0.45}, seat_off=seat_off)
+    # The fit rings a few um below itself past the kink of the clipped reference, so it is the
+    # rising fit (no sink after seat-off), clipped.
+    rising = np.minimum(_rising_height_qp(np.minimum(slow, z_max), settings.height_jerk_weight, {0: 0.45},
+                                          seat_off, dt), z_max)
+    assert fd.second_difference_of(rising, dt)[seat_off:-1].min() > \
+        -(1.0 - settings.min_feet_load_share) * GRAVITY_M_S2
+    np.testing.assert_array_equal(bounded, rising)

@@ -30,7 +30,7 @@ from solvers.constants import GRAVITY_M_S2
 from solvers.errors import InputError
 from solvers.retarget.com_axis_qp import solve_axis
 from solvers.retarget.finite_differences import (banded_gram, difference, jerk_band, rest_rows,
-                                                 second_derivative)
+                                                 second_derivative, second_difference_of)
 from solvers.trajectory import pace
 
 # Tried in order; full speed first. Past 1.5x the motion no longer looks like the demonstration,
@@ -90,6 +90,10 @@ class ComPlanSettings:
     jerk_weight: float = 1e-5  # on (m/s^3)^2
     height_jerk_weight: float = 1e-5
     height_below_max_m: float = 0.015  # straight knees are singular for the IK
+    # Off the seat the feet carry at least this share of the weight: the height never decelerates
+    # faster than (1 - share) g, so the soles stay loaded and keep their ankle torque (0: only
+    # that the feet do not have to pull on the floor).
+    min_feet_load_share: float = 0.5
     time_scales: tuple[float, ...] = TIME_SCALES
 
 
@@ -184,9 +188,16 @@ def height_path(z_ref: np.ndarray, dt: float, z_max: float, settings: ComPlanSet
         z[pinned] = [fixed[i] for i in pinned]
         rhs = grad[free] - hess[np.ix_(free, pinned)] @ z[pinned]
         z[free] = np.linalg.solve(hess[np.ix_(free, free)], rhs)
-    if seat_off is not None and 0 < seat_off < n and \
-            np.any(np.diff(z[seat_off - 1:]) < -HEIGHT_DESCENT_TOLERANCE_M):
-        z = _rising_height_qp(z_ref, hess, fixed or {}, seat_off)
+    if seat_off is not None and 0 < seat_off < n - 2:
+        decel_max = (1.0 - settings.min_feet_load_share) * GRAVITY_M_S2
+        if np.any(np.diff(z[seat_off - 1:]) < -HEIGHT_DESCENT_TOLERANCE_M):
+            z = _rising_height_qp(z_ref, settings.height_jerk_weight, fixed or {}, seat_off, dt)
+        # A fit clipped at z_max stops where it meets it; where it would stop harder than the feet
+        # can brake it, they would have to pull on the floor: only then is z_max a bound of the
+        # fit, with the braking. A plan that needs neither is left as the fit makes it.
+        if np.any(second_difference_of(np.minimum(z, z_max), dt)[seat_off:-1] < -decel_max):
+            z = _rising_height_qp(z_ref, settings.height_jerk_weight, fixed or {}, seat_off, dt,
+                                  (z_max, decel_max))
     return np.minimum(z, z_max)
 
 
@@ -194,32 +205,69 @@ def height_path(z_ref: np.ndarray, dt: float, z_max: float, settings: ComPlanSet
 HEIGHT_DESCENT_TOLERANCE_M = 1e-6
 
 
-def _rising_height_qp(z_ref: np.ndarray, hess: np.ndarray, fixed: dict[int, float],
-                      seat_off: int) -> np.ndarray:
-    """The height fit of :func:`height_path` with ``z[k+1] >= z[k]`` from the last seated frame on."""
+def _rising_height_qp(z_ref: np.ndarray, jerk_weight: float, fixed: dict[int, float], seat_off: int,
+                      dt: float, braked: tuple[float, float] | None = None) -> np.ndarray:
+    """The height fit of :func:`height_path` with ``z[k+1] >= z[k]`` from the last seated frame on,
+    and, with ``braked = (z_max, decel_max_m_s2)``, off the seat ``z <= z_max`` and
+    ``z'' >= -decel_max_m_s2`` too (the feet keep their load).
+
+    Pinned frames and the frames held at rest at both ends are substituted out, and a bound that
+    they leave repeated or empty is dropped: the dual active-set solver fails on linearly
+    dependent active constraints, and a stiff penalty for the rest would make it ill-conditioned."""
     import placo
 
     n = len(z_ref)
+    to_full, z_known = _height_unknowns(n, fixed)  # z = to_full @ v + z_known
+
+    def rows_of(full_rows: np.ndarray, target: np.ndarray, dedupe: bool = True
+                ) -> tuple[placo.Expression, np.ndarray]:
+        a = full_rows @ to_full
+        b = full_rows @ z_known - target
+        keep = np.any(a != 0.0, axis=1)
+        if dedupe:
+            _, first = np.unique(np.round(np.column_stack([a, b]), 12), axis=0, return_index=True)
+            keep &= np.isin(np.arange(len(a)), first)
+        expr = placo.Expression()
+        expr.A = a[keep]
+        expr.b = b[keep]
+        return expr, keep
+
     problem = placo.Problem()
-    z = problem.add_variable(n)
-    # 0.5 z'Hz - z_ref'z as a least-squares cost: H = L L' (H is positive definite).
-    chol = np.linalg.cholesky(hess)
-    cost = placo.Expression()
-    cost.A = chol.T
-    cost.b = np.zeros(n)
-    problem.add_constraint(cost == np.linalg.solve(chol, z_ref)).configure("soft", 1.0)
-    rise = placo.Expression()
-    rise.A = difference(n, 1)[seat_off - 1:]
-    rise.b = np.zeros(n - seat_off)
-    problem.add_constraint(rise >= np.zeros(n - seat_off))
-    if fixed:
-        idx = np.array(sorted(fixed))
-        pinned = placo.Expression()
-        pinned.A = np.eye(n)[idx]
-        pinned.b = np.zeros(idx.size)
-        problem.add_constraint(pinned == np.array([fixed[i] for i in idx]))
+    heights = problem.add_variable(to_full.shape[1])
+    fit, _ = rows_of(np.vstack([np.eye(n), np.sqrt(jerk_weight) * difference(n, 3) / dt**3]),
+                     np.concatenate([z_ref, np.zeros(n - 3)]), dedupe=False)
+    problem.add_constraint(fit == np.zeros(fit.rows())).configure("soft", 1.0)
+    bounds = [(difference(n, 1)[seat_off - 1:], 0.0)]
+    if braked is not None:
+        z_max, decel_max_m_s2 = braked
+        bounds += [(-np.eye(n)[seat_off:], -z_max), (second_derivative(n, dt)[seat_off:n - 1], -decel_max_m_s2)]
+    for full_rows, lower in bounds:
+        expr, keep = rows_of(full_rows, np.full(len(full_rows), lower))
+        if keep.any():
+            problem.add_constraint(expr >= np.zeros(int(keep.sum())))
     problem.solve()
-    return np.asarray(z.value, float).copy()
+    return to_full @ np.asarray(heights.value, float) + z_known
+
+
+def _height_unknowns(n: int, fixed: dict[int, float]) -> tuple[np.ndarray, np.ndarray]:
+    """``(to_full, z_known)`` with ``z = to_full @ v + z_known`` over the unknown heights ``v``: the
+    pinned frames known, and the first and last three frames each one unknown (at rest there)."""
+    group = np.arange(n)
+    for i, j in ((1, 0), (2, 1), (n - 2, n - 1), (n - 3, n - 2)):
+        if i not in fixed:  # a pinned frame keeps its own height
+            group[i] = group[j]
+    known = {int(i): float(z) for i, z in fixed.items()}  # pinned frames are their own group
+    unknowns = sorted(set(group.tolist()) - set(known))
+    column = {g: c for c, g in enumerate(unknowns)}
+    to_full = np.zeros((n, len(unknowns)))
+    z_known = np.zeros(n)
+    for k in range(n):
+        g = int(group[k])
+        if g in known:
+            z_known[k] = known[g]
+        else:
+            to_full[k, column[g]] = 1.0
+    return to_full, z_known
 
 
 def cart_table_zmp(com_m: np.ndarray, dt: float, floor_z_m: float = 0.0) -> np.ndarray:
