@@ -50,3 +50,60 @@ def test_the_rehearsal_is_the_simulation_on_the_planners_masses(robot):
     again = rehearse(desc, r.trajectory, SimSettings(), "identified")
     played = simulate(desc, r.trajectory, SimSettings(), mass_model="identified")
     assert again.stood_up == played.stood_up == r.rehearsal.stood_up
+
+
+class _FakeRehearsal:
+    def __init__(self, share: float):
+        self.cop_inside_fraction, self.stood_up = share, True
+
+    def on_edge(self) -> bool:
+        return self.cop_inside_fraction < 0.9
+
+    def edge_warning(self) -> str:
+        return f"on the edge ({self.cop_inside_fraction})" if self.on_edge() else ""
+
+
+class _FakeResult:
+    """What the slower-plan search reads of a solved pass: every check passed, and a rehearsal."""
+
+    cancelled, rehearsal_fails = False, False
+
+    def __init__(self, time_scale: float, share: float):
+        self.time_scale, self.rehearsal = time_scale, _FakeRehearsal(share)
+
+    def refusal(self):
+        return None
+
+
+def _searched(monkeypatch, shares: dict[float, float]) -> tuple[float, list[float]]:
+    """solve_clip over passes whose rehearsal stands with the COP 1 cm inside on ``shares[scale]``
+    of the stance; the kept time scale and the scales solved, in order."""
+    import threading
+    from types import SimpleNamespace
+
+    from solvers.retarget import planner
+    from solvers.retarget.com_plan import TIME_SCALES
+
+    solved: list[float] = []
+    rt = SimpleNamespace(_lock=threading.Lock(), refused=planner.RefusedPlans(), _plan_key=None,
+                         fixed_time_scale=None, settings=SimpleNamespace(com_mode="hard"),
+                         plan_settings=SimpleNamespace(time_scales=TIME_SCALES))
+
+    def solve_pass(rt, progress, cancel):
+        scale = rt.fixed_time_scale if rt.fixed_time_scale is not None else planner.time_scales(rt)[0]
+        solved.append(scale)
+        return _FakeResult(scale, shares[scale])
+
+    monkeypatch.setattr(planner, "solve_pass", solve_pass)
+    return planner.solve_clip(rt).time_scale, solved
+
+
+def test_a_plan_whose_rehearsal_stands_on_the_edge_of_its_feet_is_tried_slower(monkeypatch):
+    kept, solved = _searched(monkeypatch, {1.0: 0.86, 1.1: 0.89, 1.2: 0.95})
+    assert kept == 1.2 and solved == [1.0, 1.1, 1.2]
+
+
+def test_where_no_slower_plan_up_to_1_5x_stands_better_the_fastest_is_kept(monkeypatch):
+    shares = {s: 0.8 for s in (1.0, 1.1, 1.2, 1.3, 1.4, 1.5, 1.75, 2.0, 2.5, 3.0)}
+    kept, solved = _searched(monkeypatch, shares)
+    assert kept == 1.0 and solved == [1.0, 1.1, 1.2, 1.3, 1.4, 1.5, 1.0]

@@ -49,6 +49,9 @@ class RefusedPlans:
 
     scale: float | None = None
     by_check: dict[str, tuple[tuple[float, str], ...]] = field(default_factory=dict)
+    # Faster plans that passed every check, but whose rehearsal stood on the edge of its feet (time
+    # scale, the share of the stance with the COP 1 cm inside them, in words), fastest first.
+    edge: tuple[tuple[float, str], ...] = ()
 
     def at(self, check: str) -> tuple[tuple[float, str], ...]:
         """The plans the check named ``check`` refused."""
@@ -57,7 +60,7 @@ class RefusedPlans:
     @property
     def count(self) -> int:
         """How many plans were refused: the next pass is pass ``count + 1``."""
-        return sum(len(refused) for refused in self.by_check.values())
+        return sum(len(refused) for refused in self.by_check.values()) + len(self.edge)
 
     def refuse(self, result: RetargetResult) -> str:
         """Record ``result``'s plan under the first check that refused it; the words why."""
@@ -66,6 +69,20 @@ class RefusedPlans:
         self.scale = result.time_scale
         self.by_check[check.name] = self.at(check.name) + ((result.time_scale, check.found),)
         return check.brief
+
+    def stood_on_edge(self, result: RetargetResult) -> str:
+        """Record ``result``'s plan as one whose rehearsal stood on the edge of its feet; the words."""
+        assert result.rehearsal is not None and result.rehearsal.cop_inside_fraction is not None
+        self.scale = result.time_scale
+        # Floored, so a share just under the bar never reads as the bar itself.
+        self.edge += ((result.time_scale, f"{int(100 * result.rehearsal.cop_inside_fraction)} %"),)
+        return result.rehearsal.edge_warning()
+
+    def keep_faster_than(self, time_scale: float) -> None:
+        """Forget the plans slower than ``time_scale``: the search went back to a faster one."""
+        self.by_check = {name: tuple(r for r in refused if r[0] < time_scale - 1e-9)
+                         for name, refused in self.by_check.items()}
+        self.edge = tuple(r for r in self.edge if r[0] < time_scale - 1e-9)
 
 
 def _settings_key(rt: "Retargeter") -> tuple:
@@ -203,6 +220,25 @@ def slower_plan_may_help(rt: "Retargeter", result: RetargetResult) -> bool:
     return any(s > result.time_scale + 1e-9 for s in rt.plan_settings.time_scales)
 
 
+# A plan that stood on the edge of its feet is tried slower up to this: past 1.5x the motion no
+# longer looks like the demonstration (com_plan.TIME_SCALES).
+EDGE_SEARCH_MAX_SCALE = 1.5
+
+
+def on_edge(result: RetargetResult) -> bool:
+    """Every check passed, but the rehearsal stood on the edge of its feet (``Rehearsal.on_edge``)."""
+    return result.refusal() is None and result.rehearsal is not None and result.rehearsal.on_edge()
+
+
+def slower_plan_may_stand_better(rt: "Retargeter", result: RetargetResult) -> bool:
+    """The plan stood in its rehearsal on the edge of its feet, and a slower one within
+    ``EDGE_SEARCH_MAX_SCALE`` may stand better: a slower rise carries less momentum through
+    seat-off for the soles to stop, and the ankles, limited by what the soles carry, lag it less."""
+    if rt.fixed_time_scale is not None or rt.settings.com_mode == "off" or not on_edge(result):
+        return False
+    return any(result.time_scale + 1e-9 < s <= EDGE_SEARCH_MAX_SCALE + 1e-9 for s in rt.plan_settings.time_scales)
+
+
 def solve_clip(rt: "Retargeter", progress: Progress | None = None, cancel: threading.Event | None = None,
                on_replan: Callable[[str], None] | None = None) -> RetargetResult:
     """Solve every frame in order. ``cancel`` stops early; solved frames are kept.
@@ -214,17 +250,32 @@ def solve_clip(rt: "Retargeter", progress: Progress | None = None, cancel: threa
     solved again, until one passes or none is left. Every call starts again from the fastest plan the
     COM plan allows: the weights may have changed since the last one. Each further pass
     starts ``progress`` again from 0; ``on_replan`` gets one line saying why, first.
+
+    A plan that passes every check but whose rehearsal stands on the edge of its feet is tried
+    slower too, up to ``EDGE_SEARCH_MAX_SCALE``; where no slower plan stands better, the fastest
+    such plan is solved again and kept, with the rehearsal's caveat.
     """
     with rt._lock:
         if rt.refused.scale is not None:
             rt.refused = RefusedPlans()
             rt._plan_key = None
+        edge_scale: float | None = None  # the fastest plan that stood on the edge of its feet
         while True:
             result = solve_pass(rt, progress, cancel)
-            if result.cancelled or not slower_plan_may_help(rt, result):
+            if result.cancelled:
+                return result
+            if slower_plan_may_stand_better(rt, result):
+                edge_scale = result.time_scale if edge_scale is None else edge_scale
+                why = rt.refused.stood_on_edge(result)
+            elif edge_scale is not None:
+                if result.refusal() is None and not on_edge(result):
+                    return result
+                return _solved_again_at(rt, edge_scale, progress, cancel, on_replan) or result
+            elif slower_plan_may_help(rt, result):
+                why = rt.refused.refuse(result)
+            else:
                 return fastest_rehearsed(rt, result, progress, cancel)
             rt._plan_key = None
-            why = rt.refused.refuse(result)
             note = f"pass {rt.refused.count + 1}: {pace(result.time_scale)}, {why}; solving a slower plan"
             log.info("solve clip: %s", note)
             if on_replan is not None:
@@ -252,6 +303,25 @@ def fastest_rehearsed(rt: "Retargeter", result: RetargetResult, progress: Progre
     finally:
         rt.fixed_time_scale = kept_fixed
     return again if not again.cancelled else result
+
+
+def _solved_again_at(rt: "Retargeter", time_scale: float, progress: Progress | None,
+                     cancel: threading.Event | None, on_replan: Callable[[str], None] | None
+                     ) -> RetargetResult | None:
+    """The plan at ``time_scale`` solved again and kept (None if cancelled): no slower plan stood
+    better than that one, which stood on the edge of its feet."""
+    note = f"no slower plan up to {pace(EDGE_SEARCH_MAX_SCALE)} stood better; keeping the one {pace(time_scale)}"
+    log.info("solve clip: %s", note)
+    if on_replan is not None:
+        on_replan(note)
+    kept_fixed = rt.fixed_time_scale
+    rt.fixed_time_scale, rt._plan_key = time_scale, None
+    rt.refused.keep_faster_than(time_scale)
+    try:
+        again = solve_pass(rt, progress, cancel)
+    finally:
+        rt.fixed_time_scale = kept_fixed
+    return None if again.cancelled else again
 
 
 def solve_pass(rt: "Retargeter", progress: Progress | None, cancel: threading.Event | None) -> RetargetResult:
@@ -299,7 +369,7 @@ def clip_result(rt: "Retargeter", fps: float = float("nan"), cancelled: bool = F
         human_chair_height_m=rt.desc.extra.get("human_chair_height_m"),
         tip=found[TIPPING], floor=found[FLOOR], held=found[HELD_FEET], pd=found[PD_DELAY],
         rehearsal=found[REHEARSAL], tipped_at=rt.refused.at(TIPPING), held_fell_at=rt.refused.at(HELD_FEET),
-        floor_at=rt.refused.at(FLOOR), rehearsed_at=rt.refused.at(REHEARSAL))
+        floor_at=rt.refused.at(FLOOR), rehearsed_at=rt.refused.at(REHEARSAL), edge_at=rt.refused.edge)
 
 
 def zmp_preview(rt: "Retargeter", traj: RobotTrajectory,

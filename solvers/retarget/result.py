@@ -91,6 +91,9 @@ class RetargetResult:
     rehearsal: Rehearsal | None = None
     # The faster plans refused because their rehearsal did not stand (time scale, how), fastest first.
     rehearsed_at: tuple[tuple[float, str], ...] = ()
+    # The faster plans that passed every check but whose rehearsal stood on the edge of its feet
+    # (time scale, the share of the stance with the COP 1 cm inside them), fastest first.
+    edge_at: tuple[tuple[float, str], ...] = ()
 
     @property
     def into_floor(self) -> bool:
@@ -156,6 +159,9 @@ class RetargetResult:
             if self.rehearsed_at:
                 refused.append(f"at {_listed(self.rehearsed_at)} the rehearsal on the planner's model "
                                f"did not stand ({self.rehearsed_at[-1][1]})")
+            if self.edge_at:
+                refused.append(f"at {_listed(self.edge_at)} the rehearsal stood on the edge of its feet "
+                               f"(the COP 1 cm inside them on {self.edge_at[-1][1]} of the stance)")
             why = f" ({'; '.join(refused)})" if refused else ""
             return (f"feasible {slow}: planned ZMP at least {self.planned_margin_min_m * 100:.1f} cm "
                     f"inside the feet after seat-off{why}{self._caveats()}")
