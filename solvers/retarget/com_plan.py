@@ -217,23 +217,31 @@ def _rising_height_qp(z_ref: np.ndarray, jerk_weight: float, fixed: dict[int, fl
     import placo
 
     n = len(z_ref)
-    to_full, z_known = _height_unknowns(n, fixed)  # z = to_full @ v + z_known
+    column, z_known = _height_unknowns(n, fixed)  # z = v[column] (column >= 0), else z_known
+    n_unknown = int(column.max()) + 1
+    unknown = np.flatnonzero(column >= 0)
 
     def rows_of(full_rows: np.ndarray, target: np.ndarray, dedupe: bool = True
                 ) -> tuple[placo.Expression, np.ndarray]:
-        a = full_rows @ to_full
+        """``full_rows @ z - target`` over the unknown heights, without the rows the known
+        frames fix already (and, with ``dedupe``, without repeats)."""
+        a = np.zeros((len(full_rows), n_unknown))
+        np.add.at(a.T, column[unknown], full_rows[:, unknown].T)
         b = full_rows @ z_known - target
         keep = np.any(a != 0.0, axis=1)
         if dedupe:
-            _, first = np.unique(np.round(np.column_stack([a, b]), 12), axis=0, return_index=True)
-            keep &= np.isin(np.arange(len(a)), first)
+            seen: set[bytes] = set()
+            for i in np.flatnonzero(keep):
+                row = np.append(a[i], b[i]).tobytes()
+                keep[i] = row not in seen
+                seen.add(row)
         expr = placo.Expression()
         expr.A = a[keep]
         expr.b = b[keep]
         return expr, keep
 
     problem = placo.Problem()
-    heights = problem.add_variable(to_full.shape[1])
+    heights = problem.add_variable(n_unknown)
     fit, _ = rows_of(np.vstack([np.eye(n), np.sqrt(jerk_weight) * difference(n, 3) / dt**3]),
                      np.concatenate([z_ref, np.zeros(n - 3)]), dedupe=False)
     problem.add_constraint(fit == np.zeros(fit.rows())).configure("soft", 1.0)
@@ -246,28 +254,30 @@ def _rising_height_qp(z_ref: np.ndarray, jerk_weight: float, fixed: dict[int, fl
         if keep.any():
             problem.add_constraint(expr >= np.zeros(int(keep.sum())))
     problem.solve()
-    return to_full @ np.asarray(heights.value, float) + z_known
+    z = z_known.copy()
+    z[unknown] = np.asarray(heights.value, float)[column[unknown]]
+    return z
 
 
 def _height_unknowns(n: int, fixed: dict[int, float]) -> tuple[np.ndarray, np.ndarray]:
-    """``(to_full, z_known)`` with ``z = to_full @ v + z_known`` over the unknown heights ``v``: the
-    pinned frames known, and the first and last three frames each one unknown (at rest there)."""
+    """``(column, z_known)``: each frame's unknown height ``v[column]`` (-1: known, ``z_known``),
+    the pinned frames known, and the first and last three frames each one unknown (at rest)."""
     group = np.arange(n)
     for i, j in ((1, 0), (2, 1), (n - 2, n - 1), (n - 3, n - 2)):
         if i not in fixed:  # a pinned frame keeps its own height
             group[i] = group[j]
     known = {int(i): float(z) for i, z in fixed.items()}  # pinned frames are their own group
     unknowns = sorted(set(group.tolist()) - set(known))
-    column = {g: c for c, g in enumerate(unknowns)}
-    to_full = np.zeros((n, len(unknowns)))
+    index = {g: c for c, g in enumerate(unknowns)}
+    column = np.full(n, -1)
     z_known = np.zeros(n)
     for k in range(n):
         g = int(group[k])
         if g in known:
             z_known[k] = known[g]
         else:
-            to_full[k, column[g]] = 1.0
-    return to_full, z_known
+            column[k] = index[g]
+    return column, z_known
 
 
 def cart_table_zmp(com_m: np.ndarray, dt: float, floor_z_m: float = 0.0) -> np.ndarray:
