@@ -50,10 +50,11 @@ def test_the_shipped_rise_is_followed_and_stays_feasible(natural_session_plan) -
 
 
 def test_a_fast_swing_the_pd_overshoots_onto_the_floor_is_refused_before_the_simulation() -> None:
-    """CB, elderly skin-marker clip, 1.43x faster than the demonstration, on a 0.16 m chair: the
-    plan swings the right hand 28 cm down in 0.17 s, planned 8 cm above the floor and 3 cm after
-    the static sag, so the static checks pass. The arm PD overshoots the swing and MuJoCo scores
-    "r_hand touched the floor". The held replay says the same first, at the same moment."""
+    """CB, elderly skin-marker clip, 1.54x faster than the demonstration, on a 0.16 m chair: the
+    plan swings the right hand down fast, above the floor even after the static sag, so the static
+    checks pass. The arm PD overshoots the swing and MuJoCo scores "r_hand touched the floor". The
+    held replay says the same first, at the same moment. (At 1.43x this happened until the COM
+    height was braked into the straight-leg height; that plan is now followed and stands.)"""
     from solvers.pipeline import retarget_clip
     from solvers.settings import AlignmentSettings
     from solvers.sim.playback import simulate
@@ -61,7 +62,7 @@ def test_a_fast_swing_the_pd_overshoots_onto_the_floor_is_refused_before_the_sim
     desc = load_robot("cb")
     result = retarget_clip(ROOT / "assets" / "clips" / "sts_elderly_skin.c3d", robot=desc,
                            alignment_settings=AlignmentSettings(chair_height_m=0.16),
-                           time_scale=0.7, lead_in=True).result
+                           time_scale=0.65, lead_in=True).result
     assert result.statically_feasible and result.floor is not None and result.floor.min_m > 0
     assert result.falls_held and not result.feasible
     assert result.held is not None and "hand touched the floor" in result.held.what
@@ -104,7 +105,7 @@ def _faster(clip, k: float):
 
 @pytest.mark.slow
 def test_a_faster_demonstration_the_pd_cannot_follow_is_planned_slower_and_then_stands(caplog) -> None:
-    """The elderly skin-marker rise 1.43x faster, on a 0.16 m chair: at its own speed the held
+    """The elderly skin-marker rise 1.54x faster, on a 0.16 m chair: at its own speed the held
     replay sees the right hand swung onto the floor, and MuJoCo agrees (that plan falls). The
     retargeter says so, plans slower, and that plan stands."""
     from solvers.human.loading import load_clip
@@ -115,8 +116,9 @@ def test_a_faster_demonstration_the_pd_cannot_follow_is_planned_slower_and_then_
     desc = load_robot("cb")
     # The case sits near a threshold: 1.25x faster stood at its own speed once the body mass came
     # from the force data (74.0 kg), and 1.33x once the ZMP was bounded by the toes on the seat
-    # too; 1.43x is where the PD lags the swing again.
-    clip = _faster(load_clip(ROOT / "assets" / "clips" / "sts_elderly_skin.c3d"), 0.7)
+    # too; 1.43x until the COM height was braked into the straight-leg height; 1.54x is where the
+    # PD lags the swing again.
+    clip = _faster(load_clip(ROOT / "assets" / "clips" / "sts_elderly_skin.c3d"), 0.65)
     low = AlignmentSettings(chair_height_m=0.16)
     own_speed = retarget_clip(clip, robot=desc, alignment_settings=low, time_scale=1.0).result
     assert own_speed.falls_held and not own_speed.feasible
@@ -135,17 +137,18 @@ def test_a_faster_demonstration_the_pd_cannot_follow_is_planned_slower_and_then_
 
 @pytest.mark.slow
 def test_the_verdict_is_for_the_simulation_settings_it_is_given() -> None:
-    """CB, elderly clip 1.33x faster, 0.16 m chair: with the default PD the held replay follows
+    """CB, elderly clip 1.33x faster, 0.2 m chair: with the default PD the held replay follows
     the plan and MuJoCo stands it up; with the gains at 0.75 the same swing overshoots onto the
     floor, the verdict says so with the settings named, and MuJoCo falls that way. (At 1.43x
     faster, with the body mass measured from the force data, the default PD already drops the
-    hand, and the verdict says so: that rise no longer shows the difference.)"""
+    hand, and the verdict says so: that rise no longer shows the difference. On a 0.16 m chair the
+    plans with the braked COM height no longer stand at the default gains.)"""
     from solvers.pipeline import retarget_clip
     from solvers.settings import AlignmentSettings
     from solvers.sim.playback import simulate
 
     desc = load_robot("cb")
-    args = dict(robot=desc, alignment_settings=AlignmentSettings(chair_height_m=0.16), time_scale=0.75)
+    args = dict(robot=desc, alignment_settings=AlignmentSettings(chair_height_m=0.2), time_scale=0.75)
     default = retarget_clip(ROOT / "assets" / "clips" / "sts_elderly.c3d", **args).result
     assert default.feasible and default.held is not None and default.held.settings == ""
     assert simulate(desc, default.trajectory, SimSettings()).stood_up
@@ -189,14 +192,15 @@ def test_a_floor_touch_in_the_rise_is_planned_slower_and_one_while_seated_is_not
 
 @pytest.mark.slow
 def test_the_held_replay_rehearses_on_the_planners_arms_not_the_true_robots() -> None:
-    """The elderly skin-marker rise 1.67x faster, on a 0.16 m chair. The held replay plays on the
+    """The elderly skin-marker rise 1.61x faster, on a 0.16 m chair. The held replay plays on the
     planner's own model (the identified URDF), whose arms are the CAD ones: the identification
     lumps the arms into its torso link, and the true robot's upper arms and forearms carry 0.4 and
     0.3 kg more each. On the true robot's heavier arms the PD overshoots the swing and the right
     hand reaches the floor, as in MuJoCo; on the planner's it follows. So the verdict calls feasible
     a plan the simulation drops: what a planner that cannot consult the hardware does not know.
     (At 1.43x faster, before the ZMP was bounded by the toes on the seat too, the same happened;
-    with that bound the 1.43x plan is followed on both robots, and 1.67x shows the case.) Under
+    with that bound the 1.43x plan is followed on both robots, and 1.67x showed the case until the
+    COM height was braked into the straight-leg height; 1.61x shows it now.) Under
     the plain PD: with the ankles limited by the soles the true robot's swing no longer drops the
     hand, and the case is gone."""
     from solvers.human.loading import load_clip
@@ -205,7 +209,7 @@ def test_the_held_replay_rehearses_on_the_planners_arms_not_the_true_robots() ->
     from solvers.sim.playback import simulate
 
     desc = load_robot("cb")
-    clip = _faster(load_clip(ROOT / "assets" / "clips" / "sts_elderly_skin.c3d"), 0.6)
+    clip = _faster(load_clip(ROOT / "assets" / "clips" / "sts_elderly_skin.c3d"), 0.62)
     plain = SimSettings(sole_limited_ankles=False)
     out = retarget_clip(clip, robot=desc, alignment_settings=AlignmentSettings(chair_height_m=0.16),
                         sim_settings=plain)
