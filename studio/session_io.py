@@ -8,6 +8,7 @@ was, robot, clip and results included.
 """
 from __future__ import annotations
 
+import json
 import threading
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -16,6 +17,7 @@ from solvers.errors import InputError
 from solvers.paths import ASSETS_DIR, SESSIONS_DIR
 from solvers.robot.registry import load_robot
 from studio.clip_edits import load_clip, rebuild_with_notes, use_robot
+from studio import results as shown
 from studio.core import StudioCore
 from studio.jobs import ProgressFn
 from studio.path_policy import check_save_target as refuse_unless_writable
@@ -24,6 +26,7 @@ from studio.readouts import robot_label
 
 if TYPE_CHECKING:
     from solvers.session.model import Session
+    from solvers.settings import IKSettings, SimSettings
 
 
 def to_session(core: StudioCore, name: str = "") -> Session:
@@ -43,6 +46,7 @@ def to_session(core: StudioCore, name: str = "") -> Session:
             model_sha = sha256_file(core.desc.urdf_for(core.ik_settings.mass_model))
         except (InputError, OSError):
             model_sha = ""
+        solved_with, simulated_with = _computed_with(core)
         return Session(
             clip_path=clip_ref(clip_file), clip_sha256=sha256_file(clip_file),
             rise_index=core.rise_index, mot_path=clip_ref(mot) if mot else None,
@@ -53,7 +57,24 @@ def to_session(core: StudioCore, name: str = "") -> Session:
             ik_settings=core.ik_settings, sim_settings=core.sim_settings,
             name=name, trajectory=core.trajectory, diagnostics=dict(core.diagnostics),
             sim_traces=dict(core.sim_traces), sim_summary=core.sim_summary,
-            retarget_summary=core.retarget_summary)
+            retarget_summary=core.retarget_summary, solved_with=solved_with, simulated_with=simulated_with)
+
+
+def _computed_with(core: StudioCore) -> tuple[tuple[IKSettings, SimSettings] | None, SimSettings | None]:
+    """The settings the solve and the run on screen were computed with, where they are stale (None:
+    they are the current settings, which the session saves anyway). Read from their keys."""
+    from solvers.settings import IKSettings, SimSettings
+
+    solve = shown.shown_solve(core.pipeline)
+    solved_with = None
+    if solve is not None and core.solve_stale:
+        ik_json, sim_json = solve.key.settings[:2]
+        solved_with = (IKSettings.from_json(json.loads(ik_json)), SimSettings.from_json(json.loads(sim_json)))
+    run = shown.shown_simulation(core.pipeline)
+    simulated_with = None
+    if run is not None and (core.simulation_stale or solved_with is not None):
+        simulated_with = SimSettings.from_json(json.loads(run.key.settings[0]))
+    return solved_with, simulated_with
 
 
 def check_save_target(core: StudioCore, path: str | Path) -> Path:
@@ -147,6 +168,10 @@ def _load(core: StudioCore, path: str | Path, progress: ProgressFn | None,
         if session.trajectory is not None and not session.needs_recompute:
             _keep_saved(core, session)
             core.view.sitting_frame_checked = True
+            if core.solve_stale or core.simulation_stale:
+                what = "solve" if core.solve_stale else "simulation"
+                warnings.append(f"the saved {what} was computed with other settings than the saved ones "
+                                f"(it was stale when saved) and shows stale: press Solve clip to recompute")
         elif session.needs_recompute:
             warnings.append("saved results are stale or missing: press Solve clip to recompute")
             core.messages.results_refused = session.sidecar_refused or "the saved results are stale or missing"
@@ -167,9 +192,18 @@ def _keep_saved(core: StudioCore, session: Session) -> None:
     the pipeline under the key of the inputs the session set (under ``lock``)."""
     from solvers.kept_results import Simulation, SolvedClip
 
+    from solvers.kept_results import StepKey, settings_json
+
     pipe = core.pipeline
-    solve = pipe.keep_solve(pipe.solve_key(), SolvedClip.saved(session.trajectory, session.diagnostics,
-                                                               session.retarget_summary))
+    key = pipe.solve_key()
+    if session.solved_with is not None:  # saved stale: kept under the settings it was solved with
+        ik, sim = session.solved_with
+        key = StepKey(key.placement, (settings_json(ik), settings_json(sim), *key.settings[2:]))
+    solve = pipe.keep_solve(key, SolvedClip.saved(session.trajectory, session.diagnostics,
+                                                  session.retarget_summary))
     if session.sim_traces or session.sim_summary:
-        pipe.keep_simulation(pipe.simulation_key(solve.key),
-                             Simulation(dict(session.sim_traces), session.sim_summary))
+        run_key = pipe.simulation_key(solve.key)
+        if session.simulated_with is not None:
+            run_key = StepKey(run_key.placement, (settings_json(session.simulated_with), *run_key.settings[1:]),
+                              run_key.played)
+        pipe.keep_simulation(run_key, Simulation(dict(session.sim_traces), session.sim_summary))

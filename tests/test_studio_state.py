@@ -198,6 +198,35 @@ def test_each_sim_tab_switch_sets_its_field_and_a_saved_session_keeps_it():
             path.with_suffix(suffix).unlink(missing_ok=True)
 
 
+def test_a_solve_saved_stale_opens_stale_and_one_saved_current_opens_current():
+    """A session saved while its solve was stale (a weight changed after Solve clip) keeps the
+    settings it was solved with, so it opens stale, with a warning, never as the current solve."""
+    state = StudioState()
+    state.load_clip(DEFAULT_CLIP)
+    path = SESSIONS_DIR / f"{SESSION_NAME}_stale.json"
+    label = state.clip.labels[0]
+    try:
+        keep_solved(state)
+        state.save(path)
+        assert not any("stale" in w for w in state.load(path))
+        assert state.trajectory is not None and not state.solve_stale
+        state.set_weight(label, 3.0)
+        assert state.solve_stale
+        state.save(path)
+        assert json.loads(path.read_text())["results"]["solved_with"]["ik_settings"]["marker_weights"] == {}
+        state.clear_marker_weight(label)  # back to the settings it was solved with: current
+        assert not state.solve_stale
+        state.set_weight(label, 3.0)
+        warnings = state.load(path)
+        assert state.trajectory is not None and state.solve_stale
+        assert state.ik_settings.marker_weights == {label: 3.0}
+        assert any("stale when saved" in w for w in warnings), warnings
+    finally:
+        state.close()
+        for suffix in (".json", ".npz", ".bak"):
+            path.with_suffix(suffix).unlink(missing_ok=True)
+
+
 def test_the_sim_tabs_checkboxes_set_the_switches_and_grey_out_under_the_other_controller(app):
     """The Sim tab's checkboxes are the switches: ticking one sets its field, each is greyed out
     under the controller it does not act on, and a loaded session ticks them as it saved them."""

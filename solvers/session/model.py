@@ -61,6 +61,12 @@ class Session:
     sim_traces: dict[str, np.ndarray] = field(default_factory=dict)
     sim_summary: dict | None = None
     retarget_summary: dict | None = None
+    # The settings the saved solve and run were computed with, where they differ from the saved
+    # settings (a solve kept on screen, marked stale, after a weight or the controller changed):
+    # None means "the saved settings". A load keeps the results under these, so a stale solve
+    # opens stale, never as current.
+    solved_with: tuple[IKSettings, SimSettings] | None = None
+    simulated_with: SimSettings | None = None
     # Filled by load_session.
     warnings: list[str] = field(default_factory=list)
     needs_recompute: bool = False
@@ -93,6 +99,11 @@ class Session:
                 "sidecar_sha256": sidecar_sha256,
                 "retarget_summary": to_jsonable(self.retarget_summary),
                 "sim_summary": to_jsonable(self.sim_summary),
+                **({} if self.solved_with is None else {"solved_with": {
+                    "ik_settings": self.solved_with[0].to_json(),
+                    "sim_settings": self.solved_with[1].to_json()}}),
+                **({} if self.simulated_with is None else {"simulated_with": {
+                    "sim_settings": self.simulated_with.to_json()}}),
             },
         }
 

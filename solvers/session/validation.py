@@ -222,12 +222,27 @@ def session_from_json(doc: Any, check_clip: bool = True) -> tuple[Session, str |
         warnings=warnings,
     )
     results = _require_dict(d.get("results", {}) or {}, "results")
-    _no_unknown(results, "results", ("sidecar_sha256", "retarget_summary", "sim_summary"))
+    _no_unknown(results, "results", ("sidecar_sha256", "retarget_summary", "sim_summary", "solved_with",
+                                     "simulated_with"))
     sidecar_sha = _sha(results.get("sidecar_sha256"), "results.sidecar_sha256") or None
     for key in ("retarget_summary", "sim_summary"):
         value = results.get(key)
         if value is not None:
             setattr(session, key, _plain_json(_require_dict(value, f"results.{key}"), f"results.{key}"))
+    if results.get("solved_with") is not None:
+        solved = _require_dict(results["solved_with"], "results.solved_with")
+        _no_unknown(solved, "results.solved_with", ("ik_settings", "sim_settings"))
+        session.solved_with = (
+            _settings(solved.get("ik_settings", {}), "results.solved_with.ik_settings", IKSettings,
+                      IK_SETTINGS_RULES, []),
+            _settings(solved.get("sim_settings", {}), "results.solved_with.sim_settings", SimSettings,
+                      SIM_SETTINGS_RULES, []))
+    if results.get("simulated_with") is not None:
+        simulated = _require_dict(results["simulated_with"], "results.simulated_with")
+        _no_unknown(simulated, "results.simulated_with", ("sim_settings",))
+        session.simulated_with = _settings(simulated.get("sim_settings", {}),
+                                           "results.simulated_with.sim_settings", SimSettings,
+                                           SIM_SETTINGS_RULES, [])
 
     _check_marker_links(session)
     if check_clip:
