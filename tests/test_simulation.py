@@ -249,7 +249,8 @@ def test_traces_have_consistent_shapes(desc, squat_rise_result):
     assert r.replay_base_quat_wxyz.shape == (k, 4)
     assert set(r.summary()) == {"stood_up", "fell", "fall_reason", "fall_s", "seat_off_s", "com_track_rms_m",
                                 "cop_com_rms_m", "min_margin_m", "cop_inside_1cm_fraction",
-                                "realtime_factor", "duration_s", "not_standing_reason"}
+                                "realtime_factor", "duration_s", "not_standing_reason",
+                                "both_feet_down_share_end"}
     # The FK estimate with the true geometry is close to MuJoCo's COM up to the mass model error.
     assert np.max(np.abs(r.com_fk_cad_m[:, 2] - r.com_true_m[:, 2])) < 0.1
 
@@ -522,3 +523,22 @@ def test_the_drive_torque_trace_keeps_each_windows_peak_and_matches_the_report(n
     times, peaks = torque_trace(torque, np.array([5.0, np.inf]), 0.002)
     assert peaks.shape == (4, 2) and peaks[1, 0] == 1.0 and peaks[:, 1].max() == 0.0
     assert np.allclose(times, [0.008, 0.018, 0.028, 0.038])
+
+
+def test_a_chattering_foot_that_carries_weight_counts_as_loaded_at_the_end():
+    """The standing check reads each foot's load over the end window, not at the last step: a sole
+    that chatters (down every other step, carrying 30 % of the weight on average) is loaded whatever
+    the chatter's phase at the last step, and a foot lifted for the whole window is not."""
+    from solvers.sim.analysis import both_feet_down_share, feet_loaded_at_end
+
+    weight, dt, w = 600.0, 0.002, 250
+    steps = np.arange(400)
+    chatter = np.where(steps % 2 == 0, 0.6 * weight, 0.0)
+    for phase in (0, 1):  # the last step with the chattering foot down, then up
+        force = np.stack([np.full(400, 0.7 * weight), np.roll(chatter, phase)], 1)
+        assert feet_loaded_at_end(force, weight, w).tolist() == [True, True]
+        assert both_feet_down_share(force > 0.05 * weight, dt) == pytest.approx(0.5)
+    lifted = np.stack([np.full(400, weight), np.zeros(400)], 1)
+    lifted[-w - 1:-w + 5, 1] = weight  # it left the floor just as the window began
+    assert feet_loaded_at_end(lifted, weight, w).tolist() == [True, False]
+    assert both_feet_down_share(np.ones((10, 2), bool), dt) is None  # a run shorter than the window

@@ -245,7 +245,7 @@ def analyse(desc: RobotDescription, traj: RobotTrajectory, settings: SimSettings
     not_standing = "fell" if fell else "cancelled" if cancelled else (
         _standing_at_end(desc, scene, traj, time_s, qpos, com_true, chair_force,
                          chair_touch, sole_pos, sole_quat,
-                         loaded, dt) if n == tg.ctrl.shape[0] else "run incomplete")
+                         foot_force, weight, dt) if n == tg.ctrl.shape[0] else "run incomplete")
     stood = not_standing == ""
     end_com = end_of_run_com(desc, com_true, np.stack(sole_pos, 1), np.stack(sole_quat, 1), dt) \
         if not stood and not fell and not cancelled else None
@@ -271,6 +271,8 @@ def analyse(desc: RobotDescription, traj: RobotTrajectory, settings: SimSettings
         wall_s=wall, identified_model=id_name, cancelled=cancelled, com_human_m=com_human,
         cop_inside_1cm_fraction=cop_inside, end_com=end_com,
         extra={"not_standing_reason": not_standing, "delay_ms": float(settings.delay_ms),
+               # Share of the last STAND_WINDOW_S with both feet loaded (below 1: the soles chatter).
+               "both_feet_down_share_end": both_feet_down_share(loaded, dt),
                "noise": float(settings.noise), "seed": int(settings.seed)},
     )
 
@@ -289,9 +291,15 @@ def _cop_inside_fraction(time_s: np.ndarray, idx: np.ndarray, margin: np.ndarray
 
 def _standing_at_end(desc: RobotDescription, scene: SimScene, traj: RobotTrajectory, time_s: np.ndarray,
                      qpos: np.ndarray, com: np.ndarray, chair_force: np.ndarray, chair_touch: np.ndarray,
-                     sole_pos: list, sole_quat: list, loaded: np.ndarray, dt: float) -> str:
+                     sole_pos: list, sole_quat: list, foot_force: np.ndarray, weight_n: float,
+                     dt: float) -> str:
     """Which standing checks fail over the last STAND_WINDOW_S ("" = standing and balanced): off the
-    seat, upright, COM high and still, both feet loaded, the COM's ground projection inside the feet."""
+    seat, upright, COM high and still, both feet loaded, the COM's ground projection inside the feet.
+
+    A foot counts as loaded when it carries FOOT_LOADED_FRACTION of the weight on average over the
+    window (``feet_loaded_at_end``), not at the last step alone: under a PD loop near its delay limit
+    (gain 1.5, 5 ms on the CB) a standing robot's soles chatter, both down on 46-100 % of the last
+    0.5 s, and the last 2 ms step alone made its verdict a coin toss of the chatter's phase."""
     w = max(2, int(round(STAND_WINDOW_S / dt)))
     if len(time_s) < w:
         return "run too short"
@@ -303,14 +311,27 @@ def _standing_at_end(desc: RobotDescription, scene: SimScene, traj: RobotTraject
     high = bool(abs(com[-1, 2] - traj.com_planned_m[-1, 2]) < STAND_COM_HEIGHT_TOL_M)
     speed = np.linalg.norm(com[-1, :2] - com[-w, :2]) / (w * dt)
     still = bool(speed < STAND_COM_SPEED_MPS)
-    feet = bool(np.all(loaded[-1]))
+    loaded_end = feet_loaded_at_end(foot_force, weight_n, w)
+    feet = bool(np.all(loaded_end))
     m = support_margins(desc, com[-1:, :2], np.stack(sole_pos, 1)[-1:], np.stack(sole_quat, 1)[-1:],
-                        loaded[-1:])
+                        loaded_end[None])
     inside = bool(np.isfinite(m[0]) and m[0] > 0)
     failed = [name for name, ok in (("still on or leaning on the chair", off_seat), ("pelvis not upright", upright),
                                     ("COM too low", high), ("COM still moving", still),
                                     ("a foot unloaded", feet), ("COM outside the feet", inside)) if not ok]
     return ", ".join(failed)
+
+
+def both_feet_down_share(loaded: np.ndarray, dt: float) -> float | None:
+    """Share of the last STAND_WINDOW_S steps with both feet loaded (None: a run too short)."""
+    w = max(2, int(round(STAND_WINDOW_S / dt)))
+    return float(np.mean(np.all(loaded[-w:], axis=1))) if loaded.shape[0] >= w else None
+
+
+def feet_loaded_at_end(foot_force_n: np.ndarray, weight_n: float, window: int) -> np.ndarray:
+    """(2,) bool: each foot carries at least FOOT_LOADED_FRACTION of ``weight_n`` on average over the
+    last ``window`` steps of ``foot_force_n`` (N, 2)."""
+    return np.nanmean(foot_force_n[-window:], axis=0) > FOOT_LOADED_FRACTION * weight_n
 
 
 def end_of_run_com(desc: RobotDescription, com: np.ndarray, sole_pos: np.ndarray, sole_quat: np.ndarray,

@@ -115,6 +115,7 @@ class SimResult:
             "realtime_factor": float(self.realtime_factor),
             "duration_s": float(self.duration_s),
             "not_standing_reason": str(self.extra.get("not_standing_reason", "")),
+            "both_feet_down_share_end": _opt(self.extra.get("both_feet_down_share_end")),
             **({} if self.end_com is None else self.end_com.summary()),
         }
 
