@@ -98,6 +98,8 @@ def main() -> int:
     ap.add_argument("--delay-ms", type=float, default=0.0, help="delay of the delayed/noisy-PD run")
     ap.add_argument("--id-repeats", type=int, default=2, help="runs of the id controller (each ~real time)")
     args = ap.parse_args()
+    if args.repeats < 1 or args.id_repeats < 0:
+        ap.error("--repeats must be at least 1 and --id-repeats at least 0")
     desc = load_robot("cb")
     traj, source = pick_trajectory(desc, args.trajectory)
     runs, totals, bare_py_runs, bare_c_runs, fb_runs = [], [], [], [], []
@@ -138,9 +140,10 @@ def main() -> int:
                              "realtime_factor": round(statistics.median(fb_runs), 1),
                              "simulated_s": round(fb_result.duration_s, 3),
                              "outcome": fb_result.summary()},
-        "id_controller": {"realtime_factor": round(statistics.median(id_runs), 2),
-                          "cost_ratio_vs_pd_playback": round(rtf / statistics.median(id_runs), 1),
-                          "simulated_s": round(id_result.duration_s, 3), "outcome": id_result.summary()},
+        "id_controller": None if not id_runs else {
+            "realtime_factor": round(statistics.median(id_runs), 2),
+            "cost_ratio_vs_pd_playback": round(rtf / statistics.median(id_runs), 1),
+            "simulated_s": round(id_result.duration_s, 3), "outcome": id_result.summary()},
         "target": "realtime_factor >= 20, ratio >= 0.8; id cost ratio <= 40",
     }
     print(f"trajectory: {source}")
@@ -150,8 +153,11 @@ def main() -> int:
     print(f"bare mj_step (nstep, in C): {bare_c:6.1f}x   ratio {out['ratio_vs_nstep']:.2f}")
     print(f"PD with noise {args.noise:g}, delay {args.delay_ms:g} ms (Python stepping): "
           f"{out['delayed_noisy_pd']['realtime_factor']:6.1f}x")
-    print(f"id controller (placo QP per step): {out['id_controller']['realtime_factor']:6.2f}x real time, "
-          f"{out['id_controller']['cost_ratio_vs_pd_playback']:.1f}x the PD playback's cost")
+    if id_runs:
+        print(f"id controller (placo QP per step): {out['id_controller']['realtime_factor']:6.2f}x real time, "
+              f"{out['id_controller']['cost_ratio_vs_pd_playback']:.1f}x the PD playback's cost")
+    else:
+        print("id controller: not run (--id-repeats 0)")
     print(json.dumps(out))
     return 0
 
