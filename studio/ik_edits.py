@@ -105,14 +105,17 @@ def set_sim_settings(core: StudioCore, settings: SimSettings) -> None:
 
 def set_sim_controller(core: StudioCore, gain_scale: float | None = None, delay_ms: float | None = None,
                        hold_s: float | None = None, controller: str | None = None,
-                       perfect_state: bool | None = None, sole_limited_ankles: bool | None = None
+                       perfect_state: bool | None = None, sole_limited_ankles: bool | None = None,
+                       chair_fixed: bool | None = None, noise: float | None = None, seed: int | None = None
                        ) -> SimSettings:
     """The simulated robot's controller ("pd" or "id", checked by ``SimSettings.RULES``), its
-    gain scale and actuation delay, the standing hold after the clip, and its two switches: the
-    inverse dynamics' perfect base state and the PD's sole-limited ankles (the Sim tab). None
-    leaves a setting as it is. Returns the settings now in force."""
+    gain scale and actuation delay, its sensor noise and the noise's seed, the standing hold after
+    the clip, and the switches: the inverse dynamics' perfect base state, the PD's sole-limited
+    ankles and a chair fixed to the floor (the Sim tab). None leaves a setting as it is. Returns
+    the settings now in force."""
     given = {"hold_s": hold_s, "gain_scale": gain_scale, "delay_ms": delay_ms, "controller": controller,
-             "perfect_state": perfect_state, "sole_limited_ankles": sole_limited_ankles}
+             "perfect_state": perfect_state, "sole_limited_ankles": sole_limited_ankles,
+             "chair_fixed": chair_fixed, "noise": noise, "seed": seed}
     changes = {k: v for k, v in given.items() if v is not None}
     with core.lock:
         new = core.sim_settings.with_changes(**changes)

@@ -228,10 +228,11 @@ class StudioState(StudioCore):
 
     def set_sim_controller(self, gain_scale: float | None = None, delay_ms: float | None = None,
                            hold_s: float | None = None, controller: str | None = None,
-                           perfect_state: bool | None = None, sole_limited_ankles: bool | None = None
+                           perfect_state: bool | None = None, sole_limited_ankles: bool | None = None,
+                           chair_fixed: bool | None = None, noise: float | None = None, seed: int | None = None
                            ) -> SimSettings:
         return ik_edits.set_sim_controller(self, gain_scale, delay_ms, hold_s, controller, perfect_state,
-                                           sole_limited_ankles)
+                                           sole_limited_ankles, chair_fixed, noise, seed)
 
     def pd_check(self) -> DelayCheck:
         return ik_edits.pd_check(self)

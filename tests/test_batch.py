@@ -55,3 +55,19 @@ def test_batch_refuses_an_unknown_model(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "studio", "batch", str(tmp_path), "--models", "nope"],
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2 and "unknown model" in proc.stderr
+
+
+def test_batch_seeds_every_run_of_its_noise_sweep():
+    """--seed is one value for the whole sweep: every combination of the swept settings carries it,
+    and a seed the settings' rule refuses is an input error naming the flag."""
+    from solvers.errors import InputError
+    from studio.cli import build_parser
+    from studio.commands.batch import sim_grid
+
+    parser = build_parser()
+    args = parser.parse_args(["batch", "x.c3d", "--noise", "0,1", "--delay-ms", "0,5", "--seed", "42"])
+    grid = sim_grid(args)
+    assert len(grid) == 4 and all(g["seed"] == 42 for g in grid)
+    assert sorted((g["delay_ms"], g["noise"]) for g in grid) == [(0.0, 0.0), (0.0, 1.0), (5.0, 0.0), (5.0, 1.0)]
+    with pytest.raises(InputError, match="--seed"):
+        sim_grid(parser.parse_args(["batch", "x.c3d", "--seed", "-1"]))

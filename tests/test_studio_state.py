@@ -178,7 +178,10 @@ def test_each_sim_tab_switch_sets_its_field_and_a_saved_session_keeps_it():
     state.load_clip(DEFAULT_CLIP)
     path = SESSIONS_DIR / f"{SESSION_NAME}_switches.json"
     try:
-        for name in ("sole_limited_ankles", "perfect_state"):
+        from studio.panels.simulation import SWITCHES
+
+        assert set(SWITCHES) == {"sole_limited_ankles", "perfect_state", "chair_fixed"}
+        for name in SWITCHES:
             before = state.sim_settings.to_json()
             flipped = not before[name]
             keep_solved(state)
@@ -227,6 +230,24 @@ def test_a_solve_saved_stale_opens_stale_and_one_saved_current_opens_current():
             path.with_suffix(suffix).unlink(missing_ok=True)
 
 
+def test_the_sim_tabs_noise_and_seed_reach_the_settings_and_nonsense_is_refused(loaded):
+    """Sensor noise and its seed are typed on the Sim tab like the gain: each sets its field and
+    makes the verdict (whose rehearsal plays them) stale; a negative noise or a fractional or
+    negative seed is refused and leaves the settings as they were."""
+    before = loaded.sim_settings
+    try:
+        keep_solved(loaded)
+        loaded.set_sim_controller(noise=1.0, seed=7)
+        assert (loaded.sim_settings.noise, loaded.sim_settings.seed) == (1.0, 7) and loaded.solve_stale
+        assert "sensor noise 1" in loaded.sim_settings.in_words()
+        for bad in ({"noise": -0.5}, {"noise": float("nan")}, {"seed": 1.5}, {"seed": -1}):
+            with pytest.raises(InputError):
+                loaded.set_sim_controller(**bad)
+        assert (loaded.sim_settings.noise, loaded.sim_settings.seed) == (1.0, 7)
+    finally:
+        loaded.sim_settings, loaded.pipeline.kept_solve = before, None
+
+
 def test_the_sim_tabs_checkboxes_set_the_switches_and_grey_out_under_the_other_controller(app):
     """The Sim tab's checkboxes are the switches: ticking one sets its field, each is greyed out
     under the controller it does not act on, and a loaded session ticks them as it saved them."""
@@ -236,11 +257,13 @@ def test_the_sim_tabs_checkboxes_set_the_switches_and_grey_out_under_the_other_c
     ankles, perfect = panel.switches["sole_limited_ankles"], panel.switches["perfect_state"]
     assert (ankles.value, perfect.value) == (True, False)  # the fields' defaults
     assert "(default: on)" in ankles.hint and "(default: off)" in perfect.hint
-    assert not ankles.disabled and perfect.disabled  # the joint PD
+    chair = panel.switches["chair_fixed"]
+    assert not ankles.disabled and perfect.disabled and not chair.disabled  # the joint PD
     ankles.value = False  # as a click does
     assert state.sim_settings.sole_limited_ankles is False
     panel.controller.value = CONTROLLER_LABELS["id"]
     assert state.sim_settings.controller == "id" and ankles.disabled and not perfect.disabled
+    assert not chair.disabled  # the chair is the scene's, under either controller
     perfect.value = True
     assert state.sim_settings.perfect_state is True
     path = SESSIONS_DIR / f"{SESSION_NAME}.json"
@@ -492,7 +515,7 @@ def test_the_panels_inputs_span_what_the_settings_rules_allow(app):
     from solvers.settings import AlignmentSettings, IKSettings, SimSettings
 
     sim, ik, align = app.sim_panel, app.ik_panel, app.alignment_panel
-    for box, name in ((sim.delay, "delay_ms"), (sim.hold, "hold_s")):
+    for box, name in ((sim.delay, "delay_ms"), (sim.hold, "hold_s"), (sim.noise, "noise"), (sim.seed, "seed")):
         assert (box.min, box.max) == SimSettings.bounds(name)
     assert sim.gain.max == SimSettings.bounds("gain_scale")[1] and sim.gain.min > 0  # (0, 100]
     assert (align.chair_height.min, align.chair_height.max) == AlignmentSettings.bounds("chair_height_m")

@@ -122,7 +122,7 @@ def add_hold_and_chair_flags(p: argparse.ArgumentParser, default_words: str = "{
 
 def add_real_robot_flags(p: argparse.ArgumentParser, sweep: bool = False, default_words: str = "{}") -> None:
     """--delay-ms, --noise and --seed (see SimSettings), for every command that simulates; with
-    ``sweep``, --delay-ms and --noise take comma lists (and there is no --seed)."""
+    ``sweep``, --delay-ms and --noise take comma lists and the one --seed seeds every run."""
     add_setting_flag(p, SimSettings, "delay_ms", "--delay-ms", metavar="MS", sweep=sweep,
                      default_words=default_words.format(_words(SimSettings.default("delay_ms"))),
                      help="actuation delay: the PD torque applied now was computed MS ms ago")
@@ -130,10 +130,9 @@ def add_real_robot_flags(p: argparse.ArgumentParser, sweep: bool = False, defaul
                      default_words=default_words.format(_words(SimSettings.default("noise"))),
                      help="joint measurement noise seen by the PD: S x (1e-3 rad angle, 2e-2 rad/s "
                           "velocity) std, white, every step")
-    if not sweep:
-        add_setting_flag(p, SimSettings, "seed", "--seed",
-                         default_words=default_words.format(_words(SimSettings.default("seed"))),
-                         help="seed of the noise")
+    add_setting_flag(p, SimSettings, "seed", "--seed",
+                     default_words=default_words.format(_words(SimSettings.default("seed"))),
+                     help="seed of the noise" + (" (one seed for every run of the sweep)" if sweep else ""))
 
 
 def add_controller_flags(p: argparse.ArgumentParser, default_words: str = "the session's, else {}") -> None:

@@ -21,9 +21,9 @@ if TYPE_CHECKING:
 NO_DATA = (np.zeros(2),) * 8
 SIM_PLACE_LABELS = {"beside": "beside the plan", "overlaid": "on the plan", "hidden": "hidden"}
 CONTROLLER_LABELS = {"pd": "joint PD", "id": "whole-body inverse dynamics"}
-# The robot controller's switches: a SimSettings field -> the controller it acts on, its label and
-# hint. Under the other controller a switch changes nothing, so it is greyed out there.
-SWITCHES: dict[str, tuple[str, str, str]] = {
+# The simulation's switches: a SimSettings field -> the controller it acts on (None: both), its
+# label and hint. Under the other controller a switch changes nothing, so it is greyed out there.
+SWITCHES: dict[str, tuple[str | None, str, str]] = {
     "sole_limited_ankles": (
         "pd", "Sole-limited ankles",
         "joint PD: the ankle pitch and roll drives saturate at the torque the loaded sole under them "
@@ -33,7 +33,16 @@ SWITCHES: dict[str, tuple[str, str, str]] = {
         "id", "Perfect base state",
         "inverse dynamics: read the base pose and velocity from the simulator instead of estimating "
         "them from leg kinematics and the IMU"),
+    "chair_fixed": (
+        None, "Chair fixed to the floor",
+        "the chair is part of the floor; off makes it a free body standing on the floor, which the "
+        "robot can push back or tip as it leans on the seat"),
 }
+
+
+def _switch_off(controller: str | None, settings: SimSettings) -> bool:
+    """A switch is greyed out under the controller it does not act on."""
+    return controller is not None and settings.controller != controller
 
 
 class SimulationPanel:
@@ -52,7 +61,7 @@ class SimulationPanel:
                 hint="joint PD on the plan's joints, or whole-body inverse dynamics (a QP on the "
                      "planner's mass model, base state estimated from leg kinematics and an IMU)")
             self.switches = {name: gui.add_checkbox(label, bool(getattr(settings, name)),
-                                                    disabled=settings.controller != controller,
+                                                    disabled=_switch_off(controller, settings),
                                                     **ranges.checkbox(SimSettings, name, hint))
                              for name, (controller, label, hint) in SWITCHES.items()}
             self.gain = gui.add_number(
@@ -61,6 +70,13 @@ class SimulationPanel:
             self.delay = gui.add_number(
                 "Actuation delay (ms)", float(settings.delay_ms), **ranges.number_box(SimSettings, "delay_ms", 0.5),
                 hint="the PD torque applied now was computed this long ago (a real robot's bus)")
+            self.noise = gui.add_number(
+                "Sensor noise", float(settings.noise), **ranges.number_box(SimSettings, "noise", 0.1),
+                hint="scales white noise on the joint angles and velocities the controller reads: 1 is "
+                     "an encoder std of 1e-3 rad and a velocity std of 2e-2 rad/s; 0 reads them exactly")
+            self.seed = gui.add_number(
+                "Noise seed", int(settings.seed), **ranges.number_box(SimSettings, "seed", 1),
+                hint="the noise's random generator: the same seed plays the same noise again")
             self.hold = gui.add_number(
                 "Standing hold (s)", float(settings.hold_s), **ranges.number_box(SimSettings, "hold_s", 0.5),
                 hint="how long the simulation runs on after the clip's last frame, holding that pose: "
@@ -110,6 +126,10 @@ class SimulationPanel:
                                                     if v == self.controller.value)))
         self.hold.on_update(lambda e: self._syncing or self._typing.call(lambda: self._set_controller(
             e.client, "Standing hold", hold_s=float(self.hold.value))))
+        self.noise.on_update(lambda e: self._syncing or self._typing.call(lambda: self._set_controller(
+            e.client, "Sensor noise", noise=float(self.noise.value))))
+        self.seed.on_update(lambda e: self._syncing or self._typing.call(lambda: self._set_controller(
+            e.client, "Noise seed", seed=_whole(self.seed.value))))
         for name, box in self.switches.items():
             box.on_update(lambda e, name=name, box=box: self._syncing or self._set_controller(
                 e.client, SWITCHES[name][1], **{name: bool(box.value)}))
@@ -159,9 +179,11 @@ class SimulationPanel:
             self.gain.value = float(settings.gain_scale)
             self.delay.value = float(settings.delay_ms)
             self.hold.value = float(settings.hold_s)
+            self.noise.value = float(settings.noise)
+            self.seed.value = int(settings.seed)
             for name, box in self.switches.items():
                 box.value = bool(getattr(settings, name))
-                box.disabled = settings.controller != SWITCHES[name][0]
+                box.disabled = _switch_off(SWITCHES[name][0], settings)
         finally:
             self._syncing = False
 
@@ -298,3 +320,10 @@ def _line_plot(gui, data: tuple, title: str, aspect: float, series: tuple) -> An
     return gui.add_uplot(data=data, series=series, title=title,
                          scales={"x": uplot.Scale(time=False, auto=True), "y": uplot.Scale(auto=True)},
                          legend=uplot.Legend(show=True), aspect=aspect)
+
+
+def _whole(value: float) -> int | float:
+    """A typed seed as an int when it is a whole number; anything else goes to the settings' rule
+    as typed, which refuses it with its bounds."""
+    v = float(value)
+    return int(v) if v.is_integer() else v
