@@ -303,6 +303,21 @@ def test_opensim_grf_both_feet_are_read_and_summed(tmp_path, natural, style):
     np.testing.assert_allclose(got.moment_about_origin_nm(), feet.moment_about_origin_nm(), atol=0.05)
 
 
+@pytest.mark.parametrize("prefix", ["chair_", "seat_"])
+def test_a_force_named_after_the_seat_is_the_chair_plate(tmp_path, natural, prefix):
+    """A .mot whose seat reaction is named after the seat (``chair_force_*``, ``seat_force_*``)
+    gives the chair plate, as a plate under the chair does, so the seat-off and the body mass read
+    it; before, the name made it an 'external' force on a segment, never the chair."""
+    trc = _demo_as_trc(tmp_path, natural)
+    chair, feet = natural.plate("chair"), natural.plate("feet")
+    cols = grf_columns([chair], [prefix], TO_YUP) | grf_columns([feet], ["ground_"], TO_YUP)
+    clip = load_clip(trc, mot_path=write_mot(tmp_path / "seat.mot", feet.time_s, cols))
+    got = clip.plate("chair")
+    assert got is not None and got.applied_to == "chair" and got.name == prefix.strip("_")
+    np.testing.assert_allclose(got.force_n, chair.force_n, atol=1e-3)
+    assert clip.events["seat_off"] == pytest.approx(natural.events["seat_off"], abs=0.02)
+
+
 def test_pelvis_force_is_external_and_never_the_feet_plate(tmp_path, natural):
     import dataclasses
 

@@ -99,9 +99,9 @@ class ForcePlate:
     'feet' (under the feet), 'unknown', or 'external' for a force applied elsewhere on the body.
 
     ``applied_to`` says what the file states the force acts on: 'ground' (a floor plate; its role
-    comes from the data), 'feet' (the file names a foot, e.g. OpenSim's ``R_ground_force_*``), or the
-    name of another body segment (e.g. 'pelvis' for an assistive device), which is never the feet
-    or the chair plate.
+    comes from the data), 'feet' (the file names a foot, e.g. OpenSim's ``R_ground_force_*``),
+    'chair' (the file names the seat, ``chair_force_*``), or the name of another body segment (e.g.
+    'pelvis' for an assistive device), which is never the feet or the chair plate.
     """
 
     name: str
@@ -274,12 +274,13 @@ class Clip:
 def honour_applied_to(clip: Clip) -> None:
     """Give plates whose file names the body they act on the matching role, in place.
 
-    A force the file puts on the feet is the feet plate; one on any other segment is 'external',
-    so that it is never taken as the feet or the chair plate whatever its COP looks like.
+    A force the file puts on the feet is the feet plate, one it names after the seat (``chair_*``,
+    ``seat_*``) the chair plate; one on any other segment is 'external', so that it is never taken
+    as the feet or the chair plate whatever its COP looks like.
     """
     for p in clip.plates:
-        if p.applied_to == "feet":
-            p.role = "feet"
+        if p.applied_to in ("feet", "chair"):
+            p.role = p.applied_to
         elif p.applied_to != "ground":
             p.role = "external"
 

@@ -47,6 +47,8 @@ UNLOADED_MOT_PLATE_N = 30.0
 _SIDES = {"r": "r", "l": "l", "right": "r", "left": "l"}
 _FOOT_BODIES = {"calcn", "foot", "feet", "toes", "talus"}
 _GROUND_WORDS = {"ground", "grf", "force", "forceplate", "plate", "platform"}
+# A force the file names after the seat is the chair's plate (the seat reaction), not a segment's.
+_CHAIR_WORDS = {"chair", "seat", "stool", "bench"}
 _PLATE_ID = re.compile(r"^(fp|plate|forceplate|platform)?\d*$")
 _FORCE_COLUMN = re.compile(
     r"^(?P<pre>.*?)(?P<kind>force|torque)_(?:(?P<infix>[A-Za-z0-9]+)_)?(?P<comp>v[xyz]|p[xyz]|[xyz])$")
@@ -239,10 +241,13 @@ def _is_coordinates(table: _MotTable) -> bool:
 
 
 def _applied_to(body: str) -> tuple[str, str | None]:
-    """('feet' | 'ground' | segment name, side or None) for the body part of a force column name."""
+    """('feet' | 'chair' | 'ground' | segment name, side or None) for the body part of a force
+    column name."""
     words = [w for w in re.split(r"[_\W]+", body.lower()) if w]
     side = next((_SIDES[w] for w in words if w in _SIDES), None)
     rest = [w for w in words if w not in _SIDES and w not in _GROUND_WORDS and not _PLATE_ID.match(w)]
+    if any(w in _CHAIR_WORDS for w in rest):
+        return "chair", side
     if any(w in _FOOT_BODIES for w in rest):
         return "feet", side
     if rest:
