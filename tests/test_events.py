@@ -118,3 +118,41 @@ def test_seat_height_when_the_clip_starts_at_seat_off(builtin):
     assert est.frames <= 20 and est.source in ("seated_hips", "hips_at_seat_off")
     # The buttocks just leave the seat at seat-off: the estimate is a little high, never low.
     assert -0.005 < est.height_m - SEAT_HEIGHT_M < 0.04
+
+
+def _markers_only_piece(clip: Clip, frames: np.ndarray, suffix: str) -> Clip:
+    return dataclasses.replace(clip, markers=clip.markers[frames].copy(), valid=clip.valid[frames].copy(),
+                               plates=[], events={}, source=clip.source.replace(".c3d", f"_{suffix}.c3d"))
+
+
+def test_a_recording_that_ends_before_the_person_stands_is_refused_with_the_knee_angle():
+    """Standing straightens the knees: a clip cut while the person is still half way up (the pelvis
+    well past mid-height, the knees bent 45 degrees or more) is no rise to plan, and the refusal says
+    so with the angle; the same clip cut once the knees are straight is a rise."""
+    from solvers.human.events import KNEE_STANDING_MAX_DEG, knee_flexion_deg
+
+    clip = load_clip(ROOT / NATURAL_CLIP)
+    knee = knee_flexion_deg(clip)
+    assert knee is not None and knee.max() > 90.0 and knee[-1] < 20.0  # seated, then standing
+    half_way = int(np.flatnonzero(knee < 60.0)[0])  # on its way up: the pelvis is past mid-height
+    cut = _markers_only_piece(clip, np.arange(half_way), "half_way")
+    assert find_rises(cut) == [] and split_rises(cut) == []
+    with pytest.raises(InputError, match=r"ends before the person stands up: .* bent at least \d+°") as err:
+        require_rise(cut)
+    assert f"under {KNEE_STANDING_MAX_DEG:.0f}°" in str(err.value)
+    straight = int(np.flatnonzero(knee < 10.0)[0]) + 5
+    assert len(find_rises(_markers_only_piece(clip, np.arange(straight), "straight"))) == 1
+
+
+def test_a_rise_that_sits_back_down_half_way_is_an_attempt_not_a_rise():
+    """Up to half way and back down onto the seat (the clip's first part, then the same backwards):
+    the pelvis crosses mid-height, the knees never straighten, so there is no rise to plan."""
+    from solvers.human.events import knee_flexion_deg, rise_attempts
+
+    clip = load_clip(ROOT / NATURAL_CLIP)
+    half_way = int(np.flatnonzero(knee_flexion_deg(clip) < 60.0)[0])
+    frames = np.concatenate([np.arange(half_way), np.arange(half_way)[::-1]])
+    attempt = _markers_only_piece(clip, frames, "attempt")
+    assert len(rise_attempts(attempt)) == 1 and find_rises(attempt) == []
+    with pytest.raises(InputError, match="never stands up"):
+        require_rise(attempt)

@@ -15,6 +15,7 @@ of a recording that also holds a sit-down or a standing spell from its own seate
 """
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -41,8 +42,6 @@ def assign_plate_roles(clip: Clip) -> None:
     """Mark plates 'chair' (loaded while seated, COP well behind the ankles), 'feet' (under the
     ankles) or 'unknown', in place. Seated is the start of a rise and the end of a sit-down, so both
     ends are tried. Uses COPs, not corners, so .mot plates without corners work too."""
-    import warnings
-
     ankles = mean_landmarks(clip, ("ankle_lat_l", "ankle_lat_r"))
     start = ankles[: max(1, int(0.1 * clip.rate_hz))].mean(axis=0)
     for p in clip.plates:
@@ -130,6 +129,13 @@ def _standing_weight(clip: Clip) -> float:
     return float(np.mean(total[-k:]))
 
 
+# Standing straightens the knees: a rise whose straighter knee never comes under this flexion (deg)
+# is not recorded up to standing. Halfway between a chair's 90 degrees and straight legs, chosen
+# from anatomy, not fitted: on every rise of the shared recordings the straighter knee reaches
+# 0-21 degrees after the pelvis passes mid-height, and it is bent 72-104 degrees on the seat.
+KNEE_STANDING_MAX_DEG = 45.0
+
+
 @dataclass(frozen=True)
 class RiseSpan:
     """One rise of a recording, in frames: the piece [start, stop) and what it was cut from."""
@@ -139,6 +145,32 @@ class RiseSpan:
     crossing: int  # the pelvis passes midway between its sitting and standing heights
     seated_still: bool  # the piece starts with the pelvis still on the seat
     standing_still: bool  # the piece ends with the pelvis still, standing
+    # The straighter knee's smallest flexion after the crossing (deg; None: no knee markers).
+    knee_flexion_min_deg: float | None = None
+
+    @property
+    def reaches_standing(self) -> bool:
+        return self.knee_flexion_min_deg is None or self.knee_flexion_min_deg <= KNEE_STANDING_MAX_DEG
+
+
+def knee_flexion_deg(clip: Clip) -> np.ndarray | None:
+    """(T,) flexion of the straighter knee (deg: 0 with the thigh and shank in line), from the hip,
+    knee and ankle joint centres; None where the clip lacks the leg markers."""
+    from solvers.human.skeleton import joint_centres
+
+    try:
+        jc = joint_centres(clip)
+    except InputError:
+        return None
+    sides = []
+    for s in ("l", "r"):
+        thigh, shank = jc[f"hip_{s}"] - jc[f"knee_{s}"], jc[f"knee_{s}"] - jc[f"ankle_{s}"]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            cos = np.sum(thigh * shank, axis=1) / (np.linalg.norm(thigh, axis=1) * np.linalg.norm(shank, axis=1))
+        sides.append(np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return np.fmin(*sides)
 
 
 def _crossings(lv: PelvisLevels) -> tuple[list[int], list[int]]:
@@ -161,7 +193,13 @@ def _trunk_onset(vx: np.ndarray, lower: int, upper: int) -> int:
 
 
 def find_rises(clip: Clip) -> list[RiseSpan]:
-    """Every sit-to-stand of the recording with its seated and standing phases (see module doc)."""
+    """Every sit-to-stand of the recording with its seated and standing phases (see module doc):
+    the rises that reach standing (:attr:`RiseSpan.reaches_standing`)."""
+    return [s for s in rise_attempts(clip) if s.reaches_standing]
+
+
+def rise_attempts(clip: Clip) -> list[RiseSpan]:
+    """Every rise from a seat, whether or not it is recorded up to standing."""
     if clip.n_frames < 10:
         return []
     lv = pelvis_levels(clip)
@@ -175,6 +213,7 @@ def find_rises(clip: Clip) -> list[RiseSpan]:
     lead = int(round(SEATED_LEAD_S * clip.rate_hz))
     hold = int(round(STANDING_HOLD_S * clip.rate_hz))
     h, mid = lv.height, lv.mid
+    knee = knee_flexion_deg(clip)
     spans: list[RiseSpan] = []
     for u in ups:
         prev_down = max([d for d in downs if d < u], default=None)
@@ -205,7 +244,11 @@ def find_rises(clip: Clip) -> list[RiseSpan]:
         else:
             high = np.flatnonzero(h[u:upper] > mid) + u
             stop = int(high[np.argmin(speed[high])]) + 1
-        spans.append(RiseSpan(int(start), int(stop), int(u), bool(len(seated)), bool(len(standing))))
+        straightest = None
+        if knee is not None and np.isfinite(knee[u:stop]).any():
+            straightest = float(np.nanmin(knee[u:stop]))
+        spans.append(RiseSpan(int(start), int(stop), int(u), bool(len(seated)), bool(len(standing)),
+                              straightest))
     return spans
 
 
@@ -306,6 +349,16 @@ def require_rise(clip: Clip) -> None:
         raise InputError(f"{name}: no sit-to-stand found: only {clip.n_frames} frames")
     if find_rises(clip):
         return
+    short = rise_attempts(clip)
+    if short:
+        bent = min(s.knee_flexion_min_deg for s in short if s.knee_flexion_min_deg is not None)
+        ends = short[-1].stop >= clip.n_frames
+        what = ("the recording ends before the person stands up" if ends and len(short) == 1 else
+                "the person rises from the seat but never stands up")
+        raise InputError(
+            f"{name}: {what}: after the pelvis passes mid-height the straighter knee stays bent at least "
+            f"{bent:.0f}° (standing straightens it to under {KNEE_STANDING_MAX_DEG:.0f}°); a rise must be "
+            f"recorded up to standing")
     lv = pelvis_levels(clip)
     from solvers.human.phases import classify_lows, squat_reason
 
