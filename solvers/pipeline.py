@@ -194,6 +194,7 @@ class RetargetOutput:
     alignment: Alignment
     result: RetargetResult
     retargeter: Retargeter
+    notes: tuple[str, ...] = ()  # the rise's notes: what was cut from the recording, a lead-in
 
 
 def new_retargeter(rise: Rise, placement: Placement, ik_settings: IKSettings | None = None,
@@ -215,7 +216,7 @@ def retarget(rise: Rise, placement: Placement, ik_settings: IKSettings | None = 
 
     retargeter = new_retargeter(rise, placement, ik_settings, time_scale, sim_settings)
     result = solve_clip(retargeter, progress=progress, cancel=cancel)
-    return RetargetOutput(rise.clip, rise.human, placement.alignment, result, retargeter)
+    return RetargetOutput(rise.clip, rise.human, placement.alignment, result, retargeter, rise.notes)
 
 
 def retarget_clip(clip_or_path: Clip | str | Path, robot_id: str = DEFAULT_ROBOT,

@@ -60,7 +60,7 @@ def solve_clip(core: StudioCore, progress: ProgressFn, cancel: threading.Event) 
     with core.lock:
         if not may_commit(cancel):
             return None
-        output = RetargetOutput(rise.clip, rise.human, placement.alignment, result, r)
+        output = RetargetOutput(rise.clip, rise.human, placement.alignment, result, r, rise.notes)
         kept = core.pipeline.keep_solve(key, SolvedClip.of(output))
         core.messages.results_refused = None
         core.view.last_report = None

@@ -156,3 +156,46 @@ def test_a_rise_that_sits_back_down_half_way_is_an_attempt_not_a_rise():
     assert len(rise_attempts(attempt)) == 1 and find_rises(attempt) == []
     with pytest.raises(InputError, match="never stands up"):
         require_rise(attempt)
+
+
+def _glide(clip: Clip, from_frame: int, metres: float, seconds: float) -> Clip:
+    """Every marker carried forward by ``metres`` over ``seconds`` from ``from_frame`` on (feet
+    included, as in walking away), then held: the built-in clip's markers, no plates."""
+    n_glide = int(round(seconds * clip.rate_hz))
+    base = clip.markers[:from_frame]
+    rest = clip.markers[from_frame:]
+    last = base[-1] if len(rest) == 0 else rest[-1]
+    tail = np.concatenate([rest, np.repeat(last[None], n_glide + 30, axis=0)])
+    s = np.clip(np.arange(len(tail)) / n_glide, 0.0, 1.0)
+    shift = (metres * 0.5 * (1 - np.cos(np.pi * s)))[:, None, None] * np.array([1.0, 0.0, 0.0])
+    markers = np.concatenate([base, tail + shift])
+    return dataclasses.replace(clip, markers=markers, valid=np.isfinite(markers).all(axis=2), plates=[],
+                               events={}, source=clip.source.replace(".c3d", "_walks.c3d"))
+
+
+def test_walking_away_after_the_rise_is_left_out_of_it_with_a_note():
+    """A timed up-and-go: the person stands, then walks off. The robot's plan keeps its feet where
+    they are, so the rise ends where a foot leaves its place, and the note says what was cut."""
+    from solvers.human.events import FOOT_STEP_M, only_rise
+
+    clip = load_clip(ROOT / NATURAL_CLIP)
+    walks = _glide(clip, clip.n_frames, 0.8, 1.5)
+    [span] = find_rises(walks)
+    assert span.stop < clip.n_frames + 0.25 * clip.rate_hz  # the walk is not part of the rise
+    cut, note = only_rise(walks)
+    assert cut.n_frames == span.stop - span.start < walks.n_frames
+    assert "a step: the" in note and "moves 80 cm" in note
+    feet = [walks.landmarks[n] for n in ("heel_l", "heel_r") if n in walks.landmarks]
+    drift = np.linalg.norm(cut.markers[:, feet, :2] - cut.markers[:1, feet, :2], axis=2)
+    assert np.nanmax(drift) < FOOT_STEP_M
+
+
+def test_a_step_before_the_knees_straighten_is_refused_as_no_rise_in_place():
+    from solvers.human.events import knee_flexion_deg
+
+    clip = load_clip(ROOT / NATURAL_CLIP)
+    leaving_the_seat = int(np.flatnonzero(knee_flexion_deg(clip) < 80.0)[0])
+    walks = _glide(clip, leaving_the_seat, 0.8, 0.5)
+    assert find_rises(walks) == []
+    with pytest.raises(InputError, match=r"steps off before standing up: the \w+ \w+ marker leaves its place"):
+        require_rise(walks)

@@ -136,6 +136,52 @@ def _standing_weight(clip: Clip) -> float:
 KNEE_STANDING_MAX_DEG = 45.0
 
 
+# A foot marker this far (m, horizontally) from where it was as the rise began to move is a step,
+# not a rise in place: half a short step. On every shared rise the foot markers stay within
+# 2.3 cm of it (skin motion, marker noise and small slides of the sole), the built-ins and labval
+# within 1.1 cm; chosen on those two, checked on labval-asym, s4_STS1 and vaila.
+FOOT_STEP_M = 0.05
+FOOT_LANDMARKS = tuple(f"{n}_{s}" for n in ("heel", "toe", "ankle_lat", "ankle_med", "metatarsal_1",
+                                           "metatarsal_5") for s in ("l", "r"))
+FOOT_REFERENCE_S = 0.05  # the place a foot is in: its median position this long either side
+
+
+@dataclass(frozen=True)
+class FootStep:
+    """The first frame at which a foot marker left its place, and how far it went from there (m)."""
+
+    frame: int
+    landmark: str
+    distance_m: float  # the marker's farthest from its place, from ``frame`` to the end looked at
+
+    def words(self, rate_hz: float) -> str:
+        side = {"l": "left", "r": "right"}[self.landmark[-1]]
+        what = self.landmark[:-2].replace("_lat", "").replace("_med", "").replace("_", " ")
+        return (f"the {side} {what} marker leaves its place at {self.frame / rate_hz:.2f} s and moves "
+                f"{100 * self.distance_m:.0f} cm")
+
+
+def first_step(clip: Clip, since: int, stop: int) -> FootStep | None:
+    """The first frame in [since, stop) at which a foot marker is FOOT_STEP_M or more, horizontally,
+    from its place at frame ``since``; None while the feet stay where they are."""
+    half = max(1, int(round(FOOT_REFERENCE_S * clip.rate_hz)))
+    best: FootStep | None = None
+    for name in FOOT_LANDMARKS:
+        if name not in clip.landmarks:
+            continue
+        xy = clip.markers[:, clip.landmarks[name], :2]
+        around = xy[max(0, since - half):since + half + 1]
+        around = around[np.all(np.isfinite(around), axis=1)]
+        if len(around) == 0:
+            continue
+        with np.errstate(invalid="ignore"):
+            away = np.linalg.norm(xy[since:stop] - np.median(around, axis=0), axis=1)
+        hits = np.flatnonzero(away >= FOOT_STEP_M)
+        if len(hits) and (best is None or since + hits[0] < best.frame):
+            best = FootStep(since + int(hits[0]), name, float(np.nanmax(away[hits[0]:])))
+    return best
+
+
 @dataclass(frozen=True)
 class RiseSpan:
     """One rise of a recording, in frames: the piece [start, stop) and what it was cut from."""
@@ -145,8 +191,10 @@ class RiseSpan:
     crossing: int  # the pelvis passes midway between its sitting and standing heights
     seated_still: bool  # the piece starts with the pelvis still on the seat
     standing_still: bool  # the piece ends with the pelvis still, standing
-    # The straighter knee's smallest flexion after the crossing (deg; None: no knee markers).
+    # The straighter knee's smallest flexion over the piece (deg; None: no knee markers).
     knee_flexion_min_deg: float | None = None
+    # The step that ended the piece early (a foot left its place after the crossing), if any.
+    step: FootStep | None = None
 
     @property
     def reaches_standing(self) -> bool:
@@ -231,11 +279,11 @@ def rise_attempts(clip: Clip) -> list[RiseSpan]:
             moves = min(int(seated[-1]) + 1, _trunk_onset(trunk_vx, lower, u))
             start = max(int(seated[0]), moves - lead)
         elif prev_down is None:
-            start = 0
+            start = moves = 0
         else:
             # Sat down and rose again without ever keeping still: cut where it moved least.
             low = np.flatnonzero(h[lower:u] < mid) + lower
-            start = int(low[np.argmin(speed[low])])
+            start = moves = int(low[np.argmin(speed[low])])
         standing = np.flatnonzero(still[u:upper] & (h[u:upper] > mid)) + u
         if len(standing):
             stop = min(int(standing[-1]) + 1, int(standing[0]) + hold)
@@ -244,11 +292,16 @@ def rise_attempts(clip: Clip) -> list[RiseSpan]:
         else:
             high = np.flatnonzero(h[u:upper] > mid) + u
             stop = int(high[np.argmin(speed[high])]) + 1
-        straightest = None
-        if knee is not None and np.isfinite(knee[u:stop]).any():
-            straightest = float(np.nanmin(knee[u:stop]))
-        spans.append(RiseSpan(int(start), int(stop), int(u), bool(len(seated)), bool(len(standing)),
-                              straightest))
+        # The robot's plan keeps its feet where they are: the piece ends where a foot leaves the
+        # place it had as the rise began to move (shuffling the feet on the seat before is no step).
+        step = first_step(clip, moves, stop)
+        if step is not None:
+            stop = max(step.frame, start + 1)
+        straightest = None  # the knees are bent on the seat: the piece's straightest is standing's
+        if knee is not None and np.isfinite(knee[start:stop]).any():
+            straightest = float(np.nanmin(knee[start:stop]))
+        spans.append(RiseSpan(int(start), int(stop), int(u), bool(len(seated)),
+                              bool(len(standing)) and step is None, straightest, step))
     return spans
 
 
@@ -351,7 +404,14 @@ def require_rise(clip: Clip) -> None:
         return
     short = rise_attempts(clip)
     if short:
-        bent = min(s.knee_flexion_min_deg for s in short if s.knee_flexion_min_deg is not None)
+        bent = min((s.knee_flexion_min_deg for s in short if s.knee_flexion_min_deg is not None), default=0.0)
+        stepped = [s.step for s in short if s.step is not None]
+        if stepped:
+            raise InputError(
+                f"{name}: the person steps off before standing up: {stepped[0].words(clip.rate_hz)}, with "
+                f"the straighter knee still bent {bent:.0f}° (standing straightens it to under "
+                f"{KNEE_STANDING_MAX_DEG:.0f}°); the robot's plan keeps its feet where they are, so it needs "
+                f"a rise with the feet in place")
         ends = short[-1].stop >= clip.n_frames
         what = ("the recording ends before the person stands up" if ends and len(short) == 1 else
                 "the person rises from the seat but never stands up")
@@ -398,15 +458,18 @@ def only_rise(full: Clip) -> tuple[Clip, str] | None:
     labels = label_phases(full).labels
     before = {k for k in labels[: span.start] if k in ("standing", "sitting_down", "rising")}
     after = {k for k in labels[span.stop:] if k in ("sitting_down", "seated")}
-    if not before and not after:
+    # Walking away after the rise (a timed up-and-go): the feet leave their places after the piece.
+    step = None if span.stop >= full.n_frames else first_step(full, span.crossing, full.n_frames)
+    if not before and not after and step is None:
         return None
     left = []
     if before:
         left.append(f"0.00-{span.start / full.rate_hz:.2f} s before it "
                     f"({' and '.join(k.replace('_', ' ') for k in sorted(before))})")
-    if after:
-        left.append(f"{span.stop / full.rate_hz:.2f}-{full.duration_s:.2f} s after it "
-                    f"({' and '.join(k.replace('_', ' ') for k in sorted(after))})")
+    if after or step is not None:
+        what = [k.replace('_', ' ') for k in sorted(after)] + \
+            ([f"a step: {step.words(full.rate_hz)}"] if step is not None else [])
+        left.append(f"{span.stop / full.rate_hz:.2f}-{full.duration_s:.2f} s after it ({' and '.join(what)})")
     clip = full.trimmed(span.start, span.stop, detect=detect_events)
     return clip, (f"the recording holds one rise, planned from its own seated phase at "
                   f"{span.start / full.rate_hz:.2f} s; left out: {'; '.join(left)}")

@@ -81,6 +81,9 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
                             ik_settings=ik_settings, rise_index=args.rise, progress=progress,
                             mass_kg=mass_kg, sim_settings=sim_settings)
     summary = out.result.summary()
+    for note in out.notes:
+        print(f"note: {note}", file=sys.stderr)
+    summary["recording_notes"] = list(out.notes)
     # The verdict comes before any simulation: a plan that cannot work says so here.
     print(("" if out.result.feasible else "warning: ") + out.result.verdict(), file=sys.stderr)
     summary["seat_penetration_max_m"] = seat_penetration_max_m(out.retargeter)
