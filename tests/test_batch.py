@@ -26,6 +26,8 @@ def test_batch_runs_each_rise_and_refuses_what_is_not_a_rise(real_data, tmp_path
     assert set(vaila) == {"identified", "markers"}
     assert vaila["identified"]["feasible"] is True and vaila["identified"]["stood_up"] is True
     assert vaila["identified"]["outcome"] == "Stood up"  # the simulation's outcome in words
+    # The rise's notes reach every arm's row: the crop starts at seat-off, so a lead-in was added.
+    assert all("lead-in" in r["notes"] for r in vaila.values()), [r["notes"] for r in vaila.values()]
     assert static[0]["outcome"] is None
     assert vaila["markers"]["feasible"] is None
     # The arms share the identified arm's timing.

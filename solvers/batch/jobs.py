@@ -158,7 +158,7 @@ def _row(clip: str, rise: int | None, model: str | None, **values: Any) -> dict[
                            "time_scale": None, "planned_margin_min_m": None, "lead_in_s": None,
                            "seat_off_s": None, "stood_up": None, "fell": None,
                            "cop_inside_1cm_fraction": None, "chair_height_m": None,
-                           "verdict": None, "outcome": None, "error": None}
+                           "verdict": None, "outcome": None, "error": None, "notes": None}
     row.update(values)
     return row
 
@@ -199,9 +199,11 @@ def _run_arms(job: RiseJob, desc: Any) -> list[dict[str, Any]]:
     except InputError as exc:
         return [_row(job.clip, job.rise, m, error=str(exc)) for m in order]
     rows: list[dict[str, Any]] = []
+    # What the rise's cut left out of the recording (a sit-down before it, a walk after it), a lead-in.
+    notes = "; ".join(rise.notes) or None
     for model, arm in run_arms(rise, placement, desc, settings, tuple(order)).items():
         if arm.error is not None or arm.output is None or arm.sim is None:
-            rows.append(_row(job.clip, job.rise, model, error=arm.error))
+            rows.append(_row(job.clip, job.rise, model, error=arm.error, notes=notes))
             continue
         result, sim = arm.output.result, arm.sim.summary()
         rows.append(_row(
@@ -211,7 +213,7 @@ def _run_arms(job: RiseJob, desc: Any) -> list[dict[str, Any]]:
             seat_off_s=sim.get("seat_off_s"), stood_up=sim.get("stood_up"), fell=sim.get("fell"),
             cop_inside_1cm_fraction=sim.get("cop_inside_1cm_fraction"),
             chair_height_m=result.chair_height_m, verdict=result.verdict(),
-            outcome=sim_outcome(sim).headline))
+            outcome=sim_outcome(sim).headline, notes=notes))
     return rows
 
 

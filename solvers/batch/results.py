@@ -40,6 +40,7 @@ COLUMNS: tuple[tuple[str, str], ...] = (
     ("planned_margin_min_m", "float64"), ("lead_in_s", "float64"), ("seat_off_s", "float64"),
     ("stood_up", "bool_"), ("fell", "bool_"), ("cop_inside_1cm_fraction", "float64"),
     ("chair_height_m", "float64"), ("verdict", "string"), ("outcome", "string"), ("error", "string"),
+    ("notes", "string"),
     ("input_sha256", "string"), ("settings_json", "string"), ("settings_sha256", "string"),
     ("tool_version", "string"), ("rise_wall_s", "float64"), ("finished_at", "string"),
 )
