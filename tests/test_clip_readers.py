@@ -58,6 +58,38 @@ def test_plate_wrench_matches_ezc3d_force_platform_output(tmp_path):
     np.testing.assert_allclose(mine.moment, ref["moment"].T, atol=1e-6)
 
 
+def test_a_kistler_type_3_plate_reads_as_the_same_plate_stored_as_type_2(tmp_path):
+    """TYPE-3 (Kistler) plates: the eight sensor channels give the force and moment the same load
+    gives as a TYPE-2 plate, and a load on sensor 1 alone puts the COP over sensor 1, at (+a, +b)
+    from the plate's centre in its axes (the C3D specification's sensor layout)."""
+    t, n = 20, 200
+    markers = np.random.default_rng(0).normal(0, 0.1, (t, 2, 3)) + [0, 0, 1.0]
+    corners = np.array([[0.3, -0.2, 0], [-0.3, -0.2, 0], [-0.3, 0.2, 0], [0.3, 0.2, 0]])
+    force = np.tile([15.0, -8.0, -650.0], (n, 1)) * np.linspace(0.5, 1.0, n)[:, None]
+    moment = np.tile([40.0, -25.0, 3.0], (n, 1))
+    origin = np.array([0.0, 0.0, -0.045])
+    as_2 = PlateSpec(corners, origin, force, moment)
+    as_3 = PlateSpec(corners, origin, force, moment, kistler_ab_m=(0.12, 0.2))
+    two = read_plates_file_frame(ezc3d.c3d(str(write_c3d(tmp_path / "t2.c3d", ["A", "B"], markers, 100.0, [as_2]))))
+    three = read_plates_file_frame(ezc3d.c3d(str(write_c3d(tmp_path / "t3.c3d", ["A", "B"], markers, 100.0, [as_3]))))
+    assert len(two) == len(three) == 1
+    ref = ezc3d.c3d(str(tmp_path / "t3.c3d"), extract_forceplat_data=True)["data"]["platform"][0]
+    for mine, theirs in (("force", "force"), ("moment", "moment"), ("cop", "center_of_pressure")):
+        np.testing.assert_allclose(getattr(three[0], mine), ref[theirs].T, atol=1e-6)  # ezc3d's TYPE 3
+    for field in ("force", "moment", "cop"):
+        np.testing.assert_allclose(getattr(three[0], field), getattr(two[0], field), rtol=1e-5, atol=1e-4)  # float32 channels
+
+    from solvers.human.readers.c3d_plates import kistler_wrench, plate_axes
+
+    a, b = 120.0, 200.0  # mm, as a file stores them
+    channels = np.zeros((8, 3))
+    channels[4] = 700.0  # fz1 alone
+    f, m = kistler_wrench(channels, a, b)
+    cop_local = np.array([-m[0, 1] / f[0, 2], m[0, 0] / f[0, 2]])
+    np.testing.assert_allclose(cop_local, [a, b])
+    assert np.allclose(f[0], [0, 0, 700.0]) and plate_axes(corners * 1000).shape == (3, 3)
+
+
 def test_plate_force_is_ground_reaction_pointing_up(tmp_path):
     path, _, _ = _one_plate_file(tmp_path)
     plate = read_c3d(path).plates[0]

@@ -1,4 +1,4 @@
-"""C3D force platforms (TYPE 2 and 4), from the parameters and analog channels ezc3d reads.
+"""C3D force platforms (TYPE 2, 3 and 4), from the parameters and analog channels ezc3d reads.
 
 Plates come out in the *file's* axes, first in its units (``PlateRaw``), then in SI units as the
 ground reaction (``ForcePlate``). Force-plate maths follows the C3D specification the way ezc3d
@@ -12,6 +12,12 @@ implements it, so the two agree sample by sample:
 ezc3d already applies ANALOG:SCALE, GEN_SCALE and OFFSET to the analog samples it returns. TYPE-4
 plates apply CAL_MATRIX; TYPE-2 plates store calibrated channels, so CAL_MATRIX is ignored for them
 (as ezc3d does; Qualisys writes an all-zero one).
+
+TYPE-3 plates (Kistler: eight channels fx12, fx34, fy14, fy23, fz1-fz4, the forces of four sensors
+at (+a, +b), (-a, +b), (-a, -b), (+a, -b) in the plate axes) give the force as the sum of the
+sensors' and the moment about the plate origin as the sum of each sensor's r x F, with ORIGIN =
+(a, b, z0): z0 is the surface's offset from the sensors' plane, which the moment is carried to as
+for the other types.
 """
 from __future__ import annotations
 
@@ -56,7 +62,7 @@ def ezc3d_param(c, group: str, name: str, default=None):
 
 
 def read_plates_file_frame(c, path: Path | None = None) -> list[PlateRaw]:
-    """Every TYPE-2/4 plate in ezc3d's conventions (file axes, file units, action force)."""
+    """Every TYPE-2/3/4 plate in ezc3d's conventions (file axes, file units, action force)."""
     fp = c["parameters"].get("FORCE_PLATFORM")
     if not fp or "USED" not in fp:
         return []
@@ -94,20 +100,28 @@ def read_plates_file_frame(c, path: Path | None = None) -> list[PlateRaw]:
     plates: list[PlateRaw] = []
     for i in range(n_used):
         kind = int(types[i]) if i < len(types) else 0
-        if kind not in (2, 4):
+        if kind not in (2, 3, 4):
             log.warning("force plate %d is TYPE %d, which is not supported; skipped", i + 1, kind)
             continue
-        ch1 = channels[:6, i]
+        n_channels = 8 if kind == 3 else 6
+        if channels.shape[0] < n_channels:
+            raise InputError(f"{name}: plate {i + 1} is TYPE {kind}, which has {n_channels} channels, but "
+                             f"FORCE_PLATFORM:CHANNEL lists {channels.shape[0]} per plate")
+        ch1 = channels[:n_channels, i]
         if ch1.min() < 1 or ch1.max() > analogs.shape[0]:
             raise InputError(f"{name}: plate {i + 1} has FORCE_PLATFORM:CHANNEL {ch1.tolist()}; channels "
                              f"are numbered 1 to {analogs.shape[0]} (the file's analog channels)")
         ch = ch1 - 1
         data = analogs[ch, :].astype(float)
-        if kind == 4 and cal is not None and np.asarray(cal).size >= 36 * (i + 1):
-            data = np.asarray(cal, float)[:, :, i] @ data
-        force = data[:3].T
-        moment = data[3:6].T * _moment_to_force_position(units, ch[3:6], point_unit)
         origin = origin_all[:, i].copy()
+        if kind == 3:
+            force, moment = kistler_wrench(data, float(origin[0]), float(origin[1]))
+            origin = np.array([0.0, 0.0, origin[2]])
+        else:
+            if kind == 4 and cal is not None and np.asarray(cal).size >= 36 * (i + 1):
+                data = np.asarray(cal, float)[:, :, i] @ data
+            force = data[:3].T
+            moment = data[3:6].T * _moment_to_force_position(units, ch[3:6], point_unit)
         if origin[2] > 0:
             origin = -origin
         with np.errstate(invalid="ignore"):
@@ -125,6 +139,17 @@ def read_plates_file_frame(c, path: Path | None = None) -> list[PlateRaw]:
                 free_moment=free @ rot.T, corners=corners, rate_hz=rate, name=f"FP{i + 1}",
             ))
     return plates
+
+
+def kistler_wrench(channels: np.ndarray, a: float, b: float) -> tuple[np.ndarray, np.ndarray]:
+    """Force (N,3) and moment about the plate origin (N,3) of a TYPE-3 plate from its eight channels
+    (8,N) fx12, fx34, fy14, fy23, fz1, fz2, fz3, fz4, with the sensors at (+a, +b), (-a, +b),
+    (-a, -b), (+a, -b) in the plate axes (``a``, ``b`` in the file's position unit)."""
+    fx12, fx34, fy14, fy23, fz1, fz2, fz3, fz4 = channels
+    force = np.stack([fx12 + fx34, fy14 + fy23, fz1 + fz2 + fz3 + fz4], axis=1)
+    moment = np.stack([b * (fz1 + fz2 - fz3 - fz4), a * (-fz1 + fz2 + fz3 - fz4),
+                       b * (fx34 - fx12) + a * (fy14 - fy23)], axis=1)
+    return force, moment
 
 
 def _labels_units(c) -> list[str]:

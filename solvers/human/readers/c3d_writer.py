@@ -1,5 +1,5 @@
-"""C3D writing, on ezc3d: markers in mm and TYPE-2 force plates as ANALOG channels (the built-in
-demonstrators' clips and the tests' files)."""
+"""C3D writing, on ezc3d: markers in mm and TYPE-2 (or TYPE-3, Kistler) force plates as ANALOG
+channels (the built-in demonstrators' clips and the tests' files)."""
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -19,6 +19,24 @@ class PlateSpec:
     origin_m: np.ndarray
     force_n: np.ndarray
     moment_nm: np.ndarray
+    # TYPE-3: the sensors' half spacings (a, b) m; the channels are then the four sensors' forces
+    # (fx12, fx34, fy14, fy23, fz1-fz4) and ORIGIN is (a, b, origin_m's z). None: a TYPE-2 plate.
+    kistler_ab_m: tuple[float, float] | None = None
+
+    def channels(self) -> tuple[np.ndarray, list[str], list[str]]:
+        """(channels, N), their units and their label stems: force in N, moment in N mm (TYPE 2);
+        the eight sensor forces in N (TYPE 3), one split of the wrench among the sensors."""
+        if self.kistler_ab_m is None:
+            return (np.concatenate([self.force_n.T, self.moment_nm.T * 1000.0]), ["N"] * 3 + ["Nmm"] * 3,
+                    [f"Force.F{a}" for a in "xyz"] + [f"Moment.M{a}" for a in "xyz"])
+        a, b = self.kistler_ab_m
+        (fx, fy, fz), (mx, my, mz) = self.force_n.T, self.moment_nm.T
+        # Each horizontal pair takes half its force, the y pairs carry the twist, and the four
+        # vertical sensors carry Fz, Mx and My with no saddle mode (fz1 - fz2 + fz3 - fz4 = 0).
+        x, y = mx / b, my / a
+        sensors = [fx / 2, fx / 2, (fy + mz / a) / 2, (fy - mz / a) / 2,
+                   (fz + x - y) / 4, (fz + x + y) / 4, (fz - x + y) / 4, (fz - x - y) / 4]
+        return np.stack(sensors), ["N"] * 8, ["fx12", "fx34", "fy14", "fy23", "fz1", "fz2", "fz3", "fz4"]
 
 
 def _set_param(c, group: str, name: str, value) -> None:
@@ -62,25 +80,31 @@ def write_c3d(path: str | Path, labels: list[str], markers_m: np.ndarray, rate_h
     if plates:
         ratio = int(round(analog_rate_hz / rate_hz))
         n = t * ratio
-        chans, units, names = [], [], []
+        chans, units, names, columns = [], [], [], []
         for k, pl in enumerate(plates):
             if pl.force_n.shape[0] != n:
                 raise InputError(f"plate {k + 1}: {pl.force_n.shape[0]} samples, expected {n}")
-            chans += [pl.force_n.T, pl.moment_nm.T * 1000.0]
-            units += ["N"] * 3 + ["Nmm"] * 3
-            names += [f"Force.F{a}{k + 1}" for a in "xyz"] + [f"Moment.M{a}{k + 1}" for a in "xyz"]
+            data, unit, stems = pl.channels()
+            first = sum(len(c) for c in chans) + 1
+            columns.append(list(range(first, first + len(data))))
+            chans.append(data)
+            units += unit
+            names += [f"{stem}{k + 1}" for stem in stems]
         c["parameters"]["ANALOG"]["RATE"]["value"] = [float(ratio * rate_hz)]
         c["parameters"]["ANALOG"]["LABELS"]["value"] = tuple(names)
         c["parameters"]["ANALOG"]["UNITS"]["value"] = units
         c["data"]["analogs"] = np.concatenate(chans, axis=0)[None].astype(float)
         _set_param(c, "FORCE_PLATFORM", "USED", np.array([len(plates)]))
-        _set_param(c, "FORCE_PLATFORM", "TYPE", np.full(len(plates), 2))
+        _set_param(c, "FORCE_PLATFORM", "TYPE", np.array([2 if pl.kistler_ab_m is None else 3 for pl in plates]))
         _set_param(c, "FORCE_PLATFORM", "ZERO", np.array([1, 0]))
         corners = np.stack([pl.corners_m.T * 1000.0 for pl in plates], axis=2)  # (3,4,P)
         _set_param(c, "FORCE_PLATFORM", "CORNERS", corners)
-        _set_param(c, "FORCE_PLATFORM", "ORIGIN", np.stack([pl.origin_m * 1000.0 for pl in plates], axis=1))
+        origins = [pl.origin_m if pl.kistler_ab_m is None else np.array([*pl.kistler_ab_m, pl.origin_m[2]])
+                   for pl in plates]
+        _set_param(c, "FORCE_PLATFORM", "ORIGIN", np.stack([o * 1000.0 for o in origins], axis=1))
+        rows = max(len(cols) for cols in columns)
         _set_param(c, "FORCE_PLATFORM", "CHANNEL",
-                   np.arange(1, 6 * len(plates) + 1).reshape(len(plates), 6).T)
+                   np.array([cols + [0] * (rows - len(cols)) for cols in columns]).T)
     if events:
         names = list(events)
         _set_param(c, "EVENT", "USED", np.array([len(names)]))
