@@ -1,4 +1,4 @@
-"""C3D reading (markers + TYPE-2/4 force platforms), on ezc3d.
+"""C3D reading (markers + TYPE-2/3/4 force platforms), on ezc3d.
 
 The reader returns data in the *file's* axes but in SI units; :mod:`solvers.human.frames` then maps it to
 the world frame. The file's layout is checked before ezc3d reads it (:mod:`.c3d_layout`), the
