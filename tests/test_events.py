@@ -129,7 +129,7 @@ def test_a_recording_that_ends_before_the_person_stands_is_refused_with_the_knee
     """Standing straightens the knees: a clip cut while the person is still half way up (the pelvis
     well past mid-height, the knees bent 45 degrees or more) is no rise to plan, and the refusal says
     so with the angle; the same clip cut once the knees are straight is a rise."""
-    from solvers.human.events import KNEE_STANDING_MAX_DEG, knee_flexion_deg
+    from solvers.human.rise_checks import KNEE_STANDING_MAX_DEG, knee_flexion_deg
 
     clip = load_clip(ROOT / NATURAL_CLIP)
     knee = knee_flexion_deg(clip)
@@ -147,7 +147,8 @@ def test_a_recording_that_ends_before_the_person_stands_is_refused_with_the_knee
 def test_a_rise_that_sits_back_down_half_way_is_an_attempt_not_a_rise():
     """Up to half way and back down onto the seat (the clip's first part, then the same backwards):
     the pelvis crosses mid-height, the knees never straighten, so there is no rise to plan."""
-    from solvers.human.events import knee_flexion_deg, rise_attempts
+    from solvers.human.events import rise_attempts
+    from solvers.human.rise_checks import knee_flexion_deg
 
     clip = load_clip(ROOT / NATURAL_CLIP)
     half_way = int(np.flatnonzero(knee_flexion_deg(clip) < 60.0)[0])
@@ -176,7 +177,8 @@ def _glide(clip: Clip, from_frame: int, metres: float, seconds: float) -> Clip:
 def test_walking_away_after_the_rise_is_left_out_of_it_with_a_note():
     """A timed up-and-go: the person stands, then walks off. The robot's plan keeps its feet where
     they are, so the rise ends where a foot leaves its place, and the note says what was cut."""
-    from solvers.human.events import FOOT_STEP_M, only_rise
+    from solvers.human.events import only_rise
+    from solvers.human.rise_checks import FOOT_STEP_M
 
     clip = load_clip(ROOT / NATURAL_CLIP)
     walks = _glide(clip, clip.n_frames, 0.8, 1.5)
@@ -191,7 +193,7 @@ def test_walking_away_after_the_rise_is_left_out_of_it_with_a_note():
 
 
 def test_a_step_before_the_knees_straighten_is_refused_as_no_rise_in_place():
-    from solvers.human.events import knee_flexion_deg
+    from solvers.human.rise_checks import knee_flexion_deg
 
     clip = load_clip(ROOT / NATURAL_CLIP)
     leaving_the_seat = int(np.flatnonzero(knee_flexion_deg(clip) < 80.0)[0])
