@@ -22,6 +22,7 @@ import viser
 
 from solvers.errors import StudioError
 from solvers.robot.registry import DEFAULT_ROBOT
+from studio.autosave import Autosaver, autosave_enabled, left_behind_note
 from studio.document_actions import DocumentActions
 from studio.jobs import Job, JobRunner
 from studio.scene import SceneView
@@ -52,10 +53,12 @@ class Studio:
 
     def __init__(self, host: str = "127.0.0.1", port: int = 8080, session_path: Path | None = None,
                  clip_path: Path | None = None, robot_id: str = DEFAULT_ROBOT,
-                 server: viser.ViserServer | None = None, token: str | None = None) -> None:
+                 server: viser.ViserServer | None = None, token: str | None = None,
+                 autosave: bool | None = None) -> None:
         """``server``: one already listening (``studio.server.open_server``), or None to open
         one on ``host:port`` that asks for ``token`` (None: none, for loopback tests). The
-        studio stops it when it stops, or when it fails to start."""
+        studio stops it when it stops, or when it fails to start. ``autosave`` keeps unsaved
+        work in ``sessions/.autosave/`` (``studio.autosave``; None: unless STS_STUDIO_AUTOSAVE=0)."""
         t0 = self._t0 = time.monotonic()
         age = process_age_s()
         if age is not None:
@@ -70,6 +73,11 @@ class Studio:
         log.info("studio up in %.2f s on http://%s:%d", self.startup_s, host, self.server.get_port())
         self.playback = threading.Thread(target=self.timeline.play_forever, name="playback", daemon=True)
         self.playback.start()
+        self.autosaver = None
+        self.left_behind_note = ""  # said to each tab as it connects (studio.autosave)
+        if autosave_enabled() if autosave is None else autosave:
+            self.autosaver = Autosaver(self.state).start()
+            self.left_behind_note = left_behind_note()
         self._initial_load(session_path, clip_path)
 
     def _start(self, robot_id: str) -> None:
@@ -142,6 +150,8 @@ class Studio:
 
     def _on_client_connect(self, client: viser.ClientHandle) -> None:
         self.drain_warnings()
+        if self.left_behind_note:
+            self.notify(client, "Unsaved work was kept", self.left_behind_note, "warn")
 
     # ------------------------------------------------------------------------------------------
     # Feedback
@@ -311,6 +321,8 @@ class Studio:
     def stop(self) -> None:
         self.jobs.cancel()
         self.actions.shutdown()
+        if self.autosaver is not None:
+            self.autosaver.stop()
         self.server.stop()
         self.jobs.wait(10)
         self.state.close()

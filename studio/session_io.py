@@ -18,6 +18,9 @@ from solvers.paths import ASSETS_DIR, SESSIONS_DIR
 from solvers.robot.registry import load_robot
 from studio.clip_edits import load_clip, rebuild_with_notes, use_robot
 from studio import results as shown
+from studio.autosave import describe as describe_autosave
+from studio.autosave import is_autosave
+from studio.autosave import remove as remove_autosave
 from studio.core import StudioCore
 from studio.jobs import ProgressFn
 from studio.path_policy import check_save_target as refuse_unless_writable
@@ -181,6 +184,12 @@ def _load(core: StudioCore, path: str | Path, progress: ProgressFn | None,
             warnings.append(f"{path.name} ships with the project and opens read-only: "
                             "Save writes a copy under the name you give (Save as)")
         core.document.dirty = False
+        if is_autosave(path):
+            # Recovered work: unsaved again, bound to no file (Save asks for a name). Its own
+            # autosave holds it from the next look, so the recovered file can go.
+            core.document.session_path, core.document.identity, core.document.dirty = None, None, True
+            warnings.append(f"recovered {describe_autosave(path)}: it is not saved yet; Save it under a name")
+            remove_autosave(path)
         if switched_from is not None:
             warnings.append(f"the session was made on {robot_label(core.desc.robot_id)}: the studio "
                             f"switched from {robot_label(switched_from.robot_id)}")

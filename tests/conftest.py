@@ -10,6 +10,10 @@ import tracker_venv
 ROOT = Path(__file__).resolve().parents[1]
 REAL_DATA = ROOT.parent / "shared" / "data" / "real"
 
+# The suite's studios (and the studio processes its tests start) keep no autosave of their unsaved
+# work in sessions/.autosave/; tests/test_autosave.py turns it on for the studios it checks.
+os.environ["STS_STUDIO_AUTOSAVE"] = "0"
+
 
 @pytest.fixture(scope="session")
 def real_data() -> Path:

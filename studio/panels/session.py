@@ -37,7 +37,14 @@ class SessionPanel:
         self.load.on_click(lambda e: app.guarded("Load", lambda: self._load(e.client), e.client))
 
     def _sessions(self) -> tuple[str, ...]:
-        return tuple(saved_sessions()) or ("(none saved)",)
+        return tuple(self._choices()) or ("(none saved)",)
+
+    @staticmethod
+    def _choices() -> dict[str, Path]:
+        """The saved sessions, then the unsaved work of studios that stopped (``studio.autosave``)."""
+        from studio.autosave import left_behind
+
+        return {**saved_sessions(), **left_behind()}
 
     def _target(self) -> Path:
         name = self.name.value.strip()
@@ -68,7 +75,7 @@ class SessionPanel:
 
     def _load(self, client: viser.ClientHandle | None) -> None:
         choice = self.pick.value
-        sessions = saved_sessions()
+        sessions = self._choices()
         if choice not in sessions:
             raise InputError("pick a saved session first")
         self.app.open_session(self.app.state.check_path(sessions[choice]), client)
