@@ -22,7 +22,8 @@ import viser
 
 from solvers.errors import StudioError
 from solvers.robot.registry import DEFAULT_ROBOT
-from studio.autosave import Autosaver, autosave_enabled, left_behind_note
+from studio.autosave import Autosaver
+from studio.autosave_files import autosave_enabled, left_behind_note
 from studio.document_actions import DocumentActions
 from studio.jobs import Job, JobRunner
 from studio.scene import SceneView

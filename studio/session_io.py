@@ -18,9 +18,9 @@ from solvers.paths import ASSETS_DIR, SESSIONS_DIR
 from solvers.robot.registry import load_robot
 from studio.clip_edits import load_clip, rebuild_with_notes, use_robot
 from studio import results as shown
-from studio.autosave import describe as describe_autosave
-from studio.autosave import is_autosave
-from studio.autosave import remove as remove_autosave
+from studio.autosave_files import describe as describe_autosave
+from studio.autosave_files import is_autosave
+from studio.autosave_files import remove as remove_autosave
 from studio.core import StudioCore
 from studio.jobs import ProgressFn
 from studio.path_policy import check_save_target as refuse_unless_writable

@@ -9,7 +9,8 @@ import sys
 import pytest
 
 from solvers.session.files import load_session
-from studio.autosave import AUTOSAVE_DIR, Autosaver, left_behind, remove
+from studio.autosave import Autosaver
+from studio.autosave_files import AUTOSAVE_DIR, left_behind, remove
 from studio.state import DEFAULT_CLIP, SESSIONS_DIR, StudioState
 
 from test_studio_state import LOADED_MACHINE_S, open_studio
@@ -101,7 +102,7 @@ def test_the_next_studio_says_so_and_lists_it_in_the_session_tab():
 
 def test_the_suite_keeps_no_autosave_and_a_studio_keeps_none_when_told_so():
     """conftest turns autosave off for the suite's studios (their sessions are not the user's)."""
-    from studio.autosave import autosave_enabled
+    from studio.autosave_files import autosave_enabled
 
     assert not autosave_enabled() and AUTOSAVE_DIR.parent == SESSIONS_DIR
     studio = open_studio()

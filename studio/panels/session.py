@@ -42,7 +42,7 @@ class SessionPanel:
     @staticmethod
     def _choices() -> dict[str, Path]:
         """The saved sessions, then the unsaved work of studios that stopped (``studio.autosave``)."""
-        from studio.autosave import left_behind
+        from studio.autosave_files import left_behind
 
         return {**saved_sessions(), **left_behind()}
 
