@@ -822,6 +822,11 @@ def test_sim_outcomes_are_words_never_codes():
                          "cop_inside_1cm_fraction": 0.8})
     assert stood.headline == "Stood up"
     assert any("edge of the feet" in d for d in stood.details)  # not "minimum margin -0.0 cm"
+    assert not any("chatter" in d for d in stood.details)  # no share given: no line
+    chatter = sim_outcome({"stood_up": True, "fell": False, "seat_off_s": 1.0, "both_feet_down_share_end": 0.52})
+    assert chatter.headline == "Stood up" and any("down 52 % of the time" in d for d in chatter.details)
+    still = sim_outcome({"stood_up": True, "fell": False, "seat_off_s": 1.0, "both_feet_down_share_end": 1.0})
+    assert not any("chatter" in d for d in still.details)
     t = np.linspace(0, 2, 201)
     tilt = np.clip((t - 1.3) * 3, 0, 1.4)  # pitching forward about y from 1.3 s
     quat = np.stack([np.cos(tilt / 2), 0 * t, np.sin(tilt / 2), 0 * t], 1)
@@ -843,7 +848,7 @@ def test_sim_outcomes_are_words_never_codes():
     for margin, speed in ((0.02, 0.2), (-0.03, -0.1)):
         calm = sim_outcome({**base, "end_com_margin_m": margin, "end_com_outward_speed_mps": speed})
         assert calm.headline == "Did not stand up" and len(calm.details) == 1
-    for o in (stood, fell, chair, over):
+    for o in (stood, fell, chair, over, chatter):
         text = o.headline + " ".join(o.details)
         assert "stood_up" not in text and "_" not in text
 

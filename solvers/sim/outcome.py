@@ -224,6 +224,12 @@ def cop_lines(s: Mapping[str, Any]) -> list[str]:
     if isinstance(frac, (int, float)):
         out.append(f"standing phase: the foot COP was at least 1 cm inside the feet {100 * frac:.0f} % "
                    "of the time")
+    down = s.get("both_feet_down_share_end")
+    if isinstance(down, (int, float)) and down < 1.0:
+        # A sole that leaves the floor now and then in the last half second: under a PD loop near
+        # its delay limit the robot stands, but its soles chatter.
+        out.append(f"in the last 0.5 s both feet were down {100 * down:.0f} % of the time: the soles "
+                   "chatter")
     m = s.get("min_margin_m")
     if isinstance(m, (int, float)):
         if m <= 0.001:
