@@ -13,7 +13,7 @@ import logging
 import threading
 from pathlib import Path
 
-from studio.autosave_files import AUTOSAVE_AFTER_S, own_path, remove
+from studio.autosave_files import AUTOSAVE_AFTER_S, folder_is_inside, own_path, remove
 from studio.core import StudioCore
 
 log = logging.getLogger(__name__)
@@ -27,6 +27,7 @@ class Autosaver:
         self.path = own_path() if path is None else Path(path)
         self.every_s = every_s
         self._written: tuple | None = None  # the document's revision the file holds
+        self._refused = False  # the folder leads out of the sessions: said once, never written
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
 
@@ -55,6 +56,12 @@ class Autosaver:
             return ""  # the next look writes what the Save or Load leaves
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
+            if not folder_is_inside(self.path.parent, self.path.parent.parent):
+                if not self._refused:
+                    log.warning("%s is a link that leads out of %s: unsaved work is not written there",
+                                self.path.parent, self.path.parent.parent)
+                self._refused = True
+                return ""
             save_session(to_session(self.core, name="unsaved"), self.path)
             self._written = revision
             return "written"

@@ -29,6 +29,13 @@ def own_path(folder: Path = AUTOSAVE_DIR) -> Path:
     return folder / f"unsaved-{os.getpid()}.json"
 
 
+def folder_is_inside(folder: Path = AUTOSAVE_DIR, root: Path = SESSIONS_DIR) -> bool:
+    """The autosave folder lies inside the sessions folder once links are followed: a link that
+    leads elsewhere would have the studio write (or offer) files outside the project's sessions."""
+    real, inside = os.path.realpath(folder), os.path.realpath(root)
+    return os.path.commonpath([real, inside]) == inside and not os.path.islink(folder)
+
+
 def is_autosave(path: Path, folder: Path = AUTOSAVE_DIR) -> bool:
     return Path(path).resolve().parent == folder.resolve() and bool(_NAME.match(Path(path).name))
 
@@ -46,11 +53,13 @@ def _running(pid: int) -> bool:
 def left_behind(folder: Path = AUTOSAVE_DIR) -> dict[str, Path]:
     """The autosave files of studios that are no longer running, newest first, by what they
     hold in words ("unsaved work of 2026-12-24 09:12, sts_natural.c3d")."""
-    if not folder.is_dir():
+    if not folder.is_dir() or not folder_is_inside(folder):
         return {}
     found = []
     for p in folder.glob("unsaved-*.json"):
         m = _NAME.match(p.name)
+        if p.is_symlink():
+            continue  # a file planted as a link is no studio's autosave
         if m and int(m.group(1)) != os.getpid() and not _running(int(m.group(1))):
             try:
                 found.append((p.stat().st_mtime, p))
@@ -93,5 +102,6 @@ def remove(path: Path) -> None:
             log.warning("cannot remove %s: %s", p, exc)
 
 
-__all__ = ["AUTOSAVE_AFTER_S", "AUTOSAVE_DIR", "AUTOSAVE_ENV", "autosave_enabled", "describe", "is_autosave",
+__all__ = ["AUTOSAVE_AFTER_S", "AUTOSAVE_DIR", "AUTOSAVE_ENV", "autosave_enabled", "describe", "folder_is_inside",
+           "is_autosave",
            "left_behind", "left_behind_note", "own_path", "remove"]

@@ -110,3 +110,16 @@ def test_the_suite_keeps_no_autosave_and_a_studio_keeps_none_when_told_so():
         assert studio.autosaver is None
     finally:
         studio.stop()
+
+
+def test_an_autosave_folder_that_links_out_of_the_sessions_is_never_written(state, tmp_path):
+    """A sessions/.autosave that is a link to another folder would have the studio write outside
+    the project's sessions: the writer refuses it (once, in the log) and writes nothing."""
+    elsewhere, sessions = tmp_path / "elsewhere", tmp_path / "sessions"
+    elsewhere.mkdir()
+    sessions.mkdir()
+    (sessions / ".autosave").symlink_to(elsewhere, target_is_directory=True)
+    saver = Autosaver(state, path=sessions / ".autosave" / "unsaved-1.json")
+    state.set_weight(state.clip.labels[0], 3.0)
+    assert saver.poll() == "" and saver.poll() == ""
+    assert list(elsewhere.iterdir()) == []
