@@ -75,10 +75,8 @@ class Studio:
         self.playback = threading.Thread(target=self.timeline.play_forever, name="playback", daemon=True)
         self.playback.start()
         self.autosaver = None
-        self.left_behind_note = ""  # said to each tab as it connects (studio.autosave)
         if autosave_enabled() if autosave is None else autosave:
             self.autosaver = Autosaver(self.state).start()
-            self.left_behind_note = left_behind_note()
         self._initial_load(session_path, clip_path)
 
     def _start(self, robot_id: str) -> None:
@@ -151,8 +149,10 @@ class Studio:
 
     def _on_client_connect(self, client: viser.ClientHandle) -> None:
         self.drain_warnings()
-        if self.left_behind_note:
-            self.notify(client, "Unsaved work was kept", self.left_behind_note, "warn")
+        # Said to each tab as it connects, while the work is still there to load (studio.autosave).
+        note = left_behind_note() if self.autosaver is not None else ""
+        if note:
+            self.notify(client, "Unsaved work was kept", note, "warn")
 
     # ------------------------------------------------------------------------------------------
     # Feedback

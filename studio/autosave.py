@@ -31,19 +31,15 @@ class Autosaver:
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
 
-    def _revision(self) -> tuple:
-        """What a change moves: the settings' key, the solve and run kept, the clip (under lock)."""
-        pipe, doc = self.core.pipeline, self.core.document
-        return pipe.solve_key(), pipe.kept_solve, pipe.kept_simulation, doc.clip_identity()
-
     def poll(self) -> str:
         """One look: "written", "removed" or "" (nothing to do, or a Save or Load is running)."""
         from solvers.session.files import save_session
+        from studio.session_io import revision as document_revision
         from studio.session_io import to_session
 
         with self.core.lock:
             unsaved = self.core.document.dirty and self.core.document.clip_path is not None
-            revision = self._revision() if unsaved else None
+            revision = document_revision(self.core) if unsaved else None
         if not unsaved:
             if self.path.exists() or self._written is not None:
                 remove(self.path)

@@ -102,7 +102,7 @@ def save(core: StudioCore, path: str | Path) -> Path:
     with core.document_lock:
         path = check_save_target(core, path)
         with core.lock:
-            revision_saved = _revision(core)
+            revision_saved = revision(core)
             identity = core.document.clip_identity()
         try:
             session = to_session(core, name=path.stem)  # copies an upload next to the sessions
@@ -114,15 +114,16 @@ def save(core: StudioCore, path: str | Path) -> Path:
             core.document.bound_to(out, identity)
             core.document.read_only = False
             # Only clear the dirty marker if nothing changed while the file was being written.
-            if revision_saved == _revision(core):
+            if revision_saved == revision(core):
                 core.document.dirty = False
         return out
 
 
-def _revision(core: StudioCore) -> tuple:
-    """What a change while saving would move: the inputs' key, the solved clip, the run."""
+def revision(core: StudioCore) -> tuple:
+    """What a change of the document moves (under ``lock``): the inputs' key, the solved clip, the
+    run and the clip. A Save compares it before and after writing; the autosave, with what it wrote."""
     pipe = core.pipeline
-    return pipe.solve_key(), pipe.kept_solve, pipe.kept_simulation
+    return pipe.solve_key(), pipe.kept_solve, pipe.kept_simulation, core.document.clip_identity()
 
 
 def load(core: StudioCore, path: str | Path, progress: ProgressFn | None = None,

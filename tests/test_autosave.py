@@ -88,8 +88,13 @@ def test_the_next_studio_says_so_and_lists_it_in_the_session_tab():
         studio = open_studio(autosave=True)
         assert studio.ready.wait(LOADED_MACHINE_S)
         studio.jobs.wait(LOADED_MACHINE_S)
-        assert "stopped with unsaved work: unsaved work of " in studio.left_behind_note
-        assert "Session tab" in studio.left_behind_note
+        from studio.autosave_files import left_behind_note
+
+        said = []
+        studio.notify = lambda client, title, body, kind="info": said.append(body)  # type: ignore[method-assign]
+        studio._on_client_connect(None)  # what a tab that connects is told
+        assert any("stopped with unsaved work: unsaved work of " in b and "Session tab" in b for b in said), said
+        assert left_behind_note() in said
         assert any(p == path for p in studio.session_panel._choices().values())
         assert studio.autosaver is not None and studio.autosaver.path.name == f"unsaved-{os.getpid()}.json"
     finally:

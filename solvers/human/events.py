@@ -143,6 +143,9 @@ class RiseSpan:
     knee_flexion_min_deg: float | None = None
     # The step that ended the piece early (a foot left its place after the crossing), if any.
     step: FootStep | None = None
+    # Where the feet are placed for the rise: their place as the rise begins to move (a step is
+    # measured from there).
+    feet_placed: int = 0
 
     @property
     def reaches_standing(self) -> bool:
@@ -229,7 +232,7 @@ def rise_attempts(clip: Clip) -> list[RiseSpan]:
         if knee is not None and np.isfinite(knee[start:stop]).any():
             straightest = float(np.nanmin(knee[start:stop]))
         spans.append(RiseSpan(int(start), int(stop), int(u), bool(len(seated)),
-                              bool(len(standing)) and step is None, straightest, step))
+                              bool(len(standing)) and step is None, straightest, step, int(moves)))
     return spans
 
 
@@ -387,7 +390,7 @@ def only_rise(full: Clip) -> tuple[Clip, str] | None:
     before = {k for k in labels[: span.start] if k in ("standing", "sitting_down", "rising")}
     after = {k for k in labels[span.stop:] if k in ("sitting_down", "seated")}
     # Walking away after the rise (a timed up-and-go): the feet leave their places after the piece.
-    step = None if span.stop >= full.n_frames else first_step(full, span.crossing, full.n_frames)
+    step = None if span.stop >= full.n_frames else first_step(full, span.feet_placed, full.n_frames)
     if not before and not after and step is None:
         return None
     left = []

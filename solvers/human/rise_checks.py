@@ -8,7 +8,6 @@ Two checks on the markers alone, for :mod:`solvers.human.events` to cut and refu
 """
 from __future__ import annotations
 
-import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -84,9 +83,7 @@ def knee_flexion_deg(clip: Clip) -> np.ndarray | None:
         with np.errstate(invalid="ignore", divide="ignore"):
             cos = np.sum(thigh * shank, axis=1) / (np.linalg.norm(thigh, axis=1) * np.linalg.norm(shank, axis=1))
         sides.append(np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))))
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)
-        return np.fmin(*sides)
+    return np.fmin(*sides)  # fmin takes the finite side where one is NaN, silently
 
 
 __all__ = ["FOOT_LANDMARKS", "FOOT_STEP_M", "FootStep", "KNEE_STANDING_MAX_DEG", "first_step", "knee_flexion_deg"]

@@ -300,7 +300,7 @@ def _standing_at_end(desc: RobotDescription, scene: SimScene, traj: RobotTraject
     window (``feet_loaded_at_end``), not at the last step alone: under a PD loop near its delay limit
     (gain 1.5, 5 ms on the CB) a standing robot's soles chatter, both down on 46-100 % of the last
     0.5 s, and the last 2 ms step alone made its verdict a coin toss of the chatter's phase."""
-    w = max(2, int(round(STAND_WINDOW_S / dt)))
+    w = end_window_steps(dt)
     if len(time_s) < w:
         return "run too short"
     sl = slice(-w, None)
@@ -322,9 +322,14 @@ def _standing_at_end(desc: RobotDescription, scene: SimScene, traj: RobotTraject
     return ", ".join(failed)
 
 
+def end_window_steps(dt: float) -> int:
+    """The steps of the last STAND_WINDOW_S of a run at step ``dt``, at least 2."""
+    return max(2, int(round(STAND_WINDOW_S / dt)))
+
+
 def both_feet_down_share(loaded: np.ndarray, dt: float) -> float | None:
     """Share of the last STAND_WINDOW_S steps with both feet loaded (None: a run too short)."""
-    w = max(2, int(round(STAND_WINDOW_S / dt)))
+    w = end_window_steps(dt)
     return float(np.mean(np.all(loaded[-w:], axis=1))) if loaded.shape[0] >= w else None
 
 
@@ -338,7 +343,7 @@ def end_of_run_com(desc: RobotDescription, com: np.ndarray, sole_pos: np.ndarray
                    dt: float) -> EndOfRunCom | None:
     """``com`` (N,3), ``sole_pos`` (N,2,3), ``sole_quat`` (N,2,4) wxyz over the run; both feet are
     taken as support (the polygon a standing robot has). None for a run shorter than the window."""
-    w = max(2, int(round(STAND_WINDOW_S / dt)))
+    w = end_window_steps(dt)
     if com.shape[0] < w:
         return None
     ends = [-w, -1]
